@@ -1,0 +1,14 @@
+#include <pybind11/pybind11.h>
+
+namespace py = pybind11;
+
+void bind_geometry(py::module_& m);
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).";
+#ifdef NOVA_VERSION_INFO
+  m.attr("__version__") = NOVA_VERSION_INFO;
+#endif
+  auto geometry = m.def_submodule("geometry", "Frames, quaternions ([w, x, y, z], Hamilton) and the pinhole camera.");
+  bind_geometry(geometry);
+}

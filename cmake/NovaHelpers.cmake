@@ -1,0 +1,31 @@
+# Helpers shared by NOVA's CMake files.
+
+# Find Eigen3: a system install (Debian libeigen3-dev) or the cmeel-eigen wheel in the running Python environment.
+macro(nova_find_eigen)
+  find_package(Eigen3 3.3 QUIET NO_MODULE)
+  if(NOT TARGET Eigen3::Eigen AND Python_EXECUTABLE)
+    execute_process(
+      COMMAND ${Python_EXECUTABLE} -m cmeel cmake
+      OUTPUT_VARIABLE _nova_cmeel_prefix
+      OUTPUT_STRIP_TRAILING_WHITESPACE
+      ERROR_QUIET
+      RESULT_VARIABLE _nova_cmeel_rc)
+    if(_nova_cmeel_rc EQUAL 0 AND _nova_cmeel_prefix)
+      list(APPEND CMAKE_PREFIX_PATH "${_nova_cmeel_prefix}")
+      message(STATUS "NOVA: looking for Eigen3 in the cmeel prefix ${_nova_cmeel_prefix}")
+    endif()
+    find_package(Eigen3 3.3 NO_MODULE)
+  endif()
+  if(NOT TARGET Eigen3::Eigen)
+    message(FATAL_ERROR "NOVA needs Eigen >= 3.3: `pip install cmeel-eigen` or `apt-get install libeigen3-dev`")
+  endif()
+endmacro()
+
+# nova_add_test(<name> SOURCES <files...>): one doctest executable linked to nova_core, registered with ctest.
+function(nova_add_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE nova_core nova_doctest)
+  target_compile_options(${name} PRIVATE ${NOVA_WARNINGS})
+  add_test(NAME ${name} COMMAND ${name})
+endfunction()

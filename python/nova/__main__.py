@@ -1,0 +1,5 @@
+import sys
+
+from nova.cli import main
+
+sys.exit(main())

@@ -1,0 +1,7 @@
+"""
+NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).
+"""
+from __future__ import annotations
+from . import geometry
+__all__: list[str] = ['geometry']
+__version__: str = '0.1.0'

@@ -1,0 +1,75 @@
+"""One typed configuration for the whole stack, grouped by module, loadable from YAML.
+
+Every section is a pydantic model that forbids unknown keys and checks ranges; the defaults are the seed's
+values. Add a section by writing its model in its own file here and adding one field to :class:`NovaConfig`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Union
+
+import yaml
+from pydantic import ValidationError
+
+from nova.config.base import ConfigError, Section
+from nova.config.camera import CameraConfig, ExtrinsicsConfig, ImuConfig
+from nova.config.control import ControlConfig
+from nova.config.estimation import EstimationConfig
+from nova.config.perception import PerceptionConfig
+
+__all__ = [
+    "CameraConfig",
+    "ConfigError",
+    "ControlConfig",
+    "EstimationConfig",
+    "ExtrinsicsConfig",
+    "ImuConfig",
+    "NovaConfig",
+    "PerceptionConfig",
+    "load_config",
+]
+
+
+class NovaConfig(Section):
+    """The resolved configuration of the whole stack."""
+
+    camera: CameraConfig = CameraConfig()
+    extrinsics: ExtrinsicsConfig = ExtrinsicsConfig()
+    imu: ImuConfig = ImuConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+    estimation: EstimationConfig = EstimationConfig()
+    control: ControlConfig = ControlConfig()
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> "NovaConfig":
+        """Validate a (partial) nested mapping; missing keys take their defaults."""
+        if data is None:
+            data = {}
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"configuration must be a mapping of sections, got {type(data).__name__}")
+        try:
+            return cls.model_validate(dict(data))
+        except ValidationError as exc:
+            raise ConfigError.from_validation(exc) from None
+
+    @classmethod
+    def from_yaml(cls, path: Union[str, Path]) -> "NovaConfig":
+        """Load and validate a YAML file."""
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"configuration file {path} does not exist")
+        try:
+            data = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path} is not valid YAML: {exc}") from None
+        return cls.from_dict(data)
+
+    def to_yaml(self) -> str:
+        """The configuration as YAML (every value, defaults included)."""
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+def load_config(path: Union[str, Path, None] = None) -> NovaConfig:
+    """The defaults, or the defaults overridden by the YAML file at `path`."""
+    return NovaConfig() if path is None else NovaConfig.from_yaml(path)

@@ -1,0 +1,65 @@
+"""Control section: the vehicle model, the NMPC and the reference generator."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from nova.config.base import Section, vector
+
+
+class VehicleConfig(Section):
+    """Quadrotor model (seed: 1.3 kg, 25 cm motor span, thrust-to-weight ≈ 4 with u ∈ [0.05, 8]).
+
+    The seed leaves k_τ, k_μ, l and J open. k_τ makes u = 8 on all four motors give 4·m·g:
+    k_τ = 4·1.3·9.81 / (4·8²) ≈ 0.1993 N per unit². l is half the 25 cm diagonal motor span; k_μ = 0.016·k_τ
+    (a typical drag-torque/thrust ratio of 1.6 cm); J of a 1.3 kg, 25 cm frame.
+    """
+
+    mass_kg: float = Field(1.3, gt=0, le=100)
+    k_tau: float = Field(0.1993, gt=0, le=100, description="thrust per motor = k_tau·u² (N)")
+    k_mu: float = Field(0.1993 * 0.016, gt=0, le=10, description="drag torque per motor = k_mu·u² (N·m)")
+    arm_length_m: float = Field(0.125, gt=0, le=5, description="motor distance from the centre (m), X layout")
+    inertia: vector(3, "diagonal of J (kg·m²)") = [0.010, 0.010, 0.018]
+    u_min: float = Field(0.05, ge=0, le=100)
+    u_max: float = Field(8.0, gt=0, le=100)
+
+    @model_validator(mode="after")
+    def _bounds(self) -> "VehicleConfig":
+        if self.u_min >= self.u_max:
+            raise ValueError(f"u_min ({self.u_min}) must be < u_max ({self.u_max})")
+        if min(self.inertia) <= 0:
+            raise ValueError(f"inertia entries must be > 0, got {self.inertia}")
+        return self
+
+
+class NmpcConfig(Section):
+    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20)."""
+
+    horizon: int = Field(10, ge=1, le=100, description="shooting intervals N")
+    dt: float = Field(0.2, gt=0, le=5, description="interval length (s), RK4 integrated")
+    Qx: vector(13, "state weights (p, v, q, ω)") = [150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5]
+    Qu: vector(4, "input weights") = [1.0, 1.0, 1.0, 1.0]
+    Q_orbit: float = Field(20.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²")
+    v_max: float = Field(25.0, gt=0, le=200, description="velocity box (m/s)")
+    omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
+    cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0")
+    slack_weight: float = Field(20.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
+    u_ref: Literal["hover", "zero"] = Field("hover", description="ū: hover input (default) or the seed's 0")
+    max_iterations: int = Field(1, ge=1, le=100, description="SQP iterations per control step (1 = RTI)")
+
+
+class ReferenceConfig(Section):
+    """Goal shifting and ramp (seed reference generation)."""
+
+    d_safe_m: float = Field(6.0, gt=0, le=100, description="horizontal distance kept from the target (m)")
+    ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
+    vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
+
+
+class ControlConfig(Section):
+    vehicle: VehicleConfig = VehicleConfig()
+    nmpc: NmpcConfig = NmpcConfig()
+    reference: ReferenceConfig = ReferenceConfig()
+    rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz)")

@@ -1,0 +1,76 @@
+"""Perception section: detector input, adaptive zoom, depth completion, histogram depth, obstacle points."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from nova.config.base import Section
+
+
+class DetectorConfig(Section):
+    """The light detector that runs on the zoom crop."""
+
+    input_width: int = Field(320, ge=32, le=4096, description="detector input width (px)")
+    input_height: int = Field(256, ge=32, le=4096, description="detector input height (px)")
+    min_confidence: float = Field(0.25, ge=0, le=1, description="detections below are ignored")
+
+
+class ZoomConfig(Section):
+    """Adaptive zoom window around the last box."""
+
+    alpha: float = Field(2.0, gt=1.0, le=20.0, description="box enlargement factor α > 1 for the crop")
+    grow_factor: float = Field(1.5, gt=1.0, le=10.0, description="crop growth per consecutive miss")
+
+
+class HistogramConfig(Section):
+    """Histogram-mode target depth."""
+
+    bin_m: float = Field(0.15, gt=0, le=100, description="histogram bin width (m)")
+    min_depth_m: float = Field(0.3, ge=0, le=200, description="depths below are invalid (m)")
+    max_depth_m: float = Field(20.0, gt=0, le=500, description="depths above are invalid (m)")
+    estimate: Literal["bin_mean", "bin_centre"] = Field(
+        "bin_mean", description="returned depth: mean of the modal bin's samples, or the bin's centre"
+    )
+
+    @model_validator(mode="after")
+    def _range(self) -> "HistogramConfig":
+        if self.min_depth_m >= self.max_depth_m:
+            raise ValueError(f"min_depth_m ({self.min_depth_m}) must be < max_depth_m ({self.max_depth_m})")
+        return self
+
+
+class DepthCompletionConfig(Section):
+    """Stereo + monocular relative disparity → completed depth (2nd-order polynomial fit)."""
+
+    epsilon: float = Field(1e-6, gt=0, le=1.0, description="ε in Δ = f·B / (D + ε)")
+    min_valid_px: int = Field(200, ge=3, le=10_000_000, description="fewer valid stereo pixels: keep last fit")
+    speckle_max_px: int = Field(40, ge=0, le=100_000, description="stereo blobs up to this size are removed")
+    speckle_max_diff_m: float = Field(0.3, gt=0, le=100, description="neighbour depth step that splits blobs (m)")
+    robust: Literal["none", "huber"] = Field("huber", description="robust re-weighting of the fit")
+    huber_delta_px: float = Field(1.0, gt=0, le=1000, description="Huber threshold on the disparity residual")
+    robust_iterations: int = Field(3, ge=0, le=50, description="IRLS iterations")
+    smoothing_alpha: float = Field(0.1, gt=0, le=1.0, description="exponential average of (a, b, c); 1 = none")
+
+
+class ObstacleConfig(Section):
+    """Time-to-collision obstacle points (seed: high-risk collision points)."""
+
+    grid_cols: int = Field(17, ge=1, le=640, description="grid cells across the image")
+    grid_rows: int = Field(17, ge=1, le=480, description="grid cells down the image")
+    k: int = Field(10, ge=0, le=100, description="number of points kept (top-K smallest TTC)")
+    robot_qx_m: float = Field(0.4, gt=0, le=10, description="robot width Q_x (m)")
+    robot_qy_m: float = Field(0.2, gt=0, le=10, description="robot height Q_y (m)")
+    corridor: Literal["optical_axis", "velocity"] = Field(
+        "optical_axis", description="corridor centre: the seed's optical axis, or the focus of expansion"
+    )
+    min_speed_mps: float = Field(0.3, ge=0, le=10, description="below this speed, rank points by depth")
+
+
+class PerceptionConfig(Section):
+    detector: DetectorConfig = DetectorConfig()
+    zoom: ZoomConfig = ZoomConfig()
+    histogram: HistogramConfig = HistogramConfig()
+    depth_completion: DepthCompletionConfig = DepthCompletionConfig()
+    obstacles: ObstacleConfig = ObstacleConfig()

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The whole test suite from a fresh clone: builds and installs NOVA into a virtual environment, then runs the
+# C++ unit tests (ctest) and the Python tests (pytest). Exits non-zero when anything fails.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PYTHON=${PYTHON:-python3}
+VENV=${NOVA_VENV:-.venv}
+JOBS=${NOVA_JOBS:-$(nproc 2>/dev/null || echo 2)}
+
+bash scripts/system-deps.sh
+
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PYTHON" -m venv "$VENV"
+fi
+VENV=$(cd "$VENV" && pwd)
+PY="$VENV/bin/python"
+"$PY" -m pip install -q --upgrade pip
+echo "== installing NOVA with the test and simulator extras"
+"$PY" -m pip install -q ".[test,sim]"
+
+echo "== C++ unit tests (ctest)"
+"$VENV/bin/cmake" -S . -B build/ctest -G Ninja -DCMAKE_MAKE_PROGRAM="$VENV/bin/ninja" -DNOVA_BUILD_TESTS=ON \
+  -DNOVA_BUILD_PYTHON=OFF -DPython_EXECUTABLE="$PY" -DCMAKE_BUILD_TYPE=Release >/dev/null
+"$VENV/bin/cmake" --build build/ctest -j "$JOBS"
+"$VENV/bin/ctest" --test-dir build/ctest --output-on-failure -j "$JOBS"
+
+echo "== Python tests (pytest)"
+# Run from tests/ so that `import nova` resolves to the installed wheel, not the source tree.
+(cd tests && MUJOCO_GL=${MUJOCO_GL:-egl} "$PY" -m pytest -q -c ../pyproject.toml --rootdir .. python "$@")
