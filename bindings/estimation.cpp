@@ -1,0 +1,255 @@
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <optional>
+#include <string>
+
+#include "common.hpp"
+#include "nova/estimation/sigma_points.hpp"
+#include "nova/estimation/ukf.hpp"
+#include "nova/estimation/ukf_timing.hpp"
+
+namespace py = pybind11;
+using namespace nova;
+using namespace nova::estimation;
+using nova::bind::to_numpy;
+using nova::bind::vec;
+
+namespace {
+
+/// A (N,) vector that may hold NaN/inf: the filter rejects those with a status instead of an exception.
+template <int N>
+Eigen::Matrix<double, N, 1> vec_any(const py::handle& obj, const char* name) {
+  bind::ArrayF64 a = bind::as_f64(obj, name, /*require_finite=*/false);
+  if (a.ndim() != 1 || a.shape(0) != N) {
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(N) + ",), got " +
+                          bind::shape_str(a));
+  }
+  return Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data());
+}
+
+template <int R, int C>
+Eigen::Matrix<double, R, C> mat_any(const py::handle& obj, const char* name) {
+  bind::ArrayF64 a = bind::as_f64(obj, name, /*require_finite=*/false);
+  if (a.ndim() != 2 || a.shape(0) != R || a.shape(1) != C) {
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(R) + ", " + std::to_string(C) +
+                          "), got " + bind::shape_str(a));
+  }
+  return Eigen::Map<const Eigen::Matrix<double, R, C, Eigen::RowMajor>>(a.data());
+}
+
+template <typename Derived>
+py::array_t<double> mat_np(const Eigen::MatrixBase<Derived>& m) {
+  return to_numpy(m, false);
+}
+
+py::array_t<double> v3(const Vec3& v) { return to_numpy(v.transpose(), true); }
+
+double finite_time(double t, const char* name) {
+  if (!std::isfinite(t)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(t));
+  return t;
+}
+
+}  // namespace
+
+void bind_estimation(py::module_& m) {
+  m.attr("STATE_DIM") = UkfState::kDim;
+  m.attr("TANGENT_ORDER") = py::make_tuple("p_T", "v_T", "theta_B", "omega_B", "accel_bias", "gyro_bias");
+
+  py::enum_<VisionNoiseModel>(m, "VisionNoiseModel", "Vision measurement noise model.")
+      .value("constant", VisionNoiseModel::kConstant, "seed: diagonal std vision_noise on the T axes")
+      .value("range", VisionNoiseModel::kRange, "stereo: c·r² along the line of sight, σ_bearing·r across it");
+
+  py::enum_<UkfStatus>(m, "UkfStatus", "Outcome of one filter call; only applied / reinitialized change the state.")
+      .value("applied", UkfStatus::kApplied)
+      .value("reinitialized", UkfStatus::kReinitialized)
+      .value("gated", UkfStatus::kGated)
+      .value("dropped_too_old", UkfStatus::kDroppedTooOld)
+      .value("rejected_nonfinite", UkfStatus::kRejectedNonFinite)
+      .value("rejected_time_backwards", UkfStatus::kRejectedTimeBackwards)
+      .value("rejected_future", UkfStatus::kRejectedFuture)
+      .value("rejected_invalid", UkfStatus::kRejectedInvalid)
+      .value("not_initialized", UkfStatus::kNotInitialized);
+  m.def("status_reason", [](UkfStatus s) { return std::string(to_string(s)); }, py::arg("status"),
+        "Human-readable reason of a UkfStatus.");
+
+#define NOVA_VEC3_FIELD(name, doc)                                                                     \
+  def_property(                                                                                        \
+      #name, [](const UkfSettings& s) { return v3(s.name); },                                          \
+      [](UkfSettings& s, const py::object& v) { s.name = vec<3>(v, #name); }, doc)
+
+  py::class_<UkfSettings>(m, "UkfSettings",
+                          "UKF settings; defaults are the seed's values. Process noise values are continuous-time "
+                          "densities (std per √s). Checked when a Ukf is built (ValueError naming the field).")
+      .def(py::init<>())
+      .NOVA_VEC3_FIELD(accel_noise, "linear acceleration noise density (m/s²/√s), incl. the target's motion")
+      .NOVA_VEC3_FIELD(gyro_noise, "angular velocity noise density (rad/s/√s)")
+      .NOVA_VEC3_FIELD(accel_bias_noise, "accelerometer bias random walk (m/s²/√s)")
+      .NOVA_VEC3_FIELD(gyro_bias_noise, "gyroscope bias random walk (rad/s/√s)")
+      .NOVA_VEC3_FIELD(vision_noise, "constant vision noise std on the T axes (m)")
+      .def_readwrite("vision_noise_model", &UkfSettings::vision_noise_model)
+      .def_readwrite("vision_depth_noise_coeff", &UkfSettings::vision_depth_noise_coeff,
+                     "range model: line-of-sight std = c·r² (1/m)")
+      .def_readwrite("vision_bearing_noise", &UkfSettings::vision_bearing_noise,
+                     "range model: std across the line of sight = σ_b·r (rad)")
+      .def_readwrite("vision_noise_floor", &UkfSettings::vision_noise_floor, "range model: per-axis floor (m)")
+      .def_readwrite("attitude_noise", &UkfSettings::attitude_noise, "attitude std per quaternion component")
+      .def_readwrite("gate_probability", &UkfSettings::gate_probability, "χ²₃ innovation gate probability")
+      .def_readwrite("stale_after_s", &UkfSettings::stale_after_s, "no vision update this long: stale (s)")
+      .def_readwrite("delay_buffer_s", &UkfSettings::delay_buffer_s, "history kept for delayed measurements (s)")
+      .def_readwrite("buffer_capacity", &UkfSettings::buffer_capacity, "events kept; 0: 400 per buffered second")
+      .def_readwrite("max_lead_s", &UkfSettings::max_lead_s, "a measurement may lead the IMU by this much (s)")
+      .def_readwrite("max_step_s", &UkfSettings::max_step_s, "longer IMU gaps are integrated in substeps (s)")
+      .def_readwrite("gravity", &UkfSettings::gravity, "m/s² along −z of T")
+      .def_readwrite("alpha", &UkfSettings::alpha, "sigma-point spread α (Van der Merwe)")
+      .def_readwrite("beta", &UkfSettings::beta, "sigma-point β")
+      .def_readwrite("kappa", &UkfSettings::kappa, "sigma-point κ")
+      .def_readwrite("init_position_std", &UkfSettings::init_position_std, "m")
+      .def_readwrite("init_velocity_std", &UkfSettings::init_velocity_std, "m/s (also on re-initialisation)")
+      .def_readwrite("init_attitude_std", &UkfSettings::init_attitude_std, "rad")
+      .def_readwrite("init_omega_std", &UkfSettings::init_omega_std, "rad/s")
+      .def_readwrite("init_accel_bias_std", &UkfSettings::init_accel_bias_std, "m/s²")
+      .def_readwrite("init_gyro_bias_std", &UkfSettings::init_gyro_bias_std, "rad/s")
+      .def("validate", [](const UkfSettings& s) { s.validate(); }, "Raise ValueError naming the first bad field.");
+#undef NOVA_VEC3_FIELD
+
+  py::class_<Ukf>(m, "Ukf",
+                  "Target-centric error-state UKF: p_T, v_T (robot relative to the target, T frame, gravity "
+                  "aligned, z up), q_TB [w, x, y, z], omega_B, accel/gyro biases. Tangent order TANGENT_ORDER.")
+      .def(py::init<const UkfSettings&>(), py::arg("settings") = UkfSettings())
+      .def_property_readonly_static("state_dim", [](const py::object&) { return UkfState::kDim; })
+      .def(
+          "initialize",
+          [](Ukf& f, double t, const py::object& p_T, const py::object& v_T, const py::object& q_TB,
+             const py::object& omega_B, const py::object& accel_bias, const py::object& gyro_bias,
+             const py::object& covariance) {
+            UkfState x;
+            x.p_T = vec<3>(p_T, "p_T");
+            x.v_T = vec<3>(v_T, "v_T");
+            const Vec4 q = vec<4>(q_TB, "q_TB");
+            if (q.norm() < 1e-9) throw py::value_error("q_TB must be a non-zero quaternion [w, x, y, z]");
+            x.q_TB = Quat(q[0], q[1], q[2], q[3]).normalized();
+            x.omega_B = vec<3>(omega_B, "omega_B");
+            x.accel_bias = vec<3>(accel_bias, "accel_bias");
+            x.gyro_bias = vec<3>(gyro_bias, "gyro_bias");
+            finite_time(t, "t");
+            if (covariance.is_none()) {
+              f.initialize(t, x);
+            } else {
+              bind::ArrayF64 a = bind::as_f64(covariance, "covariance");
+              if (a.ndim() != 2 || a.shape(0) != UkfState::kDim || a.shape(1) != UkfState::kDim) {
+                throw py::value_error("covariance must have shape (18, 18), got " + bind::shape_str(a));
+              }
+              f.initialize(t, x, mat_any<UkfState::kDim, UkfState::kDim>(covariance, "covariance"));
+            }
+          },
+          py::arg("t"), py::arg("p_T"), py::arg("v_T") = py::make_tuple(0.0, 0.0, 0.0),
+          py::arg("q_TB") = py::make_tuple(1.0, 0.0, 0.0, 0.0), py::arg("omega_B") = py::make_tuple(0.0, 0.0, 0.0),
+          py::arg("accel_bias") = py::make_tuple(0.0, 0.0, 0.0), py::arg("gyro_bias") = py::make_tuple(0.0, 0.0, 0.0),
+          py::arg("covariance") = py::none(),
+          "Start at time t (s). covariance (18, 18) in tangent order, default from the settings' init_*_std. "
+          "Raises ValueError on a non-finite value or a covariance that is not symmetric positive definite.")
+      .def(
+          "predict",
+          [](Ukf& f, double t, const py::object& accel_B, const py::object& gyro_B) {
+            return f.predict(t, vec_any<3>(accel_B, "accel_B"), vec_any<3>(gyro_B, "gyro_B"));
+          },
+          py::arg("t"), py::arg("accel_B"), py::arg("gyro_B"),
+          "One IMU sample at time t (s): specific force accel_B (m/s², body FLU) and rate gyro_B (rad/s), held "
+          "from the filter time to t. Non-finite values or t <= time give a rejected status, state untouched.")
+      .def(
+          "update_position",
+          [](Ukf& f, double t_meas, const py::object& p_T_meas, const py::object& covariance,
+             std::optional<double> range) {
+            const Vec3 z = vec_any<3>(p_T_meas, "p_T_meas");
+            if (!covariance.is_none() && range) {
+              throw py::value_error("give either covariance or range, not both");
+            }
+            if (!covariance.is_none()) return f.update_position(t_meas, z, mat_any<3, 3>(covariance, "covariance"));
+            if (range) return f.update_position_range(t_meas, z, *range);
+            return f.update_position(t_meas, z);
+          },
+          py::arg("t_meas"), py::arg("p_T_meas"), py::arg("covariance") = py::none(), py::arg("range") = py::none(),
+          "Vision: robot position relative to the target in T (m), measured at t_meas (s; may be up to "
+          "delay_buffer_s old). Noise: covariance (3, 3) m² if given, else the range model at `range` (m) if "
+          "given, else the configured model at |p_T_meas|. χ²-gated; returns a UkfStatus.")
+      .def(
+          "update_attitude",
+          [](Ukf& f, double t_meas, const py::object& q_TB) { return f.update_attitude(t_meas, vec_any<4>(q_TB, "q_TB")); },
+          py::arg("t_meas"), py::arg("q_TB"),
+          "Flight-controller attitude q_TB [w, x, y, z] measured at t_meas (s). χ²-gated; returns a UkfStatus.")
+      .def(
+          "position_noise",
+          [](const Ukf& f, const py::object& p_T_meas, std::optional<double> range,
+             std::optional<VisionNoiseModel> model) {
+            const Vec3 z = vec<3>(p_T_meas, "p_T_meas");
+            const double r = range ? *range : z.norm();
+            if (!std::isfinite(r)) throw py::value_error("range must be finite");
+            const VisionNoiseModel mm = model ? *model : f.settings().vision_noise_model;
+            return mat_np(f.position_noise(z, r, mm));
+          },
+          py::arg("p_T_meas"), py::arg("range") = py::none(), py::arg("model") = py::none(),
+          "Vision covariance (3, 3) m² the filter uses for p_T_meas (range default |p_T_meas|, model default the "
+          "configured one).")
+      .def_property_readonly("p_T", [](const Ukf& f) { return v3(f.state().p_T); }, "m, robot relative to target, T")
+      .def_property_readonly("v_T", [](const Ukf& f) { return v3(f.state().v_T); }, "m/s, T")
+      .def_property_readonly("q_TB", [](const Ukf& f) { return to_numpy(geometry::to_wxyz(f.state().q_TB).transpose(), true); },
+                             "attitude [w, x, y, z]")
+      .def_property_readonly("omega_B", [](const Ukf& f) { return v3(f.state().omega_B); }, "rad/s, body, bias-corrected")
+      .def_property_readonly("accel_bias", [](const Ukf& f) { return v3(f.state().accel_bias); }, "m/s², body")
+      .def_property_readonly("gyro_bias", [](const Ukf& f) { return v3(f.state().gyro_bias); }, "rad/s, body")
+      .def_property_readonly("covariance", [](const Ukf& f) { return mat_np(f.covariance()); },
+                             "(18, 18) error-state covariance in tangent order")
+      .def_property_readonly("time", &Ukf::time, "filter time (s)")
+      .def_property_readonly("initialized", &Ukf::initialized)
+      .def_property_readonly("stale", &Ukf::stale, "no vision update applied for longer than stale_after_s")
+      .def_property_readonly("last_vision_time", &Ukf::last_vision_time, "s")
+      .def_property_readonly("last_nis", &Ukf::last_nis, "normalised innovation squared of the last gate test")
+      .def_property_readonly("gate_threshold", &Ukf::gate_threshold, "χ²₃ gate threshold")
+      .def_property_readonly("buffered_events", &Ukf::buffered_events)
+      .def_property_readonly("settings", &Ukf::settings)
+      .def_property_readonly("gated", [](const Ukf& f) { return f.counters().gated; }, "measurements gated")
+      .def_property_readonly("dropped", [](const Ukf& f) { return f.counters().dropped_too_old; },
+                             "measurements older than the buffer")
+      .def_property_readonly("rejected", [](const Ukf& f) { return f.counters().rejected(); },
+                             "calls rejected (non-finite, time, invalid, not initialised)")
+      .def_property_readonly(
+          "counters",
+          [](const Ukf& f) {
+            const UkfCounters& c = f.counters();
+            py::dict d;
+            d["predictions"] = c.predictions;
+            d["position_updates"] = c.position_updates;
+            d["attitude_updates"] = c.attitude_updates;
+            d["delayed_updates"] = c.delayed_updates;
+            d["reinitializations"] = c.reinitializations;
+            d["gated"] = c.gated;
+            d["dropped_too_old"] = c.dropped_too_old;
+            d["rejected_nonfinite"] = c.rejected_nonfinite;
+            d["rejected_time"] = c.rejected_time;
+            d["rejected_other"] = c.rejected_other;
+            d["covariance_repairs"] = c.covariance_repairs;
+            return d;
+          },
+          "all counters as a dict");
+
+  m.def(
+      "time_ukf",
+      [](const UkfSettings& s, int repeats) {
+        UkfTiming t;
+        {
+          py::gil_scoped_release release;
+          t = time_ukf(s, repeats);
+        }
+        py::dict d;
+        d["predict_us"] = t.predict_us;
+        d["update_us"] = t.update_us;
+        d["attitude_update_us"] = t.attitude_update_us;
+        d["delayed_update_us"] = t.delayed_update_us;
+        return d;
+      },
+      py::arg("settings"), py::arg("repeats") = 2000,
+      "Native medians (µs) of predict, on-time vision update, attitude update and a 40 ms delayed vision update.");
+  m.def("chi2_quantile", &chi2_quantile, py::arg("p"), py::arg("dof"),
+        "χ² quantile (exact for 3 dof, Wilson–Hilferty otherwise).");
+}
