@@ -13,6 +13,11 @@ namespace estimation {
 namespace {
 
 constexpr int kMaxSubsteps = 64;
+/// Times closer than this (s) are the same instant: no zero-length propagation, no rounding-order surprises.
+constexpr double kTimeEps = 1e-9;
+/// ω_B noise is applied over at least this long (s), so that a short partial step never leaves ω_B = w − b_g
+/// perfectly correlated with b_g (a singular covariance).
+constexpr double kMinOmegaNoiseInterval = 1e-3;
 
 bool finite3(const Vec3& v) { return v.allFinite(); }
 
@@ -233,6 +238,8 @@ void Ukf::predict_step(Snapshot& s, double dt, const Vec3& accel_B, const Vec3& 
   }
   s.P.noalias() = delta_ * weights_.wc.asDiagonal() * delta_.transpose();
   s.P += dt * Q_rate_;
+  s.P.block<3, 3>(UkfState::kOmega, UkfState::kOmega) +=
+      (std::max(dt, kMinOmegaNoiseInterval) - dt) * Q_rate_.block<3, 3>(UkfState::kOmega, UkfState::kOmega);
   const double dt2 = dt * dt;
   for (int i = 0; i < 3; ++i) {
     const double q = Q_rate_(UkfState::kV + i, UkfState::kV + i);
@@ -247,7 +254,7 @@ void Ukf::predict_step(Snapshot& s, double dt, const Vec3& accel_B, const Vec3& 
 
 void Ukf::propagate(Snapshot& s, double t, const Vec3& accel_B, const Vec3& gyro_B) {
   const double total = t - s.t;
-  if (!(total > 0.0)) return;
+  if (!(total > kTimeEps)) return;
   const int n = std::min(kMaxSubsteps, std::max(1, static_cast<int>(std::ceil(total / settings_.max_step_s))));
   const double dt = total / n;
   for (int k = 0; k < n; ++k) predict_step(s, dt, accel_B, gyro_B);
@@ -263,7 +270,7 @@ UkfStatus Ukf::predict(double t, const Vec3& accel_B, const Vec3& gyro_B) {
     ++counters_.rejected_nonfinite;
     return UkfStatus::kRejectedNonFinite;
   }
-  if (!(t > cur_.t)) {
+  if (!(t > cur_.t + kTimeEps)) {
     ++counters_.rejected_time;
     return UkfStatus::kRejectedTimeBackwards;
   }
@@ -367,7 +374,7 @@ UkfStatus Ukf::measurement(const Event& ev_in) {
       else ++counters_.attitude_updates;
     }
   };
-  if (ev_in.t >= cur_.t) {
+  if (ev_in.t >= cur_.t - kTimeEps) {
     Snapshot& s = scratch_.post;
     s = cur_;
     const UkfStatus st = apply_measurement(s, ev_in, false);
@@ -381,7 +388,7 @@ UkfStatus Ukf::measurement(const Event& ev_in) {
   }
   // Delayed: the newest buffered event at or before the measurement.
   int j = size_ - 1;
-  while (j >= 0 && at(j).t > ev_in.t) --j;
+  while (j >= 0 && at(j).t > ev_in.t + kTimeEps) --j;
   if (j < 0) {
     ++counters_.dropped_too_old;
     return UkfStatus::kDroppedTooOld;
