@@ -69,7 +69,8 @@ void bind_estimation(py::module_& m) {
       .value("rejected_time_backwards", UkfStatus::kRejectedTimeBackwards)
       .value("rejected_future", UkfStatus::kRejectedFuture)
       .value("rejected_invalid", UkfStatus::kRejectedInvalid)
-      .value("not_initialized", UkfStatus::kNotInitialized);
+      .value("not_initialized", UkfStatus::kNotInitialized)
+      .value("rejected_time_jump", UkfStatus::kRejectedTimeJump);
   m.def("status_reason", [](UkfStatus s) { return std::string(to_string(s)); }, py::arg("status"),
         "Human-readable reason of a UkfStatus.");
 
@@ -100,6 +101,7 @@ void bind_estimation(py::module_& m) {
       .def_readwrite("buffer_capacity", &UkfSettings::buffer_capacity, "events kept; 0: 400 per buffered second")
       .def_readwrite("max_lead_s", &UkfSettings::max_lead_s, "a measurement may lead the IMU by this much (s)")
       .def_readwrite("max_step_s", &UkfSettings::max_step_s, "longer IMU gaps are integrated in substeps (s)")
+      .def_readwrite("max_imu_gap_s", &UkfSettings::max_imu_gap_s, "a longer IMU gap is rejected (s)")
       .def_readwrite("gravity", &UkfSettings::gravity, "m/s² along −z of T")
       .def_readwrite("alpha", &UkfSettings::alpha, "sigma-point spread α (Van der Merwe)")
       .def_readwrite("beta", &UkfSettings::beta, "sigma-point β")

@@ -98,7 +98,11 @@ TEST_CASE("Merwe weights sum to one and reproduce the covariance; chi2 quantiles
   CHECK_THROWS_AS(MerweWeights<3>(0.0, 2.0, 0.0), std::invalid_argument);
   CHECK(chi2_quantile_3dof(0.95) == doctest::Approx(7.814727903).epsilon(1e-8));
   CHECK(chi2_quantile_3dof(0.999) == doctest::Approx(16.26623620).epsilon(1e-8));
-  CHECK(chi2_quantile(0.975, 6) == doctest::Approx(14.449).epsilon(2e-3));
+  CHECK(chi2_quantile(0.975, 6) == doctest::Approx(14.44937534).epsilon(1e-8));
+  CHECK(chi2_quantile(0.025, 6) == doctest::Approx(1.237344246).epsilon(1e-8));
+  CHECK(chi2_quantile(0.975, 18) == doctest::Approx(31.52637844).epsilon(1e-8));
+  CHECK(chi2_quantile(0.5, 1) == doctest::Approx(0.4549364231).epsilon(1e-8));
+  CHECK(chi2_quantile(0.95, 3) == doctest::Approx(chi2_quantile_3dof(0.95)).epsilon(1e-10));
 }
 
 TEST_CASE("settings are validated with the field's name") {
@@ -250,11 +254,15 @@ TEST_CASE("non-finite inputs and time going backwards are rejected, state untouc
   CHECK(f.update_attitude(kDt, Vec4(1, 0, nan, 0)) == UkfStatus::kRejectedNonFinite);
   CHECK(f.update_attitude(kDt, Vec4::Zero()) == UkfStatus::kRejectedInvalid);
   CHECK(f.update_position(kDt + 1.0, Vec3(-8, 0, 3)) == UkfStatus::kRejectedFuture);
+  CHECK(f.predict(kDt + 100.0, Vec3(0, 0, kG), Vec3::Zero()) == UkfStatus::kRejectedTimeJump);
+  CHECK(f.predict(2 * kDt, Vec3(0, 0, 1e200), Vec3::Zero()) == UkfStatus::kRejectedInvalid);
+  CHECK(f.update_position(kDt, Vec3(-8e10, 0, 3)) == UkfStatus::kRejectedInvalid);
+  CHECK(f.update_position_range(kDt, Vec3(-8, 0, 3), 1e300) == UkfStatus::kRejectedInvalid);
   CHECK(f.state().minus(before).norm() == 0.0);
   CHECK((f.covariance() - P).norm() == 0.0);
   CHECK(f.time() == kDt);
   CHECK(f.counters().rejected_nonfinite == 8);
-  CHECK(f.counters().rejected_time == 3);
+  CHECK(f.counters().rejected_time == 4);
   CHECK(std::string(to_string(UkfStatus::kRejectedNonFinite)).find("non-finite") != std::string::npos);
   CHECK_THROWS_AS(f.initialize(nan, x0), std::invalid_argument);
   UkfState bad = x0;

@@ -51,21 +51,40 @@ double chi2_quantile_3dof(double p) {
   return 0.5 * (lo + hi);
 }
 
-double chi2_quantile(double p, int dof) {
-  if (dof == 3) return chi2_quantile_3dof(p);
-  if (dof < 1) throw std::invalid_argument("chi2 degrees of freedom must be >= 1, got " + std::to_string(dof));
-  if (!(p > 0.0 && p < 1.0)) throw std::invalid_argument("chi2 probability must lie in (0, 1), got " + std::to_string(p));
-  // Standard normal quantile by bisection on erfc, then Wilson–Hilferty.
-  double lo = -10.0, hi = 10.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    (0.5 * std::erfc(-mid / std::sqrt(2.0)) < p ? lo : hi) = mid;
+namespace {
+/// P(χ²_k ≤ x) for integer k >= 1, closed form: even k `1 − e^{−x/2} Σ_{i<k/2} (x/2)^i / i!`, odd k
+/// `erf(√(x/2)) − e^{−x/2} Σ_{i<(k−1)/2} (x/2)^{i+½} / Γ(i + 3/2)`.
+double chi2_cdf(double x, int k) {
+  if (x <= 0.0) return 0.0;
+  const double h = 0.5 * x;
+  double sum = 0.0;
+  if (k % 2 == 0) {
+    double term = 1.0;
+    for (int i = 0; i < k / 2; ++i) {
+      sum += term;
+      term *= h / (i + 1);
+    }
+    return 1.0 - std::exp(-h) * sum;
   }
-  const double z = 0.5 * (lo + hi);
-  const double k = dof;
-  const double c = 2.0 / (9.0 * k);
-  const double t = 1.0 - c + z * std::sqrt(c);
-  return k * t * t * t;
+  double term = std::sqrt(h) / std::tgamma(1.5);
+  for (int i = 0; i < (k - 1) / 2; ++i) {
+    sum += term;
+    term *= h / (i + 1.5);
+  }
+  return std::erf(std::sqrt(h)) - std::exp(-h) * sum;
+}
+}  // namespace
+
+double chi2_quantile(double p, int dof) {
+  if (dof < 1 || dof > 200) throw std::invalid_argument("chi2 degrees of freedom must lie in [1, 200], got " + std::to_string(dof));
+  if (!(p > 0.0 && p < 1.0)) throw std::invalid_argument("chi2 probability must lie in (0, 1), got " + std::to_string(p));
+  double lo = 0.0, hi = dof + 10.0;
+  while (chi2_cdf(hi, dof) < p) hi *= 2.0;
+  for (int i = 0; i < 200 && hi - lo > 1e-12 * std::max(1.0, hi); ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (chi2_cdf(mid, dof) < p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
 }
 
 }  // namespace estimation

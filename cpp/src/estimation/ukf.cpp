@@ -53,7 +53,10 @@ const char* to_string(UkfStatus status) {
     case UkfStatus::kRejectedNonFinite: return "rejected: non-finite time or value";
     case UkfStatus::kRejectedTimeBackwards: return "rejected: time not after the filter time";
     case UkfStatus::kRejectedFuture: return "rejected: measurement ahead of the filter time by more than max_lead_s";
-    case UkfStatus::kRejectedInvalid: return "rejected: covariance not symmetric positive definite";
+    case UkfStatus::kRejectedInvalid:
+      return "rejected: value outside the physical limits, zero quaternion or covariance not symmetric positive "
+             "definite";
+    case UkfStatus::kRejectedTimeJump: return "rejected: IMU gap longer than max_imu_gap_s; re-initialize";
     case UkfStatus::kNotInitialized: return "rejected: filter not initialized";
   }
   return "unknown";
@@ -78,6 +81,8 @@ void UkfSettings::validate() const {
   require(buffer_capacity >= 0 && buffer_capacity <= 100000, "buffer_capacity must lie in [0, 100000]");
   require(std::isfinite(max_lead_s) && max_lead_s >= 0.0, "max_lead_s must be finite and >= 0");
   require_positive(max_step_s, "max_step_s");
+  require(std::isfinite(max_imu_gap_s) && max_imu_gap_s > 0.0 && max_imu_gap_s <= 60.0,
+          "max_imu_gap_s must lie in (0, 60] s");
   require_positive(gravity, "gravity");
   require_positive(init_position_std, "init_position_std");
   require_positive(init_velocity_std, "init_velocity_std");
@@ -130,6 +135,15 @@ void Ukf::initialize(double t, const UkfState& x0_in, const Covariance& P0) {
   }
   x0.q_TB.normalize();
   if (!x0.valid()) throw std::invalid_argument("initialize: the state holds a non-finite value");
+  if (x0.p_T.cwiseAbs().maxCoeff() > UkfLimits::kMaxPosition || x0.v_T.cwiseAbs().maxCoeff() > UkfLimits::kMaxVelocity ||
+      x0.omega_B.cwiseAbs().maxCoeff() > UkfLimits::kMaxGyro || x0.gyro_bias.cwiseAbs().maxCoeff() > UkfLimits::kMaxGyro ||
+      x0.accel_bias.cwiseAbs().maxCoeff() > UkfLimits::kMaxAccel) {
+    throw std::invalid_argument("initialize: state outside the physical limits (|p_T| <= 1e4 m, |v_T| <= 1e3 m/s, "
+                                "|omega_B|, |gyro_bias| <= 1e2 rad/s, |accel_bias| <= 1e3 m/s^2)");
+  }
+  if (P0.diagonal().maxCoeff() > UkfLimits::kMaxVariance) {
+    throw std::invalid_argument("initialize: covariance diagonal exceeds 1e8");
+  }
   if (!P0.allFinite()) throw std::invalid_argument("initialize: covariance holds a non-finite value");
   if ((P0 - P0.transpose()).cwiseAbs().maxCoeff() > 1e-9 * std::max(1.0, P0.cwiseAbs().maxCoeff())) {
     throw std::invalid_argument("initialize: covariance must be symmetric");
@@ -274,6 +288,14 @@ UkfStatus Ukf::predict(double t, const Vec3& accel_B, const Vec3& gyro_B) {
     ++counters_.rejected_time;
     return UkfStatus::kRejectedTimeBackwards;
   }
+  if (t - cur_.t > settings_.max_imu_gap_s) {
+    ++counters_.rejected_time;
+    return UkfStatus::kRejectedTimeJump;
+  }
+  if (accel_B.cwiseAbs().maxCoeff() > UkfLimits::kMaxAccel || gyro_B.cwiseAbs().maxCoeff() > UkfLimits::kMaxGyro) {
+    ++counters_.rejected_other;
+    return UkfStatus::kRejectedInvalid;
+  }
   propagate(cur_, t, accel_B, gyro_B);
   cur_.last_accel = accel_B;
   cur_.last_gyro = gyro_B;
@@ -305,6 +327,10 @@ UkfStatus Ukf::update_position(double t_meas, const Vec3& p_T_meas) {
     ++counters_.rejected_nonfinite;
     return UkfStatus::kRejectedNonFinite;
   }
+  if (p_T_meas.cwiseAbs().maxCoeff() > UkfLimits::kMaxPosition) {
+    ++counters_.rejected_other;
+    return UkfStatus::kRejectedInvalid;
+  }
   return update_position(t_meas, p_T_meas,
                          position_noise(p_T_meas, p_T_meas.norm(), settings_.vision_noise_model));
 }
@@ -314,6 +340,10 @@ UkfStatus Ukf::update_position_range(double t_meas, const Vec3& p_T_meas, double
     ++counters_.rejected_nonfinite;
     return UkfStatus::kRejectedNonFinite;
   }
+  if (std::abs(range) > UkfLimits::kMaxPosition || p_T_meas.cwiseAbs().maxCoeff() > UkfLimits::kMaxPosition) {
+    ++counters_.rejected_other;
+    return UkfStatus::kRejectedInvalid;
+  }
   return update_position(t_meas, p_T_meas, position_noise(p_T_meas, range, VisionNoiseModel::kRange));
 }
 
@@ -322,9 +352,12 @@ UkfStatus Ukf::update_position(double t_meas, const Vec3& p_T_meas, const Mat3& 
     ++counters_.rejected_nonfinite;
     return UkfStatus::kRejectedNonFinite;
   }
-  const bool symmetric = (R_T - R_T.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * std::max(1.0, R_T.cwiseAbs().maxCoeff());
+  const bool symmetric =
+      (R_T - R_T.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * std::max(1.0, R_T.cwiseAbs().maxCoeff());
+  const bool in_range = p_T_meas.cwiseAbs().maxCoeff() <= UkfLimits::kMaxPosition &&
+                        R_T.diagonal().maxCoeff() <= UkfLimits::kMaxVariance;
   Eigen::LLT<Mat3> llt(R_T);
-  if (!symmetric || llt.info() != Eigen::Success) {
+  if (!symmetric || !in_range || llt.info() != Eigen::Success) {
     ++counters_.rejected_other;
     return UkfStatus::kRejectedInvalid;
   }

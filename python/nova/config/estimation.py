@@ -39,6 +39,7 @@ class UkfConfig(Section):
     gate_probability: float = Field(0.999, gt=0.5, lt=1.0, description="χ² gate probability for innovations")
     stale_after_s: float = Field(1.0, gt=0, le=60, description="no visual update for this long: estimate is stale")
     max_lead_s: float = Field(0.05, ge=0, le=1, description="a measurement may be this far ahead of the IMU (s)")
+    max_imu_gap_s: float = Field(5.0, gt=0, le=60, description="a longer IMU gap is rejected; re-initialise (s)")
     sigma_alpha: float = Field(1.0, gt=0, le=10, description="sigma-point spread α (Van der Merwe)")
     sigma_beta: float = Field(2.0, ge=0, le=10, description="sigma-point β (2: Gaussian)")
     sigma_kappa: float = Field(0.0, ge=-17, le=100, description="sigma-point κ (n + κ > 0, n = 18)")

@@ -67,6 +67,7 @@ def settings_from_config(cfg: ConfigLike = None) -> UkfSettings:
     s.gate_probability = u.gate_probability
     s.stale_after_s = u.stale_after_s
     s.max_lead_s = u.max_lead_s
+    s.max_imu_gap_s = u.max_imu_gap_s
     s.alpha = u.sigma_alpha
     s.beta = u.sigma_beta
     s.kappa = u.sigma_kappa

@@ -24,7 +24,7 @@ struct MerweWeights {
 /// Closed-form CDF `erf(√(x/2)) − √(2x/π) e^{−x/2}` inverted by bisection (|error| < 1e-10).
 double chi2_quantile_3dof(double p);
 
-/// Quantile of χ² with `dof` degrees of freedom (Wilson–Hilferty for dof ≠ 3; used for reporting NEES bands).
+/// Quantile of χ² with `dof` (1..200) degrees of freedom: closed-form CDF inverted by bisection.
 double chi2_quantile(double p, int dof);
 
 }  // namespace estimation

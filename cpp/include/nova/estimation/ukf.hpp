@@ -43,8 +43,19 @@ enum class UkfStatus : int {
   kRejectedNonFinite = 4,     ///< NaN/inf time, sample or measurement
   kRejectedTimeBackwards = 5, ///< IMU sample not after the filter time
   kRejectedFuture = 6,        ///< measurement more than `max_lead_s` ahead of the filter time
-  kRejectedInvalid = 7,       ///< covariance argument not symmetric positive definite
+  kRejectedInvalid = 7,       ///< value outside the physical limits below, or covariance not SPD
   kNotInitialized = 8,        ///< initialize() has not been called
+  kRejectedTimeJump = 9,      ///< IMU gap longer than `max_imu_gap_s`: re-initialise the filter
+};
+
+/// Physical limits: inputs beyond them are sensor garbage and rejected (kRejectedInvalid) before they can
+/// overflow the covariance.
+struct UkfLimits {
+  static constexpr double kMaxAccel = 1e3;        ///< m/s² (about 100 g)
+  static constexpr double kMaxGyro = 1e2;         ///< rad/s
+  static constexpr double kMaxPosition = 1e4;     ///< m, measured p_T and range
+  static constexpr double kMaxVelocity = 1e3;     ///< m/s, initial v_T
+  static constexpr double kMaxVariance = 1e8;     ///< any diagonal entry of a given covariance
 };
 
 /// Short reason string of a status, e.g. "gated: chi-square innovation test failed".
@@ -72,6 +83,7 @@ struct UkfSettings {
   int buffer_capacity = 0;          ///< events kept (IMU samples + measurements); 0: 400 per second of buffer
   double max_lead_s = 0.05;         ///< a measurement may be this far ahead of the last IMU sample
   double max_step_s = 0.01;         ///< a longer IMU gap is integrated in substeps (at most 64)
+  double max_imu_gap_s = 5.0;       ///< a longer IMU gap is rejected (kRejectedTimeJump)
   double gravity = 9.81;            ///< m/s², along −z of T
 
   // Sigma points (Van der Merwe scaled), tangent dimension 18.
