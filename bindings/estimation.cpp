@@ -118,7 +118,7 @@ void bind_estimation(py::module_& m) {
   py::class_<Ukf>(m, "Ukf",
                   "Target-centric error-state UKF: p_T, v_T (robot relative to the target, T frame, gravity "
                   "aligned, z up), q_TB [w, x, y, z], omega_B, accel/gyro biases. Tangent order TANGENT_ORDER.")
-      .def(py::init<const UkfSettings&>(), py::arg("settings") = UkfSettings())
+      .def(py::init<const UkfSettings&>(), py::arg_v("settings", UkfSettings(), "UkfSettings()"))
       .def_property_readonly_static("state_dim", [](const py::object&) { return UkfState::kDim; })
       .def(
           "initialize",

@@ -128,7 +128,9 @@ void Ukf::initialize(double t, const UkfState& x0) {
 }
 
 void Ukf::initialize(double t, const UkfState& x0_in, const Covariance& P0) {
-  if (!std::isfinite(t)) throw std::invalid_argument("initialize: time t must be finite");
+  if (!std::isfinite(t) || std::abs(t) > UkfLimits::kMaxTime) {
+    throw std::invalid_argument("initialize: time t must be finite with |t| <= 1e10 s, got " + std::to_string(t));
+  }
   UkfState x0 = x0_in;
   if (!x0.q_TB.coeffs().allFinite() || x0.q_TB.norm() < 1e-6) {
     throw std::invalid_argument("initialize: q_TB must be a finite, non-zero quaternion");

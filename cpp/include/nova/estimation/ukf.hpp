@@ -56,6 +56,7 @@ struct UkfLimits {
   static constexpr double kMaxPosition = 1e4;     ///< m, measured p_T and range
   static constexpr double kMaxVelocity = 1e3;     ///< m/s, initial v_T
   static constexpr double kMaxVariance = 1e8;     ///< any diagonal entry of a given covariance
+  static constexpr double kMaxTime = 1e10;        ///< s, |t| at initialisation (keeps µs resolution in a double)
 };
 
 /// Short reason string of a status, e.g. "gated: chi-square innovation test failed".
