@@ -1,0 +1,68 @@
+// The UKF's hot paths (predict, on-time and delayed updates, re-propagation) do not allocate: every heap
+// allocation of this test program is counted through a replaced global operator new.
+#include <doctest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+#include "nova/estimation/ukf.hpp"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void* operator new(std::size_t n, std::align_val_t a) {
+  ++g_allocations;
+  const std::size_t al = static_cast<std::size_t>(a);
+  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+using namespace nova;
+using namespace nova::estimation;
+
+TEST_CASE("predict and updates (on-time, delayed, gated, rejected) allocate nothing") {
+  UkfSettings s;
+  s.vision_noise_model = VisionNoiseModel::kRange;
+  const long before_construction = g_allocations.load();
+  Ukf f(s);
+  CHECK(g_allocations.load() > before_construction);  // the history buffer is allocated here, once
+  UkfState x0;
+  x0.p_T = Vec3(-8.0, 0.0, 3.0);
+  f.initialize(0.0, x0);
+  const Vec3 f_B(0.0, 0.0, 9.81), w_B(0.0, 0.0, 0.3);  // level, yawing: the target stays where it is
+  double t = 0.0;
+  for (int k = 0; k < 300; ++k) f.predict(t += 0.005, f_B, w_B);  // fill and wrap the ring buffer
+  const long start = g_allocations.load();
+  int applied = 0;
+  for (int k = 0; k < 2000; ++k) {
+    f.predict(t += 0.005, f_B, w_B);
+    if (k % 6 == 0) applied += f.update_position(t - 0.04, f.state().p_T) == UkfStatus::kApplied;
+    if (k % 4 == 0) f.update_attitude(t, Vec4(1.0, 0.0, 0.0, 0.0));
+    if (k % 50 == 0) {
+      f.update_position(t, f.state().p_T + Vec3(0.0, 5.0, 0.0));     // gated
+      f.update_position(t - 10.0, f.state().p_T);                     // too old
+      f.predict(t, Vec3(NAN, 0.0, 0.0), w_B);                         // rejected
+      f.update_position(t, f.state().p_T, Mat3::Identity() * 0.01);   // explicit covariance
+    }
+  }
+  CHECK(g_allocations.load() == start);
+  CHECK(applied > 300);
+  CHECK(f.counters().gated >= 40);
+}
