@@ -272,3 +272,20 @@ def test_matches_filterpy_ukf_on_a_linear_constant_velocity_model(alpha, beta, k
             ref.update(z, R=R)
         np.testing.assert_allclose(np.concatenate([ours.p_T, ours.v_T]), ref.x, rtol=0, atol=1e-7)
         np.testing.assert_allclose(ours.covariance[:6, :6], ref.P, rtol=1e-6, atol=1e-9)
+
+
+def test_delay_compensation_matches_on_time_vision_and_beats_ignoring_the_delay():
+    import dataclasses
+
+    cfg = NovaConfig.from_dict({"estimation": {"ukf": {"vision_noise_model": "range"}}})
+    late = chase.generate(chase.ChaseConfig(duration_s=30.0, seed=3))
+    on_time = chase.generate(chase.ChaseConfig(duration_s=30.0, seed=3, vision_delay_s=0.0))
+    np.testing.assert_allclose(late.vision_p_T[:50], on_time.vision_p_T[:50])  # same frames, only the delay differs
+    r_late = chase.run_filter(late, ukf_from_config(cfg))
+    r_on = chase.run_filter(on_time, ukf_from_config(cfg))
+    # Treating the 40 ms old frames as current (stamp = arrival) is what the buffer avoids.
+    naive = chase.run_filter(dataclasses.replace(late, vision_t=late.vision_arrival), ukf_from_config(cfg))
+    assert r_late["counters"]["delayed_updates"] > 500 and r_on["counters"]["delayed_updates"] == 0
+    assert abs(r_late["position_rmse_m"] - r_on["position_rmse_m"]) < 0.2 * r_on["position_rmse_m"]
+    assert abs(r_late["velocity_rmse_mps"] - r_on["velocity_rmse_mps"]) < 0.2 * r_on["velocity_rmse_mps"]
+    assert naive["position_rmse_m"] > 1.5 * r_late["position_rmse_m"]

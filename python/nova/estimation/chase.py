@@ -247,12 +247,14 @@ def generate(cfg: Optional[ChaseConfig] = None) -> ChaseData:
     # Vision: stamps at random 30–60 Hz intervals, 10 % dropped, range-dependent noise.
     lo, hi = 1.0 / cfg.vision_rate_hz[1], 1.0 / cfg.vision_rate_hz[0]
     stamps = np.cumsum(rng.uniform(lo, hi, int(cfg.duration_s / lo) + 2))
-    stamps = stamps[stamps < cfg.duration_s - cfg.vision_delay_s]
+    stamps = stamps[stamps < cfg.duration_s]
     stamps = stamps[rng.random(stamps.size) >= cfg.vision_drop]
     pv = _relative(cfg, stamps)
     cov = range_noise_cov(pv, cfg.depth_noise_coeff, cfg.bearing_noise_rad, cfg.noise_floor_m)
     noise = np.einsum("nij,nj->ni", np.linalg.cholesky(cov), rng.standard_normal(pv.shape))
     vision_p = pv + noise
+    arrived = stamps + cfg.vision_delay_s <= cfg.duration_s  # same frames and noise whatever the delay
+    stamps, vision_p, cov = stamps[arrived], vision_p[arrived], cov[arrived]
 
     # Attitude from the flight controller, on time.
     att_t = np.arange(1, int(cfg.duration_s * cfg.attitude_rate_hz)) / cfg.attitude_rate_hz
