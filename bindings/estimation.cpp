@@ -209,7 +209,7 @@ void bind_estimation(py::module_& m) {
       .def_property_readonly("last_nis", &Ukf::last_nis, "normalised innovation squared of the last gate test")
       .def_property_readonly("gate_threshold", &Ukf::gate_threshold, "χ²₃ gate threshold")
       .def_property_readonly("buffered_events", &Ukf::buffered_events)
-      .def_property_readonly("settings", &Ukf::settings)
+      .def_property_readonly("settings", [](const Ukf& f) { return f.settings(); }, "a copy of the settings")
       .def_property_readonly("gated", [](const Ukf& f) { return f.counters().gated; }, "measurements gated")
       .def_property_readonly("dropped", [](const Ukf& f) { return f.counters().dropped_too_old; },
                              "measurements older than the buffer")

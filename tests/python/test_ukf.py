@@ -289,3 +289,10 @@ def test_delay_compensation_matches_on_time_vision_and_beats_ignoring_the_delay(
     assert abs(r_late["position_rmse_m"] - r_on["position_rmse_m"]) < 0.2 * r_on["position_rmse_m"]
     assert abs(r_late["velocity_rmse_mps"] - r_on["velocity_rmse_mps"]) < 0.2 * r_on["velocity_rmse_mps"]
     assert naive["position_rmse_m"] > 1.5 * r_late["position_rmse_m"]
+
+
+def test_settings_property_is_a_copy():
+    f = Ukf(UkfSettings())
+    s = f.settings
+    s.max_step_s = 0.0  # mutating the copy must not reach the running filter
+    assert f.settings.max_step_s == 0.01

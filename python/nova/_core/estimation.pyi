@@ -443,7 +443,9 @@ class Ukf:
         """
     @property
     def settings(self) -> UkfSettings:
-        ...
+        """
+        a copy of the settings
+        """
     @property
     def stale(self) -> bool:
         """
