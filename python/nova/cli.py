@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
         mod.add_arguments(p)
         p.set_defaults(func=_cmd_bench, bench_module=mod)
 
-    if importlib.util.find_spec("nova.sim") is not None:  # the simulator registers `nova sim`
+    if importlib.util.find_spec("nova.sim") and importlib.util.find_spec("nova.sim.cli"):  # `nova sim`
         from nova.sim import cli as sim_cli
 
         sim_cli.add_parser(sub)
