@@ -1,0 +1,39 @@
+"""The simulated world: the seed's four missions, the moving target, and the simulated stereo camera.
+
+`make_world(name, seed, render)` builds a mission deterministically from the seed. `World.observe` renders the
+camera with MuJoCo (render=True) or ray-casts the true primitives in numpy (fast mode) and applies the D455 stereo
+model. See docs/simulation-world.md.
+"""
+
+from __future__ import annotations
+
+from nova.config import CameraConfig, ExtrinsicsConfig
+from nova.sim.world.missions import MISSIONS
+from nova.sim.world.path import TargetState
+from nova.sim.world.world import World, make_mission
+
+__all__ = ["SCENARIOS", "TargetState", "World", "make_world"]
+
+SCENARIOS = ("urban-maze", "forest-trail", "building-transition", "elevated-tracking")
+assert tuple(MISSIONS) == SCENARIOS
+
+
+def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConfig = CameraConfig(),
+               extrinsics: ExtrinsicsConfig = ExtrinsicsConfig(), *, fast_stride: int = 8,
+               pool_cylinders: int = 160, pool_boxes: int = 160) -> World:
+    """Build mission `name` from `seed` (same seed ⇒ same world).
+
+    render=True draws with MuJoCo offscreen (needs EGL or OSMesa, MUJOCO_GL defaults to egl); render=False is the
+    fast mode (numpy ray casting, rgb is None). fast_stride: pixel spacing of the fast mode's coarse depth grid;
+    pool_cylinders / pool_boxes: MuJoCo bodies re-placed around the camera each frame.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"scenario name must be a str, got {type(name).__name__}")
+    if isinstance(seed, bool) or not isinstance(seed, (int,)) and not hasattr(seed, "__index__"):
+        raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f"seed must be ≥ 0, got {seed}")
+    mission = make_mission(name, seed)
+    return World(mission, seed, render, camera, extrinsics, fast_stride=fast_stride,
+                 pool_cylinders=pool_cylinders, pool_boxes=pool_boxes)

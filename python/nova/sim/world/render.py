@@ -1,0 +1,231 @@
+"""MuJoCo offscreen rendering of a world through a bounded pool of mocap bodies.
+
+The model holds a fixed number of cylinder and box bodies (the pool); every frame the obstacles nearest the camera
+and in its view are assigned to pool slots (position, yaw, size and colour written into the model), the rest are
+parked below the ground. So a 1 km forest of thousands of trees renders at the cost of the pool, not of the forest.
+The camera uses the seed's intrinsics exactly (MuJoCo's focalpixel/principalpixel/sensorsize camera model gives
+fx ≠ fy and an off-centre principal point).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from nova.sensors import CameraFrame, SimTruth
+from nova.sim.world.primitives import CYLINDER
+
+if TYPE_CHECKING:  # pragma: no cover
+    from nova.sim.world.world import World
+
+__all__ = ["PoolRenderer", "egl_available"]
+
+PARK_Z = -100.0
+Z_NEAR = 0.05
+Z_FAR = 400.0
+
+
+def _import_mujoco():
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise RuntimeError("render=True needs the 'sim' extra (pip install 'nova-autonomy[sim]'): " + str(exc))
+    return mujoco
+
+
+def egl_available() -> tuple:
+    """(True, "") if a MuJoCo offscreen context can be made here, else (False, reason)."""
+    try:
+        mujoco = _import_mujoco()
+        m = mujoco.MjModel.from_xml_string(
+            '<mujoco><visual><global offwidth="16" offheight="16"/></visual><worldbody>'
+            '<geom type="sphere" size="1"/></worldbody></mujoco>')
+        r = mujoco.Renderer(m, 16, 16)
+        r.close()
+        return True, ""
+    except Exception as exc:  # noqa: BLE001 - any GL failure means "no rendering here"
+        return False, f"MuJoCo offscreen rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {exc}"
+
+
+def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
+    return np.stack([np.cos(0.5 * yaw), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(0.5 * yaw)], axis=-1)
+
+
+def _mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """[w, x, y, z] of a rotation matrix (Shepperd)."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = np.sqrt(tr + 1.0) * 2
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def _geom_xml(kind: int, centre, half, yaw: float, rgba, name: str) -> str:
+    c = " ".join(f"{v:.4f}" for v in centre)
+    col = " ".join(f"{v:.3f}" for v in rgba)
+    q = " ".join(f"{v:.6f}" for v in _yaw_quat(np.array(yaw)))
+    if kind == CYLINDER:
+        size = f"{half[0]:.4f} {half[2]:.4f}"
+        return f'<geom name="{name}" type="cylinder" pos="{c}" size="{size}" rgba="{col}" contype="0" conaffinity="0"/>'
+    size = " ".join(f"{v:.4f}" for v in half)
+    return f'<geom name="{name}" type="box" pos="{c}" quat="{q}" size="{size}" rgba="{col}" contype="0" conaffinity="0"/>'
+
+
+class PoolRenderer:
+    def __init__(self, world: "World", n_cyl: int, n_box: int) -> None:
+        mujoco = _import_mujoco()
+        self.mj = mujoco
+        self.world = world
+        cam = world.camera
+        W, H = cam.width, cam.height
+        parts = [
+            '<mujoco model="nova-world"><compiler angle="radian"/><statistic extent="1" center="0 0 0"/>',
+            f'<visual><global offwidth="{W}" offheight="{H}"/><map znear="{Z_NEAR}" zfar="{Z_FAR}"/>',
+            '<quality shadowsize="0" offsamples="0"/><headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
+            '</visual><asset>',
+            '<texture name="grid" type="2d" builtin="checker" rgb1="{0} {1} {2}" rgb2="{3} {4} {5}" width="256" '
+            'height="256" mark="random" random="0.3" markrgb="0.2 0.2 0.2"/>'.format(
+                *world.mission.ground_rgba[:3], *[0.8 * c for c in world.mission.ground_rgba[:3]]),
+            '<material name="ground" texture="grid" texrepeat="400 400" reflectance="0"/></asset><worldbody>',
+            '<light name="sun" directional="true" pos="0 0 100" dir="-0.3 -0.2 -1" diffuse="0.7 0.7 0.7" '
+            'ambient="0.25 0.25 0.25" specular="0 0 0" castshadow="false"/>',
+            '<geom name="ground" type="plane" size="0 0 1" material="ground" contype="0" conaffinity="0"/>',
+            # MuJoCo's principal point offset is measured from the image centre, with both signs flipped w.r.t.
+            # (cx − W/2, cy − H/2) (checked by the test of the target's projected box).
+            f'<body name="camera" mocap="true"><camera name="cam" focalpixel="{cam.fx} {cam.fy}" '
+            f'principalpixel="{W / 2 - cam.cx} {H / 2 - cam.cy}" resolution="{W} {H}" '
+            f'sensorsize="{W * 1e-5} {H * 1e-5}"/></body>',
+            '<body name="target" mocap="true">',
+        ]
+        tgt = world._target_local
+        for i in range(len(tgt)):
+            parts.append(_geom_xml(tgt.kind[i], tgt.centre[i], tgt.half[i], tgt.yaw[i], tgt.rgba[i], f"target{i}"))
+        parts.append("</body>")
+        for k, dec in enumerate(world._decoys):
+            parts.append(f'<body name="decoy{k}">')
+            for i in range(len(dec)):
+                parts.append(_geom_xml(dec.kind[i], dec.centre[i], dec.half[i], dec.yaw[i], dec.rgba[i],
+                                       f"decoy{k}_{i}"))
+            parts.append("</body>")
+        for i in range(n_cyl):
+            parts.append(f'<body name="pc{i}" mocap="true" pos="0 0 {PARK_Z}"><geom name="pc{i}" type="cylinder" '
+                         'size="0.1 0.1" contype="0" conaffinity="0"/></body>')
+        for i in range(n_box):
+            parts.append(f'<body name="pb{i}" mocap="true" pos="0 0 {PARK_Z}"><geom name="pb{i}" type="box" '
+                         'size="0.1 0.1 0.1" contype="0" conaffinity="0"/></body>')
+        parts.append("</worldbody></mujoco>")
+        self.model = mujoco.MjModel.from_xml_string("".join(parts))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.n_slots = n_cyl + n_box
+        self.n_cyl, self.n_box = n_cyl, n_box
+        bid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)  # noqa: E731
+        gid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+        self.cam_mocap = m.body_mocapid[bid("camera")]
+        self.target_mocap = m.body_mocapid[bid("target")]
+        self.cyl_mocap = np.array([m.body_mocapid[bid(f"pc{i}")] for i in range(n_cyl)], int)
+        self.box_mocap = np.array([m.body_mocapid[bid(f"pb{i}")] for i in range(n_box)], int)
+        self.cyl_geom = np.array([gid(f"pc{i}") for i in range(n_cyl)], int)
+        self.box_geom = np.array([gid(f"pb{i}") for i in range(n_box)], int)
+        # Per geom: seg label (0 obstacle, 1 target, 2.. decoys) and, for pool geoms, the obstacle it shows.
+        self.geom_label = np.zeros(m.ngeom + 1, np.int32)  # last entry: sky / nothing
+        for i in range(len(tgt)):
+            self.geom_label[gid(f"target{i}")] = 1
+        for k, dec in enumerate(world._decoys):
+            for i in range(len(dec)):
+                self.geom_label[gid(f"decoy{k}_{i}")] = k + 2
+        self.geom_prim = np.full(m.ngeom + 1, -1, np.int64)
+        self.renderer = mujoco.Renderer(m, H, W)
+        self.sun = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_LIGHT, "sun")
+        self._sun_diffuse = m.light_diffuse[self.sun].copy()
+        self._sun_ambient = m.light_ambient[self.sun].copy()
+        self._head_diffuse = m.vis.headlight.diffuse.copy()
+        self._head_ambient = m.vis.headlight.ambient.copy()
+
+    def _assign_pool(self, p_WC: np.ndarray, R_WC: np.ndarray) -> None:
+        w = self.world
+        obs = w.obstacles
+        m, d = self.model, self.data
+        idx, _, dist = w.visible_obstacles(p_WC, R_WC)
+        order = idx[np.argsort(dist, kind="stable")]
+        cyl = order[obs.kind[order] == CYLINDER][: self.n_cyl]
+        box = order[obs.kind[order] != CYLINDER][: self.n_box]
+        w._stats["pool_wanted"].append(int(idx.size))
+        w._stats["pool_used"].append(int(cyl.size + box.size))
+        self.geom_prim[:] = -1
+        for prims, mocap, geom in ((cyl, self.cyl_mocap, self.cyl_geom), (box, self.box_mocap, self.box_geom)):
+            n = prims.size
+            d.mocap_pos[mocap[n:]] = (0.0, 0.0, PARK_Z)
+            if n == 0:
+                continue
+            d.mocap_pos[mocap[:n]] = obs.centre[prims]
+            d.mocap_quat[mocap[:n]] = _yaw_quat(obs.yaw[prims])
+            g = geom[:n]
+            if prims is cyl:
+                m.geom_size[g, 0] = obs.half[prims, 0]
+                m.geom_size[g, 1] = obs.half[prims, 2]
+            else:
+                m.geom_size[g] = obs.half[prims]
+            m.geom_rbound[g] = np.linalg.norm(obs.half[prims], axis=1)
+            m.geom_rgba[g] = obs.rgba[prims]
+            self.geom_prim[g] = prims
+
+    def observe(self, t: float, p_WC: np.ndarray, R_WC: np.ndarray) -> CameraFrame:
+        mj = self.mj
+        w = self.world
+        m, d = self.model, self.data
+        self._assign_pool(p_WC, R_WC)
+        st = w.target_state(t)
+        d.mocap_pos[self.target_mocap] = (st.p_W[0], st.p_W[1], 0.0)
+        d.mocap_quat[self.target_mocap] = _yaw_quat(np.array(st.yaw))
+        d.mocap_pos[self.cam_mocap] = p_WC
+        # MuJoCo cameras look along −z with y up: R_W,mj = R_WC · diag(1, −1, −1).
+        d.mocap_quat[self.cam_mocap] = _mat_to_quat(R_WC * np.array([1.0, -1.0, -1.0]))
+        illum = w.illumination(p_WC)
+        m.light_diffuse[self.sun] = self._sun_diffuse * illum
+        m.light_ambient[self.sun] = self._sun_ambient * illum
+        m.vis.headlight.diffuse[:] = self._head_diffuse * max(illum, 0.3)
+        m.vis.headlight.ambient[:] = self._head_ambient * illum
+        mj.mj_kinematics(m, d)
+        mj.mj_camlight(m, d)
+        r = self.renderer
+        t0 = time.perf_counter()
+        r.update_scene(d, camera="cam")
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth = r.render().copy()
+        r.disable_depth_rendering()
+        r.enable_segmentation_rendering()
+        seg_raw = r.render()
+        r.disable_segmentation_rendering()
+        w._stats["gl_ms"].append(1e3 * (time.perf_counter() - t0))
+        geom = np.where(seg_raw[..., 1] == int(mj.mjtObj.mjOBJ_GEOM), seg_raw[..., 0], -1)
+        geom = np.where(geom < 0, m.ngeom, geom)
+        seg = self.geom_label[geom]
+        prim = self.geom_prim[geom]
+        obs = w.obstacles
+        ok = prim >= 0
+        pi = np.maximum(prim, 0)
+        low = ok & obs.low_texture[pi]
+        thin = np.where(ok, obs.thin_m[pi], 0.0).astype(np.float32)
+        z = depth.astype(np.float32)
+        z[(depth >= 0.99 * Z_FAR) | (geom == m.ngeom)] = np.inf
+        meas = w.stereo.apply(z, low, thin)
+        return CameraFrame(t, rgb, meas, SimTruth(z, seg.astype(np.int32), illum))
+
+    def close(self) -> None:
+        self.renderer.close()

@@ -1,0 +1,357 @@
+"""The simulated world: a mission's true geometry, the moving target, and the camera it is seen through."""
+
+from __future__ import annotations
+
+import time
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from nova.config import CameraConfig, ExtrinsicsConfig
+from nova.sensors import CameraFrame, SimTruth
+from nova.sim.world.missions import MISSIONS, TARGET_Z_REF, Mission, mannequin_primitives, target_primitives
+from nova.sim.world.path import TargetState
+from nova.sim.world.primitives import (PrimitiveBuilder, Primitives, cast_rays, first_hits, pair_rays,
+                                       screen_rects)
+from nova.sim.world.stereo import StereoModel
+
+__all__ = ["World", "quat_to_matrix"]
+
+VIEW_RADIUS_M = 45.0  # primitives farther than this from the camera are not drawn (stereo is blind past 20 m)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion [w, x, y, z]."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _vec(name: str, v, n: int) -> np.ndarray:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be an array of {n} floats, got {type(v).__name__}") from None
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
+class World:
+    """One mission. Use :func:`nova.sim.world.make_world`.
+
+    Fast mode (render=False) ray-casts the true primitives on a grid of every `fast_stride`-th pixel (upsampled by
+    repetition) and at full resolution inside the target's and decoys' screen boxes; render mode draws them with
+    MuJoCo (a pool of bodies re-placed around the camera every frame).
+    """
+
+    def __init__(self, mission: Mission, seed: int, render: bool, camera: CameraConfig,
+                 extrinsics: ExtrinsicsConfig, fast_stride: int = 8, pool_cylinders: int = 160,
+                 pool_boxes: int = 160) -> None:
+        if not isinstance(camera, CameraConfig):
+            raise TypeError(f"camera must be a CameraConfig, got {type(camera).__name__}")
+        if not isinstance(extrinsics, ExtrinsicsConfig):
+            raise TypeError(f"extrinsics must be an ExtrinsicsConfig, got {type(extrinsics).__name__}")
+        if not (isinstance(fast_stride, int) and 1 <= fast_stride <= 32):
+            raise ValueError(f"fast_stride must be an int in [1, 32], got {fast_stride!r}")
+        self.mission = mission
+        self.name = mission.name
+        self.seed = int(seed)
+        self.d_safe_m = float(mission.d_safe_m)
+        self.vertical_offset_m = float(mission.vertical_offset_m)
+        self.default_duration_s = float(np.ceil(mission.trajectory.duration_s + 5.0))
+        self.render = bool(render)
+        self.camera = camera
+        self.extrinsics = extrinsics
+        self.R_BC = quat_to_matrix(np.asarray(extrinsics.q_BC))
+        self.t_BC = np.asarray(extrinsics.t_BC, dtype=np.float64)
+        self.obstacles = mission.obstacles
+        self._obs_corners = self.obstacles.corners()
+        self._obs_xy = self.obstacles.centre[:, :2]
+        self._obs_rxy = self.obstacles.radius_xy
+        self._target_local = target_primitives()
+        # Decoys: static mannequins, labels 2, 3, …
+        decoys = []
+        for k, (x, y) in enumerate(mission.decoys_xy):
+            b = PrimitiveBuilder()
+            mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
+            decoys.append(b.build())
+        self._decoys = decoys
+        self._clear_prims = Primitives.concat([self.obstacles] + decoys)
+        self.stereo = StereoModel(camera.fx, camera.baseline_m, camera.depth_min_m, camera.depth_max_m,
+                                  camera.height, camera.width, seed=self.seed)
+        self.fast_stride = fast_stride
+        s = fast_stride
+        self._xs = np.arange(s / 2 - 0.5, camera.width, s)
+        self._ys = np.arange(s / 2 - 0.5, camera.height, s)
+        gx, gy = np.meshgrid(self._xs, self._ys)
+        self._D_C_coarse = np.stack([(gx.ravel() - camera.cx) / camera.fx, (gy.ravel() - camera.cy) / camera.fy,
+                                     np.ones(gx.size)], axis=1)
+        self._stats: Dict[str, list] = {"fast_ms": [], "render_ms": [], "gl_ms": [], "pool_used": [],
+                                        "pool_wanted": []}
+        self._renderer = None
+        if self.render:
+            from nova.sim.world.render import PoolRenderer
+
+            self._renderer = PoolRenderer(self, pool_cylinders, pool_boxes)
+
+    # ------------------------------------------------------------------ target and start
+    def target_state(self, t: float) -> TargetState:
+        """The target at time t (s): p_W, v_W, a_W of the centre of its bounding volume, and its yaw."""
+        return self.mission.trajectory.state(t)
+
+    def drone_start(self) -> Tuple[np.ndarray, float]:
+        """Drone start on the ground d_safe behind the target, facing it: (p_W (3,), yaw rad)."""
+        st = self.target_state(0.0)
+        back = np.array([np.cos(st.yaw), np.sin(st.yaw), 0.0])
+        p = st.p_W - self.d_safe_m * back
+        p[2] = 0.15
+        return p, float(st.yaw)
+
+    def target_path_xy(self) -> np.ndarray:
+        """The target's path (N, 2), every 0.25 m (for plots)."""
+        return self.mission.trajectory.xy.copy()
+
+    def illumination(self, p_W: np.ndarray) -> float:
+        """Light level in [0, 1] at a point (1 daylight)."""
+        return float(self.mission.illumination(np.asarray(p_W, dtype=np.float64)))
+
+    def target_primitives(self, t: float) -> Primitives:
+        st = self.target_state(t)
+        return self._target_local.transformed(np.array([st.p_W[0], st.p_W[1], 0.0]), st.yaw)
+
+    # ------------------------------------------------------------------ geometry
+    def clearance(self, p_W: np.ndarray) -> float:
+        """Distance (m) from the point to the nearest obstacle or decoy surface (ground and target excluded);
+        negative inside an obstacle."""
+        p = _vec("p_W", p_W, 3)
+        d = self._clear_prims.distance(p)
+        return float(d.min()) if d.size else float("inf")
+
+    def camera_pose(self, p_WB: np.ndarray, q_WB: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Camera position p_WC (3,) and rotation R_WC (3, 3) (optical frame) of the drone pose."""
+        p = _vec("p_WB", p_WB, 3)
+        q = _vec("q_WB", q_WB, 4)
+        n = np.linalg.norm(q)
+        if abs(n - 1.0) > 1e-3:
+            raise ValueError(f"q_WB must be a unit quaternion [w, x, y, z], norm is {n:.6g}")
+        R_WB = quat_to_matrix(q / n)
+        return p + R_WB @ self.t_BC, R_WB @ self.R_BC
+
+    def visible_obstacles(self, p_WC: np.ndarray, R_WC: np.ndarray, radius: float = VIEW_RADIUS_M):
+        """Indices of obstacles near the camera and in its view, with their screen rectangles."""
+        d = np.hypot(self._obs_xy[:, 0] - p_WC[0], self._obs_xy[:, 1] - p_WC[1]) - self._obs_rxy
+        near = np.nonzero(d < radius)[0]
+        cam = self.camera
+        rects, vis = screen_rects(self._obs_corners[near], p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, cam.width,
+                                  cam.height)
+        return near[vis], rects[vis], d[near[vis]]
+
+    def _agents(self, t: float) -> Tuple[Primitives, np.ndarray, List[np.ndarray]]:
+        tgt = self.target_primitives(t)
+        parts = [tgt] + self._decoys
+        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
+        groups = []
+        start = 0
+        for p in parts:
+            groups.append(np.arange(start, start + len(p)))
+            start += len(p)
+        return Primitives.concat(parts), labels, groups
+
+    # ------------------------------------------------------------------ observation
+    def observe(self, t: float, p_WB: np.ndarray, q_WB: np.ndarray) -> CameraFrame:
+        """The camera frame seen from the drone pose at time t (s); see SIM_INTERFACES.md."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise TypeError(f"t must be a float, got {type(t).__name__}") from None
+        if not np.isfinite(t):
+            raise ValueError(f"t must be finite, got {t}")
+        p_WC, R_WC = self.camera_pose(p_WB, q_WB)
+        if self.render:
+            t0 = time.perf_counter()
+            frame = self._renderer.observe(t, p_WC, R_WC)
+            self._stats["render_ms"].append(1e3 * (time.perf_counter() - t0))
+            return frame
+        t0 = time.perf_counter()
+        frame = self._observe_fast(t, p_WC, R_WC)
+        self._stats["fast_ms"].append(1e3 * (time.perf_counter() - t0))
+        return frame
+
+    def _observe_fast(self, t: float, p_WC: np.ndarray, R_WC: np.ndarray) -> CameraFrame:
+        cam = self.camera
+        H, W, s = cam.height, cam.width, self.fast_stride
+        idx, rects, _ = self.visible_obstacles(p_WC, R_WC)
+        obs = self.obstacles.subset(idx) if idx.size < len(self.obstacles) else self.obstacles
+        nx, ny = self._xs.shape[0], self._ys.shape[0]
+        D = self._D_C_coarse @ R_WC.T
+        ray, prim = pair_rays(rects, self._xs, self._ys)
+        tt = cast_rays(p_WC, D, obs, ray, prim)
+        depth_c, hit_c = first_hits(nx * ny, ray, prim, tt, self._ground_t(p_WC, D))
+        lt_c, thin_c = self._surface_attrs(obs, hit_c)
+        z_c = depth_c.reshape(ny, nx)
+        meas_c = self.stereo.apply(z_c, lt_c.reshape(ny, nx), thin_c.reshape(ny, nx), stride=s, y0=s // 2,
+                                   x0=s // 2)
+        depth_true = _upsample(z_c.astype(np.float32), s, H, W)
+        depth_meas = _upsample(meas_c, s, H, W)
+        self._coarse_lt_full = _upsample(lt_c.reshape(ny, nx), s, H, W)
+        self._coarse_thin_full = _upsample(thin_c.reshape(ny, nx), s, H, W)
+        seg = np.zeros((H, W), np.int32)
+
+        agents, labels, groups = self._agents(t)
+        a_rects, a_vis = screen_rects(agents.corners(), p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, W, H)
+        shadow = self.stereo.s.shadow_max_px
+        for g in groups:
+            if not a_vis[g].any():
+                continue
+            r = a_rects[g][a_vis[g]]
+            u0 = int(np.clip(np.floor(r[:, 0].min()) - shadow, 0, W))
+            u1 = int(np.clip(np.ceil(r[:, 1].max()) + 3, 0, W))
+            v0 = int(np.clip(np.floor(r[:, 2].min()) - 3, 0, H))
+            v1 = int(np.clip(np.ceil(r[:, 3].max()) + 3, 0, H))
+            if u1 <= u0 or v1 <= v0:
+                continue
+            self._cast_window(p_WC, R_WC, u0, u1, v0, v1, obs, rects, agents, labels, a_rects, a_vis,
+                              depth_true, depth_meas, seg)
+        return CameraFrame(t, None, depth_meas,
+                           SimTruth(depth_true, seg, self.illumination(p_WC)))
+
+    def _cast_window(self, p_WC, R_WC, u0, u1, v0, v1, obs, rects, agents, labels, a_rects, a_vis,
+                     depth_true, depth_meas, seg) -> None:
+        """Full-resolution pass over one agent's screen window: the agents first, then only the obstacles that
+        may occlude them, only at the agents' pixels; elsewhere the window keeps the coarse background."""
+        cam = self.camera
+        xs = np.arange(u0, u1, dtype=np.float64)
+        ys = np.arange(v0, v1, dtype=np.float64)
+        gx, gy = np.meshgrid(xs, ys)
+        D = np.stack([(gx.ravel() - cam.cx) / cam.fx, (gy.ravel() - cam.cy) / cam.fy, np.ones(gx.size)],
+                     axis=1) @ R_WC.T
+        n = xs.size * ys.size
+        ai = np.nonzero(a_vis)[0]
+        ag = agents.subset(ai)
+        ray, prim = pair_rays(a_rects[ai], xs, ys)
+        tt = cast_rays(p_WC, D, ag, ray, prim)
+        z_a, hit_a = first_hits(n, ray, prim, tt)
+        z_bg = depth_true[v0:v1, u0:u1].ravel()
+        on = np.isfinite(z_a) & (z_a < z_bg)  # agent in front of the coarse background
+        lab = labels[ai]
+        lab_px = np.where(on, lab[np.maximum(hit_a, 0)], 0)
+        z = np.where(on, z_a, z_bg)
+        lt = np.zeros(n, bool)
+        thin = np.zeros(n, np.float32)
+        if on.any():
+            # Occluders: obstacles overlapping the window whose nearest corner is closer than the farthest agent hit.
+            overlap = (rects[:, 1] >= u0 - 0.5) & (rects[:, 0] <= u1 - 0.5) & (rects[:, 3] >= v0 - 0.5) & (
+                rects[:, 2] <= v1 - 0.5)
+            oi = np.nonzero(overlap)[0]
+            if oi.size:
+                # Cull by the window's own view pyramid (a corner-vs-plane test) and by the agents' depth.
+                pc = (obs.subset(oi).corners() - p_WC) @ R_WC
+                x, y, zc = pc[..., 0], pc[..., 1], pc[..., 2]
+                out = (x < zc * ((u0 - 0.5 - cam.cx) / cam.fx)).all(axis=1)
+                out |= (x > zc * ((u1 - 0.5 - cam.cx) / cam.fx)).all(axis=1)
+                out |= (y < zc * ((v0 - 0.5 - cam.cy) / cam.fy)).all(axis=1)
+                out |= (y > zc * ((v1 - 0.5 - cam.cy) / cam.fy)).all(axis=1)
+                out |= zc.min(axis=1) > z_a[on].max()
+                oi = oi[~out]
+            if oi.size:
+                occ = obs.subset(oi)
+                ray, prim = pair_rays(rects[oi], xs, ys)
+                keep = on[ray]
+                ray, prim = ray[keep], prim[keep]
+                tt = cast_rays(p_WC, D, occ, ray, prim)
+                z_o, hit_o = first_hits(n, ray, prim, tt)
+                blocked = on & (z_o < z_a)
+                z = np.where(blocked, z_o, z)
+                lab_px = np.where(blocked, 0, lab_px)
+                lt2, thin2 = self._surface_attrs(occ, np.where(blocked, hit_o, -1))
+                lt |= lt2
+                thin = np.where(blocked, thin2, thin)
+        bg = ~on
+        if bg.any():
+            # Background pixels keep the coarse grid's surface attributes (nearest coarse sample).
+            lt |= bg & self._coarse_lt_full[v0:v1, u0:u1].ravel()
+            thin = np.where(bg, self._coarse_thin_full[v0:v1, u0:u1].ravel(), thin)
+        z = z.reshape(ys.size, xs.size).astype(np.float32)
+        meas = self.stereo.apply(z, lt.reshape(z.shape), thin.reshape(z.shape), stride=1, y0=v0, x0=u0)
+        depth_true[v0:v1, u0:u1] = z
+        depth_meas[v0:v1, u0:u1] = meas
+        seg[v0:v1, u0:u1] = lab_px.reshape(z.shape)
+
+    @staticmethod
+    def _ground_t(p_WC: np.ndarray, D: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tg = -p_WC[2] / D[:, 2]
+        return np.where((D[:, 2] < -1e-9) & (p_WC[2] > 0), tg, np.inf)
+
+    @staticmethod
+    def _surface_attrs(prims: Primitives, hit: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        if len(prims) == 0:
+            return np.zeros(hit.shape, bool), np.zeros(hit.shape, np.float32)
+        h = np.maximum(hit, 0)
+        ok = hit >= 0
+        return ok & prims.low_texture[h], np.where(ok, prims.thin_m[h], 0.0).astype(np.float32)
+
+    # ------------------------------------------------------------------ plots and stats
+    def plot_obstacles(self, ax) -> None:
+        """Top-down obstacle footprints (matplotlib axes): boxes as rectangles, cylinders as circles."""
+        from matplotlib.collections import PatchCollection
+        from matplotlib.patches import Circle, Polygon
+
+        prims = self._clear_prims
+        patches = []
+        colours = []
+        corners = prims.corners()
+        for i in range(len(prims)):
+            if prims.kind[i] == 0:
+                patches.append(Circle((prims.centre[i, 0], prims.centre[i, 1]), prims.half[i, 0]))
+            else:
+                patches.append(Polygon(corners[i, [0, 1, 3, 2], :2], closed=True))
+            colours.append(tuple(prims.rgba[i, :3]) + (0.85,))
+        if patches:
+            ax.add_collection(PatchCollection(patches, facecolors=colours, edgecolors="none"))
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+
+    @property
+    def render_stats(self) -> dict:
+        """Frames observed and their cost: mean ms per frame (render and fast mode), pool use."""
+        st = self._stats
+        out = {"mode": "render" if self.render else "fast", "frames": len(st["render_ms"]) + len(st["fast_ms"]),
+               "primitives": len(self._clear_prims)}
+        if st["fast_ms"]:
+            out["fast_ms_mean"] = float(np.mean(st["fast_ms"]))
+            out["fast_ms_median"] = float(np.median(st["fast_ms"]))
+        if st["render_ms"]:
+            out["render_ms_mean"] = float(np.mean(st["render_ms"]))
+            out["render_ms_median"] = float(np.median(st["render_ms"]))
+            out["gl_ms_mean"] = float(np.mean(st["gl_ms"]))
+            out["bodies"] = self._renderer.n_slots
+            out["pool_used_mean"] = float(np.mean(st["pool_used"]))
+            out["pool_used_max"] = int(np.max(st["pool_used"]))
+            out["pool_overflow_frames"] = int(np.sum(np.array(st["pool_wanted"]) > np.array(st["pool_used"])))
+        return out
+
+
+def _upsample(a: np.ndarray, s: int, H: int, W: int) -> np.ndarray:
+    """Nearest-neighbour upsampling of a strided grid back to (H, W)."""
+    if s == 1:
+        return np.ascontiguousarray(a[:H, :W])
+    ny, nx = a.shape
+    out = np.empty((ny * s, nx * s), a.dtype)
+    out.reshape(ny, s, nx, s)[...] = a[:, None, :, None]
+    return out[:H, :W] if (ny * s != H or nx * s != W) else out
+
+
+def make_mission(name: str, seed: int) -> Mission:
+    if name not in MISSIONS:
+        raise ValueError(f"unknown scenario {name!r}; expected one of {', '.join(MISSIONS)}")
+    return MISSIONS[name](seed)
+
+
+_ = TARGET_Z_REF
