@@ -63,13 +63,25 @@ class Mission:
     summary: Dict[str, float] = field(default_factory=dict)
 
 
-def _dist_to_polyline(pts: np.ndarray, path_xy: np.ndarray, chunk: int = 2048) -> np.ndarray:
-    """Horizontal distance (m) from points (M, 2) to the nearest path sample (every STEP_M, so ≤ 0.13 m error)."""
-    out = np.empty(pts.shape[0])
-    sub = path_xy.astype(np.float32)
-    for i in range(0, pts.shape[0], chunk):
-        d = pts[i:i + chunk, None, :].astype(np.float32) - sub[None, :, :]
-        out[i:i + chunk] = np.sqrt((d * d).sum(axis=2).min(axis=1))
+def _dist_to_polyline(pts: np.ndarray, path_xy: np.ndarray, reach: float = 30.0) -> np.ndarray:
+    """Horizontal distance (m) from points (M, 2) to the nearest path sample, exact up to `reach` (inf beyond).
+
+    Path samples are binned in `reach`-sized cells; each cell's samples are compared only with the points
+    within `reach` of the cell, so a 1 km path costs milliseconds.
+    """
+    out = np.full(pts.shape[0], np.inf)
+    cell = np.floor(path_xy / reach).astype(np.int64)
+    keys, inv = np.unique(cell, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    for k in range(keys.shape[0]):
+        samp = path_xy[inv == k]
+        lo = keys[k] * reach - reach
+        hi = keys[k] * reach + 2 * reach
+        sel = np.nonzero((pts[:, 0] >= lo[0]) & (pts[:, 0] < hi[0]) & (pts[:, 1] >= lo[1]) & (pts[:, 1] < hi[1]))[0]
+        if sel.size == 0:
+            continue
+        d = pts[sel, None, :] - samp[None, :, :]
+        out[sel] = np.minimum(out[sel], np.sqrt((d * d).sum(axis=2).min(axis=1)))
     return out
 
 

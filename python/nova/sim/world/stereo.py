@@ -74,7 +74,7 @@ class StereoModel:
         fb = self.fx * self.B
         z2 = z * z
         out = z + z2 * np.float32(self.s.sigma_disparity_px / fb) * n
-        bad = ~finite | (z < self.z_min) | (z > self.z_max)
+        bad = ~finite | (z < self.z_min) | (z > self.z_max) | (out < self.z_min) | (out > self.z_max)
         if low_texture.any():
             p = np.minimum(self.s.low_texture_hole_base + self.s.low_texture_hole_per_m * z,
                            self.s.low_texture_hole_max)

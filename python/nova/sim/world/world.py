@@ -238,7 +238,8 @@ class World:
         tt = cast_rays(p_WC, D, ag, ray, prim)
         z_a, hit_a = first_hits(n, ray, prim, tt)
         z_bg = depth_true[v0:v1, u0:u1].ravel()
-        on = np.isfinite(z_a) & (z_a < z_bg)  # agent in front of the coarse background
+        # Agent in front of the (exact, full-resolution) ground; obstacles are tested exactly below.
+        on = np.isfinite(z_a) & (z_a <= self._ground_t(p_WC, D))
         lab = labels[ai]
         lab_px = np.where(on, lab[np.maximum(hit_a, 0)], 0)
         z = np.where(on, z_a, z_bg)
