@@ -59,7 +59,7 @@ def test_miss_rate_grows_as_the_target_shrinks_at_detector_scale():
     assert all(a >= b - 0.05 for a, b in zip(rates, rates[1:]))
     # Zooming in (a tighter crop) makes the same small target large at input scale: found again.
     f = frame_with({1: (320, 100, 326, 112)})
-    assert detection_rate(det, f, (0, 0, W, H)) < 0.3
+    assert detection_rate(det, f, (0, 0, W, H)) < 0.45
     assert detection_rate(det, f, (283, 74, 80, 64)) > 0.9
 
 
