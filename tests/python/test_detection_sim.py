@@ -111,3 +111,25 @@ def test_in_a_simulated_world_the_target_is_detected_from_the_follow_pose():
     hits = [d for _ in range(20) for d in det.detect(f, crop)]
     assert len(hits) >= 18
     assert np.median([d.box[0] for d in hits]) == pytest.approx(0.5 * (xs.min() + xs.max()), abs=2.0)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(deadline=None, max_examples=60)
+@given(x0=st.integers(-700, 700), y0=st.integers(-500, 500), w=st.integers(1, 900), h=st.integers(1, 700))
+def test_any_crop_gives_boxes_inside_it_or_a_clear_error(x0, y0, w, h):
+    det = SimulatedDetector(seed=7)
+    f = frame_with({1: (300, 200, 340, 290), 2: (500, 50, 520, 100)})
+    try:
+        out = det.detect(f, (x0, y0, w, h))
+    except ValueError as exc:
+        assert "outside" in str(exc)
+        assert x0 + w <= 0 or y0 + h <= 0 or x0 >= W or y0 >= H
+        return
+    xa, ya = max(x0, 0), max(y0, 0)
+    xb, yb = min(x0 + w, W), min(y0 + h, H)
+    for d in out:
+        cx, cy, bw, bh = d.box
+        assert np.isfinite(d.box).all() and 0 < d.confidence <= 1 and bw > 0 and bh > 0
+        assert xa - 0.2 * bw - 3 <= cx <= xb + 0.2 * bw + 3 and ya - 0.2 * bh - 3 <= cy <= yb + 0.2 * bh + 3

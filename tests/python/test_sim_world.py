@@ -357,3 +357,26 @@ def test_render_pool_is_bounded_and_reused_as_the_drone_moves():
     st = w.render_stats
     assert st["bodies"] == 50 and st["pool_used_max"] <= 50 and st["frames"] == 4
     assert len(w.obstacles) > 2000
+
+
+# ------------------------------------------------------------------ fuzz
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(deadline=None, max_examples=25)
+@given(dx=st.floats(-30, 30), dy=st.floats(-30, 30), z=st.floats(-2.0, 40.0), yaw=st.floats(-7, 7),
+       pitch=st.floats(-1.6, 1.6), roll=st.floats(-3.2, 3.2), t=st.floats(0.0, 200.0),
+       name=st.sampled_from(["urban-maze", "building-transition"]))
+def test_fast_observe_never_breaks_for_any_pose(dx, dy, z, yaw, pitch, roll, t, name):
+    w = fast_world(name)
+    st_ = w.target_state(t)
+    p = st_.p_W + np.array([dx, dy, 0.0])
+    p[2] = z
+    q = qmul(qmul(yaw_quat(yaw), np.array([np.cos(pitch / 2), 0, np.sin(pitch / 2), 0])),
+             np.array([np.cos(roll / 2), np.sin(roll / 2), 0, 0]))
+    f = w.observe(t, p, q / np.linalg.norm(q))
+    assert f.depth_m.shape == (480, 640) and np.all(np.isfinite(f.depth_m)) and f.depth_m.min() >= 0
+    zt = f.sim_truth.depth_m
+    assert not np.isnan(zt).any() and np.all(zt > 0)
+    assert set(np.unique(f.sim_truth.seg).tolist()) <= {0, 1, 2, 3}
+    assert np.all(np.isfinite(zt[f.sim_truth.seg > 0]))

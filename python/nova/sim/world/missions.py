@@ -85,16 +85,20 @@ def _dist_to_polyline(pts: np.ndarray, path_xy: np.ndarray, reach: float = 30.0)
     return out
 
 
-def _box_dist_to_path(centre: np.ndarray, half: np.ndarray, yaw: np.ndarray, path_xy: np.ndarray) -> np.ndarray:
-    """Horizontal distance (m) from each box footprint to the nearest path sample."""
+def _box_dist_to_path(centre: np.ndarray, half: np.ndarray, yaw: np.ndarray, path_xy: np.ndarray,
+                      chunk: int = 256) -> np.ndarray:
+    """Horizontal distance (m) from each box footprint to the nearest path sample (every 0.5 m)."""
     out = np.empty(centre.shape[0])
     sub = path_xy[::2]
-    for i in range(centre.shape[0]):
-        d = sub - centre[i, :2]
-        c, s = np.cos(yaw[i]), np.sin(yaw[i])
-        lx = np.abs(c * d[:, 0] + s * d[:, 1]) - half[i, 0]
-        ly = np.abs(-s * d[:, 0] + c * d[:, 1]) - half[i, 1]
-        out[i] = np.min(np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) + np.minimum(np.maximum(lx, ly), 0))
+    for i in range(0, centre.shape[0], chunk):
+        c = centre[i:i + chunk, None, :2]
+        h = half[i:i + chunk, None, :]
+        cs, sn = np.cos(yaw[i:i + chunk])[:, None], np.sin(yaw[i:i + chunk])[:, None]
+        d = sub[None, :, :] - c
+        lx = np.abs(cs * d[..., 0] + sn * d[..., 1]) - h[..., 0]
+        ly = np.abs(-sn * d[..., 0] + cs * d[..., 1]) - h[..., 1]
+        dist = np.hypot(np.maximum(lx, 0), np.maximum(ly, 0)) + np.minimum(np.maximum(lx, ly), 0)
+        out[i:i + chunk] = dist.min(axis=1)
     return out
 
 
