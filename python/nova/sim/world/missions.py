@@ -119,30 +119,41 @@ def urban_maze(seed: int) -> Mission:
     traj = Trajectory(xy, hd, kap, v_max=6.0, a_lat=2.5, a_long=1.5, z_ref=TARGET_Z_REF)
 
     b = PrimitiveBuilder()
-    # Container field on a lattice covering the path's bounding box; the corridors are carved out of it.
+    # Container walls: rows along both sides of every straight, extended past its ends to close the corners, a
+    # second row behind; anything that would intrude into a corridor is removed.
     L, W, H = 12.2, 2.44, 2.6
-    lo = xy.min(axis=0) - 20.0
-    hi = xy.max(axis=0) + 20.0
-    cents, halves, yaws, tall = [], [], [], []
-    for gx in np.arange(lo[0], hi[0], L + 0.6):
-        for gy in np.arange(lo[1], hi[1], W + 0.4):
-            cents.append((gx + L / 2, gy + W / 2))
-            halves.append((L / 2, W / 2))
-            yaws.append(0.0)
-            tall.append(rng.random() < 0.45)
+    straight = np.abs(kap) < 1e-9
+    edges = np.flatnonzero(np.diff(np.r_[0, straight.astype(int), 0]))
+    cents, yaws = [], []
+    for i0, i1 in zip(edges[::2], edges[1::2]):
+        if (i1 - i0) * 0.25 < 5.0:
+            continue
+        u = np.array([np.cos(hd[i0]), np.sin(hd[i0])])
+        nrm = np.array([-u[1], u[0]])
+        for off in (half_w + 0.5 * W + 0.1, half_w + 1.5 * W + 0.4):
+            for side in (-1.0, 1.0):
+                for a_ in np.arange(-16.0, (i1 - i0) * 0.25 + 16.0, L + 0.5):
+                    cents.append(xy[i0] + (a_ + 0.5 * L) * u + side * off * nrm)
+                    yaws.append(hd[i0])
     cents_a = np.array(cents)
-    halves_a = np.array(halves)
     yaws_a = np.array(yaws)
+    halves_a = np.tile([0.5 * L, 0.5 * W], (cents_a.shape[0], 1))
     dist = _box_dist_to_path(np.c_[cents_a, np.zeros(len(cents))], halves_a, yaws_a, xy)
-    keep = (dist > half_w) & (dist < half_w + 9.0)  # the walls of the maze, a few rows deep
+    keep = dist > half_w
+    # Drop near-duplicates where the rows of two straights meet.
+    kept: List[np.ndarray] = []
+    for i in np.flatnonzero(keep):
+        if any(np.hypot(*(cents_a[i] - c)) < 2.0 for c in kept):
+            keep[i] = False
+        else:
+            kept.append(cents_a[i])
     palette = [GREY, GREY, GREY, (0.55, 0.22, 0.15, 1), (0.15, 0.3, 0.5, 1), (0.25, 0.42, 0.3, 1)]
     n_cont = 0
-    for (cx_, cy_), (hx, hy), stack in zip(cents_a[keep], halves_a[keep], np.array(tall)[keep]):
+    for (cx_, cy_), (hx, hy), yw in zip(cents_a[keep], halves_a[keep], yaws_a[keep]):
         col = palette[int(rng.integers(len(palette)))]
-        grey = col is GREY
-        levels = 2 if stack else 1
-        b.box((cx_, cy_, 0.5 * H * levels), (hx, hy, 0.5 * H * levels), 0.0, col, category="container",
-              low_texture=grey)
+        levels = 2 if rng.random() < 0.45 else 1
+        b.box((cx_, cy_, 0.5 * H * levels), (hx, hy, 0.5 * H * levels), float(yw), col, category="container",
+              low_texture=col is GREY)
         n_cont += levels
     # Poles along the corridor edges (thin), and one wreck partly in a corridor.
     s_idx = np.arange(int(20 / 0.25), xy.shape[0] - 40, int(18 / 0.25))
