@@ -344,6 +344,18 @@ def test_render_and_fast_mode_agree(name):
     assert st["frames"] == 1 and st["bodies"] == 320 and st["pool_used_max"] <= 320
 
 
+def test_reduced_render_scale_and_no_rgb_keep_the_interface():
+    needs_egl()
+    w = make_world("elevated-tracking", 0, render=True, render_scale=0.5, render_rgb=False)
+    t = w.mission.trajectory.wait_s + 3.0
+    p, q = follow_pose(w, t)
+    f = w.observe(t, p, q)
+    assert f.rgb is None and f.depth_m.shape == (480, 640) and f.sim_truth.seg.shape == (480, 640)
+    assert np.allclose(seg_box(f.sim_truth.seg), analytic_box(w, t, p, q), atol=3.0)
+    with pytest.raises(ValueError, match="render_scale"):
+        make_world("elevated-tracking", 0, render=True, render_scale=0.3)
+
+
 def test_render_pool_is_bounded_and_reused_as_the_drone_moves():
     needs_egl()
     w = make_world("forest-trail", 0, render=True, pool_cylinders=40, pool_boxes=10)

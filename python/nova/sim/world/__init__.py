@@ -20,12 +20,15 @@ assert tuple(MISSIONS) == SCENARIOS
 
 def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConfig = CameraConfig(),
                extrinsics: ExtrinsicsConfig = ExtrinsicsConfig(), *, fast_stride: int = 8,
-               pool_cylinders: int = 160, pool_boxes: int = 160) -> World:
+               pool_cylinders: int = 160, pool_boxes: int = 160, render_scale: float = 1.0,
+               render_rgb: bool = True) -> World:
     """Build mission `name` from `seed` (same seed ⇒ same world).
 
     render=True draws with MuJoCo offscreen (needs EGL or OSMesa, MUJOCO_GL defaults to egl); render=False is the
     fast mode (numpy ray casting, rgb is None). fast_stride: pixel spacing of the fast mode's coarse depth grid;
-    pool_cylinders / pool_boxes: MuJoCo bodies re-placed around the camera each frame.
+    pool_cylinders / pool_boxes: MuJoCo bodies re-placed around the camera each frame. render_scale ∈ {1, 0.5,
+    0.25}: MuJoCo draws at that fraction of the resolution (intrinsics scaled) and the images are upsampled back to
+    full size (4× / 16× less fill cost). render_rgb=False skips the RGB pass (frame.rgb is then None).
     """
     if not isinstance(name, str):
         raise TypeError(f"scenario name must be a str, got {type(name).__name__}")
@@ -36,4 +39,5 @@ def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConf
         raise ValueError(f"seed must be ≥ 0, got {seed}")
     mission = make_mission(name, seed)
     return World(mission, seed, render, camera, extrinsics, fast_stride=fast_stride,
-                 pool_cylinders=pool_cylinders, pool_boxes=pool_boxes)
+                 pool_cylinders=pool_cylinders, pool_boxes=pool_boxes, render_scale=render_scale,
+                 render_rgb=render_rgb)

@@ -86,12 +86,18 @@ def _geom_xml(kind: int, centre, half, yaw: float, rgba, name: str) -> str:
 
 
 class PoolRenderer:
-    def __init__(self, world: "World", n_cyl: int, n_box: int) -> None:
+    def __init__(self, world: "World", n_cyl: int, n_box: int, scale: float = 1.0, rgb: bool = True) -> None:
         mujoco = _import_mujoco()
         self.mj = mujoco
         self.world = world
         cam = world.camera
-        W, H = cam.width, cam.height
+        self.factor = int(round(1.0 / scale))
+        self.full = (cam.height, cam.width)
+        self.draw_rgb = rgb
+        W, H = -(-cam.width // self.factor), -(-cam.height // self.factor)
+        # Intrinsics of the reduced image: pixel centres map as u_r = (u + 0.5)/f − 0.5.
+        fx, fy = cam.fx / self.factor, cam.fy / self.factor
+        cx, cy = (cam.cx + 0.5) / self.factor - 0.5, (cam.cy + 0.5) / self.factor - 0.5
         parts = [
             '<mujoco model="nova-world"><compiler angle="radian"/><statistic extent="1" center="0 0 0"/>',
             f'<visual><global offwidth="{W}" offheight="{H}"/><map znear="{Z_NEAR}" zfar="{Z_FAR}"/>',
@@ -106,8 +112,8 @@ class PoolRenderer:
             '<geom name="ground" type="plane" size="0 0 1" material="ground" contype="0" conaffinity="0"/>',
             # MuJoCo's principal point offset is measured from the image centre, with both signs flipped w.r.t.
             # (cx − W/2, cy − H/2) (checked by the test of the target's projected box).
-            f'<body name="camera" mocap="true"><camera name="cam" focalpixel="{cam.fx} {cam.fy}" '
-            f'principalpixel="{W / 2 - cam.cx} {H / 2 - cam.cy}" resolution="{W} {H}" '
+            f'<body name="camera" mocap="true"><camera name="cam" focalpixel="{fx} {fy}" '
+            f'principalpixel="{W / 2 - cx} {H / 2 - cy}" resolution="{W} {H}" '
             f'sensorsize="{W * 1e-5} {H * 1e-5}"/></body>',
             '<body name="target" mocap="true">',
         ]
@@ -205,7 +211,7 @@ class PoolRenderer:
         r = self.renderer
         t0 = time.perf_counter()
         r.update_scene(d, camera="cam")
-        rgb = r.render().copy()
+        rgb = r.render().copy() if self.draw_rgb else None
         r.enable_depth_rendering()
         depth = r.render().copy()
         r.disable_depth_rendering()
@@ -224,8 +230,16 @@ class PoolRenderer:
         thin = np.where(ok, obs.thin_m[pi], 0.0).astype(np.float32)
         z = depth.astype(np.float32)
         z[(depth >= 0.99 * Z_FAR) | (geom == m.ngeom)] = np.inf
+        if self.factor > 1:
+            z, seg, low, thin = (self._up(a) for a in (z, seg, low, thin))
+            rgb = self._up(rgb) if rgb is not None else None
         meas = w.stereo.apply(z, low, thin)
         return CameraFrame(t, rgb, meas, SimTruth(z, seg.astype(np.int32), illum))
+
+    def _up(self, a: np.ndarray) -> np.ndarray:
+        f = self.factor
+        H, W = self.full
+        return np.repeat(np.repeat(a, f, axis=0), f, axis=1)[:H, :W]
 
     def close(self) -> None:
         self.renderer.close()

@@ -85,9 +85,21 @@ class StereoModel:
         # Occlusion shadow: pixel j is hidden from the right imager if a pixel k > j has d_k − d_j ≥ (k − j).
         with np.errstate(divide="ignore"):
             d = np.where(finite & (z > 0), fb / np.maximum(z, 1e-3), 0.0).astype(np.float32)
-        for k in range(1, max(self.s.shadow_max_px // stride, 1) + 1):
-            if k >= w:
-                break
-            bad[:, :-k] |= (d[:, k:] - d[:, :-k]) >= k * stride + 1.0
+        K = min(max(self.s.shadow_max_px // stride, 1), w - 1)
+        if K >= 1:
+            # Only pixels up to K left of a disparity jump (> 1 px between neighbours) can be in a shadow.
+            jump = (d[:, 1:] - d[:, :-1]) > 1.0
+            cs = np.zeros((h, w + K), np.int32)
+            np.cumsum(jump, axis=1, out=cs[:, 1:w])
+            cs[:, w:] = cs[:, w - 1:w]
+            cand = (cs[:, K:K + w] - cs[:, :w]) > 0
+            rr, cc = np.nonzero(cand)
+            if rr.size:
+                d0 = d[rr, cc]
+                occ = np.zeros(rr.shape, bool)
+                for k in range(1, K + 1):
+                    ck = np.minimum(cc + k, w - 1)
+                    occ |= (d[rr, ck] - d0) >= k * stride + 1.0
+                bad[rr[occ], cc[occ]] = True
         out[bad] = 0.0
         return out

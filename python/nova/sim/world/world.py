@@ -52,7 +52,7 @@ class World:
 
     def __init__(self, mission: Mission, seed: int, render: bool, camera: CameraConfig,
                  extrinsics: ExtrinsicsConfig, fast_stride: int = 8, pool_cylinders: int = 160,
-                 pool_boxes: int = 160) -> None:
+                 pool_boxes: int = 160, render_scale: float = 1.0, render_rgb: bool = True) -> None:
         if not isinstance(camera, CameraConfig):
             raise TypeError(f"camera must be a CameraConfig, got {type(camera).__name__}")
         if not isinstance(extrinsics, ExtrinsicsConfig):
@@ -98,7 +98,9 @@ class World:
         if self.render:
             from nova.sim.world.render import PoolRenderer
 
-            self._renderer = PoolRenderer(self, pool_cylinders, pool_boxes)
+            if render_scale not in (1.0, 0.5, 0.25):
+                raise ValueError(f"render_scale must be 1, 0.5 or 0.25, got {render_scale!r}")
+            self._renderer = PoolRenderer(self, pool_cylinders, pool_boxes, float(render_scale), bool(render_rgb))
 
     # ------------------------------------------------------------------ target and start
     def target_state(self, t: float) -> TargetState:
@@ -199,8 +201,8 @@ class World:
                                    x0=s // 2)
         depth_true = _upsample(z_c.astype(np.float32), s, H, W)
         depth_meas = _upsample(meas_c, s, H, W)
-        self._coarse_lt_full = _upsample(lt_c.reshape(ny, nx), s, H, W)
-        self._coarse_thin_full = _upsample(thin_c.reshape(ny, nx), s, H, W)
+        self._coarse_lt = lt_c.reshape(ny, nx)
+        self._coarse_thin = thin_c.reshape(ny, nx)
         seg = np.zeros((H, W), np.int32)
 
         agents, labels, groups = self._agents(t)
@@ -276,8 +278,10 @@ class World:
         bg = ~on
         if bg.any():
             # Background pixels keep the coarse grid's surface attributes (nearest coarse sample).
-            lt |= bg & self._coarse_lt_full[v0:v1, u0:u1].ravel()
-            thin = np.where(bg, self._coarse_thin_full[v0:v1, u0:u1].ravel(), thin)
+            s_ = self.fast_stride
+            ri, ci = np.arange(v0, v1) // s_, np.arange(u0, u1) // s_
+            lt |= bg & self._coarse_lt[ri][:, ci].ravel()
+            thin = np.where(bg, self._coarse_thin[ri][:, ci].ravel(), thin)
         z = z.reshape(ys.size, xs.size).astype(np.float32)
         meas = self.stereo.apply(z, lt.reshape(z.shape), thin.reshape(z.shape), stride=1, y0=v0, x0=u0)
         depth_true[v0:v1, u0:u1] = z
@@ -343,9 +347,8 @@ def _upsample(a: np.ndarray, s: int, H: int, W: int) -> np.ndarray:
     """Nearest-neighbour upsampling of a strided grid back to (H, W)."""
     if s == 1:
         return np.ascontiguousarray(a[:H, :W])
+    out = np.repeat(np.repeat(a, s, axis=0), s, axis=1)
     ny, nx = a.shape
-    out = np.empty((ny * s, nx * s), a.dtype)
-    out.reshape(ny, s, nx, s)[...] = a[:, None, :, None]
     return out[:H, :W] if (ny * s != H or nx * s != W) else out
 
 
