@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["PoolRenderer", "egl_available"]
 
 PARK_Z = -100.0
+HIDDEN_GROUP = 5
 Z_NEAR = 0.05
 Z_FAR = 400.0
 
@@ -101,7 +102,7 @@ class PoolRenderer:
         parts = [
             '<mujoco model="nova-world"><compiler angle="radian"/><statistic extent="1" center="0 0 0"/>',
             f'<visual><global offwidth="{W}" offheight="{H}"/><map znear="{Z_NEAR}" zfar="{Z_FAR}"/>',
-            '<quality shadowsize="0" offsamples="0"/><headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
+            '<quality shadowsize="0" offsamples="0" numslices="16"/><headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
             '</visual><asset>',
             '<texture name="grid" type="2d" builtin="checker" rgb1="{0} {1} {2}" rgb2="{3} {4} {5}" width="256" '
             'height="256" mark="random" random="0.3" markrgb="0.2 0.2 0.2"/>'.format(
@@ -156,6 +157,9 @@ class PoolRenderer:
                 self.geom_label[gid(f"decoy{k}_{i}")] = k + 2
         self.geom_prim = np.full(m.ngeom + 1, -1, np.int64)
         self.renderer = mujoco.Renderer(m, H, W)
+        self.scene_option = mujoco.MjvOption()
+        self.scene_option.geomgroup[:] = 1
+        self.scene_option.geomgroup[HIDDEN_GROUP] = 0
         self.sun = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_LIGHT, "sun")
         self._sun_diffuse = m.light_diffuse[self.sun].copy()
         self._sun_ambient = m.light_ambient[self.sun].copy()
@@ -176,6 +180,8 @@ class PoolRenderer:
         for prims, mocap, geom in ((cyl, self.cyl_mocap, self.cyl_geom), (box, self.box_mocap, self.box_geom)):
             n = prims.size
             d.mocap_pos[mocap[n:]] = (0.0, 0.0, PARK_Z)
+            m.geom_group[geom[n:]] = HIDDEN_GROUP  # parked slots are not even added to the scene
+            m.geom_group[geom[:n]] = 0
             if n == 0:
                 continue
             d.mocap_pos[mocap[:n]] = obs.centre[prims]
@@ -210,7 +216,7 @@ class PoolRenderer:
         mj.mj_camlight(m, d)
         r = self.renderer
         t0 = time.perf_counter()
-        r.update_scene(d, camera="cam")
+        r.update_scene(d, camera="cam", scene_option=self.scene_option)
         rgb = r.render().copy() if self.draw_rgb else None
         r.enable_depth_rendering()
         depth = r.render().copy()
