@@ -269,6 +269,14 @@ def test_clearance_matches_analytic_distances():
     p[2] = 1.0
     assert w.clearance(p) <= 0.7 + 1e-9
     assert w.obstacles.distance(p)[i] == pytest.approx(0.7)
+    # The grid index is exact: same as the minimum over every primitive, anywhere (forest, inside and outside).
+    rng = np.random.default_rng(0)
+    for name in ("forest-trail", "building-transition"):
+        w = fast_world(name)
+        xy = w.target_path_xy()
+        for k in rng.integers(0, xy.shape[0], 60):
+            p = np.r_[xy[k] + rng.normal(0, 8, 2), rng.uniform(0, 12)]
+            assert w.clearance(p) == pytest.approx(w._clear_prims.distance(p).min(), abs=1e-12)
 
 
 def test_stereo_noise_grows_with_z_squared_and_range_limits():

@@ -11,7 +11,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["Primitives", "PrimitiveBuilder", "cast_rays", "pair_rays"]
+__all__ = ["ClearanceIndex", "Primitives", "PrimitiveBuilder", "cast_rays", "pair_rays"]
 
 CYLINDER = 0
 BOX = 1
@@ -59,21 +59,27 @@ class Primitives:
         )
 
     # ---------------------------------------------------------------- distances
-    def distance(self, p_W: np.ndarray) -> np.ndarray:
-        """Signed distance (m) from the point (3,) to every primitive's surface (negative inside). (N,)"""
+    def distance(self, p_W: np.ndarray, idx: Optional[np.ndarray] = None) -> np.ndarray:
+        """Signed distance (m) from the point (3,) to every primitive's surface (negative inside). (N,)
+
+        With `idx`, only to those primitives (same order as idx)."""
         p = np.asarray(p_W, dtype=np.float64).reshape(3)
-        d = p - self.centre
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        if idx is None:
+            centre, half, yaw, kind = self.centre, self.half, self.yaw, self.kind
+        else:
+            centre, half, yaw, kind = self.centre[idx], self.half[idx], self.yaw[idx], self.kind[idx]
+        d = p - centre
+        c, s = np.cos(yaw), np.sin(yaw)
         # Box: point in the box frame.
         lx = c * d[:, 0] + s * d[:, 1]
         ly = -s * d[:, 0] + c * d[:, 1]
-        q = np.stack([np.abs(lx), np.abs(ly), np.abs(d[:, 2])], axis=1) - self.half
+        q = np.stack([np.abs(lx), np.abs(ly), np.abs(d[:, 2])], axis=1) - half
         box = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
         # Vertical cylinder.
-        dr = np.hypot(d[:, 0], d[:, 1]) - self.half[:, 0]
-        dz = np.abs(d[:, 2]) - self.half[:, 2]
+        dr = np.hypot(d[:, 0], d[:, 1]) - half[:, 0]
+        dz = np.abs(d[:, 2]) - half[:, 2]
         cyl = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0)) + np.minimum(np.maximum(dr, dz), 0.0)
-        return np.where(self.kind == CYLINDER, cyl, box)
+        return np.where(kind == CYLINDER, cyl, box)
 
     def corners(self) -> np.ndarray:
         """The 8 corners of each primitive's bounding box (cylinders: their square prism). (N, 8, 3)"""
@@ -102,6 +108,38 @@ class Primitives:
             np.concatenate([p.rgba for p in parts]), np.concatenate([p.low_texture for p in parts]),
             np.concatenate([p.thin_m for p in parts]), cat,
         )
+
+
+class ClearanceIndex:
+    """Exact nearest-surface distance through a uniform grid of `cell` m squares.
+
+    Each cell lists the primitives whose footprint circle comes within `margin` of it. A query tests only its
+    cell's list; any primitive not listed is > margin away horizontally, so a result ≤ margin is exact, and a
+    larger one (or an empty cell) falls back to all primitives.
+    """
+
+    def __init__(self, prims: Primitives, cell: float = 8.0, margin: float = 8.0) -> None:
+        self.prims, self.cell, self.margin = prims, float(cell), float(margin)
+        buckets: dict = {}
+        r = prims.radius_xy + margin
+        lo = np.floor((prims.centre[:, :2] - r[:, None]) / cell).astype(np.int64)
+        hi = np.floor((prims.centre[:, :2] + r[:, None]) / cell).astype(np.int64)
+        for i in range(len(prims)):
+            for ix in range(lo[i, 0], hi[i, 0] + 1):
+                for iy in range(lo[i, 1], hi[i, 1] + 1):
+                    buckets.setdefault((ix, iy), []).append(i)
+        self._buckets = {k: np.array(v, np.int64) for k, v in buckets.items()}
+
+    def __call__(self, p: np.ndarray) -> float:
+        if len(self.prims) == 0:
+            return float("inf")
+        key = (int(np.floor(p[0] / self.cell)), int(np.floor(p[1] / self.cell)))
+        idx = self._buckets.get(key)
+        if idx is not None:
+            d = float(self.prims.distance(p, idx).min())
+            if d <= self.margin:
+                return d
+        return float(self.prims.distance(p).min())
 
 
 class PrimitiveBuilder:

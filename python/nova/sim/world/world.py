@@ -11,7 +11,7 @@ from nova.config import CameraConfig, ExtrinsicsConfig
 from nova.sensors import CameraFrame, SimTruth
 from nova.sim.world.missions import MISSIONS, TARGET_Z_REF, Mission, mannequin_primitives, target_primitives
 from nova.sim.world.path import TargetState
-from nova.sim.world.primitives import (PrimitiveBuilder, Primitives, cast_rays, first_hits, pair_rays,
+from nova.sim.world.primitives import (ClearanceIndex, PrimitiveBuilder, Primitives, cast_rays, first_hits, pair_rays,
                                        screen_rects)
 from nova.sim.world.stereo import StereoModel
 
@@ -83,6 +83,7 @@ class World:
             decoys.append(b.build())
         self._decoys = decoys
         self._clear_prims = Primitives.concat([self.obstacles] + decoys)
+        self._clearance = ClearanceIndex(self._clear_prims)
         self.stereo = StereoModel(camera.fx, camera.baseline_m, camera.depth_min_m, camera.depth_max_m,
                                   camera.height, camera.width, seed=self.seed)
         self.fast_stride = fast_stride
@@ -131,9 +132,7 @@ class World:
     def clearance(self, p_W: np.ndarray) -> float:
         """Distance (m) from the point to the nearest obstacle or decoy surface (ground and target excluded);
         negative inside an obstacle."""
-        p = _vec("p_W", p_W, 3)
-        d = self._clear_prims.distance(p)
-        return float(d.min()) if d.size else float("inf")
+        return self._clearance(_vec("p_W", p_W, 3))
 
     def camera_pose(self, p_WB: np.ndarray, q_WB: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Camera position p_WC (3,) and rotation R_WC (3, 3) (optical frame) of the drone pose."""
