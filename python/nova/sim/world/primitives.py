@@ -211,15 +211,21 @@ def cast_rays(o: np.ndarray, D: np.ndarray, prims: Primitives, ray: np.ndarray, 
     """
     if ray.size == 0:
         return np.zeros(0)
+    k = prims.kind[prim]
+    if np.any(k[1:] < k[:-1]):  # group the pairs by kind so each group is a slice, not a masked copy
+        order = np.argsort(k, kind="stable")
+        t = np.empty(ray.shape[0])
+        t[order] = cast_rays(o, D, prims, ray[order], prim[order], t_min)
+        return t
+    split = int(np.searchsorted(k, BOX))
     d = D[ray]
     c = prims.centre[prim]
     h = prims.half[prim]
-    k = prims.kind[prim]
     rel = o[None, :] - c  # origin relative to the centre
     t = np.full(ray.shape[0], np.inf)
 
-    cyl = k == CYLINDER
-    if cyl.any():
+    cyl = slice(0, split)
+    if split > 0:
         dc, rc, hc = d[cyl], rel[cyl], h[cyl]
         a = dc[:, 0] ** 2 + dc[:, 1] ** 2
         b = rc[:, 0] * dc[:, 0] + rc[:, 1] * dc[:, 1]
@@ -239,8 +245,8 @@ def cast_rays(o: np.ndarray, D: np.ndarray, prims: Primitives, ray: np.ndarray, 
                 best = np.where(ok & (tc < best), tc, best)
         t[cyl] = best
 
-    box = ~cyl
-    if box.any():
+    box = slice(split, ray.shape[0])
+    if split < ray.shape[0]:
         db, rb, hb = d[box], rel[box], h[box]
         yaw = prims.yaw[prim[box]]
         cs, sn = np.cos(yaw), np.sin(yaw)

@@ -70,6 +70,9 @@ class World:
         self.extrinsics = extrinsics
         self.R_BC = quat_to_matrix(np.asarray(extrinsics.q_BC))
         self.t_BC = np.asarray(extrinsics.t_BC, dtype=np.float64)
+        # Cylinders first, then boxes: the ray caster's pairs then come grouped by kind.
+        mission.obstacles = mission.obstacles.subset(np.argsort(mission.obstacles.kind, kind="stable"),
+                                                     with_category=True)
         self.obstacles = mission.obstacles
         self._obs_corners = self.obstacles.corners()
         self._obs_xy = self.obstacles.centre[:, :2]
