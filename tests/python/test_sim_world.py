@@ -10,8 +10,6 @@ from nova.sim.world import SCENARIOS, make_world
 from nova.sim.world.primitives import PrimitiveBuilder, cast_rays, first_hits, pair_rays
 from nova.sim.world.stereo import StereoModel
 
-pytest.importorskip("mujoco")
-
 
 def qmul(a, b):
     w1, x1, y1, z1 = a
@@ -350,6 +348,23 @@ def test_render_and_fast_mode_agree(name):
     assert both.mean() > 0.3 and np.median(rel) < 0.03
     st = w.render_stats
     assert st["frames"] == 1 and st["bodies"] == 320 and st["pool_used_max"] <= 320
+
+
+def test_the_hangar_is_dark_inside_when_rendered():
+    needs_egl()
+    w = make_world("building-transition", 0, render=True)
+    s = w.mission.summary
+    tr = w.mission.trajectory
+    means = []
+    for x in (s["x_in"] - 30.0, 0.5 * (s["x_in"] + s["x_out"])):
+        i = int(np.argmin(np.abs(tr.xy[:, 0] - x - w.d_safe_m)))
+        t = float(tr.t[i])
+        p, q = follow_pose(w, t)
+        f = w.observe(t, p, q)
+        means.append((f.rgb.mean(), f.sim_truth.illumination))
+    (out_rgb, out_l), (in_rgb, in_l) = means
+    assert out_l == 1.0 and in_l < 0.2
+    assert in_rgb < 0.5 * out_rgb
 
 
 def test_reduced_render_scale_and_no_rgb_keep_the_interface():
