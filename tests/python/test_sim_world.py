@@ -120,9 +120,10 @@ def test_mission_specifics():
         assert 0 < x - s["x_out"] < 15
 
 
+@pytest.mark.parametrize("seed", [0, 3])
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_path_leaves_room_for_the_target_and_the_follower(name):
-    w = fast_world(name)
+def test_path_leaves_room_for_the_target_and_the_follower(name, seed):
+    w = fast_world(name, seed)
     tr = w.mission.trajectory
     xy = tr.xy
     step = int(round(w.d_safe_m / 0.25))
