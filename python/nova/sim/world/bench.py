@@ -85,7 +85,8 @@ def main(argv: Optional[list] = None) -> int:
     head = "| scenario | obstacles | build s | fast ms (median / mean) | fast CPU ms |"
     sep = "|---|---:|---:|---:|---:|"
     if render:
-        head += " render ms (median / mean) | render CPU ms | GL ms | pool bodies | pool used (mean / max) | overflow frames |"
+        head += (" render ms (median / mean) | render CPU ms | GL ms | pool bodies | pool used (mean / max) |"
+                 " overflow frames |")
         sep += "---:|---:|---:|---:|---:|---:|"
     print(head)
     print(sep)

@@ -83,7 +83,8 @@ def _geom_xml(kind: int, centre, half, yaw: float, rgba, name: str) -> str:
         size = f"{half[0]:.4f} {half[2]:.4f}"
         return f'<geom name="{name}" type="cylinder" pos="{c}" size="{size}" rgba="{col}" contype="0" conaffinity="0"/>'
     size = " ".join(f"{v:.4f}" for v in half)
-    return f'<geom name="{name}" type="box" pos="{c}" quat="{q}" size="{size}" rgba="{col}" contype="0" conaffinity="0"/>'
+    return (f'<geom name="{name}" type="box" pos="{c}" quat="{q}" size="{size}" rgba="{col}" contype="0" '
+            'conaffinity="0"/>')
 
 
 class PoolRenderer:
@@ -102,7 +103,8 @@ class PoolRenderer:
         parts = [
             '<mujoco model="nova-world"><compiler angle="radian"/><statistic extent="1" center="0 0 0"/>',
             f'<visual><global offwidth="{W}" offheight="{H}"/><map znear="{Z_NEAR}" zfar="{Z_FAR}"/>',
-            '<quality shadowsize="0" offsamples="0" numslices="16"/><headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
+            '<quality shadowsize="0" offsamples="0" numslices="16"/>',
+            '<headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
             '</visual><asset>',
             '<texture name="grid" type="2d" builtin="checker" rgb1="{0} {1} {2}" rgb2="{3} {4} {5}" width="256" '
             'height="256" mark="random" random="0.3" markrgb="0.2 0.2 0.2"/>'.format(

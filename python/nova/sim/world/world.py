@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import time
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Tuple
 
 import numpy as np
 
 from nova.config import CameraConfig, ExtrinsicsConfig
 from nova.sensors import CameraFrame, SimTruth
-from nova.sim.world.missions import MISSIONS, TARGET_Z_REF, Mission, mannequin_primitives, target_primitives
+from nova.sim.world.missions import MISSIONS, Mission, mannequin_primitives, target_primitives
 from nova.sim.world.path import TargetState
 from nova.sim.world.primitives import (ClearanceIndex, PrimitiveBuilder, Primitives, cast_rays, first_hits, pair_rays,
                                        screen_rects)
@@ -359,5 +359,3 @@ def make_mission(name: str, seed: int) -> Mission:
         raise ValueError(f"unknown scenario {name!r}; expected one of {', '.join(MISSIONS)}")
     return MISSIONS[name](seed)
 
-
-_ = TARGET_Z_REF
