@@ -21,11 +21,13 @@ assert tuple(MISSIONS) == SCENARIOS
 def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConfig = CameraConfig(),
                extrinsics: ExtrinsicsConfig = ExtrinsicsConfig(), *, fast_stride: int = 8,
                pool_cylinders: int = 160, pool_boxes: int = 160, render_scale: float = 1.0,
-               render_rgb: bool = True) -> World:
+               render_rgb: bool = True, fast_window_px: int = 128) -> World:
     """Build mission `name` from `seed` (same seed ⇒ same world).
 
     render=True draws with MuJoCo offscreen (needs EGL or OSMesa, MUJOCO_GL defaults to egl); render=False is the
     fast mode (numpy ray casting, rgb is None). fast_stride: pixel spacing of the fast mode's coarse depth grid;
+    fast_window_px: the target's / decoys' window is ray-cast at full resolution up to this many pixels of
+    extent, and at every 2nd (3rd, …) pixel beyond, so a near target costs no more than a far one.
     pool_cylinders / pool_boxes: MuJoCo bodies re-placed around the camera each frame. render_scale ∈ {1, 0.5,
     0.25}: MuJoCo draws at that fraction of the resolution (intrinsics scaled) and the images are upsampled back to
     full size (4× / 16× less fill cost). render_rgb=False skips the RGB pass (frame.rgb is then None).
@@ -40,4 +42,4 @@ def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConf
     mission = make_mission(name, seed)
     return World(mission, seed, render, camera, extrinsics, fast_stride=fast_stride,
                  pool_cylinders=pool_cylinders, pool_boxes=pool_boxes, render_scale=render_scale,
-                 render_rgb=render_rgb)
+                 render_rgb=render_rgb, fast_window_px=fast_window_px)

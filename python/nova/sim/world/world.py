@@ -52,13 +52,16 @@ class World:
 
     def __init__(self, mission: Mission, seed: int, render: bool, camera: CameraConfig,
                  extrinsics: ExtrinsicsConfig, fast_stride: int = 8, pool_cylinders: int = 160,
-                 pool_boxes: int = 160, render_scale: float = 1.0, render_rgb: bool = True) -> None:
+                 pool_boxes: int = 160, render_scale: float = 1.0, render_rgb: bool = True,
+                 fast_window_px: int = 128) -> None:
         if not isinstance(camera, CameraConfig):
             raise TypeError(f"camera must be a CameraConfig, got {type(camera).__name__}")
         if not isinstance(extrinsics, ExtrinsicsConfig):
             raise TypeError(f"extrinsics must be an ExtrinsicsConfig, got {type(extrinsics).__name__}")
         if not (isinstance(fast_stride, int) and 1 <= fast_stride <= 32):
             raise ValueError(f"fast_stride must be an int in [1, 32], got {fast_stride!r}")
+        if not (isinstance(fast_window_px, int) and fast_window_px >= 16):
+            raise ValueError(f"fast_window_px must be an int ≥ 16, got {fast_window_px!r}")
         self.mission = mission
         self.name = mission.name
         self.seed = int(seed)
@@ -90,6 +93,7 @@ class World:
         self.stereo = StereoModel(camera.fx, camera.baseline_m, camera.depth_min_m, camera.depth_max_m,
                                   camera.height, camera.width, seed=self.seed)
         self.fast_stride = fast_stride
+        self.fast_window_px = fast_window_px
         s = fast_stride
         self._xs = np.arange(s / 2 - 0.5, camera.width, s)
         self._ys = np.arange(s / 2 - 0.5, camera.height, s)
@@ -157,15 +161,15 @@ class World:
         return near[vis], rects[vis], d[near[vis]]
 
     def _agents(self, t: float) -> Tuple[Primitives, np.ndarray, List[np.ndarray]]:
+        """Target and decoys as one table sorted by primitive kind, their labels, and each agent's rows."""
         tgt = self.target_primitives(t)
         parts = [tgt] + self._decoys
         labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
-        groups = []
-        start = 0
-        for p in parts:
-            groups.append(np.arange(start, start + len(p)))
-            start += len(p)
-        return Primitives.concat(parts), labels, groups
+        allp = Primitives.concat(parts)
+        order = np.argsort(allp.kind, kind="stable")
+        labels = labels[order]
+        groups = [np.nonzero(labels == k + 1)[0] for k in range(len(parts))]
+        return allp.subset(order), labels, groups
 
     # ------------------------------------------------------------------ observation
     def observe(self, t: float, p_WB: np.ndarray, q_WB: np.ndarray) -> CameraFrame:
@@ -220,18 +224,24 @@ class World:
             v1 = int(np.clip(np.ceil(r[:, 3].max()) + 3, 0, H))
             if u1 <= u0 or v1 <= v0:
                 continue
+            extent = max(r[:, 1].max() - r[:, 0].min(), r[:, 3].max() - r[:, 2].min())
+            sw = max(1, int(np.ceil(extent / self.fast_window_px)))
             self._cast_window(p_WC, R_WC, u0, u1, v0, v1, obs, rects, agents, labels, a_rects, a_vis,
-                              depth_true, depth_meas, seg)
+                              depth_true, depth_meas, seg, sw)
         return CameraFrame(t, None, depth_meas,
                            SimTruth(depth_true, seg, self.illumination(p_WC)))
 
     def _cast_window(self, p_WC, R_WC, u0, u1, v0, v1, obs, rects, agents, labels, a_rects, a_vis,
-                     depth_true, depth_meas, seg) -> None:
-        """Full-resolution pass over one agent's screen window: the agents first, then only the obstacles that
-        may occlude them, only at the agents' pixels; elsewhere the window keeps the coarse background."""
+                     depth_true, depth_meas, seg, sw: int = 1) -> None:
+        """Fine pass over one agent's screen window (every sw-th pixel, sw = 1: full resolution): the agents
+        first, then only the obstacles that may occlude them, only at the agents' pixels; elsewhere the window
+        keeps the coarse background."""
         cam = self.camera
-        xs = np.arange(u0, u1, dtype=np.float64)
-        ys = np.arange(v0, v1, dtype=np.float64)
+        # Window grid: every sw-th pixel (sw = 1 unless the agent is large on the image).
+        xi = np.minimum(np.arange(u0, u1, sw) + sw // 2, u1 - 1)
+        yi = np.minimum(np.arange(v0, v1, sw) + sw // 2, v1 - 1)
+        xs = np.arange(u0, u1, sw) + 0.5 * (sw - 1)
+        ys = np.arange(v0, v1, sw) + 0.5 * (sw - 1)
         gx, gy = np.meshgrid(xs, ys)
         D = np.stack([(gx.ravel() - cam.cx) / cam.fx, (gy.ravel() - cam.cy) / cam.fy, np.ones(gx.size)],
                      axis=1) @ R_WC.T
@@ -241,7 +251,7 @@ class World:
         ray, prim = pair_rays(a_rects[ai], xs, ys)
         tt = cast_rays(p_WC, D, ag, ray, prim)
         z_a, hit_a = first_hits(n, ray, prim, tt)
-        z_bg = depth_true[v0:v1, u0:u1].ravel()
+        z_bg = depth_true[yi][:, xi].ravel()
         # Agent in front of the (exact, full-resolution) ground; obstacles are tested exactly below.
         on = np.isfinite(z_a) & (z_a <= self._ground_t(p_WC, D))
         lab = labels[ai]
@@ -281,14 +291,18 @@ class World:
         if bg.any():
             # Background pixels keep the coarse grid's surface attributes (nearest coarse sample).
             s_ = self.fast_stride
-            ri, ci = np.arange(v0, v1) // s_, np.arange(u0, u1) // s_
+            ri, ci = yi // s_, xi // s_
             lt |= bg & self._coarse_lt[ri][:, ci].ravel()
             thin = np.where(bg, self._coarse_thin[ri][:, ci].ravel(), thin)
         z = z.reshape(ys.size, xs.size).astype(np.float32)
-        meas = self.stereo.apply(z, lt.reshape(z.shape), thin.reshape(z.shape), stride=1, y0=v0, x0=u0)
+        meas = self.stereo.apply(z, lt.reshape(z.shape), thin.reshape(z.shape), stride=sw, y0=v0, x0=u0)
+        lab_px = lab_px.reshape(z.shape)
+        if sw > 1:
+            hw, ww = v1 - v0, u1 - u0
+            z, meas, lab_px = (np.repeat(np.repeat(a, sw, 0), sw, 1)[:hw, :ww] for a in (z, meas, lab_px))
         depth_true[v0:v1, u0:u1] = z
         depth_meas[v0:v1, u0:u1] = meas
-        seg[v0:v1, u0:u1] = lab_px.reshape(z.shape)
+        seg[v0:v1, u0:u1] = lab_px
 
     @staticmethod
     def _ground_t(p_WC: np.ndarray, D: np.ndarray) -> np.ndarray:
