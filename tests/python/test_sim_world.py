@@ -317,6 +317,18 @@ def test_stereo_holes_on_low_texture_thin_structures_and_occlusion_shadows():
     assert np.all(out[:, :60] > 0.0) and np.all(out[:, 82:] > 0.0)
 
 
+def test_other_camera_sizes_give_frames_of_that_size():
+    cam = CameraConfig(width=650, height=470, cx=330.0, cy=240.0)
+    w = make_world("urban-maze", 0, render=False, camera=cam)
+    t = 8.0
+    p, q = follow_pose(w, t)
+    f = w.observe(t, p, q)
+    for a in (f.depth_m, f.sim_truth.depth_m, f.sim_truth.seg):
+        assert a.shape == (470, 650)
+    assert np.isfinite(f.sim_truth.depth_m[:, -1]).all()  # the overhanging last block column is filled
+    assert np.allclose(seg_box(f.sim_truth.seg), analytic_box(w, t, p, q), atol=1.5)
+
+
 def test_fast_observe_is_deterministic_per_seed():
     a = make_world("elevated-tracking", 2, render=False)
     b = make_world("elevated-tracking", 2, render=False)

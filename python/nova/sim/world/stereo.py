@@ -55,7 +55,7 @@ class StereoModel:
 
     def _fields(self, y0: int, x0: int, h: int, w: int, stride: int):
         k = int(self._rng.integers(self.s.bank))
-        oy, ox = self._rng.integers(0, self.s.pad, 2)
+        oy, ox = self._rng.integers(0, self.s.pad - 32, 2)  # 32 px spare for a grid overhanging the image
         sl = (k, slice(oy + y0, oy + y0 + h * stride, stride), slice(ox + x0, ox + x0 + w * stride, stride))
         return self._normal[sl], self._blob[sl]
 

@@ -95,8 +95,9 @@ class World:
         self.fast_stride = fast_stride
         self.fast_window_px = fast_window_px
         s = fast_stride
-        self._xs = np.arange(s / 2 - 0.5, camera.width, s)
-        self._ys = np.arange(s / 2 - 0.5, camera.height, s)
+        # Coarse grid: the centre of every s×s block (the last block may overhang the image).
+        self._xs = np.arange(-(-camera.width // s)) * s + (s / 2 - 0.5)
+        self._ys = np.arange(-(-camera.height // s)) * s + (s / 2 - 0.5)
         gx, gy = np.meshgrid(self._xs, self._ys)
         self._D_C_coarse = np.stack([(gx.ravel() - camera.cx) / camera.fx, (gy.ravel() - camera.cy) / camera.fy,
                                      np.ones(gx.size)], axis=1)
