@@ -10,9 +10,10 @@ from __future__ import annotations
 from nova.config import CameraConfig, ExtrinsicsConfig
 from nova.sim.world.missions import MISSIONS
 from nova.sim.world.path import TargetState
+from nova.sim.world.render import egl_available
 from nova.sim.world.world import World, make_mission
 
-__all__ = ["SCENARIOS", "TargetState", "World", "make_world"]
+__all__ = ["SCENARIOS", "TargetState", "World", "egl_available", "make_world"]
 
 SCENARIOS = ("urban-maze", "forest-trail", "building-transition", "elevated-tracking")
 assert tuple(MISSIONS) == SCENARIOS
