@@ -4,6 +4,7 @@ namespace py = pybind11;
 
 void bind_geometry(py::module_& m);
 void bind_estimation(py::module_& m);
+void bind_sim(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).";
@@ -14,4 +15,6 @@ PYBIND11_MODULE(_core, m) {
   bind_geometry(geometry);
   auto estimation = m.def_submodule("estimation", "Target-centric error-state UKF (IMU + vision + attitude).");
   bind_estimation(estimation);
+  auto sim = m.def_submodule("sim", "Simulator geometry: analytic ray casting and exact clearance.");
+  bind_sim(sim);
 }

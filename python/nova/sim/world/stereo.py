@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nova._core import sim as _native
+
 __all__ = ["StereoModel", "StereoSettings"]
 
 
@@ -52,6 +54,7 @@ class StereoModel:
         g /= g.std()
         self._blob = (0.5 * (1.0 + np.tanh(0.7978845608 * (g + 0.044715 * g ** 3)))).astype(np.float32)
         self._rng = np.random.default_rng([seed, 78])
+        self._native = True  # False: the numpy reference below (same noise fields, same float32 arithmetic)
 
     def _fields(self, y0: int, x0: int, h: int, w: int, stride: int):
         k = int(self._rng.integers(self.s.bank))
@@ -67,10 +70,16 @@ class StereoModel:
         pixel spacing of the grid (for the fast mode), (y0, x0) its top-left pixel in the full image.
         """
         h, w = z_true.shape
+        n, u = self._fields(y0, x0, h, w, stride)
+        st = self.s
+        if self._native:
+            return _native.stereo_apply(z_true, low_texture, thin_m, n, u, stride, self.fx, self.B, self.z_min,
+                                        self.z_max, st.sigma_disparity_px, st.low_texture_hole_base,
+                                        st.low_texture_hole_per_m, st.low_texture_hole_max, st.thin_min_px,
+                                        st.shadow_max_px)
         z = z_true.astype(np.float32, copy=True)
         finite = np.isfinite(z)
         z[~finite] = 0.0
-        n, u = self._fields(y0, x0, h, w, stride)
         fb = self.fx * self.B
         z2 = z * z
         out = z + z2 * np.float32(self.s.sigma_disparity_px / fb) * n

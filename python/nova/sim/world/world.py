@@ -7,6 +7,7 @@ from typing import Dict, List, Tuple
 
 import numpy as np
 
+from nova._core import sim as _native
 from nova.config import CameraConfig, ExtrinsicsConfig
 from nova.sensors import CameraFrame, SimTruth
 from nova.sim.world.missions import MISSIONS, Mission, mannequin_primitives, target_primitives
@@ -89,6 +90,13 @@ class World:
             decoys.append(b.build())
         self._decoys = decoys
         self._clear_prims = Primitives.concat([self.obstacles] + decoys)
+        # Native (C++) ray caster and clearance grid; `_native = False` selects the numpy reference implementation
+        # (same sampling, kept for the equivalence tests).
+        self._native = True
+        self._scene = _native.Scene(self.obstacles.kind, self.obstacles.centre, self.obstacles.half,
+                                    self.obstacles.yaw)
+        self._clear_scene = _native.Scene(self._clear_prims.kind, self._clear_prims.centre, self._clear_prims.half,
+                                          self._clear_prims.yaw)
         self._clearance = ClearanceIndex(self._clear_prims)
         self.stereo = StereoModel(camera.fx, camera.baseline_m, camera.depth_min_m, camera.depth_max_m,
                                   camera.height, camera.width, seed=self.seed)
@@ -140,7 +148,8 @@ class World:
     def clearance(self, p_W: np.ndarray) -> float:
         """Distance (m) from the point to the nearest obstacle or decoy surface (ground and target excluded);
         negative inside an obstacle."""
-        return self._clearance(_vec("p_W", p_W, 3))
+        p = _vec("p_W", p_W, 3)
+        return self._clear_scene.clearance(p) if self._native else self._clearance(p)
 
     def camera_pose(self, p_WB: np.ndarray, q_WB: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Camera position p_WC (3,) and rotation R_WC (3, 3) (optical frame) of the drone pose."""
@@ -154,9 +163,11 @@ class World:
 
     def visible_obstacles(self, p_WC: np.ndarray, R_WC: np.ndarray, radius: float = VIEW_RADIUS_M):
         """Indices of obstacles near the camera and in its view, with their screen rectangles."""
+        cam = self.camera
+        if self._native:
+            return self._scene.visible(p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height, radius)
         d = np.hypot(self._obs_xy[:, 0] - p_WC[0], self._obs_xy[:, 1] - p_WC[1]) - self._obs_rxy
         near = np.nonzero(d < radius)[0]
-        cam = self.camera
         rects, vis = screen_rects(self._obs_corners[near], p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, cam.width,
                                   cam.height)
         return near[vis], rects[vis], d[near[vis]]
@@ -196,12 +207,9 @@ class World:
         cam = self.camera
         H, W, s = cam.height, cam.width, self.fast_stride
         idx, rects, _ = self.visible_obstacles(p_WC, R_WC)
-        obs = self.obstacles.subset(idx) if idx.size < len(self.obstacles) else self.obstacles
+        obs = self.obstacles
         nx, ny = self._xs.shape[0], self._ys.shape[0]
-        D = self._D_C_coarse @ R_WC.T
-        ray, prim = pair_rays(rects, self._xs, self._ys)
-        tt = cast_rays(p_WC, D, obs, ray, prim)
-        depth_c, hit_c = first_hits(nx * ny, ray, prim, tt, self._ground_t(p_WC, D))
+        depth_c, hit_c = self._cast_grid(self._scene, obs, p_WC, R_WC, self._xs, self._ys, idx, rects)
         lt_c, thin_c = self._surface_attrs(obs, hit_c)
         z_c = depth_c.reshape(ny, nx)
         meas_c = self.stereo.apply(z_c, lt_c.reshape(ny, nx), thin_c.reshape(ny, nx), stride=s, y0=s // 2,
@@ -213,7 +221,16 @@ class World:
         seg = np.zeros((H, W), np.int32)
 
         agents, labels, groups = self._agents(t)
-        a_rects, a_vis = screen_rects(agents.corners(), p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, W, H)
+        if self._native:
+            a_scene = _native.Scene(agents.kind, agents.centre, agents.half, agents.yaw)
+            ai, ar, _ = a_scene.visible(p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, W, H, np.inf)
+            a_vis = np.zeros(len(agents), bool)
+            a_vis[ai] = True
+            a_rects = np.zeros((len(agents), 4))
+            a_rects[ai] = ar
+        else:
+            a_scene = None
+            a_rects, a_vis = screen_rects(agents.corners(), p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, W, H)
         shadow = self.stereo.s.shadow_max_px
         for g in groups:
             if not a_vis[g].any():
@@ -227,12 +244,33 @@ class World:
                 continue
             extent = max(r[:, 1].max() - r[:, 0].min(), r[:, 3].max() - r[:, 2].min())
             sw = max(1, int(np.ceil(extent / self.fast_window_px)))
-            self._cast_window(p_WC, R_WC, u0, u1, v0, v1, obs, rects, agents, labels, a_rects, a_vis,
+            self._cast_window(p_WC, R_WC, u0, u1, v0, v1, idx, rects, agents, a_scene, labels, a_rects, a_vis,
                               depth_true, depth_meas, seg, sw)
         return CameraFrame(t, None, depth_meas,
                            SimTruth(depth_true, seg, self.illumination(p_WC)))
 
-    def _cast_window(self, p_WC, R_WC, u0, u1, v0, v1, obs, rects, agents, labels, a_rects, a_vis,
+    def _cast_grid(self, scene, prims: Primitives, p_WC, R_WC, xs, ys, idx, rects, mask=None, ground=True):
+        """Nearest hit on the pixel grid xs × ys: z-depth (ny·nx,) and primitive index into `prims` (−1: ground or
+        nothing); candidate idx[k] is tested inside rects[k] (and where `mask`). Native, or the numpy reference."""
+        cam = self.camera
+        if self._native:
+            z, hit = scene.cast(p_WC, R_WC, cam.fx, cam.fy, cam.cx, cam.cy, xs, ys, idx, rects, mask, ground)
+            return z.ravel(), hit.ravel()
+        gx, gy = np.meshgrid(xs, ys)
+        D = np.stack([(gx.ravel() - cam.cx) / cam.fx, (gy.ravel() - cam.cy) / cam.fy, np.ones(gx.size)],
+                     axis=1) @ R_WC.T
+        ray, prim = pair_rays(rects, xs, ys)
+        if mask is not None:
+            keep = mask[ray]
+            ray, prim = ray[keep], prim[keep]
+        idx = np.asarray(idx, np.int64)
+        tt = cast_rays(p_WC, D, prims.subset(idx), ray, prim)
+        z, hit = first_hits(gx.size, ray, prim, tt, self._ground_t(p_WC, D) if ground else None)
+        if idx.size == 0:
+            return z, hit
+        return z, np.where(hit >= 0, idx[np.maximum(hit, 0)], -1)
+
+    def _cast_window(self, p_WC, R_WC, u0, u1, v0, v1, idx, rects, agents, a_scene, labels, a_rects, a_vis,
                      depth_true, depth_meas, seg, sw: int = 1) -> None:
         """Fine pass over one agent's screen window (every sw-th pixel, sw = 1: full resolution): the agents
         first, then only the obstacles that may occlude them, only at the agents' pixels; elsewhere the window
@@ -243,20 +281,14 @@ class World:
         yi = np.minimum(np.arange(v0, v1, sw) + sw // 2, v1 - 1)
         xs = np.arange(u0, u1, sw) + 0.5 * (sw - 1)
         ys = np.arange(v0, v1, sw) + 0.5 * (sw - 1)
-        gx, gy = np.meshgrid(xs, ys)
-        D = np.stack([(gx.ravel() - cam.cx) / cam.fx, (gy.ravel() - cam.cy) / cam.fy, np.ones(gx.size)],
-                     axis=1) @ R_WC.T
         n = xs.size * ys.size
         ai = np.nonzero(a_vis)[0]
-        ag = agents.subset(ai)
-        ray, prim = pair_rays(a_rects[ai], xs, ys)
-        tt = cast_rays(p_WC, D, ag, ray, prim)
-        z_a, hit_a = first_hits(n, ray, prim, tt)
+        # Agents against the (exact, full-resolution) ground: an agent pixel is one the agent wins (ties included);
+        # obstacles are tested exactly below.
+        z_a, hit_a = self._cast_grid(a_scene, agents, p_WC, R_WC, xs, ys, ai, a_rects[ai])
         z_bg = depth_true[yi][:, xi].ravel()
-        # Agent in front of the (exact, full-resolution) ground; obstacles are tested exactly below.
-        on = np.isfinite(z_a) & (z_a <= self._ground_t(p_WC, D))
-        lab = labels[ai]
-        lab_px = np.where(on, lab[np.maximum(hit_a, 0)], 0)
+        on = hit_a >= 0
+        lab_px = np.where(on, labels[np.maximum(hit_a, 0)], 0)
         z = np.where(on, z_a, z_bg)
         lt = np.zeros(n, bool)
         thin = np.zeros(n, np.float32)
@@ -267,7 +299,7 @@ class World:
             oi = np.nonzero(overlap)[0]
             if oi.size:
                 # Cull by the window's own view pyramid (a corner-vs-plane test) and by the agents' depth.
-                pc = (obs.subset(oi).corners() - p_WC) @ R_WC
+                pc = (self._obs_corners[idx[oi]] - p_WC) @ R_WC
                 x, y, zc = pc[..., 0], pc[..., 1], pc[..., 2]
                 out = (x < zc * ((u0 - 0.5 - cam.cx) / cam.fx)).all(axis=1)
                 out |= (x > zc * ((u1 - 0.5 - cam.cx) / cam.fx)).all(axis=1)
@@ -276,16 +308,12 @@ class World:
                 out |= zc.min(axis=1) > z_a[on].max()
                 oi = oi[~out]
             if oi.size:
-                occ = obs.subset(oi)
-                ray, prim = pair_rays(rects[oi], xs, ys)
-                keep = on[ray]
-                ray, prim = ray[keep], prim[keep]
-                tt = cast_rays(p_WC, D, occ, ray, prim)
-                z_o, hit_o = first_hits(n, ray, prim, tt)
+                z_o, hit_o = self._cast_grid(self._scene, self.obstacles, p_WC, R_WC, xs, ys, idx[oi], rects[oi],
+                                             mask=on, ground=False)
                 blocked = on & (z_o < z_a)
                 z = np.where(blocked, z_o, z)
                 lab_px = np.where(blocked, 0, lab_px)
-                lt2, thin2 = self._surface_attrs(occ, np.where(blocked, hit_o, -1))
+                lt2, thin2 = self._surface_attrs(self.obstacles, np.where(blocked, hit_o, -1))
                 lt |= lt2
                 thin = np.where(blocked, thin2, thin)
         bg = ~on
@@ -300,7 +328,7 @@ class World:
         lab_px = lab_px.reshape(z.shape)
         if sw > 1:
             hw, ww = v1 - v0, u1 - u0
-            z, meas, lab_px = (np.repeat(np.repeat(a, sw, 0), sw, 1)[:hw, :ww] for a in (z, meas, lab_px))
+            z, meas, lab_px = (_upsample(a, sw, hw, ww) for a in (z, meas, lab_px))
         depth_true[v0:v1, u0:u1] = z
         depth_meas[v0:v1, u0:u1] = meas
         seg[v0:v1, u0:u1] = lab_px
@@ -364,8 +392,10 @@ def _upsample(a: np.ndarray, s: int, H: int, W: int) -> np.ndarray:
     """Nearest-neighbour upsampling of a strided grid back to (H, W)."""
     if s == 1:
         return np.ascontiguousarray(a[:H, :W])
-    out = np.repeat(np.repeat(a, s, axis=0), s, axis=1)
     ny, nx = a.shape
+    out = np.empty((ny, s, nx, s), a.dtype)
+    out[...] = a[:, None, :, None]  # one pass (two np.repeat calls cost twice as much)
+    out = out.reshape(ny * s, nx * s)
     return out[:H, :W] if (ny * s != H or nx * s != W) else out
 
 

@@ -1,0 +1,290 @@
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common.hpp"
+#include "nova/sim/raycast.hpp"
+#include "nova/sim/stereo.hpp"
+
+namespace py = pybind11;
+using namespace nova;
+using namespace nova::sim;
+using nova::bind::as_f64;
+using nova::bind::ArrayF64;
+using nova::bind::shape_str;
+using nova::bind::vec;
+
+namespace {
+
+using ArrayI64 = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
+
+/// Integer array-like (bool/int dtypes only) as int64; TypeError for floats, strings, objects.
+ArrayI64 as_i64(const py::handle& obj, const char* name) {
+  if (obj.is_none()) throw py::type_error(std::string(name) + " must be an integer array, got None");
+  py::array raw = py::module_::import("numpy").attr("asarray")(obj);
+  const char kind = raw.dtype().kind();
+  if (kind != 'b' && kind != 'i' && kind != 'u') {
+    throw py::type_error(std::string(name) + " must hold integers, got dtype " + py::str(raw.dtype()).cast<std::string>());
+  }
+  return ArrayI64::ensure(raw);
+}
+
+ArrayF64 shaped(const py::handle& obj, const char* name, py::ssize_t n, py::ssize_t cols) {
+  ArrayF64 a = as_f64(obj, name);
+  const bool ok = cols == 0 ? (a.ndim() == 1 && (n < 0 || a.shape(0) == n))
+                            : (a.ndim() == 2 && a.shape(1) == cols && (n < 0 || a.shape(0) == n));
+  if (!ok) {
+    const std::string rows = n < 0 ? "N" : std::to_string(n);
+    throw py::value_error(std::string(name) + " must have shape (" + rows + (cols ? ", " + std::to_string(cols) : ",") +
+                          "), got " + shape_str(a));
+  }
+  return a;
+}
+
+Eigen::VectorXd ascending(const py::handle& obj, const char* name) {
+  ArrayF64 a = shaped(obj, name, -1, 0);
+  Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(a.data(), a.shape(0));
+  for (Eigen::Index i = 1; i < v.size(); ++i) {
+    if (!(v[i] > v[i - 1])) throw py::value_error(std::string(name) + " must be strictly increasing (pixel centres)");
+  }
+  return v;
+}
+
+Eigen::Matrix3d rotation(const py::object& R_WC) {
+  ArrayF64 R = as_f64(R_WC, "R_WC");
+  if (R.ndim() != 2 || R.shape(0) != 3 || R.shape(1) != 3) throw py::value_error("R_WC must have shape (3, 3), got " + shape_str(R));
+  return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R.data());
+}
+
+Scene make_scene(const py::object& kind, const py::object& centre, const py::object& half, const py::object& yaw,
+                 double cell_m, double margin_m) {
+  ArrayI64 k = as_i64(kind, "kind");
+  if (k.ndim() != 1) throw py::value_error("kind must have shape (N,), got " + shape_str(k));
+  const py::ssize_t n = k.shape(0);
+  ArrayF64 c = shaped(centre, "centre", n, 3);
+  ArrayF64 h = shaped(half, "half", n, 3);
+  ArrayF64 y = shaped(yaw, "yaw", n, 0);
+  std::vector<Primitive> prims(static_cast<std::size_t>(n));
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const std::int64_t ki = k.data()[i];
+    if (ki != 0 && ki != 1) {
+      throw py::value_error("kind[" + std::to_string(i) + "] must be 0 (cylinder) or 1 (box), got " + std::to_string(ki));
+    }
+    Primitive& p = prims[static_cast<std::size_t>(i)];
+    p.kind = ki == 0 ? PrimitiveKind::kCylinder : PrimitiveKind::kBox;
+    p.centre_W = Eigen::Map<const Eigen::Vector3d>(c.data() + 3 * i);
+    p.half = Eigen::Map<const Eigen::Vector3d>(h.data() + 3 * i);
+    p.yaw = y.data()[i];
+    if (!(p.half.minCoeff() > 0.0)) {
+      throw py::value_error("half[" + std::to_string(i) + "] must be > 0 in every axis (m)");
+    }
+  }
+  SceneSettings s;
+  s.cell_m = cell_m;
+  s.margin_m = margin_m;
+  return Scene(std::move(prims), s);
+}
+
+py::tuple cast(const Scene& scene, const py::object& p_WC, const py::object& R_WC, double fx, double fy, double cx,
+               double cy, const py::object& xs, const py::object& ys, const py::object& idx, const py::object& rects,
+               const py::object& mask, bool ground, double t_min) {
+  CastProblem pb;
+  pb.p_WC = vec<3>(p_WC, "p_WC");
+  pb.R_WC = rotation(R_WC);
+  pb.K.fx = fx;
+  pb.K.fy = fy;
+  pb.K.cx = cx;
+  pb.K.cy = cy;
+  pb.K.validate();
+  if (!std::isfinite(t_min) || t_min < 0.0) throw py::value_error("t_min must be finite and >= 0, got " + std::to_string(t_min));
+  pb.xs = ascending(xs, "xs");
+  pb.ys = ascending(ys, "ys");
+  ArrayI64 ix = as_i64(idx, "idx");
+  if (ix.ndim() != 1) throw py::value_error("idx must have shape (P,), got " + shape_str(ix));
+  const py::ssize_t P = ix.shape(0);
+  ArrayF64 rc = as_f64(rects, "rects", false);
+  if (!(rc.ndim() == 2 && rc.shape(0) == P && rc.shape(1) == 4) && !(P == 0 && rc.size() == 0)) {
+    throw py::value_error("rects must have shape (" + std::to_string(P) + ", 4) ([u0, u1, v0, v1] per idx), got " +
+                          shape_str(rc));
+  }
+  for (py::ssize_t i = 0; i < rc.size(); ++i)
+    if (std::isnan(rc.data()[i])) throw py::value_error("rects holds NaN at flat index " + std::to_string(i));
+  pb.idx.resize(P);
+  pb.rects.resize(P, 4);
+  for (py::ssize_t i = 0; i < P; ++i) {
+    const std::int64_t v = ix.data()[i];
+    if (v < 0 || v >= scene.size()) {
+      throw py::value_error("idx[" + std::to_string(i) + "] = " + std::to_string(v) + " is outside the scene of " +
+                            std::to_string(scene.size()) + " primitives");
+    }
+    pb.idx[i] = static_cast<int>(v);
+    for (int c = 0; c < 4; ++c) pb.rects(i, c) = rc.data()[4 * i + c];
+  }
+  const py::ssize_t nx = pb.xs.size(), ny = pb.ys.size();
+  if (!mask.is_none()) {
+    py::array raw = py::module_::import("numpy").attr("asarray")(mask);
+    if (raw.dtype().kind() != 'b') throw py::type_error("mask must be a bool array, got dtype " + py::str(raw.dtype()).cast<std::string>());
+    auto m = py::array_t<bool, py::array::c_style | py::array::forcecast>::ensure(raw);
+    if (m.size() != nx * ny) {
+      throw py::value_error("mask must have ny*nx = " + std::to_string(nx * ny) + " entries, got shape " + shape_str(m));
+    }
+    pb.mask.assign(m.data(), m.data() + m.size());
+  }
+  pb.ground = ground;
+  pb.t_min = t_min;
+  CastResult res;
+  {
+    py::gil_scoped_release release;
+    scene.cast(pb, res);
+  }
+  py::array_t<double> depth({ny, nx});
+  py::array_t<std::int32_t> hit({ny, nx});
+  std::copy(res.depth.data(), res.depth.data() + res.depth.size(), depth.mutable_data());
+  std::copy(res.hit.data(), res.hit.data() + res.hit.size(), hit.mutable_data());
+  return py::make_tuple(depth, hit);
+}
+
+using ArrayF32 = py::array_t<float, py::array::c_style | py::array::forcecast>;
+
+ArrayF32 image_f32(const py::handle& obj, const char* name, py::ssize_t h, py::ssize_t w) {
+  py::array raw = py::module_::import("numpy").attr("asarray")(obj);
+  const char kind = raw.dtype().kind();
+  if (kind != 'f' && kind != 'i' && kind != 'u' && kind != 'b') {
+    throw py::type_error(std::string(name) + " must hold real numbers, got dtype " + py::str(raw.dtype()).cast<std::string>());
+  }
+  ArrayF32 a = ArrayF32::ensure(raw);
+  if (a.ndim() != 2 || (h >= 0 && (a.shape(0) != h || a.shape(1) != w))) {
+    const std::string want = h >= 0 ? "(" + std::to_string(h) + ", " + std::to_string(w) + ")" : "(H, W)";
+    throw py::value_error(std::string(name) + " must have shape " + want + ", got " + shape_str(a));
+  }
+  return a;
+}
+
+py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_texture, const py::object& thin_m,
+                                const py::object& normal, const py::object& blob, int stride, double fx,
+                                double baseline_m, double z_min, double z_max, double sigma_disparity_px,
+                                double hole_base, double hole_per_m, double hole_max, double thin_min_px,
+                                int shadow_max_px) {
+  ArrayF32 z = image_f32(z_true, "z_true", -1, -1);
+  const py::ssize_t h = z.shape(0), w = z.shape(1);
+  if (h == 0 || w == 0) throw py::value_error("z_true must not be empty, got shape " + shape_str(z));
+  py::array lt_raw = py::module_::import("numpy").attr("asarray")(low_texture);
+  if (lt_raw.dtype().kind() != 'b') {
+    throw py::type_error("low_texture must be a bool array, got dtype " + py::str(lt_raw.dtype()).cast<std::string>());
+  }
+  auto lt = py::array_t<bool, py::array::c_style | py::array::forcecast>::ensure(lt_raw);
+  if (lt.ndim() != 2 || lt.shape(0) != h || lt.shape(1) != w) {
+    throw py::value_error("low_texture must have shape (" + std::to_string(h) + ", " + std::to_string(w) + "), got " +
+                          shape_str(lt));
+  }
+  ArrayF32 th = image_f32(thin_m, "thin_m", h, w);
+  ArrayF32 n = image_f32(normal, "normal", h, w);
+  ArrayF32 u = image_f32(blob, "blob", h, w);
+  if (stride < 1) throw py::value_error("stride must be >= 1, got " + std::to_string(stride));
+  if (!(fx > 0.0) || !(baseline_m > 0.0) || !std::isfinite(fx) || !std::isfinite(baseline_m)) {
+    throw py::value_error("fx and baseline_m must be finite and > 0");
+  }
+  if (!(z_min >= 0.0) || !(z_max > z_min) || !std::isfinite(z_max)) {
+    throw py::value_error("need 0 <= z_min < z_max (finite), got z_min=" + std::to_string(z_min) + ", z_max=" +
+                          std::to_string(z_max));
+  }
+  if (shadow_max_px < 0) throw py::value_error("shadow_max_px must be >= 0");
+  StereoSettings s;
+  s.fx = static_cast<float>(fx);
+  s.fb = static_cast<float>(fx * baseline_m);
+  s.noise_gain = static_cast<float>(sigma_disparity_px / (fx * baseline_m));
+  s.z_min = static_cast<float>(z_min);
+  s.z_max = static_cast<float>(z_max);
+  s.hole_base = static_cast<float>(hole_base);
+  s.hole_per_m = static_cast<float>(hole_per_m);
+  s.hole_max = static_cast<float>(hole_max);
+  s.thin_min_px = static_cast<float>(thin_min_px);
+  s.shadow_max_px = shadow_max_px;
+  py::array_t<float> out({h, w});
+  std::vector<float> disparity(static_cast<std::size_t>(h * w));
+  StereoImage im;
+  im.h = static_cast<int>(h);
+  im.w = static_cast<int>(w);
+  im.stride = stride;
+  im.z_true = z.data();
+  im.low_texture = reinterpret_cast<const std::uint8_t*>(lt.data());
+  im.thin_m = th.data();
+  im.normal = n.data();
+  im.blob = u.data();
+  im.field_row_stride = static_cast<long>(w);
+  im.field_col_stride = 1;
+  im.out = out.mutable_data();
+  im.disparity = disparity.data();
+  {
+    py::gil_scoped_release release;
+    apply_stereo(s, im);
+  }
+  return out;
+}
+
+}  // namespace
+
+void bind_sim(py::module_& m) {
+  py::class_<Scene>(m, "Scene",
+                    "Vertical cylinders (kind 0: radius half[0], half-height half[2]) and yaw-rotated boxes (kind 1)\n"
+                    "in the world frame W (z up, ground z = 0), with an exact uniform-grid clearance index.")
+      .def(py::init(&make_scene), py::arg("kind"), py::arg("centre"), py::arg("half"), py::arg("yaw"),
+           py::arg("cell_m") = 8.0, py::arg("margin_m") = 8.0,
+           "kind (N,) 0/1, centre (N, 3) m, half (N, 3) m (> 0), yaw (N,) rad; clearance grid cell and margin (m).")
+      .def("__len__", &Scene::size)
+      .def("clearance", [](const Scene& s, const py::object& p_W) { return s.clearance(vec<3>(p_W, "p_W")); },
+           py::arg("p_W"), "Distance (m) from p_W to the nearest surface, negative inside (+inf: empty scene).")
+      .def("distance",
+           [](const Scene& s, const py::object& p_W) {
+             const Eigen::Vector3d p = vec<3>(p_W, "p_W");
+             py::array_t<double> out(static_cast<py::ssize_t>(s.size()));
+             for (int i = 0; i < s.size(); ++i) out.mutable_data()[i] = s.distance(i, p);
+             return out;
+           },
+           py::arg("p_W"), "Signed distance (m) from p_W to every primitive's surface, (N,).")
+      .def("visible",
+           [](const Scene& s, const py::object& p_WC, const py::object& R_WC, double fx, double fy, double cx,
+              double cy, int width, int height, double radius_m, double z_near) {
+             const Eigen::Vector3d p = vec<3>(p_WC, "p_WC");
+             const Eigen::Matrix3d R = rotation(R_WC);
+             geometry::PinholeIntrinsics K{fx, fy, cx, cy, width, height};
+             K.validate();
+             if (!(radius_m >= 0.0) || std::isnan(radius_m)) throw py::value_error("radius_m must be >= 0");
+             if (!(z_near > 0.0) || !std::isfinite(z_near)) throw py::value_error("z_near must be finite and > 0");
+             Eigen::VectorXi idx;
+             PixelRects rects;
+             Eigen::VectorXd dist;
+             const int n = s.visible(p, R, K, radius_m, z_near, idx, rects, dist);
+             py::array_t<std::int64_t> oi(n);
+             py::array_t<double> orc({static_cast<py::ssize_t>(n), static_cast<py::ssize_t>(4)});
+             py::array_t<double> od(n);
+             for (int i = 0; i < n; ++i) {
+               oi.mutable_data()[i] = idx[i];
+               od.mutable_data()[i] = dist[i];
+               for (int c = 0; c < 4; ++c) orc.mutable_data()[4 * i + c] = rects(i, c);
+             }
+             return py::make_tuple(oi, orc, od);
+           },
+           py::arg("p_WC"), py::arg("R_WC"), py::arg("fx"), py::arg("fy"), py::arg("cx"), py::arg("cy"),
+           py::arg("width"), py::arg("height"), py::arg("radius_m") = 45.0, py::arg("z_near") = 0.05,
+           "Primitives that may be visible from the camera p_WC, R_WC: footprint within radius_m (m) and bounding\n"
+           "corners on the width x height image (near-plane clipped). Returns (idx (P,) int64 ascending, rects (P, 4)\n"
+           "[u0, u1, v0, v1] px clipped to [-2, max(W, H) + 2], dist (P,) m horizontal distance to the footprint).")
+      .def("cast", &cast, py::arg("p_WC"), py::arg("R_WC"), py::arg("fx"), py::arg("fy"), py::arg("cx"), py::arg("cy"),
+           py::arg("xs"), py::arg("ys"), py::arg("idx"), py::arg("rects"), py::arg("mask") = py::none(),
+           py::arg("ground") = true, py::arg("t_min") = 0.05,
+           "Ray-cast the pixel grid (xs (nx,), ys (ny,) ascending pixel centres) from the camera pose p_WC, R_WC\n"
+           "(optical frame). Candidate idx[k] is tested on the pixels inside rects[k] = [u0, u1, v0, v1] (and in\n"
+           "mask (ny*nx,) bool if given); ground: the plane z = 0 is a surface. Returns (depth (ny, nx) float64 z-depth\n"
+           "m, +inf = nothing; hit (ny, nx) int32 scene index, -1 = ground or nothing).");
+
+  m.def("stereo_apply", &stereo_apply, py::arg("z_true"), py::arg("low_texture"), py::arg("thin_m"),
+        py::arg("normal"), py::arg("blob"), py::arg("stride"), py::arg("fx"), py::arg("baseline_m"), py::arg("z_min"),
+        py::arg("z_max"), py::arg("sigma_disparity_px"), py::arg("hole_base"), py::arg("hole_per_m"),
+        py::arg("hole_max"), py::arg("thin_min_px"), py::arg("shadow_max_px"),
+        "D455-like stereo depth (float32 (h, w), 0 = invalid) of the true depth z_true (h, w) m (inf = nothing),\n"
+        "sampled every `stride` px: noise z + z^2 sigma_d/(fx B) * normal, holes where low_texture and\n"
+        "blob < min(hole_base + hole_per_m z, hole_max), thin_m (m) narrower than thin_min_px on the image,\n"
+        "outside [z_min, z_max], and in the occlusion shadow (d_{j+k} - d_j >= k stride + 1, k <= shadow_max_px /\n"
+        "stride). normal, blob: (h, w) pre-drawn fields. The kernel of nova.sim.world.stereo.StereoModel.apply.");
+}
