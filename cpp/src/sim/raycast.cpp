@@ -260,20 +260,26 @@ void Scene::cast(const CastProblem& pb, CastResult& out) const {
   const Eigen::Vector3d& o = pb.p_WC;
   const Eigen::Matrix3d& R = pb.R_WC;
   const geometry::PinholeIntrinsics& K = pb.K;
-  // Ray direction D = R_WC (x̂, ŷ, 1): the hit parameter t is the z-depth. Rays are rebuilt per pixel (cheap).
-  auto dir = [&](long r) {
-    const double a = (pb.xs[r % nx] - K.cx) / K.fx, b = (pb.ys[r / nx] - K.cy) / K.fy;
-    return Eigen::Vector3d(R(0, 0) * a + R(0, 1) * b + R(0, 2), R(1, 0) * a + R(1, 1) * b + R(1, 2),
-                           R(2, 0) * a + R(2, 1) * b + R(2, 2));
+  // Ray direction D = R_WC (x̂, ŷ, 1) = (R x̂ e_x + R ŷ e_y) + R e_z: the hit parameter t is the z-depth.
+  if (out.col_W.cols() != nx) out.col_W.resize(3, nx);
+  if (out.row_W.cols() != ny) out.row_W.resize(3, ny);
+  for (long i = 0; i < nx; ++i) out.col_W.col(i) = R.col(0) * ((pb.xs[i] - K.cx) / K.fx);
+  for (long j = 0; j < ny; ++j) out.row_W.col(j) = R.col(1) * ((pb.ys[j] - K.cy) / K.fy);
+  const Eigen::Vector3d ez = R.col(2);
+  auto dir = [&](long i, long j) -> Eigen::Vector3d {
+    return Eigen::Vector3d(out.col_W(0, i) + out.row_W(0, j) + ez.x(), out.col_W(1, i) + out.row_W(1, j) + ez.y(),
+                           out.col_W(2, i) + out.row_W(2, j) + ez.z());
   };
-  for (long r = 0; r < n; ++r) {
-    double g = kInf;
-    if (pb.ground) {
-      const Eigen::Vector3d d = dir(r);
-      if (d.z() < -1e-9 && o.z() > 0.0) g = -o.z() / d.z();
+  for (long j = 0; j < ny; ++j) {
+    for (long i = 0; i < nx; ++i) {
+      double g = kInf;
+      if (pb.ground) {
+        const double dz = out.col_W(2, i) + out.row_W(2, j) + ez.z();
+        if (dz < -1e-9 && o.z() > 0.0) g = -o.z() / dz;
+      }
+      out.depth[j * nx + i] = g;
+      out.hit[j * nx + i] = -1;
     }
-    out.depth[r] = g;
-    out.hit[r] = -1;
   }
   const bool masked = !pb.mask.empty();
   for (Eigen::Index k = 0; k < pb.idx.size(); ++k) {
@@ -285,7 +291,7 @@ void Scene::cast(const CastProblem& pb, CastResult& out) const {
       for (long i = i0; i < i1; ++i) {
         const long r = j * nx + i;
         if (masked && !pb.mask[static_cast<std::size_t>(r)]) continue;
-        const double t = ray_hit(id, o, dir(r), pb.t_min);
+        const double t = ray_hit(id, o, dir(i, j), pb.t_min);
         if (t <= out.depth[r] && std::isfinite(t)) {
           out.depth[r] = t;
           out.hit[r] = id;

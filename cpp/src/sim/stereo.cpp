@@ -41,7 +41,11 @@ void apply_stereo(const StereoSettings& s, const StereoImage& im) {
   for (int r = 0; r < im.h; ++r) {
     const float* d = im.disparity + static_cast<long>(r) * w;
     float* out = im.out + static_cast<long>(r) * w;
-    for (int j = 0; j + 1 < w; ++j) {
+    // Only pixels up to K left of a disparity jump (> 1 px between neighbours) can be in a shadow.
+    int next_jump = w;  // smallest m ≥ j with d[m+1] − d[m] > 1
+    for (int j = w - 2; j >= 0; --j) {
+      if (d[j + 1] - d[j] > 1.0f) next_jump = j;
+      if (next_jump - j >= K) continue;
       const int kmax = std::min(K, w - 1 - j);
       for (int k = 1; k <= kmax; ++k) {
         if (d[j + k] - d[j] >= static_cast<float>(k * im.stride) + 1.0f) {

@@ -51,6 +51,7 @@ struct CastProblem {
 struct CastResult {
   Eigen::VectorXd depth;
   Eigen::VectorXi hit;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> col_W, row_W;  ///< workspace: R_WC·(x̂, 0, 0) per column, R_WC·(0, ŷ, 0) per row
 };
 
 /// The primitive table, its uniform clearance grid, and the casting kernels. Immutable after construction.

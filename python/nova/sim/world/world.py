@@ -286,7 +286,7 @@ class World:
         # Agents against the (exact, full-resolution) ground: an agent pixel is one the agent wins (ties included);
         # obstacles are tested exactly below.
         z_a, hit_a = self._cast_grid(a_scene, agents, p_WC, R_WC, xs, ys, ai, a_rects[ai])
-        z_bg = depth_true[yi][:, xi].ravel()
+        z_bg = (depth_true[v0:v1, u0:u1] if sw == 1 else depth_true[yi][:, xi]).ravel()
         on = hit_a >= 0
         lab_px = np.where(on, labels[np.maximum(hit_a, 0)], 0)
         z = np.where(on, z_a, z_bg)
@@ -393,9 +393,7 @@ def _upsample(a: np.ndarray, s: int, H: int, W: int) -> np.ndarray:
     if s == 1:
         return np.ascontiguousarray(a[:H, :W])
     ny, nx = a.shape
-    out = np.empty((ny, s, nx, s), a.dtype)
-    out[...] = a[:, None, :, None]  # one pass (two np.repeat calls cost twice as much)
-    out = out.reshape(ny * s, nx * s)
+    out = np.repeat(np.repeat(a, s, axis=1), s, axis=0)  # columns first: the row repeat is then a block copy
     return out[:H, :W] if (ny * s != H or nx * s != W) else out
 
 
