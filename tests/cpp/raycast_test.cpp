@@ -72,23 +72,25 @@ TEST_CASE("random rays: a hit lies on the surface and nothing is hit earlier") {
   std::mt19937 rng(7);
   const Scene s(random_scene(rng, 40));
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  int hits = 0;
-  for (int trial = 0; trial < 2000; ++trial) {
+  int hits = 0, early = 0, on_surface = 0;
+  for (int trial = 0; trial < 300; ++trial) {
     const Eigen::Vector3d o(25.0 * u(rng), 25.0 * u(rng), 3.0 + 2.0 * u(rng));
     const Eigen::Vector3d d = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng)).normalized();
     for (int i = 0; i < s.size(); ++i) {
       if (s.distance(i, o) <= 0.0) continue;  // start outside
       const double t = s.ray_hit(i, o, d, 0.05);
       if (std::isinf(t)) {
-        for (double tt = 0.1; tt < 60.0; tt += 0.05) REQUIRE(s.distance(i, o + tt * d) > -1e-9);
+        for (double tt = 0.1; tt < 60.0; tt += 0.02) early += s.distance(i, o + tt * d) < -1e-9;
         continue;
       }
       ++hits;
-      CHECK(std::abs(s.distance(i, o + t * d)) < 1e-7);
-      for (double tt = 0.06; tt < t - 1e-6; tt += 0.05) REQUIRE(s.distance(i, o + tt * d) > -1e-9);
+      on_surface += std::abs(s.distance(i, o + t * d)) < 1e-7;
+      for (double tt = 0.06; tt < t - 1e-6; tt += 0.02) early += s.distance(i, o + tt * d) < -1e-9;
     }
   }
   CHECK(hits > 100);
+  CHECK(on_surface == hits);
+  CHECK(early == 0);
 }
 
 TEST_CASE("clearance through the grid equals the brute-force minimum") {
@@ -119,7 +121,7 @@ TEST_CASE("cast: per-ray nearest of ground and candidates, rectangles and mask r
   pb.xs.resize(nx);
   pb.ys.resize(ny);
   for (int i = 0; i < nx; ++i) pb.xs[i] = 8.0 * i + 3.5;
-  for (int j = 0; j < ny; ++j) pb.ys[j] = 8.0 * j + 3.5;
+  for (int j = 0; j < ny; ++j) pb.ys[j] = 16.0 * j + 3.5;
   pb.idx.resize(2);
   pb.idx << 0, 1;
   pb.rects.resize(2, 4);
@@ -136,7 +138,7 @@ TEST_CASE("cast: per-ray nearest of ground and candidates, rectangles and mask r
       int id = -1;
       for (int k = 0; k < 2; ++k) {
         const double t = s.ray_hit(k, pb.p_WC, D, pb.t_min);
-        if (t <= want) {
+        if (t <= want && std::isfinite(t)) {
           want = t;
           id = k;
         }

@@ -4,5 +4,6 @@ NOVA native core: geometry, perception kernels, estimation and control (C++17, E
 from __future__ import annotations
 from . import geometry
 from . import estimation
-__all__: list[str] = ['estimation', 'geometry']
+from . import sim
+__all__: list[str] = ['estimation', 'geometry', 'sim']
 __version__: str = '0.1.0'
