@@ -178,8 +178,18 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
                           shape_str(lt));
   }
   ArrayF32 th = image_f32(thin_m, "thin_m", h, w);
-  ArrayF32 n = image_f32(normal, "normal", h, w);
-  ArrayF32 u = image_f32(blob, "blob", h, w);
+  // The noise fields are strided views into the pre-drawn banks: read them in place when they share strides.
+  auto n = py::array_t<float>::ensure(normal);
+  auto u = py::array_t<float>::ensure(blob);
+  if (!n || !u || n.ndim() != 2 || u.ndim() != 2 || n.shape(0) != h || n.shape(1) != w || u.shape(0) != h ||
+      u.shape(1) != w) {
+    throw py::value_error("normal and blob must be float32 arrays of shape (" + std::to_string(h) + ", " +
+                          std::to_string(w) + ")");
+  }
+  if (n.strides(0) != u.strides(0) || n.strides(1) != u.strides(1) || n.strides(0) % 4 || n.strides(1) % 4) {
+    n = py::array_t<float>(py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(n));
+    u = py::array_t<float>(py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(u));
+  }
   if (stride < 1) throw py::value_error("stride must be >= 1, got " + std::to_string(stride));
   if (!(fx > 0.0) || !(baseline_m > 0.0) || !std::isfinite(fx) || !std::isfinite(baseline_m)) {
     throw py::value_error("fx and baseline_m must be finite and > 0");
@@ -211,8 +221,8 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
   im.thin_m = th.data();
   im.normal = n.data();
   im.blob = u.data();
-  im.field_row_stride = static_cast<long>(w);
-  im.field_col_stride = 1;
+  im.field_row_stride = static_cast<long>(n.strides(0) / 4);
+  im.field_col_stride = static_cast<long>(n.strides(1) / 4);
   im.out = out.mutable_data();
   im.disparity = disparity.data();
   {

@@ -1,7 +1,7 @@
 """Cost of observing the simulated world: `python -m nova.sim.world.bench [--frames N] [--no-render]`.
 
 A camera d_safe behind the target follows it along each mission; the table gives ms per frame in the fast mode
-(numpy ray casting) and in render mode (MuJoCo, three passes: RGB, depth, segmentation), with the pool's use.
+(native ray casting; `--numpy` for the numpy reference implementation) and in render mode (MuJoCo, three passes: RGB, depth, segmentation), with the pool's use.
 """
 
 from __future__ import annotations
@@ -30,12 +30,15 @@ def _follow(w, t: float):
     return p, q
 
 
-def bench(names, frames: int, render: bool, render_scale: float = 1.0, render_rgb: bool = True) -> List[dict]:
+def bench(names, frames: int, render: bool, render_scale: float = 1.0, render_rgb: bool = True,
+          numpy_reference: bool = False) -> List[dict]:
     rows = []
     for name in names:
         t0 = time.perf_counter()
         fast = make_world(name, 0, render=False)
         build_s = time.perf_counter() - t0
+        if numpy_reference:
+            fast._native = fast.stereo._native = False
         tr = fast.mission.trajectory
         ts = np.linspace(tr.wait_s + 1.0, tr.duration_s - 2.0, frames)
         c0 = time.process_time()
@@ -65,6 +68,8 @@ def main(argv: Optional[list] = None) -> int:
     ap.add_argument("--render-scale", type=float, choices=(1.0, 0.5, 0.25), default=1.0,
                     help="MuJoCo draws at this fraction of 640×480 (default 1)")
     ap.add_argument("--no-rgb", action="store_true", help="skip the RGB pass (depth + segmentation only)")
+    ap.add_argument("--numpy", action="store_true",
+                    help="fast mode through the numpy reference implementation instead of the native ray caster")
     args = ap.parse_args(argv)
     if args.frames < 1:
         ap.error("--frames must be ≥ 1")
@@ -77,10 +82,11 @@ def main(argv: Optional[list] = None) -> int:
         if not ok:
             print(f"render mode skipped: {why}")
             render = False
-    rows = bench(args.scenario or SCENARIOS, args.frames, render, args.render_scale, not args.no_rgb)
+    rows = bench(args.scenario or SCENARIOS, args.frames, render, args.render_scale, not args.no_rgb, args.numpy)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"{args.frames} frames per scenario along the follow path, 640×480, {os.cpu_count()} CPUs, "
-          f"load average {load:.1f} (CPU ms = this process's CPU time per frame, all threads)"
+          f"load average {load:.1f} (CPU ms = this process's CPU time per frame, all threads); fast mode: "
+          f"{'numpy reference' if args.numpy else 'native'}"
           + (f"; render scale {args.render_scale}, rgb {'off' if args.no_rgb else 'on'}" if render else ""))
     head = "| scenario | obstacles | build s | fast ms (median / mean) | fast CPU ms |"
     sep = "|---|---:|---:|---:|---:|"

@@ -89,6 +89,19 @@ class World:
             mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
             decoys.append(b.build())
         self._decoys = decoys
+        # Agents (target + decoys) as one table sorted by kind; per frame only the target's rows move.
+        parts = [self._target_local] + decoys
+        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
+        allp = Primitives.concat(parts)
+        order = np.argsort(allp.kind, kind="stable")
+        self._agent_table = allp.subset(order)
+        self._agent_labels = labels[order]
+        self._agent_label_of_hit = np.concatenate([[0], self._agent_labels]).astype(np.int32)  # index hit + 1
+        self._agent_groups = [np.nonzero(self._agent_labels == k + 1)[0] for k in range(len(parts))]
+        self._agent_tgt = self._agent_groups[0]
+        # Surface attributes by obstacle hit index + 1 (0: ground or nothing).
+        self._lt_of_hit = np.concatenate([[False], self.obstacles.low_texture]).astype(bool)
+        self._thin_of_hit = np.concatenate([[0.0], self.obstacles.thin_m]).astype(np.float32)
         self._clear_prims = Primitives.concat([self.obstacles] + decoys)
         # Native (C++) ray caster and clearance grid; `_native = False` selects the numpy reference implementation
         # (same sampling, kept for the equivalence tests).
@@ -174,14 +187,16 @@ class World:
 
     def _agents(self, t: float) -> Tuple[Primitives, np.ndarray, List[np.ndarray]]:
         """Target and decoys as one table sorted by primitive kind, their labels, and each agent's rows."""
-        tgt = self.target_primitives(t)
-        parts = [tgt] + self._decoys
-        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
-        allp = Primitives.concat(parts)
-        order = np.argsort(allp.kind, kind="stable")
-        labels = labels[order]
-        groups = [np.nonzero(labels == k + 1)[0] for k in range(len(parts))]
-        return allp.subset(order), labels, groups
+        st = self.target_state(t)
+        tab, rows = self._agent_table, self._agent_tgt
+        c, s = np.cos(st.yaw), np.sin(st.yaw)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        centre = tab.centre.copy()
+        yaw = tab.yaw.copy()
+        centre[rows] = tab.centre[rows] @ R.T + np.array([st.p_W[0], st.p_W[1], 0.0])  # as Primitives.transformed
+        yaw[rows] += st.yaw
+        agents = Primitives(tab.kind, centre, tab.half, yaw, tab.rgba, tab.low_texture, tab.thin_m, [])
+        return agents, self._agent_labels, self._agent_groups
 
     # ------------------------------------------------------------------ observation
     def observe(self, t: float, p_WB: np.ndarray, q_WB: np.ndarray) -> CameraFrame:
@@ -210,7 +225,7 @@ class World:
         obs = self.obstacles
         nx, ny = self._xs.shape[0], self._ys.shape[0]
         depth_c, hit_c = self._cast_grid(self._scene, obs, p_WC, R_WC, self._xs, self._ys, idx, rects)
-        lt_c, thin_c = self._surface_attrs(obs, hit_c)
+        lt_c, thin_c = self._lt_of_hit[hit_c + 1], self._thin_of_hit[hit_c + 1]
         z_c = depth_c.reshape(ny, nx)
         meas_c = self.stereo.apply(z_c, lt_c.reshape(ny, nx), thin_c.reshape(ny, nx), stride=s, y0=s // 2,
                                    x0=s // 2)
@@ -288,10 +303,9 @@ class World:
         z_a, hit_a = self._cast_grid(a_scene, agents, p_WC, R_WC, xs, ys, ai, a_rects[ai])
         z_bg = (depth_true[v0:v1, u0:u1] if sw == 1 else depth_true[yi][:, xi]).ravel()
         on = hit_a >= 0
-        lab_px = np.where(on, labels[np.maximum(hit_a, 0)], 0)
+        lab_px = self._agent_label_of_hit[hit_a + 1]
         z = np.where(on, z_a, z_bg)
-        lt = np.zeros(n, bool)
-        thin = np.zeros(n, np.float32)
+        lt, thin = None, None  # surface attributes of the obstacles blocking agent pixels
         if on.any():
             # Occluders: obstacles overlapping the window whose nearest corner is closer than the farthest agent hit.
             overlap = (rects[:, 1] >= u0 - 0.5) & (rects[:, 0] <= u1 - 0.5) & (rects[:, 3] >= v0 - 0.5) & (
@@ -313,16 +327,18 @@ class World:
                 blocked = on & (z_o < z_a)
                 z = np.where(blocked, z_o, z)
                 lab_px = np.where(blocked, 0, lab_px)
-                lt2, thin2 = self._surface_attrs(self.obstacles, np.where(blocked, hit_o, -1))
-                lt |= lt2
-                thin = np.where(blocked, thin2, thin)
-        bg = ~on
-        if bg.any():
-            # Background pixels keep the coarse grid's surface attributes (nearest coarse sample).
-            s_ = self.fast_stride
-            ri, ci = yi // s_, xi // s_
-            lt |= bg & self._coarse_lt[ri][:, ci].ravel()
-            thin = np.where(bg, self._coarse_thin[ri][:, ci].ravel(), thin)
+                hit_b = np.where(blocked, hit_o, -1) + 1
+                lt, thin = self._lt_of_hit[hit_b], self._thin_of_hit[hit_b]
+        # Background pixels keep the coarse grid's surface attributes (nearest coarse sample); agent pixels have
+        # none unless an obstacle blocks them.
+        s_ = self.fast_stride
+        ri, ci = yi // s_, xi // s_
+        lt_bg = self._coarse_lt[ri][:, ci].ravel()
+        thin_bg = self._coarse_thin[ri][:, ci].ravel()
+        if lt is None:
+            lt, thin = lt_bg & ~on, np.where(on, np.float32(0.0), thin_bg)
+        else:
+            lt, thin = np.where(on, lt, lt_bg), np.where(on, thin, thin_bg)
         z = z.reshape(ys.size, xs.size).astype(np.float32)
         meas = self.stereo.apply(z, lt.reshape(z.shape), thin.reshape(z.shape), stride=sw, y0=v0, x0=u0)
         lab_px = lab_px.reshape(z.shape)
@@ -338,14 +354,6 @@ class World:
         with np.errstate(divide="ignore", invalid="ignore"):
             tg = -p_WC[2] / D[:, 2]
         return np.where((D[:, 2] < -1e-9) & (p_WC[2] > 0), tg, np.inf)
-
-    @staticmethod
-    def _surface_attrs(prims: Primitives, hit: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        if len(prims) == 0:
-            return np.zeros(hit.shape, bool), np.zeros(hit.shape, np.float32)
-        h = np.maximum(hit, 0)
-        ok = hit >= 0
-        return ok & prims.low_texture[h], np.where(ok, prims.thin_m[h], 0.0).astype(np.float32)
 
     # ------------------------------------------------------------------ plots and stats
     def plot_obstacles(self, ax) -> None:
