@@ -5,6 +5,7 @@
 #include "common.hpp"
 #include "nova/sim/raycast.hpp"
 #include "nova/sim/stereo.hpp"
+#include "nova/sim/upsample.hpp"
 
 namespace py = pybind11;
 using namespace nova;
@@ -232,6 +233,38 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
   return out;
 }
 
+template <typename T>
+bool upsample_typed(const py::array& src, py::array& dst, int stride) {
+  if (!py::isinstance<py::array_t<T>>(src) || !py::isinstance<py::array_t<T>>(dst)) return false;
+  if (!src.dtype().is(dst.dtype())) throw py::type_error("src and dst must have the same dtype");
+  if (src.ndim() != 2 || dst.ndim() != 2) throw py::value_error("src and dst must be 2-D");
+  if (src.strides(1) != static_cast<py::ssize_t>(sizeof(T)) || dst.strides(1) != static_cast<py::ssize_t>(sizeof(T)) ||
+      src.strides(0) % static_cast<py::ssize_t>(sizeof(T)) || dst.strides(0) % static_cast<py::ssize_t>(sizeof(T))) {
+    throw py::value_error("src and dst need contiguous rows (a row slice of a C-contiguous array)");
+  }
+  if (!dst.writeable()) throw py::value_error("dst is read-only");
+  const T* in = static_cast<const T*>(src.data());
+  T* out = static_cast<T*>(dst.mutable_data());
+  upsample_nearest<T>(in, src.shape(0), src.shape(1), src.strides(0) / static_cast<py::ssize_t>(sizeof(T)), out,
+                      dst.shape(0), dst.shape(1), dst.strides(0) / static_cast<py::ssize_t>(sizeof(T)), stride);
+  return true;
+}
+
+void upsample_into(const py::object& src_obj, const py::object& dst_obj, int stride) {
+  if (!py::isinstance<py::array>(src_obj) || !py::isinstance<py::array>(dst_obj)) {
+    throw py::type_error("src and dst must be numpy arrays");
+  }
+  py::array src = py::reinterpret_borrow<py::array>(src_obj);
+  py::array dst = py::reinterpret_borrow<py::array>(dst_obj);
+  if (stride < 1) throw py::value_error("stride must be >= 1, got " + std::to_string(stride));
+  if (upsample_typed<float>(src, dst, stride) || upsample_typed<std::int32_t>(src, dst, stride) ||
+      upsample_typed<double>(src, dst, stride)) {
+    return;
+  }
+  throw py::type_error("upsample_into supports float32, float64 and int32 arrays, got " +
+                       py::str(src.dtype()).cast<std::string>());
+}
+
 }  // namespace
 
 void bind_sim(py::module_& m) {
@@ -288,6 +321,10 @@ void bind_sim(py::module_& m) {
            "mask (ny*nx,) bool if given); ground: the plane z = 0 is a surface. Returns (depth (ny, nx) float64 z-depth\n"
            "m, +inf = nothing; hit (ny, nx) int32 scene index, -1 = ground or nothing).");
 
+  m.def("upsample_into", &upsample_into, py::arg("src"), py::arg("dst"), py::arg("stride"),
+        "Nearest-neighbour upsampling in place: dst[r, c] = src[r // stride, c // stride] (float32, float64 or\n"
+        "int32; dst may be a row slice of a larger C-contiguous array; src must cover ceil(H/stride) x\n"
+        "ceil(W/stride)).");
   m.def("stereo_apply", &stereo_apply, py::arg("z_true"), py::arg("low_texture"), py::arg("thin_m"),
         py::arg("normal"), py::arg("blob"), py::arg("stride"), py::arg("fx"), py::arg("baseline_m"), py::arg("z_min"),
         py::arg("z_max"), py::arg("sigma_disparity_px"), py::arg("hole_base"), py::arg("hole_per_m"),

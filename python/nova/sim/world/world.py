@@ -229,8 +229,8 @@ class World:
         z_c = depth_c.reshape(ny, nx)
         meas_c = self.stereo.apply(z_c, lt_c.reshape(ny, nx), thin_c.reshape(ny, nx), stride=s, y0=s // 2,
                                    x0=s // 2)
-        depth_true = _upsample(z_c.astype(np.float32), s, H, W)
-        depth_meas = _upsample(meas_c, s, H, W)
+        depth_true = _upsample(z_c.astype(np.float32), s, H, W, self._native)
+        depth_meas = _upsample(meas_c, s, H, W, self._native)
         self._coarse_lt = lt_c.reshape(ny, nx)
         self._coarse_thin = thin_c.reshape(ny, nx)
         seg = np.zeros((H, W), np.int32)
@@ -342,6 +342,11 @@ class World:
         z = z.reshape(ys.size, xs.size).astype(np.float32)
         meas = self.stereo.apply(z, lt.reshape(z.shape), thin.reshape(z.shape), stride=sw, y0=v0, x0=u0)
         lab_px = lab_px.reshape(z.shape)
+        if sw > 1 and self._native:
+            _native.upsample_into(z, depth_true[v0:v1, u0:u1], sw)
+            _native.upsample_into(meas, depth_meas[v0:v1, u0:u1], sw)
+            _native.upsample_into(lab_px, seg[v0:v1, u0:u1], sw)
+            return
         if sw > 1:
             hw, ww = v1 - v0, u1 - u0
             z, meas, lab_px = (_upsample(a, sw, hw, ww) for a in (z, meas, lab_px))
@@ -396,10 +401,14 @@ class World:
         return out
 
 
-def _upsample(a: np.ndarray, s: int, H: int, W: int) -> np.ndarray:
+def _upsample(a: np.ndarray, s: int, H: int, W: int, native: bool = False) -> np.ndarray:
     """Nearest-neighbour upsampling of a strided grid back to (H, W)."""
     if s == 1:
         return np.ascontiguousarray(a[:H, :W])
+    if native:
+        out = np.empty((H, W), a.dtype)
+        _native.upsample_into(np.ascontiguousarray(a), out, s)
+        return out
     ny, nx = a.shape
     out = np.repeat(np.repeat(a, s, axis=1), s, axis=0)  # columns first: the row repeat is then a block copy
     return out[:H, :W] if (ny * s != H or nx * s != W) else out
