@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Scene', 'stereo_apply']
+__all__: list[str] = ['Scene', 'stereo_apply', 'upsample_into']
 class Scene:
     """
     Vertical cylinders (kind 0: radius half[0], half-height half[2]) and yaw-rotated boxes (kind 1)
@@ -45,4 +45,10 @@ def stereo_apply(z_true: typing.Any, low_texture: typing.Any, thin_m: typing.Any
     blob < min(hole_base + hole_per_m z, hole_max), thin_m (m) narrower than thin_min_px on the image,
     outside [z_min, z_max], and in the occlusion shadow (d_{j+k} - d_j >= k stride + 1, k <= shadow_max_px /
     stride). normal, blob: (h, w) pre-drawn fields. The kernel of nova.sim.world.stereo.StereoModel.apply.
+    """
+def upsample_into(src: typing.Any, dst: typing.Any, stride: typing.SupportsInt | typing.SupportsIndex) -> None:
+    """
+    Nearest-neighbour upsampling in place: dst[r, c] = src[r // stride, c // stride] (float32, float64 or
+    int32; dst may be a row slice of a larger C-contiguous array; src must cover ceil(H/stride) x
+    ceil(W/stride)).
     """

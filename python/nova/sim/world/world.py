@@ -110,7 +110,7 @@ class World:
                                     self.obstacles.yaw)
         self._clear_scene = _native.Scene(self._clear_prims.kind, self._clear_prims.centre, self._clear_prims.half,
                                           self._clear_prims.yaw)
-        self._clearance = ClearanceIndex(self._clear_prims)
+        self._clearance_ref = None  # numpy ClearanceIndex, built on first use of the reference path
         self.stereo = StereoModel(camera.fx, camera.baseline_m, camera.depth_min_m, camera.depth_max_m,
                                   camera.height, camera.width, seed=self.seed)
         self.fast_stride = fast_stride
@@ -162,7 +162,11 @@ class World:
         """Distance (m) from the point to the nearest obstacle or decoy surface (ground and target excluded);
         negative inside an obstacle."""
         p = _vec("p_W", p_W, 3)
-        return self._clear_scene.clearance(p) if self._native else self._clearance(p)
+        if self._native:
+            return self._clear_scene.clearance(p)
+        if self._clearance_ref is None:
+            self._clearance_ref = ClearanceIndex(self._clear_prims)
+        return self._clearance_ref(p)
 
     def camera_pose(self, p_WB: np.ndarray, q_WB: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Camera position p_WC (3,) and rotation R_WC (3, 3) (optical frame) of the drone pose."""
