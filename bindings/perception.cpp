@@ -1,0 +1,426 @@
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "common.hpp"
+#include "nova/geometry/quaternion.hpp"
+#include "nova/perception/perception.hpp"
+
+namespace py = pybind11;
+using namespace nova;
+using namespace nova::perception;
+using nova::bind::shape_str;
+using nova::bind::vec;
+
+namespace {
+
+using ArrayF32 = py::array_t<float, py::array::c_style>;
+
+/// A 2-D map of reals as C-contiguous float32: passed through untouched (zero copy) when it already is one,
+/// converted otherwise. TypeError for non-numeric dtypes, ValueError for a wrong or empty shape.
+ArrayF32 map_arg(const py::handle& obj, const char* name) {
+  if (obj.is_none()) throw py::type_error(std::string(name) + " must be a 2-D float32 array, got None");
+  if (ArrayF32::check_(obj)) {
+    auto a = py::reinterpret_borrow<ArrayF32>(obj);
+    if (a.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got " + shape_str(a));
+    if (a.shape(0) == 0 || a.shape(1) == 0) throw py::value_error(std::string(name) + " is empty: " + shape_str(a));
+    return a;
+  }
+  py::array raw = py::module_::import("numpy").attr("asarray")(obj);
+  const char kind = raw.dtype().kind();
+  if (kind != 'i' && kind != 'u' && kind != 'f') {
+    throw py::type_error(std::string(name) + " must hold real numbers (float32 preferred), got dtype " +
+                         py::str(raw.dtype()).cast<std::string>());
+  }
+  if (raw.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got " + shape_str(raw));
+  if (raw.shape(0) == 0 || raw.shape(1) == 0) throw py::value_error(std::string(name) + " is empty: " + shape_str(raw));
+  auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(raw);
+  if (!a) throw py::type_error(std::string(name) + " could not be converted to float32");
+  return a;
+}
+
+ImageView view(const ArrayF32& a) {
+  return ImageView{a.data(), static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1))};
+}
+
+PixelBox box_arg(const py::handle& obj) {
+  const Eigen::Vector4d b = vec<4>(obj, "box (cx, cy, w, h)");
+  if (b(2) < 0.0 || b(3) < 0.0) {
+    throw py::value_error("box size must be >= 0 px, got w=" + std::to_string(b(2)) + ", h=" + std::to_string(b(3)));
+  }
+  return PixelBox{b(0), b(1), b(2), b(3)};
+}
+
+HistogramEstimate estimate_arg(const std::string& s) {
+  if (s == "bin_mean") return HistogramEstimate::BinMean;
+  if (s == "bin_centre" || s == "bin_center") return HistogramEstimate::BinCentre;
+  throw py::value_error("estimate must be 'bin_mean' or 'bin_centre', got '" + s + "'");
+}
+const char* to_string(HistogramEstimate e) { return e == HistogramEstimate::BinMean ? "bin_mean" : "bin_centre"; }
+
+RobustLoss robust_arg(const std::string& s) {
+  if (s == "none") return RobustLoss::None;
+  if (s == "huber") return RobustLoss::Huber;
+  throw py::value_error("robust must be 'none' or 'huber', got '" + s + "'");
+}
+
+CorridorCentre corridor_arg(const std::string& s) {
+  if (s == "optical_axis") return CorridorCentre::OpticalAxis;
+  if (s == "velocity") return CorridorCentre::Velocity;
+  throw py::value_error("corridor must be 'optical_axis' or 'velocity', got '" + s + "'");
+}
+
+py::object opt(bool ok, double v) { return ok ? py::object(py::float_(v)) : py::object(py::none()); }
+
+py::array_t<double> rows3(const std::vector<ObstaclePoint>& pts, Vec3 ObstaclePoint::*member) {
+  py::array_t<double> out({static_cast<py::ssize_t>(pts.size()), static_cast<py::ssize_t>(3)});
+  double* d = out.mutable_data();
+  for (size_t i = 0; i < pts.size(); ++i)
+    for (int j = 0; j < 3; ++j) d[3 * i + j] = (pts[i].*member)(j);
+  return out;
+}
+
+template <typename T, typename F>
+py::array_t<T> column(const std::vector<ObstaclePoint>& pts, F f) {
+  py::array_t<T> out({static_cast<py::ssize_t>(pts.size())});
+  T* d = out.mutable_data();
+  for (size_t i = 0; i < pts.size(); ++i) d[i] = f(pts[i]);
+  return out;
+}
+
+}  // namespace
+
+void bind_perception(py::module_& m) {
+  // ---------------------------------------------------------------- histogram depth
+  py::class_<HistogramSettings>(m, "HistogramSettings", "Histogram-mode depth settings (bins start at min_depth_m).")
+      .def(py::init([](double bin_m, double min_depth_m, double max_depth_m, const std::string& estimate) {
+             HistogramSettings s{bin_m, min_depth_m, max_depth_m, estimate_arg(estimate)};
+             s.validate();
+             return s;
+           }),
+           py::arg("bin_m") = 0.15, py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
+           py::arg("estimate") = "bin_mean")
+      .def_readonly("bin_m", &HistogramSettings::bin_m)
+      .def_readonly("min_depth_m", &HistogramSettings::min_depth_m)
+      .def_readonly("max_depth_m", &HistogramSettings::max_depth_m)
+      .def_property_readonly("estimate", [](const HistogramSettings& s) { return to_string(s.estimate); })
+      .def_property_readonly("bin_count", &HistogramSettings::bin_count);
+
+  py::class_<DepthEstimate>(m, "HistogramDepth",
+                            "A target-depth estimate. `depth_m` is None (never 0 or NaN) when `valid` is False; "
+                            "`status` says why: 'ok', 'box_outside' or 'no_valid_pixel'.")
+      .def_property_readonly("valid", &DepthEstimate::valid)
+      .def_property_readonly("status", [](const DepthEstimate& e) { return to_string(e.status); })
+      .def_property_readonly("depth_m", [](const DepthEstimate& e) { return opt(e.valid(), e.depth_m); },
+                             "Depth along the optical axis (m), or None.")
+      .def_readonly("count", &DepthEstimate::count, "Samples behind the estimate (modal bin for the histogram).")
+      .def_readonly("n_valid", &DepthEstimate::n_valid, "Valid samples inside the clipped box.")
+      .def_readonly("fraction", &DepthEstimate::fraction, "count / n_valid: confidence of the mode (0 when invalid).")
+      .def("__bool__", &DepthEstimate::valid)
+      .def("__repr__", [](const DepthEstimate& e) {
+        return std::string("HistogramDepth(status='") + to_string(e.status) + "', depth_m=" +
+               (e.valid() ? std::to_string(e.depth_m) : std::string("None")) + ", count=" + std::to_string(e.count) +
+               ", n_valid=" + std::to_string(e.n_valid) + ", fraction=" + std::to_string(e.fraction) + ")";
+      });
+
+  py::class_<HistogramDepthEstimator>(m, "HistogramDepthEstimator",
+                                      "Histogram-mode depth with a preallocated bin workspace (no allocation per call).")
+      .def(py::init<const HistogramSettings&>(), py::arg("settings") = HistogramSettings())
+      .def_property_readonly("settings", &HistogramDepthEstimator::settings)
+      .def(
+          "estimate",
+          [](HistogramDepthEstimator& est, const py::object& depth, const py::object& box) {
+            ArrayF32 d = map_arg(depth, "depth");
+            const PixelBox b = box_arg(box);
+            py::gil_scoped_release nogil;
+            return est.estimate(view(d), b);
+          },
+          py::arg("depth"), py::arg("box"),
+          "Modal depth of the valid pixels of depth (H, W) metres inside box (cx, cy, w, h) px.");
+
+  m.def(
+      "histogram_depth",
+      [](const py::object& depth, const py::object& box, double bin_m, double min_depth_m, double max_depth_m,
+         const std::string& estimate) {
+        HistogramSettings s{bin_m, min_depth_m, max_depth_m, estimate_arg(estimate)};
+        s.validate();
+        ArrayF32 d = map_arg(depth, "depth");
+        const PixelBox b = box_arg(box);
+        HistogramDepthEstimator est(s);
+        py::gil_scoped_release nogil;
+        return est.estimate(view(d), b);
+      },
+      py::arg("depth"), py::arg("box"), py::arg("bin_m") = 0.15, py::arg("min_depth_m") = 0.3,
+      py::arg("max_depth_m") = 20.0, py::arg("estimate") = "bin_mean",
+      "Histogram-mode target depth (seed: histogram-based mode filtering). depth: (H, W) metres (0, negative, NaN, "
+      "inf are invalid); box: (cx, cy, w, h) px, clipped to the image. estimate: 'bin_mean' (mean of the modal "
+      "bin's samples) or 'bin_centre'.");
+  m.def(
+      "center_pixel_depth",
+      [](const py::object& depth, const py::object& box, double min_depth_m, double max_depth_m) {
+        ArrayF32 d = map_arg(depth, "depth");
+        return center_pixel_depth(view(d), box_arg(box), min_depth_m, max_depth_m);
+      },
+      py::arg("depth"), py::arg("box"), py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
+      "Baseline: the depth of the pixel (floor(cx), floor(cy)) at the box centre.");
+  m.def(
+      "mean_depth",
+      [](const py::object& depth, const py::object& box, double min_depth_m, double max_depth_m) {
+        ArrayF32 d = map_arg(depth, "depth");
+        const PixelBox b = box_arg(box);
+        py::gil_scoped_release nogil;
+        return mean_depth(view(d), b, min_depth_m, max_depth_m);
+      },
+      py::arg("depth"), py::arg("box"), py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
+      "Baseline: the mean of the valid depths inside the box.");
+
+  // ---------------------------------------------------------------- speckle filter
+  m.def(
+      "speckle_labels",
+      [](const py::object& depth, int max_px, double max_diff_m, double min_depth_m, double max_depth_m) {
+        ArrayF32 d = map_arg(depth, "depth");
+        SpeckleFilter f(SpeckleSettings{max_px, max_diff_m});
+        int removed;
+        {
+          py::gil_scoped_release nogil;
+          removed = f.apply(view(d), min_depth_m, max_depth_m);
+        }
+        py::array_t<std::uint8_t> out({d.shape(0), d.shape(1)});
+        std::copy(f.labels(), f.labels() + d.size(), out.mutable_data());
+        return py::make_tuple(out, removed);
+      },
+      py::arg("depth"), py::arg("max_px") = 40, py::arg("max_diff_m") = 0.3, py::arg("min_depth_m") = 0.3,
+      py::arg("max_depth_m") = 20.0,
+      "Speckle filter labels (H, W) uint8: 1 invalid, 2 kept, 3 removed speckle; and the number removed.");
+
+  // ---------------------------------------------------------------- depth completion
+  py::class_<DepthCompletionSettings>(m, "DepthCompletionSettings",
+                                      "Depth completion settings (fx and baseline_m are set by DepthCompletion).")
+      .def(py::init([](double epsilon, double min_depth_m, double max_depth_m, int min_valid_px, int speckle_max_px,
+                       double speckle_max_diff_m, const std::string& robust, double huber_delta_px,
+                       int robust_iterations, double smoothing_alpha, double fx, double baseline_m) {
+             DepthCompletionSettings s;
+             s.epsilon = epsilon;
+             s.min_depth_m = min_depth_m;
+             s.max_depth_m = max_depth_m;
+             s.min_valid_px = min_valid_px;
+             s.speckle = SpeckleSettings{speckle_max_px, speckle_max_diff_m};
+             s.robust = robust_arg(robust);
+             s.huber_delta_px = huber_delta_px;
+             s.robust_iterations = robust_iterations;
+             s.smoothing_alpha = smoothing_alpha;
+             s.fx = fx;
+             s.baseline_m = baseline_m;
+             s.validate();
+             return s;
+           }),
+           py::arg("epsilon") = 1e-6, py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
+           py::arg("min_valid_px") = 200, py::arg("speckle_max_px") = 40, py::arg("speckle_max_diff_m") = 0.3,
+           py::arg("robust") = "huber", py::arg("huber_delta_px") = 1.0, py::arg("robust_iterations") = 3,
+           py::arg("smoothing_alpha") = 0.1, py::arg("fx") = 325.2, py::arg("baseline_m") = 0.095)
+      .def_readonly("epsilon", &DepthCompletionSettings::epsilon)
+      .def_readonly("min_depth_m", &DepthCompletionSettings::min_depth_m)
+      .def_readonly("max_depth_m", &DepthCompletionSettings::max_depth_m)
+      .def_readonly("min_valid_px", &DepthCompletionSettings::min_valid_px)
+      .def_property_readonly("speckle_max_px", [](const DepthCompletionSettings& s) { return s.speckle.max_px; })
+      .def_property_readonly("speckle_max_diff_m",
+                             [](const DepthCompletionSettings& s) { return s.speckle.max_diff_m; })
+      .def_property_readonly("robust", [](const DepthCompletionSettings& s) { return to_string(s.robust); })
+      .def_readonly("huber_delta_px", &DepthCompletionSettings::huber_delta_px)
+      .def_readonly("robust_iterations", &DepthCompletionSettings::robust_iterations)
+      .def_readonly("smoothing_alpha", &DepthCompletionSettings::smoothing_alpha)
+      .def_readonly("fx", &DepthCompletionSettings::fx)
+      .def_readonly("baseline_m", &DepthCompletionSettings::baseline_m);
+
+  py::class_<FitReport>(m, "FitReport",
+                        "Outcome of one completion. status: 'ok', 'too_few_pixels', 'singular', 'non_monotonic'; "
+                        "source of the applied coefficients: 'fit', 'linear_fallback', 'last_good', 'none'.")
+      .def_property_readonly("status", [](const FitReport& r) { return to_string(r.status); })
+      .def_property_readonly("source", [](const FitReport& r) { return to_string(r.source); })
+      .def_property_readonly("used_last_good",
+                             [](const FitReport& r) { return r.source == CoefficientSource::LastGood; })
+      .def_property_readonly("has_coefficients", &FitReport::has_coefficients)
+      .def_property_readonly("a", [](const FitReport& r) { return opt(r.has_coefficients(), r.applied.a); },
+                             "Applied a of Δ_abs = a·Δ_rel² + b·Δ_rel + c (smoothed), None without coefficients.")
+      .def_property_readonly("b", [](const FitReport& r) { return opt(r.has_coefficients(), r.applied.b); })
+      .def_property_readonly("c", [](const FitReport& r) { return opt(r.has_coefficients(), r.applied.c); })
+      .def_property_readonly(
+          "frame_fit",
+          [](const FitReport& r) -> py::object {
+            if (r.status != FitStatus::Ok && r.status != FitStatus::NonMonotonic) return py::none();
+            return py::make_tuple(r.frame_fit.a, r.frame_fit.b, r.frame_fit.c);
+          },
+          "This frame's own quadratic (a, b, c) before smoothing, None when no fit was possible.")
+      .def_property_readonly("residual", [](const FitReport& r) { return opt(r.has_coefficients(), r.residual_px); },
+                             "RMS of Δ_abs − (a·Δ_rel² + b·Δ_rel + c) over the fit pixels (px), None without "
+                             "coefficients.")
+      .def_readonly("n_valid", &FitReport::n_valid, "Stereo pixels that entered the fit.")
+      .def_readonly("n_speckle", &FitReport::n_speckle, "Stereo pixels removed by the speckle filter.")
+      .def_readonly("n_completed", &FitReport::n_completed, "Valid (> 0) pixels of the completed map.")
+      .def_readonly("rel_min", &FitReport::rel_min)
+      .def_readonly("rel_max", &FitReport::rel_max)
+      .def("__repr__", [](const FitReport& r) {
+        return std::string("FitReport(status='") + to_string(r.status) + "', source='" + to_string(r.source) +
+               "', a=" + std::to_string(r.applied.a) + ", b=" + std::to_string(r.applied.b) + ", c=" +
+               std::to_string(r.applied.c) + ", residual=" + std::to_string(r.residual_px) +
+               ", n_valid=" + std::to_string(r.n_valid) + ")";
+      });
+
+  py::class_<DepthCompletion>(m, "DepthCompletion",
+                              "Stereo depth + monocular relative disparity → completed depth (seed eqs. Δ_abs, θ*, "
+                              "Δ_com, D_com). Holds the smoothed coefficients across frames.")
+      .def(py::init([](double fx, double baseline_m, const py::object& settings) {
+             DepthCompletionSettings s =
+                 settings.is_none() ? DepthCompletionSettings() : settings.cast<DepthCompletionSettings>();
+             s.fx = fx;
+             s.baseline_m = baseline_m;
+             return DepthCompletion(s);
+           }),
+           py::arg("fx"), py::arg("baseline_m"), py::arg("settings") = py::none())
+      .def_property_readonly("settings", &DepthCompletion::settings)
+      .def_property_readonly("has_coefficients", &DepthCompletion::has_coefficients)
+      .def_property_readonly(
+          "coefficients",
+          [](const DepthCompletion& dc) -> py::object {
+            if (!dc.has_coefficients()) return py::none();
+            return py::make_tuple(dc.coefficients().a, dc.coefficients().b, dc.coefficients().c);
+          },
+          "The smoothed (a, b, c), None before the first good fit.")
+      .def("reset", &DepthCompletion::reset, "Forget the smoothed coefficients.")
+      .def(
+          "complete",
+          [](DepthCompletion& dc, const py::object& stereo_depth, const py::object& rel_disparity,
+             const py::object& out) {
+            ArrayF32 d = map_arg(stereo_depth, "stereo_depth");
+            ArrayF32 r = map_arg(rel_disparity, "rel_disparity");
+            if (d.shape(0) != r.shape(0) || d.shape(1) != r.shape(1)) {
+              throw py::value_error("stereo_depth " + shape_str(d) + " and rel_disparity " + shape_str(r) +
+                                    " must have the same shape");
+            }
+            py::array_t<float> o;
+            if (out.is_none()) {
+              o = py::array_t<float>({d.shape(0), d.shape(1)});
+            } else {
+              if (!ArrayF32::check_(out)) throw py::type_error("out must be a C-contiguous float32 array");
+              o = py::reinterpret_borrow<py::array_t<float>>(out);
+              if (o.ndim() != 2 || o.shape(0) != d.shape(0) || o.shape(1) != d.shape(1))
+                throw py::value_error("out must have shape " + shape_str(d) + ", got " + shape_str(o));
+              if (!o.writeable()) throw py::value_error("out is read-only");
+            }
+            MutableImageView ov{o.mutable_data(), static_cast<int>(d.shape(0)), static_cast<int>(d.shape(1))};
+            FitReport rep;
+            {
+              py::gil_scoped_release nogil;
+              rep = dc.complete(view(d), view(r), ov);
+            }
+            return py::make_tuple(o, rep);
+          },
+          py::arg("stereo_depth"), py::arg("rel_disparity"), py::arg("out") = py::none(),
+          "Complete one frame: returns (completed depth (H, W) float32 metres, 0 = invalid; FitReport). "
+          "`out` may be a preallocated (H, W) float32 array to write into.");
+
+  // ---------------------------------------------------------------- collision points
+  py::class_<CollisionSettings>(m, "CollisionSettings", "High-risk collision point selection settings.")
+      .def(py::init([](int grid_cols, int grid_rows, int cell_px, int k, double robot_qx_m, double robot_qy_m,
+                       const std::string& corridor, double min_speed_mps, double min_depth_m, double max_depth_m) {
+             CollisionSettings s;
+             s.grid_cols = grid_cols;
+             s.grid_rows = grid_rows;
+             s.cell_px = cell_px;
+             s.k = k;
+             s.robot_qx_m = robot_qx_m;
+             s.robot_qy_m = robot_qy_m;
+             s.corridor = corridor_arg(corridor);
+             s.min_speed_mps = min_speed_mps;
+             s.min_depth_m = min_depth_m;
+             s.max_depth_m = max_depth_m;
+             s.validate();
+             return s;
+           }),
+           py::arg("grid_cols") = 17, py::arg("grid_rows") = 17, py::arg("cell_px") = 0, py::arg("k") = 10,
+           py::arg("robot_qx_m") = 0.4, py::arg("robot_qy_m") = 0.2, py::arg("corridor") = "optical_axis",
+           py::arg("min_speed_mps") = 0.3, py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0)
+      .def_readonly("grid_cols", &CollisionSettings::grid_cols)
+      .def_readonly("grid_rows", &CollisionSettings::grid_rows)
+      .def_readonly("cell_px", &CollisionSettings::cell_px)
+      .def_readonly("k", &CollisionSettings::k)
+      .def_readonly("robot_qx_m", &CollisionSettings::robot_qx_m)
+      .def_readonly("robot_qy_m", &CollisionSettings::robot_qy_m)
+      .def_property_readonly("corridor", [](const CollisionSettings& s) { return to_string(s.corridor); })
+      .def_readonly("min_speed_mps", &CollisionSettings::min_speed_mps)
+      .def_readonly("min_depth_m", &CollisionSettings::min_depth_m)
+      .def_readonly("max_depth_m", &CollisionSettings::max_depth_m);
+
+  py::class_<ObstaclePoints>(m, "ObstaclePoints",
+                             "Up to K high-risk points, smallest TTC (or depth, when hovering) first.")
+      .def_property_readonly("n", [](const ObstaclePoints& o) { return o.points.size(); })
+      .def("__len__", [](const ObstaclePoints& o) { return o.points.size(); })
+      .def_property_readonly("points_C", [](const ObstaclePoints& o) { return rows3(o.points, &ObstaclePoint::p_C); },
+                             "(n, 3) points in the camera frame (m).")
+      .def_property_readonly("points_B", [](const ObstaclePoints& o) { return rows3(o.points, &ObstaclePoint::p_B); },
+                             "(n, 3) points in the body frame (m).")
+      .def_property_readonly("points_T", [](const ObstaclePoints& o) { return rows3(o.points, &ObstaclePoint::p_T); },
+                             "(n, 3) points in the target frame (m).")
+      .def_property_readonly(
+          "ttc_s", [](const ObstaclePoints& o) { return column<double>(o.points, [](const ObstaclePoint& p) { return p.ttc_s; }); },
+          "(n,) time to collision (s); +inf when ranked by depth.")
+      .def_property_readonly(
+          "depth_m",
+          [](const ObstaclePoints& o) { return column<double>(o.points, [](const ObstaclePoint& p) { return p.depth_m; }); },
+          "(n,) depth of each point (m).")
+      .def_property_readonly(
+          "pixels",
+          [](const ObstaclePoints& o) {
+            py::array_t<std::int32_t> out({static_cast<py::ssize_t>(o.points.size()), static_cast<py::ssize_t>(2)});
+            auto* d = out.mutable_data();
+            for (size_t i = 0; i < o.points.size(); ++i) {
+              d[2 * i] = o.points[i].x;
+              d[2 * i + 1] = o.points[i].y;
+            }
+            return out;
+          },
+          "(n, 2) pixel (x, y) of each point.")
+      .def_property_readonly("mode", [](const ObstaclePoints& o) { return to_string(o.mode); },
+                             "'ttc', or 'depth' below min_speed_mps.")
+      .def_property_readonly("corridor", [](const ObstaclePoints& o) { return to_string(o.corridor_used); },
+                             "Corridor centre used: 'optical_axis' or 'velocity'.")
+      .def_property_readonly("corridor_centre_px",
+                             [](const ObstaclePoints& o) { return py::make_tuple(o.corridor_cx, o.corridor_cy); })
+      .def_readonly("n_cells", &ObstaclePoints::n_cells, "Cells with a threatening pixel.")
+      .def_readonly("n_in_corridor", &ObstaclePoints::n_in_corridor, "Of those, inside the corridor.");
+
+  auto select = [](CollisionPointSelector& sel, const py::object& depth, const py::object& v_C,
+                   const py::object& q_TB, const py::object& p_T) {
+    ArrayF32 d = map_arg(depth, "depth");
+    const Vec3 v = vec<3>(v_C, "v_C");
+    const Quat q = geometry::from_wxyz(vec<4>(q_TB, "q_TB"));
+    const Vec3 p = vec<3>(p_T, "p_T");
+    py::gil_scoped_release nogil;
+    return sel.select(view(d), v, q, p);
+  };
+
+  py::class_<CollisionPointSelector>(m, "CollisionPointSelector",
+                                     "Collision point selection for one camera; buffers prepared once.")
+      .def(py::init<const geometry::PinholeIntrinsics&, const geometry::CameraExtrinsics&, const CollisionSettings&>(),
+           py::arg("intrinsics"), py::arg("extrinsics"), py::arg("settings") = CollisionSettings())
+      .def_property_readonly("settings", &CollisionPointSelector::settings)
+      .def_property_readonly("grid_cols", &CollisionPointSelector::grid_cols)
+      .def_property_readonly("grid_rows", &CollisionPointSelector::grid_rows)
+      .def("select", select, py::arg("depth"), py::arg("v_C"), py::arg("q_TB"), py::arg("p_T"),
+           "Select the points for one depth map (H, W) m, velocity v_C (3,) m/s, attitude q_TB [w, x, y, z], robot "
+           "position p_T (3,) m.");
+
+  m.def(
+      "collision_points",
+      [select](const py::object& depth, const py::object& v_C, const geometry::PinholeIntrinsics& K,
+               const geometry::CameraExtrinsics& E, const py::object& q_TB, const py::object& p_T,
+               const py::object& settings) {
+        const CollisionSettings s = settings.is_none() ? CollisionSettings() : settings.cast<CollisionSettings>();
+        CollisionPointSelector sel(K, E, s);
+        return select(sel, depth, v_C, q_TB, p_T);
+      },
+      py::arg("depth"), py::arg("v_C"), py::arg("intrinsics"), py::arg("extrinsics"), py::arg("q_TB"), py::arg("p_T"),
+      py::arg("settings") = py::none(),
+      "High-risk collision points (seed: TTC T = D / (v_C · R), 17×17 grid minima, corridor filter, top-K), "
+      "back-projected to C, B and T.");
+}

@@ -1,0 +1,91 @@
+#pragma once
+/// High-risk collision points (seed: "High-Risk Collision Points Selection").
+///
+/// Per pixel the time to collision `T(i, j) = D(i, j) / (v_C · R(i, j))` with `R` the unit ray through the pixel
+/// and `v_C` the robot velocity in C; pixels with `v_C · R ≤ 0` move away and are no threat. The image is cut
+/// into a grid (17 × 17 cells by default); each cell contributes its minimum-TTC pixel; cells whose pixel lies
+/// outside the robot's projected corridor `|x − c_x| ≤ Q_x f_x / (2D)`, `|y − c_y| ≤ Q_y f_y / (2D)` (seed S_filt)
+/// are dropped; the K smallest TTCs are back-projected to C, then to B and T.
+///
+/// Corridor centre: the principal point (seed, default) or the focus of expansion `(c_x + f_x v_x / v_z,
+/// c_y + f_y v_y / v_z)` when `v_z > 0`. Below `min_speed_mps` every TTC is effectively infinite, so cells are
+/// ranked by depth instead (nearest first) and the optical-axis corridor is used; `ttc_s` is then +inf.
+
+#include <vector>
+
+#include "nova/geometry/camera.hpp"
+#include "nova/geometry/frames.hpp"
+#include "nova/perception/image.hpp"
+
+namespace nova {
+namespace perception {
+
+enum class CorridorCentre { OpticalAxis, Velocity };
+enum class RankingMode { Ttc, Depth };
+
+const char* to_string(CorridorCentre c);
+const char* to_string(RankingMode m);
+
+struct CollisionSettings {
+  int grid_cols = 17;             ///< cells across the image
+  int grid_rows = 17;             ///< cells down the image
+  int cell_px = 0;                ///< > 0: square cells of this size P (px) instead of the grid counts
+  int k = 10;                     ///< points kept (smallest TTC first)
+  double robot_qx_m = 0.4;        ///< robot width Q_x (m)
+  double robot_qy_m = 0.2;        ///< robot height Q_y (m)
+  CorridorCentre corridor = CorridorCentre::OpticalAxis;
+  double min_speed_mps = 0.3;     ///< |v_C| below this: rank by depth
+  double min_depth_m = 0.3;       ///< depths outside [min, max] are ignored (m)
+  double max_depth_m = 20.0;
+
+  void validate() const;
+};
+
+struct ObstaclePoint {
+  int x = 0, y = 0;       ///< pixel (column, row)
+  double depth_m = 0.0;   ///< D at the pixel (m, along the optical axis)
+  double ttc_s = 0.0;     ///< time to collision (s); +inf when ranked by depth
+  Vec3 p_C, p_B, p_T;     ///< the point in the camera, body and target frames (m)
+};
+
+struct ObstaclePoints {
+  std::vector<ObstaclePoint> points;  ///< at most K, smallest TTC (or depth) first
+  RankingMode mode = RankingMode::Ttc;
+  CorridorCentre corridor_used = CorridorCentre::OpticalAxis;
+  double corridor_cx = 0.0, corridor_cy = 0.0;  ///< corridor centre (px)
+  int n_cells = 0;        ///< cells with at least one threatening pixel
+  int n_in_corridor = 0;  ///< of those, inside the corridor
+};
+
+/// Grid, rays and result buffers are prepared once for the camera; `select` does not allocate.
+class CollisionPointSelector {
+ public:
+  CollisionPointSelector(const geometry::PinholeIntrinsics& K, const geometry::CameraExtrinsics& E,
+                         const CollisionSettings& settings = CollisionSettings());
+
+  /// `depth` must be K.height × K.width. `q_TB` is the attitude, `p_T` the robot position in T.
+  const ObstaclePoints& select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB, const Vec3& p_T);
+
+  const CollisionSettings& settings() const { return settings_; }
+  int grid_cols() const { return cols_; }
+  int grid_rows() const { return rows_; }
+
+ private:
+  struct Cell {
+    double key;  ///< ranking key: TTC² (TTC mode) or depth (depth mode); +inf when empty
+    int x, y;
+  };
+
+  geometry::PinholeIntrinsics K_;
+  geometry::CameraExtrinsics E_;
+  CollisionSettings settings_;
+  int cols_ = 0, rows_ = 0;
+  std::vector<int> col_edges_, row_edges_;  ///< cell c spans [edges[c], edges[c + 1])
+  std::vector<double> xn_, xn2_;           ///< (x − c_x) / f_x and its square per column
+  std::vector<Cell> cells_;
+  std::vector<int> order_;
+  ObstaclePoints result_;
+};
+
+}  // namespace perception
+}  // namespace nova

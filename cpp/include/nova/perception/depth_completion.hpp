@@ -1,0 +1,106 @@
+#pragma once
+/// Depth completion (seed: "Depth Estimation"): fit the stereo absolute disparity `Δ_abs = f·B / (D + ε)` with a
+/// quadratic in the monocular relative disparity, `Δ_abs ≈ a·Δ_rel² + b·Δ_rel + c` (θ* of the seed), on valid
+/// stereo pixels only, then complete the whole map: `Δ_com = a·Δ_rel² + b·Δ_rel + c`, `D_com = f·B / (Δ_com + ε)`.
+///
+/// Beyond the seed: a speckle filter on the stereo depth, Huber IRLS against stereo outliers, an exponential
+/// average of (a, b, c) across frames, and explicit degenerate cases (too few pixels, singular normal equations,
+/// a mapping not increasing over the observed Δ_rel range) that keep the last good coefficients or fall back to a
+/// linear fit, as reported in FitReport.
+
+#include <cstdint>
+#include <vector>
+
+#include "nova/perception/image.hpp"
+#include "nova/perception/speckle_filter.hpp"
+
+namespace nova {
+namespace perception {
+
+enum class RobustLoss { None, Huber };
+
+/// Outcome of this frame's fit.
+enum class FitStatus {
+  Ok,            ///< the quadratic fit was accepted
+  TooFewPixels,  ///< fewer than min_valid_px valid stereo pixels
+  Singular,      ///< the normal equations are (numerically) singular, e.g. Δ_rel constant over valid pixels
+  NonMonotonic,  ///< the quadratic is not increasing over [min Δ_rel, max Δ_rel] of the valid pixels
+};
+
+/// Where the coefficients applied this frame come from.
+enum class CoefficientSource {
+  Fit,             ///< this frame's quadratic (smoothed)
+  LinearFallback,  ///< this frame's linear fit a = 0 (smoothed), after a non-monotonic quadratic
+  LastGood,        ///< the previous frame's coefficients, unchanged
+  None,            ///< no coefficients yet: the completed map is all invalid (0)
+};
+
+const char* to_string(FitStatus s);
+const char* to_string(CoefficientSource s);
+const char* to_string(RobustLoss s);
+
+struct DepthCompletionSettings {
+  double fx = 325.2;            ///< focal length f (px)
+  double baseline_m = 0.095;    ///< stereo baseline B (m); D455: 95 mm
+  double epsilon = 1e-6;        ///< ε of Δ = f·B / (D + ε)
+  double min_depth_m = 0.3;     ///< valid stereo range and clamp range of the completed depth (m)
+  double max_depth_m = 20.0;
+  int min_valid_px = 200;       ///< fewer valid stereo pixels → keep the last good coefficients
+  SpeckleSettings speckle;
+  RobustLoss robust = RobustLoss::Huber;
+  double huber_delta_px = 1.0;  ///< Huber threshold on the disparity residual (px)
+  int robust_iterations = 3;    ///< IRLS re-weightings after the plain least-squares fit
+  double smoothing_alpha = 0.1; ///< θ ← (1 − α) θ + α θ_frame; 1 = no smoothing
+  /// Scaled normal equations with λ_min / λ_max below this are singular.
+  double singular_rcond = 1e-12;
+
+  void validate() const;
+};
+
+/// (a, b, c) of `Δ_abs = a·Δ_rel² + b·Δ_rel + c`.
+struct DisparityPolynomial {
+  double a = 0.0, b = 0.0, c = 0.0;
+  double operator()(double r) const { return (a * r + b) * r + c; }
+};
+
+struct FitReport {
+  FitStatus status = FitStatus::TooFewPixels;
+  CoefficientSource source = CoefficientSource::None;
+  DisparityPolynomial applied;   ///< coefficients used to complete this frame (smoothed)
+  DisparityPolynomial frame_fit; ///< this frame's own fit (meaningful when status is Ok or NonMonotonic)
+  /// RMS of Δ_abs − applied(Δ_rel) over the valid stereo pixels (px); 0 when there are none or no coefficients.
+  double residual_px = 0.0;
+  int n_valid = 0;               ///< stereo pixels that entered the fit
+  int n_speckle = 0;             ///< stereo pixels removed by the speckle filter
+  int n_completed = 0;           ///< valid pixels of the completed map
+  double rel_min = 0.0, rel_max = 0.0;  ///< observed Δ_rel range of the fit pixels
+  bool has_coefficients() const { return source != CoefficientSource::None; }
+};
+
+/// One instance per camera stream (it holds the smoothed coefficients). Buffers are sized on the first frame (and
+/// again only if the image size changes); `complete` does not allocate otherwise.
+class DepthCompletion {
+ public:
+  explicit DepthCompletion(const DepthCompletionSettings& settings = DepthCompletionSettings());
+
+  /// Complete one frame. `stereo_depth` and `rel_disparity` have the same size as `out`; invalid output pixels
+  /// are 0. Never throws on pixel values (NaN, inf, negatives are invalid pixels).
+  FitReport complete(const ImageView& stereo_depth, const ImageView& rel_disparity, const MutableImageView& out);
+
+  /// Forget the smoothed coefficients.
+  void reset();
+
+  const DepthCompletionSettings& settings() const { return settings_; }
+  bool has_coefficients() const { return has_theta_; }
+  const DisparityPolynomial& coefficients() const { return theta_; }
+
+ private:
+  DepthCompletionSettings settings_;
+  SpeckleFilter speckle_;
+  std::vector<float> fit_r_, fit_y_;  ///< compact (Δ_rel, Δ_abs) of the valid pixels
+  bool has_theta_ = false;
+  DisparityPolynomial theta_;
+};
+
+}  // namespace perception
+}  // namespace nova

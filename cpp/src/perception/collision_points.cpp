@@ -1,0 +1,171 @@
+#include "nova/perception/collision_points.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace nova {
+namespace perception {
+
+const char* to_string(CorridorCentre c) { return c == CorridorCentre::Velocity ? "velocity" : "optical_axis"; }
+const char* to_string(RankingMode m) { return m == RankingMode::Depth ? "depth" : "ttc"; }
+
+void CollisionSettings::validate() const {
+  if (cell_px < 0) throw std::invalid_argument("cell_px must be >= 0, got " + std::to_string(cell_px));
+  if (cell_px == 0 && (grid_cols < 1 || grid_rows < 1)) {
+    throw std::invalid_argument("grid_cols and grid_rows must be >= 1, got " + std::to_string(grid_cols) + "x" +
+                                std::to_string(grid_rows));
+  }
+  if (k < 0) throw std::invalid_argument("k must be >= 0, got " + std::to_string(k));
+  if (!(std::isfinite(robot_qx_m) && robot_qx_m > 0.0 && std::isfinite(robot_qy_m) && robot_qy_m > 0.0)) {
+    throw std::invalid_argument("robot_qx_m and robot_qy_m must be finite and > 0 m");
+  }
+  if (!(std::isfinite(min_speed_mps) && min_speed_mps >= 0.0)) {
+    throw std::invalid_argument("min_speed_mps must be finite and >= 0, got " + std::to_string(min_speed_mps));
+  }
+  if (!(std::isfinite(min_depth_m) && std::isfinite(max_depth_m) && min_depth_m >= 0.0 &&
+        min_depth_m < max_depth_m)) {
+    throw std::invalid_argument("need 0 <= min_depth_m < max_depth_m (finite), got min=" +
+                                std::to_string(min_depth_m) + ", max=" + std::to_string(max_depth_m));
+  }
+}
+
+CollisionPointSelector::CollisionPointSelector(const geometry::PinholeIntrinsics& K,
+                                               const geometry::CameraExtrinsics& E,
+                                               const CollisionSettings& settings)
+    : K_(K), E_(E), settings_(settings) {
+  K_.validate();
+  settings_.validate();
+  const int W = K_.width, H = K_.height;
+  if (settings_.cell_px > 0) {
+    cols_ = (W + settings_.cell_px - 1) / settings_.cell_px;
+    rows_ = (H + settings_.cell_px - 1) / settings_.cell_px;
+  } else {
+    cols_ = settings_.grid_cols;
+    rows_ = settings_.grid_rows;
+  }
+  if (cols_ > W || rows_ > H) {
+    throw std::invalid_argument("a " + std::to_string(cols_) + "x" + std::to_string(rows_) +
+                                " grid has empty cells on a " + std::to_string(W) + "x" + std::to_string(H) +
+                                " image");
+  }
+  col_edges_.resize(cols_ + 1);
+  row_edges_.resize(rows_ + 1);
+  for (int c = 0; c <= cols_; ++c)
+    col_edges_[c] = settings_.cell_px > 0 ? std::min(W, c * settings_.cell_px)
+                                          : static_cast<int>(static_cast<long long>(c) * W / cols_);
+  for (int r = 0; r <= rows_; ++r)
+    row_edges_[r] = settings_.cell_px > 0 ? std::min(H, r * settings_.cell_px)
+                                          : static_cast<int>(static_cast<long long>(r) * H / rows_);
+  xn_.resize(W);
+  xn2_.resize(W);
+  for (int x = 0; x < W; ++x) {
+    xn_[x] = (x - K_.cx) / K_.fx;
+    xn2_[x] = xn_[x] * xn_[x];
+  }
+  cells_.resize(static_cast<size_t>(cols_) * rows_);
+  order_.resize(cells_.size());
+  result_.points.reserve(settings_.k);
+}
+
+const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB,
+                                                     const Vec3& p_T) {
+  if (depth.width != K_.width || depth.height != K_.height) {
+    throw std::invalid_argument("depth map is " + std::to_string(depth.width) + "x" + std::to_string(depth.height) +
+                                " but the camera intrinsics describe " + std::to_string(K_.width) + "x" +
+                                std::to_string(K_.height));
+  }
+  if (!v_C.allFinite() || !p_T.allFinite()) throw std::invalid_argument("v_C and p_T must be finite");
+  const CollisionSettings& S = settings_;
+  ObstaclePoints& out = result_;
+  out.points.clear();
+  const bool by_depth = v_C.norm() < S.min_speed_mps;
+  out.mode = by_depth ? RankingMode::Depth : RankingMode::Ttc;
+  out.corridor_used = CorridorCentre::OpticalAxis;
+  out.corridor_cx = K_.cx;
+  out.corridor_cy = K_.cy;
+  if (S.corridor == CorridorCentre::Velocity && !by_depth && v_C.z() > 0.0) {
+    out.corridor_used = CorridorCentre::Velocity;
+    out.corridor_cx = K_.cx + K_.fx * v_C.x() / v_C.z();
+    out.corridor_cy = K_.cy + K_.fy * v_C.y() / v_C.z();
+  }
+
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  for (Cell& c : cells_) c = Cell{inf, -1, -1};
+  const double lo = S.min_depth_m, hi = S.max_depth_m;
+  const double vx = v_C.x(), vy = v_C.y(), vz = v_C.z();
+  const double* xn = xn_.data();
+  const double* xn2 = xn2_.data();
+
+  // Single pass, cell by cell within each row: key = TTC² = D² |r̃|² / (v · r̃)² with r̃ = (x_n, y_n, 1), which
+  // orders pixels like T = D / (v_C · R) without a square root per pixel.
+  for (int gr = 0; gr < rows_; ++gr) {
+    Cell* cell_row = cells_.data() + static_cast<size_t>(gr) * cols_;
+    for (int y = row_edges_[gr]; y < row_edges_[gr + 1]; ++y) {
+      const float* drow = depth.row(y);
+      const double yn = (y - K_.cy) / K_.fy;
+      const double n2y = yn * yn + 1.0;
+      const double g0 = vy * yn + vz;
+      for (int gc = 0; gc < cols_; ++gc) {
+        Cell& best = cell_row[gc];
+        double bk = best.key;
+        int bx = best.x;
+        const int x1 = col_edges_[gc + 1];
+        for (int x = col_edges_[gc]; x < x1; ++x) {
+          const float d = drow[x];
+          if (!depth_in_range(d, lo, hi)) continue;
+          double key;
+          if (by_depth) {
+            key = d;
+          } else {
+            const double g = vx * xn[x] + g0;
+            if (!(g > 0.0)) continue;
+            const double dd = d;
+            key = (dd * dd * (xn2[x] + n2y)) / (g * g);
+          }
+          if (key < bk) {
+            bk = key;
+            bx = x;
+          }
+        }
+        if (bk < best.key) best = Cell{bk, bx, y};
+      }
+    }
+  }
+
+  int n_cells = 0, n_in = 0;
+  const double half_qx = 0.5 * S.robot_qx_m * K_.fx, half_qy = 0.5 * S.robot_qy_m * K_.fy;
+  for (int i = 0; i < static_cast<int>(cells_.size()); ++i) {
+    const Cell& c = cells_[i];
+    if (c.x < 0) continue;
+    ++n_cells;
+    const double d = depth.row(c.y)[c.x];
+    if (std::fabs(c.x - out.corridor_cx) <= half_qx / d && std::fabs(c.y - out.corridor_cy) <= half_qy / d) {
+      order_[n_in++] = i;
+    }
+  }
+  out.n_cells = n_cells;
+  out.n_in_corridor = n_in;
+  const int kept = std::min(n_in, S.k);
+  std::partial_sort(order_.begin(), order_.begin() + kept, order_.begin() + n_in, [this](int a, int b) {
+    return cells_[a].key < cells_[b].key || (cells_[a].key == cells_[b].key && a < b);
+  });
+  for (int i = 0; i < kept; ++i) {
+    const Cell& c = cells_[order_[i]];
+    ObstaclePoint p;
+    p.x = c.x;
+    p.y = c.y;
+    p.depth_m = depth.row(c.y)[c.x];
+    p.ttc_s = by_depth ? inf : std::sqrt(c.key);
+    p.p_C = geometry::back_project(K_, c.x, c.y, p.depth_m);
+    p.p_B = geometry::camera_to_body(E_, p.p_C);
+    p.p_T = geometry::body_point_to_target(q_TB, p_T, p.p_B);
+    out.points.push_back(p);
+  }
+  return out;
+}
+
+}  // namespace perception
+}  // namespace nova
