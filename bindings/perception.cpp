@@ -186,7 +186,7 @@ void bind_perception(py::module_& m) {
           removed = f.apply(view(d), min_depth_m, max_depth_m);
         }
         py::array_t<std::uint8_t> out({d.shape(0), d.shape(1)});
-        std::copy(f.labels(), f.labels() + d.size(), out.mutable_data());
+        f.write_labels(out.mutable_data());
         return py::make_tuple(out, removed);
       },
       py::arg("depth"), py::arg("max_px") = 40, py::arg("max_diff_m") = 0.3, py::arg("min_depth_m") = 0.3,
@@ -198,7 +198,8 @@ void bind_perception(py::module_& m) {
                                       "Depth completion settings (fx and baseline_m are set by DepthCompletion).")
       .def(py::init([](double epsilon, double min_depth_m, double max_depth_m, int min_valid_px, int speckle_max_px,
                        double speckle_max_diff_m, const std::string& robust, double huber_delta_px,
-                       int robust_iterations, double smoothing_alpha, double fx, double baseline_m) {
+                       int robust_iterations, int robust_max_px, double smoothing_alpha, double fx,
+                       double baseline_m) {
              DepthCompletionSettings s;
              s.epsilon = epsilon;
              s.min_depth_m = min_depth_m;
@@ -208,6 +209,7 @@ void bind_perception(py::module_& m) {
              s.robust = robust_arg(robust);
              s.huber_delta_px = huber_delta_px;
              s.robust_iterations = robust_iterations;
+             s.robust_max_px = robust_max_px;
              s.smoothing_alpha = smoothing_alpha;
              s.fx = fx;
              s.baseline_m = baseline_m;
@@ -217,7 +219,7 @@ void bind_perception(py::module_& m) {
            py::arg("epsilon") = 1e-6, py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
            py::arg("min_valid_px") = 200, py::arg("speckle_max_px") = 40, py::arg("speckle_max_diff_m") = 0.3,
            py::arg("robust") = "huber", py::arg("huber_delta_px") = 1.0, py::arg("robust_iterations") = 3,
-           py::arg("smoothing_alpha") = 0.1, py::arg("fx") = 325.2, py::arg("baseline_m") = 0.095)
+           py::arg("robust_max_px") = 20000, py::arg("smoothing_alpha") = 0.1, py::arg("fx") = 325.2, py::arg("baseline_m") = 0.095)
       .def_readonly("epsilon", &DepthCompletionSettings::epsilon)
       .def_readonly("min_depth_m", &DepthCompletionSettings::min_depth_m)
       .def_readonly("max_depth_m", &DepthCompletionSettings::max_depth_m)
@@ -228,6 +230,7 @@ void bind_perception(py::module_& m) {
       .def_property_readonly("robust", [](const DepthCompletionSettings& s) { return to_string(s.robust); })
       .def_readonly("huber_delta_px", &DepthCompletionSettings::huber_delta_px)
       .def_readonly("robust_iterations", &DepthCompletionSettings::robust_iterations)
+      .def_readonly("robust_max_px", &DepthCompletionSettings::robust_max_px)
       .def_readonly("smoothing_alpha", &DepthCompletionSettings::smoothing_alpha)
       .def_readonly("fx", &DepthCompletionSettings::fx)
       .def_readonly("baseline_m", &DepthCompletionSettings::baseline_m);

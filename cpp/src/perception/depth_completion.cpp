@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -57,6 +58,7 @@ void DepthCompletionSettings::validate() const {
                                 ", max=" + std::to_string(max_depth_m));
   }
   if (min_valid_px < 3) throw std::invalid_argument("min_valid_px must be >= 3, got " + std::to_string(min_valid_px));
+  if (robust_max_px < 3) throw std::invalid_argument("robust_max_px must be >= 3, got " + std::to_string(robust_max_px));
   if (robust_iterations < 0 || robust_iterations > 100) {
     throw std::invalid_argument("robust_iterations must be in [0, 100], got " + std::to_string(robust_iterations));
   }
@@ -70,19 +72,99 @@ namespace {
 
 /// Weighted moments of u = Δ_rel − shift and y = Δ_abs: s_k = Σ w u^k, t_k = Σ w y u^k (double precision).
 struct Moments {
-  double s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, t0 = 0, t1 = 0, t2 = 0;
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, t0 = 0, t1 = 0, t2 = 0, yy = 0;
   void add(double u, double y, double w) {
-    const double u2 = u * u;
+    const double wu = w * u, wu2 = wu * u, wy = w * y;
     s0 += w;
-    s1 += w * u;
-    s2 += w * u2;
-    s3 += w * u2 * u;
-    s4 += w * u2 * u2;
-    t0 += w * y;
-    t1 += w * y * u;
-    t2 += w * y * u2;
+    s1 += wu;
+    s2 += wu2;
+    s3 += wu2 * u;
+    s4 += wu2 * u * u;
+    t0 += wy;
+    t1 += wy * u;
+    t2 += wy * u * u;
+    yy += wy * y;
+  }
+  /// Σ w (y − p(u))² in closed form from the moments.
+  double sum_sq_residual(const DisparityPolynomial& p) const {
+    const double a = p.a, b = p.b, c = p.c;
+    const double fit2 = a * a * s4 + 2 * a * b * s3 + (b * b + 2 * a * c) * s2 + 2 * b * c * s1 + c * c * s0;
+    const double cross = a * t2 + b * t1 + c * t0;
+    return std::max(0.0, yy - 2.0 * cross + fit2);
   }
 };
+
+/// D_com = clamp(f·B / (Δ_com + ε), lo, hi) per pixel, 0 where Δ_com ≤ 0 or not finite; returns the valid count.
+/// Branch-free so that it vectorises.
+std::ptrdiff_t apply_polynomial(const float* __restrict R, float* __restrict out, std::ptrdiff_t n,
+                                const DisparityPolynomial& p, double fB, double eps, double lo, double hi) {
+  const double a = p.a, b = p.b, c = p.c;
+  const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
+  const float lof = static_cast<float>(lo), hif = static_cast<float>(hi);
+  constexpr double kMax = std::numeric_limits<double>::max();
+  std::int32_t completed = 0;  // n ≤ 2^31 (the binding rejects larger maps)
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const double r = R[i];
+    const double disp = (a * r + b) * r + c;
+    const bool ok = disp > 0.0 && disp <= kMax;  // NaN and ±inf fail
+    float dcom = fBf / (static_cast<float>(disp) + epsf);  // float: the output is float32 anyway
+    dcom = dcom < lof ? lof : dcom;
+    dcom = dcom > hif ? hif : dcom;
+    out[i] = ok ? dcom : 0.0f;
+    completed += ok ? 1 : 0;
+  }
+  return completed;
+}
+
+/// Unweighted moments over the fit pixels; converts fy from depth D to Δ_abs = f·B / (D + ε) in place (in
+/// float: Δ_abs is stored as float anyway). kLanes independent partial sums let the compiler vectorise without
+/// reassociating.
+Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double shift, double fB, double eps) {
+  constexpr int kLanes = 4;
+  const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
+  double s0[kLanes] = {}, s1[kLanes] = {}, s2[kLanes] = {}, s3[kLanes] = {}, s4[kLanes] = {};
+  double t0[kLanes] = {}, t1[kLanes] = {}, t2[kLanes] = {}, yy[kLanes] = {};
+  std::ptrdiff_t k = 0;
+  for (; k + kLanes <= m; k += kLanes) {
+    double u[kLanes], y[kLanes];
+    for (int j = 0; j < kLanes; ++j) {
+      const float yf = fBf / (fy[k + j] + epsf);
+      fy[k + j] = yf;
+      y[j] = yf;
+      u[j] = static_cast<double>(fr[k + j]) - shift;
+    }
+    for (int j = 0; j < kLanes; ++j) {
+      const double u2 = u[j] * u[j];
+      s0[j] += 1.0;
+      s1[j] += u[j];
+      s2[j] += u2;
+      s3[j] += u2 * u[j];
+      s4[j] += u2 * u2;
+      t0[j] += y[j];
+      t1[j] += y[j] * u[j];
+      t2[j] += y[j] * u2;
+      yy[j] += y[j] * y[j];
+    }
+  }
+  Moments mo;
+  for (int j = 0; j < kLanes; ++j) {
+    mo.s0 += s0[j];
+    mo.s1 += s1[j];
+    mo.s2 += s2[j];
+    mo.s3 += s3[j];
+    mo.s4 += s4[j];
+    mo.t0 += t0[j];
+    mo.t1 += t1[j];
+    mo.t2 += t2[j];
+    mo.yy += yy[j];
+  }
+  for (; k < m; ++k) {
+    const float yf = fBf / (fy[k] + epsf);
+    fy[k] = yf;
+    mo.add(static_cast<double>(fr[k]) - shift, yf, 1.0);
+  }
+  return mo;
+}
 
 /// Quadratic least squares in u from the 3×3 normal equations, Jacobi-equilibrated; false when singular.
 bool solve_quadratic(const Moments& m, double rcond, DisparityPolynomial& out) {
@@ -154,35 +236,30 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   FitReport rep;
   rep.n_speckle = speckle_.apply(stereo, S.min_depth_m, S.max_depth_m);
 
-  // One pass over the image: collect valid (Δ_rel, Δ_abs) compactly (for the IRLS re-weightings) and accumulate
-  // the unweighted normal equations about the first valid Δ_rel (the shift keeps them well conditioned).
-  const std::uint8_t* lab = speckle_.labels();
+  // Pass over the image: compact the fit pixels (Δ_rel, D) and their Δ_rel range.
   const float* D = stereo.data;
   const float* R = rel.data;
   float* fr = fit_r_.data();
   float* fy = fit_y_.data();
   std::ptrdiff_t m = 0;
-  double shift = 0.0;
-  float rmin = 0.0f, rmax = 0.0f;
-  Moments mom;
+  float rmin = std::numeric_limits<float>::infinity(), rmax = -rmin;
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const float r = R[i];
-    if (lab[i] != kKept || !std::isfinite(r)) continue;
-    const float y = static_cast<float>(fB / (static_cast<double>(D[i]) + eps));
-    if (m == 0) {
-      shift = r;
-      rmin = rmax = r;
-    }
+    if (!speckle_.kept(i) || !std::isfinite(r)) continue;
+    fr[m] = r;
+    fy[m] = D[i];
     rmin = std::min(rmin, r);
     rmax = std::max(rmax, r);
-    mom.add(static_cast<double>(r) - shift, y, 1.0);
-    fr[m] = r;
-    fy[m] = y;
     ++m;
   }
+  // One pass over the fit pixels: Δ_abs = f·B / (D + ε) and the unweighted normal equations about the first
+  // Δ_rel (the shift keeps them well conditioned), in double.
+  const double shift = m > 0 ? fr[0] : 0.0;
+  Moments mom = accumulate_plain(fr, fy, m, shift, fB, eps), plain;
   rep.n_valid = static_cast<int>(m);
-  rep.rel_min = rmin;
-  rep.rel_max = rmax;
+  plain = mom;
+  rep.rel_min = m > 0 ? rmin : 0.0;
+  rep.rel_max = m > 0 ? rmax : 0.0;
 
   DisparityPolynomial fit_u;  // in u = r − shift
   bool have_frame_coeffs = false;
@@ -191,10 +268,12 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   } else {
     bool ok = solve_quadratic(mom, S.singular_rcond, fit_u);
     if (ok && S.robust == RobustLoss::Huber) {
+      // IRLS on a deterministic subsample (every stride-th fit pixel) of at most robust_max_px pixels.
       const double delta = S.huber_delta_px;
+      const std::ptrdiff_t stride = (m + S.robust_max_px - 1) / S.robust_max_px;
       for (int it = 0; it < S.robust_iterations && ok; ++it) {
         Moments w;
-        for (std::ptrdiff_t k = 0; k < m; ++k) {
+        for (std::ptrdiff_t k = 0; k < m; k += stride) {
           const double u = static_cast<double>(fr[k]) - shift, y = fy[k];
           const double res = std::fabs(y - fit_u(u));
           w.add(u, y, res <= delta ? 1.0 : delta / res);
@@ -247,28 +326,13 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   rep.applied = theta_;
 
   if (m > 0) {
-    double ss = 0.0;
-    for (std::ptrdiff_t k = 0; k < m; ++k) {
-      const double e = static_cast<double>(fy[k]) - theta_(fr[k]);
-      ss += e * e;
-    }
-    rep.residual_px = std::sqrt(ss / static_cast<double>(m));
+    const DisparityPolynomial t_u{theta_.a, 2.0 * theta_.a * shift + theta_.b, (theta_.a * shift + theta_.b) * shift + theta_.c};
+    rep.residual_px = std::sqrt(plain.sum_sq_residual(t_u) / static_cast<double>(m));
   }
 
   // D_com = f·B / (Δ_com + ε), clamped to the valid range; Δ_com ≤ 0 or a non-finite Δ_rel → invalid (0).
-  const double a = theta_.a, b = theta_.b, c = theta_.c;
   const double lo = S.min_depth_m, hi = S.max_depth_m;
-  std::ptrdiff_t completed = 0;
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
-    const double r = R[i];
-    const double disp = (a * r + b) * r + c;
-    float v = 0.0f;
-    if (disp > 0.0 && std::isfinite(disp)) {
-      v = static_cast<float>(std::min(hi, std::max(lo, fB / (disp + eps))));
-      ++completed;
-    }
-    o[i] = v;
-  }
+  const std::ptrdiff_t completed = apply_polynomial(R, o, n, theta_, fB, eps, lo, hi);
   rep.n_completed = static_cast<int>(completed);
   return rep;
 }

@@ -43,8 +43,8 @@ int HistogramSettings::bin_count() const {
 HistogramDepthEstimator::HistogramDepthEstimator(const HistogramSettings& settings) : settings_(settings) {
   settings_.validate();
   bins_ = settings_.bin_count();
-  counts_.assign(bins_, 0);
-  sums_.assign(bins_, 0.0);
+  counts_.assign(static_cast<size_t>(kLanes) * (bins_ + 1), 0);
+  sums_.assign(counts_.size(), 0.0);
 }
 
 DepthEstimate HistogramDepthEstimator::estimate(const ImageView& depth, const PixelBox& box) {
@@ -59,21 +59,31 @@ DepthEstimate HistogramDepthEstimator::estimate(const ImageView& depth, const Pi
   const int last = bins_ - 1;
   std::fill(counts_.begin(), counts_.end(), 0);
   std::fill(sums_.begin(), sums_.end(), 0.0);
+  // kLanes interleaved histograms (plus a trash bin each for invalid pixels) break the store-to-load dependency
+  // of consecutive pixels hitting the same bin; the pass is branch-free.
+  const int stride = bins_ + 1;
   int* counts = counts_.data();
   double* sums = sums_.data();
-  int n_valid = 0;
+  auto add = [&](int lane, float d) {
+    const bool ok = depth_in_range(d, lo, hi);
+    const double dd = ok ? static_cast<double>(d) : lo;
+    const int k = ok ? std::min(static_cast<int>((dd - lo) * inv_bin), last) : bins_;
+    ++counts[lane * stride + k];
+    sums[lane * stride + k] += dd;
+  };
   for (int y = r.y0; y < r.y1; ++y) {
     const float* row = depth.row(y);
-    for (int x = r.x0; x < r.x1; ++x) {
-      const float d = row[x];
-      if (!depth_in_range(d, lo, hi)) continue;
-      const double dd = d;
-      const int k = std::min(static_cast<int>((dd - lo) * inv_bin), last);
-      ++counts[k];
-      sums[k] += dd;
-      ++n_valid;
-    }
+    int x = r.x0;
+    for (; x + kLanes <= r.x1; x += kLanes)
+      for (int j = 0; j < kLanes; ++j) add(j, row[x + j]);
+    for (; x < r.x1; ++x) add(0, row[x]);
   }
+  for (int j = 1; j < kLanes; ++j)
+    for (int k = 0; k < stride; ++k) {
+      counts[k] += counts[j * stride + k];
+      sums[k] += sums[j * stride + k];
+    }
+  const int n_valid = static_cast<int>(r.area() - counts[bins_]);
   out.n_valid = n_valid;
   if (n_valid == 0) {
     out.status = DepthStatus::NoValidPixel;

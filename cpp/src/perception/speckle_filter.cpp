@@ -7,11 +7,6 @@
 namespace nova {
 namespace perception {
 
-namespace {
-constexpr std::uint8_t kUnvisited = 0;
-constexpr std::uint8_t kInFill = 4;
-}  // namespace
-
 void SpeckleSettings::validate() const {
   if (max_px < 0) throw std::invalid_argument("speckle max_px must be >= 0, got " + std::to_string(max_px));
   if (!(std::isfinite(max_diff_m) && max_diff_m > 0.0)) {
@@ -21,60 +16,98 @@ void SpeckleSettings::validate() const {
 
 SpeckleFilter::SpeckleFilter(const SpeckleSettings& settings) : settings_(settings) { settings_.validate(); }
 
+std::int32_t SpeckleFilter::find(std::int32_t a) {
+  std::int32_t* parent = parent_.data();
+  while (parent[a] != a) {
+    parent[a] = parent[parent[a]];  // path halving keeps parent ≤ label
+    a = parent[a];
+  }
+  return a;
+}
+
 int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_depth_m) {
   const std::ptrdiff_t n = depth.size();
-  if (static_cast<std::ptrdiff_t>(labels_.size()) != n) {
+  if (n_ != n) {
     labels_.resize(n);
-    fill_.resize(n);
+    parent_.resize(n);
+    count_.resize(n);
+    keep_.resize(n);
+    n_ = n;
   }
-  const float* d = depth.data;
-  std::uint8_t* lab = labels_.data();
-  const std::uint8_t unfiltered = settings_.max_px == 0 ? std::uint8_t{kKept} : kUnvisited;
-  for (std::ptrdiff_t i = 0; i < n; ++i) lab[i] = depth_in_range(d[i], min_depth_m, max_depth_m) ? unfiltered : std::uint8_t{kInvalid};
-  if (settings_.max_px == 0) return 0;
-
   const int W = depth.width, H = depth.height;
+  std::int32_t* L = labels_.data();
+  if (settings_.max_px == 0) {
+    for (std::ptrdiff_t i = 0; i < n; ++i) L[i] = depth_in_range(depth.data[i], min_depth_m, max_depth_m) ? 0 : -1;
+    keep_[0] = 1;
+    return 0;
+  }
   const double thr = settings_.max_diff_m;
-  const std::int32_t max_px = settings_.max_px;
-  std::int32_t* fill = fill_.data();
-  int removed = 0;
-  for (std::ptrdiff_t start = 0; start < n; ++start) {
-    if (lab[start] != kUnvisited) continue;
-    // Breadth-first fill; stops as soon as the blob is known to be large (too many pixels, or it touches a blob
-    // already kept), so each pixel is expanded at most once over the whole image.
-    std::int32_t head = 0, tail = 0;
-    fill[tail++] = static_cast<std::int32_t>(start);
-    lab[start] = kInFill;
-    bool big = false;
-    while (head < tail && !big) {
-      const std::int32_t p = fill[head++];
-      const int y = p / W, x = p - y * W;
-      const double dp = d[p];
-      std::int32_t nb[4];
-      int m = 0;
-      if (x > 0) nb[m++] = p - 1;
-      if (x + 1 < W) nb[m++] = p + 1;
-      if (y > 0) nb[m++] = p - W;
-      if (y + 1 < H) nb[m++] = p + W;
-      for (int k = 0; k < m; ++k) {
-        const std::int32_t q = nb[k];
-        const std::uint8_t lq = lab[q];
-        if (lq != kUnvisited && lq != kKept) continue;
-        if (!(std::fabs(dp - static_cast<double>(d[q])) <= thr)) continue;
-        if (lq == kKept) {
-          big = true;
-          break;
-        }
-        lab[q] = kInFill;
-        fill[tail++] = q;
+  std::int32_t* parent = parent_.data();
+  std::int32_t* count = count_.data();
+  std::int32_t next = 0;
+  std::int32_t last_a = -1, last_b = -1;  // last union, often repeated along a run
+  for (int y = 0; y < H; ++y) {
+    const float* row = depth.row(y);
+    const float* up = y > 0 ? depth.row(y - 1) : nullptr;
+    std::int32_t* Lr = L + static_cast<std::ptrdiff_t>(y) * W;
+    const std::int32_t* Lu = y > 0 ? Lr - W : nullptr;
+    double d_left = 0.0;
+    std::int32_t l_left = -1;
+    for (int x = 0; x < W; ++x) {
+      const float df = row[x];
+      if (!depth_in_range(df, min_depth_m, max_depth_m)) {
+        Lr[x] = -1;
+        l_left = -1;
+        continue;
       }
-      if (tail > max_px) big = true;
+      const double d = df;
+      std::int32_t l = (l_left >= 0 && std::fabs(d - d_left) <= thr) ? l_left : -1;
+      if (up != nullptr) {
+        const std::int32_t lu = Lu[x];
+        if (lu >= 0 && std::fabs(d - static_cast<double>(up[x])) <= thr) {
+          if (l < 0) {
+            l = lu;
+          } else if (l != lu && !(l == last_a && lu == last_b)) {
+            last_a = l;
+            last_b = lu;
+            const std::int32_t ra = find(l), rb = find(lu);
+            if (ra < rb) parent[rb] = ra;
+            else if (rb < ra) parent[ra] = rb;
+          }
+        }
+      }
+      if (l < 0) {
+        l = next++;
+        parent[l] = l;
+        count[l] = 0;
+      }
+      ++count[l];
+      Lr[x] = l;
+      l_left = l;
+      d_left = d;
     }
-    const std::uint8_t mark = big ? kKept : kSpeckle;
-    for (std::int32_t k = 0; k < tail; ++k) lab[fill[k]] = mark;
-    if (!big) removed += tail;
+  }
+  // parent[l] ≤ l: one increasing sweep flattens every label onto its root; then sizes per root.
+  for (std::int32_t l = 0; l < next; ++l) {
+    parent[l] = parent[parent[l]];
+    if (parent[l] != l) count[parent[l]] += count[l];
+  }
+  int removed = 0;
+  const std::int32_t max_px = settings_.max_px;
+  std::uint8_t* keep = keep_.data();
+  for (std::int32_t l = 0; l < next; ++l) {
+    const bool root = parent[l] == l;
+    keep[l] = count[parent[l]] > max_px ? 1 : 0;
+    if (root && !keep[l]) removed += count[l];
   }
   return removed;
+}
+
+void SpeckleFilter::write_labels(std::uint8_t* out) const {
+  for (std::ptrdiff_t i = 0; i < n_; ++i) {
+    const std::int32_t l = labels_[i];
+    out[i] = l < 0 ? std::uint8_t{kInvalid} : (keep_[l] ? std::uint8_t{kKept} : std::uint8_t{kSpeckle});
+  }
 }
 
 }  // namespace perception

@@ -59,13 +59,16 @@ class ObstacleConfig(Section):
 
     grid_cols: int = Field(17, ge=1, le=640, description="grid cells across the image")
     grid_rows: int = Field(17, ge=1, le=480, description="grid cells down the image")
+    cell_px: int = Field(0, ge=0, le=4096, description="> 0: square cells of this size P (px) instead of the counts")
     k: int = Field(10, ge=0, le=100, description="number of points kept (top-K smallest TTC)")
     robot_qx_m: float = Field(0.4, gt=0, le=10, description="robot width Q_x (m)")
     robot_qy_m: float = Field(0.2, gt=0, le=10, description="robot height Q_y (m)")
     corridor: Literal["optical_axis", "velocity"] = Field(
         "optical_axis", description="corridor centre: the seed's optical axis, or the focus of expansion"
     )
-    min_speed_mps: float = Field(0.3, ge=0, le=10, description="below this speed, rank points by depth")
+    min_speed_mps: float = Field(
+        0.3, ge=0, le=10, description="below this speed |v_C|, rank points by depth (TTC is then reported as inf)"
+    )
 
 
 class PerceptionConfig(Section):

@@ -50,6 +50,7 @@ struct DepthCompletionSettings {
   RobustLoss robust = RobustLoss::Huber;
   double huber_delta_px = 1.0;  ///< Huber threshold on the disparity residual (px)
   int robust_iterations = 3;    ///< IRLS re-weightings after the plain least-squares fit
+  int robust_max_px = 20000;    ///< IRLS runs on every ⌈n / robust_max_px⌉-th fit pixel (the plain fit uses all)
   double smoothing_alpha = 0.1; ///< θ ← (1 − α) θ + α θ_frame; 1 = no smoothing
   /// Scaled normal equations with λ_min / λ_max below this are singular.
   double singular_rcond = 1e-12;
@@ -68,7 +69,8 @@ struct FitReport {
   CoefficientSource source = CoefficientSource::None;
   DisparityPolynomial applied;   ///< coefficients used to complete this frame (smoothed)
   DisparityPolynomial frame_fit; ///< this frame's own fit (meaningful when status is Ok or NonMonotonic)
-  /// RMS of Δ_abs − applied(Δ_rel) over the valid stereo pixels (px); 0 when there are none or no coefficients.
+  /// RMS of Δ_abs − applied(Δ_rel) over the valid stereo pixels (px), in closed form from the unweighted normal
+  /// equations; 0 when there are none or no coefficients.
   double residual_px = 0.0;
   int n_valid = 0;               ///< stereo pixels that entered the fit
   int n_speckle = 0;             ///< stereo pixels removed by the speckle filter

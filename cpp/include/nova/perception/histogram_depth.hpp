@@ -59,6 +59,7 @@ class HistogramDepthEstimator {
   const HistogramSettings& settings() const { return settings_; }
 
  private:
+  static constexpr int kLanes = 4;
   HistogramSettings settings_;
   int bins_ = 0;
   std::vector<int> counts_;

@@ -1,6 +1,7 @@
 #pragma once
 /// Speckle (small blob) filter for stereo depth, after OpenCV's filterSpeckles: 4-connected regions whose
 /// neighbouring depths differ by at most `max_diff_m` form blobs; blobs of at most `max_px` pixels are removed.
+/// Implemented as one-pass union-find connected-component labelling (no flood fill, no per-pixel search).
 
 #include <cstdint>
 #include <vector>
@@ -16,30 +17,41 @@ struct SpeckleSettings {
   void validate() const;
 };
 
-/// Per-pixel labels written by SpeckleFilter::apply.
+/// Per-pixel labels written by SpeckleFilter::write_labels.
 enum SpeckleLabel : std::uint8_t {
   kInvalid = 1,  ///< out of range / not finite
   kKept = 2,     ///< valid and part of a blob larger than max_px
   kSpeckle = 3,  ///< valid but removed as a speckle
 };
 
-/// Preallocates its label and fill buffers for one image size; `apply` does not allocate after the first call
-/// at a given size.
+/// Buffers are sized for one image size on the first call; `apply` does not allocate afterwards.
 class SpeckleFilter {
  public:
   explicit SpeckleFilter(const SpeckleSettings& settings = SpeckleSettings());
 
-  /// Labels every pixel of `depth` (kInvalid / kKept / kSpeckle) given the valid range; returns the number of
-  /// pixels removed as speckles. The labels stay readable through `labels()` until the next call.
+  /// Labels the blobs of `depth` given the valid range; returns the number of pixels removed as speckles.
   int apply(const ImageView& depth, double min_depth_m, double max_depth_m);
 
-  const std::uint8_t* labels() const { return labels_.data(); }
+  /// After `apply`: pixel p (row-major index) is valid and not a speckle.
+  bool kept(std::ptrdiff_t p) const {
+    const std::int32_t l = labels_[p];
+    return l >= 0 && keep_[l] != 0;
+  }
+
+  /// After `apply`: one SpeckleLabel per pixel into `out` (size of the last image).
+  void write_labels(std::uint8_t* out) const;
+
   const SpeckleSettings& settings() const { return settings_; }
 
  private:
+  std::int32_t find(std::int32_t a);
+
   SpeckleSettings settings_;
-  std::vector<std::uint8_t> labels_;
-  std::vector<std::int32_t> fill_;
+  std::ptrdiff_t n_ = 0;
+  std::vector<std::int32_t> labels_;  ///< provisional blob label per pixel, −1 invalid
+  std::vector<std::int32_t> parent_;  ///< union-find forest over provisional labels, parent ≤ label
+  std::vector<std::int32_t> count_;   ///< pixels per provisional label, then per root
+  std::vector<std::uint8_t> keep_;    ///< per provisional label: its blob is larger than max_px
 };
 
 }  // namespace perception
