@@ -31,7 +31,7 @@ struct HistogramSettings {
   HistogramEstimate estimate = HistogramEstimate::BinMean;
 
   /// At most this many bins: (max − min) / bin_m is capped to keep the workspace small.
-  static constexpr int kMaxBins = 1 << 20;
+  static constexpr int kMaxBins = 1 << 18;
 
   /// Throws std::invalid_argument unless 0 < bin_m, 0 ≤ min < max, all finite, and the bin count ≤ kMaxBins.
   void validate() const;
