@@ -301,7 +301,8 @@ def collision_points(depth, v_C, fx, fy, cx, cy, q_BC, t_BC, q_TB, p_T, grid_col
     by_depth = bool(np.linalg.norm(v) < min_speed_mps)
     ccx, ccy, used = cx, cy, "optical_axis"
     if corridor == "velocity" and not by_depth and v[2] > 0:
-        ccx, ccy, used = cx + fx * v[0] / v[2], cy + fy * v[1] / v[2], "velocity"
+        with np.errstate(over="ignore"):
+            ccx, ccy, used = cx + fx * v[0] / v[2], cy + fy * v[1] / v[2], "velocity"
     if by_depth:
         key = np.where(valid, d, np.inf)
     else:
@@ -311,7 +312,7 @@ def collision_points(depth, v_C, fx, fy, cx, cy, q_BC, t_BC, q_TB, p_T, grid_col
         rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
         closing = rays @ v
         threat = valid & (closing > 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             key = np.where(threat, d / np.where(threat, closing, 1.0), np.inf)
     if cell_px > 0:
         xe = np.minimum(np.arange(-(-W // cell_px) + 1) * cell_px, W)
