@@ -70,6 +70,16 @@ CorridorCentre corridor_arg(const std::string& s) {
   throw py::value_error("corridor must be 'optical_axis' or 'velocity', got '" + s + "'");
 }
 
+template <typename T>
+T settings_arg(const py::object& obj, const char* type_name) {
+  if (obj.is_none()) return T();
+  if (!py::isinstance<T>(obj)) {
+    throw py::type_error(std::string("settings must be a ") + type_name + " or None, got " +
+                         py::str(py::type::of(obj).attr("__name__")).cast<std::string>());
+  }
+  return obj.cast<T>();
+}
+
 py::object opt(bool ok, double v) { return ok ? py::object(py::float_(v)) : py::object(py::none()); }
 
 py::array_t<double> rows3(const std::vector<ObstaclePoint>& pts, Vec3 ObstaclePoint::*member) {
@@ -125,7 +135,7 @@ void bind_perception(py::module_& m) {
 
   py::class_<HistogramDepthEstimator>(m, "HistogramDepthEstimator",
                                       "Histogram-mode depth with a preallocated bin workspace (no allocation per call).")
-      .def(py::init<const HistogramSettings&>(), py::arg("settings") = HistogramSettings())
+      .def(py::init<const HistogramSettings&>(), py::arg_v("settings", HistogramSettings(), "HistogramSettings()"))
       .def_property_readonly("settings", &HistogramDepthEstimator::settings)
       .def(
           "estimate",
@@ -273,8 +283,7 @@ void bind_perception(py::module_& m) {
                               "Stereo depth + monocular relative disparity → completed depth (seed eqs. Δ_abs, θ*, "
                               "Δ_com, D_com). Holds the smoothed coefficients across frames.")
       .def(py::init([](double fx, double baseline_m, const py::object& settings) {
-             DepthCompletionSettings s =
-                 settings.is_none() ? DepthCompletionSettings() : settings.cast<DepthCompletionSettings>();
+             DepthCompletionSettings s = settings_arg<DepthCompletionSettings>(settings, "DepthCompletionSettings");
              s.fx = fx;
              s.baseline_m = baseline_m;
              return DepthCompletion(s);
@@ -405,7 +414,7 @@ void bind_perception(py::module_& m) {
   py::class_<CollisionPointSelector>(m, "CollisionPointSelector",
                                      "Collision point selection for one camera; buffers prepared once.")
       .def(py::init<const geometry::PinholeIntrinsics&, const geometry::CameraExtrinsics&, const CollisionSettings&>(),
-           py::arg("intrinsics"), py::arg("extrinsics"), py::arg("settings") = CollisionSettings())
+           py::arg("intrinsics"), py::arg("extrinsics"), py::arg_v("settings", CollisionSettings(), "CollisionSettings()"))
       .def_property_readonly("settings", &CollisionPointSelector::settings)
       .def_property_readonly("grid_cols", &CollisionPointSelector::grid_cols)
       .def_property_readonly("grid_rows", &CollisionPointSelector::grid_rows)
@@ -418,7 +427,7 @@ void bind_perception(py::module_& m) {
       [select](const py::object& depth, const py::object& v_C, const geometry::PinholeIntrinsics& K,
                const geometry::CameraExtrinsics& E, const py::object& q_TB, const py::object& p_T,
                const py::object& settings) {
-        const CollisionSettings s = settings.is_none() ? CollisionSettings() : settings.cast<CollisionSettings>();
+        const CollisionSettings s = settings_arg<CollisionSettings>(settings, "CollisionSettings");
         CollisionPointSelector sel(K, E, s);
         return select(sel, depth, v_C, q_TB, p_T);
       },

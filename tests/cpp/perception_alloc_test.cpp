@@ -49,4 +49,6 @@ TEST_CASE("histogram, depth completion and collision points do not allocate per 
     sel.select(dv, Vec3::Zero(), Quat::Identity(), Vec3::Zero());
   }
   CHECK(g_allocations.load() == before);
+  std::vector<int> control(10);  // the counter does see allocations
+  CHECK(g_allocations.load() > before);
 }

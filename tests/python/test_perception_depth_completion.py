@@ -279,3 +279,12 @@ def test_inputs_are_converted_or_rejected():
         P.DepthCompletionSettings(smoothing_alpha=0.0)
     with pytest.raises(ValueError):
         P.DepthCompletionSettings(robust="ransac")
+
+
+def test_settings_of_the_wrong_type_are_a_type_error():
+    with pytest.raises(TypeError):
+        P.DepthCompletion(FX, B, settings={"robust": "none"})
+    with pytest.raises(TypeError):
+        P.collision_points(np.ones((480, 640), np.float32), [0, 0, 1], __import__("nova._core.geometry").
+                           _core.geometry.PinholeIntrinsics(), __import__("nova._core.geometry").
+                           _core.geometry.CameraExtrinsics(), [1, 0, 0, 0], [0, 0, 0], settings=3)

@@ -180,3 +180,17 @@ def test_dtype_and_layout_conversions_give_the_same_answer():
 def test_bad_input_raises_clear_errors(depth, box, kw, exc):
     with pytest.raises(exc):
         P.histogram_depth(depth, box, **kw)
+
+
+def test_from_config_helpers_build_the_configured_kernels():
+    from nova.config import NovaConfig
+    from nova.perception import (collision_selector_from_config, depth_completion_from_config,
+                                 histogram_estimator_from_config)
+
+    cfg = NovaConfig.from_dict({"perception": {"histogram": {"bin_m": 0.3}, "obstacles": {"k": 4, "cell_px": 32},
+                                               "depth_completion": {"robust": "none"}}})
+    assert histogram_estimator_from_config(cfg.perception).settings.bin_m == 0.3
+    dc = depth_completion_from_config(cfg.perception, cfg.camera)
+    assert dc.settings.robust == "none" and dc.settings.fx == cfg.camera.fx and dc.settings.baseline_m == 0.095
+    sel = collision_selector_from_config(cfg)
+    assert sel.settings.k == 4 and (sel.grid_cols, sel.grid_rows) == (20, 15)
