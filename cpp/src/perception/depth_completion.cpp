@@ -117,10 +117,13 @@ std::ptrdiff_t apply_polynomial(const float* __restrict R, float* __restrict out
 }
 
 /// Unweighted moments over the fit pixels; converts fy from depth D to Δ_abs = f·B / (D + ε) in place (in
-/// float: Δ_abs is stored as float anyway). kLanes independent partial sums let the compiler vectorise without
+/// float: Δ_abs is stored as float anyway) and the Δ_rel range. kLanes independent partial sums let the compiler vectorise without
 /// reassociating.
-Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double shift, double fB, double eps) {
+Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double shift, double fB, double eps,
+                         float& rmin, float& rmax) {
   constexpr int kLanes = 4;
+  float lo[kLanes], hi[kLanes];
+  for (int j = 0; j < kLanes; ++j) lo[j] = hi[j] = m > 0 ? fr[0] : 0.0f;
   const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
   double s0[kLanes] = {}, s1[kLanes] = {}, s2[kLanes] = {}, s3[kLanes] = {}, s4[kLanes] = {};
   double t0[kLanes] = {}, t1[kLanes] = {}, t2[kLanes] = {}, yy[kLanes] = {};
@@ -132,6 +135,8 @@ Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double sh
       fy[k + j] = yf;
       y[j] = yf;
       u[j] = static_cast<double>(fr[k + j]) - shift;
+      lo[j] = std::min(lo[j], fr[k + j]);
+      hi[j] = std::max(hi[j], fr[k + j]);
     }
     for (int j = 0; j < kLanes; ++j) {
       const double u2 = u[j] * u[j];
@@ -158,7 +163,11 @@ Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double sh
     mo.t2 += t2[j];
     mo.yy += yy[j];
   }
+  rmin = *std::min_element(lo, lo + kLanes);
+  rmax = *std::max_element(hi, hi + kLanes);
   for (; k < m; ++k) {
+    rmin = std::min(rmin, fr[k]);
+    rmax = std::max(rmax, fr[k]);
     const float yf = fBf / (fy[k] + epsf);
     fy[k] = yf;
     mo.add(static_cast<double>(fr[k]) - shift, yf, 1.0);
@@ -242,20 +251,18 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   float* fr = fit_r_.data();
   float* fy = fit_y_.data();
   std::ptrdiff_t m = 0;
-  float rmin = std::numeric_limits<float>::infinity(), rmax = -rmin;
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const float r = R[i];
     if (!speckle_.kept(i) || !std::isfinite(r)) continue;
     fr[m] = r;
     fy[m] = D[i];
-    rmin = std::min(rmin, r);
-    rmax = std::max(rmax, r);
     ++m;
   }
   // One pass over the fit pixels: Δ_abs = f·B / (D + ε) and the unweighted normal equations about the first
   // Δ_rel (the shift keeps them well conditioned), in double.
   const double shift = m > 0 ? fr[0] : 0.0;
-  Moments mom = accumulate_plain(fr, fy, m, shift, fB, eps), plain;
+  float rmin = 0.0f, rmax = 0.0f;
+  Moments mom = accumulate_plain(fr, fy, m, shift, fB, eps, rmin, rmax), plain;
   rep.n_valid = static_cast<int>(m);
   plain = mom;
   rep.rel_min = m > 0 ? rmin : 0.0;
