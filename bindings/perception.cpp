@@ -40,6 +40,7 @@ ArrayF32 map_arg(const py::handle& obj, const char* name) {
 }
 
 ImageView view(const ArrayF32& a) {
+  if (a.size() >= (py::ssize_t{1} << 31)) throw py::value_error("maps of 2^31 pixels or more are not supported");
   return ImageView{a.data(), static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1))};
 }
 
