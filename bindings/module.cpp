@@ -4,6 +4,7 @@ namespace py = pybind11;
 
 void bind_geometry(py::module_& m);
 void bind_perception(py::module_& m);
+void bind_estimation(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).";
@@ -14,4 +15,6 @@ PYBIND11_MODULE(_core, m) {
   bind_geometry(geometry);
   auto perception = m.def_submodule("perception", "Perception kernels: histogram target depth, depth completion, TTC obstacle points.");
   bind_perception(perception);
+  auto estimation = m.def_submodule("estimation", "Target-centric error-state UKF (IMU + vision + attitude).");
+  bind_estimation(estimation);
 }
