@@ -116,31 +116,44 @@ std::ptrdiff_t apply_polynomial(const float* __restrict R, float* __restrict out
   return completed;
 }
 
-/// Unweighted moments over the fit pixels; converts fy from depth D to Δ_abs = f·B / (D + ε) in place (in
-/// float: Δ_abs is stored as float anyway) and the Δ_rel range. kLanes independent partial sums let the compiler vectorise without
+/// Fit pixel i: valid stereo, not a speckle, finite Δ_rel.
+inline bool fit_pixel(const SpeckleFilter& sf, const float* R, std::ptrdiff_t i) {
+  return sf.kept(i) && std::isfinite(R[i]);
+}
+
+/// Δ_abs = f·B / (D + ε) in float (it is stored and fitted as float in both the core and the reference).
+inline float abs_disparity(float D, float fBf, float epsf) { return fBf / (D + epsf); }
+
+/// One masked pass over the image: the unweighted normal equations of the fit pixels about `shift`, their count
+/// and Δ_rel range. kLanes independent partial sums and branch-free masking let the compiler vectorise without
 /// reassociating.
-Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double shift, double fB, double eps,
-                         float& rmin, float& rmax) {
+Moments accumulate_image(const SpeckleFilter& sf, const float* R, const float* D, std::ptrdiff_t n, double shift,
+                         double fB, double eps, std::ptrdiff_t& count, float& rmin, float& rmax) {
   constexpr int kLanes = 4;
-  float lo[kLanes], hi[kLanes];
-  for (int j = 0; j < kLanes; ++j) lo[j] = hi[j] = m > 0 ? fr[0] : 0.0f;
   const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
+  constexpr float inf = std::numeric_limits<float>::infinity();
+  float lo[kLanes], hi[kLanes];
   double s0[kLanes] = {}, s1[kLanes] = {}, s2[kLanes] = {}, s3[kLanes] = {}, s4[kLanes] = {};
   double t0[kLanes] = {}, t1[kLanes] = {}, t2[kLanes] = {}, yy[kLanes] = {};
-  std::ptrdiff_t k = 0;
-  for (; k + kLanes <= m; k += kLanes) {
-    double u[kLanes], y[kLanes];
+  for (int j = 0; j < kLanes; ++j) {
+    lo[j] = inf;
+    hi[j] = -inf;
+  }
+  std::ptrdiff_t i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    double w[kLanes], u[kLanes], y[kLanes];
     for (int j = 0; j < kLanes; ++j) {
-      const float yf = fBf / (fy[k + j] + epsf);
-      fy[k + j] = yf;
-      y[j] = yf;
-      u[j] = static_cast<double>(fr[k + j]) - shift;
-      lo[j] = std::min(lo[j], fr[k + j]);
-      hi[j] = std::max(hi[j], fr[k + j]);
+      const bool ok = fit_pixel(sf, R, i + j);
+      const float r = ok ? R[i + j] : 0.0f;
+      w[j] = ok ? 1.0 : 0.0;
+      u[j] = ok ? static_cast<double>(r) - shift : 0.0;
+      y[j] = ok ? static_cast<double>(abs_disparity(D[i + j], fBf, epsf)) : 0.0;
+      lo[j] = ok ? std::min(lo[j], r) : lo[j];
+      hi[j] = ok ? std::max(hi[j], r) : hi[j];
     }
     for (int j = 0; j < kLanes; ++j) {
       const double u2 = u[j] * u[j];
-      s0[j] += 1.0;
+      s0[j] += w[j];
       s1[j] += u[j];
       s2[j] += u2;
       s3[j] += u2 * u[j];
@@ -165,13 +178,13 @@ Moments accumulate_plain(const float* fr, float* fy, std::ptrdiff_t m, double sh
   }
   rmin = *std::min_element(lo, lo + kLanes);
   rmax = *std::max_element(hi, hi + kLanes);
-  for (; k < m; ++k) {
-    rmin = std::min(rmin, fr[k]);
-    rmax = std::max(rmax, fr[k]);
-    const float yf = fBf / (fy[k] + epsf);
-    fy[k] = yf;
-    mo.add(static_cast<double>(fr[k]) - shift, yf, 1.0);
+  for (; i < n; ++i) {
+    if (!fit_pixel(sf, R, i)) continue;
+    rmin = std::min(rmin, R[i]);
+    rmax = std::max(rmax, R[i]);
+    mo.add(static_cast<double>(R[i]) - shift, abs_disparity(D[i], fBf, epsf), 1.0);
   }
+  count = static_cast<std::ptrdiff_t>(mo.s0);
   return mo;
 }
 
@@ -238,31 +251,19 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   const DepthCompletionSettings& S = settings_;
   const double fB = S.fx * S.baseline_m, eps = S.epsilon;
   const std::ptrdiff_t n = stereo.size();
-  if (static_cast<std::ptrdiff_t>(fit_r_.size()) != n) {
-    fit_r_.resize(n);
-    fit_y_.resize(n);
-  }
   FitReport rep;
   rep.n_speckle = speckle_.apply(stereo, S.min_depth_m, S.max_depth_m);
 
-  // Pass over the image: compact the fit pixels (Δ_rel, D) and their Δ_rel range.
+  // One masked pass over the image accumulates the normal equations (in double) about the first fit pixel's
+  // Δ_rel: the shift keeps them well conditioned when Δ_rel is far from 0.
   const float* D = stereo.data;
   const float* R = rel.data;
-  float* fr = fit_r_.data();
-  float* fy = fit_y_.data();
+  std::ptrdiff_t first = 0;
+  while (first < n && !fit_pixel(speckle_, R, first)) ++first;
+  const double shift = first < n ? R[first] : 0.0;
   std::ptrdiff_t m = 0;
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
-    const float r = R[i];
-    if (!speckle_.kept(i) || !std::isfinite(r)) continue;
-    fr[m] = r;
-    fy[m] = D[i];
-    ++m;
-  }
-  // One pass over the fit pixels: Δ_abs = f·B / (D + ε) and the unweighted normal equations about the first
-  // Δ_rel (the shift keeps them well conditioned), in double.
-  const double shift = m > 0 ? fr[0] : 0.0;
   float rmin = 0.0f, rmax = 0.0f;
-  Moments mom = accumulate_plain(fr, fy, m, shift, fB, eps, rmin, rmax), plain;
+  Moments mom = accumulate_image(speckle_, R, D, n, shift, fB, eps, m, rmin, rmax), plain;
   rep.n_valid = static_cast<int>(m);
   plain = mom;
   rep.rel_min = m > 0 ? rmin : 0.0;
@@ -275,13 +276,16 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   } else {
     bool ok = solve_quadratic(mom, S.singular_rcond, fit_u);
     if (ok && S.robust == RobustLoss::Huber) {
-      // IRLS on a deterministic subsample (every stride-th fit pixel) of at most robust_max_px pixels.
+      // IRLS on a deterministic subsample: the fit pixels among every stride-th image pixel (row-major), about
+      // robust_max_px of them.
       const double delta = S.huber_delta_px;
       const std::ptrdiff_t stride = (m + S.robust_max_px - 1) / S.robust_max_px;
+      const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
       for (int it = 0; it < S.robust_iterations && ok; ++it) {
         Moments w;
-        for (std::ptrdiff_t k = 0; k < m; k += stride) {
-          const double u = static_cast<double>(fr[k]) - shift, y = fy[k];
+        for (std::ptrdiff_t i = 0; i < n; i += stride) {
+          if (!fit_pixel(speckle_, R, i)) continue;
+          const double u = static_cast<double>(R[i]) - shift, y = abs_disparity(D[i], fBf, epsf);
           const double res = std::fabs(y - fit_u(u));
           w.add(u, y, res <= delta ? 1.0 : delta / res);
         }

@@ -31,14 +31,15 @@ int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_
     labels_.resize(n);
     parent_.resize(n);
     count_.resize(n);
-    keep_.resize(n);
+    keep_.resize(n + 1);
     n_ = n;
   }
   const int W = depth.width, H = depth.height;
   std::int32_t* L = labels_.data();
   if (settings_.max_px == 0) {
     for (std::ptrdiff_t i = 0; i < n; ++i) L[i] = depth_in_range(depth.data[i], min_depth_m, max_depth_m) ? 0 : -1;
-    keep_[0] = 1;
+    keep_[0] = 0;
+    keep_[1] = 1;
     return 0;
   }
   const double thr = settings_.max_diff_m;
@@ -94,7 +95,8 @@ int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_
   }
   int removed = 0;
   const std::int32_t max_px = settings_.max_px;
-  std::uint8_t* keep = keep_.data();
+  std::uint8_t* keep = keep_.data() + 1;
+  keep[-1] = 0;
   for (std::int32_t l = 0; l < next; ++l) {
     const bool root = parent[l] == l;
     keep[l] = count[parent[l]] > max_px ? 1 : 0;
@@ -106,7 +108,7 @@ int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_
 void SpeckleFilter::write_labels(std::uint8_t* out) const {
   for (std::ptrdiff_t i = 0; i < n_; ++i) {
     const std::int32_t l = labels_[i];
-    out[i] = l < 0 ? std::uint8_t{kInvalid} : (keep_[l] ? std::uint8_t{kKept} : std::uint8_t{kSpeckle});
+    out[i] = l < 0 ? std::uint8_t{kInvalid} : (keep_[l + 1] ? std::uint8_t{kKept} : std::uint8_t{kSpeckle});
   }
 }
 

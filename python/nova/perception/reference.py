@@ -220,8 +220,9 @@ class DepthCompletionReference:
             p = _weighted_fit(X, y, w, self.rcond)
             Xf, yf = X, y
             if p is not None and self.robust == "huber" and self.iters > 0:
-                stride = -(-n // self.robust_max_px)  # IRLS on every stride-th fit pixel
-                Xf, yf, us = X[::stride], y[::stride], u[::stride]
+                stride = -(-n // self.robust_max_px)  # IRLS on the fit pixels among every stride-th image pixel
+                sub = np.flatnonzero(mask.ravel()) % stride == 0
+                Xf, yf, us = X[sub], y[sub], u[sub]
                 for _ in range(self.iters):
                     res = np.abs(yf - ((p[0] * us + p[1]) * us + p[2]))
                     with np.errstate(divide="ignore"):

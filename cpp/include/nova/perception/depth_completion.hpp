@@ -50,7 +50,7 @@ struct DepthCompletionSettings {
   RobustLoss robust = RobustLoss::Huber;
   double huber_delta_px = 1.0;  ///< Huber threshold on the disparity residual (px)
   int robust_iterations = 3;    ///< IRLS re-weightings after the plain least-squares fit
-  int robust_max_px = 20000;    ///< IRLS runs on every ⌈n / robust_max_px⌉-th fit pixel (the plain fit uses all)
+  int robust_max_px = 20000;    ///< IRLS runs on the fit pixels among every ⌈n_fit / robust_max_px⌉-th image pixel
   double smoothing_alpha = 0.1; ///< θ ← (1 − α) θ + α θ_frame; 1 = no smoothing
   /// Scaled normal equations with λ_min / λ_max below this are singular.
   double singular_rcond = 1e-12;
@@ -99,7 +99,6 @@ class DepthCompletion {
  private:
   DepthCompletionSettings settings_;
   SpeckleFilter speckle_;
-  std::vector<float> fit_r_, fit_y_;  ///< compact (Δ_rel, Δ_abs) of the valid pixels
   bool has_theta_ = false;
   DisparityPolynomial theta_;
 };

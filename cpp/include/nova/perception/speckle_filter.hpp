@@ -33,10 +33,7 @@ class SpeckleFilter {
   int apply(const ImageView& depth, double min_depth_m, double max_depth_m);
 
   /// After `apply`: pixel p (row-major index) is valid and not a speckle.
-  bool kept(std::ptrdiff_t p) const {
-    const std::int32_t l = labels_[p];
-    return l >= 0 && keep_[l] != 0;
-  }
+  bool kept(std::ptrdiff_t p) const { return keep_[labels_[p] + 1] != 0; }
 
   /// After `apply`: one SpeckleLabel per pixel into `out` (size of the last image).
   void write_labels(std::uint8_t* out) const;
@@ -51,7 +48,7 @@ class SpeckleFilter {
   std::vector<std::int32_t> labels_;  ///< provisional blob label per pixel, −1 invalid
   std::vector<std::int32_t> parent_;  ///< union-find forest over provisional labels, parent ≤ label
   std::vector<std::int32_t> count_;   ///< pixels per provisional label, then per root
-  std::vector<std::uint8_t> keep_;    ///< per provisional label: its blob is larger than max_px
+  std::vector<std::uint8_t> keep_;    ///< per label + 1: its blob is larger than max_px (keep_[0]: invalid, 0)
 };
 
 }  // namespace perception
