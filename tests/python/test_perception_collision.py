@@ -167,3 +167,21 @@ def test_non_contiguous_and_float64_maps_are_converted():
     assert_same(P.collision_points(depth.astype(np.float64), v, K, E, Q_TB, P_T), expected)
     assert_same(P.collision_points(np.asfortranarray(depth), v, K, E, Q_TB, P_T), expected)
     assert math.isfinite(P.collision_points(depth, v, K, E, Q_TB, P_T).n_cells)
+
+
+@pytest.mark.parametrize("name", ["all_invalid", "all_nan", "constant", "one_valid_pixel", "inf", "near_limit"])
+@pytest.mark.parametrize("v", [(0.0, 0.0, 2.0), (0.0, 0.0, 0.0), (2.0, -1.0, 0.5)])
+def test_matches_reference_on_adversarial_maps(name, v):
+    shape = (K.height, K.width)
+    depth = {
+        "all_invalid": np.zeros(shape, np.float32),
+        "all_nan": np.full(shape, np.nan, np.float32),
+        "constant": np.full(shape, 3.0, np.float32),
+        "one_valid_pixel": np.where(np.arange(K.width)[None, :] + 0 * np.arange(K.height)[:, None] == 80, 2.0,
+                                    0.0).astype(np.float32),
+        "inf": np.full(shape, np.inf, np.float32),
+        "near_limit": np.full(shape, 0.3, np.float32),
+    }[name]
+    out = P.collision_points(depth, v, K, E, Q_TB, P_T)
+    assert_same(out, ref(depth, v))
+    assert np.all(np.isfinite(out.points_T))

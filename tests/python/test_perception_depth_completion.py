@@ -33,7 +33,7 @@ def pair(**kw):
     return native, ref
 
 
-def assert_equivalent(out, rep, out_r, rep_r, rtol=1e-5):
+def assert_equivalent(out, rep, out_r, rep_r, rtol=1e-5, coefficients=True):
     assert rep.status == rep_r.status and rep.source == rep_r.source
     assert rep.n_valid == rep_r.n_valid and rep.n_speckle == rep_r.n_speckle
     if rep_r.coefficients is None:
@@ -41,7 +41,8 @@ def assert_equivalent(out, rep, out_r, rep_r, rtol=1e-5):
         assert np.all(out == 0)
         return
     scale = max(1.0, *map(abs, rep_r.coefficients))
-    np.testing.assert_allclose([rep.a, rep.b, rep.c], rep_r.coefficients, rtol=rtol, atol=rtol * scale)
+    if coefficients:
+        np.testing.assert_allclose([rep.a, rep.b, rep.c], rep_r.coefficients, rtol=rtol, atol=rtol * scale)
     assert rep.residual == pytest.approx(rep_r.residual, rel=1e-3, abs=1e-4)
     assert abs(rep.n_completed - rep_r.n_completed) <= max(2, out.size // 10000)
     both = (out > 0) & (out_r > 0)
@@ -288,3 +289,38 @@ def test_settings_of_the_wrong_type_are_a_type_error():
         P.collision_points(np.ones((480, 640), np.float32), [0, 0, 1], __import__("nova._core.geometry").
                            _core.geometry.PinholeIntrinsics(), __import__("nova._core.geometry").
                            _core.geometry.CameraExtrinsics(), [1, 0, 0, 0], [0, 0, 0], settings=3)
+
+
+def _adversarial_frames():
+    rng = np.random.default_rng(11)
+    true, rel = smooth_scene(rng)
+    one = np.zeros_like(true, dtype=np.float32)
+    one[10, 10] = 3.0
+    checker = np.where((np.indices(true.shape).sum(0) % 2) == 0, 2.0, 9.0).astype(np.float32)
+    return {
+        "all_invalid": (np.zeros_like(rel), rel),
+        "all_nan_stereo": (np.full_like(rel, np.nan), rel),
+        "all_nan_rel": (true.astype(np.float32), np.full_like(rel, np.nan)),
+        "inf_everywhere": (np.full_like(rel, np.inf), np.full_like(rel, -np.inf)),
+        "constant_depth": (np.full_like(rel, 4.0), rel),
+        "constant_rel": (true.astype(np.float32), np.full_like(rel, 0.2)),
+        "one_valid_pixel": (one, rel),
+        "checkerboard_speckles": (checker, rel),
+        "huge_rel": (true.astype(np.float32), (rel * 1e6).astype(np.float32)),
+        "tiny_rel": (true.astype(np.float32), (rel * 1e-6).astype(np.float32)),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_adversarial_frames()))
+def test_matches_reference_on_adversarial_frames(name):
+    stereo, rel = _adversarial_frames()[name]
+    native, ref = pair(min_valid_px=20)
+    good_stereo, good_rel = smooth_scene(np.random.default_rng(12))
+    # With Δ_rel scaled by 1e±6 the data leave a (or c) numerically unobservable: compare one frame's maps, not θ.
+    scaled = name in {"huge_rel", "tiny_rel"}
+    frames = [(stereo, rel)] if scaled else [(stereo, rel), (good_stereo.astype(np.float32), good_rel), (stereo, rel)]
+    for s, r in frames:  # adversarial (no history), a good frame, adversarial again (last good)
+        out, rep = native.complete(s, r)
+        out_r, rep_r = ref.complete(s, r)
+        assert_equivalent(out, rep, out_r, rep_r, coefficients=not scaled)
+        assert np.all(np.isfinite(out))
