@@ -3,6 +3,7 @@
 namespace py = pybind11;
 
 void bind_geometry(py::module_& m);
+void bind_control(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).";
@@ -11,4 +12,6 @@ PYBIND11_MODULE(_core, m) {
 #endif
   auto geometry = m.def_submodule("geometry", "Frames, quaternions ([w, x, y, z], Hamilton) and the pinhole camera.");
   bind_geometry(geometry);
+  auto control = m.def_submodule("control", "Quadrotor model, reference generation and the SQP-RTI NMPC with HOCBFs.");
+  bind_control(control);
 }

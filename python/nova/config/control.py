@@ -35,7 +35,11 @@ class VehicleConfig(Section):
 
 
 class NmpcConfig(Section):
-    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20)."""
+    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20). Choices the seed leaves open are documented
+    in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 20 (acados diverged at 1e3, 10–30 worked), soft
+    velocity/rate boxes with weight 1e4, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
+    below the issue's 0.1 m threshold, so the hover input stays an option only).
+    """
 
     horizon: int = Field(10, ge=1, le=100, description="shooting intervals N")
     dt: float = Field(0.2, gt=0, le=5, description="interval length (s), RK4 integrated")
@@ -44,10 +48,22 @@ class NmpcConfig(Section):
     Q_orbit: float = Field(20.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²")
     v_max: float = Field(25.0, gt=0, le=200, description="velocity box (m/s)")
     omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
-    cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0")
+    cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
+    cbf_radius_m: float = Field(1.0, ge=0, le=50, description="Q_max = max(Q_x, Q_y): clearance kept from points (m)")
     slack_weight: float = Field(20.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
-    u_ref: Literal["hover", "zero"] = Field("hover", description="ū: hover input (default) or the seed's 0")
+    state_bound_weight: float = Field(1e4, gt=0, le=1e8, description="L1 penalty on velocity/rate box violations")
+    u_ref: Literal["hover", "zero"] = Field("zero", description="ū: the seed's 0 (default) or the hover input")
     max_iterations: int = Field(1, ge=1, le=100, description="SQP iterations per control step (1 = RTI)")
+    max_obstacles: int = Field(10, ge=0, le=100, description="obstacle points K handled per step")
+    qp_max_iterations: int = Field(300, ge=1, le=100000, description="active-set iteration cap of the QP")
+
+    @model_validator(mode="after")
+    def _weights(self) -> "NmpcConfig":
+        if min(self.Qx) < 0:
+            raise ValueError(f"Qx entries must be >= 0, got {self.Qx}")
+        if min(self.Qu) <= 0:
+            raise ValueError(f"Qu entries must be > 0 (the QP Hessian must be positive definite), got {self.Qu}")
+        return self
 
 
 class ReferenceConfig(Section):

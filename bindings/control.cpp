@@ -1,0 +1,350 @@
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "common.hpp"
+#include "nova/control/cbf.hpp"
+#include "nova/control/nmpc.hpp"
+#include "nova/control/qp.hpp"
+#include "nova/control/quadrotor.hpp"
+#include "nova/control/reference.hpp"
+
+namespace py = pybind11;
+using namespace nova;
+using namespace nova::control;
+using nova::bind::rows;
+using nova::bind::to_numpy;
+using nova::bind::vec;
+
+namespace {
+
+using RowMatXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+template <typename V>
+py::array_t<double> np1(const V& v) {
+  return to_numpy(v.transpose(), true);
+}
+
+PointsT obstacles_arg(const py::object& obj) {
+  if (obj.is_none()) return PointsT(0, 3);
+  bind::ArrayF64 a = bind::as_f64(obj, "obstacles_T");
+  if (a.size() == 0) return PointsT(0, 3);
+  auto [p, single] = rows<3>(obj, "obstacles_T");
+  (void)single;
+  return p;
+}
+
+TrajX reference_arg(const py::object& obj, int N) {
+  auto [r, single] = rows<kNx>(obj, "reference");
+  if (!single && r.rows() != N + 1 && r.rows() != 1)
+    throw py::value_error("reference must have shape (13,) or (N+1, 13) = (" + std::to_string(N + 1) +
+                          ", 13), got (" + std::to_string(r.rows()) + ", 13)");
+  return r;
+}
+
+double pixel_arg(const py::object& px) {
+  if (px.is_none()) return std::numeric_limits<double>::quiet_NaN();
+  const double v = px.cast<double>();
+  if (!std::isfinite(v)) throw py::value_error("pixel_x must be finite or None, got " + std::to_string(v));
+  return v;
+}
+
+RowMatXd matrix_arg(const py::object& obj, const char* name, Eigen::Index r, Eigen::Index c) {
+  bind::ArrayF64 a = bind::as_f64(obj, name, false);
+  if (a.ndim() != 2 || a.shape(0) != r || a.shape(1) != c)
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(r) + ", " + std::to_string(c) +
+                          "), got " + bind::shape_str(a));
+  return Eigen::Map<const RowMatXd>(a.data(), r, c);
+}
+
+Eigen::VectorXd vector_arg(const py::object& obj, const char* name, Eigen::Index n, bool finite) {
+  bind::ArrayF64 a = bind::as_f64(obj, name, false);
+  if (a.ndim() != 1 || a.shape(0) != n)
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(n) + ",), got " +
+                          bind::shape_str(a));
+  Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(a.data(), n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (std::isnan(v[i]) || (finite && !std::isfinite(v[i])))
+      throw py::value_error(std::string(name) + " holds " + (finite ? "a non-finite" : "a NaN") +
+                            " value at index " + std::to_string(i));
+  }
+  return v;
+}
+
+}  // namespace
+
+void bind_control(py::module_& m) {
+  py::class_<QuadrotorParams>(m, "QuadrotorParams",
+                              "Quadrotor constants (SI): thrust per motor k_tau·u², drag torque k_mu·u², X layout.")
+      .def(py::init([](double mass, double k_tau, double k_mu, double arm_length, const py::object& inertia,
+                       double gravity, double u_min, double u_max) {
+             QuadrotorParams P;
+             P.mass = mass;
+             P.k_tau = k_tau;
+             P.k_mu = k_mu;
+             P.arm_length = arm_length;
+             P.inertia = vec<3>(inertia, "inertia");
+             P.gravity = gravity;
+             P.u_min = u_min;
+             P.u_max = u_max;
+             P.validate();
+             return P;
+           }),
+           py::arg("mass") = 1.3, py::arg("k_tau") = 0.1993, py::arg("k_mu") = 0.1993 * 0.016,
+           py::arg("arm_length") = 0.125, py::arg("inertia") = py::make_tuple(0.010, 0.010, 0.018),
+           py::arg("gravity") = 9.81, py::arg("u_min") = 0.05, py::arg("u_max") = 8.0)
+      .def_readonly("mass", &QuadrotorParams::mass)
+      .def_readonly("k_tau", &QuadrotorParams::k_tau)
+      .def_readonly("k_mu", &QuadrotorParams::k_mu)
+      .def_readonly("arm_length", &QuadrotorParams::arm_length)
+      .def_property_readonly("inertia", [](const QuadrotorParams& P) { return np1(P.inertia); })
+      .def_readonly("gravity", &QuadrotorParams::gravity)
+      .def_readonly("u_min", &QuadrotorParams::u_min)
+      .def_readonly("u_max", &QuadrotorParams::u_max)
+      .def_property_readonly("hover_input", &QuadrotorParams::hover_input, "sqrt(m g / (4 k_tau))")
+      .def_property_readonly("max_thrust", &QuadrotorParams::max_thrust, "4 k_tau u_max² (N)");
+
+  py::class_<NmpcSettings>(m, "NmpcSettings", "NMPC settings (seed weights by default); validated by Nmpc().")
+      .def(py::init([](const QuadrotorParams& model, int horizon, double dt, const py::object& Qx,
+                       const py::object& Qu, double Q_orbit, double v_max, double omega_max, double cbf_lambda,
+                       double cbf_radius, double slack_weight, double state_bound_weight, const std::string& u_ref,
+                       int max_iterations, double step_tol, int max_obstacles, double shift_s,
+                       int qp_max_iterations) {
+             NmpcSettings s;
+             s.model = model;
+             s.horizon = horizon;
+             s.dt = dt;
+             s.Qx = vec<kNx>(Qx, "Qx");
+             s.Qu = vec<kNu>(Qu, "Qu");
+             s.Q_orbit = Q_orbit;
+             s.v_max = v_max;
+             s.omega_max = omega_max;
+             s.cbf_lambda = cbf_lambda;
+             s.cbf_radius = cbf_radius;
+             s.slack_weight = slack_weight;
+             s.state_bound_weight = state_bound_weight;
+             if (u_ref == "hover") s.u_ref = InputReference::Hover;
+             else if (u_ref == "zero") s.u_ref = InputReference::Zero;
+             else throw py::value_error("u_ref must be 'hover' or 'zero', got '" + u_ref + "'");
+             s.max_iterations = max_iterations;
+             s.step_tol = step_tol;
+             s.max_obstacles = max_obstacles;
+             s.shift_s = shift_s;
+             s.qp.max_iterations = qp_max_iterations;
+             s.validate();
+             return s;
+           }),
+           py::arg("model") = QuadrotorParams{}, py::arg("horizon") = 10, py::arg("dt") = 0.2,
+           py::arg("Qx") = py::make_tuple(150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5),
+           py::arg("Qu") = py::make_tuple(1, 1, 1, 1), py::arg("Q_orbit") = 20.0, py::arg("v_max") = 25.0,
+           py::arg("omega_max") = 40.0, py::arg("cbf_lambda") = 2.0, py::arg("cbf_radius") = 1.0,
+           py::arg("slack_weight") = 20.0, py::arg("state_bound_weight") = 1e4, py::arg("u_ref") = "zero",
+           py::arg("max_iterations") = 1, py::arg("step_tol") = 1e-8, py::arg("max_obstacles") = 10,
+           py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 300)
+      .def_readonly("model", &NmpcSettings::model)
+      .def_readonly("horizon", &NmpcSettings::horizon)
+      .def_readonly("dt", &NmpcSettings::dt)
+      .def_property_readonly("Qx", [](const NmpcSettings& s) { return np1(s.Qx); })
+      .def_property_readonly("Qu", [](const NmpcSettings& s) { return np1(s.Qu); })
+      .def_readonly("Q_orbit", &NmpcSettings::Q_orbit)
+      .def_readonly("v_max", &NmpcSettings::v_max)
+      .def_readonly("omega_max", &NmpcSettings::omega_max)
+      .def_readonly("cbf_lambda", &NmpcSettings::cbf_lambda)
+      .def_readonly("cbf_radius", &NmpcSettings::cbf_radius)
+      .def_readonly("slack_weight", &NmpcSettings::slack_weight)
+      .def_readonly("state_bound_weight", &NmpcSettings::state_bound_weight)
+      .def_property_readonly("u_ref",
+                             [](const NmpcSettings& s) { return s.u_ref == InputReference::Hover ? "hover" : "zero"; })
+      .def_readonly("max_iterations", &NmpcSettings::max_iterations)
+      .def_readonly("step_tol", &NmpcSettings::step_tol)
+      .def_readonly("max_obstacles", &NmpcSettings::max_obstacles)
+      .def_readonly("shift_s", &NmpcSettings::shift_s)
+      .def_property_readonly("qp_max_iterations", [](const NmpcSettings& s) { return s.qp.max_iterations; });
+
+  py::class_<NmpcResult>(m, "NmpcResult", "One NMPC step: input, prediction, solver report, flight command.")
+      .def_property_readonly("u0", [](const NmpcResult& r) { return np1(r.u0); }, "First motor input (4,).")
+      .def_property_readonly("X", [](const NmpcResult& r) { return to_numpy(r.X, false); },
+                             "Predicted states (N+1, 13) = [p_T, v_T, q_TB wxyz, ω_B].")
+      .def_property_readonly("U", [](const NmpcResult& r) { return to_numpy(r.U, false); }, "Inputs (N, 4).")
+      .def_property_readonly("status", [](const NmpcResult& r) { return std::string(to_string(r.status)); },
+                             "'success', 'qp_max_iterations', 'qp_infeasible', 'qp_failed' or 'non_finite'.")
+      .def_readonly("ok", &NmpcResult::ok, "status == 'success'; otherwise the command is the hover fallback.")
+      .def_readonly("iterations", &NmpcResult::iterations, "SQP iterations.")
+      .def_readonly("qp_iterations", &NmpcResult::qp_iterations, "Active-set iterations (all SQP iterations).")
+      .def_readonly("solve_time_us", &NmpcResult::solve_time_us, "Wall time inside the C++ solve (µs).")
+      .def_readonly("max_slack", &NmpcResult::max_slack, "Largest CBF violation max(0, −c) of the last QP.")
+      .def_readonly("cost", &NmpcResult::cost, "Objective of the last QP.")
+      .def_readonly("thrust_N", &NmpcResult::thrust_N, "Collective thrust k_tau Σ u0² (N).")
+      .def_readonly("thrust_normalized", &NmpcResult::thrust_normalized, "thrust_N / max_thrust in [0, 1].")
+      .def_property_readonly("body_rates", [](const NmpcResult& r) { return np1(r.body_rates); },
+                             "Body-rate command (rad/s): ω_B of the predicted node x_1.")
+      .def("__repr__", [](const NmpcResult& r) {
+        return "NmpcResult(status='" + std::string(to_string(r.status)) + "', iterations=" +
+               std::to_string(r.iterations) + ", solve_time_us=" + std::to_string(r.solve_time_us) +
+               ", max_slack=" + std::to_string(r.max_slack) + ")";
+      });
+
+  py::class_<Nmpc>(m, "Nmpc", "SQP-RTI NMPC with soft HOCBF obstacle rows (dual active-set QP, no allocation).")
+      .def(py::init<const NmpcSettings&>(), py::arg("settings"))
+      .def(
+          "solve",
+          [](Nmpc& self, const py::object& x0, const py::object& reference, const py::object& obstacles_T) {
+            const StateVec x = vec<kNx>(x0, "x0");
+            const TrajX ref = reference_arg(reference, self.settings().horizon);
+            const PointsT obs = obstacles_arg(obstacles_T);
+            if (obs.rows() > self.settings().max_obstacles)
+              throw py::value_error("obstacles_T has " + std::to_string(obs.rows()) + " points, at most " +
+                                    std::to_string(self.settings().max_obstacles) + " (max_obstacles) allowed");
+            const double qn = x.segment<4>(kIq).norm();
+            if (!(qn > 1e-6)) throw py::value_error("x0[6:10] (q_TB, [w, x, y, z]) must be a non-zero quaternion");
+            return self.solve(x, ref, obs);
+          },
+          py::arg("x0"), py::arg("reference"), py::arg("obstacles_T") = py::none(),
+          "One control step. x0 (13,) = [p_T, v_T, q_TB wxyz, ω_B]; reference (13,) or (N+1, 13); obstacles_T "
+          "(K, 3) points in T (K ≤ max_obstacles) or None.")
+      .def("reset", &Nmpc::reset, "Forget the warm start.")
+      .def(
+          "set_warm_start",
+          [](Nmpc& self, const py::object& U) {
+            auto [u, single] = rows<kNu>(U, "U");
+            (void)single;
+            self.set_warm_start(u);
+          },
+          py::arg("U"), "Replace the warm-start inputs (N, 4).")
+      .def_property_readonly("settings", &Nmpc::settings)
+      .def_property_readonly("u_ref", [](const Nmpc& self) { return np1(self.u_ref()); }, "ū used in the cost.");
+
+  py::class_<ReferenceSettings>(m, "ReferenceSettings", "Reference generation: d_safe, ramp, vertical offset.")
+      .def(py::init([](double d_safe, double ramp_s, double vertical_offset, double fx, double cx, int horizon,
+                       double dt) {
+             ReferenceSettings s{d_safe, ramp_s, vertical_offset, fx, cx, horizon, dt};
+             s.validate();
+             return s;
+           }),
+           py::arg("d_safe") = 6.0, py::arg("ramp_s") = 1.0, py::arg("vertical_offset") = 0.0,
+           py::arg("fx") = 325.2, py::arg("cx") = 323.1, py::arg("horizon") = 10, py::arg("dt") = 0.2)
+      .def_readonly("d_safe", &ReferenceSettings::d_safe)
+      .def_readonly("ramp_s", &ReferenceSettings::ramp_s)
+      .def_readonly("vertical_offset", &ReferenceSettings::vertical_offset)
+      .def_readonly("fx", &ReferenceSettings::fx)
+      .def_readonly("cx", &ReferenceSettings::cx)
+      .def_readonly("horizon", &ReferenceSettings::horizon)
+      .def_readonly("dt", &ReferenceSettings::dt);
+
+  py::class_<ReferenceGenerator>(m, "ReferenceGenerator", "Stateful reference generator (keeps its settings).")
+      .def(py::init<const ReferenceSettings&>(), py::arg("settings"))
+      .def(
+          "generate",
+          [](ReferenceGenerator& self, const py::object& p_T, const py::object& q_TB, double t_since_start,
+             const py::object& pixel_x) {
+            return to_numpy(self.generate(vec<3>(p_T, "p_T"), vec<4>(q_TB, "q_TB"), pixel_arg(pixel_x),
+                                          t_since_start),
+                            false);
+          },
+          py::arg("p_T"), py::arg("q_TB"), py::arg("t_since_start"), py::arg("pixel_x") = py::none(),
+          "Reference (N+1, 13) from the robot position p_T (m), attitude q_TB [w, x, y, z], time since the start "
+          "of the approach (s) and the target's pixel column x (px; None: line-of-sight yaw).")
+      .def_property_readonly("settings", &ReferenceGenerator::settings);
+
+  m.def(
+      "make_reference",
+      [](const py::object& p_T, const py::object& q_TB, double t_since_start, double d_safe, double ramp_s,
+         double vertical_offset, const py::object& pixel_x, double fx, double cx, int horizon, double dt) {
+        ReferenceSettings s{d_safe, ramp_s, vertical_offset, fx, cx, horizon, dt};
+        s.validate();
+        RefMatrix out;
+        make_reference(vec<3>(p_T, "p_T"), vec<4>(q_TB, "q_TB"), pixel_arg(pixel_x), t_since_start, s, out);
+        return to_numpy(out, false);
+      },
+      py::arg("p_T"), py::arg("q_TB"), py::arg("t_since_start"), py::arg("d_safe") = 6.0, py::arg("ramp_s") = 1.0,
+      py::arg("vertical_offset") = 0.0, py::arg("pixel_x") = py::none(), py::arg("fx") = 325.2,
+      py::arg("cx") = 323.1, py::arg("horizon") = 10, py::arg("dt") = 0.2,
+      "Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight, ramp α(t), yaw-only q̄.");
+
+  m.def(
+      "quadrotor_dynamics",
+      [](const py::object& x, const py::object& u, const QuadrotorParams& P) {
+        return np1(quadrotor_dynamics(vec<kNx>(x, "x"), vec<kNu>(u, "u"), P));
+      },
+      py::arg("x"), py::arg("u"), py::arg("params"), "ẋ = f(x, u) of the 13-state model (13,).");
+  m.def(
+      "rk4_step",
+      [](const py::object& x, const py::object& u, double dt, const QuadrotorParams& P) {
+        if (!(std::isfinite(dt) && dt > 0)) throw py::value_error("dt must be finite and > 0 s");
+        return np1(rk4_step(vec<kNx>(x, "x"), vec<kNu>(u, "u"), dt, P));
+      },
+      py::arg("x"), py::arg("u"), py::arg("dt"), py::arg("params"),
+      "One RK4 step of length dt (s), u held; the quaternion is not renormalised.");
+  m.def(
+      "rk4_step_sensitivities",
+      [](const py::object& x, const py::object& u, double dt, const QuadrotorParams& P) {
+        if (!(std::isfinite(dt) && dt > 0)) throw py::value_error("dt must be finite and > 0 s");
+        StateVec xn;
+        MatA A;
+        MatB B;
+        rk4_step_sensitivities(vec<kNx>(x, "x"), vec<kNu>(u, "u"), dt, P, xn, A, B);
+        return py::make_tuple(np1(xn), to_numpy(A, false), to_numpy(B, false));
+      },
+      py::arg("x"), py::arg("u"), py::arg("dt"), py::arg("params"), "(x_next, A = ∂x⁺/∂x, B = ∂x⁺/∂u).");
+  m.def(
+      "hocbf",
+      [](const py::object& x, const py::object& u, const py::object& s_T, const QuadrotorParams& P, double lambda,
+         double radius) {
+        StateVec cx;
+        InputVec cu;
+        const CbfTerms t = hocbf(vec<kNx>(x, "x"), vec<kNu>(u, "u"), vec<3>(s_T, "s_T"), P, lambda, radius, &cx, &cu);
+        py::dict d;
+        d["h"] = t.h;
+        d["h_dot"] = t.h_dot;
+        d["h_ddot"] = t.h_ddot;
+        d["c"] = t.c;
+        d["J_c_x"] = np1(cx);
+        d["J_c_u"] = np1(cu);
+        return d;
+      },
+      py::arg("x"), py::arg("u"), py::arg("s_T"), py::arg("params"), py::arg("cbf_lambda") = 2.0,
+      py::arg("radius") = 1.0, "HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u.");
+  m.def(
+      "solve_qp",
+      [](const py::object& H, const py::object& g, const py::object& lb, const py::object& ub, const py::object& C,
+         const py::object& cl, const py::object& cu, const py::object& rho, int max_iterations) {
+        bind::ArrayF64 ga = bind::as_f64(g, "g");
+        if (ga.ndim() != 1 || ga.size() < 1)
+          throw py::value_error("g must have shape (n,) with n >= 1, got " + bind::shape_str(ga));
+        const Eigen::Index n = ga.shape(0);
+        const Eigen::VectorXd gv = Eigen::Map<const Eigen::VectorXd>(ga.data(), n);
+        const RowMatXd Hm = matrix_arg(H, "H", n, n);
+        bind::ArrayF64 Ca = bind::as_f64(C, "C");
+        const Eigen::Index m = Ca.ndim() == 2 ? Ca.shape(0) : 0;
+        if (Ca.size() != 0 && (Ca.ndim() != 2 || Ca.shape(1) != n))
+          throw py::value_error("C must have shape (m, " + std::to_string(n) + "), got " + bind::shape_str(Ca));
+        QpSettings st;
+        st.max_iterations = max_iterations;
+        DenseQpSolver solver(static_cast<int>(n), static_cast<int>(m), st);
+        QpProblem qp = solver.make_problem();
+        qp.H = Hm;
+        qp.g = gv;
+        qp.lb = vector_arg(lb, "lb", n, false);
+        qp.ub = vector_arg(ub, "ub", n, false);
+        qp.m = static_cast<int>(m);
+        if (m > 0) {
+          qp.C = matrix_arg(C, "C", m, n);
+          qp.cl = vector_arg(cl, "cl", m, false);
+          qp.cu = vector_arg(cu, "cu", m, false);
+          qp.rho = vector_arg(rho, "rho", m, false);
+        }
+        const QpResult& r = solver.solve(qp);
+        py::dict d;
+        d["z"] = np1(r.z);
+        d["y_box"] = np1(r.y_box);
+        d["y_row"] = np1(Eigen::VectorXd(r.y_row.head(m)));
+        d["status"] = std::string(to_string(r.status));
+        d["iterations"] = r.iterations;
+        d["objective"] = r.objective;
+        return d;
+      },
+      py::arg("H"), py::arg("g"), py::arg("lb"), py::arg("ub"), py::arg("C"), py::arg("cl"), py::arg("cu"),
+      py::arg("rho"), py::arg("max_iterations") = 300,
+      "Dense QP min ½zᵀHz + gᵀz + Σ rho_i·dist(C_i z, [cl_i, cu_i]) s.t. lb ≤ z ≤ ub (rho = inf: hard row; "
+      "bounds may be ±inf). Returns z, multipliers (Hz + g − y_box − Cᵀy_row = 0), status, iterations.");
+}

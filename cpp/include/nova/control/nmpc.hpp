@@ -1,0 +1,126 @@
+#pragma once
+/// Object-centric NMPC with soft high-order CBFs, solved by SQP real-time iteration (seed "Planning and Control").
+///
+///   min  Σ_{k<N} ‖x_k − x̄_k‖²_Qx + ‖u_k − ū‖²_Qu + Q_o (v_y^B(x_k))²  +  ‖x_N − x̄_N‖²_Qx + Q_o (v_y^B(x_N))²
+///        + ρ Σ_{k<N, i<K} max(0, −c_i(x_k, u_k)) + ρ_x Σ_k dist(v_k, ω_k; boxes)
+///   s.t. x_0 = x̂, x_{k+1} = RK4(x_k, u_k, dt), u_min ≤ u_k ≤ u_max,
+///        c_i = ḧ + 2λḣ + λ²h (cbf.hpp), |v| ≤ v_max, |ω| ≤ ω_max on nodes 1..N.
+///
+/// Each SQP iteration linearises the RK4 map exactly (forward sensitivities), condenses the states out (single
+/// shooting from x̂: δX = G δU), builds the Gauss-Newton QP in δU (4N variables, box on u, K·N soft CBF rows,
+/// 6N soft state-bound rows) and solves it with the dual active-set solver of qp.hpp. One iteration per control
+/// step (RTI) by default, warm-started by shifting the previous input trajectory by `shift_s`.
+
+#include <Eigen/Core>
+#include <chrono>
+#include <vector>
+
+#include "nova/control/cbf.hpp"
+#include "nova/control/qp.hpp"
+#include "nova/control/quadrotor.hpp"
+#include "nova/control/reference.hpp"
+
+namespace nova {
+namespace control {
+
+enum class InputReference { Hover = 0, Zero = 1 };
+
+struct NmpcSettings {
+  QuadrotorParams model;
+  int horizon = 10;   ///< N
+  double dt = 0.2;    ///< s
+  Eigen::Matrix<double, kNx, 1> Qx = (Eigen::Matrix<double, kNx, 1>() << 150, 100, 150, 15, 15, 15, 50, 15, 15,
+                                      50, 5, 5, 5).finished();
+  InputVec Qu = InputVec::Ones();
+  double Q_orbit = 20.0;
+  double v_max = 25.0;       ///< m/s, |v_i| on nodes 1..N
+  double omega_max = 40.0;   ///< rad/s, |ω_i| on nodes 1..N
+  double cbf_lambda = 2.0;   ///< 1/s
+  double cbf_radius = 1.0;   ///< m, Q_max = max(Q_x, Q_y)
+  double slack_weight = 20.0;          ///< ρ, L1 weight of the CBF slacks
+  double state_bound_weight = 1e4;     ///< ρ_x, L1 weight of the (soft) velocity / rate boxes
+  InputReference u_ref = InputReference::Zero;  ///< ū: the seed's 0 (default, see docs/control.md) or hover
+  int max_iterations = 1;    ///< SQP iterations per call (1 = RTI)
+  double step_tol = 1e-8;    ///< stop iterating when ‖δU‖∞ falls below
+  int max_obstacles = 10;    ///< K capacity
+  double shift_s = 0.02;     ///< warm start: previous U shifted by this time (the control period)
+  QpSettings qp;
+
+  void validate() const;
+};
+
+enum class NmpcStatus {
+  Success = 0,
+  QpMaxIterations = 1,  ///< the QP hit its iteration cap: not a solution, fallback returned
+  QpInfeasible = 2,
+  QpFailed = 3,         ///< H not positive definite or non-finite QP data
+  NonFinite = 4,        ///< non-finite state, reference or prediction
+};
+
+const char* to_string(NmpcStatus s);
+
+using TrajX = Eigen::Matrix<double, Eigen::Dynamic, kNx, Eigen::RowMajor>;  ///< (N+1)×13
+using TrajU = Eigen::Matrix<double, Eigen::Dynamic, kNu, Eigen::RowMajor>;  ///< N×4
+using PointsT = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;  ///< K×3 obstacle points in T
+
+struct NmpcResult {
+  InputVec u0 = InputVec::Zero();
+  TrajX X;  ///< predicted states, x_0 = x̂ then RK4 of U
+  TrajU U;
+  NmpcStatus status = NmpcStatus::Success;
+  bool ok = true;
+  int iterations = 0;      ///< SQP iterations
+  int qp_iterations = 0;   ///< active-set iterations, summed over the SQP iterations
+  double solve_time_us = 0.0;
+  double max_slack = 0.0;  ///< largest CBF violation max(0, −c) in the last QP (linearised)
+  double cost = 0.0;       ///< objective of the last QP
+  double thrust_N = 0.0;          ///< collective thrust k_τ Σ u0² (N)
+  double thrust_normalized = 0.0; ///< thrust_N / max_thrust ∈ [0, 1]
+  Eigen::Vector3d body_rates = Eigen::Vector3d::Zero();  ///< rad/s, ω_B of the predicted node x_1
+};
+
+class Nmpc {
+ public:
+  explicit Nmpc(const NmpcSettings& s);
+
+  /// One control step. x0 = [p_T, v_T, q_TB (wxyz), ω_B]; x_ref (N+1)×13 or 1×13 (held over the horizon);
+  /// obstacles K×3 (K ≤ max_obstacles). Never returns NaN: failures give the hover fallback with `ok = false`.
+  const NmpcResult& solve(const StateVec& x0, const Eigen::Ref<const TrajX>& x_ref,
+                          const Eigen::Ref<const PointsT>& obstacles_T);
+
+  /// Forget the warm start (next solve starts from ū).
+  void reset();
+  /// Replace the warm start (N×4).
+  void set_warm_start(const Eigen::Ref<const TrajU>& U);
+
+  const NmpcSettings& settings() const { return s_; }
+  const NmpcResult& result() const { return res_; }
+  const InputVec& u_ref() const { return u_bar_; }
+
+ private:
+  void linearize(const StateVec& x0);
+  void build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obs);
+  void simulate(const StateVec& x0);
+  void fallback(const StateVec& x0, NmpcStatus st);
+  void command();
+  auto G(int k, int j) { return G_.block<kNx, kNu>(kNx * (k - 1), kNu * j); }    ///< ∂x_k/∂u_j, k ≥ 1
+  auto WG(int k, int j) { return WG_.block<kNx, kNu>(kNx * (k - 1), kNu * j); }
+
+  NmpcSettings s_;
+  int N_;
+  InputVec u_bar_;
+  TrajU U_, U_tmp_;
+  TrajX Xlin_;
+  std::vector<MatA> A_;
+  std::vector<MatB> B_;
+  Eigen::MatrixXd G_, WG_;
+  Eigen::Matrix<double, kNx, Eigen::Dynamic> w_;  ///< cost gradient per node (columns 1..N)
+  DenseQpSolver qp_solver_;
+  QpProblem qp_;
+  int n_cbf_rows_ = 0;
+  bool warm_ = false;
+  NmpcResult res_;
+};
+
+}  // namespace control
+}  // namespace nova

@@ -1,0 +1,55 @@
+#pragma once
+/// Object-centric reference for the NMPC (seed "Reference generation"). Everything in the target frame T
+/// (origin at the target, z up).
+///
+/// * goal: horizontal distance d_safe from the target along the horizontal line of sight target → robot,
+///   height `vertical_offset` above the target;
+/// * ramp: p̄_xy(t) = α_h p_xy + (1 − α_h) goal_xy with α_h = (1 − t/T)² (t < T, else 0),
+///         p̄_z(t)  = α_v p_z  + (1 − α_v) goal_z  with α_v = 1 − t/T (t < T, else 0), T = ramp time;
+///   node k of the horizon uses t = t_since_start + k·dt;
+/// * yaw: ψ̄ = ψ − atan((x − cx)/fx) from the target's pixel column x (without a pixel: the line of sight
+///   atan2(−p_y, −p_x)); q̄ is the yaw-only quaternion on the same hemisphere as q_TB (q̄·q ≥ 0), so the double
+///   cover q ≡ −q never asks for a full turn;
+/// * v̄ = 0, ω̄ = 0.
+
+#include <Eigen/Core>
+
+#include "nova/control/quadrotor.hpp"
+
+namespace nova {
+namespace control {
+
+using RefMatrix = Eigen::Matrix<double, Eigen::Dynamic, kNx, Eigen::RowMajor>;  ///< (N+1)×13 rows x̄_k
+
+struct ReferenceSettings {
+  double d_safe = 6.0;           ///< m, horizontal distance kept from the target
+  double ramp_s = 1.0;           ///< s
+  double vertical_offset = 0.0;  ///< m above the target
+  double fx = 325.2;             ///< px, camera focal length (x)
+  double cx = 323.1;             ///< px, principal point (x)
+  int horizon = 10;              ///< N (the matrix has N + 1 rows)
+  double dt = 0.2;               ///< s between nodes
+
+  /// Throws std::invalid_argument naming the bad field.
+  void validate() const;
+};
+
+/// Fill `out` ((N+1)×13, resized once) with the reference. `pixel_x` NaN means "no pixel": line-of-sight yaw.
+void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
+                    double t_since_start, const ReferenceSettings& s, RefMatrix& out);
+
+/// Thin stateful wrapper: keeps the settings and the output buffer.
+class ReferenceGenerator {
+ public:
+  explicit ReferenceGenerator(const ReferenceSettings& s);
+  const RefMatrix& generate(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
+                            double t_since_start);
+  const ReferenceSettings& settings() const { return s_; }
+
+ private:
+  ReferenceSettings s_;
+  RefMatrix out_;
+};
+
+}  // namespace control
+}  // namespace nova

@@ -1,0 +1,36 @@
+#include "nova/control/cbf.hpp"
+
+namespace nova {
+namespace control {
+
+CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
+               double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u) {
+  const Eigen::Vector3d e = s_T - x.segment<3>(kIp);
+  const Eigen::Vector3d v = x.segment<3>(kIv);
+  const Eigen::Vector4d q = x.segment<4>(kIq);
+  const Eigen::Vector3d r = thrust_axis(q);
+  const double tau_m = collective_thrust(u, P) / P.mass;
+  Eigen::Vector3d a = r * tau_m;
+  a[2] -= P.gravity;
+
+  CbfTerms t;
+  t.h = e.squaredNorm() - radius * radius;
+  t.h_dot = -2.0 * e.dot(v);
+  t.h_ddot = 2.0 * v.squaredNorm() - 2.0 * e.dot(a);
+  t.c = t.h_ddot + 2.0 * lambda * t.h_dot + lambda * lambda * t.h;
+
+  if (J_c_x != nullptr) {
+    J_c_x->setZero();
+    J_c_x->segment<3>(kIp) = 2.0 * a + 4.0 * lambda * v - 2.0 * lambda * lambda * e;
+    J_c_x->segment<3>(kIv) = 4.0 * v - 4.0 * lambda * e;
+    J_c_x->segment<4>(kIq) = -2.0 * tau_m * (thrust_axis_jacobian(q).transpose() * e);
+  }
+  if (J_c_u != nullptr) {
+    const double er = e.dot(r);
+    for (int i = 0; i < kNu; ++i) (*J_c_u)[i] = -2.0 * er * 2.0 * P.k_tau * u[i] / P.mass;
+  }
+  return t;
+}
+
+}  // namespace control
+}  // namespace nova

@@ -1,0 +1,294 @@
+#include "nova/control/nmpc.hpp"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace nova {
+namespace control {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr int kBoundIdx[6] = {kIv, kIv + 1, kIv + 2, kIw, kIw + 1, kIw + 2};
+}  // namespace
+
+const char* to_string(NmpcStatus s) {
+  switch (s) {
+    case NmpcStatus::Success: return "success";
+    case NmpcStatus::QpMaxIterations: return "qp_max_iterations";
+    case NmpcStatus::QpInfeasible: return "qp_infeasible";
+    case NmpcStatus::QpFailed: return "qp_failed";
+    case NmpcStatus::NonFinite: return "non_finite";
+  }
+  return "unknown";
+}
+
+void NmpcSettings::validate() const {
+  model.validate();
+  auto fail = [](const std::string& m) { throw std::invalid_argument(m); };
+  auto pos = [](double v) { return std::isfinite(v) && v > 0.0; };
+  if (horizon < 1 || horizon > 100) fail("horizon must be in [1, 100], got " + std::to_string(horizon));
+  if (!pos(dt)) fail("dt must be finite and > 0 s, got " + std::to_string(dt));
+  if (!Qx.allFinite() || (Qx.array() < 0).any()) fail("Qx entries must be finite and >= 0");
+  if (!Qu.allFinite() || (Qu.array() <= 0).any()) fail("Qu entries must be finite and > 0 (the QP needs H > 0)");
+  if (!std::isfinite(Q_orbit) || Q_orbit < 0) fail("Q_orbit must be finite and >= 0");
+  if (!pos(v_max) || !pos(omega_max)) fail("v_max and omega_max must be finite and > 0");
+  if (!pos(cbf_lambda)) fail("cbf_lambda must be finite and > 0");
+  if (!std::isfinite(cbf_radius) || cbf_radius < 0) fail("cbf_radius must be finite and >= 0 m");
+  if (!pos(slack_weight)) fail("slack_weight must be finite and > 0");
+  if (!pos(state_bound_weight)) fail("state_bound_weight must be finite and > 0");
+  if (max_iterations < 1) fail("max_iterations must be >= 1");
+  if (!(step_tol >= 0)) fail("step_tol must be >= 0");
+  if (max_obstacles < 0 || max_obstacles > 100) fail("max_obstacles must be in [0, 100]");
+  if (!std::isfinite(shift_s) || shift_s < 0) fail("shift_s must be finite and >= 0 s");
+  if (qp.max_iterations < 1) fail("qp.max_iterations must be >= 1");
+}
+
+Nmpc::Nmpc(const NmpcSettings& s) : s_(s), N_(s.horizon) {
+  s_.validate();
+  const int n = kNu * N_;
+  n_cbf_rows_ = s_.max_obstacles * N_;
+  const int m_max = n_cbf_rows_ + 6 * N_;
+  u_bar_ = s_.u_ref == InputReference::Hover ? InputVec::Constant(s_.model.hover_input()) : InputVec::Zero();
+  U_.resize(N_, kNu);
+  U_tmp_.resize(N_, kNu);
+  Xlin_.resize(N_ + 1, kNx);
+  A_.resize(N_);
+  B_.resize(N_);
+  G_ = Eigen::MatrixXd::Zero(kNx * N_, n);
+  WG_ = Eigen::MatrixXd::Zero(kNx * N_, n);
+  w_ = Eigen::Matrix<double, kNx, Eigen::Dynamic>::Zero(kNx, N_ + 1);
+  qp_solver_.init(n, m_max, s_.qp);
+  qp_ = qp_solver_.make_problem();
+  res_.X.resize(N_ + 1, kNx);
+  res_.U.resize(N_, kNu);
+  reset();
+}
+
+void Nmpc::reset() {
+  for (int k = 0; k < N_; ++k) U_.row(k) = u_bar_.transpose().cwiseMax(s_.model.u_min).cwiseMin(s_.model.u_max);
+  warm_ = false;
+}
+
+void Nmpc::set_warm_start(const Eigen::Ref<const TrajU>& U) {
+  if (U.rows() != N_) throw std::invalid_argument("warm start must have N = " + std::to_string(N_) + " rows");
+  if (!U.allFinite()) throw std::invalid_argument("warm start must be finite");
+  U_ = U.cwiseMax(s_.model.u_min).cwiseMin(s_.model.u_max);
+  warm_ = true;
+}
+
+void Nmpc::linearize(const StateVec& x0) {
+  Xlin_.row(0) = x0.transpose();
+  for (int k = 0; k < N_; ++k) {
+    StateVec xn;
+    rk4_step_sensitivities(Xlin_.row(k).transpose(), U_.row(k).transpose(), s_.dt, s_.model, xn, A_[k], B_[k]);
+    Xlin_.row(k + 1) = xn.transpose();
+  }
+  // Γ_{k,j} = ∂x_k/∂u_j: Γ_{j+1,j} = B_j, Γ_{k+1,j} = A_k Γ_{k,j}
+  for (int k = 1; k <= N_; ++k) {
+    G(k, k - 1) = B_[k - 1];
+    for (int j = 0; j < k - 1; ++j) G(k, j).noalias() = A_[k - 1] * G(k - 1, j);
+  }
+}
+
+void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obs) {
+  const int n = kNu * N_;
+  const bool ref_const = x_ref.rows() == 1;
+  const auto& Qx = s_.Qx;
+  const double Qo = s_.Q_orbit;
+
+  // Node gradients w_k and W_k Γ (W_k = diag(Qx) + Q_o j jᵀ, j = ∇ v_y^B).
+  for (int k = 1; k <= N_; ++k) {
+    const StateVec xk = Xlin_.row(k).transpose();
+    const StateVec xr = x_ref.row(ref_const ? 0 : k).transpose();
+    StateVec jo;
+    const double vy = body_lateral_velocity(xk, &jo);
+    w_.col(k) = Qx.cwiseProduct(xk - xr) + (Qo * vy) * jo;
+    for (int j = 0; j < k; ++j) {
+      const Eigen::Matrix<double, kNx, kNu> Gkj = G(k, j);
+      const Eigen::Matrix<double, 1, kNu> jG = jo.transpose() * Gkj;
+      WG(k, j).noalias() = Qx.asDiagonal() * Gkj;
+      WG(k, j).noalias() += (Qo * jo) * jG;
+    }
+  }
+  // H = 2 (Γᵀ W Γ + Qu), g = 2 (Γᵀ w + Qu (u − ū)); lower blocks i ≥ j then mirrored.
+  for (int j = 0; j < N_; ++j) {
+    for (int i = j; i < N_; ++i) {
+      Eigen::Matrix<double, kNu, kNu> Hij = Eigen::Matrix<double, kNu, kNu>::Zero();
+      for (int k = i + 1; k <= N_; ++k) Hij.noalias() += G(k, i).transpose() * WG(k, j);
+      if (i == j) Hij.diagonal() += s_.Qu;
+      qp_.H.block<kNu, kNu>(kNu * i, kNu * j) = 2.0 * Hij;
+      if (i != j) qp_.H.block<kNu, kNu>(kNu * j, kNu * i) = 2.0 * Hij.transpose();
+    }
+    InputVec gj = s_.Qu.cwiseProduct(U_.row(j).transpose() - u_bar_);
+    for (int k = j + 1; k <= N_; ++k) gj.noalias() += G(k, j).transpose() * w_.col(k);
+    qp_.g.segment<kNu>(kNu * j) = 2.0 * gj;
+    for (int i = 0; i < kNu; ++i) {
+      qp_.lb[kNu * j + i] = s_.model.u_min - U_(j, i);
+      qp_.ub[kNu * j + i] = s_.model.u_max - U_(j, i);
+    }
+  }
+
+  // Soft CBF rows: c + ∂c/∂x δx_k + ∂c/∂u δu_k ≥ 0, node k = 0..N−1.
+  int r = 0;
+  const int K = static_cast<int>(obs.rows());
+  for (int k = 0; k < N_; ++k) {
+    const StateVec xk = Xlin_.row(k).transpose();
+    const InputVec uk = U_.row(k).transpose();
+    for (int i = 0; i < K; ++i) {
+      StateVec cx;
+      InputVec cu;
+      const CbfTerms t = hocbf(xk, uk, obs.row(i).transpose(), s_.model, s_.cbf_lambda, s_.cbf_radius, &cx, &cu);
+      auto row = qp_.C.row(r);
+      for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j).noalias() = cx.transpose() * G(k, j);
+      row.segment<kNu>(kNu * k) = cu.transpose();
+      row.tail(n - kNu * (k + 1)).setZero();
+      qp_.cl[r] = -t.c;
+      qp_.cu[r] = kInf;
+      qp_.rho[r] = s_.slack_weight;
+      ++r;
+    }
+  }
+  n_cbf_rows_ = r;
+  // Soft velocity / rate boxes on nodes 1..N: rows of Γ.
+  for (int k = 1; k <= N_; ++k) {
+    for (int b = 0; b < 6; ++b) {
+      const int idx = kBoundIdx[b];
+      const double lim = b < 3 ? s_.v_max : s_.omega_max;
+      auto row = qp_.C.row(r);
+      for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j) = G_.block<1, kNu>(kNx * (k - 1) + idx, kNu * j);
+      row.tail(n - kNu * k).setZero();
+      qp_.cl[r] = -lim - Xlin_(k, idx);
+      qp_.cu[r] = lim - Xlin_(k, idx);
+      qp_.rho[r] = s_.state_bound_weight;
+      ++r;
+    }
+  }
+  qp_.m = r;
+}
+
+void Nmpc::simulate(const StateVec& x0) {
+  res_.X.row(0) = x0.transpose();
+  for (int k = 0; k < N_; ++k)
+    res_.X.row(k + 1) = rk4_step(res_.X.row(k).transpose(), U_.row(k).transpose(), s_.dt, s_.model).transpose();
+}
+
+void Nmpc::command() {
+  const QuadrotorParams& P = s_.model;
+  res_.u0 = res_.U.row(0).transpose();
+  res_.thrust_N = collective_thrust(res_.u0, P);
+  res_.thrust_normalized = res_.thrust_N / P.max_thrust();
+  res_.body_rates = res_.X.row(N_ >= 1 ? 1 : 0).segment<3>(kIw).transpose();
+}
+
+void Nmpc::fallback(const StateVec& x0, NmpcStatus st) {
+  const QuadrotorParams& P = s_.model;
+  const double uh = std::min(std::max(P.hover_input(), P.u_min), P.u_max);
+  res_.status = st;
+  res_.ok = false;
+  for (int k = 0; k < N_; ++k) res_.U.row(k).setConstant(uh);
+  if (x0.allFinite()) {
+    for (int k = 0; k <= N_; ++k) res_.X.row(k) = x0.transpose();
+  } else {
+    res_.X.setZero();
+  }
+  res_.u0.setConstant(uh);
+  res_.thrust_N = collective_thrust(res_.u0, P);
+  res_.thrust_normalized = res_.thrust_N / P.max_thrust();
+  res_.body_rates.setZero();
+  res_.max_slack = 0.0;
+  reset();
+}
+
+const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const TrajX>& x_ref,
+                              const Eigen::Ref<const PointsT>& obstacles_T) {
+  const auto t_start = std::chrono::steady_clock::now();
+  if (x_ref.rows() != 1 && x_ref.rows() != N_ + 1)
+    throw std::invalid_argument("reference must have 1 or N+1 = " + std::to_string(N_ + 1) + " rows, got " +
+                                std::to_string(x_ref.rows()));
+  if (obstacles_T.rows() > s_.max_obstacles)
+    throw std::invalid_argument("at most max_obstacles = " + std::to_string(s_.max_obstacles) +
+                                " obstacle points, got " + std::to_string(obstacles_T.rows()));
+  res_.iterations = 0;
+  res_.qp_iterations = 0;
+  res_.max_slack = 0.0;
+  res_.cost = 0.0;
+
+  auto finish = [&]() -> const NmpcResult& {
+    res_.solve_time_us =
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
+    return res_;
+  };
+
+  StateVec x0 = x0_in;
+  const double qn = x0.segment<4>(kIq).norm();
+  if (!x0.allFinite() || !x_ref.allFinite() || !obstacles_T.allFinite() || !(qn > 1e-9)) {
+    fallback(x0, NmpcStatus::NonFinite);
+    return finish();
+  }
+  x0.segment<4>(kIq) /= qn;
+
+  // Warm start: shift the previous inputs by shift_s (linear interpolation between nodes, last node held).
+  if (warm_ && s_.shift_s > 0.0) {
+    const double f = s_.shift_s / s_.dt;
+    for (int k = 0; k < N_; ++k) {
+      const double src = k + f;
+      const int i0 = std::min(static_cast<int>(std::floor(src)), N_ - 1);
+      const int i1 = std::min(i0 + 1, N_ - 1);
+      const double a = std::min(src - std::floor(src), 1.0);
+      U_tmp_.row(k) = (1.0 - a) * U_.row(i0) + a * U_.row(i1);
+    }
+    U_ = U_tmp_;
+  }
+
+  NmpcStatus status = NmpcStatus::Success;
+  for (int it = 0; it < s_.max_iterations; ++it) {
+    linearize(x0);
+    build_qp(x_ref, obstacles_T);
+    const QpResult& qr = qp_solver_.solve(qp_);
+    res_.iterations = it + 1;
+    res_.qp_iterations += qr.iterations;
+    if (qr.status != QpStatus::Solved) {
+      status = qr.status == QpStatus::MaxIterations ? NmpcStatus::QpMaxIterations
+               : qr.status == QpStatus::Infeasible  ? NmpcStatus::QpInfeasible
+               : qr.status == QpStatus::NonFinite   ? NmpcStatus::NonFinite
+                                                    : NmpcStatus::QpFailed;
+      break;
+    }
+    double step = 0.0;
+    for (int k = 0; k < N_; ++k) {
+      for (int i = 0; i < kNu; ++i) {
+        const double du = qr.z[kNu * k + i];
+        step = std::max(step, std::abs(du));
+        U_(k, i) = std::min(std::max(U_(k, i) + du, s_.model.u_min), s_.model.u_max);
+      }
+    }
+    double slack = 0.0;
+    for (int rr = 0; rr < n_cbf_rows_; ++rr) {
+      const double v = qp_.cl[rr] - qp_.C.row(rr).dot(qr.z);
+      slack = std::max(slack, v);
+    }
+    res_.max_slack = slack;
+    res_.cost = qr.objective;
+    if (step < s_.step_tol) break;
+  }
+  if (status != NmpcStatus::Success) {
+    fallback(x0, status);
+    return finish();
+  }
+  simulate(x0);
+  if (!res_.X.allFinite() || !U_.allFinite()) {
+    fallback(x0, NmpcStatus::NonFinite);
+    return finish();
+  }
+  res_.U = U_;
+  res_.status = NmpcStatus::Success;
+  res_.ok = true;
+  command();
+  warm_ = true;
+  return finish();
+}
+
+}  // namespace control
+}  // namespace nova

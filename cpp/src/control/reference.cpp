@@ -1,0 +1,73 @@
+#include "nova/control/reference.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace nova {
+namespace control {
+
+void ReferenceSettings::validate() const {
+  auto bad = [](const char* what, double v) {
+    throw std::invalid_argument(std::string(what) + " got " + std::to_string(v));
+  };
+  if (!(std::isfinite(d_safe) && d_safe > 0)) bad("d_safe must be finite and > 0 m,", d_safe);
+  if (!(std::isfinite(ramp_s) && ramp_s > 0)) bad("ramp_s must be finite and > 0 s,", ramp_s);
+  if (!std::isfinite(vertical_offset)) bad("vertical_offset must be finite,", vertical_offset);
+  if (!(std::isfinite(fx) && fx > 0)) bad("fx must be finite and > 0 px,", fx);
+  if (!std::isfinite(cx)) bad("cx must be finite,", cx);
+  if (horizon < 1) bad("horizon must be >= 1,", horizon);
+  if (!(std::isfinite(dt) && dt > 0)) bad("dt must be finite and > 0 s,", dt);
+}
+
+void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
+                    double t_since_start, const ReferenceSettings& s, RefMatrix& out) {
+  if (!p_T.allFinite()) throw std::invalid_argument("p_T must be finite");
+  const double qn = q_TB_wxyz.norm();
+  if (!q_TB_wxyz.allFinite() || qn < 1e-9) throw std::invalid_argument("q_TB must be a finite non-zero quaternion");
+  if (!std::isfinite(t_since_start)) throw std::invalid_argument("t_since_start must be finite");
+  const Eigen::Vector4d q = q_TB_wxyz / qn;
+  // ZYX yaw of q = [w, x, y, z]
+  const double psi = std::atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
+
+  Eigen::Vector2d dir(p_T[0], p_T[1]);
+  const double dist = dir.norm();
+  if (dist > 1e-6) dir /= dist;
+  else dir = Eigen::Vector2d(-std::cos(psi), -std::sin(psi));  // on top of the target: keep the heading
+  const Eigen::Vector2d goal_xy = s.d_safe * dir;
+  const double goal_z = s.vertical_offset;
+
+  double psi_ref;
+  if (std::isfinite(pixel_x)) psi_ref = psi - std::atan((pixel_x - s.cx) / s.fx);
+  else psi_ref = dist > 1e-6 ? std::atan2(-p_T[1], -p_T[0]) : psi;
+  Eigen::Vector4d q_ref(std::cos(0.5 * psi_ref), 0.0, 0.0, std::sin(0.5 * psi_ref));
+  if (q_ref.dot(q) < 0.0) q_ref = -q_ref;
+
+  const int N = s.horizon;
+  if (out.rows() != N + 1) out.resize(N + 1, kNx);
+  const double t0 = std::max(0.0, t_since_start);
+  for (int k = 0; k <= N; ++k) {
+    const double t = t0 + k * s.dt;
+    const double lin = t < s.ramp_s ? 1.0 - t / s.ramp_s : 0.0;
+    const double a_h = lin * lin, a_v = lin;
+    out.row(k).setZero();
+    out(k, kIp + 0) = a_h * p_T[0] + (1.0 - a_h) * goal_xy[0];
+    out(k, kIp + 1) = a_h * p_T[1] + (1.0 - a_h) * goal_xy[1];
+    out(k, kIp + 2) = a_v * p_T[2] + (1.0 - a_v) * goal_z;
+    for (int i = 0; i < 4; ++i) out(k, kIq + i) = q_ref[i];
+  }
+}
+
+ReferenceGenerator::ReferenceGenerator(const ReferenceSettings& s) : s_(s) {
+  s_.validate();
+  out_.resize(s_.horizon + 1, kNx);
+}
+
+const RefMatrix& ReferenceGenerator::generate(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz,
+                                              double pixel_x, double t_since_start) {
+  make_reference(p_T, q_TB_wxyz, pixel_x, t_since_start, s_, out_);
+  return out_;
+}
+
+}  // namespace control
+}  // namespace nova

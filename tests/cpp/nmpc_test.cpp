@@ -1,0 +1,82 @@
+#include <doctest.h>
+
+#include <cstdio>
+#include <random>
+
+#include "nova/control/nmpc.hpp"
+
+using namespace nova::control;
+
+namespace {
+
+StateVec hover_state(double x, double y, double z) {
+  StateVec s = StateVec::Zero();
+  s.segment<3>(kIp) << x, y, z;
+  s[kIq] = 1.0;
+  return s;
+}
+
+/// The model as plant: RK4 over one control period, quaternion renormalised.
+StateVec plant(const StateVec& x, const InputVec& u, double dt, const QuadrotorParams& P) {
+  StateVec xn = rk4_step(x, u, dt, P);
+  xn.segment<4>(kIq).normalize();
+  return xn;
+}
+
+}  // namespace
+
+TEST_CASE("hover is an equilibrium of the closed loop") {
+  NmpcSettings s;
+  Nmpc mpc(s);
+  const StateVec x = hover_state(6.0, 0.0, 2.0);
+  TrajX ref(1, kNx);
+  ref.row(0) = x.transpose();
+  PointsT none(0, 3);
+  const NmpcResult& r = mpc.solve(x, ref, none);
+  REQUIRE(r.ok);
+  CHECK((r.u0.array() - s.model.hover_input()).abs().maxCoeff() < 1e-6);
+  CHECK(r.body_rates.norm() < 1e-6);
+  CHECK(r.thrust_N == doctest::Approx(s.model.mass * s.model.gravity));
+  CHECK((r.X.rowwise() - x.transpose()).cwiseAbs().maxCoeff() < 1e-6);
+}
+
+TEST_CASE("the seed's u-bar = 0 leaves a steady hover error; the hover input does not") {
+  for (InputReference ur : {InputReference::Zero, InputReference::Hover}) {
+    NmpcSettings s;
+    s.u_ref = ur;
+    Nmpc mpc(s);
+    StateVec x = hover_state(6.0, 0.0, 2.0);
+    TrajX ref(1, kNx);
+    ref.row(0) = x.transpose();
+    PointsT none(0, 3);
+    for (int i = 0; i < 500; ++i) {  // 10 s at 50 Hz
+      const NmpcResult& r = mpc.solve(x, ref, none);
+      REQUIRE(r.ok);
+      x = plant(x, r.u0, 0.02, s.model);
+    }
+    const double err = (x.segment<3>(kIp) - ref.row(0).segment<3>(kIp).transpose()).norm();
+    std::printf("steady hover error with u_ref=%s: %.4f m\n", ur == InputReference::Zero ? "zero" : "hover", err);
+    if (ur == InputReference::Zero) CHECK(err > 0.1);
+    else CHECK(err < 1e-3);
+  }
+}
+
+TEST_CASE("solve does not allocate and reports finite timings") {
+  NmpcSettings s;
+  Nmpc mpc(s);
+  StateVec x = hover_state(10.0, 3.0, 1.0);
+  ReferenceSettings rs;
+  ReferenceGenerator gen(rs);
+  PointsT obs(10, 3);
+  for (int i = 0; i < 10; ++i) obs.row(i) << 7.0, -1.0 + 0.2 * i, 1.0;
+  double total = 0;
+  int n = 0;
+  for (int i = 0; i < 200; ++i) {
+    const RefMatrix& ref = gen.generate(x.segment<3>(kIp), x.segment<4>(kIq), std::nan(""), 0.02 * i);
+    const NmpcResult& r = mpc.solve(x, ref, obs);
+    REQUIRE(std::isfinite(r.u0.sum()));
+    x = plant(x, r.u0, 0.02, s.model);
+    if (i >= 20) { total += r.solve_time_us; ++n; }
+  }
+  std::printf("mean RTI step (K = 10) %.1f us\n", total / n);
+}

@@ -1,0 +1,155 @@
+#include <doctest.h>
+
+#include <random>
+
+#include "finite_diff.hpp"
+#include "nova/control/cbf.hpp"
+#include "nova/control/quadrotor.hpp"
+
+using namespace nova::control;
+using nova::testing::numeric_jacobian;
+using nova::testing::relative_error;
+
+namespace {
+
+StateVec random_state(std::mt19937& rng, double scale) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  StateVec x;
+  for (int i = 0; i < kNx; ++i) x[i] = scale * n(rng);
+  Eigen::Vector4d q(1.0 + n(rng) * scale, n(rng) * scale, n(rng) * scale, n(rng) * scale);
+  x.segment<4>(kIq) = q.normalized();
+  return x;
+}
+
+InputVec random_input(std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(0.05, 8.0);
+  return InputVec(u(rng), u(rng), u(rng), u(rng));
+}
+
+}  // namespace
+
+TEST_CASE("hover input holds a level hover: f(x_hover, u_hover) = 0") {
+  QuadrotorParams P;
+  StateVec x = StateVec::Zero();
+  x[kIq] = 1.0;
+  x[2] = 3.0;
+  const InputVec u = InputVec::Constant(P.hover_input());
+  CHECK(quadrotor_dynamics(x, u, P).norm() < 1e-12);
+  CHECK((rk4_step(x, u, 0.2, P) - x).norm() < 1e-12);
+  // u = 8 on all motors ≈ 4 m g (thrust-to-weight 4)
+  CHECK(P.max_thrust() == doctest::Approx(4.0 * P.mass * P.gravity).epsilon(1e-3));
+}
+
+TEST_CASE("mixer: roll, pitch and yaw torques have the documented signs") {
+  QuadrotorParams P;
+  const double h = P.hover_input();
+  // more thrust on the left motors (1 rear-left, 2 front-left) rolls right-side down: +x torque
+  CHECK(mixer_torque(InputVec(h, h + 1, h + 1, h), P)[0] > 0);
+  // more thrust on the front motors (0, 2) pitches nose up: −y torque (FLU)
+  CHECK(mixer_torque(InputVec(h + 1, h, h + 1, h), P)[1] < 0);
+  CHECK(mixer_torque(InputVec(h, h, h + 1, h + 1), P)[2] > 0);
+  CHECK(mixer_torque(InputVec::Constant(h), P).norm() < 1e-12);
+}
+
+TEST_CASE("dynamics Jacobians match finite differences") {
+  QuadrotorParams P;
+  std::mt19937 rng(7);
+  for (double scale : {0.0, 1e-3, 0.5, 2.0}) {
+    for (int trial = 0; trial < 5; ++trial) {
+      const StateVec x = scale == 0.0 ? [] { StateVec z = StateVec::Zero(); z[kIq] = 1; return z; }()
+                                      : random_state(rng, scale);
+      const InputVec u = random_input(rng);
+      StateVec f;
+      MatA Jx;
+      MatB Ju;
+      quadrotor_dynamics_jacobian(x, u, P, f, Jx, Ju);
+      const Eigen::MatrixXd Nx = numeric_jacobian(
+          [&](const Eigen::VectorXd& xx) -> Eigen::VectorXd { return quadrotor_dynamics(xx, u, P); }, x);
+      const Eigen::MatrixXd Nu = numeric_jacobian(
+          [&](const Eigen::VectorXd& uu) -> Eigen::VectorXd { return quadrotor_dynamics(x, uu, P); }, u);
+      CHECK(relative_error(Jx, Nx) < 1e-7);
+      CHECK(relative_error(Ju, Nu) < 1e-7);
+    }
+  }
+}
+
+TEST_CASE("RK4 step sensitivities match finite differences") {
+  QuadrotorParams P;
+  std::mt19937 rng(11);
+  for (double scale : {0.0, 1e-3, 0.3, 1.5}) {
+    for (int trial = 0; trial < 5; ++trial) {
+      StateVec x = random_state(rng, scale);
+      if (scale == 0.0) { x.setZero(); x[kIq] = 1.0; }
+      const InputVec u = random_input(rng);
+      StateVec xn;
+      MatA A;
+      MatB B;
+      rk4_step_sensitivities(x, u, 0.2, P, xn, A, B);
+      CHECK((xn - rk4_step(x, u, 0.2, P)).norm() < 1e-12);
+      const Eigen::MatrixXd NA = numeric_jacobian(
+          [&](const Eigen::VectorXd& xx) -> Eigen::VectorXd { return rk4_step(xx, u, 0.2, P); }, x);
+      const Eigen::MatrixXd NB = numeric_jacobian(
+          [&](const Eigen::VectorXd& uu) -> Eigen::VectorXd { return rk4_step(x, uu, 0.2, P); }, u);
+      CHECK(relative_error(A, NA) < 1e-6);
+      CHECK(relative_error(B, NB) < 1e-6);
+    }
+  }
+}
+
+TEST_CASE("body lateral velocity and its gradient") {
+  std::mt19937 rng(3);
+  StateVec x = StateVec::Zero();
+  x[kIq] = std::cos(0.25);  // yaw 0.5 rad
+  x[kIq + 3] = std::sin(0.25);
+  x.segment<3>(kIv) << 0.0, 1.0, 0.0;
+  // v_T = +y, heading 0.5 rad → lateral body component cos(0.5)
+  CHECK(body_lateral_velocity(x) == doctest::Approx(std::cos(0.5)));
+  for (int trial = 0; trial < 10; ++trial) {
+    const StateVec xr = random_state(rng, 1.0);
+    StateVec grad;
+    body_lateral_velocity(xr, &grad);
+    const Eigen::MatrixXd N = numeric_jacobian(
+        [&](const Eigen::VectorXd& xx) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, body_lateral_velocity(xx));
+        },
+        xr);
+    CHECK(relative_error(grad.transpose(), N) < 1e-7);
+  }
+}
+
+TEST_CASE("HOCBF: corrected derivatives are the time derivatives of h along the dynamics") {
+  QuadrotorParams P;
+  std::mt19937 rng(5);
+  const double lambda = 2.0, radius = 1.0;
+  for (int trial = 0; trial < 10; ++trial) {
+    const StateVec x = random_state(rng, 1.0);
+    const InputVec u = random_input(rng);
+    const Eigen::Vector3d s = Eigen::Vector3d::Random() * 3.0;
+    const CbfTerms t0 = hocbf(x, u, s, P, lambda, radius);
+    // d/dt along ẋ = f(x, u): central difference of h and ḣ over a short time
+    const double dt = 1e-5;
+    const StateVec f = quadrotor_dynamics(x, u, P);
+    const CbfTerms tp = hocbf(x + dt * f, u, s, P, lambda, radius);
+    const CbfTerms tm = hocbf(x - dt * f, u, s, P, lambda, radius);
+    CHECK((tp.h - tm.h) / (2 * dt) == doctest::Approx(t0.h_dot).epsilon(1e-6));
+    // ḧ = d/dt ḣ: ḣ depends on p, v only, so its total derivative uses v̇(u) = f_v
+    CHECK((tp.h_dot - tm.h_dot) / (2 * dt) == doctest::Approx(t0.h_ddot).epsilon(1e-5));
+    // the seed's printed sign would give the opposite ḣ
+    CHECK(t0.h_dot == doctest::Approx(-2.0 * (s - x.segment<3>(kIp)).dot(x.segment<3>(kIv))));
+    StateVec cx;
+    InputVec cu;
+    hocbf(x, u, s, P, lambda, radius, &cx, &cu);
+    const Eigen::MatrixXd Nx = numeric_jacobian(
+        [&](const Eigen::VectorXd& xx) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, hocbf(xx, u, s, P, lambda, radius).c);
+        },
+        x);
+    const Eigen::MatrixXd Nu = numeric_jacobian(
+        [&](const Eigen::VectorXd& uu) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, hocbf(x, uu, s, P, lambda, radius).c);
+        },
+        u);
+    CHECK(relative_error(cx.transpose(), Nx) < 1e-6);
+    CHECK(relative_error(cu.transpose(), Nu) < 1e-6);
+  }
+}
