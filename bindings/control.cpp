@@ -109,7 +109,7 @@ void bind_control(py::module_& m) {
                        const py::object& Qu, double Q_orbit, double v_max, double omega_max, double cbf_lambda,
                        double cbf_radius, double slack_weight, double state_bound_weight, const std::string& u_ref,
                        int max_iterations, double step_tol, int max_obstacles, double shift_s,
-                       int qp_max_iterations) {
+                       int qp_max_iterations, int line_search_steps) {
              NmpcSettings s;
              s.model = model;
              s.horizon = horizon;
@@ -131,6 +131,7 @@ void bind_control(py::module_& m) {
              s.max_obstacles = max_obstacles;
              s.shift_s = shift_s;
              s.qp.max_iterations = qp_max_iterations;
+             s.line_search_steps = line_search_steps;
              s.validate();
              return s;
            }),
@@ -138,9 +139,10 @@ void bind_control(py::module_& m) {
            py::arg("Qx") = py::make_tuple(150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5),
            py::arg("Qu") = py::make_tuple(1, 1, 1, 1), py::arg("Q_orbit") = 20.0, py::arg("v_max") = 25.0,
            py::arg("omega_max") = 40.0, py::arg("cbf_lambda") = 2.0, py::arg("cbf_radius") = 1.0,
-           py::arg("slack_weight") = 20.0, py::arg("state_bound_weight") = 1e4, py::arg("u_ref") = "zero",
+           py::arg("slack_weight") = 100.0, py::arg("state_bound_weight") = 1e4, py::arg("u_ref") = "zero",
            py::arg("max_iterations") = 1, py::arg("step_tol") = 1e-8, py::arg("max_obstacles") = 10,
-           py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 300)
+           py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 300,
+           py::arg("line_search_steps") = 8)
       .def_readonly("model", &NmpcSettings::model)
       .def_readonly("horizon", &NmpcSettings::horizon)
       .def_readonly("dt", &NmpcSettings::dt)
@@ -159,7 +161,8 @@ void bind_control(py::module_& m) {
       .def_readonly("step_tol", &NmpcSettings::step_tol)
       .def_readonly("max_obstacles", &NmpcSettings::max_obstacles)
       .def_readonly("shift_s", &NmpcSettings::shift_s)
-      .def_property_readonly("qp_max_iterations", [](const NmpcSettings& s) { return s.qp.max_iterations; });
+      .def_property_readonly("qp_max_iterations", [](const NmpcSettings& s) { return s.qp.max_iterations; })
+      .def_readonly("line_search_steps", &NmpcSettings::line_search_steps);
 
   py::class_<NmpcResult>(m, "NmpcResult", "One NMPC step: input, prediction, solver report, flight command.")
       .def_property_readonly("u0", [](const NmpcResult& r) { return np1(r.u0); }, "First motor input (4,).")
@@ -173,7 +176,8 @@ void bind_control(py::module_& m) {
       .def_readonly("qp_iterations", &NmpcResult::qp_iterations, "Active-set iterations (all SQP iterations).")
       .def_readonly("solve_time_us", &NmpcResult::solve_time_us, "Wall time inside the C++ solve (µs).")
       .def_readonly("max_slack", &NmpcResult::max_slack, "Largest CBF violation max(0, −c) of the last QP.")
-      .def_readonly("cost", &NmpcResult::cost, "Objective of the last QP.")
+      .def_readonly("cost", &NmpcResult::cost, "Merit (objective with the L1 penalties) of the prediction.")
+      .def_readonly("step_length", &NmpcResult::step_length, "Line-search step of the last SQP iteration.")
       .def_readonly("thrust_N", &NmpcResult::thrust_N, "Collective thrust k_tau Σ u0² (N).")
       .def_readonly("thrust_normalized", &NmpcResult::thrust_normalized, "thrust_N / max_thrust in [0, 1].")
       .def_property_readonly("body_rates", [](const NmpcResult& r) { return np1(r.body_rates); },

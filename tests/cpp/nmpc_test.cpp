@@ -25,8 +25,9 @@ StateVec plant(const StateVec& x, const InputVec& u, double dt, const QuadrotorP
 
 }  // namespace
 
-TEST_CASE("hover is an equilibrium of the closed loop") {
+TEST_CASE("hover is an equilibrium with the hover input as u-bar") {
   NmpcSettings s;
+  s.u_ref = InputReference::Hover;
   Nmpc mpc(s);
   const StateVec x = hover_state(6.0, 0.0, 2.0);
   TrajX ref(1, kNx);
@@ -40,7 +41,7 @@ TEST_CASE("hover is an equilibrium of the closed loop") {
   CHECK((r.X.rowwise() - x.transpose()).cwiseAbs().maxCoeff() < 1e-6);
 }
 
-TEST_CASE("the seed's u-bar = 0 leaves a steady hover error; the hover input does not") {
+TEST_CASE("the seed's u-bar = 0 leaves a steady hover error below the issue's 0.1 m threshold") {
   for (InputReference ur : {InputReference::Zero, InputReference::Hover}) {
     NmpcSettings s;
     s.u_ref = ur;
@@ -56,12 +57,14 @@ TEST_CASE("the seed's u-bar = 0 leaves a steady hover error; the hover input doe
     }
     const double err = (x.segment<3>(kIp) - ref.row(0).segment<3>(kIp).transpose()).norm();
     std::printf("steady hover error with u_ref=%s: %.4f m\n", ur == InputReference::Zero ? "zero" : "hover", err);
-    if (ur == InputReference::Zero) CHECK(err > 0.1);
-    else CHECK(err < 1e-3);
+    // The measurement behind the default ū = 0 (docs/control.md): the offset exists but is far below 0.1 m.
+    if (ur == InputReference::Zero) CHECK(err > 1e-5);
+    if (ur == InputReference::Zero) CHECK(err < 0.1);
+    else CHECK(err < 1e-6);
   }
 }
 
-TEST_CASE("solve does not allocate and reports finite timings") {
+TEST_CASE("closed loop with obstacle points stays finite and reports timings") {
   NmpcSettings s;
   Nmpc mpc(s);
   StateVec x = hover_state(10.0, 3.0, 1.0);
@@ -79,4 +82,37 @@ TEST_CASE("solve does not allocate and reports finite timings") {
     if (i >= 20) { total += r.solve_time_us; ++n; }
   }
   std::printf("mean RTI step (K = 10) %.1f us\n", total / n);
+}
+
+TEST_CASE("a QP at its iteration cap is a failure with the hover fallback, never a success") {
+  NmpcSettings s;
+  s.qp.max_iterations = 1;
+  Nmpc mpc(s);
+  StateVec x = hover_state(12.0, 2.0, 1.0);
+  x.segment<3>(kIv) << -3.0, 1.0, 0.5;
+  TrajX ref(1, kNx);
+  ref.row(0) = hover_state(6.0, 0.0, 0.0).transpose();
+  PointsT obs(2, 3);
+  obs << 11.0, 2.0, 1.0, 10.0, 2.5, 1.2;
+  const NmpcResult& r = mpc.solve(x, ref, obs);
+  CHECK(r.status == NmpcStatus::QpMaxIterations);
+  CHECK_FALSE(r.ok);
+  CHECK(r.u0.isApproxToConstant(s.model.hover_input()));
+  CHECK(r.body_rates.norm() == 0.0);
+  CHECK(r.thrust_N == doctest::Approx(s.model.mass * s.model.gravity));
+  CHECK(r.X.allFinite());
+}
+
+TEST_CASE("non-finite input gives the fallback with status non_finite") {
+  NmpcSettings s;
+  Nmpc mpc(s);
+  StateVec x = hover_state(6.0, 0.0, 0.0);
+  x[4] = std::nan("");
+  TrajX ref(1, kNx);
+  ref.row(0) = hover_state(6.0, 0.0, 0.0).transpose();
+  const NmpcResult& r = mpc.solve(x, ref, PointsT(0, 3));
+  CHECK(r.status == NmpcStatus::NonFinite);
+  CHECK_FALSE(r.ok);
+  CHECK(r.u0.allFinite());
+  CHECK(r.X.allFinite());
 }

@@ -42,6 +42,7 @@ void NmpcSettings::validate() const {
   if (!(step_tol >= 0)) fail("step_tol must be >= 0");
   if (max_obstacles < 0 || max_obstacles > 100) fail("max_obstacles must be in [0, 100]");
   if (!std::isfinite(shift_s) || shift_s < 0) fail("shift_s must be finite and >= 0 s");
+  if (line_search_steps < 0 || line_search_steps > 60) fail("line_search_steps must be in [0, 60]");
   if (qp.max_iterations < 1) fail("qp.max_iterations must be >= 1");
 }
 
@@ -54,6 +55,7 @@ Nmpc::Nmpc(const NmpcSettings& s) : s_(s), N_(s.horizon) {
   U_.resize(N_, kNu);
   U_tmp_.resize(N_, kNu);
   Xlin_.resize(N_ + 1, kNx);
+  X_trial_.resize(N_ + 1, kNx);
   A_.resize(N_);
   B_.resize(N_);
   G_ = Eigen::MatrixXd::Zero(kNx * N_, n);
@@ -67,7 +69,8 @@ Nmpc::Nmpc(const NmpcSettings& s) : s_(s), N_(s.horizon) {
 }
 
 void Nmpc::reset() {
-  for (int k = 0; k < N_; ++k) U_.row(k) = u_bar_.transpose().cwiseMax(s_.model.u_min).cwiseMin(s_.model.u_max);
+  const double uh = std::min(std::max(s_.model.hover_input(), s_.model.u_min), s_.model.u_max);
+  U_.setConstant(uh);
   warm_ = false;
 }
 
@@ -168,10 +171,36 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const
   qp_.m = r;
 }
 
-void Nmpc::simulate(const StateVec& x0) {
-  res_.X.row(0) = x0.transpose();
-  for (int k = 0; k < N_; ++k)
-    res_.X.row(k + 1) = rk4_step(res_.X.row(k).transpose(), U_.row(k).transpose(), s_.dt, s_.model).transpose();
+double Nmpc::merit(const StateVec& x0, const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref,
+                   const Eigen::Ref<const PointsT>& obs, double& max_violation) const {
+  const bool ref_const = x_ref.rows() == 1;
+  const int K = static_cast<int>(obs.rows());
+  double phi = 0.0;
+  max_violation = 0.0;
+  X.row(0) = x0.transpose();
+  for (int k = 0; k < N_; ++k) {
+    const StateVec xk = X.row(k).transpose();
+    const InputVec uk = U.row(k).transpose();
+    phi += s_.Qu.dot((uk - u_bar_).cwiseAbs2());
+    for (int i = 0; i < K; ++i) {
+      const double c = hocbf(xk, uk, obs.row(i).transpose(), s_.model, s_.cbf_lambda, s_.cbf_radius).c;
+      if (c < 0.0) {
+        phi -= s_.slack_weight * c;
+        max_violation = std::max(max_violation, -c);
+      }
+    }
+    const StateVec xn = rk4_step(xk, uk, s_.dt, s_.model);
+    X.row(k + 1) = xn.transpose();
+    const StateVec e = xn - x_ref.row(ref_const ? 0 : k + 1).transpose();
+    const double vy = body_lateral_velocity(xn);
+    phi += s_.Qx.dot(e.cwiseAbs2()) + s_.Q_orbit * vy * vy;
+    for (int b = 0; b < 6; ++b) {
+      const double lim = b < 3 ? s_.v_max : s_.omega_max;
+      const double over = std::abs(xn[kBoundIdx[b]]) - lim;
+      if (over > 0.0) phi += s_.state_bound_weight * over;
+    }
+  }
+  return std::isfinite(phi) ? phi : kInf;
 }
 
 void Nmpc::command() {
@@ -243,10 +272,12 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
   }
 
   NmpcStatus status = NmpcStatus::Success;
+  double viol = 0.0;
+  double phi = merit(x0, U_, Xlin_, x_ref, obstacles_T, viol);
   for (int it = 0; it < s_.max_iterations; ++it) {
     linearize(x0);
     build_qp(x_ref, obstacles_T);
-    const QpResult& qr = qp_solver_.solve(qp_);
+    const QpResult& qr = qp_solver_.solve(qp_, warm_ || it > 0);
     res_.iterations = it + 1;
     res_.qp_iterations += qr.iterations;
     if (qr.status != QpStatus::Solved) {
@@ -256,28 +287,42 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
                                                     : NmpcStatus::QpFailed;
       break;
     }
-    double step = 0.0;
-    for (int k = 0; k < N_; ++k) {
-      for (int i = 0; i < kNu; ++i) {
-        const double du = qr.z[kNu * k + i];
-        step = std::max(step, std::abs(du));
-        U_(k, i) = std::min(std::max(U_(k, i) + du, s_.model.u_min), s_.model.u_max);
+    // Predicted decrease of the QP model m(δ) − m(0) (m(0) = the L1 penalties at the linearisation point).
+    double m0 = 0.0;
+    for (int r = 0; r < qp_.m; ++r) m0 += qp_.rho[r] * std::max(0.0, std::max(qp_.cl[r], -qp_.cu[r]));
+    const double predicted = std::min(qr.objective - m0, 0.0);
+    double alpha = 1.0, step = 0.0, phi_trial = kInf, viol_trial = 0.0;
+    for (int ls = 0;; ++ls) {
+      step = 0.0;
+      for (int k = 0; k < N_; ++k) {
+        for (int i = 0; i < kNu; ++i) {
+          const double du = alpha * qr.z[kNu * k + i];
+          step = std::max(step, std::abs(du));
+          U_tmp_(k, i) = std::min(std::max(U_(k, i) + du, s_.model.u_min), s_.model.u_max);
+        }
       }
+      phi_trial = merit(x0, U_tmp_, X_trial_, x_ref, obstacles_T, viol_trial);
+      if (phi_trial <= phi + 1e-4 * alpha * predicted || ls >= s_.line_search_steps) break;
+      alpha *= 0.5;
     }
-    double slack = 0.0;
-    for (int rr = 0; rr < n_cbf_rows_; ++rr) {
-      const double v = qp_.cl[rr] - qp_.C.row(rr).dot(qr.z);
-      slack = std::max(slack, v);
+    if (!std::isfinite(phi_trial)) {
+      status = NmpcStatus::NonFinite;
+      break;
     }
-    res_.max_slack = slack;
-    res_.cost = qr.objective;
+    U_ = U_tmp_;
+    Xlin_ = X_trial_;
+    res_.step_length = alpha;
+    phi = phi_trial;
+    viol = viol_trial;
     if (step < s_.step_tol) break;
   }
   if (status != NmpcStatus::Success) {
     fallback(x0, status);
     return finish();
   }
-  simulate(x0);
+  res_.X = Xlin_;
+  res_.max_slack = viol;
+  res_.cost = phi;
   if (!res_.X.allFinite() || !U_.allFinite()) {
     fallback(x0, NmpcStatus::NonFinite);
     return finish();

@@ -35,6 +35,7 @@ void DenseQpSolver::init(int n, int m_max, const QpSettings& s) {
   z_.resize(n);
   d_.resize(n);
   zstep_.resize(n);
+  geff_.resize(n);
   r_.resize(n);
   u_.resize(n);
   Cz_.resize(m_max);
@@ -43,6 +44,8 @@ void DenseQpSolver::init(int n, int m_max, const QpSettings& s) {
   act_code_.resize(n);
   active_pos_.resize(n + m_max);
   sat_.resize(m_max);
+  sat_.setZero();
+  last_m_ = -1;
   res_.z.resize(n);
   res_.y_box.resize(n);
   res_.y_row.resize(m_max);
@@ -185,7 +188,7 @@ void DenseQpSolver::toggle_saturation(int idx, int code) {
   else sat_[i] = 0;
 }
 
-const QpResult& DenseQpSolver::solve(const QpProblem& qp) {
+const QpResult& DenseQpSolver::solve(const QpProblem& qp, bool warm_start) {
   if (qp.H.rows() != n_ || qp.H.cols() != n_ || qp.g.size() != n_ || qp.lb.size() != n_ || qp.ub.size() != n_ ||
       qp.C.cols() != n_ || qp.C.rows() < qp.m || qp.m > m_max_ || qp.m < 0 || qp.cl.size() < qp.m ||
       qp.cu.size() < qp.m || qp.rho.size() < qp.m) {
@@ -225,13 +228,19 @@ const QpResult& DenseQpSolver::solve(const QpProblem& qp) {
   }
   J_.setIdentity();
   llt_.matrixU().solveInPlace(J_);  // J = L⁻ᵀ
-  // z = −H⁻¹ g = −J Jᵀ g
-  d_.noalias() = J_.transpose() * qp.g;
+  // Saturated soft rows add their fixed force: g_eff = g − Σ ρ_i sat_i C_iᵀ; z = −H⁻¹ g_eff = −J Jᵀ g_eff.
+  if (!warm_start || last_m_ != m) sat_.head(m).setZero();
+  geff_ = qp.g;
+  for (int i = 0; i < m; ++i) {
+    if (sat_[i] != 0 && !(std::isfinite(qp.rho[i]) && std::isfinite(sat_[i] > 0 ? qp.cl[i] : qp.cu[i]))) sat_[i] = 0;
+    if (sat_[i] != 0) geff_.noalias() -= (sat_[i] * qp.rho[i]) * qp.C.row(i).transpose();
+  }
+  last_m_ = m;
+  d_.noalias() = J_.transpose() * geff_;
   z_.noalias() = -J_ * d_;
   q_ = 0;
   R_norm_ = 1.0;
   active_pos_.setConstant(-1);
-  sat_.head(m).setZero();
 
   const double tol = settings_.feasibility_tol;
   int iter = 0;

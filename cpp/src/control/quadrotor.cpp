@@ -53,7 +53,8 @@ Eigen::Vector3d mixer_torque(const InputVec& u, const QuadrotorParams& P) {
 
 Eigen::Vector3d thrust_axis(const Eigen::Vector4d& q) {
   const double w = q[0], x = q[1], y = q[2], z = q[3];
-  return {2.0 * (x * z + w * y), 2.0 * (y * z - w * x), w * w - x * x - y * y + z * z};
+  const Eigen::Vector3d r(2.0 * (x * z + w * y), 2.0 * (y * z - w * x), w * w - x * x - y * y + z * z);
+  return r / q.squaredNorm();
 }
 
 Eigen::Matrix<double, 3, 4> thrust_axis_jacobian(const Eigen::Vector4d& q) {
@@ -62,14 +63,22 @@ Eigen::Matrix<double, 3, 4> thrust_axis_jacobian(const Eigen::Vector4d& q) {
   D << y, z, w, x,  //
       -x, -w, z, y,  //
       w, -x, -y, z;
+  // d(r/‖q‖²) = D/‖q‖² − r̃ (2qᵀ)/‖q‖²
+  const double n2 = q.squaredNorm();
+  const Eigen::Vector3d rt = thrust_axis(q);
+  D /= n2;
+  D.noalias() -= rt * (2.0 * q.transpose() / n2);
   return D;
 }
 
 double body_lateral_velocity(const StateVec& x, StateVec* grad) {
-  const double w = x[kIq], qx = x[kIq + 1], qy = x[kIq + 2], qz = x[kIq + 3];
+  const Eigen::Vector4d q = x.segment<4>(kIq);
+  const double w = q[0], qx = q[1], qy = q[2], qz = q[3];
+  const double n2 = q.squaredNorm();
   const Eigen::Vector3d v = x.segment<3>(kIv);
-  // Column y of R(q), homogeneous form.
-  const Eigen::Vector3d c(2.0 * (qx * qy - w * qz), w * w - qx * qx + qy * qy - qz * qz, 2.0 * (qy * qz + w * qx));
+  // Column y of R(q / ‖q‖).
+  const Eigen::Vector3d c =
+      Eigen::Vector3d(2.0 * (qx * qy - w * qz), w * w - qx * qx + qy * qy - qz * qz, 2.0 * (qy * qz + w * qx)) / n2;
   if (grad != nullptr) {
     grad->setZero();
     grad->segment<3>(kIv) = c;
@@ -77,6 +86,8 @@ double body_lateral_velocity(const StateVec& x, StateVec* grad) {
     D << -2 * qz, 2 * qy, 2 * qx, -2 * w,  //
         2 * w, -2 * qx, 2 * qy, -2 * qz,   //
         2 * qx, 2 * w, 2 * qz, 2 * qy;
+    D /= n2;
+    D.noalias() -= c * (2.0 * q.transpose() / n2);
     grad->segment<4>(kIq) = D.transpose() * v;
   }
   return c.dot(v);

@@ -45,17 +45,15 @@ void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz
 
   const int N = s.horizon;
   if (out.rows() != N + 1) out.resize(N + 1, kNx);
-  const double t0 = std::max(0.0, t_since_start);
-  for (int k = 0; k <= N; ++k) {
-    const double t = t0 + k * s.dt;
-    const double lin = t < s.ramp_s ? 1.0 - t / s.ramp_s : 0.0;
-    const double a_h = lin * lin, a_v = lin;
-    out.row(k).setZero();
-    out(k, kIp + 0) = a_h * p_T[0] + (1.0 - a_h) * goal_xy[0];
-    out(k, kIp + 1) = a_h * p_T[1] + (1.0 - a_h) * goal_xy[1];
-    out(k, kIp + 2) = a_v * p_T[2] + (1.0 - a_v) * goal_z;
-    for (int i = 0; i < 4; ++i) out(k, kIq + i) = q_ref[i];
-  }
+  const double t = std::max(0.0, t_since_start);
+  const double lin = t < s.ramp_s ? 1.0 - t / s.ramp_s : 0.0;
+  const double a_h = lin * lin, a_v = lin;
+  StateVec x_ref = StateVec::Zero();
+  x_ref[kIp + 0] = a_h * p_T[0] + (1.0 - a_h) * goal_xy[0];
+  x_ref[kIp + 1] = a_h * p_T[1] + (1.0 - a_h) * goal_xy[1];
+  x_ref[kIp + 2] = a_v * p_T[2] + (1.0 - a_v) * goal_z;
+  x_ref.segment<4>(kIq) = q_ref;
+  for (int k = 0; k <= N; ++k) out.row(k) = x_ref.transpose();
 }
 
 ReferenceGenerator::ReferenceGenerator(const ReferenceSettings& s) : s_(s) {

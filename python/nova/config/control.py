@@ -36,7 +36,7 @@ class VehicleConfig(Section):
 
 class NmpcConfig(Section):
     """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20). Choices the seed leaves open are documented
-    in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 20 (acados diverged at 1e3, 10–30 worked), soft
+    in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 100 (20 let the loop cut through a 3-point cluster at 0.29 m, 100 keeps 1.75 m; acados diverged at 1e3, this solver stays finite there), soft
     velocity/rate boxes with weight 1e4, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
     below the issue's 0.1 m threshold, so the hover input stays an option only).
     """
@@ -50,7 +50,7 @@ class NmpcConfig(Section):
     omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
     cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
     cbf_radius_m: float = Field(1.0, ge=0, le=50, description="Q_max = max(Q_x, Q_y): clearance kept from points (m)")
-    slack_weight: float = Field(20.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
+    slack_weight: float = Field(100.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
     state_bound_weight: float = Field(1e4, gt=0, le=1e8, description="L1 penalty on velocity/rate box violations")
     u_ref: Literal["hover", "zero"] = Field("zero", description="ū: the seed's 0 (default) or the hover input")
     max_iterations: int = Field(1, ge=1, le=100, description="SQP iterations per control step (1 = RTI)")

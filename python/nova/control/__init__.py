@@ -88,7 +88,7 @@ def nmpc_settings_from_config(cfg: Optional[NovaConfig] = None, **overrides) -> 
         shift_s=1.0 / cfg.control.rate_hz,
         qp_max_iterations=n.qp_max_iterations,
     )
-    unknown = set(overrides) - set(kw) - {"step_tol"}
+    unknown = set(overrides) - set(kw) - {"step_tol", "line_search_steps"}
     if unknown:
         raise ValueError(f"unknown NMPC setting(s): {sorted(unknown)}")
     kw.update(overrides)

@@ -8,8 +8,10 @@
 ///
 /// Each SQP iteration linearises the RK4 map exactly (forward sensitivities), condenses the states out (single
 /// shooting from x̂: δX = G δU), builds the Gauss-Newton QP in δU (4N variables, box on u, K·N soft CBF rows,
-/// 6N soft state-bound rows) and solves it with the dual active-set solver of qp.hpp. One iteration per control
-/// step (RTI) by default, warm-started by shifting the previous input trajectory by `shift_s`.
+/// 6N soft state-bound rows) and solves it with the dual active-set solver of qp.hpp. The step is accepted by
+/// backtracking on the exact-penalty merit (the objective above along the RK4 rollout), which keeps full GN steps
+/// from leaving the region where the linearisation holds. One iteration per control step (RTI) by default,
+/// warm-started by shifting the previous input trajectory by `shift_s`; the first guess is the hover input.
 
 #include <Eigen/Core>
 #include <chrono>
@@ -37,11 +39,12 @@ struct NmpcSettings {
   double omega_max = 40.0;   ///< rad/s, |ω_i| on nodes 1..N
   double cbf_lambda = 2.0;   ///< 1/s
   double cbf_radius = 1.0;   ///< m, Q_max = max(Q_x, Q_y)
-  double slack_weight = 20.0;          ///< ρ, L1 weight of the CBF slacks
+  double slack_weight = 100.0;         ///< ρ, L1 weight of the CBF slacks
   double state_bound_weight = 1e4;     ///< ρ_x, L1 weight of the (soft) velocity / rate boxes
   InputReference u_ref = InputReference::Zero;  ///< ū: the seed's 0 (default, see docs/control.md) or hover
   int max_iterations = 1;    ///< SQP iterations per call (1 = RTI)
   double step_tol = 1e-8;    ///< stop iterating when ‖δU‖∞ falls below
+  int line_search_steps = 8; ///< backtracking halvings on the merit function (0: always the full step)
   int max_obstacles = 10;    ///< K capacity
   double shift_s = 0.02;     ///< warm start: previous U shifted by this time (the control period)
   QpSettings qp;
@@ -72,8 +75,9 @@ struct NmpcResult {
   int iterations = 0;      ///< SQP iterations
   int qp_iterations = 0;   ///< active-set iterations, summed over the SQP iterations
   double solve_time_us = 0.0;
-  double max_slack = 0.0;  ///< largest CBF violation max(0, −c) in the last QP (linearised)
-  double cost = 0.0;       ///< objective of the last QP
+  double max_slack = 0.0;  ///< largest CBF violation max(0, −c_i(x_k, u_k)) along the returned prediction
+  double step_length = 0.0;  ///< line-search step α of the last SQP iteration (1 = full step)
+  double cost = 0.0;       ///< merit (objective incl. L1 penalties) of the returned prediction
   double thrust_N = 0.0;          ///< collective thrust k_τ Σ u0² (N)
   double thrust_normalized = 0.0; ///< thrust_N / max_thrust ∈ [0, 1]
   Eigen::Vector3d body_rates = Eigen::Vector3d::Zero();  ///< rad/s, ω_B of the predicted node x_1
@@ -100,7 +104,9 @@ class Nmpc {
  private:
   void linearize(const StateVec& x0);
   void build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obs);
-  void simulate(const StateVec& x0);
+  /// Exact-penalty merit φ(U): the OCP objective along the RK4 rollout from x0 (fills X, the CBF violation).
+  double merit(const StateVec& x0, const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref,
+               const Eigen::Ref<const PointsT>& obs, double& max_violation) const;
   void fallback(const StateVec& x0, NmpcStatus st);
   void command();
   auto G(int k, int j) { return G_.block<kNx, kNu>(kNx * (k - 1), kNu * j); }    ///< ∂x_k/∂u_j, k ≥ 1
@@ -110,7 +116,7 @@ class Nmpc {
   int N_;
   InputVec u_bar_;
   TrajU U_, U_tmp_;
-  TrajX Xlin_;
+  TrajX Xlin_, X_trial_;
   std::vector<MatA> A_;
   std::vector<MatB> B_;
   Eigen::MatrixXd G_, WG_;

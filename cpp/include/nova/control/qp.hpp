@@ -66,8 +66,10 @@ class DenseQpSolver {
   /// A zeroed problem of the right sizes (H = I, bounds ±inf, all rows hard) to fill in.
   QpProblem make_problem() const;
 
-  /// Solve `qp` (its first qp.m rows). Not thread-safe per instance.
-  const QpResult& solve(const QpProblem& qp);
+  /// Solve `qp` (its first qp.m rows). With `warm_start`, the soft rows saturated at the end of the previous
+  /// solve start saturated (their multipliers at ρ: a valid dual start, so this only saves iterations when the
+  /// rows keep their meaning between calls). Not thread-safe per instance.
+  const QpResult& solve(const QpProblem& qp, bool warm_start = false);
 
   const QpResult& result() const { return res_; }
   int n() const { return n_; }
@@ -90,10 +92,11 @@ class DenseQpSolver {
   const QpProblem* qp_ = nullptr;
   Eigen::LLT<Eigen::MatrixXd> llt_;
   Eigen::MatrixXd J_, R_;
-  Eigen::VectorXd z_, d_, zstep_, r_, u_, Cz_, row_norm_;
+  Eigen::VectorXd z_, d_, zstep_, r_, u_, Cz_, row_norm_, geff_;
   Eigen::VectorXi act_idx_, act_code_, active_pos_;
   Eigen::VectorXi sat_;  ///< per row: 0 normal, +1 lower side saturated (force +ρ), −1 upper side saturated
   int q_ = 0;
+  int last_m_ = -1;
   double R_norm_ = 1.0;
   QpResult res_;
 };

@@ -7,8 +7,10 @@
 /// Input u ∈ R⁴: motor commands (dimensionless), motor thrust k_τ u_i². X layout, motors at (±l/√2, ±l/√2):
 ///   0 front-right (+x, −y), 1 rear-left (−x, +y), 2 front-left (+x, +y), 3 rear-right (−x, −y);
 ///   yaw torque k_μ u_i² with sign −1 for motors 0, 1 and +1 for motors 2, 3.
-/// The quaternion enters polynomially (R(q) e_z is written without normalisation), so the model and its
-/// derivatives are smooth for any q; RK4 keeps ‖q‖ ≈ 1 and plants may renormalise.
+/// The rotation is R(q/‖q‖): the thrust axis is (polynomial R(q) e_z)/‖q‖², smooth for any q ≠ 0. RK4 with
+/// dt = 0.2 s does not preserve ‖q‖ at high rates (its stability limit for q̇ = ½ q ⊗ ω is |ω| ≈ 28 rad/s);
+/// normalising inside R keeps a drifting ‖q‖ from scaling the thrust (acados' RTI saw ‖q‖ → 5.9, then NaN).
+/// Plants may renormalise q after each step.
 
 #include <Eigen/Core>
 
@@ -69,7 +71,7 @@ StateVec rk4_step(const StateVec& x, const InputVec& u, double dt, const Quadrot
 void rk4_step_sensitivities(const StateVec& x, const InputVec& u, double dt, const QuadrotorParams& P,
                             StateVec& x_next, MatA& A, MatB& B);
 
-/// Thrust direction R(q) e_z for q = [w, x, y, z] (not normalised), and its Jacobian (3×4).
+/// Thrust direction R(q/‖q‖) e_z for q = [w, x, y, z], and its Jacobian (3×4).
 Eigen::Vector3d thrust_axis(const Eigen::Vector4d& q);
 Eigen::Matrix<double, 3, 4> thrust_axis_jacobian(const Eigen::Vector4d& q);
 
