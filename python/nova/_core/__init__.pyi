@@ -3,5 +3,6 @@ NOVA native core: geometry, perception kernels, estimation and control (C++17, E
 """
 from __future__ import annotations
 from . import geometry
-__all__: list[str] = ['geometry']
+from . import control
+__all__: list[str] = ['control', 'geometry']
 __version__: str = '0.1.0'

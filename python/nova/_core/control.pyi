@@ -1,0 +1,277 @@
+"""
+Quadrotor model, reference generation and the SQP-RTI NMPC with HOCBFs.
+"""
+from __future__ import annotations
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['Nmpc', 'NmpcResult', 'NmpcSettings', 'QuadrotorParams', 'ReferenceGenerator', 'ReferenceSettings', 'hocbf', 'make_reference', 'quadrotor_dynamics', 'rk4_step', 'rk4_step_sensitivities', 'solve_qp']
+class QuadrotorParams:
+    """
+    Quadrotor constants (SI): thrust per motor k_tau·u², drag torque k_mu·u², X layout.
+    """
+    def __init__(self, mass: typing.SupportsFloat | typing.SupportsIndex = 1.3, k_tau: typing.SupportsFloat | typing.SupportsIndex = 0.1993, k_mu: typing.SupportsFloat | typing.SupportsIndex = 0.0031888000000000003, arm_length: typing.SupportsFloat | typing.SupportsIndex = 0.125, inertia: typing.Any = (0.01, 0.01, 0.018), gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, u_min: typing.SupportsFloat | typing.SupportsIndex = 0.05, u_max: typing.SupportsFloat | typing.SupportsIndex = 8.0) -> None:
+        ...
+    @property
+    def arm_length(self) -> float:
+        ...
+    @property
+    def gravity(self) -> float:
+        ...
+    @property
+    def hover_input(self) -> float:
+        """
+        sqrt(m g / (4 k_tau))
+        """
+    @property
+    def inertia(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def k_mu(self) -> float:
+        ...
+    @property
+    def k_tau(self) -> float:
+        ...
+    @property
+    def mass(self) -> float:
+        ...
+    @property
+    def max_thrust(self) -> float:
+        """
+        4 k_tau u_max² (N)
+        """
+    @property
+    def u_max(self) -> float:
+        ...
+    @property
+    def u_min(self) -> float:
+        ...
+class NmpcSettings:
+    """
+    NMPC settings (seed weights by default); validated by Nmpc().
+    """
+    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 10000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 300, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8) -> None:
+        ...
+    @property
+    def Q_orbit(self) -> float:
+        ...
+    @property
+    def Qu(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def Qx(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def cbf_lambda(self) -> float:
+        ...
+    @property
+    def cbf_radius(self) -> float:
+        ...
+    @property
+    def dt(self) -> float:
+        ...
+    @property
+    def horizon(self) -> int:
+        ...
+    @property
+    def line_search_steps(self) -> int:
+        ...
+    @property
+    def max_iterations(self) -> int:
+        ...
+    @property
+    def max_obstacles(self) -> int:
+        ...
+    @property
+    def model(self) -> QuadrotorParams:
+        ...
+    @property
+    def omega_max(self) -> float:
+        ...
+    @property
+    def qp_max_iterations(self) -> int:
+        ...
+    @property
+    def shift_s(self) -> float:
+        ...
+    @property
+    def slack_weight(self) -> float:
+        ...
+    @property
+    def state_bound_weight(self) -> float:
+        ...
+    @property
+    def step_tol(self) -> float:
+        ...
+    @property
+    def u_ref(self) -> str:
+        ...
+    @property
+    def v_max(self) -> float:
+        ...
+class NmpcResult:
+    """
+    One NMPC step: input, prediction, solver report, flight command.
+    """
+    def __repr__(self) -> str:
+        ...
+    @property
+    def U(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Inputs (N, 4).
+        """
+    @property
+    def X(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Predicted states (N+1, 13) = [p_T, v_T, q_TB wxyz, ω_B].
+        """
+    @property
+    def body_rates(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Body-rate command (rad/s): ω_B of the predicted node x_1.
+        """
+    @property
+    def cost(self) -> float:
+        """
+        Merit (objective with the L1 penalties) of the prediction.
+        """
+    @property
+    def iterations(self) -> int:
+        """
+        SQP iterations.
+        """
+    @property
+    def max_slack(self) -> float:
+        """
+        Largest CBF violation max(0, −c) of the last QP.
+        """
+    @property
+    def ok(self) -> bool:
+        """
+        status == 'success'; otherwise the command is the hover fallback.
+        """
+    @property
+    def qp_iterations(self) -> int:
+        """
+        Active-set iterations (all SQP iterations).
+        """
+    @property
+    def solve_time_us(self) -> float:
+        """
+        Wall time inside the C++ solve (µs).
+        """
+    @property
+    def status(self) -> str:
+        """
+        'success', 'qp_max_iterations', 'qp_infeasible', 'qp_failed' or 'non_finite'.
+        """
+    @property
+    def step_length(self) -> float:
+        """
+        Line-search step of the last SQP iteration.
+        """
+    @property
+    def thrust_N(self) -> float:
+        """
+        Collective thrust k_tau Σ u0² (N).
+        """
+    @property
+    def thrust_normalized(self) -> float:
+        """
+        thrust_N / max_thrust in [0, 1].
+        """
+    @property
+    def u0(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        First motor input (4,).
+        """
+class Nmpc:
+    """
+    SQP-RTI NMPC with soft HOCBF obstacle rows (dual active-set QP, no allocation).
+    """
+    def __init__(self, settings: NmpcSettings) -> None:
+        ...
+    def reset(self) -> None:
+        """
+        Forget the warm start.
+        """
+    def set_warm_start(self, U: typing.Any) -> None:
+        """
+        Replace the warm-start inputs (N, 4).
+        """
+    def solve(self, x0: typing.Any, reference: typing.Any, obstacles_T: typing.Any = None) -> NmpcResult:
+        """
+        One control step. x0 (13,) = [p_T, v_T, q_TB wxyz, ω_B]; reference (13,) or (N+1, 13); obstacles_T (K, 3) points in T (K ≤ max_obstacles) or None.
+        """
+    @property
+    def settings(self) -> NmpcSettings:
+        ...
+    @property
+    def u_ref(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        ū used in the cost.
+        """
+class ReferenceSettings:
+    """
+    Reference generation: d_safe, ramp, vertical offset.
+    """
+    def __init__(self, d_safe: typing.SupportsFloat | typing.SupportsIndex = 6.0, ramp_s: typing.SupportsFloat | typing.SupportsIndex = 1.0, vertical_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, cx: typing.SupportsFloat | typing.SupportsIndex = 323.1, horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2) -> None:
+        ...
+    @property
+    def cx(self) -> float:
+        ...
+    @property
+    def d_safe(self) -> float:
+        ...
+    @property
+    def dt(self) -> float:
+        ...
+    @property
+    def fx(self) -> float:
+        ...
+    @property
+    def horizon(self) -> int:
+        ...
+    @property
+    def ramp_s(self) -> float:
+        ...
+    @property
+    def vertical_offset(self) -> float:
+        ...
+class ReferenceGenerator:
+    """
+    Stateful reference generator (keeps its settings).
+    """
+    def __init__(self, settings: ReferenceSettings) -> None:
+        ...
+    def generate(self, p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, pixel_x: typing.Any = None) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Reference (N+1, 13) from the robot position p_T (m), attitude q_TB [w, x, y, z], time since the start of the approach (s) and the target's pixel column x (px; None: line-of-sight yaw).
+        """
+    @property
+    def settings(self) -> ReferenceSettings:
+        ...
+def hocbf(x: typing.Any, u: typing.Any, s_T: typing.Any, params: QuadrotorParams, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, radius: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> dict:
+    """
+    HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u.
+    """
+def make_reference(p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, d_safe: typing.SupportsFloat | typing.SupportsIndex = 6.0, ramp_s: typing.SupportsFloat | typing.SupportsIndex = 1.0, vertical_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, pixel_x: typing.Any = None, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, cx: typing.SupportsFloat | typing.SupportsIndex = 323.1, horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight, ramp α(t), yaw-only q̄.
+    """
+def quadrotor_dynamics(x: typing.Any, u: typing.Any, params: QuadrotorParams) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    ẋ = f(x, u) of the 13-state model (13,).
+    """
+def rk4_step(x: typing.Any, u: typing.Any, dt: typing.SupportsFloat | typing.SupportsIndex, params: QuadrotorParams) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    One RK4 step of length dt (s), u held; the quaternion is not renormalised.
+    """
+def rk4_step_sensitivities(x: typing.Any, u: typing.Any, dt: typing.SupportsFloat | typing.SupportsIndex, params: QuadrotorParams) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64]]:
+    """
+    (x_next, A = ∂x⁺/∂x, B = ∂x⁺/∂u).
+    """
+def solve_qp(H: typing.Any, g: typing.Any, lb: typing.Any, ub: typing.Any, C: typing.Any, cl: typing.Any, cu: typing.Any, rho: typing.Any, max_iterations: typing.SupportsInt | typing.SupportsIndex = 300) -> dict:
+    """
+    Dense QP min ½zᵀHz + gᵀz + Σ rho_i·dist(C_i z, [cl_i, cu_i]) s.t. lb ≤ z ≤ ub (rho = inf: hard row; bounds may be ±inf). Returns z, multipliers (Hz + g − y_box − Cᵀy_row = 0), status, iterations.
+    """
