@@ -135,7 +135,7 @@ void bind_control(py::module_& m) {
              s.validate();
              return s;
            }),
-           py::arg("model") = QuadrotorParams{}, py::arg("horizon") = 10, py::arg("dt") = 0.2,
+           py::arg_v("model", QuadrotorParams{}, "QuadrotorParams()"), py::arg("horizon") = 10, py::arg("dt") = 0.2,
            py::arg("Qx") = py::make_tuple(150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5),
            py::arg("Qu") = py::make_tuple(1, 1, 1, 1), py::arg("Q_orbit") = 20.0, py::arg("v_max") = 25.0,
            py::arg("omega_max") = 40.0, py::arg("cbf_lambda") = 2.0, py::arg("cbf_radius") = 1.0,
