@@ -141,7 +141,7 @@ void bind_control(py::module_& m) {
            py::arg("omega_max") = 40.0, py::arg("cbf_lambda") = 2.0, py::arg("cbf_radius") = 1.0,
            py::arg("slack_weight") = 100.0, py::arg("state_bound_weight") = 1e4, py::arg("u_ref") = "zero",
            py::arg("max_iterations") = 1, py::arg("step_tol") = 1e-8, py::arg("max_obstacles") = 10,
-           py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 300,
+           py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 2000,
            py::arg("line_search_steps") = 8)
       .def_readonly("model", &NmpcSettings::model)
       .def_readonly("horizon", &NmpcSettings::horizon)
@@ -175,6 +175,8 @@ void bind_control(py::module_& m) {
       .def_readonly("iterations", &NmpcResult::iterations, "SQP iterations.")
       .def_readonly("qp_iterations", &NmpcResult::qp_iterations, "Active-set iterations (all SQP iterations).")
       .def_readonly("solve_time_us", &NmpcResult::solve_time_us, "Wall time inside the C++ solve (µs).")
+      .def_readonly("solve_cpu_us", &NmpcResult::solve_cpu_us,
+                    "Process CPU time of the C++ solve (µs); differs from the wall time when the OS preempts.")
       .def_readonly("max_slack", &NmpcResult::max_slack, "Largest CBF violation max(0, −c) of the last QP.")
       .def_readonly("cost", &NmpcResult::cost, "Merit (objective with the L1 penalties) of the prediction.")
       .def_readonly("step_length", &NmpcResult::step_length, "Line-search step of the last SQP iteration.")
@@ -348,7 +350,7 @@ void bind_control(py::module_& m) {
         return d;
       },
       py::arg("H"), py::arg("g"), py::arg("lb"), py::arg("ub"), py::arg("C"), py::arg("cl"), py::arg("cu"),
-      py::arg("rho"), py::arg("max_iterations") = 300,
+      py::arg("rho"), py::arg("max_iterations") = 2000,
       "Dense QP min ½zᵀHz + gᵀz + Σ rho_i·dist(C_i z, [cl_i, cu_i]) s.t. lb ≤ z ≤ ub (rho = inf: hard row; "
       "bounds may be ±inf). Returns z, multipliers (Hz + g − y_box − Cᵀy_row = 0), status, iterations.");
 }

@@ -233,6 +233,7 @@ void Nmpc::fallback(const StateVec& x0, NmpcStatus st) {
 const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const TrajX>& x_ref,
                               const Eigen::Ref<const PointsT>& obstacles_T) {
   const auto t_start = std::chrono::steady_clock::now();
+  const std::clock_t c_start = std::clock();
   if (x_ref.rows() != 1 && x_ref.rows() != N_ + 1)
     throw std::invalid_argument("reference must have 1 or N+1 = " + std::to_string(N_ + 1) + " rows, got " +
                                 std::to_string(x_ref.rows()));
@@ -247,6 +248,7 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
   auto finish = [&]() -> const NmpcResult& {
     res_.solve_time_us =
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
+    res_.solve_cpu_us = 1e6 * static_cast<double>(std::clock() - c_start) / CLOCKS_PER_SEC;
     return res_;
   };
 

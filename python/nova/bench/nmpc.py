@@ -40,8 +40,8 @@ def _target(t: float):
 
 
 def _obstacles_W() -> np.ndarray:
-    """Ten points of a thin vertical post beside the straight path from the start towards the goal."""
-    return np.array([[7.2, 1.2 + 0.1 * (i % 2), 0.3 + 0.3 * i] for i in range(10)])
+    """Ten points of a thin vertical post next to the goal region: the CBFs stay active during the approach."""
+    return np.array([[9.6, 1.6 + 0.1 * (i % 2), 0.3 + 0.3 * i] for i in range(10)])
 
 
 def _start_state() -> np.ndarray:
@@ -60,7 +60,7 @@ def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: b
     x_W = _start_state()
     obs_W = _obstacles_W()
     dt = 1.0 / RATE_HZ
-    cpp_us, wall_us, records = [], [], []
+    cpp_us, wall_us, records, cpu_us, qp_its = [], [], [], [], []
     min_clear = math.inf
     mpc.reset()
     for i in range(steps):
@@ -76,6 +76,8 @@ def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: b
         u0, _thrust, _rates = r.u0, r.thrust_N, r.body_rates
         wall_us.append((time.perf_counter_ns() - t0) / 1e3)
         cpp_us.append(r.solve_time_us)
+        cpu_us.append(r.solve_cpu_us)
+        qp_its.append(r.qp_iterations)
         if not r.ok:
             raise RuntimeError(f"NMPC step {i} failed: {r.status}")
         if record:
@@ -84,6 +86,7 @@ def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: b
         x_W[6:10] /= np.linalg.norm(x_W[6:10])
         if with_obstacles:
             min_clear = min(min_clear, float(np.min(np.linalg.norm(obs_W - x_W[0:3], axis=1))))
+    closed_loop.last_cpu_us, closed_loop.last_qp_iterations = np.array(cpu_us), np.array(qp_its)
     return np.array(cpp_us), np.array(wall_us), records, min_clear
 
 
@@ -142,8 +145,10 @@ def run(args: argparse.Namespace) -> int:
     warm = min(20, args.steps // 10)
 
     k0_cpp, k0_wall, _, _ = closed_loop(mpc, refgen, params, args.steps, with_obstacles=False)
+    k0_cpu = closed_loop.last_cpu_us[warm:]
     k10_cpp, k10_wall, records, clear = closed_loop(mpc, refgen, params, args.steps, with_obstacles=True,
                                                     record=args.ipopt_samples > 0)
+    k10_cpu, k10_its = closed_loop.last_cpu_us[warm:], closed_loop.last_qp_iterations[warm:]
     k0, k10 = k0_cpp[warm:], k10_cpp[warm:]
     overhead = float(np.median(np.concatenate([k0_wall[warm:] - k0, k10_wall[warm:] - k10])))
     log(f"NMPC SQP-RTI, N = {cfg.control.nmpc.horizon}, dt = {cfg.control.nmpc.dt} s, {args.steps} steps at "
@@ -151,6 +156,14 @@ def run(args: argparse.Namespace) -> int:
     log(f"  K = 0 : median {np.median(k0):7.1f} µs, p99 {np.percentile(k0, 99):7.1f} µs, max {k0.max():7.1f} µs")
     log(f"  K = 10: median {np.median(k10):7.1f} µs, p99 {np.percentile(k10, 99):7.1f} µs, max {k10.max():7.1f} µs"
         f" (closest approach to an obstacle point {clear:.2f} m, Q_max = {cfg.control.nmpc.cbf_radius_m} m)")
+    log(f"  process CPU time of the same steps (excludes preemption on a shared machine): K = 0 median "
+        f"{np.median(k0_cpu):.1f} µs, p99 {np.percentile(k0_cpu, 99):.1f} µs; K = 10 median {np.median(k10_cpu):.1f} µs,"
+        f" p99 {np.percentile(k10_cpu, 99):.1f} µs")
+    slow = k10 > 1000.0
+    log(f"  K = 10 steps over 1 ms: {int(slow.sum())} (their CPU time median "
+        f"{np.median(k10_cpu[slow]) if slow.any() else 0.0:.0f} µs, QP iterations median "
+        f"{np.median(k10_its[slow]) if slow.any() else 0:.0f}; QP iterations over all steps: median "
+        f"{np.median(k10_its):.0f}, max {k10_its.max()})")
     log(f"  Python step overhead (reference + solve call + reading the command): median {overhead:.1f} µs")
 
     ipopt_us, gap = (None, None)

@@ -55,7 +55,7 @@ class NmpcConfig(Section):
     u_ref: Literal["hover", "zero"] = Field("zero", description="ū: the seed's 0 (default) or the hover input")
     max_iterations: int = Field(1, ge=1, le=100, description="SQP iterations per control step (1 = RTI)")
     max_obstacles: int = Field(10, ge=0, le=100, description="obstacle points K handled per step")
-    qp_max_iterations: int = Field(300, ge=1, le=100000, description="active-set iteration cap of the QP")
+    qp_max_iterations: int = Field(2000, ge=1, le=100000, description="active-set iteration cap of the QP")
 
     @model_validator(mode="after")
     def _weights(self) -> "NmpcConfig":

@@ -15,6 +15,7 @@
 
 #include <Eigen/Core>
 #include <chrono>
+#include <ctime>
 #include <vector>
 
 #include "nova/control/cbf.hpp"
@@ -74,7 +75,8 @@ struct NmpcResult {
   bool ok = true;
   int iterations = 0;      ///< SQP iterations
   int qp_iterations = 0;   ///< active-set iterations, summed over the SQP iterations
-  double solve_time_us = 0.0;
+  double solve_time_us = 0.0;  ///< wall time of solve (µs)
+  double solve_cpu_us = 0.0;   ///< process CPU time of solve (µs): excludes time the OS ran other work
   double max_slack = 0.0;  ///< largest CBF violation max(0, −c_i(x_k, u_k)) along the returned prediction
   double step_length = 0.0;  ///< line-search step α of the last SQP iteration (1 = full step)
   double cost = 0.0;       ///< merit (objective incl. L1 penalties) of the returned prediction

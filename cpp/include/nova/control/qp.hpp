@@ -30,7 +30,7 @@ enum class QpStatus {
 const char* to_string(QpStatus s);
 
 struct QpSettings {
-  int max_iterations = 300;    ///< active-set changes (adds, drops, saturations) per solve
+  int max_iterations = 2000;   ///< active-set changes (adds, drops, saturations) per solve
   double feasibility_tol = 1e-9;  ///< on row residuals scaled by the row norm
 };
 
