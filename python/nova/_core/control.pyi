@@ -50,7 +50,7 @@ class NmpcSettings:
     """
     NMPC settings (seed weights by default); validated by Nmpc().
     """
-    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 10000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 300, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8) -> None:
+    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 10000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 2000, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8) -> None:
         ...
     @property
     def Q_orbit(self) -> float:
@@ -154,6 +154,11 @@ class NmpcResult:
     def qp_iterations(self) -> int:
         """
         Active-set iterations (all SQP iterations).
+        """
+    @property
+    def solve_cpu_us(self) -> float:
+        """
+        Process CPU time of the C++ solve (µs); differs from the wall time when the OS preempts.
         """
     @property
     def solve_time_us(self) -> float:
@@ -271,7 +276,7 @@ def rk4_step_sensitivities(x: typing.Any, u: typing.Any, dt: typing.SupportsFloa
     """
     (x_next, A = ∂x⁺/∂x, B = ∂x⁺/∂u).
     """
-def solve_qp(H: typing.Any, g: typing.Any, lb: typing.Any, ub: typing.Any, C: typing.Any, cl: typing.Any, cu: typing.Any, rho: typing.Any, max_iterations: typing.SupportsInt | typing.SupportsIndex = 300) -> dict:
+def solve_qp(H: typing.Any, g: typing.Any, lb: typing.Any, ub: typing.Any, C: typing.Any, cl: typing.Any, cu: typing.Any, rho: typing.Any, max_iterations: typing.SupportsInt | typing.SupportsIndex = 2000) -> dict:
     """
     Dense QP min ½zᵀHz + gᵀz + Σ rho_i·dist(C_i z, [cl_i, cu_i]) s.t. lb ≤ z ≤ ub (rho = inf: hard row; bounds may be ±inf). Returns z, multipliers (Hz + g − y_box − Cᵀy_row = 0), status, iterations.
     """

@@ -7,7 +7,7 @@
 /// * ramp: p̄_xy(t) = α_h p_xy + (1 − α_h) goal_xy with α_h = (1 − t/T)² (t < T, else 0),
 ///         p̄_z(t)  = α_v p_z  + (1 − α_v) goal_z  with α_v = 1 − t/T (t < T, else 0), T = ramp time;
 ///   evaluated at the current time and held over the horizon (all N+1 rows equal; evaluating α per node at
-///   t + k·dt overshot d_safe by 0.31 m on a 10 m step, holding it 0.014 m, see docs/control.md);
+///   t + k·dt overshot d_safe by 0.24 m on a 10 m step, holding it 0.06 m with RTI, see docs/control.md);
 /// * yaw: ψ̄ = ψ − atan((x − cx)/fx) from the target's pixel column x (without a pixel: the line of sight
 ///   atan2(−p_y, −p_x)); q̄ is the yaw-only quaternion on the same hemisphere as q_TB (q̄·q ≥ 0), so the double
 ///   cover q ≡ −q never asks for a full turn;
