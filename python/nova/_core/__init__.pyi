@@ -5,5 +5,6 @@ from __future__ import annotations
 from . import geometry
 from . import perception
 from . import estimation
-__all__: list[str] = ['estimation', 'geometry', 'perception']
+from . import control
+__all__: list[str] = ['control', 'estimation', 'geometry', 'perception']
 __version__: str = '0.1.0'
