@@ -3,7 +3,8 @@ NOVA native core: geometry, perception kernels, estimation and control (C++17, E
 """
 from __future__ import annotations
 from . import geometry
+from . import perception
 from . import estimation
 from . import control
-__all__: list[str] = ['control', 'estimation', 'geometry']
+__all__: list[str] = ['control', 'estimation', 'geometry', 'perception']
 __version__: str = '0.1.0'
