@@ -255,13 +255,15 @@ class World:
             if not a_vis[g].any():
                 continue
             r = a_rects[g][a_vis[g]]
-            u0 = int(np.clip(np.floor(r[:, 0].min()) - shadow, 0, W))
-            u1 = int(np.clip(np.ceil(r[:, 1].max()) + 3, 0, W))
-            v0 = int(np.clip(np.floor(r[:, 2].min()) - 3, 0, H))
-            v1 = int(np.clip(np.ceil(r[:, 3].max()) + 3, 0, H))
+            r_lo, r_hi = r.min(axis=0), r.max(axis=0)
+            umin, umax, vmin, vmax = float(r_lo[0]), float(r_hi[1]), float(r_lo[2]), float(r_hi[3])
+            u0 = min(max(int(np.floor(umin)) - shadow, 0), W)
+            u1 = min(max(int(np.ceil(umax)) + 3, 0), W)
+            v0 = min(max(int(np.floor(vmin)) - 3, 0), H)
+            v1 = min(max(int(np.ceil(vmax)) + 3, 0), H)
             if u1 <= u0 or v1 <= v0:
                 continue
-            extent = max(r[:, 1].max() - r[:, 0].min(), r[:, 3].max() - r[:, 2].min())
+            extent = max(umax - umin, vmax - vmin)
             sw = max(1, int(np.ceil(extent / self.fast_window_px)))
             self._cast_window(p_WC, R_WC, u0, u1, v0, v1, idx, rects, agents, a_scene, labels, a_rects, a_vis,
                               depth_true, depth_meas, seg, sw)
