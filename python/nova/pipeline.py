@@ -1,0 +1,432 @@
+"""The onboard orchestration of NOVA, shared verbatim by the simulator and the (future) onboard runner.
+
+Only the sources (camera, IMU, flight-controller attitude) and the sink (the thrust + body-rate command) differ
+between the two; everything between them is here:
+
+* camera frame → adaptive zoom crop → detector (on the crop) → depth completion (stereo + relative disparity)
+  → histogram depth in the box → back-projection C → B → T → data association → UKF position update at the
+  frame's *capture* time (the UKF re-propagates over the perception latency);
+* IMU sample → UKF predict; flight-controller attitude → UKF attitude update;
+* control tick → reference generation → NMPC with the TTC obstacle points of the last frame → command.
+
+Safe behaviour (see docs/simulation.md): before the first acquisition the vehicle stays disarmed on the ground
+(``mode="idle"``); with an estimate older than ``stale_after_s`` it holds level attitude and damps its vertical
+speed (``mode="hold"``) while the zoom window grows back to the full frame to re-acquire.
+
+Frames: W world ENU; T the target frame (gravity aligned, at the target); B body FLU; C camera optical.
+Quaternions [w, x, y, z].
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, List, Optional, Protocol, Sequence, Tuple
+
+import numpy as np
+
+from nova.config import NovaConfig
+
+__all__ = [
+    "Command",
+    "FrameReport",
+    "Pipeline",
+    "PipelineSettings",
+]
+
+GRAVITY_MPS2 = 9.81
+Box = Tuple[float, float, float, float]
+Crop = Tuple[int, int, int, int]
+
+
+class _DetectorLike(Protocol):
+    input_size: Tuple[int, int]
+
+    def detect(self, frame: Any, crop: Crop) -> list: ...
+
+
+class _RelativeDisparityLike(Protocol):
+    def relative_disparity(self, frame: Any) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class PipelineSettings:
+    """Orchestration choices the issues leave open (documented in docs/simulation.md)."""
+
+    d_safe_m: Optional[float] = None
+    """Horizontal distance kept from the target (m); None: config.control.reference.d_safe_m."""
+    vertical_offset_m: Optional[float] = None
+    """Height above the target (m); None: config.control.reference.vertical_offset_m."""
+    gate_m: float = 2.0
+    """3-D association gate around the predicted target position (m), fresh track."""
+    gate_growth_mps: float = 3.0
+    """The gate grows by this much per second without an accepted measurement (m/s)."""
+    gate_max_m: float = 8.0
+    """Largest association gate (m)."""
+    seed_frames: int = 2
+    """Consecutive consistent full-frame detections needed to acquire the target."""
+    seed_consistency_m: float = 1.5
+    """Two seed detections are consistent when their positions in T differ by less than this (m)."""
+    hold_vz_gain: float = 1.0
+    """Vertical-speed damping in the hold behaviour (1/s)."""
+    hold_attitude_gain: float = 4.0
+    """Level-attitude gain in the hold behaviour (rad/s per rad)."""
+
+
+@dataclass
+class FrameReport:
+    """What one camera frame did in the pipeline (for logs, plots and the metrics)."""
+
+    t: float
+    crop: Crop
+    detections: list
+    chosen: Optional[Any] = None
+    depth_m: Optional[float] = None
+    p_T_measured: Optional[np.ndarray] = None
+    accepted: bool = False
+    reason: str = ""
+    obstacles_T: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+@dataclass
+class Command:
+    """The command sent to the flight controller: collective thrust and body rates."""
+
+    t: float
+    thrust_N: float
+    thrust_normalized: float
+    body_rates: np.ndarray
+    armed: bool
+    mode: str
+    """"idle" (disarmed, target never acquired), "track" (NMPC), "hold" (stale estimate: level hover)."""
+    nmpc_status: str = ""
+    solve_us: float = 0.0
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Small quaternion helpers (numpy, [w, x, y, z]); the native ones are used on hot paths where they exist.
+
+
+def _R(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _yaw(q: np.ndarray) -> float:
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class Pipeline:
+    """The onboard loop. Feed it :meth:`on_imu`, :meth:`on_attitude`, :meth:`on_frame`; ask :meth:`control`.
+
+    ``kernels``, ``estimator`` and ``controller`` default to NOVA's native implementations
+    (:mod:`nova._core.perception`, :class:`nova._core.estimation.Ukf`, :class:`nova._core.control.Nmpc`); tests
+    may inject fakes with the same small interfaces (see :class:`NativeKernels`, :class:`UkfEstimator`,
+    :class:`NmpcController`).
+    """
+
+    def __init__(
+        self,
+        config: NovaConfig,
+        detector: _DetectorLike,
+        relative_disparity: Optional[_RelativeDisparityLike],
+        settings: PipelineSettings = PipelineSettings(),
+        *,
+        kernels: Optional[Any] = None,
+        estimator: Optional[Any] = None,
+        controller: Optional[Any] = None,
+    ) -> None:
+        self.config = config
+        self.settings = settings
+        self.detector = detector
+        self.relative_disparity = relative_disparity
+        ref = config.control.reference
+        self.d_safe_m = ref.d_safe_m if settings.d_safe_m is None else float(settings.d_safe_m)
+        self.vertical_offset_m = (
+            ref.vertical_offset_m if settings.vertical_offset_m is None else float(settings.vertical_offset_m)
+        )
+        cam, ext = config.camera, config.extrinsics
+        self.image_size = (cam.width, cam.height)
+        self._R_BC = _R(np.asarray(ext.q_BC, dtype=float))
+        self._t_BC = np.asarray(ext.t_BC, dtype=float)
+        self.kernels = kernels if kernels is not None else NativeKernels(config)
+        self.estimator = estimator if estimator is not None else UkfEstimator(config)
+        self.controller = controller if controller is not None else NmpcController(config, self)
+        self.stale_after_s = config.estimation.ukf.stale_after_s
+        self._q_TB_fc: Optional[np.ndarray] = None
+        self._w_B_imu = np.zeros(3)
+        self.acquired = False
+        self.t_acquired: Optional[float] = None
+        self.t_last_update: Optional[float] = None
+        self.last_box: Optional[Box] = None
+        self.obstacles_T = np.zeros((0, 3))
+        self._seed: List[np.ndarray] = []
+        self._att_hist: deque = deque(maxlen=400)  # (t, q_TB) at the IMU/attitude rate, ~1-2 s
+        self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
+                         "misses": 0}
+
+    # -- sources ---------------------------------------------------------------------------------------------
+
+    def on_imu(self, sample: Any) -> None:
+        """IMU sample (specific force, angular rate in B) → UKF predict (once the filter is initialised)."""
+        self._w_B_imu = np.asarray(sample.gyro_B, dtype=float)
+        if self.acquired:
+            self.estimator.predict(sample)
+            self._att_hist.append((float(sample.t), self.estimator.state()[2]))
+
+    def on_attitude(self, t: float, q_TB: Sequence[float]) -> None:
+        """The flight controller's attitude estimate (T shares W's axes, so q_TB = q_WB) → UKF attitude update."""
+        q = np.asarray(q_TB, dtype=float)
+        self._q_TB_fc = q / np.linalg.norm(q)
+        if self.acquired:
+            self.estimator.update_attitude(t, self._q_TB_fc)
+        else:
+            self._att_hist.append((float(t), self._q_TB_fc))
+
+    def on_frame(self, frame: Any) -> FrameReport:
+        """Process one camera frame (called when it arrives; ``frame.t`` is its capture time)."""
+        self.counters["frames"] += 1
+        crop = self.kernels.crop() if self.acquired else self.full_frame_crop()
+        report = FrameReport(t=frame.t, crop=crop, detections=[])
+        dets = [d for d in self.detector.detect(frame, crop)
+                if d.confidence >= self.config.perception.detector.min_confidence]
+        report.detections = dets
+        rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
+        depth = self.kernels.complete_depth(frame.depth_m, rel)
+        q_TB = self.attitude_at(frame.t)
+        if q_TB is None:
+            report.reason = "no attitude yet"
+            return report
+        candidates = []
+        for d in dets:
+            z = self.kernels.target_depth(depth, d.box)
+            if z is None:
+                continue
+            candidates.append((d, z, self.measured_p_T(d.box, z, q_TB)))
+        if dets and not candidates:
+            self.counters["no_depth"] += 1
+        chosen = self._associate(frame.t, candidates)
+        if chosen is None:
+            report.reason = "no detection" if not dets else ("no depth" if not candidates else "gated out")
+            if dets and candidates:
+                self.counters["gated_out"] += 1
+            self.counters["misses"] += 1
+            if self.acquired:
+                self.kernels.zoom_update(None)
+        else:
+            d, z, p_T = chosen
+            report.chosen, report.depth_m, report.p_T_measured = d, z, p_T
+            if not self.acquired:
+                self._seed.append(p_T)
+                self._seed = self._seed[-self.settings.seed_frames:]
+                report.reason = "seeding"
+                if len(self._seed) >= self.settings.seed_frames and self._seed_consistent():
+                    self.estimator.initialize(frame.t, p_T, q_TB)
+                    self.acquired = True
+                    self.t_acquired = frame.t
+                    self.t_last_update = frame.t
+                    self.last_box = d.box
+                    self.kernels.zoom_update(d.box)
+                    report.accepted = True
+                    report.reason = "acquired"
+            else:
+                ok = self.estimator.update_position(frame.t, p_T, z)
+                if ok:
+                    self.counters["accepted"] += 1
+                    self.t_last_update = frame.t if self.t_last_update is None else max(self.t_last_update, frame.t)
+                    self.last_box = d.box
+                    self.kernels.zoom_update(d.box)
+                    report.accepted = True
+                    report.reason = "updated"
+                else:
+                    self.counters["rejected_by_ukf"] += 1
+                    self.kernels.zoom_update(None)
+                    report.reason = "rejected by the UKF"
+        if self.acquired:
+            p_T, v_T, q_est, _ = self.estimator.state()
+            self.obstacles_T = self.kernels.obstacle_points(depth, self._v_C(v_T, q_est), p_T, q_est)
+            report.obstacles_T = self.obstacles_T
+        return report
+
+    # -- sink ------------------------------------------------------------------------------------------------
+
+    def control(self, t: float) -> Command:
+        """The command for the control tick at time t (s)."""
+        veh = self.config.control.vehicle
+        hover_N = veh.mass_kg * GRAVITY_MPS2
+        max_N = 4 * veh.k_tau * veh.u_max ** 2
+        if not self.acquired:
+            return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
+        p_T, v_T, q_TB, w_B = self.estimator.state()
+        if self.is_stale(t):
+            q = q_TB if self._q_TB_fc is None else self._q_TB_fc
+            R = _R(q)
+            tilt_cos = max(0.5, R[2, 2])
+            thrust = veh.mass_kg * (GRAVITY_MPS2 - self.settings.hold_vz_gain * v_T[2]) / tilt_cos
+            thrust = float(np.clip(thrust, 0.2 * hover_N, max_N))
+            # Level attitude, keep yaw: rate = k · (rotation vector of q_err) in B.
+            q_des = np.array([math.cos(_yaw(q) / 2), 0.0, 0.0, math.sin(_yaw(q) / 2)])
+            rates = self.settings.hold_attitude_gain * _rotvec_between(q, q_des)
+            return Command(t, thrust, thrust / max_N, rates, armed=True, mode="hold")
+        box_x = self.last_box[0] if self.last_box is not None else self.config.camera.cx
+        out = self.controller.command(t, p_T, v_T, q_TB, w_B, box_x, self.obstacles_T)
+        return Command(t, out["thrust_N"], out["thrust_normalized"], np.asarray(out["body_rates"], dtype=float),
+                       armed=True, mode="track", nmpc_status=str(out.get("status", "")),
+                       solve_us=float(out.get("solve_us", 0.0)))
+
+    # -- helpers ---------------------------------------------------------------------------------------------
+
+    def full_frame_crop(self) -> Crop:
+        return (0, 0, self.image_size[0], self.image_size[1])
+
+    def attitude_at(self, t: float) -> Optional[np.ndarray]:
+        """q_TB at time t (the frame's capture time): the latest stored attitude not after t, so the
+        back-projection uses the attitude the camera had, not the one after the perception latency."""
+        best = None
+        for ts, q in reversed(self._att_hist):
+            best = q
+            if ts <= t + 1e-9:
+                break
+        if best is None:
+            best = self.estimator.state()[2] if self.acquired else self._q_TB_fc
+        return best
+
+    def is_stale(self, t: float) -> bool:
+        return self.t_last_update is None or (t - self.t_last_update) > self.stale_after_s
+
+    def locked(self, t: float) -> bool:
+        """Acquired and fresh: the NMPC is following the target."""
+        return self.acquired and not self.is_stale(t)
+
+    def measured_p_T(self, box: Box, depth_m: float, q_TB: np.ndarray) -> np.ndarray:
+        """Robot position in T from the box centre + depth: p_C → p_B = R_BC p_C + t_BC → p_T = −R_TB p_B."""
+        cam = self.config.camera
+        x, y = box[0], box[1]
+        p_C = np.array([(x - cam.cx) * depth_m / cam.fx, (y - cam.cy) * depth_m / cam.fy, depth_m])
+        p_B = self._R_BC @ p_C + self._t_BC
+        return -(_R(q_TB) @ p_B)
+
+    def predicted_pixel(self) -> Optional[Tuple[float, float, float]]:
+        """Predicted (x, y, z) of the target in the image from the estimate; None if behind the camera."""
+        if not self.acquired:
+            return None
+        p_T, _, q_TB, _ = self.estimator.state()
+        p_B = -(_R(q_TB).T @ p_T)
+        p_C = self._R_BC.T @ (p_B - self._t_BC)
+        if p_C[2] <= 0.1:
+            return None
+        cam = self.config.camera
+        return (cam.fx * p_C[0] / p_C[2] + cam.cx, cam.fy * p_C[1] / p_C[2] + cam.cy, float(p_C[2]))
+
+    def _v_C(self, v_T: np.ndarray, q_TB: np.ndarray) -> np.ndarray:
+        return self._R_BC.T @ (_R(q_TB).T @ v_T)
+
+    def _gate_m(self, t: float) -> float:
+        s = self.settings
+        age = 0.0 if self.t_last_update is None else max(0.0, t - self.t_last_update)
+        return min(s.gate_max_m, s.gate_m + s.gate_growth_mps * age)
+
+    def _associate(self, t: float, candidates: list):
+        """Seeding: the most confident detection. Tracking: the nearest to the prediction inside the 3-D gate,
+        so a decoy (same label, same look) elsewhere in the image never takes over the identity."""
+        if not candidates:
+            return None
+        if not self.acquired:
+            return max(candidates, key=lambda c: c[0].confidence)
+        p_pred = self.estimator.state()[0]
+        gate = self._gate_m(t)
+        best, best_d = None, math.inf
+        for c in candidates:
+            dist = float(np.linalg.norm(c[2] - p_pred))
+            if dist < gate and dist < best_d:
+                best, best_d = c, dist
+        return best
+
+    def _seed_consistent(self) -> bool:
+        s = self._seed
+        return all(np.linalg.norm(s[i] - s[i - 1]) < self.settings.seed_consistency_m for i in range(1, len(s)))
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+def _rotvec_between(q: np.ndarray, q_des: np.ndarray) -> np.ndarray:
+    """Rotation vector (in B) of q⁻¹ ⊗ q_des, shortest way round (handles q ≡ −q)."""
+    qc = np.array([q[0], -q[1], -q[2], -q[3]])
+    e = _quat_mul(qc, q_des)
+    if e[0] < 0:
+        e = -e
+    s = np.linalg.norm(e[1:])
+    if s < 1e-12:
+        return np.zeros(3)
+    return 2.0 * math.atan2(s, e[0]) * e[1:] / s
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Adapters to the native modules. They hold the module-specific calls so the loop above reads as the seed does.
+
+
+class NativeKernels:
+    """The perception kernels of :mod:`nova._core.perception` plus the adaptive zoom state machine."""
+
+    def __init__(self, config: NovaConfig) -> None:
+        from nova._core import perception as P  # noqa: N812
+
+        self.config = config
+        self._P = P
+        self._impl = _native_kernels_impl(P, config)
+
+    def crop(self) -> Crop:
+        return self._impl.crop()
+
+    def zoom_update(self, box: Optional[Box]) -> None:
+        self._impl.zoom_update(box)
+
+    def complete_depth(self, depth_m: np.ndarray, rel: Optional[np.ndarray]) -> np.ndarray:
+        return self._impl.complete_depth(depth_m, rel)
+
+    def target_depth(self, depth_m: np.ndarray, box: Box) -> Optional[float]:
+        return self._impl.target_depth(depth_m, box)
+
+    def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray) -> np.ndarray:
+        return self._impl.obstacle_points(depth_m, v_C, p_T, q_TB)
+
+
+def _native_kernels_impl(P: Any, config: NovaConfig) -> Any:
+    raise ImportError("nova._core.perception adapter not wired yet")
+
+
+class UkfEstimator:
+    """:class:`nova._core.estimation.Ukf` behind the pipeline's estimator interface."""
+
+    def __init__(self, config: NovaConfig) -> None:
+        from nova._core import estimation as E  # noqa: N812
+
+        self._E = E
+        raise ImportError("nova._core.estimation adapter not wired yet")
+
+
+class NmpcController:
+    """:class:`nova._core.control.Nmpc` + the reference generator behind the pipeline's controller interface."""
+
+    def __init__(self, config: NovaConfig, pipeline: "Pipeline") -> None:
+        from nova._core import control as C  # noqa: N812
+
+        self._C = C
+        raise ImportError("nova._core.control adapter not wired yet")

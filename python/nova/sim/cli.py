@@ -1,0 +1,72 @@
+"""`nova sim`: fly a mission (or all four) in the simulator and write metrics, a table and plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    try:
+        from nova.sim.world import SCENARIOS
+    except ImportError:  # the world package is not installed: keep `nova` usable, fail at run time
+        SCENARIOS = ("urban-maze", "forest-trail", "building-transition", "elevated-tracking")
+
+    p = subparsers.add_parser("sim", help="closed-loop simulation of a mission (metrics, table, plots)",
+                              description="Fly the onboard pipeline in a simulated mission. Writes DIR/metrics.json, "
+                                          "DIR/table.md, DIR/profile.json and PNG plots.")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--scenario", choices=SCENARIOS, help="mission to fly")
+    g.add_argument("--all", action="store_true", help="fly the four missions and print the Markdown table")
+    p.add_argument("--seed", type=int, default=0, help="random seed (runs are deterministic per seed)")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="simulated seconds (default: the mission's length)")
+    p.add_argument("--out", default="sim_out", metavar="DIR", help="output folder (default: sim_out)")
+    p.add_argument("--fast", action="store_true", help="no rendering: geometry-only depth and segmentation")
+    p.add_argument("--camera-hz", type=float, choices=(30.0, 60.0), default=30.0, help="camera rate (Hz)")
+    p.add_argument("--control-hz", type=float, default=50.0, help="control rate (Hz)")
+    p.add_argument("--latency", type=float, default=0.04, metavar="SECONDS", help="perception latency (s)")
+    p.add_argument("--config", default=None, help="YAML configuration of the stack")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from nova.config import load_config
+    from nova.sim.config import RatesConfig, SimConfig
+    from nova.sim.metrics import markdown_table
+    from nova.sim.runner import run_mission
+    from nova.sim.world import SCENARIOS, make_world
+
+    config = load_config(args.config)
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    if not args.control_hz > 0 or args.latency < 0:
+        raise ValueError("--control-hz must be > 0 and --latency >= 0")
+    sim = SimConfig(rates=RatesConfig(camera_hz=float(args.camera_hz), control_hz=float(args.control_hz)),
+                    perception_latency_s=float(args.latency), render=not args.fast)
+    names = list(SCENARIOS) if args.all else [args.scenario]
+    out = Path(args.out)
+    rows = []
+    for name in names:
+        world = make_world(name, seed=args.seed, render=not args.fast, camera=config.camera,
+                           extrinsics=config.extrinsics)
+        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=config, sim=sim,
+                             progress=not args.no_progress)
+        target = out / name if args.all else out
+        result.write(target, plots=not args.no_plots)
+        rows.append((name + (" (fast)" if args.fast else ""), result.metrics))
+        if not args.all:
+            print(json.dumps(result.metrics, indent=2))
+    table = markdown_table(rows)
+    if args.all:
+        (out / "table.md").write_text(table)
+    print(table, end="")
+    return 0

@@ -1,0 +1,71 @@
+"""Settings of the closed-loop simulator: loop rates, latency, the plant's extras and the IMU noise.
+
+The stack's own settings (camera, NMPC, UKF, …) stay in :class:`nova.config.NovaConfig`; these are only what the
+simulator adds around it. Values are documented in docs/simulation.md.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from nova.config.base import Section, vector
+
+
+class RatesConfig(Section):
+    """Loop rates (Hz). The plant and the PX4-like inner loop run at `plant_hz`; the others are sampled on it."""
+
+    plant_hz: float = Field(1000.0, ge=100, le=10000, description="plant integration + inner rate loop (Hz)")
+    imu_hz: float = Field(200.0, gt=0, le=2000, description="IMU samples to the UKF (Hz)")
+    camera_hz: float = Field(30.0, gt=0, le=240, description="camera frames (Hz)")
+    control_hz: float = Field(50.0, gt=0, le=500, description="NMPC control ticks (Hz)")
+    attitude_hz: float = Field(50.0, gt=0, le=500, description="flight-controller attitude to the UKF (Hz)")
+    record_hz: float = Field(50.0, gt=0, le=1000, description="ground-truth logging for the metrics (Hz)")
+
+
+class PlantConfig(Section):
+    """What the real vehicle adds to the NMPC's model."""
+
+    mass_error: float = Field(0.05, ge=-0.5, le=0.5, description="true mass = (1 + mass_error)·nominal")
+    motor_tau_s: float = Field(0.03, ge=0, le=1, description="first-order motor lag time constant (s); 0 = none")
+    rotor_drag: vector(3, "linear rotor drag per unit mass along body x, y, z (1/s)") = [0.30, 0.30, 0.10]
+    wind_mean_mps: vector(3, "mean wind in W (m/s)") = [1.0, 0.5, 0.0]
+    gust_std_mps: float = Field(1.0, ge=0, le=30, description="std of the Ornstein-Uhlenbeck gust per axis (m/s)")
+    gust_tau_s: float = Field(2.0, gt=0, le=600, description="gust correlation time (s)")
+    drone_radius_m: float = Field(0.2, gt=0, le=5, description="collision radius of the drone body (m)")
+
+
+class InnerLoopConfig(Section):
+    """Body-rate + collective-thrust loop standing in for PX4's rate controller (nominal J, mixer inverse)."""
+
+    rate_kp: vector(3, "rate P gain (1/s) roll, pitch, yaw") = [20.0, 20.0, 8.0]
+    rate_ki: vector(3, "rate I gain (1/s²)") = [4.0, 4.0, 2.0]
+    integrator_limit: float = Field(2.0, ge=0, le=100, description="clamp of each integrated rate error (rad)")
+
+
+class ImuNoiseConfig(Section):
+    """IMU noise per sample at the IMU rate and bias random walks (a BMI055/BMI088-class MEMS IMU, as in a D455)."""
+
+    accel_noise_mps2: float = Field(0.03, ge=0, le=10, description="white noise std per sample (m/s²)")
+    gyro_noise_rps: float = Field(0.003, ge=0, le=10, description="white noise std per sample (rad/s)")
+    accel_bias_init_mps2: float = Field(0.05, ge=0, le=10, description="initial bias std per axis (m/s²)")
+    gyro_bias_init_rps: float = Field(0.005, ge=0, le=10, description="initial bias std per axis (rad/s)")
+    accel_bias_walk: float = Field(0.002, ge=0, le=10, description="bias random walk (m/s² per √s)")
+    gyro_bias_walk: float = Field(0.0002, ge=0, le=10, description="bias random walk (rad/s per √s)")
+    attitude_noise_rad: float = Field(0.002, ge=0, le=1, description="flight-controller attitude error std (rad)")
+
+
+class SimConfig(Section):
+    """Everything the simulator adds around the onboard stack."""
+
+    rates: RatesConfig = RatesConfig()
+    plant: PlantConfig = PlantConfig()
+    inner_loop: InnerLoopConfig = InnerLoopConfig()
+    imu: ImuNoiseConfig = ImuNoiseConfig()
+    perception_latency_s: float = Field(0.04, ge=0, le=1, description="capture → pipeline delay of a frame (s)")
+    render: bool = Field(True, description="MuJoCo rendering (False: the world's fast geometry-only mode)")
+    metrics_start: Literal["acquisition", "start"] = Field(
+        "acquisition", description="distance/speed metrics from the first target lock, or from t = 0"
+    )
+    settle_s: float = Field(0.0, ge=0, le=600, description="distance metrics start this long after acquisition (s)")

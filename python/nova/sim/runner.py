@@ -1,0 +1,272 @@
+"""The closed-loop mission runner: world + plant + inner loop + IMU around the onboard :class:`nova.pipeline.Pipeline`.
+
+One integer clock at the plant rate (1 kHz) schedules everything, so a run is deterministic for a seed:
+
+    every plant tick      inner rate loop → motor commands → plant step
+    every IMU tick        IMU sample (true state + noise + bias) → pipeline.on_imu
+    every attitude tick   flight-controller attitude (true + noise) → pipeline.on_attitude
+    every camera tick     world.observe(pose) → frame queued; delivered to pipeline.on_frame after the latency
+    every control tick    pipeline.control(t) → (thrust, body rates) held until the next tick
+    every record tick     ground-truth log for the metrics
+
+Ground truth leaves this module only through the metrics, the plots and the simulated sensors' own inputs
+(``frame.sim_truth``, read by the simulated detector and mono-depth backends).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+
+from nova.config import NovaConfig
+from nova.pipeline import Pipeline, PipelineSettings
+from nova.sim.config import SimConfig
+from nova.sim.imu import SimulatedImu
+from nova.sim.metrics import compute_metrics, markdown_table
+from nova.sim.vehicle import InnerLoop, Plant
+
+__all__ = ["MissionResult", "run_mission", "frame_identity"]
+
+
+@dataclass
+class MissionResult:
+    """Everything a run produced: metrics (the metrics.json fields), the log, per-frame records and a profile."""
+
+    name: str
+    seed: int
+    metrics: Dict[str, float]
+    log: Dict[str, np.ndarray]
+    frames: List[dict]
+    profile: Dict[str, float]
+    d_safe_m: float
+    world: Any = None
+    counters: Dict[str, int] = field(default_factory=dict)
+
+    def write(self, out_dir: Path, plots: bool = True) -> None:
+        """DIR/metrics.json, DIR/table.md, DIR/profile.json and the PNG plots."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "metrics.json").write_text(json.dumps(self.metrics, indent=2) + "\n")
+        (out_dir / "table.md").write_text(markdown_table([(self.name, self.metrics)]))
+        (out_dir / "profile.json").write_text(json.dumps({"profile_s": self.profile, "counters": self.counters},
+                                                         indent=2) + "\n")
+        if plots:
+            from nova.sim.plots import write_plots
+
+            write_plots(self, out_dir)
+
+
+def frame_identity(frame: Any, box: Any) -> Optional[int]:
+    """Ground-truth identity of a detection (metrics only): the most frequent non-zero segmentation label in the
+    central half of the box (1 = the target, 2.. = decoys), None when there is none."""
+    truth = getattr(frame, "sim_truth", None)
+    if truth is None or box is None:
+        return None
+    seg = truth.seg
+    h, w = seg.shape
+    cx, cy, bw, bh = box
+    x0, x1 = int(max(0, cx - bw / 4)), int(min(w, cx + bw / 4 + 1))
+    y0, y1 = int(max(0, cy - bh / 4)), int(min(h, cy + bh / 4 + 1))
+    if x1 <= x0 or y1 <= y0:
+        return None
+    labels = seg[y0:y1, x0:x1].ravel()
+    labels = labels[labels > 0]
+    if labels.size == 0:
+        return 0
+    return int(np.bincount(labels).argmax())
+
+
+def _every(rate_hz: float, plant_hz: float) -> int:
+    return max(1, int(round(plant_hz / rate_hz)))
+
+
+def _noisy_attitude(q: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    if sigma <= 0:
+        return q.copy()
+    r = rng.normal(0.0, sigma, 3)
+    a = float(np.linalg.norm(r))
+    dq = np.array([1.0, 0.0, 0.0, 0.0]) if a < 1e-12 else np.concatenate([[math.cos(a / 2)],
+                                                                          math.sin(a / 2) * r / a])
+    w, x, y, z = q
+    bw, bx, by, bz = dq
+    out = np.array([
+        w * bw - x * bx - y * by - z * bz,
+        w * bx + x * bw + y * bz - z * by,
+        w * by - x * bz + y * bw + z * bx,
+        w * bz + x * by - y * bx + z * bw,
+    ])
+    return out / np.linalg.norm(out)
+
+
+def default_sensors(world: Any, config: NovaConfig, seed: int):
+    """The simulated detector and relative-disparity backend of :mod:`nova.detection` / :mod:`nova.depth`."""
+    from nova.depth import SimulatedRelativeDisparity
+    from nova.detection import SimulatedDetector
+
+    ss = np.random.SeedSequence([seed, 7])
+    det_seed, mono_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
+    detector = SimulatedDetector(seed=det_seed)
+    mono = SimulatedRelativeDisparity(camera=config.camera, seed=mono_seed)
+    return detector, mono
+
+
+def run_mission(
+    world: Any,
+    seed: int = 0,
+    duration_s: Optional[float] = None,
+    config: Optional[NovaConfig] = None,
+    sim: SimConfig = SimConfig(),
+    *,
+    pipeline_factory: Optional[Callable[[NovaConfig, Any, Any, PipelineSettings], Pipeline]] = None,
+    detector: Any = None,
+    relative_disparity: Any = None,
+    progress: bool = False,
+    stop: Optional[Callable[[float, "Plant"], bool]] = None,
+) -> MissionResult:
+    """Fly one mission in ``world`` (a :class:`nova.sim.world.World` or anything with its interface).
+
+    ``config``: the onboard stack's configuration (d_safe and the vertical offset are taken from the world).
+    ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
+    """
+    config = config or NovaConfig()
+    duration_s = float(world.default_duration_s if duration_s is None else duration_s)
+    if not duration_s > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration_s}")
+    ss = np.random.SeedSequence(seed)
+    rng_plant, rng_imu, rng_att = (np.random.default_rng(s) for s in ss.spawn(3))
+    if detector is None or relative_disparity is None:
+        d, m = default_sensors(world, config, seed)
+        detector = detector or d
+        relative_disparity = relative_disparity or m
+    settings = PipelineSettings(d_safe_m=world.d_safe_m, vertical_offset_m=world.vertical_offset_m)
+    factory = pipeline_factory or (lambda c, det, mono, s: Pipeline(c, det, mono, s))
+    pipeline = factory(config, detector, relative_disparity, settings)
+
+    rates = sim.rates
+    plant_hz = rates.plant_hz
+    dt = 1.0 / plant_hz
+    p0, yaw0 = world.drone_start()
+    plant = Plant(config.control.vehicle, sim.plant, p0, yaw0, rng_plant)
+    inner = InnerLoop(config.control.vehicle, sim.inner_loop)
+    imu = SimulatedImu(sim.imu, rates.imu_hz, rng_imu)
+    n_steps = int(round(duration_s * plant_hz))
+    imu_every = _every(rates.imu_hz, plant_hz)
+    ctl_every = _every(rates.control_hz, plant_hz)
+    att_every = _every(rates.attitude_hz, plant_hz)
+    rec_every = _every(rates.record_hz, plant_hz)
+    clr_every = imu_every
+    latency_ticks = int(round(sim.perception_latency_s * plant_hz))
+    cam_k = 0
+    next_cam = 0
+    pending: deque = deque()
+
+    from nova.pipeline import Command
+
+    cmd = Command(0.0, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
+    radius = sim.plant.drone_radius_m
+    log: Dict[str, list] = {k: [] for k in ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W",
+                                             "mode", "stale", "locked", "p_T_est", "thrust_N", "clearance")}
+    frames: List[dict] = []
+    prof = {"world_observe": 0.0, "pipeline_frame": 0.0, "pipeline_control": 0.0, "pipeline_imu": 0.0,
+            "plant": 0.0, "clearance": 0.0}
+    collisions = 0
+    in_contact = False
+    min_clear = math.inf
+    last_clear = math.inf
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(duration_s, 2), unit="sim s", desc=getattr(world, "name", "mission"),
+                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+    pc = time.perf_counter
+    wall0 = pc()
+    for i in range(n_steps + 1):
+        t = i * dt
+        st = plant.state
+        if i % imu_every == 0:
+            t0 = pc()
+            pipeline.on_imu(imu.sample(t, st))
+            prof["pipeline_imu"] += pc() - t0
+        if i % att_every == 0:
+            pipeline.on_attitude(t, _noisy_attitude(st.q_WB, sim.imu.attitude_noise_rad, rng_att))
+        if i == next_cam:
+            t0 = pc()
+            frame = world.observe(t, st.p_W, st.q_WB)
+            prof["world_observe"] += pc() - t0
+            pending.append((i + latency_ticks, frame))
+            cam_k += 1
+            next_cam = int(round(cam_k * plant_hz / rates.camera_hz))
+        while pending and pending[0][0] <= i:
+            _, frame = pending.popleft()
+            t0 = pc()
+            rep = pipeline.on_frame(frame)
+            prof["pipeline_frame"] += pc() - t0
+            ident = frame_identity(frame, rep.chosen.box) if rep.chosen is not None else None
+            frames.append({"t": frame.t, "t_arrival": t, "accepted": bool(rep.accepted), "identity": ident,
+                           "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
+                           "box": tuple(float(c) for c in rep.chosen.box) if rep.chosen is not None else None,
+                           "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T))})
+        if i % ctl_every == 0:
+            t0 = pc()
+            cmd = pipeline.control(t)
+            prof["pipeline_control"] += pc() - t0
+        if i % clr_every == 0:
+            t0 = pc()
+            last_clear = float(world.clearance(st.p_W)) - radius
+            prof["clearance"] += pc() - t0
+            min_clear = min(min_clear, last_clear)
+            if last_clear < 0 and not in_contact:
+                collisions += 1
+            in_contact = last_clear < 0
+        if i % rec_every == 0:
+            ts = world.target_state(t)
+            log["t"].append(t)
+            log["p_W"].append(st.p_W)
+            log["v_W"].append(st.v_W)
+            log["a_W"].append(st.a_W)
+            log["q_WB"].append(st.q_WB)
+            log["target_p_W"].append(np.asarray(ts.p_W, dtype=float))
+            log["target_v_W"].append(np.asarray(ts.v_W, dtype=float))
+            log["mode"].append(cmd.mode)
+            log["stale"].append(pipeline.acquired and pipeline.is_stale(t))
+            log["locked"].append(pipeline.locked(t))
+            log["p_T_est"].append(pipeline.estimator.state()[0] if pipeline.acquired else np.full(3, np.nan))
+            log["thrust_N"].append(cmd.thrust_N)
+            log["clearance"].append(last_clear)
+            if bar is not None and len(log["t"]) % 25 == 0:
+                bar.update(round(t - bar.n, 2))
+            if stop is not None and stop(t, plant):
+                n_steps = i
+                break
+        if i == n_steps:
+            break
+        t0 = pc()
+        u = inner.motor_commands(cmd.thrust_N, cmd.body_rates, plant._w, dt, armed=cmd.armed)
+        plant.step(dt, u)
+        prof["plant"] += pc() - t0
+    wall = pc() - wall0
+    if bar is not None:
+        bar.update(round(n_steps * dt - bar.n, 2))
+        bar.close()
+    arr = {k: np.asarray(v) for k, v in log.items()}
+    t_start = 0.0
+    if sim.metrics_start == "acquisition":
+        t_start = (pipeline.t_acquired if pipeline.t_acquired is not None else math.inf) + sim.settle_s
+    sim_s = n_steps * dt
+    metrics = compute_metrics(arr, frames, world.d_safe_m, sim_s, wall, rec_every * dt, collisions,
+                              min_clear if math.isfinite(min_clear) else float("nan"), t_start)
+    prof["total"] = wall
+    prof["other"] = wall - sum(v for k, v in prof.items() if k != "total")
+    if hasattr(world, "render_stats"):
+        prof.update({f"render_{k}": float(v) for k, v in dict(world.render_stats).items()
+                     if isinstance(v, (int, float))})
+    return MissionResult(name=getattr(world, "name", "mission"), seed=seed, metrics=metrics, log=arr, frames=frames,
+                         profile=prof, d_safe_m=world.d_safe_m, world=world, counters=dict(pipeline.counters))

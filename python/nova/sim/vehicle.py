@@ -1,0 +1,295 @@
+"""The simulated vehicle: the NMPC's 13-state quadrotor model plus what a real airframe adds, and a PX4-like
+body-rate + collective-thrust inner loop that turns the NMPC's command into motor commands.
+
+Model (seed, "Planning and Control"), W = world ENU, B = body FLU, quaternions [w, x, y, z]:
+
+    ṗ = v,   v̇ = (q ⊙ τ)/m + g,   q̇ = ½ q ⊗ (0, ω),   ω̇ = J⁻¹(μ − ω × Jω),   τ = (0, 0, k_τ Σ uᵢ²),
+
+μ from the X-layout mixer (:func:`mixer_matrix`). The plant adds a first-order motor lag, linear rotor drag against
+the air velocity (mean wind + Ornstein-Uhlenbeck gusts), a mass error (the true mass is 5 % above the nominal one
+the NMPC uses) and flat-ground contact. It is integrated at the plant rate (1 kHz) with semi-implicit Euler and the
+exact quaternion exponential; :func:`model_derivative` is the model alone, for cross-checks with the NMPC.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from nova.config.control import VehicleConfig
+from nova.sim.config import InnerLoopConfig, PlantConfig
+
+GRAVITY_MPS2 = 9.81
+
+__all__ = [
+    "GRAVITY_MPS2",
+    "InnerLoop",
+    "Plant",
+    "PlantState",
+    "mixer_matrix",
+    "model_derivative",
+]
+
+
+def mixer_matrix(vehicle: VehicleConfig) -> np.ndarray:
+    """A (4×4) with [T, μx, μy, μz] = A · [u₀², u₁², u₂², u₃²] (N, N·m); the NMPC's layout
+    (cpp/include/nova/control/quadrotor.hpp).
+
+    X layout, motors at (±l/√2, ±l/√2): 0 front-right (+x, −y), 1 rear-left (−x, +y), 2 front-left (+x, +y),
+    3 rear-right (−x, −y); yaw drag torque k_μ uᵢ² with sign −1 for motors 0, 1 and +1 for motors 2, 3.
+    """
+    a = vehicle.arm_length_m * math.sqrt(0.5) * vehicle.k_tau
+    km = vehicle.k_mu
+    return np.array(
+        [
+            [vehicle.k_tau] * 4,
+            [-a, a, a, -a],  # roll:  y_i · f_i
+            [-a, a, -a, a],  # pitch: −x_i · f_i
+            [-km, -km, km, km],
+        ]
+    )
+
+
+def _quat_mul(a: Sequence[float], b: Sequence[float]) -> Tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _rotation(q: Sequence[float]) -> Tuple[float, ...]:
+    """Row-major R(q) for a unit [w, x, y, z]."""
+    w, x, y, z = q
+    return (
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+    )
+
+
+def model_derivative(x: np.ndarray, u: np.ndarray, vehicle: VehicleConfig = VehicleConfig()) -> np.ndarray:
+    """ẋ of the NMPC's 13-state model x = (p, v, q, ω) for motor commands u (4,). No lag, drag, wind or error."""
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if x.shape != (13,) or u.shape != (4,):
+        raise ValueError(f"x must have shape (13,) and u (4,), got {x.shape} and {u.shape}")
+    q = x[6:10]
+    w = x[10:13]
+    J = np.asarray(vehicle.inertia)
+    wrench = mixer_matrix(vehicle) @ (u * u)
+    R = np.asarray(_rotation(q)).reshape(3, 3)
+    dv = R @ np.array([0.0, 0.0, wrench[0]]) / vehicle.mass_kg + np.array([0.0, 0.0, -GRAVITY_MPS2])
+    dq = 0.5 * np.asarray(_quat_mul(q, (0.0, w[0], w[1], w[2])))
+    dw = (wrench[1:] - np.cross(w, J * w)) / J
+    return np.concatenate([x[3:6], dv, dq, dw])
+
+
+@dataclass
+class PlantState:
+    """True state of the simulated vehicle in W (p_W, v_W, q_WB, ω_B) plus the motors' actual commands u (4,)."""
+
+    p_W: np.ndarray
+    v_W: np.ndarray
+    q_WB: np.ndarray
+    w_B: np.ndarray
+    u: np.ndarray
+    a_W: np.ndarray  # last linear acceleration (m/s²), for the IMU and the effort metric
+    on_ground: bool
+
+
+class Plant:
+    """The vehicle plant. Call :meth:`step` at the plant rate with the motor commands from :class:`InnerLoop`."""
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        plant: PlantConfig,
+        p_W: Sequence[float],
+        yaw: float,
+        rng: np.random.Generator,
+        ground_z: Optional[float] = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.cfg = plant
+        self.mass_kg = vehicle.mass_kg * (1.0 + plant.mass_error)
+        self._J = tuple(float(j) for j in vehicle.inertia)
+        self._A = mixer_matrix(vehicle)
+        self._A_rows = tuple(tuple(float(c) for c in row) for row in self._A)
+        self._drag = tuple(float(d) for d in plant.rotor_drag)
+        self._rng = rng
+        self._gust = [0.0, 0.0, 0.0]
+        self._noise = np.zeros((0, 3))
+        self._noise_i = 0
+        p = [float(c) for c in p_W]
+        self.ground_z = p[2] if ground_z is None else float(ground_z)
+        self._p = p
+        self._v = [0.0, 0.0, 0.0]
+        self._q = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        self._w = [0.0, 0.0, 0.0]
+        u_idle = vehicle.u_min
+        self._u = [u_idle] * 4
+        self._a = [0.0, 0.0, 0.0]
+        self._on_ground = p[2] <= self.ground_z + 1e-9
+
+    @property
+    def state(self) -> PlantState:
+        return PlantState(
+            p_W=np.array(self._p), v_W=np.array(self._v), q_WB=np.array(self._q), w_B=np.array(self._w),
+            u=np.array(self._u), a_W=np.array(self._a), on_ground=self._on_ground,
+        )
+
+    @property
+    def wind_W(self) -> np.ndarray:
+        m = self.cfg.wind_mean_mps
+        return np.array([m[0] + self._gust[0], m[1] + self._gust[1], m[2] + self._gust[2]])
+
+    def _next_noise(self) -> Tuple[float, float, float]:
+        if self._noise_i >= len(self._noise):
+            self._noise = self._rng.standard_normal((1024, 3))
+            self._noise_i = 0
+        n = self._noise[self._noise_i]
+        self._noise_i += 1
+        return float(n[0]), float(n[1]), float(n[2])
+
+    def step(self, dt: float, u_cmd: Sequence[float]) -> None:
+        """Advance by dt (s) with motor commands u_cmd (4,), each within [u_min, u_max]."""
+        cfg = self.cfg
+        # Motors: exact first-order lag for a command held over dt.
+        k = 1.0 if cfg.motor_tau_s <= 0 else 1.0 - math.exp(-dt / cfg.motor_tau_s)
+        u = self._u
+        for i in range(4):
+            u[i] += (float(u_cmd[i]) - u[i]) * k
+        s = [ui * ui for ui in u]
+        A = self._A_rows
+        thrust = A[0][0] * s[0] + A[0][1] * s[1] + A[0][2] * s[2] + A[0][3] * s[3]
+        mx = A[1][0] * s[0] + A[1][1] * s[1] + A[1][2] * s[2] + A[1][3] * s[3]
+        my = A[2][0] * s[0] + A[2][1] * s[1] + A[2][2] * s[2] + A[2][3] * s[3]
+        mz = A[3][0] * s[0] + A[3][1] * s[1] + A[3][2] * s[2] + A[3][3] * s[3]
+        # Gusts: Ornstein-Uhlenbeck per axis.
+        if cfg.gust_std_mps > 0:
+            phi = math.exp(-dt / cfg.gust_tau_s)
+            sig = cfg.gust_std_mps * math.sqrt(1.0 - phi * phi)
+            n = self._next_noise()
+            g = self._gust
+            for i in range(3):
+                g[i] = g[i] * phi + sig * n[i]
+        wind = self.wind_W
+        R = _rotation(self._q)
+        v = self._v
+        rel = (v[0] - wind[0], v[1] - wind[1], v[2] - wind[2])
+        # Rotor drag in B: a_B = −D · (Rᵀ v_rel).
+        dB = (
+            -self._drag[0] * (R[0] * rel[0] + R[3] * rel[1] + R[6] * rel[2]),
+            -self._drag[1] * (R[1] * rel[0] + R[4] * rel[1] + R[7] * rel[2]),
+            -self._drag[2] * (R[2] * rel[0] + R[5] * rel[1] + R[8] * rel[2]),
+        )
+        fz = thrust / self.mass_kg
+        ax = R[2] * fz + R[0] * dB[0] + R[1] * dB[1] + R[2] * dB[2]
+        ay = R[5] * fz + R[3] * dB[0] + R[4] * dB[1] + R[5] * dB[2]
+        az = R[8] * fz + R[6] * dB[0] + R[7] * dB[1] + R[8] * dB[2] - GRAVITY_MPS2
+        w = self._w
+        Jx, Jy, Jz = self._J
+        dwx = (mx - (w[1] * Jz * w[2] - w[2] * Jy * w[1])) / Jx
+        dwy = (my - (w[2] * Jx * w[0] - w[0] * Jz * w[2])) / Jy
+        dwz = (mz - (w[0] * Jy * w[1] - w[1] * Jx * w[0])) / Jz
+
+        p = self._p
+        if self._on_ground and az <= 0.0:
+            # Resting level on the landing gear: the contact force and torque cancel everything.
+            self._a = [0.0, 0.0, 0.0]
+            self._v = [0.0, 0.0, 0.0]
+            self._w = [0.0, 0.0, 0.0]
+            self._level()
+            return
+        self._on_ground = False
+        self._a = [ax, ay, az]
+        v[0] += ax * dt
+        v[1] += ay * dt
+        v[2] += az * dt
+        p[0] += v[0] * dt
+        p[1] += v[1] * dt
+        p[2] += v[2] * dt
+        w[0] += dwx * dt
+        w[1] += dwy * dt
+        w[2] += dwz * dt
+        n = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+        if n > 1e-12:
+            half = 0.5 * n * dt
+            sh = math.sin(half) / n
+            q = _quat_mul(self._q, (math.cos(half), w[0] * sh, w[1] * sh, w[2] * sh))
+            qn = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+            self._q = (q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn)
+        if p[2] < self.ground_z:
+            # Touch-down: stop on the ground (a landing, not a crash; obstacles are checked by the runner).
+            p[2] = self.ground_z
+            self._v = [0.0, 0.0, 0.0]
+            self._w = [0.0, 0.0, 0.0]
+            self._level()
+            self._on_ground = True
+
+    def _level(self) -> None:
+        w, x, y, z = self._q
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        self._q = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+
+class InnerLoop:
+    """PX4-like rate controller + mixer inverse: (collective thrust N, body rates rad/s) → motor commands u (4,).
+
+    Torque μ = J·(K_p e + K_i ∫e) + ω × Jω with e = ω_cmd − ω and the nominal J; then [u²] = A⁻¹ [T, μ] with the
+    nominal mixer, desaturated by scaling down the yaw torque first, then clipping to [u_min², u_max²].
+    """
+
+    def __init__(self, vehicle: VehicleConfig, cfg: InnerLoopConfig) -> None:
+        self.vehicle = vehicle
+        self.cfg = cfg
+        self._A_inv = np.linalg.inv(mixer_matrix(vehicle))
+        self._Ainv_rows = tuple(tuple(float(c) for c in row) for row in self._A_inv)
+        self._J = tuple(float(j) for j in vehicle.inertia)
+        self._kp = tuple(cfg.rate_kp)
+        self._ki = tuple(cfg.rate_ki)
+        self._integral = [0.0, 0.0, 0.0]
+        self._s_min = vehicle.u_min ** 2
+        self._s_max = vehicle.u_max ** 2
+
+    def reset(self) -> None:
+        self._integral = [0.0, 0.0, 0.0]
+
+    def motor_commands(self, thrust_N: float, rates_cmd: Sequence[float], w_B: Sequence[float], dt: float,
+                       armed: bool = True) -> list:
+        """Motor commands (4,) within [u_min, u_max] for the commanded collective thrust and body rates."""
+        if not armed:
+            self.reset()
+            return [self.vehicle.u_min] * 4
+        Jx, Jy, Jz = self._J
+        w = w_B
+        lim = self.cfg.integrator_limit
+        tau = []
+        for i in range(3):
+            e = float(rates_cmd[i]) - float(w[i])
+            self._integral[i] = min(lim, max(-lim, self._integral[i] + e * dt))
+            tau.append(self._kp[i] * e + self._ki[i] * self._integral[i])
+        mx = Jx * tau[0] + (w[1] * Jz * w[2] - w[2] * Jy * w[1])
+        my = Jy * tau[1] + (w[2] * Jx * w[0] - w[0] * Jz * w[2])
+        mz = Jz * tau[2] + (w[0] * Jy * w[1] - w[1] * Jx * w[0])
+        B = self._Ainv_rows
+        base = [B[i][0] * thrust_N + B[i][1] * mx + B[i][2] * my for i in range(4)]
+        yaw = [B[i][3] * mz for i in range(4)]
+        scale = 1.0
+        for b, y in zip(base, yaw):
+            if y > 0 and b + y > self._s_max:
+                scale = min(scale, max(0.0, (self._s_max - b) / y))
+            elif y < 0 and b + y < self._s_min:
+                scale = min(scale, max(0.0, (self._s_min - b) / y))
+        out = []
+        for b, y in zip(base, yaw):
+            s = min(self._s_max, max(self._s_min, b + scale * y))
+            out.append(math.sqrt(s))
+        return out

@@ -1,0 +1,362 @@
+"""Pipeline orchestration with small fakes: seeding, association against decoys, latency, safe behaviour.
+
+The fakes here (an analytic world, a segmentation detector, a median depth, an alpha-beta estimator and a
+geometric controller) are also used by test_sim_runner.py to exercise the runner without the native modules.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from nova.config import NovaConfig
+from nova.pipeline import Pipeline, PipelineSettings, _R, _rotvec_between
+from nova.sensors import CameraFrame, ImuSample, SimTruth
+
+CFG = NovaConfig()
+
+
+# ------------------------------------------------------------------------------------------------------ fakes
+
+
+@dataclass
+class TargetState:
+    p_W: np.ndarray
+    v_W: np.ndarray
+    a_W: np.ndarray
+    yaw: float
+
+
+@dataclass(frozen=True)
+class Det:
+    box: tuple
+    confidence: float
+    label: str = "person"
+
+
+class FakeWorld:
+    """A box target (0.6 × 0.6 × 1.8 m, reference point at its centre) driving along +x, optional decoy boxes and
+    vertical cylinder obstacles; analytic projection for depth and segmentation (no rendering)."""
+
+    name = "fake"
+    d_safe_m = 6.0
+    vertical_offset_m = 0.0
+    default_duration_s = 5.0
+
+    def __init__(self, speed=2.0, stop_at=None, decoys=(), cylinders=(), start_gap=8.0, accel_time=2.0):
+        self.speed, self.stop_at, self.accel_time = speed, stop_at, accel_time
+        self.decoys = [np.asarray(d, dtype=float) for d in decoys]  # fixed W positions of decoy centres
+        self.cylinders = [tuple(c) for c in cylinders]  # (x, y, r)
+        self.start_gap = start_gap
+        self.render_stats = {"frames": 0}
+        cam, ext = CFG.camera, CFG.extrinsics
+        self.cam = cam
+        self.R_BC = _R(np.asarray(ext.q_BC))
+        self.t_BC = np.asarray(ext.t_BC)
+
+    def _x(self, t):
+        # Smooth start (accelerates over accel_time), optional stop at stop_at (decelerates over accel_time).
+        def s(tau):
+            a = self.speed / self.accel_time
+            if tau <= 0:
+                return 0.0
+            if tau < self.accel_time:
+                return 0.5 * a * tau * tau
+            return 0.5 * a * self.accel_time ** 2 + self.speed * (tau - self.accel_time)
+
+        x = s(t)
+        if self.stop_at is not None and t > self.stop_at:
+            x = s(self.stop_at) + self.speed * min(t - self.stop_at, self.accel_time) \
+                - 0.5 * self.speed / self.accel_time * min(t - self.stop_at, self.accel_time) ** 2
+        return x
+
+    def target_state(self, t):
+        h = 1e-3
+        x = self._x(t)
+        v = (self._x(t + h) - self._x(max(0.0, t - h))) / (h + min(h, t))
+        return TargetState(np.array([x, 0.0, 0.9]), np.array([v, 0.0, 0.0]), np.zeros(3), 0.0)
+
+    def drone_start(self):
+        return np.array([-self.start_gap, 0.0, 0.0]), 0.0
+
+    def clearance(self, p_W):
+        if not self.cylinders:
+            return 100.0
+        return min(math.hypot(p_W[0] - x, p_W[1] - y) - r for x, y, r in self.cylinders)
+
+    def plot_obstacles(self, ax):
+        for x, y, r in self.cylinders:
+            ax.add_patch(__import__("matplotlib").patches.Circle((x, y), r, color="grey"))
+
+    def _paint(self, depth, seg, centre_W, label, p_WB, R_WB):
+        corners = np.array([[sx * 0.3, sy * 0.3, sz * 0.9] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        p_B = (R_WB.T @ (centre_W + corners - p_WB).T).T
+        p_C = (self.R_BC.T @ (p_B - self.t_BC).T).T
+        if np.any(p_C[:, 2] < 0.3):
+            return
+        u = self.cam.fx * p_C[:, 0] / p_C[:, 2] + self.cam.cx
+        v = self.cam.fy * p_C[:, 1] / p_C[:, 2] + self.cam.cy
+        x0, x1 = int(max(0, np.floor(u.min()))), int(min(self.cam.width, np.ceil(u.max())))
+        y0, y1 = int(max(0, np.floor(v.min()))), int(min(self.cam.height, np.ceil(v.max())))
+        if x1 <= x0 or y1 <= y0:
+            return
+        z = float(np.mean(p_C[:, 2]))
+        region = depth[y0:y1, x0:x1]
+        closer = ~(region < z)
+        region[closer] = z
+        seg[y0:y1, x0:x1][closer] = label
+
+    def observe(self, t, p_WB, q_WB):
+        self.render_stats["frames"] += 1
+        H, W = self.cam.height, self.cam.width
+        depth = np.full((H, W), np.inf, dtype=np.float32)
+        seg = np.zeros((H, W), dtype=np.int32)
+        R_WB = _R(np.asarray(q_WB))
+        for k, d in enumerate(self.decoys):
+            self._paint(depth, seg, d, 2 + k, np.asarray(p_WB), R_WB)
+        self._paint(depth, seg, self.target_state(t).p_W, 1, np.asarray(p_WB), R_WB)
+        stereo = np.where(np.isfinite(depth) & (depth < 20.0), depth, 0.0).astype(np.float32)
+        return CameraFrame(t=t, rgb=None, depth_m=stereo, sim_truth=SimTruth(depth_m=depth, seg=seg))
+
+
+class FakeDetector:
+    """Boxes of every labelled segment inside the crop (decoys look like the target)."""
+
+    input_size = (320, 256)
+
+    def __init__(self, miss_every=0):
+        self.calls = []
+        self.miss_every = miss_every
+
+    def detect(self, frame, crop):
+        self.calls.append(tuple(crop))
+        if self.miss_every and len(self.calls) % self.miss_every == 0:
+            return []
+        x0, y0, w, h = crop
+        seg = frame.sim_truth.seg[y0:y0 + h, x0:x0 + w]
+        out = []
+        for label in np.unique(seg[seg > 0]):
+            ys, xs = np.nonzero(seg == label)
+            bx0, bx1, by0, by1 = xs.min() + x0, xs.max() + x0 + 1, ys.min() + y0, ys.max() + y0 + 1
+            out.append(Det(((bx0 + bx1) / 2, (by0 + by1) / 2, bx1 - bx0, by1 - by0), 0.9))
+        return out
+
+
+class FakeMono:
+    def relative_disparity(self, frame):
+        d = frame.sim_truth.depth_m
+        return np.where(np.isfinite(d), 1.0 / np.maximum(d, 0.1), 0.0).astype(np.float32)
+
+
+class FakeKernels:
+    """Full-frame crop, stereo depth as the completed depth, median box depth, no obstacle points."""
+
+    def __init__(self):
+        self.zoom_boxes = []
+
+    def crop(self):
+        return (0, 0, CFG.camera.width, CFG.camera.height)
+
+    def zoom_update(self, box):
+        self.zoom_boxes.append(box)
+
+    def complete_depth(self, depth, rel):
+        return depth
+
+    def target_depth(self, depth, box):
+        cx, cy, w, h = box
+        x0, x1 = int(max(0, cx - w / 2)), int(min(depth.shape[1], cx + w / 2))
+        y0, y1 = int(max(0, cy - h / 2)), int(min(depth.shape[0], cy + h / 2))
+        vals = depth[y0:y1, x0:x1]
+        vals = vals[vals > 0]
+        return float(np.median(vals)) if vals.size else None
+
+    def obstacle_points(self, depth, v_C, p_T, q_TB):
+        return np.zeros((0, 3))
+
+
+class FakeEstimator:
+    """Alpha-beta filter on p_T measurements at their capture time; attitude and rates from the sources."""
+
+    def __init__(self):
+        self.p = np.zeros(3)
+        self.v = np.zeros(3)
+        self.q = np.array([1.0, 0, 0, 0])
+        self.w = np.zeros(3)
+        self.t = 0.0
+        self.updates = []
+
+    def initialize(self, t, p_T, q_TB):
+        self.p, self.v, self.q, self.t = np.array(p_T, dtype=float), np.zeros(3), np.array(q_TB), t
+
+    def predict(self, s):
+        self.w = np.asarray(s.gyro_B)
+
+    def update_attitude(self, t, q):
+        self.q = np.asarray(q)
+
+    def update_position(self, t, p_T, depth):
+        dt = max(1e-3, t - self.t)
+        pred = self.p + self.v * dt
+        r = np.asarray(p_T) - pred
+        self.p = pred + 0.5 * r
+        self.v = self.v + 0.3 * r / dt
+        self.t = t
+        self.updates.append(t)
+        return True
+
+    def state(self):
+        return self.p.copy(), self.v.copy(), self.q.copy(), self.w.copy()
+
+
+class FakeController:
+    """Geometric position controller (stand-in for the NMPC): goal at d_safe on the horizontal line of sight."""
+
+    def __init__(self, pipeline):
+        self.pl = pipeline
+
+    def command(self, t, p_T, v_T, q_TB, w_B, box_x, obstacles_T):
+        veh = CFG.control.vehicle
+        d = self.pl.d_safe_m
+        h = np.array([p_T[0], p_T[1], 0.0])
+        n = np.linalg.norm(h)
+        goal = h / n * d if n > 1e-6 else h
+        goal[2] = self.pl.vertical_offset_m
+        a = 1.5 * (goal - p_T) - 2.0 * v_T + np.array([0, 0, 9.81])
+        a[2] = max(a[2], 2.0)
+        zb = a / np.linalg.norm(a)
+        yaw = math.atan2(-p_T[1], -p_T[0])
+        xc = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        yb = np.cross(zb, xc)
+        yb /= np.linalg.norm(yb)
+        xb = np.cross(yb, zb)
+        Rd = np.column_stack([xb, yb, zb])
+        R = _R(q_TB)
+        thrust = float(veh.mass_kg * a @ R[:, 2])
+        E = 0.5 * (Rd.T @ R - R.T @ Rd)
+        e = np.array([E[2, 1], E[0, 2], E[1, 0]])
+        rates = -6.0 * e
+        return {"thrust_N": thrust, "thrust_normalized": thrust / (4 * veh.k_tau * veh.u_max ** 2),
+                "body_rates": rates, "status": "fake"}
+
+
+def fake_pipeline(config, detector, mono, settings):
+    pl = Pipeline(config, detector, mono, settings, kernels=FakeKernels(), estimator=FakeEstimator(),
+                  controller=object())
+    pl.controller = FakeController(pl)  # it needs the pipeline's d_safe / vertical offset
+    return pl
+
+
+# ------------------------------------------------------------------------------------------------------ tests
+
+
+def _frame_from(world, t, p_W, yaw=0.0):
+    q = np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
+    return world.observe(t, np.asarray(p_W, dtype=float), q), q
+
+
+def test_measured_p_T_matches_geometry():
+    world = FakeWorld()
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings())
+    p_W = np.array([-8.0, 0.5, 1.2])
+    frame, q = _frame_from(world, 0.0, p_W, yaw=0.1)
+    det = FakeDetector().detect(frame, pl.full_frame_crop())
+    assert len(det) == 1
+    z = pl.kernels.target_depth(frame.depth_m, det[0].box)
+    p_T = pl.measured_p_T(det[0].box, z, q)
+    truth = p_W - world.target_state(0.0).p_W
+    # Box-centre back-projection of an analytic 0.6 m box: within a few cm.
+    assert np.linalg.norm(p_T - truth) < 0.15
+
+
+def test_seeding_needs_consistent_full_frame_detections():
+    world = FakeWorld()
+    det = FakeDetector()
+    pl = fake_pipeline(CFG, det, FakeMono(), PipelineSettings(seed_frames=3))
+    p_W = np.array([-8.0, 0.0, 1.0])
+    q = np.array([1.0, 0, 0, 0])
+    assert pl.control(0.0).mode == "idle" and not pl.control(0.0).armed
+    reports = []
+    for k in range(3):
+        pl.on_attitude(k * 0.033, q)
+        frame = world.observe(k * 0.033, p_W, q)
+        reports.append(pl.on_frame(frame))
+    assert all(c == (0, 0, 640, 480) for c in det.calls)  # the seed detector runs on the full frame
+    assert [r.reason for r in reports] == ["seeding", "seeding", "acquired"]
+    assert pl.acquired and pl.t_acquired == pytest.approx(2 * 0.033)
+    assert pl.control(0.1).mode == "track"
+
+
+def test_decoy_does_not_take_identity():
+    """A decoy (same label, same look) 4 m beside the target: association keeps the target, always."""
+    world = FakeWorld(decoys=[(0.0, -4.0, 0.9)])
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings())
+    q = np.array([1.0, 0, 0, 0])
+    p_W = np.array([-9.0, -1.0, 1.0])
+    chosen = []
+    for k in range(30):
+        t = k / 30
+        pl.on_attitude(t, q)
+        frame = world.observe(t, p_W, q)
+        rep = pl.on_frame(frame)
+        assert len(rep.detections) == 2
+        if rep.chosen is not None:
+            from nova.sim.runner import frame_identity
+
+            chosen.append(frame_identity(frame, rep.chosen.box))
+    # Seeding picks by confidence (ties → the first); after that only the gated one is chosen.
+    assert pl.acquired
+    ids_after = chosen[2:]
+    assert len(set(ids_after)) == 1
+
+
+def test_decoy_far_from_prediction_is_gated_out():
+    world = FakeWorld()
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(seed_frames=1))
+    q = np.array([1.0, 0, 0, 0])
+    p_W = np.array([-8.0, 0.0, 1.0])
+    pl.on_attitude(0.0, q)
+    pl.on_frame(world.observe(0.0, p_W, q))
+    assert pl.acquired
+    # Now only a decoy 5 m to the side is visible: it must be rejected, not used.
+    world2 = FakeWorld(decoys=[(1.0, 5.0, 0.9)])
+    world2.target_state = lambda t: TargetState(np.array([100.0, 100.0, 0.9]), np.zeros(3), np.zeros(3), 0.0)
+    n_updates = len(pl.estimator.updates)
+    rep = pl.on_frame(world2.observe(0.033, p_W, q))
+    assert rep.reason == "gated out" and not rep.accepted
+    assert len(pl.estimator.updates) == n_updates
+    assert pl.kernels.zoom_boxes[-1] is None  # a miss grows the zoom window
+
+
+def test_stale_estimate_holds_level():
+    world = FakeWorld()
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(seed_frames=1))
+    q = np.array([math.cos(0.1), math.sin(0.1), 0, 0])  # 11.5° roll
+    pl.on_attitude(0.0, q)
+    pl.on_frame(world.observe(0.0, np.array([-8.0, 0.0, 1.0]), np.array([1.0, 0, 0, 0])))
+    assert pl.control(0.5).mode == "track"
+    cmd = pl.control(0.0 + CFG.estimation.ukf.stale_after_s + 0.1)
+    assert cmd.mode == "hold" and cmd.armed
+    assert cmd.body_rates[0] < 0  # rolls back to level
+    assert abs(cmd.body_rates[2]) < 1e-9  # keeps yaw
+    hover = CFG.control.vehicle.mass_kg * 9.81
+    assert hover < cmd.thrust_N < 1.2 * hover  # tilt-compensated hover thrust
+
+
+def test_rotvec_between_double_cover():
+    q = np.array([math.cos(0.2), 0, 0, math.sin(0.2)])
+    assert np.allclose(_rotvec_between(q, -q), 0.0)
+    assert np.allclose(_rotvec_between(np.array([1.0, 0, 0, 0]), q), [0, 0, 0.4])
+
+
+def test_pipeline_imu_goes_to_estimator_only_after_acquisition():
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings())
+    s = ImuSample(t=0.0, accel_B=np.array([0, 0, 9.81]), gyro_B=np.array([0.1, 0, 0]))
+    pl.on_imu(s)
+    assert np.allclose(pl.estimator.w, 0.0)
+    pl.acquired = True
+    pl.on_imu(s)
+    assert np.allclose(pl.estimator.w, [0.1, 0, 0])
