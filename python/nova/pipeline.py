@@ -169,6 +169,7 @@ class Pipeline:
         self.last_box: Optional[Box] = None
         self.obstacles_T = np.zeros((0, 3))
         self._seed: List[np.ndarray] = []
+        self._last_mode = "idle"
         self._att_hist: deque = deque(maxlen=400)  # (t, q_TB) at the IMU/attitude rate, ~1-2 s
         self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
                          "misses": 0}
@@ -176,10 +177,11 @@ class Pipeline:
     # -- sources ---------------------------------------------------------------------------------------------
 
     def on_imu(self, sample: Any) -> None:
-        """IMU sample (specific force, angular rate in B) → UKF predict (once the filter is initialised)."""
+        """IMU sample (specific force, angular rate in B) → UKF predict (the estimator ignores samples before it
+        is initialised, but keeps their time so that initialisation starts from the latest sample)."""
         self._w_B_imu = np.asarray(sample.gyro_B, dtype=float)
+        self.estimator.predict(sample)
         if self.acquired:
-            self.estimator.predict(sample)
             self._att_hist.append((float(sample.t), self.estimator.state()[2]))
 
     def on_attitude(self, t: float, q_TB: Sequence[float]) -> None:
@@ -275,9 +277,15 @@ class Pipeline:
             # Level attitude, keep yaw: rate = k · (rotation vector of q_err) in B.
             q_des = np.array([math.cos(_yaw(q) / 2), 0.0, 0.0, math.sin(_yaw(q) / 2)])
             rates = self.settings.hold_attitude_gain * _rotvec_between(q, q_des)
+            self._last_mode = "hold"
             return Command(t, thrust, thrust / max_N, rates, armed=True, mode="hold")
-        box_x = self.last_box[0] if self.last_box is not None else self.config.camera.cx
-        out = self.controller.command(t, p_T, v_T, q_TB, w_B, box_x, self.obstacles_T)
+        if self._last_mode != "track" and hasattr(self.controller, "restart"):
+            self.controller.restart(t)
+        self._last_mode = "track"
+        # ψ̄ = ψ − atan((x − cx)/fx) needs the pixel column of a recent box; otherwise line-of-sight yaw.
+        recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
+        pixel_x = float(self.last_box[0]) if recent else None
+        out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, self.obstacles_T)
         return Command(t, out["thrust_N"], out["thrust_normalized"], np.asarray(out["body_rates"], dtype=float),
                        armed=True, mode="track", nmpc_status=str(out.get("status", "")),
                        solve_us=float(out.get("solve_us", 0.0)))
@@ -386,47 +394,134 @@ class NativeKernels:
     """The perception kernels of :mod:`nova._core.perception` plus the adaptive zoom state machine."""
 
     def __init__(self, config: NovaConfig) -> None:
+        from nova._core import geometry as G  # noqa: N812
         from nova._core import perception as P  # noqa: N812
 
-        self.config = config
-        self._P = P
-        self._impl = _native_kernels_impl(P, config)
+        pc, cam, ext = config.perception, config.camera, config.extrinsics
+        h, dc, ob = pc.histogram, pc.depth_completion, pc.obstacles
+        self._hist = P.HistogramDepthEstimator(
+            P.HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m, max_depth_m=h.max_depth_m,
+                                estimate=h.estimate))
+        self._completion = P.DepthCompletion(
+            fx=cam.fx, baseline_m=cam.baseline_m,
+            settings=P.DepthCompletionSettings(
+                epsilon=dc.epsilon, min_depth_m=cam.depth_min_m, max_depth_m=cam.depth_max_m,
+                min_valid_px=dc.min_valid_px, speckle_max_px=dc.speckle_max_px,
+                speckle_max_diff_m=dc.speckle_max_diff_m, robust=dc.robust, huber_delta_px=dc.huber_delta_px,
+                robust_iterations=dc.robust_iterations, smoothing_alpha=dc.smoothing_alpha))
+        K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
+        E = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
+        self._selector = P.CollisionPointSelector(
+            K, E, P.CollisionSettings(grid_cols=ob.grid_cols, grid_rows=ob.grid_rows, k=ob.k,
+                                      robot_qx_m=ob.robot_qx_m, robot_qy_m=ob.robot_qy_m, corridor=ob.corridor,
+                                      min_speed_mps=ob.min_speed_mps, min_depth_m=cam.depth_min_m,
+                                      max_depth_m=cam.depth_max_m))
+        self._zoom = _make_zoom(config)
+        self._out: Optional[np.ndarray] = None
+        self.last_fit: Any = None
 
     def crop(self) -> Crop:
-        return self._impl.crop()
+        return tuple(int(c) for c in self._zoom.window())  # type: ignore[return-value]
 
     def zoom_update(self, box: Optional[Box]) -> None:
-        self._impl.zoom_update(box)
+        self._zoom.update(box)
 
     def complete_depth(self, depth_m: np.ndarray, rel: Optional[np.ndarray]) -> np.ndarray:
-        return self._impl.complete_depth(depth_m, rel)
+        if rel is None:
+            return depth_m
+        if self._out is None or self._out.shape != depth_m.shape:
+            self._out = np.empty(depth_m.shape, dtype=np.float32)
+        out, self.last_fit = self._completion.complete(depth_m, rel, out=self._out)
+        return out
 
     def target_depth(self, depth_m: np.ndarray, box: Box) -> Optional[float]:
-        return self._impl.target_depth(depth_m, box)
+        est = self._hist.estimate(depth_m, box)
+        return float(est.depth_m) if est.valid else None
 
     def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray) -> np.ndarray:
-        return self._impl.obstacle_points(depth_m, v_C, p_T, q_TB)
+        pts = self._selector.select(depth_m, v_C, q_TB, p_T)
+        return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
 
-def _native_kernels_impl(P: Any, config: NovaConfig) -> Any:
-    raise ImportError("nova._core.perception adapter not wired yet")
+def _make_zoom(config: NovaConfig) -> Any:
+    from nova.perception import AdaptiveZoom
+
+    return AdaptiveZoom.from_config(config.perception, config.camera)
 
 
 class UkfEstimator:
     """:class:`nova._core.estimation.Ukf` behind the pipeline's estimator interface."""
 
     def __init__(self, config: NovaConfig) -> None:
-        from nova._core import estimation as E  # noqa: N812
+        from nova.estimation import Ukf, UkfStatus, settings_from_config
 
-        self._E = E
-        raise ImportError("nova._core.estimation adapter not wired yet")
+        self._ukf = Ukf(settings_from_config(config))
+        self._ok = (UkfStatus.applied, UkfStatus.reinitialized)
+        self._t_imu: Optional[float] = None
+        self.last_status: Any = None
+
+    @property
+    def ukf(self) -> Any:
+        return self._ukf
+
+    def initialize(self, t: float, p_T: np.ndarray, q_TB: np.ndarray) -> None:
+        # Start at the latest IMU time so the following IMU samples predict forward from there.
+        t0 = t if self._t_imu is None else max(t, self._t_imu)
+        self._ukf.initialize(t0, p_T, q_TB=q_TB)
+
+    def predict(self, sample: Any) -> None:
+        self._t_imu = float(sample.t)
+        if self._ukf.initialized:
+            self.last_status = self._ukf.predict(sample.t, sample.accel_B, sample.gyro_B)
+
+    def update_attitude(self, t: float, q_TB: np.ndarray) -> None:
+        if self._ukf.initialized:
+            self._ukf.update_attitude(t, q_TB)
+
+    def update_position(self, t: float, p_T: np.ndarray, depth_m: float) -> bool:
+        self.last_status = self._ukf.update_position(t, p_T, range=float(depth_m))
+        return self.last_status in self._ok
+
+    def state(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        f = self._ukf
+        return f.p_T, f.v_T, f.q_TB, f.omega_B
 
 
 class NmpcController:
-    """:class:`nova._core.control.Nmpc` + the reference generator behind the pipeline's controller interface."""
+    """:class:`nova._core.control.Nmpc` + the reference generator behind the pipeline's controller interface.
+
+    The reference ramp restarts (t_since_start = 0) whenever tracking (re)starts.
+    """
 
     def __init__(self, config: NovaConfig, pipeline: "Pipeline") -> None:
-        from nova._core import control as C  # noqa: N812
+        from nova.control import ReferenceGenerator, ReferenceSettings, nmpc_from_config, \
+            reference_settings_from_config
 
-        self._C = C
-        raise ImportError("nova._core.control adapter not wired yet")
+        self._nmpc = nmpc_from_config(config)
+        r = reference_settings_from_config(config)
+        self._ref = ReferenceGenerator(ReferenceSettings(
+            d_safe=pipeline.d_safe_m, ramp_s=r.ramp_s, vertical_offset=pipeline.vertical_offset_m, fx=r.fx, cx=r.cx,
+            horizon=r.horizon, dt=r.dt))
+        self.max_obstacles = int(config.control.nmpc.max_obstacles)
+        self._t_start: Optional[float] = None
+        self.last_result: Any = None
+
+    @property
+    def nmpc(self) -> Any:
+        return self._nmpc
+
+    def restart(self, t: float) -> None:
+        self._t_start = t
+
+    def command(self, t: float, p_T: np.ndarray, v_T: np.ndarray, q_TB: np.ndarray, w_B: np.ndarray,
+                pixel_x: Optional[float], obstacles_T: np.ndarray) -> dict:
+        if self._t_start is None:
+            self._t_start = t
+        ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x)
+        x0 = np.concatenate([p_T, v_T, q_TB, w_B])
+        obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
+        res = self._nmpc.solve(x0, ref, obs)
+        self.last_result = res
+        return {"thrust_N": float(res.thrust_N), "thrust_normalized": float(res.thrust_normalized),
+                "body_rates": np.asarray(res.body_rates, dtype=float), "status": res.status,
+                "solve_us": float(res.solve_time_us), "max_slack": float(res.max_slack)}

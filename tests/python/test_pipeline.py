@@ -109,12 +109,46 @@ class FakeWorld:
         region[closer] = z
         seg[y0:y1, x0:x1][closer] = label
 
+    STEP = 4  # cylinders are ray cast on a 4× coarser grid and upsampled (fast enough for tests)
+
+    def _rays_C(self):
+        if not hasattr(self, "_dC"):
+            s = self.STEP
+            u, v = np.meshgrid(np.arange(0, self.cam.width, s) + s / 2, np.arange(0, self.cam.height, s) + s / 2)
+            self._dC = np.stack([(u - self.cam.cx) / self.cam.fx, (v - self.cam.cy) / self.cam.fy,
+                                 np.ones_like(u)], axis=-1).reshape(-1, 3)
+        return self._dC
+
+    def _cast_cylinders(self, depth, p_WB, R_WB, height=4.0):
+        """z-depth of vertical cylinders (x, y, r), 0 ≤ z ≤ height, by ray casting."""
+        R_WC = R_WB @ self.R_BC
+        o = p_WB + R_WB @ self.t_BC
+        d = self._rays_C() @ R_WC.T  # (N, 3) W directions with unit optical-axis component
+        best = np.full(len(d), np.inf)
+        a = d[:, 0] ** 2 + d[:, 1] ** 2
+        for cx, cy, r in self.cylinders:
+            ox, oy = o[0] - cx, o[1] - cy
+            b = 2 * (ox * d[:, 0] + oy * d[:, 1])
+            c = ox * ox + oy * oy - r * r
+            disc = b * b - 4 * a * c
+            with np.errstate(invalid="ignore", divide="ignore"):
+                tt = (-b - np.sqrt(disc)) / (2 * a)
+            z = o[2] + tt * d[:, 2]
+            ok = (disc >= 0) & (tt > 0.05) & (z >= 0.0) & (z <= height)
+            best = np.where(ok & (tt < best), tt, best)
+        s = self.STEP
+        h, w = self.cam.height // s, self.cam.width // s
+        up = np.repeat(np.repeat(best.reshape(h, w), s, axis=0), s, axis=1)
+        np.minimum(depth, up.astype(np.float32), out=depth)
+
     def observe(self, t, p_WB, q_WB):
         self.render_stats["frames"] += 1
         H, W = self.cam.height, self.cam.width
         depth = np.full((H, W), np.inf, dtype=np.float32)
         seg = np.zeros((H, W), dtype=np.int32)
         R_WB = _R(np.asarray(q_WB))
+        if self.cylinders:
+            self._cast_cylinders(depth, np.asarray(p_WB, dtype=float), R_WB)
         for k, d in enumerate(self.decoys):
             self._paint(depth, seg, d, 2 + k, np.asarray(p_WB), R_WB)
         self._paint(depth, seg, self.target_state(t).p_W, 1, np.asarray(p_WB), R_WB)
@@ -218,7 +252,7 @@ class FakeController:
     def __init__(self, pipeline):
         self.pl = pipeline
 
-    def command(self, t, p_T, v_T, q_TB, w_B, box_x, obstacles_T):
+    def command(self, t, p_T, v_T, q_TB, w_B, pixel_x, obstacles_T):
         veh = CFG.control.vehicle
         d = self.pl.d_safe_m
         h = np.array([p_T[0], p_T[1], 0.0])
@@ -350,13 +384,3 @@ def test_rotvec_between_double_cover():
     q = np.array([math.cos(0.2), 0, 0, math.sin(0.2)])
     assert np.allclose(_rotvec_between(q, -q), 0.0)
     assert np.allclose(_rotvec_between(np.array([1.0, 0, 0, 0]), q), [0, 0, 0.4])
-
-
-def test_pipeline_imu_goes_to_estimator_only_after_acquisition():
-    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings())
-    s = ImuSample(t=0.0, accel_B=np.array([0, 0, 9.81]), gyro_B=np.array([0.1, 0, 0]))
-    pl.on_imu(s)
-    assert np.allclose(pl.estimator.w, 0.0)
-    pl.acquired = True
-    pl.on_imu(s)
-    assert np.allclose(pl.estimator.w, [0.1, 0, 0])

@@ -112,8 +112,9 @@ def default_sensors(world: Any, config: NovaConfig, seed: int):
 
     ss = np.random.SeedSequence([seed, 7])
     det_seed, mono_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
-    detector = SimulatedDetector(seed=det_seed)
-    mono = SimulatedRelativeDisparity(camera=config.camera, seed=mono_seed)
+    pc = config.perception.detector
+    detector = SimulatedDetector(input_size=(pc.input_width, pc.input_height), seed=det_seed)
+    mono = SimulatedRelativeDisparity(seed=mono_seed)
     return detector, mono
 
 

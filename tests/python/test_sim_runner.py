@@ -1,0 +1,109 @@
+"""The mission runner with the analytic fake world and fake stack of test_pipeline.py (no native modules needed):
+scheduling, latency, determinism, metrics and outputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_pipeline import FakeDetector, FakeMono, FakeWorld, fake_pipeline
+
+from nova.sim.config import RatesConfig, SimConfig
+from nova.sim.metrics import METRIC_FIELDS, markdown_table
+from nova.sim.runner import run_mission
+
+
+def _run(seed=0, duration=8.0, sim=SimConfig(), world=None, **kw):
+    world = world or FakeWorld(speed=3.0)
+    return run_mission(world, seed=seed, duration_s=duration, sim=sim, pipeline_factory=fake_pipeline,
+                       detector=FakeDetector(), relative_disparity=FakeMono(), **kw)
+
+
+@pytest.fixture(scope="module")
+def run8():
+    return _run()
+
+
+def test_takes_off_acquires_and_follows(run8):
+    log, m = run8.log, run8.metrics
+    assert tuple(m) == METRIC_FIELDS
+    assert log["p_W"][0, 2] == 0.0 and log["mode"][0] == "idle"
+    assert log["p_W"][:, 2].max() > 0.3  # took off
+    assert m["collisions"] == 0 and m["identity_switches"] == 0
+    assert m["detection_rate"] > 0.95
+    late = log["t"] > 5.0
+    d = np.linalg.norm((log["p_W"] - log["target_p_W"])[late, :2], axis=1)
+    assert np.all(np.abs(d - 6.0) < 1.5)
+    assert m["sim_seconds"] == pytest.approx(8.0) and m["realtime_factor"] > 0
+
+
+def test_frames_arrive_after_the_latency(run8):
+    lat = np.array([f["t_arrival"] - f["t"] for f in run8.frames])
+    assert np.allclose(lat, 0.04, atol=1e-9)
+    gaps = np.diff([f["t"] for f in run8.frames])
+    assert np.allclose(gaps, 1 / 30, atol=1e-3)
+
+
+def test_camera_rate_and_latency_are_configurable():
+    r = _run(duration=2.0, sim=SimConfig(rates=RatesConfig(camera_hz=60.0), perception_latency_s=0.0))
+    assert len(r.frames) == pytest.approx(121, abs=1)
+    assert all(f["t_arrival"] == f["t"] for f in r.frames)
+
+
+def test_deterministic_for_a_seed(run8):
+    again = _run()
+    for k in ("p_W", "v_W", "q_WB", "thrust_N"):
+        assert np.array_equal(run8.log[k], again.log[k]), k
+    other = _run(seed=1)
+    assert not np.array_equal(run8.log["p_W"], other.log["p_W"])
+
+
+def test_collision_is_counted_against_true_geometry():
+    # A thin pole 0.25 m behind the drone's start: the 0.2 m body overlaps it until the drone leaves.
+    world = FakeWorld(speed=3.0, cylinders=[(-8.25, 0.0, 0.1)])
+    r = _run(world=world, duration=4.0)
+    assert r.metrics["collisions"] == 1
+    assert r.metrics["min_clearance_m"] == pytest.approx(0.25 - 0.1 - 0.2)
+    assert r.log["clearance"][-1] > 0
+
+
+def test_lost_target_is_timed_and_safe_mode_holds():
+    det = FakeDetector(miss_every=0)
+    world = FakeWorld(speed=3.0)
+    # Blind the detector from t = 4 s: the estimate goes stale after stale_after_s and the drone holds level.
+    orig = det.detect
+    det.detect = lambda frame, crop: [] if frame.t > 4.0 else orig(frame, crop)
+    r = run_mission(world, seed=0, duration_s=8.0, pipeline_factory=fake_pipeline, detector=det,
+                    relative_disparity=FakeMono())
+    modes = r.log["mode"]
+    t = r.log["t"]
+    assert set(modes[t > 5.2]) == {"hold"}
+    assert r.metrics["lost_target_s"] == pytest.approx(8.0 - 4.0 - 1.0, abs=0.15)
+    assert r.metrics["detection_rate"] < 0.6
+    # Hold: level attitude, no free fall.
+    q = r.log["q_WB"][t > 6.5]
+    assert np.all(np.abs(q[:, 1:3]) < 0.05)
+    assert r.log["v_W"][t > 6.5, 2].min() > -1.0
+
+
+def test_outputs_written(tmp_path, run8):
+    run8.write(tmp_path)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert list(m) == list(METRIC_FIELDS)
+    assert "| fake |" in (tmp_path / "table.md").read_text()
+    for name in ("paths.png", "distance.png", "speed.png", "pitch.png", "tracking.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_markdown_table_rows():
+    m = {k: 1.0 for k in METRIC_FIELDS}
+    m.update(collisions=0, identity_switches=0)
+    table = markdown_table([("a", m), ("b", m)])
+    lines = table.strip().splitlines()
+    assert len(lines) == 4 and lines[2].startswith("| a |") and lines[0].count("|") == lines[2].count("|")
+
+
+def test_duration_must_be_positive():
+    with pytest.raises(ValueError, match="duration"):
+        _run(duration=0.0)
