@@ -72,6 +72,8 @@ class PipelineSettings:
     """Vertical-speed damping in the hold behaviour (1/s)."""
     hold_attitude_gain: float = 4.0
     """Level-attitude gain in the hold behaviour (rad/s per rad)."""
+    ground_margin_m: Optional[float] = 0.5
+    """Obstacle points lower than this above the ground estimate are ground, not obstacles (m); None: keep all."""
 
 
 @dataclass
@@ -168,6 +170,7 @@ class Pipeline:
         self.t_last_update: Optional[float] = None
         self.last_box: Optional[Box] = None
         self.obstacles_T = np.zeros((0, 3))
+        self.ground_z_T: Optional[float] = None
         self._seed: List[np.ndarray] = []
         self._last_mode = "idle"
         self._att_hist: deque = deque(maxlen=400)  # (t, q_TB) at the IMU/attitude rate, ~1-2 s
@@ -209,7 +212,7 @@ class Pipeline:
             return report
         candidates = []
         for d in dets:
-            z = self.kernels.target_depth(depth, d.box)
+            z = self.kernels.target_depth(frame.depth_m, depth, d.box)
             if z is None:
                 continue
             candidates.append((d, z, self.measured_p_T(d.box, z, q_TB)))
@@ -252,9 +255,14 @@ class Pipeline:
                     self.counters["rejected_by_ukf"] += 1
                     self.kernels.zoom_update(None)
                     report.reason = "rejected by the UKF"
+        if report.accepted:
+            self._update_ground(report.chosen.box, report.depth_m, q_TB, report.p_T_measured)
         if self.acquired:
             p_T, v_T, q_est, _ = self.estimator.state()
-            self.obstacles_T = self.kernels.obstacle_points(depth, self._v_C(v_T, q_est), p_T, q_est)
+            pts = self.kernels.obstacle_points(depth, self._v_C(v_T, q_est), p_T, q_est)
+            if self.ground_z_T is not None and self.settings.ground_margin_m is not None and len(pts):
+                pts = pts[pts[:, 2] > self.ground_z_T + self.settings.ground_margin_m]
+            self.obstacles_T = pts
             report.obstacles_T = self.obstacles_T
         return report
 
@@ -262,23 +270,11 @@ class Pipeline:
 
     def control(self, t: float) -> Command:
         """The command for the control tick at time t (s)."""
-        veh = self.config.control.vehicle
-        hover_N = veh.mass_kg * GRAVITY_MPS2
-        max_N = 4 * veh.k_tau * veh.u_max ** 2
         if not self.acquired:
             return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
         p_T, v_T, q_TB, w_B = self.estimator.state()
         if self.is_stale(t):
-            q = q_TB if self._q_TB_fc is None else self._q_TB_fc
-            R = _R(q)
-            tilt_cos = max(0.5, R[2, 2])
-            thrust = veh.mass_kg * (GRAVITY_MPS2 - self.settings.hold_vz_gain * v_T[2]) / tilt_cos
-            thrust = float(np.clip(thrust, 0.2 * hover_N, max_N))
-            # Level attitude, keep yaw: rate = k · (rotation vector of q_err) in B.
-            q_des = np.array([math.cos(_yaw(q) / 2), 0.0, 0.0, math.sin(_yaw(q) / 2)])
-            rates = self.settings.hold_attitude_gain * _rotvec_between(q, q_des)
-            self._last_mode = "hold"
-            return Command(t, thrust, thrust / max_N, rates, armed=True, mode="hold")
+            return self._hold(t, v_T, q_TB, "hold")
         if self._last_mode != "track" and hasattr(self.controller, "restart"):
             self.controller.restart(t)
         self._last_mode = "track"
@@ -286,9 +282,31 @@ class Pipeline:
         recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         pixel_x = float(self.last_box[0]) if recent else None
         out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, self.obstacles_T)
+        status = str(out.get("status", ""))
+        if status not in ("success", "fake", ""):
+            # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
+            # tilted vehicle is brought back rather than kept at its tilt.
+            cmd = self._hold(t, v_T, q_TB, "fallback")
+            cmd.nmpc_status = status
+            self._last_mode = "track"
+            return cmd
         return Command(t, out["thrust_N"], out["thrust_normalized"], np.asarray(out["body_rates"], dtype=float),
-                       armed=True, mode="track", nmpc_status=str(out.get("status", "")),
-                       solve_us=float(out.get("solve_us", 0.0)))
+                       armed=True, mode="track", nmpc_status=status, solve_us=float(out.get("solve_us", 0.0)))
+
+    def _hold(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str) -> Command:
+        """Level attitude with the current yaw, hover thrust with vertical-speed damping."""
+        veh = self.config.control.vehicle
+        hover_N = veh.mass_kg * GRAVITY_MPS2
+        max_N = 4 * veh.k_tau * veh.u_max ** 2
+        q = q_TB if self._q_TB_fc is None else self._q_TB_fc
+        tilt_cos = max(0.5, _R(q)[2, 2])
+        thrust = veh.mass_kg * (GRAVITY_MPS2 - self.settings.hold_vz_gain * v_T[2]) / tilt_cos
+        thrust = float(np.clip(thrust, 0.2 * hover_N, max_N))
+        # Level attitude, keep yaw: rates = k · rotation vector (in B) from q to the yaw-only q_des.
+        q_des = np.array([math.cos(_yaw(q) / 2), 0.0, 0.0, math.sin(_yaw(q) / 2)])
+        rates = self.settings.hold_attitude_gain * _rotvec_between(q, q_des)
+        self._last_mode = mode
+        return Command(t, thrust, thrust / max_N, rates, armed=True, mode=mode)
 
     # -- helpers ---------------------------------------------------------------------------------------------
 
@@ -321,6 +339,15 @@ class Pipeline:
         p_C = np.array([(x - cam.cx) * depth_m / cam.fx, (y - cam.cy) * depth_m / cam.fy, depth_m])
         p_B = self._R_BC @ p_C + self._t_BC
         return -(_R(q_TB) @ p_B)
+
+    def _update_ground(self, box: Box, depth_m: float, q_TB: np.ndarray, p_T: np.ndarray) -> None:
+        """Ground height in T from the bottom edge of the target's box (the target stands on the ground):
+        the bottom-centre pixel back-projected at the target depth, averaged over frames (α = 0.2)."""
+        cam = self.config.camera
+        x, y = box[0], box[1] + box[3] / 2
+        p_C = np.array([(x - cam.cx) * depth_m / cam.fx, (y - cam.cy) * depth_m / cam.fy, depth_m])
+        z = float(p_T[2] + (_R(q_TB) @ (self._R_BC @ p_C + self._t_BC))[2])
+        self.ground_z_T = z if self.ground_z_T is None else 0.8 * self.ground_z_T + 0.2 * z
 
     def predicted_pixel(self) -> Optional[Tuple[float, float, float]]:
         """Predicted (x, y, z) of the target in the image from the estimate; None if behind the camera."""
@@ -402,6 +429,12 @@ class NativeKernels:
         self._hist = P.HistogramDepthEstimator(
             P.HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m, max_depth_m=h.max_depth_m,
                                 estimate=h.estimate))
+        # The completed depth is clamped to the camera's range: the clamped far value would pile every background
+        # pixel into one bin and win the mode, so the histogram on completed depth stops just short of it.
+        self._hist_completed = P.HistogramDepthEstimator(
+            P.HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m,
+                                max_depth_m=min(h.max_depth_m, cam.depth_max_m) - 1e-3, estimate=h.estimate))
+        self.min_stereo_fraction = 0.2
         self._completion = P.DepthCompletion(
             fx=cam.fx, baseline_m=cam.baseline_m,
             settings=P.DepthCompletionSettings(
@@ -434,8 +467,16 @@ class NativeKernels:
         out, self.last_fit = self._completion.complete(depth_m, rel, out=self._out)
         return out
 
-    def target_depth(self, depth_m: np.ndarray, box: Box) -> Optional[float]:
-        est = self._hist.estimate(depth_m, box)
+    def target_depth(self, stereo_m: np.ndarray, completed_m: np.ndarray, box: Box) -> Optional[float]:
+        """Histogram-mode depth in the box: on the stereo depth when ≥ 20 % of the box has valid stereo (metric,
+        unbiased), else on the completed depth (holes, low texture, beyond the stereo range)."""
+        est = self._hist.estimate(stereo_m, box)
+        area = max(1.0, float(box[2]) * float(box[3]))
+        if est.valid and est.n_valid >= max(30.0, self.min_stereo_fraction * area):
+            return float(est.depth_m)
+        if completed_m is stereo_m:
+            return float(est.depth_m) if est.valid else None
+        est = self._hist_completed.estimate(completed_m, box)
         return float(est.depth_m) if est.valid else None
 
     def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray) -> np.ndarray:

@@ -200,7 +200,7 @@ class FakeKernels:
     def complete_depth(self, depth, rel):
         return depth
 
-    def target_depth(self, depth, box):
+    def target_depth(self, stereo, depth, box):
         cx, cy, w, h = box
         x0, x1 = int(max(0, cx - w / 2)), int(min(depth.shape[1], cx + w / 2))
         y0, y1 = int(max(0, cy - h / 2)), int(min(depth.shape[0], cy + h / 2))
@@ -299,7 +299,7 @@ def test_measured_p_T_matches_geometry():
     frame, q = _frame_from(world, 0.0, p_W, yaw=0.1)
     det = FakeDetector().detect(frame, pl.full_frame_crop())
     assert len(det) == 1
-    z = pl.kernels.target_depth(frame.depth_m, det[0].box)
+    z = pl.kernels.target_depth(frame.depth_m, frame.depth_m, det[0].box)
     p_T = pl.measured_p_T(det[0].box, z, q)
     truth = p_W - world.target_state(0.0).p_W
     # Box-centre back-projection of an analytic 0.6 m box: within a few cm.

@@ -31,6 +31,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--control-hz", type=float, default=50.0, help="control rate (Hz)")
     p.add_argument("--latency", type=float, default=0.04, metavar="SECONDS", help="perception latency (s)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
+    p.add_argument("--seed-ukf-noise", action="store_true",
+                   help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -42,8 +44,8 @@ def run(args: argparse.Namespace) -> int:
     from nova.config import load_config
     from nova.sim.config import RatesConfig, SimConfig
     from nova.sim.metrics import markdown_table
-    from nova.sim.runner import run_mission
-    from nova.sim.world import SCENARIOS, make_world
+    from nova.sim.runner import make_mission_world, run_mission
+    from nova.sim.world import SCENARIOS
 
     config = load_config(args.config)
     if args.duration is not None and not args.duration > 0:
@@ -51,14 +53,14 @@ def run(args: argparse.Namespace) -> int:
     if not args.control_hz > 0 or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
     sim = SimConfig(rates=RatesConfig(camera_hz=float(args.camera_hz), control_hz=float(args.control_hz)),
-                    perception_latency_s=float(args.latency), render=not args.fast)
+                    perception_latency_s=float(args.latency), render=not args.fast,
+                    tuned_ukf_noise=not args.seed_ukf_noise)
     names = list(SCENARIOS) if args.all else [args.scenario]
     out = Path(args.out)
     rows = []
     for name in names:
-        world = make_world(name, seed=args.seed, render=not args.fast, camera=config.camera,
-                           extrinsics=config.extrinsics)
-        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=config, sim=sim,
+        world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config)
+        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
                              progress=not args.no_progress)
         target = out / name if args.all else out
         result.write(target, plots=not args.no_plots)

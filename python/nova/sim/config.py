@@ -42,6 +42,8 @@ class InnerLoopConfig(Section):
     rate_kp: vector(3, "rate P gain (1/s) roll, pitch, yaw") = [20.0, 20.0, 8.0]
     rate_ki: vector(3, "rate I gain (1/s²)") = [4.0, 4.0, 2.0]
     integrator_limit: float = Field(2.0, ge=0, le=100, description="clamp of each integrated rate error (rad)")
+    rate_max: vector(3, "largest accepted rate setpoint (rad/s); PX4 MC_ROLLRATE_MAX etc. 220/220/200 °/s") = [
+        3.84, 3.84, 3.49]
 
 
 class ImuNoiseConfig(Section):
@@ -56,6 +58,30 @@ class ImuNoiseConfig(Section):
     attitude_noise_rad: float = Field(0.002, ge=0, le=1, description="flight-controller attitude error std (rad)")
 
 
+# UKF noise the simulator flies with by default (docs/simulation.md, "UKF noise"): the range-dependent vision model
+# with the measured spread of the box-centre + histogram-depth measurement (σ ≈ 0.1–0.3 m at 5–10 m, mode jumps
+# between the ATV and the mannequin of ~0.6 m) and the target's unknown acceleration (up to ~2 m/s²). With the
+# seed's constants (0.01 / 0.001 m, 0.1 m/s²/√s) the χ² gate rejects most measurements and the loop diverges.
+SIM_UKF_NOISE = {
+    "vision_noise_model": "range",
+    "vision_depth_noise_coeff": 0.02,
+    "vision_bearing_noise": 0.01,
+    "vision_noise_floor": 0.3,
+    "accel_noise": [2.0, 2.0, 1.0],
+}
+
+
+def with_sim_ukf_noise(config):
+    """`config` with :data:`SIM_UKF_NOISE` applied (only the keys the installed UKF section knows)."""
+    ukf = config.estimation.ukf
+    known = {k: v for k, v in SIM_UKF_NOISE.items() if k in type(ukf).model_fields}
+    if not known:
+        return config
+    data = config.model_dump(mode="json")
+    data["estimation"]["ukf"].update(known)
+    return type(config).from_dict(data)
+
+
 class SimConfig(Section):
     """Everything the simulator adds around the onboard stack."""
 
@@ -68,4 +94,6 @@ class SimConfig(Section):
     metrics_start: Literal["acquisition", "start"] = Field(
         "acquisition", description="distance/speed metrics from the first target lock, or from t = 0"
     )
+    tuned_ukf_noise: bool = Field(
+        True, description="fly with SIM_UKF_NOISE (range model, measured noise) instead of the seed's constants")
     settle_s: float = Field(0.0, ge=0, le=600, description="distance metrics start this long after acquisition (s)")

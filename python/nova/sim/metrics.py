@@ -6,7 +6,8 @@ Ground truth is used here only; the autonomy stack never sees it. Definitions (d
   pitch: |pitch| (ZYX) of q_WB (deg); distance: horizontal drone–target distance (m, the quantity d_safe bounds).
   Speed, effort, pitch and distance are taken from the first target lock on (``metrics_start="acquisition"``).
 * detection_rate: camera frames after the first lock whose accepted detection is the true target, over all those
-  frames. identity_switches: changes of the identity (true target / decoy k) of the accepted detection.
+  frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2, from the segmentation at the
+  box centre; 0 = an occluder covers it, not counted) of the accepted detection.
 * collisions: entries into contact (clearance − drone radius < 0); min_clearance_m: the smallest clearance − radius.
 * lost_target_s: time after the first lock during which the estimate was stale (no accepted update for
   ``stale_after_s``).
@@ -78,7 +79,8 @@ def compute_metrics(log: Mapping[str, np.ndarray], frames: List[dict], d_safe_m:
     switches = 0
     last = None
     for f in frames:
-        if f["accepted"] and f["identity"] is not None:
+        # Label 0 (nothing labelled at the box centre: an occluder in front) is no identity.
+        if f["accepted"] and f["identity"] is not None and f["identity"] > 0:
             if last is not None and f["identity"] != last:
                 switches += 1
             last = f["identity"]

@@ -27,12 +27,12 @@ import numpy as np
 
 from nova.config import NovaConfig
 from nova.pipeline import Pipeline, PipelineSettings
-from nova.sim.config import SimConfig
+from nova.sim.config import SimConfig, with_sim_ukf_noise
 from nova.sim.imu import SimulatedImu
 from nova.sim.metrics import compute_metrics, markdown_table
 from nova.sim.vehicle import InnerLoop, Plant
 
-__all__ = ["MissionResult", "run_mission", "frame_identity"]
+__all__ = ["MissionResult", "frame_identity", "make_mission_world", "run_mission"]
 
 
 @dataclass
@@ -81,6 +81,40 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     if labels.size == 0:
         return 0
     return int(np.bincount(labels).argmax())
+
+
+def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
+    """Downward camera tilt for a mission flown above the target (deg): half of atan(offset / d_safe), so the
+    target stays inside the ±29° vertical field of view both from the ground at take-off (target slightly above
+    the horizon) and from the offset (target atan(offset / d_safe) below it); 0 at the target's height."""
+    return 0.0 if vertical_offset_m <= 0 else 0.5 * math.degrees(math.atan2(vertical_offset_m, d_safe_m))
+
+
+def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None):
+    """(world, config) for a mission. The elevated mission (6 m above the target at d_safe 8 m) puts the target
+    37° below the horizon, outside the forward camera's ±29° vertical field of view, so it flies with the camera
+    tilted down by :func:`camera_tilt_deg` (18.4°) about the body y axis; the tilt goes into both the world's camera
+    and the stack's extrinsics. Other missions keep the configured extrinsics."""
+    from nova.sim.world import make_world
+
+    config = config or NovaConfig()
+    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
+    tilt = camera_tilt_deg(world.vertical_offset_m, world.d_safe_m)
+    if tilt == 0.0:
+        return world, config
+    a = math.radians(tilt) / 2
+    q_tilt = np.array([math.cos(a), 0.0, math.sin(a), 0.0])  # about body y (FLU): forward axis pitches down
+    q = np.asarray(config.extrinsics.q_BC, dtype=float)
+    w0, x0, y0, z0 = q_tilt
+    w1, x1, y1, z1 = q
+    q_BC = [w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1, w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+            w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1]
+    n = math.sqrt(sum(c * c for c in q_BC))
+    data = config.model_dump(mode="json")
+    data["extrinsics"]["q_BC"] = [c / n for c in q_BC]
+    config = NovaConfig.from_dict(data)
+    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
+    return world, config
 
 
 def _every(rate_hz: float, plant_hz: float) -> int:
@@ -137,6 +171,8 @@ def run_mission(
     ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
     """
     config = config or NovaConfig()
+    if sim.tuned_ukf_noise:
+        config = with_sim_ukf_noise(config)
     duration_s = float(world.default_duration_s if duration_s is None else duration_s)
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
@@ -173,7 +209,8 @@ def run_mission(
     cmd = Command(0.0, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
     radius = sim.plant.drone_radius_m
     log: Dict[str, list] = {k: [] for k in ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W",
-                                             "mode", "stale", "locked", "p_T_est", "thrust_N", "clearance")}
+                                             "mode", "stale", "locked", "p_T_est", "thrust_N", "clearance",
+                                             "nmpc_status", "rates_cmd")}
     frames: List[dict] = []
     prof = {"world_observe": 0.0, "pipeline_frame": 0.0, "pipeline_control": 0.0, "pipeline_imu": 0.0,
             "plant": 0.0, "clearance": 0.0}
@@ -202,11 +239,12 @@ def run_mission(
             t0 = pc()
             frame = world.observe(t, st.p_W, st.q_WB)
             prof["world_observe"] += pc() - t0
-            pending.append((i + latency_ticks, frame))
+            truth_p_T = st.p_W - np.asarray(world.target_state(t).p_W, dtype=float)  # metrics only
+            pending.append((i + latency_ticks, frame, truth_p_T))
             cam_k += 1
             next_cam = int(round(cam_k * plant_hz / rates.camera_hz))
         while pending and pending[0][0] <= i:
-            _, frame = pending.popleft()
+            _, frame, truth_p_T = pending.popleft()
             t0 = pc()
             rep = pipeline.on_frame(frame)
             prof["pipeline_frame"] += pc() - t0
@@ -214,7 +252,8 @@ def run_mission(
             frames.append({"t": frame.t, "t_arrival": t, "accepted": bool(rep.accepted), "identity": ident,
                            "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
                            "box": tuple(float(c) for c in rep.chosen.box) if rep.chosen is not None else None,
-                           "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T))})
+                           "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T)),
+                           "depth_m": rep.depth_m, "p_T_measured": rep.p_T_measured, "p_T_true": truth_p_T})
         if i % ctl_every == 0:
             t0 = pc()
             cmd = pipeline.control(t)
@@ -241,6 +280,8 @@ def run_mission(
             log["locked"].append(pipeline.locked(t))
             log["p_T_est"].append(pipeline.estimator.state()[0] if pipeline.acquired else np.full(3, np.nan))
             log["thrust_N"].append(cmd.thrust_N)
+            log["nmpc_status"].append(cmd.nmpc_status)
+            log["rates_cmd"].append(np.asarray(cmd.body_rates, dtype=float))
             log["clearance"].append(last_clear)
             if bar is not None and len(log["t"]) % 25 == 0:
                 bar.update(round(t - bar.n, 2))

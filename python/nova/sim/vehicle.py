@@ -243,7 +243,8 @@ class Plant:
 class InnerLoop:
     """PX4-like rate controller + mixer inverse: (collective thrust N, body rates rad/s) → motor commands u (4,).
 
-    Torque μ = J·(K_p e + K_i ∫e) + ω × Jω with e = ω_cmd − ω and the nominal J; then [u²] = A⁻¹ [T, μ] with the
+    The rate setpoint is clamped to PX4's default limits (220/220/200 °/s), then
+    torque μ = J·(K_p e + K_i ∫e) + ω × Jω with e = ω_cmd − ω and the nominal J; then [u²] = A⁻¹ [T, μ] with the
     nominal mixer, desaturated by scaling down the yaw torque first, then clipping to [u_min², u_max²].
     """
 
@@ -255,6 +256,7 @@ class InnerLoop:
         self._J = tuple(float(j) for j in vehicle.inertia)
         self._kp = tuple(cfg.rate_kp)
         self._ki = tuple(cfg.rate_ki)
+        self._rmax = tuple(cfg.rate_max)
         self._integral = [0.0, 0.0, 0.0]
         self._s_min = vehicle.u_min ** 2
         self._s_max = vehicle.u_max ** 2
@@ -272,8 +274,10 @@ class InnerLoop:
         w = w_B
         lim = self.cfg.integrator_limit
         tau = []
+        rmax = self._rmax
         for i in range(3):
-            e = float(rates_cmd[i]) - float(w[i])
+            r = min(rmax[i], max(-rmax[i], float(rates_cmd[i])))
+            e = r - float(w[i])
             self._integral[i] = min(lim, max(-lim, self._integral[i] + e * dt))
             tau.append(self._kp[i] * e + self._ki[i] * self._integral[i])
         mx = Jx * tau[0] + (w[1] * Jz * w[2] - w[2] * Jy * w[1])

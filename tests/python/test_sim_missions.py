@@ -1,0 +1,84 @@
+"""The whole onboard stack (native kernels, UKF, NMPC, simulated detector and mono depth) in closed loop.
+
+* the four missions in fast mode: take off, acquire, follow 10 s without collision;
+* determinism of the full stack for a seed;
+* a target that stops: the drone holds d_safe;
+* a pole between drone and target: the CBFs keep clearance.
+Short durations; skipped only where a module of the stack is not installed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_pipeline import FakeWorld
+
+for _mod in ("nova.control", "nova.estimation", "nova.perception", "nova.detection", "nova.depth"):
+    pytest.importorskip(_mod)
+
+from nova.sim.runner import run_mission  # noqa: E402
+
+FOLLOW_S = 10.0
+
+
+def _locked_after(r, t0):
+    sel = r.log["t"] >= t0
+    return float(np.mean(r.log["locked"][sel]))
+
+
+@pytest.mark.parametrize("name", ["urban-maze", "forest-trail", "building-transition", "elevated-tracking"])
+def test_mission_takes_off_acquires_and_follows(name):
+    world_mod = pytest.importorskip("nova.sim.world")
+    world = world_mod.make_world(name, seed=0, render=False)
+    r = run_mission(world, seed=0, duration_s=2.0 + FOLLOW_S)
+    m = r.metrics
+    log = r.log
+    acquired = [f["t"] for f in r.frames if f["reason"] == "acquired"]
+    assert acquired and acquired[0] < 1.0, "target not acquired within 1 s"
+    ground = log["p_W"][0, 2]
+    assert log["p_W"][:, 2].max() > ground + 1.0, "did not take off"
+    assert m["collisions"] == 0
+    assert m["identity_switches"] == 0
+    assert _locked_after(r, acquired[0]) > 0.95
+    assert m["detection_rate"] > 0.85
+    # Following: after the approach the horizontal distance stays near d_safe.
+    late = log["t"] > 6.0
+    d = np.linalg.norm((log["p_W"] - log["target_p_W"])[late, :2], axis=1)
+    assert d.min() > world.d_safe_m - 1.5 and d.max() < world.d_safe_m + 6.0
+
+
+def test_full_stack_is_deterministic():
+    a = run_mission(FakeWorld(speed=3.0), seed=5, duration_s=3.0)
+    b = run_mission(FakeWorld(speed=3.0), seed=5, duration_s=3.0)
+    assert np.array_equal(a.log["p_W"], b.log["p_W"])
+    assert np.array_equal(a.log["thrust_N"], b.log["thrust_N"])
+    assert [f["box"] for f in a.frames] == [f["box"] for f in b.frames]
+
+
+def test_target_stops_and_drone_holds_d_safe():
+    world = FakeWorld(speed=4.0, stop_at=5.0, accel_time=1.5)
+    r = run_mission(world, seed=0, duration_s=14.0)
+    log = r.log
+    late = log["t"] > 11.0
+    rel = (log["p_W"] - log["target_p_W"])[late]
+    d = np.linalg.norm(rel[:, :2], axis=1)
+    assert np.all(np.abs(d - world.d_safe_m) < 0.5), (d.min(), d.max())
+    assert np.all(np.linalg.norm(log["v_W"][late], axis=1) < 0.5)
+    assert r.metrics["collisions"] == 0
+    assert r.metrics["distance_m_min"] > world.d_safe_m - 1.0
+
+
+def test_pole_between_drone_and_target_keeps_clearance():
+    """A 0.3 m pole on the straight line from the drone to its goal behind the moving target."""
+    world = FakeWorld(speed=3.0, cylinders=[(-2.0, 0.0, 0.3)], start_gap=9.0)
+    r = run_mission(world, seed=0, duration_s=9.0)
+    clear = r.log["clearance"]
+    assert r.metrics["collisions"] == 0
+    # The drone passed the pole (it is behind the target now) …
+    assert r.log["p_W"][-1, 0] > -2.0 + 1.0
+    # … keeping clear of it.
+    assert r.metrics["min_clearance_m"] > 0.1, r.metrics["min_clearance_m"]
+    assert np.nanmin(clear) == pytest.approx(r.metrics["min_clearance_m"], abs=1e-9)
+    assert math.isfinite(r.metrics["distance_m_mean"])
