@@ -259,7 +259,13 @@ class Pipeline:
             self._update_ground(report.chosen.box, report.depth_m, q_TB, report.p_T_measured)
         if self.acquired:
             p_T, v_T, q_est, _ = self.estimator.state()
-            pts = self.kernels.obstacle_points(depth, self._v_C(v_T, q_est), p_T, q_est)
+            # TTC needs the closing speed on static obstacles, which a target-centric filter does not know (v_T is
+            # relative to the target, ≈ 0 while following). Below min_speed the selector ranks by depth; pass an
+            # exact zero then, so the nearest points in the corridor always constrain the NMPC.
+            v_C = self._v_C(v_T, q_est)
+            if float(np.linalg.norm(v_C)) < self.config.perception.obstacles.min_speed_mps:
+                v_C = np.zeros(3)
+            pts = self.kernels.obstacle_points(depth, v_C, p_T, q_est)
             if self.ground_z_T is not None and self.settings.ground_margin_m is not None and len(pts):
                 pts = pts[pts[:, 2] > self.ground_z_T + self.settings.ground_margin_m]
             self.obstacles_T = pts

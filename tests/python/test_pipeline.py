@@ -49,7 +49,7 @@ class FakeWorld:
     def __init__(self, speed=2.0, stop_at=None, decoys=(), cylinders=(), start_gap=8.0, accel_time=2.0):
         self.speed, self.stop_at, self.accel_time = speed, stop_at, accel_time
         self.decoys = [np.asarray(d, dtype=float) for d in decoys]  # fixed W positions of decoy centres
-        self.cylinders = [tuple(c) for c in cylinders]  # (x, y, r)
+        self.cylinders = [tuple(c) if len(c) == 4 else (*c, 4.0) for c in cylinders]  # (x, y, r, height)
         self.start_gap = start_gap
         self.render_stats = {"frames": 0}
         cam, ext = CFG.camera, CFG.extrinsics
@@ -85,10 +85,14 @@ class FakeWorld:
     def clearance(self, p_W):
         if not self.cylinders:
             return 100.0
-        return min(math.hypot(p_W[0] - x, p_W[1] - y) - r for x, y, r in self.cylinders)
+        out = []
+        for x, y, r, h in self.cylinders:
+            radial = math.hypot(p_W[0] - x, p_W[1] - y) - r
+            out.append(radial if p_W[2] <= h else math.hypot(max(radial, 0.0), p_W[2] - h))
+        return min(out)
 
     def plot_obstacles(self, ax):
-        for x, y, r in self.cylinders:
+        for x, y, r, _ in self.cylinders:
             ax.add_patch(__import__("matplotlib").patches.Circle((x, y), r, color="grey"))
 
     def _paint(self, depth, seg, centre_W, label, p_WB, R_WB):
@@ -119,14 +123,14 @@ class FakeWorld:
                                  np.ones_like(u)], axis=-1).reshape(-1, 3)
         return self._dC
 
-    def _cast_cylinders(self, depth, p_WB, R_WB, height=4.0):
-        """z-depth of vertical cylinders (x, y, r), 0 ≤ z ≤ height, by ray casting."""
+    def _cast_cylinders(self, depth, p_WB, R_WB):
+        """z-depth of vertical cylinders (x, y, r, height) standing on z = 0, by ray casting (side surface)."""
         R_WC = R_WB @ self.R_BC
         o = p_WB + R_WB @ self.t_BC
         d = self._rays_C() @ R_WC.T  # (N, 3) W directions with unit optical-axis component
         best = np.full(len(d), np.inf)
         a = d[:, 0] ** 2 + d[:, 1] ** 2
-        for cx, cy, r in self.cylinders:
+        for cx, cy, r, height in self.cylinders:
             ox, oy = o[0] - cx, o[1] - cy
             b = 2 * (ox * d[:, 0] + oy * d[:, 1])
             c = ox * ox + oy * oy - r * r

@@ -49,26 +49,16 @@ def test_mixer_matches_the_nmpc_layout():
 
 
 def test_model_derivative_against_native_dynamics():
-    control = pytest.importorskip("nova._core.control")
-    if not hasattr(control, "quadrotor_dynamics"):
-        pytest.skip("nova._core.control has no quadrotor_dynamics")
+    control = pytest.importorskip("nova.control")
+    params = control.quadrotor_params_from_config(CFG)
     rng = np.random.default_rng(3)
     for _ in range(20):
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
         x = np.concatenate([rng.normal(size=6), q, rng.normal(size=3)])
         u = rng.uniform(VEH.u_min, VEH.u_max, 4)
-        native = np.asarray(_native_dynamics(control, x, u))
+        native = np.asarray(control.quadrotor_dynamics(x, u, params))
         assert np.allclose(model_derivative(x, u, VEH), native, atol=1e-9)
-
-
-def _native_dynamics(control, x, u):
-    try:
-        return control.quadrotor_dynamics(x, u)
-    except TypeError:
-        from nova.control import params_from_config  # type: ignore[import-not-found]
-
-        return control.quadrotor_dynamics(x, u, params_from_config(CFG))
 
 
 def test_plant_matches_model_without_extras():

@@ -94,7 +94,8 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     """(world, config) for a mission. The elevated mission (6 m above the target at d_safe 8 m) puts the target
     37° below the horizon, outside the forward camera's ±29° vertical field of view, so it flies with the camera
     tilted down by :func:`camera_tilt_deg` (18.4°) about the body y axis; the tilt goes into both the world's camera
-    and the stack's extrinsics. Other missions keep the configured extrinsics."""
+    and the stack's extrinsics. Its reference ramp is stretched to offset / (2 m/s) = 3 s. Other missions keep the
+    configured extrinsics and ramp."""
     from nova.sim.world import make_world
 
     config = config or NovaConfig()
@@ -112,6 +113,9 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     n = math.sqrt(sum(c * c for c in q_BC))
     data = config.model_dump(mode="json")
     data["extrinsics"]["q_BC"] = [c / n for c in q_BC]
+    # A 6 m climb ramped over the default 1 s overshoots and drops the target out of the view: ramp at ≈ 2 m/s.
+    data["control"]["reference"]["ramp_s"] = max(float(data["control"]["reference"]["ramp_s"]),
+                                                 world.vertical_offset_m / 2.0)
     config = NovaConfig.from_dict(data)
     world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
     return world, config
