@@ -463,6 +463,11 @@ class NativeKernels:
         return tuple(int(c) for c in self._zoom.window())  # type: ignore[return-value]
 
     def zoom_update(self, box: Optional[Box]) -> None:
+        if box is None and self._zoom.full_frame:
+            # Already searching the full frame: keep it there without counting misses (grow_factor ** misses
+            # overflows after ~1750 consecutive misses).
+            self._zoom.reset()
+            return
         self._zoom.update(box)
 
     def complete_depth(self, depth_m: np.ndarray, rel: Optional[np.ndarray]) -> np.ndarray:

@@ -6,8 +6,8 @@ Ground truth is used here only; the autonomy stack never sees it. Definitions (d
   pitch: |pitch| (ZYX) of q_WB (deg); distance: horizontal drone–target distance (m, the quantity d_safe bounds).
   Speed, effort, pitch and distance are taken from the first target lock on (``metrics_start="acquisition"``).
 * detection_rate: camera frames after the first lock whose accepted detection is the true target, over all those
-  frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2, from the segmentation at the
-  box centre; 0 = an occluder covers it, not counted) of the accepted detection.
+  frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2: the labelled object whose
+  segmentation box overlaps the detection best; 0 = no labelled pixel in the box, not counted) of the accepted detection.
 * collisions: entries into contact (clearance − drone radius < 0); min_clearance_m: the smallest clearance − radius.
 * lost_target_s: time after the first lock during which the estimate was stale (no accepted update for
   ``stale_after_s``).

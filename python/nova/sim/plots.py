@@ -77,8 +77,8 @@ def write_plots(result: Any, out_dir: Path) -> list:
 
     fig, ax = plt.subplots(figsize=(8, 3))
     ft = np.array([f["t"] for f in result.frames]) if result.frames else np.zeros(0)
-    acc = np.array([1.0 if (f["accepted"] and f["identity"] in (1, None)) else 0.0 for f in result.frames])
-    decoy = np.array([1.0 if (f["accepted"] and f["identity"] not in (1, None)) else 0.0 for f in result.frames])
+    acc = np.array([1.0 if (f["accepted"] and f["identity"] in (0, 1, None)) else 0.0 for f in result.frames])
+    decoy = np.array([1.0 if (f["accepted"] and (f["identity"] or 0) >= 2) else 0.0 for f in result.frames])
     if ft.size:
         ax.plot(ft, acc, ".", ms=2, label="target detected + accepted")
         if decoy.any():

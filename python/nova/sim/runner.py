@@ -64,23 +64,36 @@ class MissionResult:
 
 
 def frame_identity(frame: Any, box: Any) -> Optional[int]:
-    """Ground-truth identity of a detection (metrics only): the most frequent non-zero segmentation label in the
-    central half of the box (1 = the target, 2.. = decoys), None when there is none."""
+    """Ground-truth identity of a detection (metrics only): the labelled object (1 = the target, 2.. = decoys) whose
+    segmentation bounding box overlaps the detection box best (IoU, so an overlapping decoy behind the target does
+    not steal it); 0 when no labelled pixel lies in the box (an occluder), None without ground truth."""
     truth = getattr(frame, "sim_truth", None)
     if truth is None or box is None:
         return None
     seg = truth.seg
     h, w = seg.shape
-    cx, cy, bw, bh = box
-    x0, x1 = int(max(0, cx - bw / 4)), int(min(w, cx + bw / 4 + 1))
-    y0, y1 = int(max(0, cy - bh / 4)), int(min(h, cy + bh / 4 + 1))
+    cx, cy, bw, bh = (float(c) for c in box)
+    bx0, bx1, by0, by1 = cx - bw / 2, cx + bw / 2, cy - bh / 2, cy + bh / 2
+    x0, x1 = int(max(0, bx0)), int(min(w, bx1 + 1))
+    y0, y1 = int(max(0, by0)), int(min(h, by1 + 1))
     if x1 <= x0 or y1 <= y0:
         return None
-    labels = seg[y0:y1, x0:x1].ravel()
+    labels = np.unique(seg[y0:y1, x0:x1])
     labels = labels[labels > 0]
     if labels.size == 0:
         return 0
-    return int(np.bincount(labels).argmax())
+    best, best_iou = 0, -1.0
+    for lab in labels:
+        ys, xs = np.nonzero(seg == lab)
+        lx0, lx1, ly0, ly1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+        iw = max(0.0, min(bx1, lx1) - max(bx0, lx0))
+        ih = max(0.0, min(by1, ly1) - max(by0, ly0))
+        inter = iw * ih
+        union = bw * bh + (lx1 - lx0) * (ly1 - ly0) - inter
+        iou = inter / union if union > 0 else 0.0
+        if iou > best_iou:
+            best, best_iou = int(lab), iou
+    return best
 
 
 def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
