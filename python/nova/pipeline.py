@@ -72,6 +72,8 @@ class PipelineSettings:
     """Vertical-speed damping in the hold behaviour (1/s)."""
     hold_attitude_gain: float = 4.0
     """Level-attitude gain in the hold behaviour (rad/s per rad)."""
+    min_box_size_m: Tuple[float, float] = (0.15, 0.3)
+    """Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target (m)."""
     ground_margin_m: Optional[float] = 0.5
     """Obstacle points lower than this above the ground estimate are ground, not obstacles (m); None: keep all."""
 
@@ -211,9 +213,13 @@ class Pipeline:
             report.reason = "no attitude yet"
             return report
         candidates = []
+        cam = self.config.camera
+        wmin, hmin = self.settings.min_box_size_m
         for d in dets:
             z = self.kernels.target_depth(frame.depth_m, depth, d.box)
             if z is None:
+                continue
+            if d.box[2] * z / cam.fx < wmin or d.box[3] * z / cam.fy < hmin:
                 continue
             candidates.append((d, z, self.measured_p_T(d.box, z, q_TB)))
         if dets and not candidates:
