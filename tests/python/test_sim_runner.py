@@ -107,3 +107,14 @@ def test_markdown_table_rows():
 def test_duration_must_be_positive():
     with pytest.raises(ValueError, match="duration"):
         _run(duration=0.0)
+
+
+def test_cli_parses_and_rejects_bad_arguments(capsys):
+    from nova.cli import build_parser, main
+
+    args = build_parser().parse_args(["sim", "--scenario", "urban-maze", "--fast", "--seed", "3", "--camera-hz", "60"])
+    assert args.scenario == "urban-maze" and args.fast and args.seed == 3 and args.camera_hz == 60.0
+    assert main(["sim", "--scenario", "urban-maze", "--duration", "-1"]) == 2
+    assert "--duration must be > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["sim", "--scenario", "urban-maze", "--all"])

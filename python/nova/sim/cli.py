@@ -55,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
     sim = SimConfig(rates=RatesConfig(camera_hz=float(args.camera_hz), control_hz=float(args.control_hz)),
                     perception_latency_s=float(args.latency), render=not args.fast,
                     tuned_ukf_noise=not args.seed_ukf_noise)
+    for module in ("nova.perception", "nova.estimation", "nova.control", "nova.detection", "nova.depth"):
+        try:
+            __import__(module)
+        except ImportError as exc:
+            raise ValueError(f"nova sim needs {module}, which is not installed or not built ({exc})") from None
     names = list(SCENARIOS) if args.all else [args.scenario]
     out = Path(args.out)
     rows = []
