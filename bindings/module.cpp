@@ -3,6 +3,7 @@
 namespace py = pybind11;
 
 void bind_geometry(py::module_& m);
+void bind_perception(py::module_& m);
 void bind_estimation(py::module_& m);
 void bind_control(py::module_& m);
 
@@ -13,6 +14,8 @@ PYBIND11_MODULE(_core, m) {
 #endif
   auto geometry = m.def_submodule("geometry", "Frames, quaternions ([w, x, y, z], Hamilton) and the pinhole camera.");
   bind_geometry(geometry);
+  auto perception = m.def_submodule("perception", "Perception kernels: histogram target depth, depth completion, TTC obstacle points.");
+  bind_perception(perception);
   auto estimation = m.def_submodule("estimation", "Target-centric error-state UKF (IMU + vision + attitude).");
   bind_estimation(estimation);
   auto control = m.def_submodule("control", "Quadrotor model, reference generation and the SQP-RTI NMPC with HOCBFs.");
