@@ -6,6 +6,7 @@ void bind_geometry(py::module_& m);
 void bind_perception(py::module_& m);
 void bind_estimation(py::module_& m);
 void bind_control(py::module_& m);
+void bind_sim(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).";
@@ -20,4 +21,6 @@ PYBIND11_MODULE(_core, m) {
   bind_estimation(estimation);
   auto control = m.def_submodule("control", "Quadrotor model, reference generation and the SQP-RTI NMPC with HOCBFs.");
   bind_control(control);
+  auto sim = m.def_submodule("sim", "Simulator geometry: analytic ray casting and exact clearance.");
+  bind_sim(sim);
 }

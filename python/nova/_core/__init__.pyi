@@ -6,5 +6,6 @@ from . import geometry
 from . import perception
 from . import estimation
 from . import control
-__all__: list[str] = ['control', 'estimation', 'geometry', 'perception']
+from . import sim
+__all__: list[str] = ['control', 'estimation', 'geometry', 'perception', 'sim']
 __version__: str = '0.1.0'
