@@ -102,16 +102,26 @@ std::ptrdiff_t apply_polynomial(const float* __restrict R, float* __restrict out
   const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
   const float lof = static_cast<float>(lo), hif = static_cast<float>(hi);
   constexpr double kMax = std::numeric_limits<double>::max();
-  std::int32_t completed = 0;  // n ≤ 2^31 (the binding rejects larger maps)
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const double r = R[i];
     const double disp = (a * r + b) * r + c;
-    const bool ok = disp > 0.0 && disp <= kMax;  // NaN and ±inf fail
+    const bool ok = (disp > 0.0) & (disp <= kMax);  // NaN and ±inf fail
     float dcom = fBf / (static_cast<float>(disp) + epsf);  // float: the output is float32 anyway
-    dcom = dcom < lof ? lof : dcom;
-    dcom = dcom > hif ? hif : dcom;
+    dcom = std::max(dcom, lof);
+    dcom = std::min(dcom, hif);
     out[i] = ok ? dcom : 0.0f;
-    completed += ok ? 1 : 0;
+  }
+  // Counting in the loop above would stop it vectorising (an int32 sum beside double lanes). With lo > 0 a
+  // completed pixel is ≥ lo > 0 and a rejected one is 0, so counting non-zero outputs is exact; lo = 0 recounts.
+  std::int32_t completed = 0;  // n ≤ 2^31 (the binding rejects larger maps)
+  if (lof > 0.0f) {
+    for (std::ptrdiff_t i = 0; i < n; ++i) completed += out[i] != 0.0f ? 1 : 0;
+  } else {
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+      const double r = R[i];
+      const double disp = (a * r + b) * r + c;
+      completed += (disp > 0.0 && disp <= kMax) ? 1 : 0;
+    }
   }
   return completed;
 }

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstddef>
+#include <limits>
 
 namespace nova {
 namespace perception {
@@ -34,6 +35,22 @@ struct MutableImageView {
 inline bool depth_in_range(float d, double min_m, double max_m) {
   return d > 0.0f && d >= min_m && d <= max_m;  // NaN fails every comparison; +inf fails d <= max_m
 }
+
+/// The same test on float bounds, for vectorised loops: `depth_in_range(d, min_m, max_m)` equals
+/// `d > 0 && d >= lo && d <= hi` for every float d with lo the least float ≥ min_m and hi the greatest finite float
+/// ≤ max_m (a float-vs-double comparison is exact, so rounding the bounds inward loses nothing).
+struct FloatDepthRange {
+  float lo, hi;
+  FloatDepthRange(double min_m, double max_m) {
+    constexpr float kInf = std::numeric_limits<float>::infinity();
+    lo = static_cast<float>(min_m);
+    if (static_cast<double>(lo) < min_m) lo = std::nextafter(lo, kInf);
+    hi = static_cast<float>(max_m);
+    if (static_cast<double>(hi) > max_m) hi = std::nextafter(hi, -kInf);
+    if (hi > std::numeric_limits<float>::max()) hi = std::numeric_limits<float>::max();  // +inf is never in range
+  }
+  bool operator()(float d) const { return d > 0.0f && d >= lo && d <= hi; }
+};
 
 /// Axis-aligned box in pixels, centre format: centre (cx, cy), size (w, h).
 struct PixelBox {
