@@ -47,6 +47,25 @@ HistogramDepthEstimator::HistogramDepthEstimator(const HistogramSettings& settin
   sums_.assign(counts_.size(), 0.0);
 }
 
+namespace {
+
+/// idx[j] = the bin of px[j] (⌊(d − lo) / bin⌋ in double, capped at `last`), or `trash` for an invalid depth. Three
+/// branch-free loops of one lane width each, because GCC does not vectorise the fused form (float → double → int
+/// with selects).
+void bin_indices(const float* __restrict px, float* __restrict clamped, int* __restrict valid, int* __restrict idx,
+                 int len, float lof, float hif, double lo, double inv_bin, int last, int trash) {
+  for (int j = 0; j < len; ++j) {
+    const float d = px[j];
+    const bool ok = (d > 0.0f) & (d >= lof) & (d <= hif);
+    clamped[j] = ok ? d : lof;
+    valid[j] = ok;
+  }
+  for (int j = 0; j < len; ++j) idx[j] = static_cast<int>((static_cast<double>(clamped[j]) - lo) * inv_bin);
+  for (int j = 0; j < len; ++j) idx[j] = valid[j] ? std::min(idx[j], last) : trash;
+}
+
+}  // namespace
+
 DepthEstimate HistogramDepthEstimator::estimate(const ImageView& depth, const PixelBox& box) {
   DepthEstimate out;
   const PixelRect r = box_pixels(box, depth.width, depth.height);
@@ -60,23 +79,34 @@ DepthEstimate HistogramDepthEstimator::estimate(const ImageView& depth, const Pi
   std::fill(counts_.begin(), counts_.end(), 0);
   std::fill(sums_.begin(), sums_.end(), 0.0);
   // kLanes interleaved histograms (plus a trash bin each for invalid pixels) break the store-to-load dependency
-  // of consecutive pixels hitting the same bin; the pass is branch-free.
+  // of consecutive pixels hitting the same bin. Each row goes in chunks: a branch-free, vectorised pass computes
+  // the bin indices, then a scalar pass scatters them.
   const int stride = bins_ + 1;
   int* counts = counts_.data();
   double* sums = sums_.data();
-  auto add = [&](int lane, float d) {
-    const bool ok = depth_in_range(d, lo, hi);
-    const double dd = ok ? static_cast<double>(d) : lo;
-    const int k = ok ? std::min(static_cast<int>((dd - lo) * inv_bin), last) : bins_;
-    ++counts[lane * stride + k];
-    sums[lane * stride + k] += dd;
-  };
+  const FloatDepthRange in_range(lo, hi);
+  const float lof = in_range.lo, hif = in_range.hi;
+  constexpr int kChunk = 256;
+  int idx[kChunk], valid[kChunk];
+  float clamped[kChunk];
   for (int y = r.y0; y < r.y1; ++y) {
     const float* row = depth.row(y);
-    int x = r.x0;
-    for (; x + kLanes <= r.x1; x += kLanes)
-      for (int j = 0; j < kLanes; ++j) add(j, row[x + j]);
-    for (; x < r.x1; ++x) add(0, row[x]);
+    for (int x0 = r.x0; x0 < r.x1; x0 += kChunk) {
+      const int len = std::min(kChunk, r.x1 - x0);
+      const float* px = row + x0;
+      bin_indices(px, clamped, valid, idx, len, lof, hif, lo, inv_bin, last, bins_);
+      int j = 0;
+      for (; j + kLanes <= len; j += kLanes)
+        for (int l = 0; l < kLanes; ++l) {
+          const int k = l * stride + idx[j + l];
+          ++counts[k];
+          sums[k] += px[j + l];  // the trash bins' sums are never read
+        }
+      for (; j < len; ++j) {
+        ++counts[idx[j]];
+        sums[idx[j]] += px[j];
+      }
+    }
   }
   for (int j = 1; j < kLanes; ++j)
     for (int k = 0; k < stride; ++k) {
