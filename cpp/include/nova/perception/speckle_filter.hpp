@@ -1,9 +1,7 @@
 #pragma once
 /// Speckle (small blob) filter for stereo depth, after OpenCV's filterSpeckles: 4-connected regions whose
 /// neighbouring depths differ by at most `max_diff_m` form blobs; blobs of at most `max_px` pixels are removed.
-/// Implemented as one-pass run-based union-find labelling (no flood fill, no per-pixel search): each row is cut into
-/// runs of joined pixels (branch-free join masks first), a run unions with the runs above it, and only the runs of
-/// small blobs are rewritten at the end; two rows of labels are kept, not a label image.
+/// Implemented as one-pass union-find connected-component labelling (no flood fill, no per-pixel search).
 
 #include <cstdint>
 #include <vector>
@@ -35,10 +33,7 @@ class SpeckleFilter {
   int apply(const ImageView& depth, double min_depth_m, double max_depth_m);
 
   /// After `apply`: pixel p (row-major index) is valid and not a speckle.
-  bool kept(std::ptrdiff_t p) const { return state_[p] == kKept; }
-
-  /// After `apply`: the SpeckleLabel of each pixel (row-major, size of the last image).
-  const std::uint8_t* labels() const { return state_.data(); }
+  bool kept(std::ptrdiff_t p) const { return keep_[labels_[p] + 1] != 0; }
 
   /// After `apply`: one SpeckleLabel per pixel into `out` (size of the last image).
   void write_labels(std::uint8_t* out) const;
@@ -50,17 +45,10 @@ class SpeckleFilter {
 
   SpeckleSettings settings_;
   std::ptrdiff_t n_ = 0;
-  int width_ = 0;
-  /// A run: pixels [start, start + len) of one row joined left to right, provisional label `label`.
-  struct Run {
-    std::int32_t start, len, label;
-  };
-  std::vector<std::uint8_t> state_;   ///< SpeckleLabel per pixel
-  std::vector<std::uint8_t> join_;    ///< per column of the current row: bit 0 joined left, bit 1 joined up
-  std::vector<std::int32_t> rows_;    ///< provisional label per column of the previous and current row, −1 none
-  std::vector<Run> runs_;             ///< every run of the image, in scan order
+  std::vector<std::int32_t> labels_;  ///< provisional blob label per pixel, −1 invalid
   std::vector<std::int32_t> parent_;  ///< union-find forest over provisional labels, parent ≤ label
   std::vector<std::int32_t> count_;   ///< pixels per provisional label, then per root
+  std::vector<std::uint8_t> keep_;    ///< per label + 1: its blob is larger than max_px (keep_[0]: invalid, 0)
 };
 
 }  // namespace perception
