@@ -49,7 +49,7 @@ class NmpcConfig(Section):
     v_max: float = Field(25.0, gt=0, le=200, description="velocity box (m/s)")
     omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
     cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
-    cbf_radius_m: float = Field(1.0, ge=0, le=50, description="Q_max = max(Q_x, Q_y): clearance kept from points (m)")
+    cbf_radius_m: float = Field(1.0, ge=0, le=50, description="CBF radius Q_max kept from obstacle points (m); the seed uses max(Q_x, Q_y) = 0.4 m, the default adds a margin")
     slack_weight: float = Field(100.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
     state_bound_weight: float = Field(1e4, gt=0, le=1e8, description="L1 penalty on velocity/rate box violations")
     u_ref: Literal["hover", "zero"] = Field("zero", description="ū: the seed's 0 (default) or the hover input")
