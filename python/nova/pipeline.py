@@ -64,6 +64,9 @@ class PipelineSettings:
     """The gate grows by this much per second without an accepted measurement (m/s)."""
     gate_max_m: float = 8.0
     """Largest association gate (m)."""
+    gate_stale_m: float = 15.0
+    """Association gate once the estimate is stale (m), centred on the last accepted position instead of the
+    drifting prediction: the hovering drone falls behind the target by up to its speed × the time lost."""
     seed_frames: int = 2
     """Consecutive consistent full-frame detections needed to acquire the target."""
     seed_consistency_m: float = 1.5
@@ -72,6 +75,13 @@ class PipelineSettings:
     """Vertical-speed damping in the hold behaviour (1/s)."""
     hold_attitude_gain: float = 4.0
     """Level-attitude gain in the hold behaviour (rad/s per rad)."""
+    hold_thrust_band: float = 0.1
+    """The hold's vertical-speed damping changes the thrust by at most this fraction of hover thrust."""
+    hold_yaw_to_last_bearing: bool = True
+    """In the hold behaviour, yaw toward the target's bearing at the last accepted measurement (the camera keeps
+    looking where the target went out of view) instead of keeping the current yaw."""
+    hold_max_yaw_rate: float = 1.5
+    """Largest yaw rate commanded by the hold behaviour (rad/s)."""
     min_box_size_m: Tuple[float, float] = (0.15, 0.3)
     """Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target (m)."""
     ground_margin_m: Optional[float] = 0.5
@@ -171,6 +181,7 @@ class Pipeline:
         self.t_acquired: Optional[float] = None
         self.t_last_update: Optional[float] = None
         self.last_box: Optional[Box] = None
+        self.p_T_last_update: Optional[np.ndarray] = None
         self.obstacles_T = np.zeros((0, 3))
         self.ground_z_T: Optional[float] = None
         self._seed: List[np.ndarray] = []
@@ -245,6 +256,7 @@ class Pipeline:
                     self.t_acquired = frame.t
                     self.t_last_update = frame.t
                     self.last_box = d.box
+                    self.p_T_last_update = np.array(p_T, dtype=float)
                     self.kernels.zoom_update(d.box)
                     report.accepted = True
                     report.reason = "acquired"
@@ -254,6 +266,7 @@ class Pipeline:
                     self.counters["accepted"] += 1
                     self.t_last_update = frame.t if self.t_last_update is None else max(self.t_last_update, frame.t)
                     self.last_box = d.box
+                    self.p_T_last_update = np.array(self.estimator.state()[0], dtype=float)
                     self.kernels.zoom_update(d.box)
                     report.accepted = True
                     report.reason = "updated"
@@ -306,16 +319,28 @@ class Pipeline:
                        armed=True, mode="track", nmpc_status=status, solve_us=float(out.get("solve_us", 0.0)))
 
     def _hold(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str) -> Command:
-        """Level attitude with the current yaw, hover thrust with vertical-speed damping."""
+        """Level attitude, hover thrust with vertical-speed damping; yaw toward the target's bearing at the last
+        accepted measurement (ψ = atan2(−p_y, −p_x) of that p_T), not the UKF's prediction, which drifts without
+        vision (its velocity is unobserved then)."""
         veh = self.config.control.vehicle
         hover_N = veh.mass_kg * GRAVITY_MPS2
         max_N = 4 * veh.k_tau * veh.u_max ** 2
         q = q_TB if self._q_TB_fc is None else self._q_TB_fc
         tilt_cos = max(0.5, _R(q)[2, 2])
         thrust = veh.mass_kg * (GRAVITY_MPS2 - self.settings.hold_vz_gain * v_T[2]) / tilt_cos
+        # Without vision the UKF's vertical velocity is unobserved and drifts (up to tens of m/s in long losses):
+        # the damping may change the thrust by at most ±hold_thrust_band of hover, never drive a runaway climb.
+        band = self.settings.hold_thrust_band
+        thrust = float(np.clip(thrust, (1 - band) * hover_N / tilt_cos, (1 + band) * hover_N / tilt_cos))
         thrust = float(np.clip(thrust, 0.2 * hover_N, max_N))
         # Level attitude, keep yaw: rates = k · rotation vector (in B) from q to the yaw-only q_des.
-        q_des = np.array([math.cos(_yaw(q) / 2), 0.0, 0.0, math.sin(_yaw(q) / 2)])
+        psi = _yaw(q)
+        p = self.p_T_last_update
+        if self.settings.hold_yaw_to_last_bearing and mode == "hold" and p is not None and math.hypot(p[0], p[1]) > 0.5:
+            k = self.settings.hold_attitude_gain
+            err = math.remainder(math.atan2(-p[1], -p[0]) - psi, 2 * math.pi)
+            psi += float(np.clip(err, -self.settings.hold_max_yaw_rate / k, self.settings.hold_max_yaw_rate / k))
+        q_des = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
         rates = self.settings.hold_attitude_gain * _rotvec_between(q, q_des)
         self._last_mode = mode
         return Command(t, thrust, thrust / max_N, rates, armed=True, mode=mode)
@@ -388,8 +413,13 @@ class Pipeline:
             return None
         if not self.acquired:
             return max(candidates, key=lambda c: c[0].confidence)
+        # Once stale, the UKF's prediction has integrated an unobserved velocity for > stale_after_s and drifts
+        # (metres per second); the last accepted relative position is the better reference to re-acquire around.
         p_pred = self.estimator.state()[0]
         gate = self._gate_m(t)
+        if self.is_stale(t) and self.p_T_last_update is not None:
+            p_pred = self.p_T_last_update
+            gate = self.settings.gate_stale_m
         best, best_d = None, math.inf
         for c in candidates:
             dist = float(np.linalg.norm(c[2] - p_pred))

@@ -379,7 +379,11 @@ def test_stale_estimate_holds_level():
     cmd = pl.control(0.0 + CFG.estimation.ukf.stale_after_s + 0.1)
     assert cmd.mode == "hold" and cmd.armed
     assert cmd.body_rates[0] < 0  # rolls back to level
-    assert abs(cmd.body_rates[2]) < 1e-9  # keeps yaw
+    # Yaws toward the target's last accepted bearing (straight ahead here: at most a few mrad of roll coupling);
+    # with that disabled it keeps its yaw exactly.
+    assert abs(cmd.body_rates[2]) < 0.05
+    pl.settings = PipelineSettings(seed_frames=1, hold_yaw_to_last_bearing=False)
+    assert abs(pl.control(0.0 + CFG.estimation.ukf.stale_after_s + 0.1).body_rates[2]) < 1e-9
     hover = CFG.control.vehicle.mass_kg * 9.81
     assert hover < cmd.thrust_N < 1.2 * hover  # tilt-compensated hover thrust
 
@@ -388,3 +392,59 @@ def test_rotvec_between_double_cover():
     q = np.array([math.cos(0.2), 0, 0, math.sin(0.2)])
     assert np.allclose(_rotvec_between(q, -q), 0.0)
     assert np.allclose(_rotvec_between(np.array([1.0, 0, 0, 0]), q), [0, 0, 0.4])
+
+
+def _acquired_then_stale(p_W, yaw=0.0):
+    world = FakeWorld()
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(seed_frames=1))
+    frame, q = _frame_from(world, 0.0, p_W, yaw)
+    pl.on_attitude(0.0, q)
+    pl.on_frame(frame)
+    assert pl.acquired and pl.p_T_last_update is not None
+    return world, pl, q, CFG.estimation.ukf.stale_after_s + 0.1
+
+
+def test_hold_yaws_toward_last_accepted_bearing_with_bounded_rate():
+    # Target at the origin, drone 8 m behind and 4 m to the right: bearing +26.6°.
+    _, pl, q, t_stale = _acquired_then_stale(np.array([-8.0, -4.0, 1.0]))
+    # The estimate's prediction drifts away while blind; the hold must not follow it.
+    pl.estimator.p = pl.estimator.p + np.array([0.0, 30.0, 0.0])
+    pl.on_attitude(t_stale, np.array([math.cos(-0.35), 0, 0, math.sin(-0.35)]))  # now yawed −40°
+    cmd = pl.control(t_stale)
+    assert cmd.mode == "hold"
+    assert cmd.body_rates[2] == pytest.approx(pl.settings.hold_max_yaw_rate)  # turn left, rate-limited
+    # Facing the last accepted bearing: (almost) no yaw rate, still level.
+    bearing = math.atan2(4.0, 8.0)
+    pl.on_attitude(t_stale, np.array([math.cos(bearing / 2), 0, 0, math.sin(bearing / 2)]))
+    cmd = pl.control(t_stale)
+    assert abs(cmd.body_rates[2]) < 0.05 and np.allclose(cmd.body_rates[:2], 0.0, atol=1e-9)
+
+
+def test_hold_thrust_is_bounded_when_the_velocity_estimate_diverges():
+    _, pl, q, t_stale = _acquired_then_stale(np.array([-8.0, 0.0, 1.0]))
+    hover = CFG.control.vehicle.mass_kg * 9.81
+    band = pl.settings.hold_thrust_band
+    for vz in (-40.0, 40.0):
+        pl.estimator.v = np.array([0.0, 0.0, vz])
+        cmd = pl.control(t_stale)
+        assert cmd.mode == "hold"
+        assert (1 - band) * hover - 1e-6 <= cmd.thrust_N <= (1 + band) * hover + 1e-6
+    pl.estimator.v = np.array([0.0, 0.0, 0.2])
+    assert pl.control(t_stale).thrust_N < hover  # damping still acts inside the band
+
+
+def test_stale_track_reacquires_around_the_last_accepted_position():
+    world, pl, q, t_stale = _acquired_then_stale(np.array([-8.0, 0.0, 1.0]))
+    p_last = pl.p_T_last_update.copy()
+    # Blind for > stale_after_s; meanwhile the prediction drifted 20 m (unobserved velocity).
+    pl.estimator.p = pl.estimator.p + np.array([0.0, 20.0, 0.0])
+    assert pl.is_stale(t_stale)
+    # The target is 3 m further away than when it was lost: far outside the gate around the drifted prediction,
+    # inside the stale gate around the last accepted position.
+    rep = pl.on_frame(world.observe(t_stale, np.array([-11.0, 0.0, 1.0]), q))
+    assert rep.accepted and rep.reason == "updated"
+    assert np.linalg.norm(rep.p_T_measured - p_last) < pl.settings.gate_stale_m
+    # A fresh track still gates against the prediction: the same drift gates a detection out.
+    pl.estimator.p = pl.estimator.p + np.array([0.0, 20.0, 0.0])
+    rep = pl.on_frame(world.observe(t_stale + 0.033, np.array([-11.0, 0.0, 1.0]), q))
+    assert rep.reason == "gated out"
