@@ -333,7 +333,8 @@ class Pipeline:
         band = self.settings.hold_thrust_band
         thrust = float(np.clip(thrust, (1 - band) * hover_N / tilt_cos, (1 + band) * hover_N / tilt_cos))
         thrust = float(np.clip(thrust, 0.2 * hover_N, max_N))
-        # Level attitude, keep yaw: rates = k · rotation vector (in B) from q to the yaw-only q_des.
+        # Level attitude: rates = k · rotation vector (in B) from q to the yaw-only q_des (yaw toward the last
+        # accepted bearing in "hold", rate-limited through the clipped yaw error; the current yaw otherwise).
         psi = _yaw(q)
         p = self.p_T_last_update
         if self.settings.hold_yaw_to_last_bearing and mode == "hold" and p is not None and math.hypot(p[0], p[1]) > 0.5:
