@@ -53,10 +53,11 @@ inline ArrayF64 as_f64(const py::handle& obj, const char* name, bool require_fin
   return a;
 }
 
-/// A fixed-size vector of `n` reals, given as shape (n,).
+/// A fixed-size vector of `n` reals, given as shape (n,). With `require_finite = false` NaN/inf pass through (for
+/// callees that reject them with a status of their own).
 template <int N>
-Eigen::Matrix<double, N, 1> vec(const py::handle& obj, const char* name) {
-  ArrayF64 a = as_f64(obj, name);
+Eigen::Matrix<double, N, 1> vec(const py::handle& obj, const char* name, bool require_finite = true) {
+  ArrayF64 a = as_f64(obj, name, require_finite);
   if (a.ndim() != 1 || a.shape(0) != N) {
     throw py::value_error(std::string(name) + " must have shape (" + std::to_string(N) + ",), got " +
                           shape_str(a));

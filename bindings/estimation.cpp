@@ -17,17 +17,6 @@ using nova::bind::vec;
 
 namespace {
 
-/// A (N,) vector that may hold NaN/inf: the filter rejects those with a status instead of an exception.
-template <int N>
-Eigen::Matrix<double, N, 1> vec_any(const py::handle& obj, const char* name) {
-  bind::ArrayF64 a = bind::as_f64(obj, name, /*require_finite=*/false);
-  if (a.ndim() != 1 || a.shape(0) != N) {
-    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(N) + ",), got " +
-                          bind::shape_str(a));
-  }
-  return Eigen::Map<const Eigen::Matrix<double, N, 1>>(a.data());
-}
-
 template <int R, int C>
 Eigen::Matrix<double, R, C> mat_any(const py::handle& obj, const char* name) {
   bind::ArrayF64 a = bind::as_f64(obj, name, /*require_finite=*/false);
@@ -154,7 +143,8 @@ void bind_estimation(py::module_& m) {
       .def(
           "predict",
           [](Ukf& f, double t, const py::object& accel_B, const py::object& gyro_B) {
-            return f.predict(t, vec_any<3>(accel_B, "accel_B"), vec_any<3>(gyro_B, "gyro_B"));
+            return f.predict(t, vec<3>(accel_B, "accel_B", /*require_finite=*/false),
+                             vec<3>(gyro_B, "gyro_B", /*require_finite=*/false));
           },
           py::arg("t"), py::arg("accel_B"), py::arg("gyro_B"),
           "One IMU sample at time t (s): specific force accel_B (m/s², body FLU) and rate gyro_B (rad/s), held "
@@ -163,7 +153,7 @@ void bind_estimation(py::module_& m) {
           "update_position",
           [](Ukf& f, double t_meas, const py::object& p_T_meas, const py::object& covariance,
              std::optional<double> range) {
-            const Vec3 z = vec_any<3>(p_T_meas, "p_T_meas");
+            const Vec3 z = vec<3>(p_T_meas, "p_T_meas", /*require_finite=*/false);
             if (!covariance.is_none() && range) {
               throw py::value_error("give either covariance or range, not both");
             }
@@ -177,7 +167,9 @@ void bind_estimation(py::module_& m) {
           "given, else the configured model at |p_T_meas|. χ²-gated; returns a UkfStatus.")
       .def(
           "update_attitude",
-          [](Ukf& f, double t_meas, const py::object& q_TB) { return f.update_attitude(t_meas, vec_any<4>(q_TB, "q_TB")); },
+          [](Ukf& f, double t_meas, const py::object& q_TB) {
+            return f.update_attitude(t_meas, vec<4>(q_TB, "q_TB", /*require_finite=*/false));
+          },
           py::arg("t_meas"), py::arg("q_TB"),
           "Flight-controller attitude q_TB [w, x, y, z] measured at t_meas (s). χ²-gated; returns a UkfStatus.")
       .def(
