@@ -29,6 +29,25 @@ SHIRT = (0.1, 0.35, 0.85, 1.0)
 PANTS = (0.15, 0.15, 0.2, 1.0)
 
 
+
+def _winding_segments(rng: np.random.Generator, first_m: float, min_length_m: float,
+                      radius_m: Tuple[float, float], angle_rad: Tuple[float, float],
+                      straight_m: Tuple[float, float]) -> List[Tuple[float, float]]:
+    """(length, curvature) segments: a straight of `first_m`, then alternating left/right arcs (random radius and
+    angle) each followed by a random straight, until the path is at least `min_length_m` long."""
+    segs: List[Tuple[float, float]] = [(first_m, 0.0)]
+    total = first_m
+    sign = rng.choice([-1.0, 1.0])
+    while total < min_length_m:
+        R = float(rng.uniform(*radius_m))
+        ang = float(rng.uniform(*angle_rad))
+        segs.append((R * ang, sign / R))
+        sign = -sign
+        straight = float(rng.uniform(*straight_m))
+        segs.append((straight, 0.0))
+        total += R * ang + straight
+    return segs
+
 def mannequin_primitives(b: PrimitiveBuilder, x: float, y: float, z0: float, category: str) -> None:
     """A 1.8 m mannequin standing at (x, y, z0): legs, torso, head (vertical cylinders)."""
     b.cylinder(x, y, 0.16, z0, z0 + 0.85, PANTS, category=category)
@@ -183,17 +202,7 @@ def urban_maze(seed: int) -> Mission:
 def forest_trail(seed: int) -> Mission:
     """≥ 1.1 km trail through a forest: trunks on a jittered 3.5 m grid up to 28 m off the trail, branches over it."""
     rng = np.random.default_rng([seed, 2])
-    segs: List[Tuple[float, float]] = [(60.0, 0.0)]
-    total = 60.0
-    sign = rng.choice([-1.0, 1.0])
-    while total < 1150.0:
-        R = float(rng.uniform(90.0, 180.0))
-        ang = float(rng.uniform(0.3, 0.8))
-        segs.append((R * ang, sign / R))
-        sign = -sign
-        straight = float(rng.uniform(80.0, 180.0))
-        segs.append((straight, 0.0))
-        total += R * ang + straight
+    segs = _winding_segments(rng, 60.0, 1150.0, (90.0, 180.0), (0.3, 0.8), (80.0, 180.0))
     xy, hd, kap = curvature_path((0.0, 0.0), 0.0, segs, smooth_m=20.0)
     traj = Trajectory(xy, hd, kap, v_max=15.0, a_lat=2.5, a_long=2.0, z_ref=TARGET_Z_REF)
 
@@ -312,17 +321,7 @@ def building_transition(seed: int) -> Mission:
 def elevated_tracking(seed: int) -> Mission:
     """Mixed terrain (grass with bushes, a rocky field, a copse, low walls, a shed); the drone flies 6 m higher."""
     rng = np.random.default_rng([seed, 4])
-    segs: List[Tuple[float, float]] = [(40.0, 0.0)]
-    sign = rng.choice([-1.0, 1.0])
-    total = 40.0
-    while total < 450.0:
-        R = float(rng.uniform(35.0, 70.0))
-        ang = float(rng.uniform(0.5, 1.2))
-        segs.append((R * ang, sign / R))
-        sign = -sign
-        st = float(rng.uniform(30.0, 70.0))
-        segs.append((st, 0.0))
-        total += R * ang + st
+    segs = _winding_segments(rng, 40.0, 450.0, (35.0, 70.0), (0.5, 1.2), (30.0, 70.0))
     xy, hd, kap = curvature_path((0.0, 0.0), 0.0, segs, smooth_m=10.0)
     traj = Trajectory(xy, hd, kap, v_max=8.0, a_lat=2.5, a_long=1.5, z_ref=TARGET_Z_REF)
     b = PrimitiveBuilder()
