@@ -81,6 +81,31 @@ std::pair<Eigen::Matrix<double, Eigen::Dynamic, C, (C == 1 ? Eigen::ColMajor : E
                         std::to_string(C) + "), got " + shape_str(a));
 }
 
+using ArrayF32 = py::array_t<float, py::array::c_style>;
+
+/// A 2-D map of reals as C-contiguous float32: passed through untouched (zero copy) when it already is one,
+/// converted otherwise. TypeError for non-numeric dtypes, ValueError for a wrong or empty shape.
+inline ArrayF32 map_arg(const py::handle& obj, const char* name) {
+  if (obj.is_none()) throw py::type_error(std::string(name) + " must be a 2-D float32 array, got None");
+  if (ArrayF32::check_(obj)) {
+    auto a = py::reinterpret_borrow<ArrayF32>(obj);
+    if (a.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got " + shape_str(a));
+    if (a.shape(0) == 0 || a.shape(1) == 0) throw py::value_error(std::string(name) + " is empty: " + shape_str(a));
+    return a;
+  }
+  py::array raw = py::module_::import("numpy").attr("asarray")(obj);
+  const char kind = raw.dtype().kind();
+  if (kind != 'i' && kind != 'u' && kind != 'f') {
+    throw py::type_error(std::string(name) + " must hold real numbers (float32 preferred), got dtype " +
+                         py::str(raw.dtype()).cast<std::string>());
+  }
+  if (raw.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got " + shape_str(raw));
+  if (raw.shape(0) == 0 || raw.shape(1) == 0) throw py::value_error(std::string(name) + " is empty: " + shape_str(raw));
+  auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(raw);
+  if (!a) throw py::type_error(std::string(name) + " could not be converted to float32");
+  return a;
+}
+
 /// Back to numpy: (C,) when `single`, else (N, C).
 template <typename Derived>
 py::array_t<double> to_numpy(const Eigen::MatrixBase<Derived>& m, bool single) {

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "common.hpp"
+#include "nova/estimation/depth_odometry.hpp"
 #include "nova/estimation/sigma_points.hpp"
 #include "nova/estimation/ukf.hpp"
 #include "nova/estimation/ukf_timing.hpp"
@@ -33,6 +34,24 @@ py::array_t<double> mat_np(const Eigen::MatrixBase<Derived>& m) {
 }
 
 py::array_t<double> v3(const Vec3& v) { return to_numpy(v.transpose(), true); }
+
+perception::ImageView depth_view(const bind::ArrayF32& a, const geometry::PinholeIntrinsics& K, const char* name) {
+  if (a.shape(0) != K.height || a.shape(1) != K.width) {
+    throw py::value_error(std::string(name) + " must have the camera's shape (" + std::to_string(K.height) + ", " +
+                          std::to_string(K.width) + "), got " + bind::shape_str(a));
+  }
+  return perception::ImageView{a.data(), static_cast<int>(a.shape(0)), static_cast<int>(a.shape(1))};
+}
+
+perception::PixelRect exclude_arg(const py::object& obj, const geometry::PinholeIntrinsics& K, const char* name) {
+  if (obj.is_none()) return perception::PixelRect();
+  const Vec4 b = vec<4>(obj, name);
+  if (b(2) < 0.0 || b(3) < 0.0) {
+    throw py::value_error(std::string(name) + " size must be >= 0 px, got w=" + std::to_string(b(2)) +
+                          ", h=" + std::to_string(b(3)));
+  }
+  return perception::box_pixels(perception::PixelBox{b(0), b(1), b(2), b(3)}, K.width, K.height);
+}
 
 double finite_time(double t, const char* name) {
   if (!std::isfinite(t)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(t));
@@ -226,6 +245,114 @@ void bind_estimation(py::module_& m) {
             return d;
           },
           "all counters as a dict");
+
+  // ---------------------------------------------------------------- depth odometry
+  py::class_<DepthOdometrySettings>(m, "DepthOdometrySettings",
+                                    "Translation-only depth odometry settings (docs/estimation.md). Checked on "
+                                    "construction (ValueError naming the field).")
+      .def(py::init([](int stride_px, int normal_step_px, int max_points, double min_depth_m, double max_depth_m,
+                       double max_depth_jump, double min_incidence, double noise_floor_m, double noise_coeff,
+                       double huber_k, double gate_sigma, double initial_gate_m, int max_iterations,
+                       double convergence_m, int min_inliers, double prior_std_m, double min_information) {
+             DepthOdometrySettings s;
+             s.stride_px = stride_px;
+             s.normal_step_px = normal_step_px;
+             s.max_points = max_points;
+             s.min_depth_m = min_depth_m;
+             s.max_depth_m = max_depth_m;
+             s.max_depth_jump = max_depth_jump;
+             s.min_incidence = min_incidence;
+             s.noise_floor_m = noise_floor_m;
+             s.noise_coeff = noise_coeff;
+             s.huber_k = huber_k;
+             s.gate_sigma = gate_sigma;
+             s.initial_gate_m = initial_gate_m;
+             s.max_iterations = max_iterations;
+             s.convergence_m = convergence_m;
+             s.min_inliers = min_inliers;
+             s.prior_std_m = prior_std_m;
+             s.min_information = min_information;
+             s.validate();
+             return s;
+           }),
+           py::arg("stride_px") = 4, py::arg("normal_step_px") = 2, py::arg("max_points") = 20000,
+           py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 12.0, py::arg("max_depth_jump") = 0.05,
+           py::arg("min_incidence") = 0.15, py::arg("noise_floor_m") = 0.005, py::arg("noise_coeff") = 0.003,
+           py::arg("huber_k") = 2.0, py::arg("gate_sigma") = 6.0, py::arg("initial_gate_m") = 0.6,
+           py::arg("max_iterations") = 8, py::arg("convergence_m") = 1e-4, py::arg("min_inliers") = 40,
+           py::arg("prior_std_m") = 0.5, py::arg("min_information") = 1e3)
+      .def_readonly("stride_px", &DepthOdometrySettings::stride_px, "frame-0 sampling grid (px)")
+      .def_readonly("normal_step_px", &DepthOdometrySettings::normal_step_px, "normal from ± this many px")
+      .def_readonly("max_points", &DepthOdometrySettings::max_points)
+      .def_readonly("min_depth_m", &DepthOdometrySettings::min_depth_m)
+      .def_readonly("max_depth_m", &DepthOdometrySettings::max_depth_m)
+      .def_readonly("max_depth_jump", &DepthOdometrySettings::max_depth_jump, "discontinuity: |Δz| > this · z")
+      .def_readonly("min_incidence", &DepthOdometrySettings::min_incidence, "|cos(normal, ray)| below: grazing")
+      .def_readonly("noise_floor_m", &DepthOdometrySettings::noise_floor_m, "σ(z) = floor + coeff z² (m)")
+      .def_readonly("noise_coeff", &DepthOdometrySettings::noise_coeff, "1/m")
+      .def_readonly("huber_k", &DepthOdometrySettings::huber_k, "Huber threshold on r/σ")
+      .def_readonly("gate_sigma", &DepthOdometrySettings::gate_sigma, "outlier gate on r/σ")
+      .def_readonly("initial_gate_m", &DepthOdometrySettings::initial_gate_m, "first iteration's gate (m)")
+      .def_readonly("max_iterations", &DepthOdometrySettings::max_iterations)
+      .def_readonly("convergence_m", &DepthOdometrySettings::convergence_m)
+      .def_readonly("min_inliers", &DepthOdometrySettings::min_inliers)
+      .def_readonly("prior_std_m", &DepthOdometrySettings::prior_std_m, "prior std around the guess (m)")
+      .def_readonly("min_information", &DepthOdometrySettings::min_information,
+                    "smallest eigenvalue of Λ for status 'ok' (1/m²)");
+
+  py::class_<DepthOdometryResult>(m, "DepthOdometryResult", "One frame pair's translation estimate.")
+      .def_property_readonly("status", [](const DepthOdometryResult& r) { return std::string(to_string(r.status)); },
+                             "'ok', 'degenerate' (a direction unobserved: it stays at the guess), "
+                             "'too_few_points' (delta_p_T is the guess), 'invalid_input'")
+      .def_property_readonly("usable", &DepthOdometryResult::usable, "status is 'ok' or 'degenerate'")
+      .def_property_readonly("delta_p_T", [](const DepthOdometryResult& r) { return v3(r.delta_p_T); },
+                             "body-origin displacement p_1 − p_0, T axes (m)")
+      .def_property_readonly("delta_c_T", [](const DepthOdometryResult& r) { return v3(r.delta_c_T); },
+                             "camera-origin displacement, T axes (m)")
+      .def_property_readonly("information_T", [](const DepthOdometryResult& r) { return mat_np(r.information_T); },
+                             "(3, 3) information of the data on delta_p_T (1/m²), T axes")
+      .def_property_readonly("covariance_T", [](const DepthOdometryResult& r) { return mat_np(r.covariance_T); },
+                             "(3, 3) (information + prior)⁻¹ (m²)")
+      .def_property_readonly("information_eigenvalues",
+                             [](const DepthOdometryResult& r) { return v3(r.information_eigenvalues); },
+                             "eigenvalues of information_T, ascending (1/m²)")
+      .def_readonly("n_samples", &DepthOdometryResult::n_samples, "usable frame-0 samples")
+      .def_readonly("n_inliers", &DepthOdometryResult::n_inliers, "associated samples inside the gate")
+      .def_readonly("iterations", &DepthOdometryResult::iterations)
+      .def_readonly("rms_residual_m", &DepthOdometryResult::rms_residual_m, "inlier point-to-plane RMS (m)")
+      .def_readonly("time_us", &DepthOdometryResult::time_us, "wall time of the native estimate (µs)");
+
+  py::class_<DepthOdometry>(m, "DepthOdometry",
+                            "Camera translation between two depth frames against the static scene, rotation known "
+                            "from the attitudes (projective point-to-plane Gauss–Newton). Buffers prepared once.")
+      .def(py::init<const geometry::PinholeIntrinsics&, const geometry::CameraExtrinsics&,
+                    const DepthOdometrySettings&>(),
+           py::arg("intrinsics"), py::arg("extrinsics"),
+           py::arg_v("settings", DepthOdometrySettings(), "DepthOdometrySettings()"))
+      .def_property_readonly("settings", &DepthOdometry::settings)
+      .def(
+          "estimate",
+          [](DepthOdometry& self, const py::object& depth0, const py::object& q_TB0, const py::object& depth1,
+             const py::object& q_TB1, const py::object& delta_p_T_guess, const py::object& exclude0,
+             const py::object& exclude1) {
+            const geometry::PinholeIntrinsics& K = self.intrinsics();
+            bind::ArrayF32 a0 = bind::map_arg(depth0, "depth0");
+            bind::ArrayF32 a1 = bind::map_arg(depth1, "depth1");
+            const perception::ImageView v0 = depth_view(a0, K, "depth0"), v1 = depth_view(a1, K, "depth1");
+            const Quat q0 = geometry::from_wxyz(vec<4>(q_TB0, "q_TB0"));
+            const Quat q1 = geometry::from_wxyz(vec<4>(q_TB1, "q_TB1"));
+            const Vec3 guess = vec<3>(delta_p_T_guess, "delta_p_T_guess");
+            const perception::PixelRect e0 = exclude_arg(exclude0, K, "exclude0 (cx, cy, w, h)");
+            const perception::PixelRect e1 = exclude_arg(exclude1, K, "exclude1 (cx, cy, w, h)");
+            py::gil_scoped_release nogil;
+            return self.estimate(v0, q0, v1, q1, guess, e0, e1);
+          },
+          py::arg("depth0"), py::arg("q_TB0"), py::arg("depth1"), py::arg("q_TB1"),
+          py::arg("delta_p_T_guess") = py::make_tuple(0.0, 0.0, 0.0), py::arg("exclude0") = py::none(),
+          py::arg("exclude1") = py::none(),
+          "Frame 0 → 1: depth maps (H, W) m (0 = invalid) of the camera's size, attitudes q_TB [w, x, y, z] at both "
+          "capture times, the expected body displacement (3,) m (prior mean), optional boxes (cx, cy, w, h) px of "
+          "moving things to ignore in frame 0 / 1. Returns a DepthOdometryResult (a copy).");
 
   m.def(
       "time_ukf",

@@ -14,30 +14,8 @@ using nova::bind::vec;
 
 namespace {
 
-using ArrayF32 = py::array_t<float, py::array::c_style>;
-
-/// A 2-D map of reals as C-contiguous float32: passed through untouched (zero copy) when it already is one,
-/// converted otherwise. TypeError for non-numeric dtypes, ValueError for a wrong or empty shape.
-ArrayF32 map_arg(const py::handle& obj, const char* name) {
-  if (obj.is_none()) throw py::type_error(std::string(name) + " must be a 2-D float32 array, got None");
-  if (ArrayF32::check_(obj)) {
-    auto a = py::reinterpret_borrow<ArrayF32>(obj);
-    if (a.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got " + shape_str(a));
-    if (a.shape(0) == 0 || a.shape(1) == 0) throw py::value_error(std::string(name) + " is empty: " + shape_str(a));
-    return a;
-  }
-  py::array raw = py::module_::import("numpy").attr("asarray")(obj);
-  const char kind = raw.dtype().kind();
-  if (kind != 'i' && kind != 'u' && kind != 'f') {
-    throw py::type_error(std::string(name) + " must hold real numbers (float32 preferred), got dtype " +
-                         py::str(raw.dtype()).cast<std::string>());
-  }
-  if (raw.ndim() != 2) throw py::value_error(std::string(name) + " must have shape (H, W), got " + shape_str(raw));
-  if (raw.shape(0) == 0 || raw.shape(1) == 0) throw py::value_error(std::string(name) + " is empty: " + shape_str(raw));
-  auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(raw);
-  if (!a) throw py::type_error(std::string(name) + " could not be converted to float32");
-  return a;
-}
+using nova::bind::ArrayF32;
+using nova::bind::map_arg;
 
 ImageView view(const ArrayF32& a) {
   if (a.size() >= (py::ssize_t{1} << 31)) throw py::value_error("maps of 2^31 pixels or more are not supported");

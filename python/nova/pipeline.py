@@ -27,6 +27,7 @@ from typing import Any, List, Optional, Protocol, Sequence, Tuple
 import numpy as np
 
 from nova.config import NovaConfig
+from nova.egomotion import WorldVelocityFilter, WorldVelocitySettings
 
 __all__ = [
     "Command",
@@ -86,6 +87,10 @@ class PipelineSettings:
     """Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target (m)."""
     ground_margin_m: Optional[float] = 0.5
     """Obstacle points lower than this above the ground estimate are ground, not obstacles (m); None: keep all."""
+    world_velocity: WorldVelocitySettings = WorldVelocitySettings()
+    """The drone's world-velocity filter (IMU + depth odometry, docs/estimation.md)."""
+    odometry_exclude_margin: float = 0.25
+    """The target's box, grown by this fraction per side, is left out of the depth odometry (it moves)."""
 
 
 @dataclass
@@ -101,6 +106,10 @@ class FrameReport:
     accepted: bool = False
     reason: str = ""
     obstacles_T: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    v_W_est: Optional[np.ndarray] = None
+    """The drone's world-velocity estimate after this frame (m/s, T axes)."""
+    odometry: str = ""
+    """Depth odometry of this frame pair: "" (not run), its status, and the filter outcome, e.g. "ok/applied"."""
 
 
 @dataclass
@@ -157,6 +166,7 @@ class Pipeline:
         kernels: Optional[Any] = None,
         estimator: Optional[Any] = None,
         controller: Optional[Any] = None,
+        odometry: Optional[Any] = None,
     ) -> None:
         self.config = config
         self.settings = settings
@@ -174,6 +184,13 @@ class Pipeline:
         self.kernels = kernels if kernels is not None else NativeKernels(config)
         self.estimator = estimator if estimator is not None else UkfEstimator(config)
         self.controller = controller if controller is not None else NmpcController(config, self)
+        self.odometry = odometry if odometry is not None else _default_odometry(config)
+        self.world_velocity = WorldVelocityFilter(settings.world_velocity)
+        self._prev_depth: Optional[np.ndarray] = None
+        self._prev_t: Optional[float] = None
+        self._prev_exclude: Optional[Box] = None
+        self._obstacles_t: Optional[float] = None
+        self._controller_takes_velocities = _accepts(self.controller.command, "obstacle_velocities_T")
         self.stale_after_s = config.estimation.ukf.stale_after_s
         self._q_TB_fc: Optional[np.ndarray] = None
         self._w_B_imu = np.zeros(3)
@@ -199,6 +216,10 @@ class Pipeline:
         self.estimator.predict(sample)
         if self.acquired:
             self._att_hist.append((float(sample.t), self.estimator.state()[2]))
+        q = self.estimator.state()[2] if self.acquired else self._q_TB_fc
+        b_a, b_g = self._biases()
+        self.world_velocity.predict(sample.t, sample.accel_B, sample.gyro_B,
+                                    np.array([1.0, 0.0, 0.0, 0.0]) if q is None else q, b_a, b_g)
 
     def on_attitude(self, t: float, q_TB: Sequence[float]) -> None:
         """The flight controller's attitude estimate (T shares W's axes, so q_TB = q_WB) → UKF attitude update."""
@@ -276,20 +297,72 @@ class Pipeline:
                     report.reason = "rejected by the UKF"
         if report.accepted:
             self._update_ground(report.chosen.box, report.depth_m, q_TB, report.p_T_measured)
+        report.odometry = self._odometry_step(frame, q_TB, report.chosen.box if report.chosen is not None else None)
+        v_W = self.v_W_est
+        report.v_W_est = v_W
         if self.acquired:
             p_T, v_T, q_est, _ = self.estimator.state()
-            # TTC needs the closing speed on static obstacles, which a target-centric filter does not know (v_T is
-            # relative to the target, ≈ 0 while following). Below min_speed the selector ranks by depth; pass an
-            # exact zero then, so the nearest points in the corridor always constrain the NMPC.
-            v_C = self._v_C(v_T, q_est)
+            # TTC needs the closing speed on static obstacles: the drone's world velocity v_W, not the
+            # target-relative v_T (≈ 0 while following). Below min_speed the selector ranks by depth; pass an exact
+            # zero then, so the nearest points in the corridor always constrain the NMPC.
+            v_C = self._v_C(v_W, q_est)
             if float(np.linalg.norm(v_C)) < self.config.perception.obstacles.min_speed_mps:
                 v_C = np.zeros(3)
             pts = self.kernels.obstacle_points(depth, v_C, p_T, q_est)
             if self.ground_z_T is not None and self.settings.ground_margin_m is not None and len(pts):
                 pts = pts[pts[:, 2] > self.ground_z_T + self.settings.ground_margin_m]
+            # The points were seen at the capture time but placed around the current p_T (the UKF is ahead by the
+            # latency): a static point has moved by w·latency = (v_T − v_W)·latency in T since, not by v_T·latency.
+            t_now = self.world_velocity.t if self.world_velocity.t is not None else frame.t
+            if len(pts):
+                pts = pts - v_W * max(0.0, t_now - frame.t)
             self.obstacles_T = pts
+            self._obstacles_t = t_now
             report.obstacles_T = self.obstacles_T
         return report
+
+    @property
+    def v_W_est(self) -> np.ndarray:
+        """The drone's velocity relative to the static world (m/s, T axes), from the IMU and depth odometry."""
+        return self.world_velocity.v.copy()
+
+    def obstacle_velocity_T(self) -> np.ndarray:
+        """Velocity in T of every static obstacle point, w = v_T − v_W (m/s)."""
+        v_T = self.estimator.state()[1] if self.acquired else np.zeros(3)
+        return np.asarray(v_T, dtype=float) - self.world_velocity.v
+
+    def _odometry_step(self, frame: Any, q_TB1: np.ndarray, box: Optional[Box]) -> str:
+        """Depth odometry between the previous frame and this one → world-velocity update. Returns its status."""
+        depth = np.asarray(frame.depth_m)
+        t1 = float(frame.t)
+        exclude = self._grown(box) if box is not None else None
+        status = ""
+        if self.odometry is not None and self._prev_depth is not None and self._prev_t is not None \
+                and self._prev_depth.shape == depth.shape:
+            t0 = self._prev_t
+            wv = self.world_velocity
+            q0 = wv.relative_attitude(q_TB1, t0, t1)
+            if 0.0 < t1 - t0 <= wv.settings.max_pair_dt_s and q0 is not None:
+                res = self.odometry.estimate(self._prev_depth, q0, depth, q_TB1, wv.displacement_guess(t0, t1),
+                                             self._prev_exclude, exclude)
+                status = str(res.status)
+                if res.usable:
+                    status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, res.information_T)
+        if self._prev_depth is None or self._prev_depth.shape != depth.shape:
+            self._prev_depth = np.empty(depth.shape, dtype=np.float32)
+        np.copyto(self._prev_depth, depth, casting="unsafe")
+        self._prev_t = t1
+        self._prev_exclude = exclude
+        return status
+
+    def _grown(self, box: Box) -> Box:
+        g = 1.0 + 2.0 * self.settings.odometry_exclude_margin
+        return (float(box[0]), float(box[1]), float(box[2]) * g, float(box[3]) * g)
+
+    def _biases(self) -> Tuple[Optional[np.ndarray], Optional[np.ndarray]]:
+        if self.acquired and hasattr(self.estimator, "biases"):
+            return self.estimator.biases()
+        return None, None
 
     # -- sink ------------------------------------------------------------------------------------------------
 
@@ -306,7 +379,15 @@ class Pipeline:
         # ψ̄ = ψ − atan((x − cx)/fx) needs the pixel column of a recent box; otherwise line-of-sight yaw.
         recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         pixel_x = float(self.last_box[0]) if recent else None
-        out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, self.obstacles_T)
+        obstacles = self.obstacles_T
+        w = self.obstacle_velocity_T()
+        if len(obstacles) and self._obstacles_t is not None:
+            obstacles = obstacles + w * (t - self._obstacles_t)  # static points move at w in T
+        if self._controller_takes_velocities:
+            out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, obstacles,
+                                          obstacle_velocities_T=np.tile(w, (len(obstacles), 1)))
+        else:
+            out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, obstacles)
         status = str(out.get("status", ""))
         if status not in ("success", "fake", ""):
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
@@ -532,6 +613,42 @@ class NativeKernels:
         return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
 
+class NativeOdometry:
+    """:class:`nova._core.estimation.DepthOdometry` for the configured camera."""
+
+    def __init__(self, config: NovaConfig, settings: Any = None) -> None:
+        from nova._core import estimation as E  # noqa: N812
+        from nova._core import geometry as G  # noqa: N812
+
+        cam, ext = config.camera, config.extrinsics
+        K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
+        X = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
+        if settings is None:
+            settings = E.DepthOdometrySettings(min_depth_m=max(cam.depth_min_m, 0.3),
+                                               max_depth_m=min(12.0, cam.depth_max_m))
+        self._odo = E.DepthOdometry(K, X, settings)
+
+    def estimate(self, depth0: np.ndarray, q_TB0: np.ndarray, depth1: np.ndarray, q_TB1: np.ndarray,
+                 guess: np.ndarray, exclude0: Optional[Box], exclude1: Optional[Box]) -> Any:
+        return self._odo.estimate(depth0, q_TB0, depth1, q_TB1, guess, exclude0, exclude1)
+
+
+def _default_odometry(config: NovaConfig) -> Optional[Any]:
+    try:
+        return NativeOdometry(config)
+    except ImportError:  # the pure-Python fakes run without the native module: IMU-only world velocity
+        return None
+
+
+def _accepts(fn: Any, name: str) -> bool:
+    import inspect
+
+    try:
+        return name in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def _make_zoom(config: NovaConfig) -> Any:
     from nova.perception import AdaptiveZoom
 
@@ -575,6 +692,10 @@ class UkfEstimator:
         f = self._ukf
         return f.p_T, f.v_T, f.q_TB, f.omega_B
 
+    def biases(self) -> Tuple[np.ndarray, np.ndarray]:
+        """(accelerometer bias, gyroscope bias) in B."""
+        return self._ukf.accel_bias, self._ukf.gyro_bias
+
 
 class NmpcController:
     """:class:`nova._core.control.Nmpc` + the reference generator behind the pipeline's controller interface.
@@ -592,6 +713,8 @@ class NmpcController:
             d_safe=pipeline.d_safe_m, ramp_s=r.ramp_s, vertical_offset=pipeline.vertical_offset_m, fx=r.fx, cx=r.cx,
             horizon=r.horizon, dt=r.dt))
         self.max_obstacles = int(config.control.nmpc.max_obstacles)
+        self.takes_velocities = "obstacle_velocities_T" in (self._nmpc.solve.__doc__ or "")
+        """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
         self._t_start: Optional[float] = None
         self.last_result: Any = None
 
@@ -603,13 +726,20 @@ class NmpcController:
         self._t_start = t
 
     def command(self, t: float, p_T: np.ndarray, v_T: np.ndarray, q_TB: np.ndarray, w_B: np.ndarray,
-                pixel_x: Optional[float], obstacles_T: np.ndarray) -> dict:
+                pixel_x: Optional[float], obstacles_T: np.ndarray,
+                obstacle_velocities_T: Optional[np.ndarray] = None) -> dict:
+        """One NMPC step. obstacle_velocities_T (K, 3): each point's velocity in T (passed on when the NMPC takes
+        them; otherwise the points are held static over the horizon)."""
         if self._t_start is None:
             self._t_start = t
         ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
-        res = self._nmpc.solve(x0, ref, obs)
+        if obs is not None and obstacle_velocities_T is not None and self.takes_velocities:
+            res = self._nmpc.solve(x0, ref, obs, obstacle_velocities_T=np.asarray(obstacle_velocities_T,
+                                                                                 dtype=float)[: len(obs)])
+        else:
+            res = self._nmpc.solve(x0, ref, obs)
         self.last_result = res
         return {"thrust_N": float(res.thrust_N), "thrust_normalized": float(res.thrust_normalized),
                 "body_rates": np.asarray(res.body_rates, dtype=float), "status": res.status,

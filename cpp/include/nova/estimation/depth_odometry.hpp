@@ -1,0 +1,121 @@
+#pragma once
+/// Translation-only depth odometry against the static scene (docs/estimation.md, "World velocity from depth
+/// odometry").
+///
+/// Two consecutive depth frames 0 → 1 with known attitudes `q_TB0`, `q_TB1` (T: gravity aligned, world axes). Only
+/// the camera translation is unknown. Camera poses in T: `R_TCk = R_TBk R_BC`, origins `c_k = p_k + R_TBk t_BC`.
+/// A static point seen at `P0` (C0) is at `P1 = R_10 P0 + t` in C1, with `R_10 = R_TC1ᵀ R_TC0` and
+/// `t = −R_TC1ᵀ (c_1 − c_0)`.
+///
+/// Method: projective point-to-plane alignment (Gauss–Newton in the 3 unknowns of `t`). Frame 0 is sampled on a
+/// `stride_px` grid; each valid, continuous sample gets its surface normal `n0` from its ±`normal_step_px`
+/// neighbours. Per iteration `P1` is projected into frame 1 (nearest pixel), back-projected there as `Q1`, and
+///   `r = (R_10 n0) · (P1 − Q1)`,   `∂r/∂t = (R_10 n0)ᵀ`,
+/// weighted by `1/σ²` with `σ² = σ(z0)² + σ(z1)²`, `σ(z) = noise_floor_m + noise_coeff · z²` (stereo), Huber on
+/// `r/σ`, residuals beyond the gate rejected. A weak Gaussian prior (`prior_std_m`) around the caller's guess keeps
+/// unobserved directions (a lone plane, a lone post) at the guess; the data information `Λ = Σ w n nᵀ / σ²` is
+/// reported so a filter can fuse only what was observed.
+///
+/// Output: the displacement of the body origin (IMU) `Δp_T = p_1 − p_0` in T axes, its information and
+/// covariance, inlier counts, a status. Buffers are sized in the constructor; `estimate` does not allocate.
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "nova/geometry/camera.hpp"
+#include "nova/geometry/frames.hpp"
+#include "nova/geometry/quaternion.hpp"
+#include "nova/perception/image.hpp"
+
+namespace nova {
+namespace estimation {
+
+struct DepthOdometrySettings {
+  int stride_px = 4;              ///< sample every stride-th column and row of frame 0
+  int normal_step_px = 2;         ///< normals from the neighbours at ± this many px
+  int max_points = 20000;         ///< at most this many samples (a coarser grid beyond it)
+  double min_depth_m = 0.3;       ///< samples outside [min, max] are not used (both frames)
+  double max_depth_m = 12.0;      ///< beyond it stereo noise (∝ z²) swamps a frame-to-frame motion
+  double max_depth_jump = 0.05;   ///< a neighbour differing by more than this fraction of z is a discontinuity
+  double min_incidence = 0.15;    ///< |cos| between the normal and the ray below this: grazing, not used
+  double noise_floor_m = 0.005;   ///< σ(z) = floor + coeff z² (m)
+  double noise_coeff = 0.003;     ///< 1/m; stereo σ_d / (f_x B): D455 0.08–0.1 px / (325 px · 0.095 m)
+  double huber_k = 2.0;           ///< Huber threshold on r/σ
+  double gate_sigma = 6.0;        ///< |r| > gate_sigma σ (and > the shrinking gate) is an outlier
+  double initial_gate_m = 0.6;    ///< gate of the first iteration (m), halved each iteration down to the σ gate
+  int max_iterations = 8;
+  double convergence_m = 1e-4;    ///< stop when the step is shorter (m)
+  int min_inliers = 40;           ///< fewer inliers: kTooFewPoints
+  double prior_std_m = 0.5;       ///< std of the prior around the guess (m per frame pair)
+  double min_information = 1e3;   ///< smallest eigenvalue of Λ (1/m²) for kOk, else kDegenerate
+
+  /// Throws std::invalid_argument naming the first bad field.
+  void validate() const;
+};
+
+enum class DepthOdometryStatus : int {
+  kOk = 0,             ///< all three directions observed
+  kDegenerate = 1,     ///< some direction observed less than min_information: Δp_T there stays near the guess
+  kTooFewPoints = 2,   ///< fewer than min_inliers inliers; Δp_T is the guess
+  kInvalidInput = 3,   ///< wrong map size, non-finite attitude or guess; Δp_T is zero
+};
+
+const char* to_string(DepthOdometryStatus status);
+
+struct DepthOdometryResult {
+  DepthOdometryStatus status = DepthOdometryStatus::kInvalidInput;
+  Vec3 delta_p_T = Vec3::Zero();     ///< body-origin displacement p_1 − p_0, T axes (m)
+  Vec3 delta_c_T = Vec3::Zero();     ///< camera-origin displacement c_1 − c_0, T axes (m)
+  Mat3 information_T = Mat3::Zero(); ///< Λ of the data alone on Δp_T (1/m²), T axes
+  Mat3 covariance_T = Mat3::Zero();  ///< (Λ + prior)⁻¹ (m²)
+  Vec3 information_eigenvalues = Vec3::Zero();  ///< of Λ, ascending (1/m²)
+  int n_samples = 0;      ///< valid, continuous, non-grazing frame-0 samples
+  int n_inliers = 0;      ///< of those, associated and inside the gate at the solution
+  int iterations = 0;
+  double rms_residual_m = 0.0;  ///< RMS of the inlier point-to-plane residuals (m)
+  double time_us = 0.0;         ///< wall time of estimate()
+
+  bool usable() const { return status == DepthOdometryStatus::kOk || status == DepthOdometryStatus::kDegenerate; }
+};
+
+/// The camera model and settings are fixed at construction (maps must be K.height × K.width).
+class DepthOdometry {
+ public:
+  DepthOdometry(const geometry::PinholeIntrinsics& K, const geometry::CameraExtrinsics& E,
+                const DepthOdometrySettings& settings = DepthOdometrySettings());
+
+  /// Frame 0 → frame 1. `delta_p_T_guess`: the expected body displacement (e.g. v̂_W Δt) and the prior's mean.
+  /// `exclude0` / `exclude1`: pixels of independently moving things (the target's box) in each frame; empty
+  /// rects exclude nothing.
+  const DepthOdometryResult& estimate(const perception::ImageView& depth0, const Quat& q_TB0,
+                                      const perception::ImageView& depth1, const Quat& q_TB1,
+                                      const Vec3& delta_p_T_guess = Vec3::Zero(),
+                                      const perception::PixelRect& exclude0 = perception::PixelRect(),
+                                      const perception::PixelRect& exclude1 = perception::PixelRect());
+
+  const DepthOdometrySettings& settings() const { return settings_; }
+  const geometry::PinholeIntrinsics& intrinsics() const { return K_; }
+  const DepthOdometryResult& result() const { return result_; }
+
+ private:
+  struct Sample {
+    Eigen::Vector3f p;  ///< R_10 P0 (C1 axes, m)
+    Eigen::Vector3f n;  ///< R_10 n0 (unit)
+    float var0;         ///< σ(z0)² (m²)
+  };
+
+  /// Accumulates H, g over the samples at t (C1). Returns the inlier count; `sq` the sum of squared residuals.
+  int accumulate(const perception::ImageView& depth1, const perception::PixelRect& exclude1, const Vec3& t,
+                 double gate_m, Mat3& H, Vec3& g, double& sq) const;
+
+  geometry::PinholeIntrinsics K_;
+  geometry::CameraExtrinsics E_;
+  DepthOdometrySettings settings_;
+  int stride_ = 4;
+  std::vector<Sample> samples_;
+  int n_samples_ = 0;
+  DepthOdometryResult result_;
+};
+
+}  // namespace estimation
+}  // namespace nova

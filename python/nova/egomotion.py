@@ -1,0 +1,227 @@
+"""The drone's velocity relative to the static world, v_W (T axes), from the IMU and depth odometry.
+
+The target-centric UKF estimates p_T, v_T relative to the target; a static obstacle moves in T at
+``w = v_T − v_W``, which the UKF cannot observe. This small linear Kalman filter estimates v_W (docs/estimation.md,
+"World velocity from depth odometry"):
+
+* **predict** with every IMU sample: ``v ← v + (R_TB (f_B − b_a) + g) dt`` (specific force rotated into T plus
+  gravity; b_a the UKF's accelerometer bias when it has one), ``P ← P + q² dt I``;
+* **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (mean velocity Δp / (t1 − t0) at
+  the interval's middle), carried to the filter's time with the IMU's own velocity increments since then, in
+  information form with the odometry's 3 × 3 information (so a degenerate pair — a lone plane — only corrects the
+  observed directions) and a χ² gate.
+
+The same class keeps a gyro-integrated attitude history, so the odometry gets the *relative* rotation between the
+two frames from the gyro (sub-milliradian over 33 ms) rather than from two noisy absolute attitudes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+__all__ = ["WorldVelocityFilter", "WorldVelocitySettings"]
+
+GRAVITY_MPS2 = 9.81
+
+
+@dataclass(frozen=True)
+class WorldVelocitySettings:
+    """Filter choices (documented in docs/estimation.md)."""
+
+    accel_noise: float = 0.15
+    """Velocity random walk (m/s²/√s): IMU noise, attitude error × g, unmodelled bias drift."""
+    init_velocity_std: float = 0.5
+    """Initial std (m/s); the filter starts at rest (the vehicle is disarmed on the ground before acquisition)."""
+    odometry_inflation: float = 25.0
+    """The odometry information is divided by this: neighbouring depth pixels' errors are correlated (stereo
+    matching windows, the simulator's upsampled ray casts), so Λ = Σ w n nᵀ/σ² over-counts them."""
+    odometry_floor_mps: float = 0.05
+    """Per-axis std floor of an odometry velocity (m/s), added to the covariance of the observed directions."""
+    gate_chi2: float = 25.0
+    """Innovation gate (χ², up to 3 dof); a rejected pair is skipped."""
+    max_rejections: int = 10
+    """After this many consecutive gated pairs the next usable one is applied ungated (recover from a bad state)."""
+    max_pair_dt_s: float = 0.2
+    """Frame pairs further apart are not used (a dropped frame or a pause)."""
+    history_s: float = 1.0
+    """IMU history kept for the delayed updates and the attitude interpolation (s)."""
+
+
+class WorldVelocityFilter:
+    """v_W (m/s, T axes) of the drone; feed :meth:`predict` with IMU samples, :meth:`update_odometry` with pairs."""
+
+    def __init__(self, settings: WorldVelocitySettings = WorldVelocitySettings()) -> None:
+        self.settings = settings
+        self.v = np.zeros(3)
+        self.P = np.eye(3) * settings.init_velocity_std ** 2
+        self.t: Optional[float] = None
+        self._V = np.zeros(3)  # ∫ a_T dt of the IMU alone since start (m/s), for delayed updates
+        self._q_g = np.array([1.0, 0.0, 0.0, 0.0])  # gyro-integrated attitude (arbitrary origin)
+        # (t_k, V(t_k), a_k, q_g(t_k), ω_k): sample k holds a_k, ω_k over (t_{k−1}, t_k].
+        self._hist: deque = deque(maxlen=max(8, int(settings.history_s * 400)))
+        self.rejections = 0
+        self.counters = {"predictions": 0, "updates": 0, "gated": 0, "skipped": 0}
+        self.last_nis = 0.0
+
+    # -- IMU -------------------------------------------------------------------------------------------------
+
+    def predict(self, t: float, accel_B: np.ndarray, gyro_B: np.ndarray, q_TB: np.ndarray,
+                accel_bias_B: Optional[np.ndarray] = None, gyro_bias_B: Optional[np.ndarray] = None) -> None:
+        """One IMU sample at t (s): specific force accel_B (m/s²) and rate gyro_B (rad/s), body FLU; q_TB the
+        attitude [w, x, y, z]; optional bias estimates (body). Non-finite samples are ignored."""
+        t = float(t)
+        f = np.asarray(accel_B, dtype=float)
+        w = np.asarray(gyro_B, dtype=float)
+        q = np.asarray(q_TB, dtype=float)
+        if not (math.isfinite(t) and np.all(np.isfinite(f)) and np.all(np.isfinite(w)) and np.all(np.isfinite(q))):
+            return
+        if accel_bias_B is not None and np.all(np.isfinite(accel_bias_B)):
+            f = f - np.asarray(accel_bias_B, dtype=float)
+        if gyro_bias_B is not None and np.all(np.isfinite(gyro_bias_B)):
+            w = w - np.asarray(gyro_bias_B, dtype=float)
+        a_T = _rot(q) @ f + np.array([0.0, 0.0, -GRAVITY_MPS2])
+        if self.t is None:
+            self.t = t
+            self._hist.append((t, self._V.copy(), a_T, self._q_g.copy(), w))
+            return
+        dt = t - self.t
+        if not (0.0 < dt < 1.0):
+            if dt >= 1.0:  # a long gap: restart the history, keep v with a grown covariance
+                self.P = self.P + np.eye(3) * self.settings.accel_noise ** 2 * dt
+                self.t = t
+                self._hist.clear()
+                self._hist.append((t, self._V.copy(), a_T, self._q_g.copy(), w))
+            return
+        self.v = self.v + a_T * dt
+        self.P = self.P + np.eye(3) * (self.settings.accel_noise ** 2 * dt)
+        self._V = self._V + a_T * dt
+        self._q_g = _quat_mul(self._q_g, _exp(w * dt))
+        self.t = t
+        self._hist.append((t, self._V.copy(), a_T, self._q_g.copy(), w))
+        self.counters["predictions"] += 1
+
+    def _at(self, t: float) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+        """(V(t), q_g(t)) interpolated inside the history (zero-order hold of the samples), None outside it."""
+        h = self._hist
+        if not h or t > h[-1][0] + 1e-9 or t < h[0][0] - 1e-9:
+            return None
+        for k in range(len(h) - 1, 0, -1):
+            tk = h[k][0]
+            tp = h[k - 1][0]
+            if tp <= t + 1e-12:
+                _, Vp, _, qp, _ = h[k - 1]
+                _, _, a_k, _, w_k = h[k]
+                tau = min(max(t - tp, 0.0), tk - tp)
+                return Vp + a_k * tau, _quat_mul(qp, _exp(w_k * tau))
+        return h[0][1].copy(), h[0][3].copy()
+
+    def relative_attitude(self, q_TB1: np.ndarray, t0: float, t1: float) -> Optional[np.ndarray]:
+        """q_TB at t0 from the attitude q_TB1 at t1 and the gyro rotation between them: q_TB1 ⊗ q_g(t1)⁻¹ ⊗ q_g(t0).
+        None when t0 or t1 lies outside the IMU history."""
+        a, b = self._at(t0), self._at(t1)
+        if a is None or b is None:
+            return None
+        q_rel = _quat_mul(_conj(b[1]), a[1])
+        q = _quat_mul(np.asarray(q_TB1, dtype=float), q_rel)
+        return q / np.linalg.norm(q)
+
+    def displacement_guess(self, t0: float, t1: float) -> np.ndarray:
+        """Expected Δp over [t0, t1] from the current estimate carried back with the IMU increments (m)."""
+        v_mid = self._v_at(0.5 * (t0 + t1))
+        return v_mid * (t1 - t0)
+
+    def _v_at(self, t: float) -> np.ndarray:
+        s = self._at(t)
+        if s is None or self.t is None:
+            return self.v.copy()
+        return self.v - (self._V - s[0])
+
+    # -- odometry --------------------------------------------------------------------------------------------
+
+    def update_odometry(self, t0: float, t1: float, delta_p_T: np.ndarray, information_T: np.ndarray) -> str:
+        """A depth-odometry displacement (m, T axes) over [t0, t1] with its information (1/m², 3 × 3).
+        Returns "applied", "gated", or "skipped" (bad interval, outside the history, non-finite input)."""
+        s = self.settings
+        dt = float(t1) - float(t0)
+        dp = np.asarray(delta_p_T, dtype=float).reshape(3)
+        L = np.asarray(information_T, dtype=float).reshape(3, 3)
+        tm = 0.5 * (float(t0) + float(t1))
+        st = self._at(tm)
+        if not (0.0 < dt <= s.max_pair_dt_s) or st is None or not (np.all(np.isfinite(dp)) and np.all(np.isfinite(L))):
+            self.counters["skipped"] += 1
+            return "skipped"
+        # Velocity information: Δp/dt has information Λ dt²; deflated for correlated pixels, with a floor on the
+        # observed directions (eigen-decomposition keeps the unobserved ones at 0 information).
+        lam, U = np.linalg.eigh(0.5 * (L + L.T) * dt * dt / s.odometry_inflation)
+        lam = np.clip(lam, 0.0, None)
+        with np.errstate(divide="ignore"):
+            var = np.where(lam > 1e-9, 1.0 / np.maximum(lam, 1e-300) + s.odometry_floor_mps ** 2, np.inf)
+        info = np.where(np.isfinite(var), 1.0 / var, 0.0)
+        Lv = (U * info) @ U.T
+        if not np.any(info > 0):
+            self.counters["skipped"] += 1
+            return "skipped"
+        # The measurement is of v(t_mid); the state is v(t): z_t = Δp/dt + (V(t) − V(t_mid)).
+        z = dp / dt + (self._V - st[0])
+        r = z - self.v
+        P_inv = np.linalg.inv(self.P)
+        P_post = np.linalg.inv(P_inv + Lv)
+        S_inv = Lv - Lv @ P_post @ Lv  # (P + Lv⁻¹)⁻¹ by Woodbury, valid for a singular Lv
+        nis = float(r @ S_inv @ r)
+        self.last_nis = nis
+        if not math.isfinite(nis):
+            self.counters["skipped"] += 1
+            return "skipped"
+        if nis > s.gate_chi2 and self.rejections < s.max_rejections:
+            self.rejections += 1
+            self.counters["gated"] += 1
+            return "gated"
+        self.rejections = 0
+        self.v = self.v + P_post @ (Lv @ r)
+        self.P = 0.5 * (P_post + P_post.T)
+        self.counters["updates"] += 1
+        return "applied"
+
+    @property
+    def std(self) -> np.ndarray:
+        """Per-axis std of v_W (m/s)."""
+        return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+def _conj(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def _exp(r: np.ndarray) -> np.ndarray:
+    a = float(np.linalg.norm(r))
+    if a < 1e-12:
+        return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]])
+    s = math.sin(a / 2) / a
+    return np.array([math.cos(a / 2), s * r[0], s * r[1], s * r[2]])

@@ -1,0 +1,147 @@
+"""World-velocity filter (nova.egomotion): IMU prediction, delayed odometry updates in information form, degenerate
+pairs, the gate, gyro relative attitude, bad input never turning into NaN. Pure numpy: no native module needed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from nova.egomotion import WorldVelocityFilter, WorldVelocitySettings
+
+G = np.array([0.0, 0.0, 9.81])
+LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+DT = 0.005
+
+
+def _fly(f, a_W, t_end, t0=0.0, q=LEVEL, gyro=np.zeros(3), bias=np.zeros(3)):
+    """Feed level IMU samples of world acceleration a_W(t) from t0 to t_end; returns the true velocity."""
+    v = np.zeros(3)
+    t = t0
+    f.predict(t, np.asarray(a_W(t)) + G + bias, gyro, q)
+    while t < t_end - 1e-12:
+        t += DT
+        a = np.asarray(a_W(t))
+        v = v + a * DT
+        f.predict(t, a + G + bias, gyro, q)
+    return v
+
+
+def test_imu_prediction_integrates_acceleration():
+    f = WorldVelocityFilter()
+    v = _fly(f, lambda t: np.array([1.0, -0.5, 0.2]), 2.0)
+    assert np.allclose(f.v, v, atol=1e-9) and np.allclose(v, [2.0, -1.0, 0.4], atol=1e-9)
+    assert np.all(f.std > WorldVelocitySettings().init_velocity_std)  # uncertainty grows without odometry
+
+
+def test_accel_bias_estimate_is_removed():
+    f = WorldVelocityFilter()
+    bias = np.array([0.2, 0.0, -0.1])
+    f.predict(0.0, G + bias, np.zeros(3), LEVEL, accel_bias_B=bias)
+    f.predict(1.0 - 1e-9, G + bias, np.zeros(3), LEVEL, accel_bias_B=bias)
+    assert np.allclose(f.v, 0.0, atol=1e-9)
+
+
+def test_tilted_attitude_rotates_the_specific_force():
+    f = WorldVelocityFilter()
+    a = 0.3  # roll: thrust tilted toward −y
+    q = np.array([math.cos(a / 2), math.sin(a / 2), 0.0, 0.0])
+    thrust_B = np.array([0.0, 0.0, 9.81 / math.cos(a)])  # holds altitude: a_W = (0, −g tan a, 0)
+    f.predict(0.0, thrust_B, np.zeros(3), q)
+    f.predict(0.5, thrust_B, np.zeros(3), q)
+    assert np.allclose(f.v, [0.0, -9.81 * math.tan(a) * 0.5, 0.0], atol=1e-9)
+
+
+def test_odometry_corrects_a_biased_imu():
+    """An unmodelled 0.3 m/s² accelerometer bias drifts the IMU-only estimate; odometry pairs pull it back."""
+    f = WorldVelocityFilter()
+    imu_only = WorldVelocityFilter()
+    bias = np.array([0.3, 0.0, 0.0])
+    v_true = np.array([2.0, 0.0, 0.0])
+    t, t_prev_frame = 0.0, None
+    info = np.eye(3) * 1e7  # ≈ 7 cm/s per pair after the inflation and the floor
+    for k in range(int(3.0 / DT)):
+        t = k * DT
+        for filt in (f, imu_only):
+            filt.predict(t, G + bias, np.zeros(3), LEVEL)
+        if k % 7 == 0 and k > 0:  # a frame every 35 ms, delivered at once
+            if t_prev_frame is not None and t - t_prev_frame > 0:
+                assert f.update_odometry(t_prev_frame, t, v_true * (t - t_prev_frame), info) == "applied"
+            t_prev_frame = t
+    # The filter started at rest while the truth moves at 2 m/s: the IMU-only estimate never finds out.
+    assert np.linalg.norm(imu_only.v - v_true) > 1.0
+    assert np.linalg.norm(f.v - v_true) < 0.1, f.v
+
+
+def test_delayed_pair_is_carried_to_the_filter_time():
+    """A pair measured 40 ms ago while accelerating: the IMU increments since its middle are added."""
+    f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0))
+    a = np.array([2.0, 0.0, 0.0])
+    _fly(f, lambda t: a, 1.0)  # truth from rest: v(t) = a t, filter exact so far
+    t0, t1 = 0.9, 0.93
+    dp = 0.5 * a * (t1 ** 2 - t0 ** 2)  # exact displacement over the pair
+    f.P = np.eye(3) * 1.0  # pretend it is uncertain so the update weighs the pair fully
+    f.v = f.v + np.array([0.5, 0.0, 0.0])  # and wrong by 0.5 m/s
+    assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
+    assert np.allclose(f.v, a * 1.0, atol=2e-3), f.v
+
+
+def test_degenerate_pair_corrects_only_observed_direction():
+    f = WorldVelocityFilter()
+    _fly(f, lambda t: np.zeros(3), 0.2)
+    f.v = np.array([1.0, 1.0, 1.0])
+    info = np.diag([0.0, 0.0, 1e6])  # a lone ground plane: only z observed
+    assert f.update_odometry(0.1, 0.133, np.zeros(3), info) == "applied"
+    assert abs(f.v[2]) < 0.1
+    assert np.allclose(f.v[:2], 1.0, atol=1e-9)
+
+
+def test_gate_rejects_an_outlier_then_recovers():
+    s = WorldVelocitySettings(max_rejections=3)
+    f = WorldVelocityFilter(s)
+    _fly(f, lambda t: np.zeros(3), 0.5)
+    f.P = np.eye(3) * 1e-4
+    info = np.eye(3) * 1e6
+    wild = np.array([10.0, 0.0, 0.0]) * 0.033
+    results = [f.update_odometry(0.3, 0.333, wild, info) for _ in range(4)]
+    assert results == ["gated", "gated", "gated", "applied"]
+    assert f.counters["gated"] == 3
+
+
+def test_bad_pairs_are_skipped_and_never_nan():
+    f = WorldVelocityFilter()
+    _fly(f, lambda t: np.zeros(3), 0.3)
+    for args in [(0.2, 0.2, np.zeros(3), np.eye(3)), (0.2, 0.1, np.zeros(3), np.eye(3)),
+                 (0.1, 0.13, [np.nan, 0, 0], np.eye(3)), (0.1, 0.13, np.zeros(3), np.full((3, 3), np.inf)),
+                 (-5.0, -4.97, np.zeros(3), np.eye(3)), (0.1, 0.13, np.zeros(3), np.zeros((3, 3)))]:
+        assert f.update_odometry(*args) == "skipped"
+    f.predict(0.305, [np.nan, 0, 0], np.zeros(3), LEVEL)
+    f.predict(0.31, G, np.zeros(3), [np.inf, 0, 0, 0])
+    assert np.all(np.isfinite(f.v)) and np.all(np.isfinite(f.P))
+
+
+def test_relative_attitude_from_the_gyro():
+    f = WorldVelocityFilter()
+    w = np.array([0.0, 0.0, 1.0])  # 1 rad/s yaw
+    _fly(f, lambda t: np.zeros(3), 1.0, gyro=w)
+    yaw1 = 0.7
+    q1 = np.array([math.cos(yaw1 / 2), 0, 0, math.sin(yaw1 / 2)])
+    q0 = f.relative_attitude(q1, 0.5013, 0.9347)  # between samples: interpolated
+    yaw0 = 2 * math.atan2(q0[3], q0[0])
+    assert abs(yaw0 - (yaw1 - (0.9347 - 0.5013))) < 1e-9
+    assert f.relative_attitude(q1, -1.0, 0.9) is None
+
+
+@settings(deadline=None, max_examples=60)
+@given(st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(-1e6, 1e6), st.floats(-1e6, 1e6)), min_size=1,
+                max_size=20))
+def test_fuzz_updates_keep_the_state_finite(pairs):
+    f = WorldVelocityFilter()
+    _fly(f, lambda t: np.zeros(3), 0.2)
+    for dv, lam, off in pairs:
+        info = np.array([[abs(lam), off, 0], [off, abs(lam), 0], [0, 0, abs(lam)]])
+        f.update_odometry(0.1, 0.13, np.array([dv, -dv, 0.5 * dv]) * 0.03, info)
+        assert np.all(np.isfinite(f.v)) and np.all(np.isfinite(f.P))
+        assert np.all(np.linalg.eigvalsh(f.P) > 0)
