@@ -61,39 +61,83 @@ DepthOdometry::DepthOdometry(const geometry::PinholeIntrinsics& K, const geometr
   K_.validate();
   settings_.validate();
   stride_ = settings_.stride_px;
-  while ((static_cast<double>((K_.width + stride_ - 1) / stride_) * ((K_.height + stride_ - 1) / stride_)) >
-         settings_.max_points) {
-    ++stride_;
-  }
-  samples_.resize(static_cast<size_t>((K_.width + stride_ - 1) / stride_) * ((K_.height + stride_ - 1) / stride_));
+  while (static_cast<double>(K_.width / stride_) * (K_.height / stride_) > settings_.max_points) ++stride_;
+  cw_ = K_.width / stride_;
+  ch_ = K_.height / stride_;
+  if (cw_ < 3 || ch_ < 3) throw std::invalid_argument("DepthOdometry: the image is too small for stride_px");
+  coarse0_.assign(static_cast<size_t>(cw_) * ch_, 0.0f);
+  coarse1_.assign(static_cast<size_t>(cw_) * ch_, 0.0f);
+  samples_.resize(static_cast<size_t>(cw_) * ch_);
+  count_.assign(static_cast<size_t>(cw_), 0);
+  sum_.assign(static_cast<size_t>(cw_), 0.0f);
 }
 
-int DepthOdometry::accumulate(const ImageView& depth1, const PixelRect& exclude1, const Vec3& t, double gate_m,
-                              Mat3& H, Vec3& g, double& sq) const {
+void DepthOdometry::downsample(const ImageView& depth, std::vector<float>& out) {
+  const perception::FloatDepthRange range(settings_.min_depth_m, settings_.max_depth_m);
+  const int b = stride_;
+  const int need = (3 * b * b + 3) / 4;  // at least 3/4 of the block valid
+  for (int cy = 0; cy < ch_; ++cy) {
+    std::fill(count_.begin(), count_.end(), 0);
+    std::fill(sum_.begin(), sum_.end(), 0.0f);
+    for (int yy = 0; yy < b; ++yy) {
+      const float* row = depth.row(cy * b + yy);
+      for (int cx = 0; cx < cw_; ++cx) {
+        const float* px = row + cx * b;
+        int c = 0;
+        float sm = 0.0f;
+        for (int xx = 0; xx < b; ++xx) {
+          const float d = px[xx];
+          const bool ok = range(d);
+          c += ok ? 1 : 0;
+          sm += ok ? d : 0.0f;
+        }
+        count_[static_cast<size_t>(cx)] += c;
+        sum_[static_cast<size_t>(cx)] += sm;
+      }
+    }
+    float* o = out.data() + static_cast<size_t>(cy) * cw_;
+    for (int cx = 0; cx < cw_; ++cx) {
+      const int c = count_[static_cast<size_t>(cx)];
+      o[cx] = c >= need ? sum_[static_cast<size_t>(cx)] / static_cast<float>(c) : 0.0f;
+    }
+  }
+}
+
+int DepthOdometry::accumulate(const PixelRect& exclude1, const Vec3& t, double gate_m, Mat3& H, Vec3& g,
+                              double& sq) const {
   const DepthOdometrySettings& s = settings_;
-  const perception::FloatDepthRange range(s.min_depth_m, s.max_depth_m);
   H.setZero();
   g.setZero();
   sq = 0.0;
   int n = 0;
-  const double ifx = 1.0 / K_.fx, ify = 1.0 / K_.fy;
+  const double b = stride_, half = 0.5 * (stride_ - 1);
   for (int i = 0; i < n_samples_; ++i) {
     const Sample& smp = samples_[static_cast<size_t>(i)];
     const Vec3 P1 = smp.p.cast<double>() + t;
     if (!(P1.z() >= s.min_depth_m)) continue;
     const double u = K_.fx * P1.x() / P1.z() + K_.cx;
     const double v = K_.fy * P1.y() / P1.z() + K_.cy;
-    if (!(u > -0.5 && v > -0.5 && u < K_.width - 0.5 && v < K_.height - 0.5)) continue;
-    const int x = static_cast<int>(u + 0.5), y = static_cast<int>(v + 0.5);
-    if (inside(exclude1, x, y)) continue;
-    const float z1f = depth1.row(y)[x];
-    if (!range(z1f)) continue;
-    const double z1 = z1f;
-    const Vec3 Q1((x - K_.cx) * z1 * ifx, (y - K_.cy) * z1 * ify, z1);
+    if (inside(exclude1, static_cast<int>(std::floor(u + 0.5)), static_cast<int>(std::floor(v + 0.5)))) continue;
+    // Coarse-grid coordinates: block (cx, cy) is centred on pixel (cx b + half, cy b + half).
+    const double gu = (u - half) / b, gv = (v - half) / b;
+    if (!(gu >= 0.0 && gv >= 0.0 && gu < cw_ - 1 && gv < ch_ - 1)) continue;
+    const int x = static_cast<int>(gu), y = static_cast<int>(gv);
+    const float* r0 = coarse1_.data() + static_cast<size_t>(y) * cw_;
+    const float* r1 = r0 + cw_;
+    const float a00 = r0[x], a01 = r0[x + 1], a10 = r1[x], a11 = r1[x + 1];
+    if (!(a00 > 0.0f && a01 > 0.0f && a10 > 0.0f && a11 > 0.0f)) continue;
+    const float lo = std::min(std::min(a00, a01), std::min(a10, a11));
+    const float hi = std::max(std::max(a00, a01), std::max(a10, a11));
+    if (hi - lo > s.max_depth_jump * lo) continue;
+    const double fx = gu - x, fy = gv - y;
+    const double z1 = (1.0 - fy) * ((1.0 - fx) * a00 + fx * a01) + fy * ((1.0 - fx) * a10 + fx * a11);
+    // Q1 on the same ray as P1 (bilinear depth at the continuous pixel): P1 − Q1 = (P1_z − z1) P1 / P1_z, so no
+    // tangential offset leaks into the residual through an imperfect normal.
     const Vec3 nrm = smp.n.cast<double>();
-    const double r = nrm.dot(P1 - Q1);
+    const double c = nrm.dot(P1) / P1.z();
+    const double r = c * (P1.z() - z1);
     const double s1 = s.noise_floor_m + s.noise_coeff * z1 * z1;
-    const double var = static_cast<double>(smp.var0) + s1 * s1;
+    const double var = c * c * (static_cast<double>(smp.var0) + s1 * s1 * block_var_);  // depth noise through c
     const double sigma = std::sqrt(var);
     const double ar = std::abs(r);
     if (ar > std::max(s.gate_sigma * sigma, gate_m)) continue;
@@ -134,35 +178,40 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
   /// c_1 − c_0 = Δp + (R_TB1 − R_TB0) t_BC (lever arm of the camera).
   const Vec3 lever = (R_TB1 - R_TB0) * E_.t_BC;
 
-  // Frame-0 samples: back-projection, normal from the neighbours, rotated into C1's axes.
-  const perception::FloatDepthRange range(s.min_depth_m, s.max_depth_m);
-  const int W = K_.width, Hh = K_.height, st = s.normal_step_px;
+  // Block averages of both frames; frame-0 samples are the valid blocks, with normals from the blocks at
+  // ± normal_step_px blocks (averaging b² pixels divides the stereo noise by b: normals stay usable at range).
+  downsample(depth0, coarse0_);
+  downsample(depth1, coarse1_);
+  block_var_ = 1.0 / (static_cast<double>(stride_) * stride_);
+  const int st = s.normal_step_px;
+  const double b = stride_, half = 0.5 * (stride_ - 1);
   const double ifx = 1.0 / K_.fx, ify = 1.0 / K_.fy;
-  auto bp = [&](int x, int y, double z) { return Vec3((x - K_.cx) * z * ifx, (y - K_.cy) * z * ify, z); };
+  auto bp = [&](int cx, int cy, double z) {
+    return Vec3((cx * b + half - K_.cx) * z * ifx, (cy * b + half - K_.cy) * z * ify, z);
+  };
+  auto at = [&](int cx, int cy) { return coarse0_[static_cast<size_t>(cy) * cw_ + cx]; };
   int ns = 0;
-  const int off = stride_ / 2;
-  for (int y = off; y < Hh; y += stride_) {
-    const float* row = depth0.row(y);
-    for (int x = off; x < W; x += stride_) {
-      const float zf = row[x];
-      if (!range(zf) || inside(exclude0, x, y)) continue;
-      const double z = zf;
+  for (int cy = 0; cy < ch_; ++cy) {
+    for (int cx = 0; cx < cw_; ++cx) {
+      const double z = at(cx, cy);
+      if (!(z > 0.0)) continue;
+      const int px = static_cast<int>(cx * b + half + 0.5), py = static_cast<int>(cy * b + half + 0.5);
+      if (inside(exclude0, px, py)) continue;
       const double jump = s.max_depth_jump * z;
       auto ok = [&](int xx, int yy, double& zn) {
-        if (xx < 0 || yy < 0 || xx >= W || yy >= Hh) return false;
-        const float v = depth0.row(yy)[xx];
-        if (!range(v)) return false;
-        zn = v;
-        return std::abs(zn - z) <= jump;
+        if (xx < 0 || yy < 0 || xx >= cw_ || yy >= ch_) return false;
+        zn = at(xx, yy);
+        return zn > 0.0 && std::abs(zn - z) <= jump * (std::abs(xx - cx) + std::abs(yy - cy));
       };
       double zxp = 0, zxm = 0, zyp = 0, zym = 0;
-      const bool xp = ok(x + st, y, zxp), xm = ok(x - st, y, zxm), yp = ok(x, y + st, zyp), ym = ok(x, y - st, zym);
+      const bool xp = ok(cx + st, cy, zxp), xm = ok(cx - st, cy, zxm), yp = ok(cx, cy + st, zyp),
+                 ym = ok(cx, cy - st, zym);
       if (!(xp || xm) || !(yp || ym)) continue;
-      const Vec3 P = bp(x, y, z);
-      const Vec3 dx = xp && xm ? Vec3(bp(x + st, y, zxp) - bp(x - st, y, zxm))
-                               : (xp ? Vec3(bp(x + st, y, zxp) - P) : Vec3(P - bp(x - st, y, zxm)));
-      const Vec3 dy = yp && ym ? Vec3(bp(x, y + st, zyp) - bp(x, y - st, zym))
-                               : (yp ? Vec3(bp(x, y + st, zyp) - P) : Vec3(P - bp(x, y - st, zym)));
+      const Vec3 P = bp(cx, cy, z);
+      const Vec3 dx = xp && xm ? Vec3(bp(cx + st, cy, zxp) - bp(cx - st, cy, zxm))
+                               : (xp ? Vec3(bp(cx + st, cy, zxp) - P) : Vec3(P - bp(cx - st, cy, zxm)));
+      const Vec3 dy = yp && ym ? Vec3(bp(cx, cy + st, zyp) - bp(cx, cy - st, zym))
+                               : (yp ? Vec3(bp(cx, cy + st, zyp) - P) : Vec3(P - bp(cx, cy - st, zym)));
       Vec3 n = dx.cross(dy);
       const double nn = n.norm();
       if (!(nn > 0.0)) continue;
@@ -177,7 +226,7 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
       Sample& smp = samples_[static_cast<size_t>(ns++)];
       smp.p = R_10f * P.cast<float>();
       smp.n = R_10f * n.cast<float>();
-      smp.var0 = static_cast<float>(s0 * s0);
+      smp.var0 = static_cast<float>(s0 * s0 * block_var_);
     }
   }
   n_samples_ = ns;
@@ -193,7 +242,7 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
   double gate = s.initial_gate_m;
   int n_in = 0;
   for (int it = 0; it < s.max_iterations; ++it) {
-    n_in = accumulate(depth1, exclude1, t, gate, H, g, sq);
+    n_in = accumulate(exclude1, t, gate, H, g, sq);
     res.iterations = it + 1;
     gate *= 0.5;
     if (n_in < s.min_inliers) break;
@@ -204,7 +253,7 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
     t += step;
     if (step.norm() < s.convergence_m && it >= 2) break;
   }
-  n_in = accumulate(depth1, exclude1, t, gate, H, g, sq);
+  n_in = accumulate(exclude1, t, gate, H, g, sq);
   res.n_inliers = n_in;
   if (n_in < s.min_inliers || !t.allFinite()) {
     res.status = DepthOdometryStatus::kTooFewPoints;

@@ -31,8 +31,8 @@ namespace nova {
 namespace estimation {
 
 struct DepthOdometrySettings {
-  int stride_px = 4;              ///< sample every stride-th column and row of frame 0
-  int normal_step_px = 2;         ///< normals from the neighbours at ± this many px
+  int stride_px = 4;              ///< block size: both frames are averaged over stride × stride blocks (px)
+  int normal_step_px = 2;         ///< normals from the blocks at ± this many blocks
   int max_points = 20000;         ///< at most this many samples (a coarser grid beyond it)
   double min_depth_m = 0.3;       ///< samples outside [min, max] are not used (both frames)
   double max_depth_m = 12.0;      ///< beyond it stereo noise (∝ z²) swamps a frame-to-frame motion
@@ -105,13 +105,20 @@ class DepthOdometry {
   };
 
   /// Accumulates H, g over the samples at t (C1). Returns the inlier count; `sq` the sum of squared residuals.
-  int accumulate(const perception::ImageView& depth1, const perception::PixelRect& exclude1, const Vec3& t,
-                 double gate_m, Mat3& H, Vec3& g, double& sq) const;
+  int accumulate(const perception::PixelRect& exclude1, const Vec3& t, double gate_m, Mat3& H, Vec3& g,
+                 double& sq) const;
+  /// Mean of the valid depths of each stride × stride block (0 when fewer than 3/4 are valid).
+  void downsample(const perception::ImageView& depth, std::vector<float>& out);
 
   geometry::PinholeIntrinsics K_;
   geometry::CameraExtrinsics E_;
   DepthOdometrySettings settings_;
   int stride_ = 4;
+  int cw_ = 0, ch_ = 0;            ///< block grid
+  double block_var_ = 1.0;         ///< variance factor of a block mean (1 / stride²)
+  std::vector<float> coarse0_, coarse1_;
+  std::vector<int> count_;
+  std::vector<float> sum_;
   std::vector<Sample> samples_;
   int n_samples_ = 0;
   DepthOdometryResult result_;

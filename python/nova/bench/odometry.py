@@ -1,0 +1,109 @@
+"""`nova bench odometry`: µs of one depth-odometry frame pair (640×480) and its accuracy on a noisy synthetic yard."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+NAME = "odometry"
+HELP = "depth odometry (translation, known rotation): µs per frame pair and error on a noisy synthetic yard"
+
+GOALS = {"native_us": 1000.0}
+
+# Planes n·x = d (T): ground, a wall 9 m ahead, side walls at ±5 m, a slanted panel; a 1.8 m target box 4 m ahead.
+_PLANES = [((0.0, 0.0, 1.0), 0.0), ((1.0, 0.0, 0.0), 9.0), ((0.0, 1.0, 0.0), 5.0), ((0.0, -1.0, 0.0), 5.0),
+           ((1 / math.sqrt(2), 1 / math.sqrt(2), 0.0), 6.0)]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repeats", type=int, default=200, help="timed calls")
+    parser.add_argument("--stride", type=int, default=4, help="sampling stride (px)")
+    parser.add_argument("--seed", type=int, default=0, help="depth noise realisation")
+
+
+def _R(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def render_yard(cfg, p_T: np.ndarray, q_TB: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:
+    """z-depth (H, W) float32 of the yard from the camera of body pose (p_T, q_TB), stereo-like noise σ = noise·z²,
+    0 beyond 20 m."""
+    cam, ext = cfg.camera, cfg.extrinsics
+    R_TB = _R(q_TB)
+    R_TC = R_TB @ _R(np.asarray(ext.q_BC, dtype=float))
+    c = p_T + R_TB @ np.asarray(ext.t_BC, dtype=float)
+    u, v = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    d = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(u.shape)], -1) @ R_TC.T
+    best = np.full(u.shape, np.inf)
+    for n, dist in _PLANES:
+        n = np.asarray(n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = (dist - n @ c) / (d @ n)
+        best = np.where((lam > 0.05) & (lam < best), lam, best)
+    z = best + noise * best ** 2 * rng.standard_normal(best.shape)
+    return np.where(best < 20.0, z, 0.0).astype(np.float32)
+
+
+def measure(repeats: int = 200, stride: int = 4, seed: int = 0) -> dict:
+    from nova._core import estimation as E  # noqa: N812
+    from nova._core import geometry as G  # noqa: N812
+    from nova.bench import timeit_us
+    from nova.config import NovaConfig
+
+    if not 1 <= repeats <= 100_000:
+        raise ValueError(f"--repeats must lie in [1, 1e5], got {repeats}")
+    cfg = NovaConfig()
+    cam, ext = cfg.camera, cfg.extrinsics
+    K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
+    X = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
+    odo = E.DepthOdometry(K, X, E.DepthOdometrySettings(stride_px=stride))
+    rng = np.random.default_rng(seed)
+    noise = 0.08 / (cam.fx * cam.baseline_m)  # the simulator's stereo: σ_z = z² σ_d / (f B), σ_d = 0.08 px
+    yaw = 0.2
+    q0 = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    q1 = np.array([math.cos((yaw + 0.03) / 2), 0.0, 0.0, math.sin((yaw + 0.03) / 2)])
+    p0, dp = np.array([0.0, 0.0, 1.2]), np.array([0.2, 0.05, -0.02])  # 6 m/s over a 33 ms frame pair
+    errs, native = [], []
+    pairs = [(render_yard(cfg, p0, q0, noise, rng), render_yard(cfg, p0 + dp, q1, noise, rng)) for _ in range(8)]
+    for d0, d1 in pairs:
+        r = odo.estimate(d0, q0, d1, q1)
+        errs.append(float(np.linalg.norm(r.delta_p_T - dp)))
+    d0, d1 = pairs[0]
+
+    def call():
+        native.append(odo.estimate(d0, q0, d1, q1).time_us)
+
+    py_us = timeit_us(call, repeats=repeats)
+    r = odo.estimate(d0, q0, d1, q1)
+    return {
+        "native_us": round(float(np.median(native)), 1),
+        "python_call_us": round(float(np.median(py_us)), 1),
+        "error_mm_median": round(1e3 * float(np.median(errs)), 2),
+        "error_mm_max": round(1e3 * float(np.max(errs)), 2),
+        "velocity_error_mps_median": round(float(np.median(errs)) * 30.0, 3),
+        "n_inliers": int(r.n_inliers),
+        "iterations": int(r.iterations),
+        "status": r.status,
+        "stride_px": stride,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    out = measure(args.repeats, args.stride, args.seed)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"depth odometry, 640×480, stride {out['stride_px']} px, noisy synthetic yard "
+          f"({out['n_inliers']} inliers, {out['iterations']} iterations, {out['status']})")
+    ok = "ok" if out["native_us"] <= GOALS["native_us"] else "MISSED"
+    print(f"  native_us            {out['native_us']:>10.1f}   goal <= {GOALS['native_us']:g}  {ok}")
+    print(f"  python_call_us       {out['python_call_us']:>10.1f}")
+    print(f"  error_mm median/max  {out['error_mm_median']:>6.2f} / {out['error_mm_max']:.2f}  "
+          f"(≈ {out['velocity_error_mps_median']:.3f} m/s at 30 Hz)")
+    return 0
