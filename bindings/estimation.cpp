@@ -280,7 +280,7 @@ void bind_estimation(py::module_& m) {
            py::arg("min_incidence") = 0.15, py::arg("noise_floor_m") = 0.005, py::arg("noise_coeff") = 0.003,
            py::arg("huber_k") = 2.0, py::arg("gate_sigma") = 6.0, py::arg("initial_gate_m") = 0.6,
            py::arg("max_iterations") = 8, py::arg("convergence_m") = 1e-4, py::arg("min_inliers") = 40,
-           py::arg("prior_std_m") = 0.5, py::arg("min_information") = 1e3)
+           py::arg("prior_std_m") = 0.1, py::arg("min_information") = 1e3)
       .def_readonly("stride_px", &DepthOdometrySettings::stride_px, "block size: both frames averaged over stride × stride px")
       .def_readonly("normal_step_px", &DepthOdometrySettings::normal_step_px, "normals from the blocks at ± this many blocks")
       .def_readonly("max_points", &DepthOdometrySettings::max_points)

@@ -87,6 +87,9 @@ class PipelineSettings:
     """Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target (m)."""
     ground_margin_m: Optional[float] = 0.5
     """Obstacle points lower than this above the ground estimate are ground, not obstacles (m); None: keep all."""
+    use_world_velocity: bool = True
+    """Obstacles from the world-velocity estimate: TTC with v_W, static points moving at w = v_T − v_W in T. False:
+    the earlier behaviour (TTC with v_T, points held static in T), for ablations."""
     world_velocity: WorldVelocitySettings = WorldVelocitySettings()
     """The drone's world-velocity filter (IMU + depth odometry, docs/estimation.md)."""
     odometry_exclude_margin: float = 0.25
@@ -305,7 +308,7 @@ class Pipeline:
             # TTC needs the closing speed on static obstacles: the drone's world velocity v_W, not the
             # target-relative v_T (≈ 0 while following). Below min_speed the selector ranks by depth; pass an exact
             # zero then, so the nearest points in the corridor always constrain the NMPC.
-            v_C = self._v_C(v_W, q_est)
+            v_C = self._v_C(v_W if self.settings.use_world_velocity else v_T, q_est)
             if float(np.linalg.norm(v_C)) < self.config.perception.obstacles.min_speed_mps:
                 v_C = np.zeros(3)
             pts = self.kernels.obstacle_points(depth, v_C, p_T, q_est)
@@ -314,7 +317,7 @@ class Pipeline:
             # The points were seen at the capture time but placed around the current p_T (the UKF is ahead by the
             # latency): a static point has moved by w·latency = (v_T − v_W)·latency in T since, not by v_T·latency.
             t_now = self.world_velocity.t if self.world_velocity.t is not None else frame.t
-            if len(pts):
+            if len(pts) and self.settings.use_world_velocity:
                 pts = pts - v_W * max(0.0, t_now - frame.t)
             self.obstacles_T = pts
             self._obstacles_t = t_now
@@ -380,8 +383,8 @@ class Pipeline:
         recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         pixel_x = float(self.last_box[0]) if recent else None
         obstacles = self.obstacles_T
-        w = self.obstacle_velocity_T()
-        if len(obstacles) and self._obstacles_t is not None:
+        w = self.obstacle_velocity_T() if self.settings.use_world_velocity else np.zeros(3)
+        if len(obstacles) and self._obstacles_t is not None and self.settings.use_world_velocity:
             obstacles = obstacles + w * (t - self._obstacles_t)  # static points move at w in T
         if self._controller_takes_velocities:
             out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, obstacles,

@@ -176,8 +176,8 @@ TEST_CASE("a lone ground plane is degenerate: only its normal direction is obser
   Eigen::SelfAdjointEigenSolver<Mat3> es(r.information_T);
   CHECK(std::abs(std::abs(es.eigenvectors().col(2).z()) - 1.0) < 1e-6);
   CHECK(std::abs(r.delta_p_T.z() - dp.z()) < 2e-3);
-  CHECK(std::abs(r.delta_p_T.x() - guess.x()) < 0.06);  // the truth is 0.1 m away: not measured
-  CHECK(std::abs(r.delta_p_T.y() - guess.y()) < 0.06);
+  CHECK(std::abs(r.delta_p_T.x() - guess.x()) < 0.03);  // the truth is 0.1 m away: not measured
+  CHECK(std::abs(r.delta_p_T.y() - guess.y()) < 0.03);
   CHECK(r.covariance_T(0, 0) > 100.0 * r.covariance_T(2, 2));
 }
 

@@ -271,7 +271,7 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
   Mat3 cov = R_TC1 * (H + lp * Mat3::Identity()).inverse() * R_TC1.transpose();
   res.covariance_T = 0.5 * (cov + cov.transpose());
   Eigen::SelfAdjointEigenSolver<Mat3> es;
-  es.computeDirect(info, Eigen::EigenvaluesOnly);
+  es.compute(info, Eigen::EigenvaluesOnly);  // iterative: the small eigenvalues of an ill-conditioned Λ stay >= 0
   res.information_eigenvalues = es.eigenvalues();
   res.status = res.information_eigenvalues(0) >= s.min_information ? DepthOdometryStatus::kOk
                                                                      : DepthOdometryStatus::kDegenerate;

@@ -227,7 +227,7 @@ def run_mission(
     radius = sim.plant.drone_radius_m
     log: Dict[str, list] = {k: [] for k in ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W",
                                              "mode", "stale", "locked", "p_T_est", "thrust_N", "clearance",
-                                             "nmpc_status", "rates_cmd")}
+                                             "nmpc_status", "rates_cmd", "v_W_est")}
     frames: List[dict] = []
     prof = {"world_observe": 0.0, "pipeline_frame": 0.0, "pipeline_control": 0.0, "pipeline_imu": 0.0,
             "plant": 0.0, "clearance": 0.0}
@@ -270,7 +270,8 @@ def run_mission(
                            "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
                            "box": tuple(float(c) for c in rep.chosen.box) if rep.chosen is not None else None,
                            "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T)),
-                           "depth_m": rep.depth_m, "p_T_measured": rep.p_T_measured, "p_T_true": truth_p_T})
+                           "depth_m": rep.depth_m, "p_T_measured": rep.p_T_measured, "p_T_true": truth_p_T,
+                           "odometry": getattr(rep, "odometry", "")})
         if i % ctl_every == 0:
             t0 = pc()
             cmd = pipeline.control(t)
@@ -300,6 +301,7 @@ def run_mission(
             log["nmpc_status"].append(cmd.nmpc_status)
             log["rates_cmd"].append(np.asarray(cmd.body_rates, dtype=float))
             log["clearance"].append(last_clear)
+            log["v_W_est"].append(np.asarray(getattr(pipeline, "v_W_est", np.full(3, np.nan)), dtype=float))
             if bar is not None and len(log["t"]) % 25 == 0:
                 bar.update(round(t - bar.n, 2))
             if stop is not None and stop(t, plant):

@@ -46,7 +46,7 @@ struct DepthOdometrySettings {
   int max_iterations = 8;
   double convergence_m = 1e-4;    ///< stop when the step is shorter (m)
   int min_inliers = 40;           ///< fewer inliers: kTooFewPoints
-  double prior_std_m = 0.5;       ///< std of the prior around the guess (m per frame pair)
+  double prior_std_m = 0.1;       ///< std of the prior around the guess (m per frame pair; 3 m/s at 30 Hz)
   double min_information = 1e3;   ///< smallest eigenvalue of Λ (1/m²) for kOk, else kDegenerate
 
   /// Throws std::invalid_argument naming the first bad field.
