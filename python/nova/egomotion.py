@@ -4,12 +4,17 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
 ``w = v_T − v_W``, which the UKF cannot observe. This small linear Kalman filter estimates v_W (docs/estimation.md,
 "World velocity from depth odometry"):
 
+* state ``x = (v_W, b_a)``: the velocity (T axes) and the accelerometer bias (body axes; the simulator's IMU has
+  biases up to 0.18 m/s², which integrate to metres per second within seconds);
 * **predict** with every IMU sample: ``v ← v + (R_TB (f_B − b_a) + g) dt`` (specific force rotated into T plus
-  gravity; b_a the UKF's accelerometer bias when it has one), ``P ← P + q² dt I``;
+  gravity), ``b_a`` a random walk;
 * **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (mean velocity Δp / (t1 − t0) at
   the interval's middle), carried to the filter's time with the IMU's own velocity increments since then, in
-  information form with the odometry's 3 × 3 information (so a degenerate pair — a lone plane — only corrects the
-  observed directions) and a χ² gate.
+  information form with the odometry's 3 × 3 information: only eigen-directions with at least
+  ``min_direction_information`` are used (a lone plane or a lone post leaves the others to the IMU), χ²-gated;
+* **target on the ground** (optional, weak): ``v_W,z ≈ v_T,z`` with std ``target_vertical_std_mps`` — the
+  target-relative vertical velocity of the UKF equals the drone's own when the target does not climb; it keeps
+  the vertical bias observable when no horizontal surface is in view.
 
 The same class keeps a gyro-integrated attitude history, so the odometry gets the *relative* rotation between the
 two frames from the gyro (sub-milliradian over 33 ms) rather than from two noisy absolute attitudes.
@@ -34,7 +39,16 @@ class WorldVelocitySettings:
     """Filter choices (documented in docs/estimation.md)."""
 
     accel_noise: float = 0.15
-    """Velocity random walk (m/s²/√s): IMU noise, attitude error × g, unmodelled bias drift."""
+    """Velocity random walk (m/s²/√s): IMU noise, attitude error × g."""
+    bias_walk: float = 0.01
+    """Accelerometer-bias random walk (m/s²/√s)."""
+    init_bias_std: float = 0.2
+    """Initial accelerometer-bias std per axis (m/s²)."""
+    min_direction_information: float = 1e5
+    """Odometry eigen-directions with less information than this (1/m², before the inflation) are not used: σ of
+    Δp there ≳ 3 mm per pair, and the few samples behind them are the least trustworthy."""
+    target_vertical_std_mps: Optional[float] = 0.5
+    """Std of the "target on the ground" pseudo-measurement v_W,z = v_T,z (m/s); None disables it."""
     init_velocity_std: float = 0.5
     """Initial std (m/s); the filter starts at rest (the vehicle is disarmed on the ground before acquisition)."""
     odometry_inflation: float = 25.0
@@ -57,8 +71,8 @@ class WorldVelocityFilter:
 
     def __init__(self, settings: WorldVelocitySettings = WorldVelocitySettings()) -> None:
         self.settings = settings
-        self.v = np.zeros(3)
-        self.P = np.eye(3) * settings.init_velocity_std ** 2
+        self.x = np.zeros(6)  # (v_W, b_a)
+        self.P = np.diag([settings.init_velocity_std ** 2] * 3 + [settings.init_bias_std ** 2] * 3)
         self.t: Optional[float] = None
         self._V = np.zeros(3)  # ∫ a_T dt of the IMU alone since start (m/s), for delayed updates
         self._q_g = np.array([1.0, 0.0, 0.0, 0.0])  # gyro-integrated attitude (arbitrary origin)
@@ -84,7 +98,8 @@ class WorldVelocityFilter:
             f = f - np.asarray(accel_bias_B, dtype=float)
         if gyro_bias_B is not None and np.all(np.isfinite(gyro_bias_B)):
             w = w - np.asarray(gyro_bias_B, dtype=float)
-        a_T = _rot(q) @ f + np.array([0.0, 0.0, -GRAVITY_MPS2])
+        R = _rot(q)
+        a_T = R @ (f - self.x[3:]) + np.array([0.0, 0.0, -GRAVITY_MPS2])
         if self.t is None:
             self.t = t
             self._hist.append((t, self._V.copy(), a_T, self._q_g.copy(), w))
@@ -92,13 +107,22 @@ class WorldVelocityFilter:
         dt = t - self.t
         if not (0.0 < dt < 1.0):
             if dt >= 1.0:  # a long gap: restart the history, keep v with a grown covariance
-                self.P = self.P + np.eye(3) * self.settings.accel_noise ** 2 * dt
+                self.P[:3, :3] += np.eye(3) * self.settings.accel_noise ** 2 * dt
                 self.t = t
                 self._hist.clear()
                 self._hist.append((t, self._V.copy(), a_T, self._q_g.copy(), w))
             return
-        self.v = self.v + a_T * dt
-        self.P = self.P + np.eye(3) * (self.settings.accel_noise ** 2 * dt)
+        self.x[:3] += a_T * dt
+        # F = [[I, −R dt], [0, I]]
+        P = self.P
+        B = -R * dt
+        Pvv, Pvb, Pbb = P[:3, :3], P[:3, 3:], P[3:, 3:]
+        Pvb_new = Pvb + B @ Pbb
+        Pvv_new = Pvv + B @ Pvb.T + Pvb @ B.T + B @ Pbb @ B.T
+        P[:3, :3] = Pvv_new + np.eye(3) * (self.settings.accel_noise ** 2 * dt)
+        P[:3, 3:] = Pvb_new
+        P[3:, :3] = Pvb_new.T
+        P[3:, 3:] = Pbb + np.eye(3) * (self.settings.bias_walk ** 2 * dt)
         self._V = self._V + a_T * dt
         self._q_g = _quat_mul(self._q_g, _exp(w * dt))
         self.t = t
@@ -157,8 +181,8 @@ class WorldVelocityFilter:
             return "skipped"
         # Velocity information: Δp/dt has information Λ dt²; deflated for correlated pixels, with a floor on the
         # observed directions (eigen-decomposition keeps the unobserved ones at 0 information).
-        lam, U = np.linalg.eigh(0.5 * (L + L.T) * dt * dt / s.odometry_inflation)
-        lam = np.clip(lam, 0.0, None)
+        lam_raw, U = np.linalg.eigh(0.5 * (L + L.T))
+        lam = np.where(lam_raw >= s.min_direction_information, lam_raw * dt * dt / s.odometry_inflation, 0.0)
         with np.errstate(divide="ignore"):
             var = np.where(lam > 1e-9, 1.0 / np.maximum(lam, 1e-300) + s.odometry_floor_mps ** 2, np.inf)
         info = np.where(np.isfinite(var), 1.0 / var, 0.0)
@@ -168,10 +192,11 @@ class WorldVelocityFilter:
             return "skipped"
         # The measurement is of v(t_mid); the state is v(t): z_t = Δp/dt + (V(t) − V(t_mid)).
         z = dp / dt + (self._V - st[0])
-        r = z - self.v
-        P_inv = np.linalg.inv(self.P)
-        P_post = np.linalg.inv(P_inv + Lv)
-        S_inv = Lv - Lv @ P_post @ Lv  # (P + Lv⁻¹)⁻¹ by Woodbury, valid for a singular Lv
+        r = z - self.x[:3]
+        Hl = np.zeros((6, 6))
+        Hl[:3, :3] = Lv  # Hᵀ Λ H with H = [I 0]
+        P_post = np.linalg.inv(np.linalg.inv(self.P) + Hl)
+        S_inv = Lv - Lv @ P_post[:3, :3] @ Lv  # (H P Hᵀ + Lv⁻¹)⁻¹ by Woodbury, valid for a singular Lv
         nis = float(r @ S_inv @ r)
         self.last_nis = nis
         if not math.isfinite(nis):
@@ -182,15 +207,42 @@ class WorldVelocityFilter:
             self.counters["gated"] += 1
             return "gated"
         self.rejections = 0
-        self.v = self.v + P_post @ (Lv @ r)
+        self.x = self.x + P_post[:, :3] @ (Lv @ r)
         self.P = 0.5 * (P_post + P_post.T)
         self.counters["updates"] += 1
         return "applied"
 
+    def update_vertical(self, v_z: float, std: Optional[float] = None) -> bool:
+        """Pseudo-measurement v_W,z = v_z (m/s), e.g. the UKF's v_T,z with the target on the ground; std default
+        ``target_vertical_std_mps``. Returns whether it was applied (not when disabled or non-finite)."""
+        sd = self.settings.target_vertical_std_mps if std is None else std
+        if sd is None or not (math.isfinite(v_z) and math.isfinite(sd) and sd > 0):
+            return False
+        S = self.P[2, 2] + sd * sd
+        k = self.P[:, 2] / S
+        self.x = self.x + k * (v_z - self.x[2])
+        self.P = self.P - np.outer(k, self.P[2, :])
+        self.P = 0.5 * (self.P + self.P.T)
+        return True
+
+    @property
+    def v(self) -> np.ndarray:
+        """v_W (m/s, T axes)."""
+        return self.x[:3]
+
+    @v.setter
+    def v(self, value: np.ndarray) -> None:
+        self.x[:3] = np.asarray(value, dtype=float)
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """Accelerometer bias estimate (m/s², body)."""
+        return self.x[3:]
+
     @property
     def std(self) -> np.ndarray:
         """Per-axis std of v_W (m/s)."""
-        return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
+        return np.sqrt(np.clip(np.diag(self.P)[:3], 0.0, None))
 
 
 def _rot(q: np.ndarray) -> np.ndarray:

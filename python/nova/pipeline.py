@@ -219,7 +219,9 @@ class Pipeline:
         self.estimator.predict(sample)
         if self.acquired:
             self._att_hist.append((float(sample.t), self.estimator.state()[2]))
-        q = self.estimator.state()[2] if self.acquired else self._q_TB_fc
+        # The flight controller's attitude (the UKF's is coupled to its accel-bias block, which also absorbs the
+        # target's acceleration); the UKF's before the first attitude message.
+        q = self._q_TB_fc if self._q_TB_fc is not None else (self.estimator.state()[2] if self.acquired else None)
         b_a, b_g = self._biases()
         self.world_velocity.predict(sample.t, sample.accel_B, sample.gyro_B,
                                     np.array([1.0, 0.0, 0.0, 0.0]) if q is None else q, b_a, b_g)
@@ -301,6 +303,11 @@ class Pipeline:
         if report.accepted:
             self._update_ground(report.chosen.box, report.depth_m, q_TB, report.p_T_measured)
         report.odometry = self._odometry_step(frame, q_TB, report.chosen.box if report.chosen is not None else None)
+        if report.accepted and self.acquired:
+            # The target walks or drives on the ground: its vertical speed is small, so the drone's own vertical
+            # world velocity ≈ the UKF's v_T,z (a weak pseudo-measurement; it keeps the vertical bias observable
+            # when no horizontal surface is in view).
+            self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
         v_W = self.v_W_est
         report.v_W_est = v_W
         if self.acquired:
@@ -363,8 +370,10 @@ class Pipeline:
         return (float(box[0]), float(box[1]), float(box[2]) * g, float(box[3]) * g)
 
     def _biases(self) -> Tuple[Optional[np.ndarray], Optional[np.ndarray]]:
+        """(None, gyro bias): the UKF's accelerometer-bias block also absorbs the target's unknown acceleration
+        (relative measurements cannot separate them, docs/estimation.md), so it is not a bias for v_W."""
         if self.acquired and hasattr(self.estimator, "biases"):
-            return self.estimator.biases()
+            return None, self.estimator.biases()[1]
         return None, None
 
     # -- sink ------------------------------------------------------------------------------------------------

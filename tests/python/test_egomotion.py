@@ -73,6 +73,28 @@ def test_odometry_corrects_a_biased_imu():
     # The filter started at rest while the truth moves at 2 m/s: the IMU-only estimate never finds out.
     assert np.linalg.norm(imu_only.v - v_true) > 1.0
     assert np.linalg.norm(f.v - v_true) < 0.1, f.v
+    assert np.linalg.norm(f.accel_bias - bias) < 0.1, f.accel_bias  # the bias is estimated too
+
+
+def test_weak_directions_are_not_used():
+    f = WorldVelocityFilter()
+    _fly(f, lambda t: np.zeros(3), 0.2)
+    f.v = np.array([1.0, 1.0, 1.0])
+    info = np.diag([1e3, 1e3, 1e7])  # x, y seen by a handful of samples only
+    assert f.update_odometry(0.1, 0.133, np.zeros(3), info) == "applied"
+    assert np.allclose(f.v[:2], 1.0) and abs(f.v[2]) < 0.3
+
+
+def test_target_on_the_ground_pseudo_measurement_estimates_the_vertical_bias():
+    f = WorldVelocityFilter()
+    bias = np.array([0.0, 0.0, -0.18])
+    for k in range(int(6.0 / DT)):
+        f.predict(k * DT, G + bias, np.zeros(3), LEVEL)
+        if k % 7 == 0:
+            assert f.update_vertical(0.0)
+    assert abs(f.v[2]) < 0.1 and abs(f.accel_bias[2] - bias[2]) < 0.05
+    assert not WorldVelocityFilter(WorldVelocitySettings(target_vertical_std_mps=None)).update_vertical(0.0)
+    assert not f.update_vertical(float("nan"))
 
 
 def test_delayed_pair_is_carried_to_the_filter_time():
@@ -82,7 +104,7 @@ def test_delayed_pair_is_carried_to_the_filter_time():
     _fly(f, lambda t: a, 1.0)  # truth from rest: v(t) = a t, filter exact so far
     t0, t1 = 0.9, 0.93
     dp = 0.5 * a * (t1 ** 2 - t0 ** 2)  # exact displacement over the pair
-    f.P = np.eye(3) * 1.0  # pretend it is uncertain so the update weighs the pair fully
+    f.P = np.diag([1.0] * 3 + [1e-12] * 3)  # pretend v is uncertain (the bias known) so the pair counts fully
     f.v = f.v + np.array([0.5, 0.0, 0.0])  # and wrong by 0.5 m/s
     assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
     assert np.allclose(f.v, a * 1.0, atol=2e-3), f.v
@@ -102,7 +124,7 @@ def test_gate_rejects_an_outlier_then_recovers():
     s = WorldVelocitySettings(max_rejections=3)
     f = WorldVelocityFilter(s)
     _fly(f, lambda t: np.zeros(3), 0.5)
-    f.P = np.eye(3) * 1e-4
+    f.P = np.diag([1e-4] * 3 + [1e-8] * 3)
     info = np.eye(3) * 1e6
     wild = np.array([10.0, 0.0, 0.0]) * 0.033
     results = [f.update_odometry(0.3, 0.333, wild, info) for _ in range(4)]

@@ -203,15 +203,26 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
         zn = at(xx, yy);
         return zn > 0.0 && std::abs(zn - z) <= jump * (std::abs(xx - cx) + std::abs(yy - cy));
       };
-      double zxp = 0, zxm = 0, zyp = 0, zym = 0;
-      const bool xp = ok(cx + st, cy, zxp), xm = ok(cx - st, cy, zxm), yp = ok(cx, cy + st, zyp),
-                 ym = ok(cx, cy - st, zym);
-      if (!(xp || xm) || !(yp || ym)) continue;
       const Vec3 P = bp(cx, cy, z);
-      const Vec3 dx = xp && xm ? Vec3(bp(cx + st, cy, zxp) - bp(cx - st, cy, zxm))
-                               : (xp ? Vec3(bp(cx + st, cy, zxp) - P) : Vec3(P - bp(cx - st, cy, zxm)));
-      const Vec3 dy = yp && ym ? Vec3(bp(cx, cy + st, zyp) - bp(cx, cy - st, zym))
-                               : (yp ? Vec3(bp(cx, cy + st, zyp) - P) : Vec3(P - bp(cx, cy - st, zym)));
+      // Tangent along x (then y): central difference at ± st blocks, else one-sided, else the same at ± 1 block
+      // (thin structures: a post a few blocks wide).
+      auto tangent = [&](int ex, int ey, Vec3& d) {
+        for (int k = st; k >= 1; k = (k == 1 ? 0 : 1)) {
+          double zp = 0, zm = 0;
+          const bool pp = ok(cx + k * ex, cy + k * ey, zp), mm = ok(cx - k * ex, cy - k * ey, zm);
+          if (pp && mm) {
+            d = bp(cx + k * ex, cy + k * ey, zp) - bp(cx - k * ex, cy - k * ey, zm);
+            return true;
+          }
+          if (pp || mm) {
+            d = pp ? Vec3(bp(cx + k * ex, cy + k * ey, zp) - P) : Vec3(P - bp(cx - k * ex, cy - k * ey, zm));
+            return true;
+          }
+        }
+        return false;
+      };
+      Vec3 dx, dy;
+      if (!tangent(1, 0, dx) || !tangent(0, 1, dy)) continue;
       Vec3 n = dx.cross(dy);
       const double nn = n.norm();
       if (!(nn > 0.0)) continue;
