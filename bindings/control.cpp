@@ -109,7 +109,8 @@ void bind_control(py::module_& m) {
                        const py::object& Qu, double Q_orbit, double v_max, double omega_max, double cbf_lambda,
                        double cbf_radius, double slack_weight, double state_bound_weight, const std::string& u_ref,
                        int max_iterations, double step_tol, int max_obstacles, double shift_s,
-                       int qp_max_iterations, int line_search_steps) {
+                       int qp_max_iterations, int line_search_steps, double tilt_max, bool multiple_shooting,
+                       double gap_weight) {
              NmpcSettings s;
              s.model = model;
              s.horizon = horizon;
@@ -132,6 +133,9 @@ void bind_control(py::module_& m) {
              s.shift_s = shift_s;
              s.qp.max_iterations = qp_max_iterations;
              s.line_search_steps = line_search_steps;
+             s.tilt_max = tilt_max;
+             s.multiple_shooting = multiple_shooting;
+             s.gap_weight = gap_weight;
              s.validate();
              return s;
            }),
@@ -139,10 +143,11 @@ void bind_control(py::module_& m) {
            py::arg("Qx") = py::make_tuple(150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5),
            py::arg("Qu") = py::make_tuple(1, 1, 1, 1), py::arg("Q_orbit") = 20.0, py::arg("v_max") = 25.0,
            py::arg("omega_max") = 40.0, py::arg("cbf_lambda") = 2.0, py::arg("cbf_radius") = 1.0,
-           py::arg("slack_weight") = 100.0, py::arg("state_bound_weight") = 1e4, py::arg("u_ref") = "zero",
+           py::arg("slack_weight") = 100.0, py::arg("state_bound_weight") = 1e5, py::arg("u_ref") = "zero",
            py::arg("max_iterations") = 1, py::arg("step_tol") = 1e-8, py::arg("max_obstacles") = 10,
            py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 2000,
-           py::arg("line_search_steps") = 8)
+           py::arg("line_search_steps") = 8, py::arg("tilt_max") = 3.141592653589793,
+           py::arg("multiple_shooting") = true, py::arg("gap_weight") = 1e3)
       .def_readonly("model", &NmpcSettings::model)
       .def_readonly("horizon", &NmpcSettings::horizon)
       .def_readonly("dt", &NmpcSettings::dt)
@@ -162,7 +167,10 @@ void bind_control(py::module_& m) {
       .def_readonly("max_obstacles", &NmpcSettings::max_obstacles)
       .def_readonly("shift_s", &NmpcSettings::shift_s)
       .def_property_readonly("qp_max_iterations", [](const NmpcSettings& s) { return s.qp.max_iterations; })
-      .def_readonly("line_search_steps", &NmpcSettings::line_search_steps);
+      .def_readonly("line_search_steps", &NmpcSettings::line_search_steps)
+      .def_readonly("tilt_max", &NmpcSettings::tilt_max, "Largest body-z angle from vertical (rad; pi: no limit).")
+      .def_readonly("multiple_shooting", &NmpcSettings::multiple_shooting)
+      .def_readonly("gap_weight", &NmpcSettings::gap_weight);
 
   py::class_<NmpcResult>(m, "NmpcResult", "One NMPC step: input, prediction, solver report, flight command.")
       .def_property_readonly("u0", [](const NmpcResult& r) { return np1(r.u0); }, "First motor input (4,).")
@@ -180,6 +188,11 @@ void bind_control(py::module_& m) {
       .def_readonly("max_slack", &NmpcResult::max_slack, "Largest CBF violation max(0, −c) of the last QP.")
       .def_readonly("cost", &NmpcResult::cost, "Merit (objective with the L1 penalties) of the prediction.")
       .def_readonly("step_length", &NmpcResult::step_length, "Line-search step of the last SQP iteration.")
+      .def_readonly("max_gap", &NmpcResult::max_gap,
+                    "Largest dynamics gap |RK4(x_k, u_k) − x_{k+1}|∞ of the predicted nodes (0 in single shooting).")
+      .def_readonly("max_bound_violation", &NmpcResult::max_bound_violation,
+                    "Largest excess of the predicted nodes over the velocity / rate boxes (m/s or rad/s).")
+      .def_readonly("max_tilt", &NmpcResult::max_tilt, "Largest body-z angle from vertical on nodes 1..N (rad).")
       .def_readonly("thrust_N", &NmpcResult::thrust_N, "Collective thrust k_tau Σ u0² (N).")
       .def_readonly("thrust_normalized", &NmpcResult::thrust_normalized, "thrust_N / max_thrust in [0, 1].")
       .def_property_readonly("body_rates", [](const NmpcResult& r) { return np1(r.body_rates); },
@@ -194,20 +207,37 @@ void bind_control(py::module_& m) {
       .def(py::init<const NmpcSettings&>(), py::arg("settings"))
       .def(
           "solve",
-          [](Nmpc& self, const py::object& x0, const py::object& reference, const py::object& obstacles_T) {
+          [](Nmpc& self, const py::object& x0, const py::object& reference, const py::object& obstacles_T,
+             const py::object& obstacle_velocities_T) {
             const StateVec x = vec<kNx>(x0, "x0");
             const TrajX ref = reference_arg(reference, self.settings().horizon);
             const PointsT obs = obstacles_arg(obstacles_T);
             if (obs.rows() > self.settings().max_obstacles)
               throw py::value_error("obstacles_T has " + std::to_string(obs.rows()) + " points, at most " +
                                     std::to_string(self.settings().max_obstacles) + " (max_obstacles) allowed");
+            PointsT vel(0, 3);
+            if (!obstacle_velocities_T.is_none()) {
+              auto [w, single] = rows<3>(obstacle_velocities_T, "obstacle_velocities_T");
+              if (single) {
+                vel = w.replicate(obs.rows(), 1);  // one velocity for every point (a static world)
+              } else if (w.rows() != obs.rows()) {
+                throw py::value_error("obstacle_velocities_T must have shape (3,) or (K, 3) with K = " +
+                                      std::to_string(obs.rows()) + " (the obstacle points), got (" +
+                                      std::to_string(w.rows()) + ", 3)");
+              } else {
+                vel = w;
+              }
+            }
             const double qn = x.segment<4>(kIq).norm();
             if (!(qn > 1e-6)) throw py::value_error("x0[6:10] (q_TB, [w, x, y, z]) must be a non-zero quaternion");
-            return self.solve(x, ref, obs);
+            return self.solve(x, ref, obs, vel);
           },
           py::arg("x0"), py::arg("reference"), py::arg("obstacles_T") = py::none(),
+          py::arg("obstacle_velocities_T") = py::none(),
           "One control step. x0 (13,) = [p_T, v_T, q_TB wxyz, ω_B]; reference (13,) or (N+1, 13); obstacles_T "
-          "(K, 3) points in T (K ≤ max_obstacles) or None.")
+          "(K, 3) points in T (K ≤ max_obstacles) or None; obstacle_velocities_T (K, 3) or (3,) (one for all "
+          "points) their velocities in T, or None (static in T). A point static in the world moves in T at "
+          "−v_target.")
       .def("reset", &Nmpc::reset, "Forget the warm start.")
       .def(
           "set_warm_start",
@@ -295,10 +325,12 @@ void bind_control(py::module_& m) {
   m.def(
       "hocbf",
       [](const py::object& x, const py::object& u, const py::object& s_T, const QuadrotorParams& P, double lambda,
-         double radius) {
+         double radius, const py::object& w_T) {
         StateVec cx;
         InputVec cu;
-        const CbfTerms t = hocbf(vec<kNx>(x, "x"), vec<kNu>(u, "u"), vec<3>(s_T, "s_T"), P, lambda, radius, &cx, &cu);
+        const Eigen::Vector3d w = w_T.is_none() ? Eigen::Vector3d::Zero() : vec<3>(w_T, "w_T");
+        const CbfTerms t =
+            hocbf(vec<kNx>(x, "x"), vec<kNu>(u, "u"), vec<3>(s_T, "s_T"), P, lambda, radius, &cx, &cu, w);
         py::dict d;
         d["h"] = t.h;
         d["h_dot"] = t.h_dot;
@@ -309,7 +341,8 @@ void bind_control(py::module_& m) {
         return d;
       },
       py::arg("x"), py::arg("u"), py::arg("s_T"), py::arg("params"), py::arg("cbf_lambda") = 2.0,
-      py::arg("radius") = 1.0, "HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u.");
+      py::arg("radius") = 1.0, py::arg("w_T") = py::none(),
+      "HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u; w_T is the point's velocity in T (None: 0).");
   m.def(
       "solve_qp",
       [](const py::object& H, const py::object& g, const py::object& lb, const py::object& ub, const py::object& C,

@@ -116,3 +116,34 @@ TEST_CASE("non-finite input gives the fallback with status non_finite") {
   CHECK(r.u0.allFinite());
   CHECK(r.X.allFinite());
 }
+
+TEST_CASE("multiple shooting: every returned node respects the velocity box at every RTI step") {
+  NmpcSettings s;
+  s.v_max = 4.0;
+  Nmpc mpc(s);
+  StateVec x = hover_state(16.0, 0.0, 0.0);
+  ReferenceSettings rs;
+  ReferenceGenerator gen(rs);
+  double worst = 0.0;
+  for (int i = 0; i < 150; ++i) {
+    const RefMatrix& ref = gen.generate(x.segment<3>(kIp), x.segment<4>(kIq), std::nan(""), 0.02 * i);
+    const NmpcResult& r = mpc.solve(x, ref, PointsT(0, 3));
+    REQUIRE(r.ok);
+    worst = std::max(worst, r.X.bottomRows(s.horizon).middleCols<3>(kIv).cwiseAbs().maxCoeff());
+    x = plant(x, r.u0, 0.02, s.model);
+  }
+  CHECK(worst <= 4.0 + 1e-6);
+  CHECK(worst > 3.9);
+}
+
+TEST_CASE("obstacle velocities must match the points") {
+  Nmpc mpc(NmpcSettings{});
+  const StateVec x = hover_state(6.0, 0.0, 0.0);
+  PointsT obs(2, 3), vel(1, 3);
+  obs << 3, 0, 0, 4, 0, 0;
+  vel << -1, 0, 0;
+  CHECK_THROWS_AS(mpc.solve(x, x.transpose(), obs, vel), std::invalid_argument);
+  PointsT vel2(2, 3);
+  vel2 << -1, 0, 0, -1, 0, 0;
+  CHECK(mpc.solve(x, x.transpose(), obs, vel2).ok);
+}

@@ -153,3 +153,40 @@ TEST_CASE("HOCBF: corrected derivatives are the time derivatives of h along the 
     CHECK(relative_error(cu.transpose(), Nu) < 1e-6);
   }
 }
+
+TEST_CASE("HOCBF of a moving point: derivatives along the dynamics with s(t) = s + w t, Jacobians by FD") {
+  QuadrotorParams P;
+  std::mt19937 rng(11);
+  const double lambda = 2.0, radius = 1.0;
+  for (int trial = 0; trial < 10; ++trial) {
+    const StateVec x = random_state(rng, 1.0);
+    const InputVec u = random_input(rng);
+    const Eigen::Vector3d s = Eigen::Vector3d::Random() * 3.0;
+    const Eigen::Vector3d w = Eigen::Vector3d::Random() * 4.0;
+    const CbfTerms t0 = hocbf(x, u, s, P, lambda, radius, nullptr, nullptr, w);
+    const double dt = 1e-5;
+    const StateVec f = quadrotor_dynamics(x, u, P);
+    const CbfTerms tp = hocbf(x + dt * f, u, s + dt * w, P, lambda, radius, nullptr, nullptr, w);
+    const CbfTerms tm = hocbf(x - dt * f, u, s - dt * w, P, lambda, radius, nullptr, nullptr, w);
+    CHECK((tp.h - tm.h) / (2 * dt) == doctest::Approx(t0.h_dot).epsilon(1e-6));
+    CHECK((tp.h_dot - tm.h_dot) / (2 * dt) == doctest::Approx(t0.h_ddot).epsilon(1e-5));
+    // w = 0 is the static point
+    CHECK(hocbf(x, u, s, P, lambda, radius, nullptr, nullptr, Eigen::Vector3d::Zero()).c ==
+          doctest::Approx(hocbf(x, u, s, P, lambda, radius).c));
+    StateVec cx;
+    InputVec cu;
+    hocbf(x, u, s, P, lambda, radius, &cx, &cu, w);
+    const Eigen::MatrixXd Nx = numeric_jacobian(
+        [&](const Eigen::VectorXd& xx) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, hocbf(xx, u, s, P, lambda, radius, nullptr, nullptr, w).c);
+        },
+        x);
+    const Eigen::MatrixXd Nu = numeric_jacobian(
+        [&](const Eigen::VectorXd& uu) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, hocbf(x, uu, s, P, lambda, radius, nullptr, nullptr, w).c);
+        },
+        u);
+    CHECK(relative_error(cx.transpose(), Nx) < 1e-6);
+    CHECK(relative_error(cu.transpose(), Nu) < 1e-6);
+  }
+}

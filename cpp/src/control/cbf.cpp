@@ -4,9 +4,9 @@ namespace nova {
 namespace control {
 
 CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
-               double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u) {
+               double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d e = s_T - x.segment<3>(kIp);
-  const Eigen::Vector3d v = x.segment<3>(kIv);
+  const Eigen::Vector3d v = x.segment<3>(kIv) - w_T;  // velocity relative to the point
   const Eigen::Vector4d q = x.segment<4>(kIq);
   const Eigen::Vector3d r = thrust_axis(q);
   const double tau_m = collective_thrust(u, P) / P.mass;

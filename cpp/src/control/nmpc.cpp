@@ -10,6 +10,7 @@ namespace control {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = 3.141592653589793;
 constexpr int kBoundIdx[6] = {kIv, kIv + 1, kIv + 2, kIw, kIw + 1, kIw + 2};
 }  // namespace
 
@@ -38,6 +39,9 @@ void NmpcSettings::validate() const {
   if (!std::isfinite(cbf_radius) || cbf_radius < 0) fail("cbf_radius must be finite and >= 0 m");
   if (!pos(slack_weight)) fail("slack_weight must be finite and > 0");
   if (!pos(state_bound_weight)) fail("state_bound_weight must be finite and > 0");
+  if (!(tilt_max > 0.0 && tilt_max <= 3.141592653589793 + 1e-12))
+    fail("tilt_max must be in (0, pi] rad, got " + std::to_string(tilt_max));
+  if (!pos(gap_weight)) fail("gap_weight must be finite and > 0");
   if (max_iterations < 1) fail("max_iterations must be >= 1");
   if (!(step_tol >= 0)) fail("step_tol must be >= 0");
   if (max_obstacles < 0 || max_obstacles > 100) fail("max_obstacles must be in [0, 100]");
@@ -50,17 +54,23 @@ Nmpc::Nmpc(const NmpcSettings& s) : s_(s), N_(s.horizon) {
   s_.validate();
   const int n = kNu * N_;
   n_cbf_rows_ = s_.max_obstacles * N_;
-  const int m_max = n_cbf_rows_ + 6 * N_;
+  const int m_max = n_cbf_rows_ + 7 * N_;
   u_bar_ = s_.u_ref == InputReference::Hover ? InputVec::Constant(s_.model.hover_input()) : InputVec::Zero();
   U_.resize(N_, kNu);
   U_tmp_.resize(N_, kNu);
   Xlin_.resize(N_ + 1, kNx);
   X_trial_.resize(N_ + 1, kNx);
+  X_tmp_.resize(N_ + 1, kNx);
+  obs_.resize(s_.max_obstacles, 3);
+  vel_.resize(s_.max_obstacles, 3);
   A_.resize(N_);
   B_.resize(N_);
   G_ = Eigen::MatrixXd::Zero(kNx * N_, n);
   WG_ = Eigen::MatrixXd::Zero(kNx * N_, n);
   w_ = Eigen::Matrix<double, kNx, Eigen::Dynamic>::Zero(kNx, N_ + 1);
+  d_ = Eigen::Matrix<double, kNx, Eigen::Dynamic>::Zero(kNx, N_);
+  c_ = Eigen::Matrix<double, kNx, Eigen::Dynamic>::Zero(kNx, N_ + 1);
+  dX_ = Eigen::Matrix<double, kNx, Eigen::Dynamic>::Zero(kNx, N_ + 1);
   qp_solver_.init(n, m_max, s_.qp);
   qp_ = qp_solver_.make_problem();
   res_.X.resize(N_ + 1, kNx);
@@ -72,6 +82,7 @@ void Nmpc::reset() {
   const double uh = std::min(std::max(s_.model.hover_input(), s_.model.u_min), s_.model.u_max);
   U_.setConstant(uh);
   warm_ = false;
+  nodes_valid_ = false;
 }
 
 void Nmpc::set_warm_start(const Eigen::Ref<const TrajU>& U) {
@@ -79,14 +90,31 @@ void Nmpc::set_warm_start(const Eigen::Ref<const TrajU>& U) {
   if (!U.allFinite()) throw std::invalid_argument("warm start must be finite");
   U_ = U.cwiseMax(s_.model.u_min).cwiseMin(s_.model.u_max);
   warm_ = true;
+  nodes_valid_ = false;
 }
 
-void Nmpc::linearize(const StateVec& x0) {
-  Xlin_.row(0) = x0.transpose();
+Eigen::Vector3d Nmpc::point_at(int i, int k) const {
+  return obs_.row(i).transpose() + (k * s_.dt) * vel_.row(i).transpose();
+}
+
+void Nmpc::rollout(const TrajU& U, TrajX& X) const {
+  for (int k = 0; k < N_; ++k) X.row(k + 1) = rk4_step(X.row(k).transpose(), U.row(k).transpose(), s_.dt, s_.model);
+}
+
+void Nmpc::linearize() {
+  c_.col(0).setZero();
   for (int k = 0; k < N_; ++k) {
     StateVec xn;
     rk4_step_sensitivities(Xlin_.row(k).transpose(), U_.row(k).transpose(), s_.dt, s_.model, xn, A_[k], B_[k]);
-    Xlin_.row(k + 1) = xn.transpose();
+    if (s_.multiple_shooting) {
+      d_.col(k) = xn - Xlin_.row(k + 1).transpose();
+      c_.col(k + 1).noalias() = A_[k] * c_.col(k);
+      c_.col(k + 1) += d_.col(k);
+    } else {
+      Xlin_.row(k + 1) = xn.transpose();
+      d_.col(k).setZero();
+      c_.col(k + 1).setZero();
+    }
   }
   // Γ_{k,j} = ∂x_k/∂u_j: Γ_{j+1,j} = B_j, Γ_{k+1,j} = A_k Γ_{k,j}
   for (int k = 1; k <= N_; ++k) {
@@ -95,19 +123,21 @@ void Nmpc::linearize(const StateVec& x0) {
   }
 }
 
-void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obs) {
+void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref) {
   const int n = kNu * N_;
   const bool ref_const = x_ref.rows() == 1;
   const auto& Qx = s_.Qx;
   const double Qo = s_.Q_orbit;
 
-  // Node gradients w_k and W_k Γ (W_k = diag(Qx) + Q_o j jᵀ, j = ∇ v_y^B).
+  // Node gradients w_k + W_k c_k (the Gauss-Newton model at δx_k = c_k) and W_k Γ (W_k = diag(Qx) + Q_o j jᵀ,
+  // j = ∇ v_y^B).
   for (int k = 1; k <= N_; ++k) {
     const StateVec xk = Xlin_.row(k).transpose();
     const StateVec xr = x_ref.row(ref_const ? 0 : k).transpose();
+    const StateVec ck = c_.col(k);
     StateVec jo;
     const double vy = body_lateral_velocity(xk, &jo);
-    w_.col(k) = Qx.cwiseProduct(xk - xr) + (Qo * vy) * jo;
+    w_.col(k) = Qx.cwiseProduct(xk - xr + ck) + (Qo * (vy + jo.dot(ck))) * jo;
     for (int j = 0; j < k; ++j) {
       const Eigen::Matrix<double, kNx, kNu> Gkj = G(k, j);
       const Eigen::Matrix<double, 1, kNu> jG = jo.transpose() * Gkj;
@@ -133,21 +163,21 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const
     }
   }
 
-  // Soft CBF rows: c + ∂c/∂x δx_k + ∂c/∂u δu_k ≥ 0, node k = 0..N−1.
+  // Soft CBF rows: c + ∂c/∂x (Γ δU + c_k) + ∂c/∂u δu_k ≥ 0, node k = 0..N−1.
   int r = 0;
-  const int K = static_cast<int>(obs.rows());
   for (int k = 0; k < N_; ++k) {
     const StateVec xk = Xlin_.row(k).transpose();
     const InputVec uk = U_.row(k).transpose();
-    for (int i = 0; i < K; ++i) {
+    for (int i = 0; i < K_; ++i) {
       StateVec cx;
       InputVec cu;
-      const CbfTerms t = hocbf(xk, uk, obs.row(i).transpose(), s_.model, s_.cbf_lambda, s_.cbf_radius, &cx, &cu);
+      const CbfTerms t = hocbf(xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius, &cx, &cu,
+                               vel_.row(i).transpose());
       auto row = qp_.C.row(r);
       for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j).noalias() = cx.transpose() * G(k, j);
       row.segment<kNu>(kNu * k) = cu.transpose();
       row.tail(n - kNu * (k + 1)).setZero();
-      qp_.cl[r] = -t.c;
+      qp_.cl[r] = -t.c - cx.dot(c_.col(k));
       qp_.cu[r] = kInf;
       qp_.rho[r] = s_.slack_weight;
       ++r;
@@ -162,8 +192,25 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const
       auto row = qp_.C.row(r);
       for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j) = G_.block<1, kNu>(kNx * (k - 1) + idx, kNu * j);
       row.tail(n - kNu * k).setZero();
-      qp_.cl[r] = -lim - Xlin_(k, idx);
-      qp_.cu[r] = lim - Xlin_(k, idx);
+      const double x_at_zero = Xlin_(k, idx) + c_(idx, k);
+      qp_.cl[r] = -lim - x_at_zero;
+      qp_.cu[r] = lim - x_at_zero;
+      qp_.rho[r] = s_.state_bound_weight;
+      ++r;
+    }
+  }
+  // Soft tilt rows on nodes 1..N: r_z(q_k) + ∂r_z/∂q δq_k ≥ cos(tilt_max).
+  if (s_.tilt_max < kPi) {
+    const double cmin = std::cos(s_.tilt_max);
+    for (int k = 1; k <= N_; ++k) {
+      const Eigen::Vector4d q = Xlin_.row(k).segment<4>(kIq).transpose();
+      const Eigen::Matrix<double, 1, 4> J = thrust_axis_jacobian(q).row(2);
+      auto row = qp_.C.row(r);
+      for (int j = 0; j < k; ++j)
+        row.segment<kNu>(kNu * j).noalias() = J * G_.block<4, kNu>(kNx * (k - 1) + kIq, kNu * j);
+      row.tail(n - kNu * k).setZero();
+      qp_.cl[r] = cmin - thrust_axis(q)[2] - J.dot(c_.col(k).segment<4>(kIq));
+      qp_.cu[r] = kInf;
       qp_.rho[r] = s_.state_bound_weight;
       ++r;
     }
@@ -171,36 +218,51 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const
   qp_.m = r;
 }
 
-double Nmpc::merit(const StateVec& x0, const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref,
-                   const Eigen::Ref<const PointsT>& obs, double& max_violation) const {
+Nmpc::Merit Nmpc::merit(const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref) const {
   const bool ref_const = x_ref.rows() == 1;
-  const int K = static_cast<int>(obs.rows());
-  double phi = 0.0;
-  max_violation = 0.0;
-  X.row(0) = x0.transpose();
+  const bool ss = !s_.multiple_shooting;
+  const double cmin = std::cos(s_.tilt_max);
+  Merit m;
   for (int k = 0; k < N_; ++k) {
     const StateVec xk = X.row(k).transpose();
     const InputVec uk = U.row(k).transpose();
-    phi += s_.Qu.dot((uk - u_bar_).cwiseAbs2());
-    for (int i = 0; i < K; ++i) {
-      const double c = hocbf(xk, uk, obs.row(i).transpose(), s_.model, s_.cbf_lambda, s_.cbf_radius).c;
+    m.phi += s_.Qu.dot((uk - u_bar_).cwiseAbs2());
+    for (int i = 0; i < K_; ++i) {
+      const double c =
+          hocbf(xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius, nullptr, nullptr,
+                vel_.row(i).transpose()).c;
       if (c < 0.0) {
-        phi -= s_.slack_weight * c;
-        max_violation = std::max(max_violation, -c);
+        m.phi -= s_.slack_weight * c;
+        m.cbf_violation = std::max(m.cbf_violation, -c);
       }
     }
     const StateVec xn = rk4_step(xk, uk, s_.dt, s_.model);
-    X.row(k + 1) = xn.transpose();
-    const StateVec e = xn - x_ref.row(ref_const ? 0 : k + 1).transpose();
-    const double vy = body_lateral_velocity(xn);
-    phi += s_.Qx.dot(e.cwiseAbs2()) + s_.Q_orbit * vy * vy;
+    if (ss) {
+      X.row(k + 1) = xn.transpose();
+    } else {
+      const StateVec gap = xn - X.row(k + 1).transpose();
+      m.gap_l1 += gap.lpNorm<1>();
+      m.max_gap = std::max(m.max_gap, gap.lpNorm<Eigen::Infinity>());
+    }
+    const StateVec x1 = X.row(k + 1).transpose();
+    const StateVec e = x1 - x_ref.row(ref_const ? 0 : k + 1).transpose();
+    const double vy = body_lateral_velocity(x1);
+    m.phi += s_.Qx.dot(e.cwiseAbs2()) + s_.Q_orbit * vy * vy;
     for (int b = 0; b < 6; ++b) {
       const double lim = b < 3 ? s_.v_max : s_.omega_max;
-      const double over = std::abs(xn[kBoundIdx[b]]) - lim;
-      if (over > 0.0) phi += s_.state_bound_weight * over;
+      const double over = std::abs(x1[kBoundIdx[b]]) - lim;
+      if (over > 0.0) {
+        m.phi += s_.state_bound_weight * over;
+        m.bound_violation = std::max(m.bound_violation, over);
+      }
     }
+    const double rz = thrust_axis(x1.segment<4>(kIq))[2];
+    m.max_tilt = std::max(m.max_tilt, std::acos(std::min(1.0, std::max(-1.0, rz))));
+    if (s_.tilt_max < kPi && rz < cmin) m.phi += s_.state_bound_weight * (cmin - rz);
   }
-  return std::isfinite(phi) ? phi : kInf;
+  m.phi += s_.gap_weight * m.gap_l1;
+  if (!std::isfinite(m.phi)) m.phi = kInf;
+  return m;
 }
 
 void Nmpc::command() {
@@ -227,11 +289,15 @@ void Nmpc::fallback(const StateVec& x0, NmpcStatus st) {
   res_.thrust_normalized = res_.thrust_N / P.max_thrust();
   res_.body_rates.setZero();
   res_.max_slack = 0.0;
+  res_.max_gap = 0.0;
+  res_.max_bound_violation = 0.0;
+  res_.max_tilt = 0.0;
   reset();
 }
 
 const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const TrajX>& x_ref,
-                              const Eigen::Ref<const PointsT>& obstacles_T) {
+                              const Eigen::Ref<const PointsT>& obstacles_T,
+                              const Eigen::Ref<const PointsT>& velocities_T) {
   const auto t_start = std::chrono::steady_clock::now();
   const std::clock_t c_start = std::clock();
   if (x_ref.rows() != 1 && x_ref.rows() != N_ + 1)
@@ -240,6 +306,9 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
   if (obstacles_T.rows() > s_.max_obstacles)
     throw std::invalid_argument("at most max_obstacles = " + std::to_string(s_.max_obstacles) +
                                 " obstacle points, got " + std::to_string(obstacles_T.rows()));
+  if (velocities_T.rows() != 0 && velocities_T.rows() != obstacles_T.rows())
+    throw std::invalid_argument("velocities_T must have 0 or K = " + std::to_string(obstacles_T.rows()) +
+                                " rows, got " + std::to_string(velocities_T.rows()));
   res_.iterations = 0;
   res_.qp_iterations = 0;
   res_.max_slack = 0.0;
@@ -254,13 +323,21 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
 
   StateVec x0 = x0_in;
   const double qn = x0.segment<4>(kIq).norm();
-  if (!x0.allFinite() || !x_ref.allFinite() || !obstacles_T.allFinite() || !(qn > 1e-9)) {
+  if (!x0.allFinite() || !x_ref.allFinite() || !obstacles_T.allFinite() || !velocities_T.allFinite() ||
+      !(qn > 1e-9)) {
     fallback(x0, NmpcStatus::NonFinite);
     return finish();
   }
   x0.segment<4>(kIq) /= qn;
+  K_ = static_cast<int>(obstacles_T.rows());
+  for (int i = 0; i < K_; ++i) {
+    obs_.row(i) = obstacles_T.row(i);
+    if (velocities_T.rows() == 0) vel_.row(i).setZero();
+    else vel_.row(i) = velocities_T.row(i);
+  }
 
-  // Warm start: shift the previous inputs by shift_s (linear interpolation between nodes, last node held).
+  // Warm start: shift the previous inputs (and nodes) by shift_s (linear interpolation between nodes, the last
+  // held). Node 0 is the new measurement x̂; in multiple shooting the gap it opens is closed by the QP.
   if (warm_ && s_.shift_s > 0.0) {
     const double f = s_.shift_s / s_.dt;
     for (int k = 0; k < N_; ++k) {
@@ -271,14 +348,25 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
       U_tmp_.row(k) = (1.0 - a) * U_.row(i0) + a * U_.row(i1);
     }
     U_ = U_tmp_;
+    if (nodes_valid_) {
+      for (int k = 1; k <= N_; ++k) {
+        const double src = k + f;
+        const int i0 = std::min(static_cast<int>(std::floor(src)), N_);
+        const int i1 = std::min(i0 + 1, N_);
+        const double a = std::min(src - std::floor(src), 1.0);
+        X_tmp_.row(k) = (1.0 - a) * Xlin_.row(i0) + a * Xlin_.row(i1);
+      }
+      Xlin_.bottomRows(N_) = X_tmp_.bottomRows(N_);
+    }
   }
+  Xlin_.row(0) = x0.transpose();
+  if (!nodes_valid_ || !s_.multiple_shooting) rollout(U_, Xlin_);
 
   NmpcStatus status = NmpcStatus::Success;
-  double viol = 0.0;
-  double phi = merit(x0, U_, Xlin_, x_ref, obstacles_T, viol);
+  Merit mer = merit(U_, Xlin_, x_ref);
   for (int it = 0; it < s_.max_iterations; ++it) {
-    linearize(x0);
-    build_qp(x_ref, obstacles_T);
+    linearize();
+    build_qp(x_ref);
     const QpResult& qr = qp_solver_.solve(qp_, warm_ || it > 0);
     res_.iterations = it + 1;
     res_.qp_iterations += qr.iterations;
@@ -289,11 +377,22 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
                                                     : NmpcStatus::QpFailed;
       break;
     }
-    // Predicted decrease of the QP model m(δ) − m(0) (m(0) = the L1 penalties at the linearisation point).
+    // Node steps δx_k = Γ δU + c_k (multiple shooting moves the nodes along them).
+    if (s_.multiple_shooting) {
+      dX_.col(0).setZero();
+      for (int k = 1; k <= N_; ++k) {
+        StateVec dx = c_.col(k);
+        for (int j = 0; j < k; ++j) dx.noalias() += G(k, j) * qr.z.segment<kNu>(kNu * j);
+        dX_.col(k) = dx;
+      }
+    }
+    // Predicted decrease of the QP model m(δ) − m(0) (m(0) = the L1 penalties at the linearisation point; the
+    // linearised gaps vanish at the full step).
     double m0 = 0.0;
     for (int r = 0; r < qp_.m; ++r) m0 += qp_.rho[r] * std::max(0.0, std::max(qp_.cl[r], -qp_.cu[r]));
-    const double predicted = std::min(qr.objective - m0, 0.0);
-    double alpha = 1.0, step = 0.0, phi_trial = kInf, viol_trial = 0.0;
+    const double predicted = std::min(qr.objective - m0, 0.0) - s_.gap_weight * mer.gap_l1;
+    double alpha = 1.0, step = 0.0;
+    Merit trial;
     for (int ls = 0;; ++ls) {
       step = 0.0;
       for (int k = 0; k < N_; ++k) {
@@ -303,28 +402,37 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
           U_tmp_(k, i) = std::min(std::max(U_(k, i) + du, s_.model.u_min), s_.model.u_max);
         }
       }
-      phi_trial = merit(x0, U_tmp_, X_trial_, x_ref, obstacles_T, viol_trial);
-      if (phi_trial <= phi + 1e-4 * alpha * predicted || ls >= s_.line_search_steps) break;
+      X_trial_.row(0) = x0.transpose();
+      if (s_.multiple_shooting) {
+        for (int k = 1; k <= N_; ++k) {
+          X_trial_.row(k) = Xlin_.row(k) + alpha * dX_.col(k).transpose();  // RK4 does not keep ‖q‖ = 1: no
+                                                                              // renormalising (it opens gaps)
+        }
+      }
+      trial = merit(U_tmp_, X_trial_, x_ref);
+      if (trial.phi <= mer.phi + 1e-4 * alpha * predicted || ls >= s_.line_search_steps) break;
       alpha *= 0.5;
     }
-    if (!std::isfinite(phi_trial)) {
+    if (!std::isfinite(trial.phi)) {
       status = NmpcStatus::NonFinite;
       break;
     }
     U_ = U_tmp_;
     Xlin_ = X_trial_;
     res_.step_length = alpha;
-    phi = phi_trial;
-    viol = viol_trial;
-    if (step < s_.step_tol) break;
+    mer = trial;
+    if (step < s_.step_tol && mer.max_gap < 1e-6) break;
   }
   if (status != NmpcStatus::Success) {
     fallback(x0, status);
     return finish();
   }
   res_.X = Xlin_;
-  res_.max_slack = viol;
-  res_.cost = phi;
+  res_.max_slack = mer.cbf_violation;
+  res_.max_gap = mer.max_gap;
+  res_.max_bound_violation = mer.bound_violation;
+  res_.max_tilt = mer.max_tilt;
+  res_.cost = mer.phi;
   if (!res_.X.allFinite() || !U_.allFinite()) {
     fallback(x0, NmpcStatus::NonFinite);
     return finish();
@@ -334,6 +442,7 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
   res_.ok = true;
   command();
   warm_ = true;
+  nodes_valid_ = true;
   return finish();
 }
 

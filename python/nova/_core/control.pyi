@@ -50,7 +50,7 @@ class NmpcSettings:
     """
     NMPC settings (seed weights by default); validated by Nmpc().
     """
-    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 10000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 2000, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8) -> None:
+    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 100000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 2000, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8, tilt_max: typing.SupportsFloat | typing.SupportsIndex = 3.141592653589793, multiple_shooting: bool = True, gap_weight: typing.SupportsFloat | typing.SupportsIndex = 1000.0) -> None:
         ...
     @property
     def Q_orbit(self) -> float:
@@ -71,6 +71,9 @@ class NmpcSettings:
     def dt(self) -> float:
         ...
     @property
+    def gap_weight(self) -> float:
+        ...
+    @property
     def horizon(self) -> int:
         ...
     @property
@@ -84,6 +87,9 @@ class NmpcSettings:
         ...
     @property
     def model(self) -> QuadrotorParams:
+        ...
+    @property
+    def multiple_shooting(self) -> bool:
         ...
     @property
     def omega_max(self) -> float:
@@ -103,6 +109,11 @@ class NmpcSettings:
     @property
     def step_tol(self) -> float:
         ...
+    @property
+    def tilt_max(self) -> float:
+        """
+        Largest body-z angle from vertical (rad; pi: no limit).
+        """
     @property
     def u_ref(self) -> str:
         ...
@@ -141,9 +152,24 @@ class NmpcResult:
         SQP iterations.
         """
     @property
+    def max_bound_violation(self) -> float:
+        """
+        Largest excess of the predicted nodes over the velocity / rate boxes (m/s or rad/s).
+        """
+    @property
+    def max_gap(self) -> float:
+        """
+        Largest dynamics gap |RK4(x_k, u_k) − x_{k+1}|∞ of the predicted nodes (0 in single shooting).
+        """
+    @property
     def max_slack(self) -> float:
         """
         Largest CBF violation max(0, −c) of the last QP.
+        """
+    @property
+    def max_tilt(self) -> float:
+        """
+        Largest body-z angle from vertical on nodes 1..N (rad).
         """
     @property
     def ok(self) -> bool:
@@ -204,9 +230,9 @@ class Nmpc:
         """
         Replace the warm-start inputs (N, 4).
         """
-    def solve(self, x0: typing.Any, reference: typing.Any, obstacles_T: typing.Any = None) -> NmpcResult:
+    def solve(self, x0: typing.Any, reference: typing.Any, obstacles_T: typing.Any = None, obstacle_velocities_T: typing.Any = None) -> NmpcResult:
         """
-        One control step. x0 (13,) = [p_T, v_T, q_TB wxyz, ω_B]; reference (13,) or (N+1, 13); obstacles_T (K, 3) points in T (K ≤ max_obstacles) or None.
+        One control step. x0 (13,) = [p_T, v_T, q_TB wxyz, ω_B]; reference (13,) or (N+1, 13); obstacles_T (K, 3) points in T (K ≤ max_obstacles) or None; obstacle_velocities_T (K, 3) or (3,) (one for all points) their velocities in T, or None (static in T). A point static in the world moves in T at −v_target.
         """
     @property
     def settings(self) -> NmpcSettings:
@@ -256,9 +282,9 @@ class ReferenceGenerator:
     @property
     def settings(self) -> ReferenceSettings:
         ...
-def hocbf(x: typing.Any, u: typing.Any, s_T: typing.Any, params: QuadrotorParams, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, radius: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> dict:
+def hocbf(x: typing.Any, u: typing.Any, s_T: typing.Any, params: QuadrotorParams, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, w_T: typing.Any = None) -> dict:
     """
-    HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u.
+    HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u; w_T is the point's velocity in T (None: 0).
     """
 def make_reference(p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, d_safe: typing.SupportsFloat | typing.SupportsIndex = 6.0, ramp_s: typing.SupportsFloat | typing.SupportsIndex = 1.0, vertical_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, pixel_x: typing.Any = None, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, cx: typing.SupportsFloat | typing.SupportsIndex = 323.1, horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2) -> numpy.typing.NDArray[numpy.float64]:
     """

@@ -70,9 +70,10 @@ def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: b
         x_T[0:3] -= c
         x_T[3:6] -= cd
         obs_T = obs_W - c if with_obstacles else None
+        vel_T = -cd if with_obstacles else None  # points static in W move in T at −v_target
         t0 = time.perf_counter_ns()
         ref = refgen.generate(x_T[0:3], x_T[6:10], t)
-        r = mpc.solve(x_T, ref, obs_T)
+        r = mpc.solve(x_T, ref, obs_T, vel_T)
         u0, _thrust, _rates = r.u0, r.thrust_N, r.body_rates
         wall_us.append((time.perf_counter_ns() - t0) / 1e3)
         cpp_us.append(r.solve_time_us)
@@ -81,7 +82,8 @@ def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: b
         if not r.ok:
             raise RuntimeError(f"NMPC step {i} failed: {r.status}")
         if record:
-            records.append((x_T.copy(), ref.copy(), None if obs_T is None else obs_T.copy(), r.X.copy(), r.U.copy()))
+            records.append((x_T.copy(), ref.copy(), None if obs_T is None else obs_T.copy(), r.X.copy(), r.U.copy(),
+                            None if vel_T is None else np.tile(vel_T, (len(obs_W), 1))))
         x_W = rk4_step(x_W, u0, dt, params)
         x_W[6:10] /= np.linalg.norm(x_W[6:10])
         if with_obstacles:
@@ -109,14 +111,14 @@ def _ipopt_part(settings_kwargs, records, samples: int, log):
     idx = np.linspace(len(records) // 10, len(records) - 1, samples).astype(int)
     times, gaps = [], []
     for j in idx:
-        x0, ref, obs, X_rti, U_rti = records[j]
-        X_ip, U_ip, ok = ref_solver.solve(x0, ref, obs, X_init=X_rti, U_init=U_rti)
+        x0, ref, obs, X_rti, U_rti, vel = records[j]
+        X_ip, U_ip, ok = ref_solver.solve(x0, ref, obs, X_init=X_rti, U_init=U_rti, obstacle_velocities_T=vel)
         if not ok:
             log(f"  IPOPT did not converge at step {j}: {ref_solver.last_status}")
             continue
         times.append(ref_solver.last_time_us)
         ours.set_warm_start(U_rti)
-        r = ours.solve(x0, ref, obs)
+        r = ours.solve(x0, ref, obs, vel)
         z_ip = np.concatenate([U_ip.ravel(), X_ip.ravel()])
         z_us = np.concatenate([r.U.ravel(), r.X.ravel()])
         gap = float(np.max(np.abs(z_us - z_ip)) / max(1.0, np.max(np.abs(z_ip))))

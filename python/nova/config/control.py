@@ -37,7 +37,7 @@ class VehicleConfig(Section):
 class NmpcConfig(Section):
     """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20). Choices the seed leaves open are documented
     in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 100 (20 let the loop cut through a 3-point cluster at 0.29 m, 100 keeps 1.75 m; acados diverged at 1e3, this solver stays finite there), soft
-    velocity/rate boxes with weight 1e4, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
+    velocity/rate boxes with weight 1e5, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
     below the issue's 0.1 m threshold, so the hover input stays an option only).
     """
 
@@ -51,7 +51,10 @@ class NmpcConfig(Section):
     cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
     cbf_radius_m: float = Field(1.0, ge=0, le=50, description="CBF radius Q_max kept from obstacle points (m); the seed uses max(Q_x, Q_y) = 0.4 m, the default adds a margin")
     slack_weight: float = Field(100.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
-    state_bound_weight: float = Field(1e4, gt=0, le=1e8, description="L1 penalty on velocity/rate box violations")
+    state_bound_weight: float = Field(1e5, gt=0, le=1e8, description="L1 penalty on velocity/rate box and tilt violations")
+    tilt_max_deg: float = Field(180.0, gt=0, le=180, description="largest body-z angle from vertical on the predicted nodes (deg); 180 = no limit (the seed's)")
+    shooting: Literal["multiple", "single"] = Field("multiple", description="multiple shooting (nodes kept, gaps closed by the QP) or single shooting (nodes = RK4 rollout)")
+    gap_weight: float = Field(1e3, gt=0, le=1e8, description="L1 weight of the dynamics gaps in the multiple-shooting line-search merit")
     u_ref: Literal["hover", "zero"] = Field("zero", description="ū: the seed's 0 (default) or the hover input")
     max_iterations: int = Field(1, ge=1, le=100, description="SQP iterations per control step (1 = RTI)")
     max_obstacles: int = Field(10, ge=0, le=100, description="obstacle points K handled per step")

@@ -11,6 +11,7 @@ Build the native objects from the typed configuration::
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 from nova._core.control import (
@@ -87,6 +88,9 @@ def nmpc_settings_from_config(cfg: Optional[NovaConfig] = None, **overrides) -> 
         max_obstacles=n.max_obstacles,
         shift_s=1.0 / cfg.control.rate_hz,
         qp_max_iterations=n.qp_max_iterations,
+        tilt_max=math.radians(n.tilt_max_deg),
+        multiple_shooting=n.shooting == "multiple",
+        gap_weight=n.gap_weight,
     )
     unknown = set(overrides) - set(kw) - {"step_tol", "line_search_steps"}
     if unknown:

@@ -2,8 +2,9 @@
 
 The same OCP as ``nova._core.control.Nmpc`` (see docs/control.md): RK4 with N intervals, stage cost
 ‖x − x̄‖²_Qx + ‖u − ū‖²_Qu + Q_o (v_y^B)², terminal cost without the input term, u boxes, HOCBF rows
-c = ḧ + 2λḣ + λ²h ≥ −s with slacks s ≥ 0 weighted ρ·s (exact L1). The velocity / rate boxes are hard here (the
-native solver keeps them soft with weight 1e4 so its QP is always feasible; they coincide whenever the boxes
+c = ḧ + 2λḣ + λ²h ≥ −s of the points s_i + w_i t_k with slacks s ≥ 0 weighted ρ·s (exact L1), and the tilt limit
+e_zᵀR(q)e_z ≥ cos(tilt_max) when one is set. The velocity / rate boxes and the tilt are hard here (the native
+solver keeps them soft with a large L1 weight so its QP is always feasible; they coincide whenever the limits
 can be met, which is always the case in the benchmark). casadi is an optional dependency (test extras).
 """
 
@@ -49,6 +50,7 @@ class IpoptReference:
         x0 = ca.SX.sym("x0", 13)
         Xr = ca.SX.sym("Xr", 13, N + 1)
         Obs = ca.SX.sym("Obs", 3, max(K, 1))
+        Vel = ca.SX.sym("Vel", 3, max(K, 1))
         ubar = np.asarray(self._ubar(s))
         Qx, Qu, Qo = np.asarray(s.Qx), np.asarray(s.Qu), s.Q_orbit
 
@@ -68,16 +70,22 @@ class IpoptReference:
             lbg += [0.0] * 13
             ubg += [0.0] * 13
             for i in range(K):
-                c = self._hocbf(ca, X[:, k], U[:, k], Obs[:, i], P, lam, rad)
+                c = self._hocbf(ca, X[:, k], U[:, k], Obs[:, i] + k * dt * Vel[:, i], P, lam, rad, Vel[:, i])
                 g.append(c + S[i, k])
                 lbg.append(0.0)
                 ubg.append(np.inf)
                 J += s.slack_weight * S[i, k]
         e = X[:, N] - Xr[:, N]
         J += ca.dot(Qx * e, e) + Qo * vyB(X[:, N]) ** 2
+        if s.tilt_max < np.pi:
+            for k in range(1, N + 1):
+                w, qx, qy = X[6, k], X[7, k], X[8, k]
+                g.append((1 - 2 * (qx * qx + qy * qy) / ca.sumsqr(X[6:10, k])) - np.cos(s.tilt_max))
+                lbg.append(0.0)
+                ubg.append(np.inf)
 
         z = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S))
-        p = ca.vertcat(x0, ca.vec(Xr), ca.vec(Obs))
+        p = ca.vertcat(x0, ca.vec(Xr), ca.vec(Obs), ca.vec(Vel))
         nlp = {"x": z, "p": p, "f": J, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
                 "ipopt.max_iter": max_iter}
@@ -129,9 +137,9 @@ class IpoptReference:
         return ca.vertcat(x[3:6], acc, qdot, wdot)
 
     @staticmethod
-    def _hocbf(ca, x, u, s_T, P, lam, rad):
+    def _hocbf(ca, x, u, s_T, P, lam, rad, w_T=None):
         e = s_T - x[0:3]
-        v = x[3:6]
+        v = x[3:6] if w_T is None else x[3:6] - w_T
         w, qx, qy, qz = x[6], x[7], x[8], x[9]
         r = ca.vertcat(2 * (qx * qz + w * qy), 2 * (qy * qz - w * qx), w * w - qx * qx - qy * qy + qz * qz)
         r = r / ca.sumsqr(x[6:10])
@@ -141,9 +149,10 @@ class IpoptReference:
         hdd = 2 * ca.sumsqr(v) - 2 * ca.dot(e, a)
         return hdd + 2 * lam * hd + lam * lam * h
 
-    def solve(self, x0, reference, obstacles_T=None, X_init=None, U_init=None):
+    def solve(self, x0, reference, obstacles_T=None, X_init=None, U_init=None, obstacle_velocities_T=None):
         """Solve to convergence. Returns (X (N+1, 13), U (N, 4), success). Times the IPOPT call in
-        ``last_time_us``. Without X_init/U_init it starts from the previous solution (or x0 held, hover input)."""
+        ``last_time_us``. Without X_init/U_init it starts from the previous solution (or x0 held, hover input).
+        obstacle_velocities_T: (K, 3) velocities of the points in T (None: static)."""
         N, K = self.N, self.K
         ref = np.asarray(reference, dtype=float)
         if ref.ndim == 1:
@@ -151,7 +160,11 @@ class IpoptReference:
         obs = np.zeros((max(K, 1), 3)) if obstacles_T is None or K == 0 else np.asarray(obstacles_T, float)
         if K > 0 and obs.shape != (K, 3):
             raise ValueError(f"obstacles_T must have shape ({K}, 3), got {obs.shape}")
-        p = np.concatenate([np.asarray(x0, float), ref.T.ravel(order="F"), obs.T.ravel(order="F")])
+        vel = np.zeros((max(K, 1), 3))
+        if obstacle_velocities_T is not None and K > 0:
+            vel = np.broadcast_to(np.asarray(obstacle_velocities_T, float), (K, 3))
+        p = np.concatenate([np.asarray(x0, float), ref.T.ravel(order="F"), obs.T.ravel(order="F"),
+                            vel.T.ravel(order="F")])
         if X_init is not None and U_init is not None:
             z0 = np.concatenate([np.asarray(X_init).T.ravel(order="F"), np.asarray(U_init).T.ravel(order="F"),
                                  np.zeros(K * N)])

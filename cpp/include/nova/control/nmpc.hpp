@@ -2,16 +2,21 @@
 /// Object-centric NMPC with soft high-order CBFs, solved by SQP real-time iteration (seed "Planning and Control").
 ///
 ///   min  Σ_{k<N} ‖x_k − x̄_k‖²_Qx + ‖u_k − ū‖²_Qu + Q_o (v_y^B(x_k))²  +  ‖x_N − x̄_N‖²_Qx + Q_o (v_y^B(x_N))²
-///        + ρ Σ_{k<N, i<K} max(0, −c_i(x_k, u_k)) + ρ_x Σ_k dist(v_k, ω_k; boxes)
+///        + ρ Σ_{k<N, i<K} max(0, −c_i(x_k, u_k)) + ρ_x Σ_{k≥1} dist(x_k; boxes, tilt)
 ///   s.t. x_0 = x̂, x_{k+1} = RK4(x_k, u_k, dt), u_min ≤ u_k ≤ u_max,
-///        c_i = ḧ + 2λḣ + λ²h (cbf.hpp), |v| ≤ v_max, |ω| ≤ ω_max on nodes 1..N.
+///        c_i = ḧ + 2λḣ + λ²h of point s_i + w_i t_k (cbf.hpp), |v| ≤ v_max, |ω| ≤ ω_max,
+///        e_zᵀ R(q_k) e_z ≥ cos(tilt_max) on nodes 1..N.
 ///
-/// Each SQP iteration linearises the RK4 map exactly (forward sensitivities), condenses the states out (single
-/// shooting from x̂: δX = G δU), builds the Gauss-Newton QP in δU (4N variables, box on u, K·N soft CBF rows,
-/// 6N soft state-bound rows) and solves it with the dual active-set solver of qp.hpp. The step is accepted by
-/// backtracking on the exact-penalty merit (the objective above along the RK4 rollout), which keeps full GN steps
-/// from leaving the region where the linearisation holds. One iteration per control step (RTI) by default,
-/// warm-started by shifting the previous input trajectory by `shift_s`; the first guess is the hover input.
+/// Multiple shooting (default): the nodes x_1..x_N are kept between iterations and steps; each SQP iteration
+/// linearises RK4 exactly at every node (forward sensitivities), condenses the node deviations out including the
+/// dynamics gaps d_k = RK4(x_k, u_k) − x_{k+1} (δx_{k+1} = A_k δx_k + B_k δu_k + d_k, δx_0 = 0), and solves the
+/// Gauss-Newton QP in δU (4N variables, box on u, K·N soft CBF rows, 6N soft state-bound rows, N tilt rows) with
+/// the dual active-set solver of qp.hpp. The new nodes are x_k + δx_k, so every reported node satisfies the
+/// linearised bounds, and the gaps close as the iterations go on (they are reported). Single shooting (the
+/// nodes are the RK4 rollout of U) is selectable. The step is accepted by backtracking on the exact-penalty
+/// merit (the objective above at the nodes, plus ρ_d Σ‖d_k‖₁ in multiple shooting). One iteration per control
+/// step (RTI) by default, warm-started by shifting the previous nodes and inputs by `shift_s`; the first guess
+/// is the hover input and its rollout.
 
 #include <Eigen/Core>
 #include <chrono>
@@ -41,7 +46,10 @@ struct NmpcSettings {
   double cbf_lambda = 2.0;   ///< 1/s
   double cbf_radius = 1.0;   ///< m, Q_max = max(Q_x, Q_y)
   double slack_weight = 100.0;         ///< ρ, L1 weight of the CBF slacks
-  double state_bound_weight = 1e4;     ///< ρ_x, L1 weight of the (soft) velocity / rate boxes
+  double state_bound_weight = 1e5;     ///< ρ_x, L1 weight of the (soft) velocity / rate boxes and tilt
+  double tilt_max = 3.141592653589793; ///< rad, largest angle of the body z-axis from vertical (π: no limit)
+  bool multiple_shooting = true;       ///< false: single shooting (nodes = RK4 rollout of U)
+  double gap_weight = 1e3;             ///< ρ_d, L1 weight of the dynamics gaps in the multiple-shooting merit
   InputReference u_ref = InputReference::Zero;  ///< ū: the seed's 0 (default, see docs/control.md) or hover
   int max_iterations = 1;    ///< SQP iterations per call (1 = RTI)
   double step_tol = 1e-8;    ///< stop iterating when ‖δU‖∞ falls below
@@ -69,7 +77,7 @@ using PointsT = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;  ///<
 
 struct NmpcResult {
   InputVec u0 = InputVec::Zero();
-  TrajX X;  ///< predicted states, x_0 = x̂ then RK4 of U
+  TrajX X;  ///< predicted states: x_0 = x̂, then the nodes (the RK4 rollout of U in single shooting)
   TrajU U;
   NmpcStatus status = NmpcStatus::Success;
   bool ok = true;
@@ -79,6 +87,9 @@ struct NmpcResult {
   double solve_cpu_us = 0.0;   ///< process CPU time of solve (µs): excludes time the OS ran other work
   double max_slack = 0.0;  ///< largest CBF violation max(0, −c_i(x_k, u_k)) along the returned prediction
   double step_length = 0.0;  ///< line-search step α of the last SQP iteration (1 = full step)
+  double max_gap = 0.0;    ///< largest dynamics gap |RK4(x_k, u_k) − x_{k+1}|∞ of the returned nodes (0 in SS)
+  double max_bound_violation = 0.0;  ///< largest excess over the velocity / rate boxes (m/s, rad/s) on the nodes
+  double max_tilt = 0.0;   ///< largest body-z angle from vertical on nodes 1..N (rad)
   double cost = 0.0;       ///< merit (objective incl. L1 penalties) of the returned prediction
   double thrust_N = 0.0;          ///< collective thrust k_τ Σ u0² (N)
   double thrust_normalized = 0.0; ///< thrust_N / max_thrust ∈ [0, 1]
@@ -90,9 +101,15 @@ class Nmpc {
   explicit Nmpc(const NmpcSettings& s);
 
   /// One control step. x0 = [p_T, v_T, q_TB (wxyz), ω_B]; x_ref (N+1)×13 or 1×13 (held over the horizon);
-  /// obstacles K×3 (K ≤ max_obstacles). Never returns NaN: failures give the hover fallback with `ok = false`.
+  /// obstacles K×3 (K ≤ max_obstacles) at the current time, velocities_T K×3 their velocities in T (0 rows:
+  /// static in T). Never returns NaN: failures give the hover fallback with `ok = false`.
   const NmpcResult& solve(const StateVec& x0, const Eigen::Ref<const TrajX>& x_ref,
-                          const Eigen::Ref<const PointsT>& obstacles_T);
+                          const Eigen::Ref<const PointsT>& obstacles_T,
+                          const Eigen::Ref<const PointsT>& velocities_T);
+  const NmpcResult& solve(const StateVec& x0, const Eigen::Ref<const TrajX>& x_ref,
+                          const Eigen::Ref<const PointsT>& obstacles_T) {
+    return solve(x0, x_ref, obstacles_T, PointsT(0, 3));
+  }
 
   /// Forget the warm start (next solve starts from ū).
   void reset();
@@ -104,11 +121,17 @@ class Nmpc {
   const InputVec& u_ref() const { return u_bar_; }
 
  private:
-  void linearize(const StateVec& x0);
-  void build_qp(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obs);
-  /// Exact-penalty merit φ(U): the OCP objective along the RK4 rollout from x0 (fills X, the CBF violation).
-  double merit(const StateVec& x0, const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref,
-               const Eigen::Ref<const PointsT>& obs, double& max_violation) const;
+  void linearize();
+  void build_qp(const Eigen::Ref<const TrajX>& x_ref);
+  /// Exact-penalty merit φ(X, U): the OCP objective at the nodes (single shooting: X is first overwritten with
+  /// the RK4 rollout from x0), plus ρ_d Σ‖d_k‖₁ in multiple shooting. Fills the report fields of `m`.
+  struct Merit {
+    double phi = 0.0, cbf_violation = 0.0, gap_l1 = 0.0, max_gap = 0.0, bound_violation = 0.0, max_tilt = 0.0;
+  };
+  Merit merit(const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref) const;
+  /// The obstacle point i at node k: s_i + w_i k dt.
+  Eigen::Vector3d point_at(int i, int k) const;
+  void rollout(const TrajU& U, TrajX& X) const;
   void fallback(const StateVec& x0, NmpcStatus st);
   void command();
   auto G(int k, int j) { return G_.block<kNx, kNu>(kNx * (k - 1), kNu * j); }    ///< ∂x_k/∂u_j, k ≥ 1
@@ -118,15 +141,21 @@ class Nmpc {
   int N_;
   InputVec u_bar_;
   TrajU U_, U_tmp_;
-  TrajX Xlin_, X_trial_;
+  TrajX Xlin_, X_trial_, X_tmp_;
+  PointsT obs_, vel_;   ///< this call's obstacle points and their velocities (K×3, preallocated to max_obstacles)
+  int K_ = 0;
   std::vector<MatA> A_;
   std::vector<MatB> B_;
   Eigen::MatrixXd G_, WG_;
   Eigen::Matrix<double, kNx, Eigen::Dynamic> w_;  ///< cost gradient per node (columns 1..N)
+  Eigen::Matrix<double, kNx, Eigen::Dynamic> d_;  ///< dynamics gaps d_k = RK4(x_k, u_k) − x_{k+1} (columns 0..N−1)
+  Eigen::Matrix<double, kNx, Eigen::Dynamic> c_;  ///< δx_k at δU = 0: the propagated gaps (columns 0..N, c_0 = 0)
+  Eigen::Matrix<double, kNx, Eigen::Dynamic> dX_; ///< node steps δx_k of the QP solution (columns 0..N)
   DenseQpSolver qp_solver_;
   QpProblem qp_;
   int n_cbf_rows_ = 0;
   bool warm_ = false;
+  bool nodes_valid_ = false;  ///< the nodes Xlin_ belong to U_ (false: roll out before the first iteration)
   NmpcResult res_;
 };
 
