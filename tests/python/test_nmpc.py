@@ -75,8 +75,9 @@ def test_seed_u_bar_zero_hover_offset_is_below_threshold_so_it_stays_default():
 def test_ten_metre_step_converges_without_overshooting_d_safe():
     xs, _ = closed_loop(state([16.0, 0.0, 0.0], yaw=math.pi), 250)
     d = np.linalg.norm(xs[:, 0:2], axis=1)
-    # never closer to the target than d_safe, up to 1 % of the step (measured: 6 cm with RTI at 9 m/s peak speed)
-    assert d.min() > 6.0 - 0.1
+    # never closer to the target than d_safe, up to 0.3 % of the step (measured: 1.4 cm at 9 m/s peak speed with
+    # multiple-shooting RTI, the same as the 5-iteration SQP: the optimum's own; single-shooting RTI: 6.3 cm)
+    assert d.min() > 6.0 - 0.03
     assert abs(d[-1] - 6.0) < 0.02
     assert np.linalg.norm(xs[-1, 3:6]) < 0.05
 

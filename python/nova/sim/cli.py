@@ -34,6 +34,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--video", action="store_true",
+                   help="also write DIR/onboard.gif: the onboard view with the zoom crop and boxes (every 3rd frame)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -65,10 +67,17 @@ def run(args: argparse.Namespace) -> int:
     rows = []
     for name in names:
         world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config)
-        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
-                             progress=not args.no_progress)
         target = out / name if args.all else out
+        video = None
+        if args.video:
+            from nova.sim.video import OnboardVideo
+
+            video = OnboardVideo(target / "onboard.gif")
+        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
+                             progress=not args.no_progress, frame_callback=None if video is None else video.add)
         result.write(target, plots=not args.no_plots)
+        if video is not None:
+            video.save()
         rows.append((name + (" (fast)" if args.fast else ""), result.metrics))
         if not args.all:
             print(json.dumps(result.metrics, indent=2))

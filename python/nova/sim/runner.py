@@ -181,11 +181,13 @@ def run_mission(
     relative_disparity: Any = None,
     progress: bool = False,
     stop: Optional[Callable[[float, "Plant"], bool]] = None,
+    frame_callback: Optional[Callable[[Any, Any], None]] = None,
 ) -> MissionResult:
     """Fly one mission in ``world`` (a :class:`nova.sim.world.World` or anything with its interface).
 
     ``config``: the onboard stack's configuration (d_safe and the vertical offset are taken from the world).
     ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
+    ``frame_callback(frame, report)`` sees every processed camera frame (e.g. :class:`nova.sim.video.OnboardVideo`).
     """
     config = config or NovaConfig()
     if sim.tuned_ukf_noise:
@@ -265,6 +267,8 @@ def run_mission(
             t0 = pc()
             rep = pipeline.on_frame(frame)
             prof["pipeline_frame"] += pc() - t0
+            if frame_callback is not None:
+                frame_callback(frame, rep)
             ident = frame_identity(frame, rep.chosen.box) if rep.chosen is not None else None
             frames.append({"t": frame.t, "t_arrival": t, "accepted": bool(rep.accepted), "identity": ident,
                            "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
