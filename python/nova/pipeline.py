@@ -92,6 +92,8 @@ class PipelineSettings:
     the earlier behaviour (TTC with v_T, points held static in T), for ablations."""
     world_velocity: WorldVelocitySettings = WorldVelocitySettings()
     """The drone's world-velocity filter (IMU + depth odometry, docs/estimation.md)."""
+    obstacle_memory_s: float = 0.0
+    """Keep obstacle points this long (s), moved at w in T, nearest first (0: only the last frame's points)."""
     odometry_exclude_margin: float = 0.25
     """The target's box, grown by this fraction per side, is left out of the depth odometry (it moves)."""
 
@@ -193,6 +195,7 @@ class Pipeline:
         self._prev_t: Optional[float] = None
         self._prev_exclude: Optional[Box] = None
         self._obstacles_t: Optional[float] = None
+        self._memory: List[Tuple[float, np.ndarray]] = []
         self._controller_takes_velocities = _accepts(self.controller.command, "obstacle_velocities_T")
         self.stale_after_s = config.estimation.ukf.stale_after_s
         self._q_TB_fc: Optional[np.ndarray] = None
@@ -326,9 +329,11 @@ class Pipeline:
             t_now = self.world_velocity.t if self.world_velocity.t is not None else frame.t
             if len(pts) and self.settings.use_world_velocity:
                 pts = pts - v_W * max(0.0, t_now - frame.t)
+            report.obstacles_T = pts
+            if self.settings.obstacle_memory_s > 0 and self.settings.use_world_velocity:
+                pts = self._remember(pts, t_now, p_T)
             self.obstacles_T = pts
             self._obstacles_t = t_now
-            report.obstacles_T = self.obstacles_T
         return report
 
     @property
@@ -364,6 +369,27 @@ class Pipeline:
         self._prev_t = t1
         self._prev_exclude = exclude
         return status
+
+    def _remember(self, pts: np.ndarray, t_now: float, p_T: np.ndarray) -> np.ndarray:
+        """This frame's points plus those of the last obstacle_memory_s, each moved by w since it was seen (static
+        in the world), the nearest max_obstacles to the drone first: a post that left the corridor once the drone
+        started to sidestep it still constrains the NMPC until it is behind."""
+        w = self.obstacle_velocity_T()
+        keep = []
+        for t_seen, old in self._memory:
+            if t_now - t_seen <= self.settings.obstacle_memory_s and len(old):
+                keep.append((t_seen, old))
+        self._memory = keep
+        if len(pts):
+            self._memory.append((t_now, pts.copy()))
+        if not self._memory:
+            return pts
+        allp = np.concatenate([old + w * (t_now - t_seen) for t_seen, old in self._memory])
+        k = int(getattr(self.controller, "max_obstacles", 10) or 10)
+        d = np.linalg.norm(allp - np.asarray(p_T, dtype=float), axis=1)
+        # Drop points behind the drone's motion over the ground (passed) and far ones; nearest first.
+        order = np.argsort(d, kind="stable")[:k]
+        return allp[order]
 
     def _grown(self, box: Box) -> Box:
         g = 1.0 + 2.0 * self.settings.odometry_exclude_margin

@@ -74,14 +74,12 @@ def test_target_stops_and_drone_holds_d_safe():
     assert r.metrics["distance_m_min"] > world.d_safe_m - 2.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known limitation (docs/simulation.md): obstacle points are held static in the target frame T, but a static "
-    "post moves in T at −v_target; and the seed's corridor drops the post as soon as the drone starts to sidestep. "
-    "Measured: the drone deviates by 0.2 m and clips the post (min clearance −0.12 m), the same as with K = 0."))
 def test_obstacle_between_drone_and_target_keeps_clearance():
     """A 1.2 m post (r = 0.1 m) right on the line the drone follows at 0.9 m behind the target (its top 0.3 m above
     the drone, the target still visible above it): without the CBFs the 0.2 m body hits it; with them it keeps
-    clear (over or around)."""
+    clear (over or around). The post is static in the world, so in T it moves at w = v_T − v_W: the pipeline's
+    world-velocity estimate (IMU + depth odometry) gives the TTC its closing speed and the NMPC the points' velocity
+    (before, with the points held static in T, the drone clipped the post: clearance −0.12 m)."""
     world = FakeWorld(speed=3.0, cylinders=[(6.0, 0.0, 0.1, 1.2)])
     r = run_mission(world, seed=0, duration_s=9.0)
     assert any(f["n_obstacles"] > 0 and f["t"] > 3.0 for f in r.frames)  # the post became obstacle points

@@ -2,10 +2,11 @@
 Target-centric error-state UKF (IMU + vision + attitude).
 """
 from __future__ import annotations
+import nova._core.geometry
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['STATE_DIM', 'TANGENT_ORDER', 'Ukf', 'UkfSettings', 'UkfStatus', 'VisionNoiseModel', 'chi2_quantile', 'status_reason', 'time_ukf']
+__all__: list[str] = ['DepthOdometry', 'DepthOdometryResult', 'DepthOdometrySettings', 'STATE_DIM', 'TANGENT_ORDER', 'Ukf', 'UkfSettings', 'UkfStatus', 'VisionNoiseModel', 'chi2_quantile', 'status_reason', 'time_ukf']
 class VisionNoiseModel:
     """
     Vision measurement noise model.
@@ -461,6 +462,160 @@ class Ukf:
         """
         m/s, T
         """
+class DepthOdometrySettings:
+    """
+    Translation-only depth odometry settings (docs/estimation.md). Checked on construction (ValueError naming the field).
+    """
+    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 20000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0) -> None:
+        ...
+    @property
+    def convergence_m(self) -> float:
+        ...
+    @property
+    def gate_sigma(self) -> float:
+        """
+        outlier gate on r/σ
+        """
+    @property
+    def huber_k(self) -> float:
+        """
+        Huber threshold on r/σ
+        """
+    @property
+    def initial_gate_m(self) -> float:
+        """
+        first iteration's gate (m)
+        """
+    @property
+    def max_depth_jump(self) -> float:
+        """
+        discontinuity: |Δz| > this · z
+        """
+    @property
+    def max_depth_m(self) -> float:
+        ...
+    @property
+    def max_iterations(self) -> int:
+        ...
+    @property
+    def max_points(self) -> int:
+        ...
+    @property
+    def min_depth_m(self) -> float:
+        ...
+    @property
+    def min_incidence(self) -> float:
+        """
+        |cos(normal, ray)| below: grazing
+        """
+    @property
+    def min_information(self) -> float:
+        """
+        smallest eigenvalue of Λ for status 'ok' (1/m²)
+        """
+    @property
+    def min_inliers(self) -> int:
+        ...
+    @property
+    def noise_coeff(self) -> float:
+        """
+        1/m
+        """
+    @property
+    def noise_floor_m(self) -> float:
+        """
+        σ(z) = floor + coeff z² (m)
+        """
+    @property
+    def normal_step_px(self) -> int:
+        """
+        normals from the blocks at ± this many blocks
+        """
+    @property
+    def prior_std_m(self) -> float:
+        """
+        prior std around the guess (m)
+        """
+    @property
+    def stride_px(self) -> int:
+        """
+        block size: both frames averaged over stride × stride px
+        """
+class DepthOdometryResult:
+    """
+    One frame pair's translation estimate.
+    """
+    @property
+    def covariance_T(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3, 3) (information + prior)⁻¹ (m²)
+        """
+    @property
+    def delta_c_T(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        camera-origin displacement, T axes (m)
+        """
+    @property
+    def delta_p_T(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        body-origin displacement p_1 − p_0, T axes (m)
+        """
+    @property
+    def information_T(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        (3, 3) information of the data on delta_p_T (1/m²), T axes
+        """
+    @property
+    def information_eigenvalues(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        eigenvalues of information_T, ascending (1/m²)
+        """
+    @property
+    def iterations(self) -> int:
+        ...
+    @property
+    def n_inliers(self) -> int:
+        """
+        associated samples inside the gate
+        """
+    @property
+    def n_samples(self) -> int:
+        """
+        usable frame-0 samples
+        """
+    @property
+    def rms_residual_m(self) -> float:
+        """
+        inlier point-to-plane RMS (m)
+        """
+    @property
+    def status(self) -> str:
+        """
+        'ok', 'degenerate' (a direction unobserved: it stays at the guess), 'too_few_points' (delta_p_T is the guess), 'invalid_input'
+        """
+    @property
+    def time_us(self) -> float:
+        """
+        wall time of the native estimate (µs)
+        """
+    @property
+    def usable(self) -> bool:
+        """
+        status is 'ok' or 'degenerate'
+        """
+class DepthOdometry:
+    """
+    Camera translation between two depth frames against the static scene, rotation known from the attitudes (projective point-to-plane Gauss–Newton). Buffers prepared once.
+    """
+    def __init__(self, intrinsics: nova._core.geometry.PinholeIntrinsics, extrinsics: nova._core.geometry.CameraExtrinsics, settings: DepthOdometrySettings = ...) -> None:
+        ...
+    def estimate(self, depth0: typing.Any, q_TB0: typing.Any, depth1: typing.Any, q_TB1: typing.Any, delta_p_T_guess: typing.Any = (0.0, 0.0, 0.0), exclude0: typing.Any = None, exclude1: typing.Any = None) -> DepthOdometryResult:
+        """
+        Frame 0 → 1: depth maps (H, W) m (0 = invalid) of the camera's size, attitudes q_TB [w, x, y, z] at both capture times, the expected body displacement (3,) m (prior mean), optional boxes (cx, cy, w, h) px of moving things to ignore in frame 0 / 1. Returns a DepthOdometryResult (a copy).
+        """
+    @property
+    def settings(self) -> DepthOdometrySettings:
+        ...
 def chi2_quantile(p: typing.SupportsFloat | typing.SupportsIndex, dof: typing.SupportsInt | typing.SupportsIndex) -> float:
     """
     χ² quantile (exact for 3 dof, Wilson–Hilferty otherwise).
