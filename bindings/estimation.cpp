@@ -275,7 +275,7 @@ void bind_estimation(py::module_& m) {
              s.validate();
              return s;
            }),
-           py::arg("stride_px") = 4, py::arg("normal_step_px") = 2, py::arg("max_points") = 20000,
+           py::arg("stride_px") = 4, py::arg("normal_step_px") = 2, py::arg("max_points") = 5000,
            py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 12.0, py::arg("max_depth_jump") = 0.05,
            py::arg("min_incidence") = 0.15, py::arg("noise_floor_m") = 0.005, py::arg("noise_coeff") = 0.003,
            py::arg("huber_k") = 2.0, py::arg("gate_sigma") = 6.0, py::arg("initial_gate_m") = 0.6,
@@ -352,7 +352,36 @@ void bind_estimation(py::module_& m) {
           py::arg("exclude1") = py::none(),
           "Frame 0 → 1: depth maps (H, W) m (0 = invalid) of the camera's size, attitudes q_TB [w, x, y, z] at both "
           "capture times, the expected body displacement (3,) m (prior mean), optional boxes (cx, cy, w, h) px of "
-          "moving things to ignore in frame 0 / 1. Returns a DepthOdometryResult (a copy).");
+          "moving things to ignore in frame 0 / 1. Returns a DepthOdometryResult (a copy).")
+      .def(
+          "estimate_next",
+          [](DepthOdometry& self, const py::object& depth1, const py::object& q_TB0, const py::object& q_TB1,
+             const py::object& delta_p_T_guess, const py::object& exclude0, const py::object& exclude1) {
+            const geometry::PinholeIntrinsics& K = self.intrinsics();
+            bind::ArrayF32 a1 = bind::map_arg(depth1, "depth1");
+            const perception::ImageView v1 = depth_view(a1, K, "depth1");
+            const Quat q0 = geometry::from_wxyz(vec<4>(q_TB0, "q_TB0"));
+            const Quat q1 = geometry::from_wxyz(vec<4>(q_TB1, "q_TB1"));
+            const Vec3 guess = vec<3>(delta_p_T_guess, "delta_p_T_guess");
+            const perception::PixelRect e0 = exclude_arg(exclude0, K, "exclude0 (cx, cy, w, h)");
+            const perception::PixelRect e1 = exclude_arg(exclude1, K, "exclude1 (cx, cy, w, h)");
+            py::gil_scoped_release nogil;
+            return self.estimate_next(v1, q0, q1, guess, e0, e1);
+          },
+          py::arg("depth1"), py::arg("q_TB0"), py::arg("q_TB1"),
+          py::arg("delta_p_T_guess") = py::make_tuple(0.0, 0.0, 0.0), py::arg("exclude0") = py::none(),
+          py::arg("exclude1") = py::none(),
+          "As estimate, with frame 0 = the depth1 of the previous call (or of set_last): each map is averaged once "
+          "in a stream. Status 'invalid_input' before any frame (depth1 is kept for the next call).")
+      .def(
+          "set_last",
+          [](DepthOdometry& self, const py::object& depth) {
+            bind::ArrayF32 a = bind::map_arg(depth, "depth");
+            const perception::ImageView v = depth_view(a, self.intrinsics(), "depth");
+            py::gil_scoped_release nogil;
+            self.set_last(v);
+          },
+          py::arg("depth"), "Keep depth (H, W) m as the next estimate_next's frame 0 without estimating.");
 
   m.def(
       "time_ukf",

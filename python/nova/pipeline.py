@@ -191,7 +191,7 @@ class Pipeline:
         self.controller = controller if controller is not None else NmpcController(config, self)
         self.odometry = odometry if odometry is not None else _default_odometry(config)
         self.world_velocity = WorldVelocityFilter(settings.world_velocity)
-        self._prev_depth: Optional[np.ndarray] = None
+        self._prev_shape: Optional[Tuple[int, ...]] = None
         self._prev_t: Optional[float] = None
         self._prev_exclude: Optional[Box] = None
         self._obstacles_t: Optional[float] = None
@@ -347,26 +347,29 @@ class Pipeline:
         return np.asarray(v_T, dtype=float) - self.world_velocity.v
 
     def _odometry_step(self, frame: Any, q_TB1: np.ndarray, box: Optional[Box]) -> str:
-        """Depth odometry between the previous frame and this one → world-velocity update. Returns its status."""
+        """Depth odometry between the previous frame and this one → world-velocity update. Returns its status.
+        The odometry keeps the previous frame itself (``estimate_next``); a frame with no usable pair only
+        becomes the next pair's frame 0 (``set_last``)."""
+        if self.odometry is None:
+            return ""
         depth = np.asarray(frame.depth_m)
         t1 = float(frame.t)
         exclude = self._grown(box) if box is not None else None
         status = ""
-        if self.odometry is not None and self._prev_depth is not None and self._prev_t is not None \
-                and self._prev_depth.shape == depth.shape:
-            t0 = self._prev_t
-            wv = self.world_velocity
-            q0 = wv.relative_attitude(q_TB1, t0, t1)
-            if 0.0 < t1 - t0 <= wv.settings.max_pair_dt_s and q0 is not None:
-                res = self.odometry.estimate(self._prev_depth, q0, depth, q_TB1, wv.displacement_guess(t0, t1),
-                                             self._prev_exclude, exclude)
-                status = str(res.status)
-                if res.usable:
-                    status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, res.information_T)
-        if self._prev_depth is None or self._prev_depth.shape != depth.shape:
-            self._prev_depth = np.empty(depth.shape, dtype=np.float32)
-        np.copyto(self._prev_depth, depth, casting="unsafe")
+        wv = self.world_velocity
+        t0 = self._prev_t
+        q0 = wv.relative_attitude(q_TB1, t0, t1) if t0 is not None else None
+        if t0 is not None and q0 is not None and 0.0 < t1 - t0 <= wv.settings.max_pair_dt_s \
+                and self._prev_shape == depth.shape:
+            res = self.odometry.estimate_next(depth, q0, q_TB1, wv.displacement_guess(t0, t1), self._prev_exclude,
+                                              exclude)
+            status = str(res.status)
+            if res.usable:
+                status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, res.information_T)
+        else:
+            self.odometry.set_last(depth)
         self._prev_t = t1
+        self._prev_shape = depth.shape
         self._prev_exclude = exclude
         return status
 
@@ -662,13 +665,20 @@ class NativeOdometry:
         K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
         X = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
         if settings is None:
-            settings = E.DepthOdometrySettings(min_depth_m=max(cam.depth_min_m, 0.3),
+            # 8-px blocks: 4800 samples, stereo noise / 8; they also coincide with the simulator's fast-mode ray
+            # grid (one ray per 8 × 8 block, nearest-upsampled), whose image-fixed staircase biased 4-px blocks
+            # toward "no lateral motion" (docs/estimation.md).
+            settings = E.DepthOdometrySettings(stride_px=8, min_depth_m=max(cam.depth_min_m, 0.3),
                                                max_depth_m=min(12.0, cam.depth_max_m))
         self._odo = E.DepthOdometry(K, X, settings)
 
-    def estimate(self, depth0: np.ndarray, q_TB0: np.ndarray, depth1: np.ndarray, q_TB1: np.ndarray,
-                 guess: np.ndarray, exclude0: Optional[Box], exclude1: Optional[Box]) -> Any:
-        return self._odo.estimate(depth0, q_TB0, depth1, q_TB1, guess, exclude0, exclude1)
+    def estimate_next(self, depth1: np.ndarray, q_TB0: np.ndarray, q_TB1: np.ndarray, guess: np.ndarray,
+                      exclude0: Optional[Box], exclude1: Optional[Box]) -> Any:
+        """Frame 0 = the previous call's (or set_last's) depth."""
+        return self._odo.estimate_next(depth1, q_TB0, q_TB1, guess, exclude0, exclude1)
+
+    def set_last(self, depth: np.ndarray) -> None:
+        self._odo.set_last(depth)
 
 
 def _default_odometry(config: NovaConfig) -> Optional[Any]:

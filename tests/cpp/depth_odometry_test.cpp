@@ -226,6 +226,23 @@ TEST_CASE("an exclusion rect removes an independently moving object") {
   CHECK(err_all > 3.0 * (excl.delta_p_T - dp).norm());  // a near object moving with the drone pulls the estimate
 }
 
+TEST_CASE("estimate_next reuses the previous frame and equals estimate") {
+  Fixture f;
+  DepthOdometry a(f.K, f.E), b(f.K, f.E);
+  const auto planes = yard();
+  const Quat q0 = ypr(0.1, 0.0, 0.0), q1 = ypr(0.12, 0.01, 0.0), q2 = ypr(0.15, 0.0, 0.01);
+  const auto d0 = render(planes, Vec3(0, 0, 1), q0, f.K, f.E), d1 = render(planes, Vec3(0.1, 0, 1), q1, f.K, f.E),
+             d2 = render(planes, Vec3(0.2, 0.02, 1), q2, f.K, f.E);
+  CHECK(b.estimate_next(f.view(d0), q0, q0).status == DepthOdometryStatus::kInvalidInput);  // nothing before
+  CHECK(b.estimate_next(f.view(d1), q0, q1).delta_p_T.isApprox(a.estimate(f.view(d0), q0, f.view(d1), q1).delta_p_T));
+  const Vec3 next = b.estimate_next(f.view(d2), q1, q2).delta_p_T;
+  CHECK(next.isApprox(a.estimate(f.view(d1), q1, f.view(d2), q2).delta_p_T));
+  CHECK((next - Vec3(0.1, 0.02, 0.0)).norm() < 3e-3);
+  DepthOdometry c(f.K, f.E);
+  CHECK(c.set_last(f.view(d1)));
+  CHECK(c.estimate_next(f.view(d2), q1, q2).delta_p_T.isApprox(next));
+}
+
 TEST_CASE("empty or mismatched input") {
   Fixture f;
   DepthOdometry odo(f.K, f.E);
@@ -251,6 +268,10 @@ TEST_CASE("estimate does not allocate") {
   const auto d0 = render(planes, Vec3(0, 0, 1), Quat::Identity(), f.K, f.E);
   const auto d1 = render(planes, Vec3(0.1, 0, 1), Quat::Identity(), f.K, f.E);
   const long before = g_allocations.load();
-  for (int i = 0; i < 3; ++i) odo.estimate(f.view(d0), Quat::Identity(), f.view(d1), Quat::Identity());
+  for (int i = 0; i < 3; ++i) {
+    odo.estimate(f.view(d0), Quat::Identity(), f.view(d1), Quat::Identity());
+    odo.estimate_next(f.view(d0), Quat::Identity(), Quat::Identity());
+    odo.set_last(f.view(d1));
+  }
   CHECK(g_allocations.load() == before);
 }

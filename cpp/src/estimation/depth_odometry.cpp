@@ -61,44 +61,44 @@ DepthOdometry::DepthOdometry(const geometry::PinholeIntrinsics& K, const geometr
   K_.validate();
   settings_.validate();
   stride_ = settings_.stride_px;
-  while (static_cast<double>(K_.width / stride_) * (K_.height / stride_) > settings_.max_points) ++stride_;
   cw_ = K_.width / stride_;
   ch_ = K_.height / stride_;
+  step_ = 1;
+  while (static_cast<double>((cw_ + step_ - 1) / step_) * ((ch_ + step_ - 1) / step_) > settings_.max_points) ++step_;
   if (cw_ < 3 || ch_ < 3) throw std::invalid_argument("DepthOdometry: the image is too small for stride_px");
   coarse0_.assign(static_cast<size_t>(cw_) * ch_, 0.0f);
   coarse1_.assign(static_cast<size_t>(cw_) * ch_, 0.0f);
   samples_.resize(static_cast<size_t>(cw_) * ch_);
-  count_.assign(static_cast<size_t>(cw_), 0);
-  sum_.assign(static_cast<size_t>(cw_), 0.0f);
+  row_value_.assign(static_cast<size_t>(cw_) * stride_, 0.0f);
+  row_count_.assign(static_cast<size_t>(cw_) * stride_, 0.0f);
 }
 
 void DepthOdometry::downsample(const ImageView& depth, std::vector<float>& out) {
   const perception::FloatDepthRange range(settings_.min_depth_m, settings_.max_depth_m);
-  const int b = stride_;
+  const int b = stride_, n = cw_ * stride_;
   const int need = (3 * b * b + 3) / 4;  // at least 3/4 of the block valid
+  float* rv = row_value_.data();
+  float* rc = row_count_.data();
   for (int cy = 0; cy < ch_; ++cy) {
-    std::fill(count_.begin(), count_.end(), 0);
-    std::fill(sum_.begin(), sum_.end(), 0.0f);
+    std::fill(row_value_.begin(), row_value_.end(), 0.0f);
+    std::fill(row_count_.begin(), row_count_.end(), 0.0f);
     for (int yy = 0; yy < b; ++yy) {
       const float* row = depth.row(cy * b + yy);
-      for (int cx = 0; cx < cw_; ++cx) {
-        const float* px = row + cx * b;
-        int c = 0;
-        float sm = 0.0f;
-        for (int xx = 0; xx < b; ++xx) {
-          const float d = px[xx];
-          const bool ok = range(d);
-          c += ok ? 1 : 0;
-          sm += ok ? d : 0.0f;
-        }
-        count_[static_cast<size_t>(cx)] += c;
-        sum_[static_cast<size_t>(cx)] += sm;
+      for (int x = 0; x < n; ++x) {  // branch-free, vectorised
+        const float d = row[x];
+        const bool ok = range(d);
+        rv[x] += ok ? d : 0.0f;
+        rc[x] += ok ? 1.0f : 0.0f;
       }
     }
     float* o = out.data() + static_cast<size_t>(cy) * cw_;
     for (int cx = 0; cx < cw_; ++cx) {
-      const int c = count_[static_cast<size_t>(cx)];
-      o[cx] = c >= need ? sum_[static_cast<size_t>(cx)] / static_cast<float>(c) : 0.0f;
+      float sm = 0.0f, c = 0.0f;
+      for (int xx = 0; xx < b; ++xx) {
+        sm += rv[cx * b + xx];
+        c += rc[cx * b + xx];
+      }
+      o[cx] = c >= static_cast<float>(need) ? sm / c : 0.0f;
     }
   }
 }
@@ -138,14 +138,13 @@ int DepthOdometry::accumulate(const PixelRect& exclude1, const Vec3& t, double g
     const double r = c * (P1.z() - z1);
     const double s1 = s.noise_floor_m + s.noise_coeff * z1 * z1;
     const double var = c * c * (static_cast<double>(smp.var0) + s1 * s1 * block_var_);  // depth noise through c
-    const double sigma = std::sqrt(var);
-    const double ar = std::abs(r);
-    if (ar > std::max(s.gate_sigma * sigma, gate_m)) continue;
-    const double a = ar / sigma;
-    const double w = (a <= s.huber_k ? 1.0 : s.huber_k / a) / var;
+    const double r2 = r * r;
+    if (r2 > s.gate_sigma * s.gate_sigma * var && r2 > gate_m * gate_m) continue;
+    const double a2 = r2 / var;
+    const double w = (a2 <= s.huber_k * s.huber_k ? 1.0 : s.huber_k / std::sqrt(a2)) / var;
     H.noalias() += (w * nrm) * nrm.transpose();
     g.noalias() += (w * r) * nrm;
-    sq += r * r;
+    sq += r2;
     ++n;
   }
   return n;
@@ -155,19 +154,53 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
                                                    const ImageView& depth1, const Quat& q_TB1_in,
                                                    const Vec3& delta_p_T_guess, const PixelRect& exclude0,
                                                    const PixelRect& exclude1) {
+  return run(&depth0, q_TB0_in, depth1, q_TB1_in, delta_p_T_guess, exclude0, exclude1);
+}
+
+const DepthOdometryResult& DepthOdometry::estimate_next(const ImageView& depth1, const Quat& q_TB0,
+                                                        const Quat& q_TB1, const Vec3& delta_p_T_guess,
+                                                        const PixelRect& exclude0, const PixelRect& exclude1) {
+  return run(nullptr, q_TB0, depth1, q_TB1, delta_p_T_guess, exclude0, exclude1);
+}
+
+bool DepthOdometry::set_last(const ImageView& depth) {
+  if (depth.data == nullptr || depth.height != K_.height || depth.width != K_.width) return false;
+  downsample(depth, coarse0_);
+  has_last_ = true;
+  return true;
+}
+
+const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, const Quat& q_TB0_in,
+                                              const ImageView& depth1, const Quat& q_TB1_in,
+                                              const Vec3& delta_p_T_guess, const PixelRect& exclude0,
+                                              const PixelRect& exclude1) {
   const auto t_start = std::chrono::steady_clock::now();
   const DepthOdometrySettings& s = settings_;
   DepthOdometryResult& res = result_;
   res = DepthOdometryResult();
+  bool swap_on_finish = false;
   auto finish = [&]() -> const DepthOdometryResult& {
+    if (swap_on_finish) {
+      coarse0_.swap(coarse1_);
+      has_last_ = true;
+    }
     res.time_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
     return res;
   };
-  const bool sizes_ok = depth0.data != nullptr && depth1.data != nullptr && depth0.height == K_.height &&
-                        depth0.width == K_.width && depth1.height == K_.height && depth1.width == K_.width;
+  const bool have0 = depth0_or_last != nullptr ? (depth0_or_last->data != nullptr &&
+                                                  depth0_or_last->height == K_.height &&
+                                                  depth0_or_last->width == K_.width)
+                                               : has_last_;
+  const bool sizes_ok = have0 && depth1.data != nullptr && depth1.height == K_.height && depth1.width == K_.width;
   const bool finite = q_TB0_in.coeffs().allFinite() && q_TB1_in.coeffs().allFinite() && delta_p_T_guess.allFinite() &&
                       q_TB0_in.norm() > 1e-9 && q_TB1_in.norm() > 1e-9;
-  if (!sizes_ok || !finite) return finish();
+  if (!sizes_ok || !finite) {
+    if (depth1.data != nullptr && depth1.height == K_.height && depth1.width == K_.width) {
+      downsample(depth1, coarse0_);  // the next estimate_next starts from this frame
+      has_last_ = true;
+    }
+    return finish();
+  }
 
   const Quat q_TB0 = q_TB0_in.normalized(), q_TB1 = q_TB1_in.normalized();
   const Mat3 R_TB0 = q_TB0.toRotationMatrix(), R_TB1 = q_TB1.toRotationMatrix();
@@ -180,8 +213,9 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
 
   // Block averages of both frames; frame-0 samples are the valid blocks, with normals from the blocks at
   // ± normal_step_px blocks (averaging b² pixels divides the stereo noise by b: normals stay usable at range).
-  downsample(depth0, coarse0_);
+  if (depth0_or_last != nullptr) downsample(*depth0_or_last, coarse0_);  // else coarse0_ holds the last frame 1
   downsample(depth1, coarse1_);
+  swap_on_finish = true;
   block_var_ = 1.0 / (static_cast<double>(stride_) * stride_);
   const int st = s.normal_step_px;
   const double b = stride_, half = 0.5 * (stride_ - 1);
@@ -191,8 +225,9 @@ const DepthOdometryResult& DepthOdometry::estimate(const ImageView& depth0, cons
   };
   auto at = [&](int cx, int cy) { return coarse0_[static_cast<size_t>(cy) * cw_ + cx]; };
   int ns = 0;
-  for (int cy = 0; cy < ch_; ++cy) {
-    for (int cx = 0; cx < cw_; ++cx) {
+  const int off = step_ / 2;
+  for (int cy = off; cy < ch_; cy += step_) {
+    for (int cx = off; cx < cw_; cx += step_) {
       const double z = at(cx, cy);
       if (!(z > 0.0)) continue;
       const int px = static_cast<int>(cx * b + half + 0.5), py = static_cast<int>(cy * b + half + 0.5);

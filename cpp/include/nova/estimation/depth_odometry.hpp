@@ -33,7 +33,7 @@ namespace estimation {
 struct DepthOdometrySettings {
   int stride_px = 4;              ///< block size: both frames are averaged over stride × stride blocks (px)
   int normal_step_px = 2;         ///< normals from the blocks at ± this many blocks
-  int max_points = 20000;         ///< at most this many samples (a coarser grid beyond it)
+  int max_points = 5000;          ///< at most this many frame-0 samples: every k-th block, k the smallest that fits
   double min_depth_m = 0.3;       ///< samples outside [min, max] are not used (both frames)
   double max_depth_m = 12.0;      ///< beyond it stereo noise (∝ z²) swamps a frame-to-frame motion
   double max_depth_jump = 0.05;   ///< a neighbour differing by more than this fraction of z is a discontinuity
@@ -93,6 +93,17 @@ class DepthOdometry {
                                       const perception::PixelRect& exclude0 = perception::PixelRect(),
                                       const perception::PixelRect& exclude1 = perception::PixelRect());
 
+  /// The same with frame 0 = the frame 1 of the previous call (its block averages are kept: each depth map is
+  /// averaged once in a stream). Before any call: kInvalidInput, and `depth1` is kept for the next call.
+  const DepthOdometryResult& estimate_next(const perception::ImageView& depth1, const Quat& q_TB0, const Quat& q_TB1,
+                                           const Vec3& delta_p_T_guess = Vec3::Zero(),
+                                           const perception::PixelRect& exclude0 = perception::PixelRect(),
+                                           const perception::PixelRect& exclude1 = perception::PixelRect());
+
+  /// Keep `depth` as the next estimate_next's frame 0 without estimating (a frame with no usable pair).
+  /// False (nothing kept) on a size mismatch.
+  bool set_last(const perception::ImageView& depth);
+
   const DepthOdometrySettings& settings() const { return settings_; }
   const geometry::PinholeIntrinsics& intrinsics() const { return K_; }
   const DepthOdometryResult& result() const { return result_; }
@@ -104,6 +115,9 @@ class DepthOdometry {
     float var0;         ///< σ(z0)² (m²)
   };
 
+  const DepthOdometryResult& run(const perception::ImageView* depth0_or_last, const Quat& q_TB0,
+                                 const perception::ImageView& depth1, const Quat& q_TB1, const Vec3& delta_p_T_guess,
+                                 const perception::PixelRect& exclude0, const perception::PixelRect& exclude1);
   /// Accumulates H, g over the samples at t (C1). Returns the inlier count; `sq` the sum of squared residuals.
   int accumulate(const perception::PixelRect& exclude1, const Vec3& t, double gate_m, Mat3& H, Vec3& g,
                  double& sq) const;
@@ -115,10 +129,11 @@ class DepthOdometry {
   DepthOdometrySettings settings_;
   int stride_ = 4;
   int cw_ = 0, ch_ = 0;            ///< block grid
+  int step_ = 1;                   ///< frame-0 samples on every step_-th block
+  bool has_last_ = false;          ///< coarse0_ holds the previous call's frame 1
   double block_var_ = 1.0;         ///< variance factor of a block mean (1 / stride²)
   std::vector<float> coarse0_, coarse1_;
-  std::vector<int> count_;
-  std::vector<float> sum_;
+  std::vector<float> row_value_, row_count_;  ///< per-pixel sums over a block row
   std::vector<Sample> samples_;
   int n_samples_ = 0;
   DepthOdometryResult result_;
