@@ -466,7 +466,7 @@ class DepthOdometrySettings:
     """
     Translation-only depth odometry settings (docs/estimation.md). Checked on construction (ValueError naming the field).
     """
-    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 20000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0) -> None:
+    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 5000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0) -> None:
         ...
     @property
     def convergence_m(self) -> float:
@@ -612,6 +612,14 @@ class DepthOdometry:
     def estimate(self, depth0: typing.Any, q_TB0: typing.Any, depth1: typing.Any, q_TB1: typing.Any, delta_p_T_guess: typing.Any = (0.0, 0.0, 0.0), exclude0: typing.Any = None, exclude1: typing.Any = None) -> DepthOdometryResult:
         """
         Frame 0 → 1: depth maps (H, W) m (0 = invalid) of the camera's size, attitudes q_TB [w, x, y, z] at both capture times, the expected body displacement (3,) m (prior mean), optional boxes (cx, cy, w, h) px of moving things to ignore in frame 0 / 1. Returns a DepthOdometryResult (a copy).
+        """
+    def estimate_next(self, depth1: typing.Any, q_TB0: typing.Any, q_TB1: typing.Any, delta_p_T_guess: typing.Any = (0.0, 0.0, 0.0), exclude0: typing.Any = None, exclude1: typing.Any = None) -> DepthOdometryResult:
+        """
+        As estimate, with frame 0 = the depth1 of the previous call (or of set_last): each map is averaged once in a stream. Status 'invalid_input' before any frame (depth1 is kept for the next call).
+        """
+    def set_last(self, depth: typing.Any) -> None:
+        """
+        Keep depth (H, W) m as the next estimate_next's frame 0 without estimating.
         """
     @property
     def settings(self) -> DepthOdometrySettings:
