@@ -281,8 +281,10 @@ void bind_estimation(py::module_& m) {
            py::arg("huber_k") = 2.0, py::arg("gate_sigma") = 6.0, py::arg("initial_gate_m") = 0.6,
            py::arg("max_iterations") = 8, py::arg("convergence_m") = 1e-4, py::arg("min_inliers") = 40,
            py::arg("prior_std_m") = 0.1, py::arg("min_information") = 1e3)
-      .def_readonly("stride_px", &DepthOdometrySettings::stride_px, "block size: both frames averaged over stride × stride px")
-      .def_readonly("normal_step_px", &DepthOdometrySettings::normal_step_px, "normals from the blocks at ± this many blocks")
+      .def_readonly("stride_px", &DepthOdometrySettings::stride_px,
+                    "block size: both frames averaged over stride × stride px")
+      .def_readonly("normal_step_px", &DepthOdometrySettings::normal_step_px,
+                    "normals from the blocks at ± this many blocks")
       .def_readonly("max_points", &DepthOdometrySettings::max_points)
       .def_readonly("min_depth_m", &DepthOdometrySettings::min_depth_m)
       .def_readonly("max_depth_m", &DepthOdometrySettings::max_depth_m)

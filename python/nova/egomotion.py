@@ -145,7 +145,8 @@ class WorldVelocityFilter:
         return h[0][1].copy(), h[0][3].copy()
 
     def relative_attitude(self, q_TB1: np.ndarray, t0: float, t1: float) -> Optional[np.ndarray]:
-        """q_TB at t0 from the attitude q_TB1 at t1 and the gyro rotation between them: q_TB1 ⊗ q_g(t1)⁻¹ ⊗ q_g(t0).
+        """q_TB at t0 from the attitude q_TB1 at t1 and the gyro rotation between them:
+        q_TB1 ⊗ q_g(t1)⁻¹ ⊗ q_g(t0).
         None when t0 or t1 lies outside the IMU history."""
         a, b = self._at(t0), self._at(t1)
         if a is None or b is None:

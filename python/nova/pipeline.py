@@ -196,7 +196,8 @@ class Pipeline:
         self._prev_exclude: Optional[Box] = None
         self._obstacles_t: Optional[float] = None
         self._memory: List[Tuple[float, np.ndarray]] = []
-        self._controller_takes_velocities = _accepts(self.controller.command, "obstacle_velocities_T")
+        self._controller_takes_velocities = _accepts(getattr(self.controller, "command", None),
+                                                     "obstacle_velocities_T")
         self.stale_after_s = config.estimation.ukf.stale_after_s
         self._q_TB_fc: Optional[np.ndarray] = None
         self._w_B_imu = np.zeros(3)
@@ -691,6 +692,8 @@ def _default_odometry(config: NovaConfig) -> Optional[Any]:
 def _accepts(fn: Any, name: str) -> bool:
     import inspect
 
+    if fn is None:
+        return False
     try:
         return name in inspect.signature(fn).parameters
     except (TypeError, ValueError):

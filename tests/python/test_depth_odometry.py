@@ -136,7 +136,7 @@ def test_settings_validate():
     ({"depth1": np.zeros((480, 640, 1), np.float32)}, ValueError, "depth1 must have shape"),
     ({"depth0": None}, TypeError, "depth0"),
     ({"depth1": np.full((480, 640), "a")}, TypeError, "depth1"),
-    ({"q_TB0": [0, 0, 0, 0]}, ValueError, ""),
+    ({"q_TB0": [0, 0, 0, 0]}, ValueError, "zero norm"),
     ({"q_TB1": [1, 0, 0]}, ValueError, "q_TB1"),
     ({"q_TB1": [1, 0, 0, float("nan")]}, ValueError, "q_TB1"),
     ({"delta_p_T_guess": [0, float("inf"), 0]}, ValueError, "delta_p_T_guess"),
@@ -176,3 +176,13 @@ def test_fuzz_never_crashes_or_returns_nan(odo, seed, q0, q1, guess, specials, b
     for a in (r.delta_p_T, r.delta_c_T, r.information_T, r.covariance_T, r.information_eigenvalues):
         assert np.all(np.isfinite(a))
     assert math.isfinite(r.rms_residual_m) and r.n_inliers <= r.n_samples
+
+
+def test_bench_odometry_reports_time_and_accuracy():
+    from nova.bench import discover
+    from nova.bench.odometry import measure
+
+    assert "odometry" in discover()
+    out = measure(repeats=3)
+    assert out["native_us"] > 0 and out["native_next_us"] > 0 and out["status"] == "ok"
+    assert out["error_mm_median"] < 10.0  # 0.2 m over the pair, stereo-like noise

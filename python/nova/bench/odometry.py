@@ -20,7 +20,7 @@ _PLANES = [((0.0, 0.0, 1.0), 0.0), ((1.0, 0.0, 0.0), 9.0), ((0.0, 1.0, 0.0), 5.0
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=200, help="timed calls")
-    parser.add_argument("--stride", type=int, default=4, help="sampling stride (px)")
+    parser.add_argument("--stride", type=int, default=8, help="block size (px); 8 as in the pipeline")
     parser.add_argument("--seed", type=int, default=0, help="depth noise realisation")
 
 
@@ -50,7 +50,7 @@ def render_yard(cfg, p_T: np.ndarray, q_TB: np.ndarray, noise: float, rng: np.ra
     return np.where(best < 20.0, z, 0.0).astype(np.float32)
 
 
-def measure(repeats: int = 200, stride: int = 4, seed: int = 0) -> dict:
+def measure(repeats: int = 200, stride: int = 8, seed: int = 0) -> dict:
     from nova._core import estimation as E  # noqa: N812
     from nova._core import geometry as G  # noqa: N812
     from nova.bench import timeit_us
@@ -80,10 +80,18 @@ def measure(repeats: int = 200, stride: int = 4, seed: int = 0) -> dict:
         native.append(odo.estimate(d0, q0, d1, q1).time_us)
 
     py_us = timeit_us(call, repeats=repeats)
+    stream = []
+
+    def call_next():  # the pipeline's call: frame 0's block averages kept from the previous call
+        odo.set_last(d0)
+        stream.append(odo.estimate_next(d1, q0, q1).time_us)
+
+    timeit_us(call_next, repeats=repeats)
     r = odo.estimate(d0, q0, d1, q1)
     return {
         "native_us": round(float(np.median(native)), 1),
         "python_call_us": round(float(np.median(py_us)), 1),
+        "native_next_us": round(float(np.median(stream)), 1),
         "error_mm_median": round(1e3 * float(np.median(errs)), 2),
         "error_mm_max": round(1e3 * float(np.max(errs)), 2),
         "velocity_error_mps_median": round(float(np.median(errs)) * 30.0, 3),
@@ -104,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     ok = "ok" if out["native_us"] <= GOALS["native_us"] else "MISSED"
     print(f"  native_us            {out['native_us']:>10.1f}   goal <= {GOALS['native_us']:g}  {ok}")
     print(f"  python_call_us       {out['python_call_us']:>10.1f}")
+    print(f"  native_next_us       {out['native_next_us']:>10.1f}   (estimate_next; set_last not timed)")
     print(f"  error_mm median/max  {out['error_mm_median']:>6.2f} / {out['error_mm_max']:.2f}  "
           f"(≈ {out['velocity_error_mps_median']:.3f} m/s at 30 Hz)")
     return 0
