@@ -253,7 +253,8 @@ void bind_estimation(py::module_& m) {
       .def(py::init([](int stride_px, int normal_step_px, int max_points, double min_depth_m, double max_depth_m,
                        double max_depth_jump, double min_incidence, double noise_floor_m, double noise_coeff,
                        double huber_k, double gate_sigma, double initial_gate_m, int max_iterations,
-                       double convergence_m, int min_inliers, double prior_std_m, double min_information) {
+                       double convergence_m, int min_inliers, double prior_std_m, double min_information,
+                       double normal_consistency) {
              DepthOdometrySettings s;
              s.stride_px = stride_px;
              s.normal_step_px = normal_step_px;
@@ -272,6 +273,7 @@ void bind_estimation(py::module_& m) {
              s.min_inliers = min_inliers;
              s.prior_std_m = prior_std_m;
              s.min_information = min_information;
+             s.normal_consistency = normal_consistency;
              s.validate();
              return s;
            }),
@@ -280,7 +282,7 @@ void bind_estimation(py::module_& m) {
            py::arg("min_incidence") = 0.15, py::arg("noise_floor_m") = 0.005, py::arg("noise_coeff") = 0.003,
            py::arg("huber_k") = 2.0, py::arg("gate_sigma") = 6.0, py::arg("initial_gate_m") = 0.6,
            py::arg("max_iterations") = 8, py::arg("convergence_m") = 1e-4, py::arg("min_inliers") = 40,
-           py::arg("prior_std_m") = 0.1, py::arg("min_information") = 1e3)
+           py::arg("prior_std_m") = 0.1, py::arg("min_information") = 1e3, py::arg("normal_consistency") = 0.0)
       .def_readonly("stride_px", &DepthOdometrySettings::stride_px,
                     "block size: both frames averaged over stride × stride px")
       .def_readonly("normal_step_px", &DepthOdometrySettings::normal_step_px,
@@ -300,7 +302,9 @@ void bind_estimation(py::module_& m) {
       .def_readonly("min_inliers", &DepthOdometrySettings::min_inliers)
       .def_readonly("prior_std_m", &DepthOdometrySettings::prior_std_m, "prior std around the guess (m)")
       .def_readonly("min_information", &DepthOdometrySettings::min_information,
-                    "smallest eigenvalue of Λ for status 'ok' (1/m²)");
+                    "smallest eigenvalue of Λ for status 'ok' (1/m²)")
+      .def_readonly("normal_consistency", &DepthOdometrySettings::normal_consistency,
+                    "min |cos| between the ±normal_step and ±1-block normals; 0: no check");
 
   py::class_<DepthOdometryResult>(m, "DepthOdometryResult", "One frame pair's translation estimate.")
       .def_property_readonly("status", [](const DepthOdometryResult& r) { return std::string(to_string(r.status)); },

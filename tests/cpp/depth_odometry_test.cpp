@@ -143,6 +143,24 @@ TEST_CASE("the guess does not bias a well-observed solution") {
   }
 }
 
+TEST_CASE("the normal-consistency check drops edge samples and keeps the plane interiors") {
+  Fixture f;
+  DepthOdometrySettings st;
+  st.normal_consistency = 0.94;
+  DepthOdometry checked(f.K, f.E, st), plain(f.K, f.E);
+  const auto planes = yard();
+  const Vec3 p0(0, 0, 1), dp(0.1, -0.05, 0.02);
+  const Quat q = ypr(0.2, 0.02, 0.0);
+  const auto d0 = render(planes, p0, q, f.K, f.E), d1 = render(planes, p0 + dp, q, f.K, f.E);
+  const int n_plain = plain.estimate(f.view(d0), q, f.view(d1), q).n_samples;
+  const DepthOdometryResult& r = checked.estimate(f.view(d0), q, f.view(d1), q);
+  CHECK(r.n_samples < n_plain);          // samples next to the planes' intersections are gone
+  CHECK(r.n_samples > 0.8 * n_plain);    // most are plane interiors
+  CHECK((r.delta_p_T - dp).norm() < 3e-3);
+  st.normal_consistency = 1.5;
+  CHECK_THROWS_AS(st.validate(), std::invalid_argument);
+}
+
 TEST_CASE("rotation only gives ~zero translation") {
   Fixture f;
   DepthOdometry odo(f.K, f.E);

@@ -43,6 +43,8 @@ void DepthOdometrySettings::validate() const {
   require(min_inliers >= 3, "min_inliers", "must be >= 3");
   require(std::isfinite(prior_std_m) && prior_std_m > 0.0, "prior_std_m", "must be finite and > 0");
   require(std::isfinite(min_information) && min_information >= 0.0, "min_information", "must be finite and >= 0");
+  require(std::isfinite(normal_consistency) && normal_consistency >= 0.0 && normal_consistency <= 1.0,
+          "normal_consistency", "must be in [0, 1]");
 }
 
 const char* to_string(DepthOdometryStatus s) {
@@ -241,8 +243,8 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
       const Vec3 P = bp(cx, cy, z);
       // Tangent along x (then y): central difference at ± st blocks, else one-sided, else the same at ± 1 block
       // (thin structures: a post a few blocks wide).
-      auto tangent = [&](int ex, int ey, Vec3& d) {
-        for (int k = st; k >= 1; k = (k == 1 ? 0 : 1)) {
+      auto tangent = [&](int ex, int ey, Vec3& d, int k0) {
+        for (int k = k0; k >= 1; k = (k == 1 ? 0 : 1)) {
           double zp = 0, zm = 0;
           const bool pp = ok(cx + k * ex, cy + k * ey, zp), mm = ok(cx - k * ex, cy - k * ey, zm);
           if (pp && mm) {
@@ -257,11 +259,21 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
         return false;
       };
       Vec3 dx, dy;
-      if (!tangent(1, 0, dx) || !tangent(0, 1, dy)) continue;
+      if (!tangent(1, 0, dx, st) || !tangent(0, 1, dy, st)) continue;
       Vec3 n = dx.cross(dy);
       const double nn = n.norm();
       if (!(nn > 0.0)) continue;
       n /= nn;
+      if (st > 1 && s.normal_consistency > 0.0) {
+        // The same normal at ± 1 block: on a surface both scales agree; across an edge, on a thin trunk or in
+        // far noise they do not, and a poor normal attenuates the estimate toward the guess.
+        Vec3 dx1, dy1;
+        if (tangent(1, 0, dx1, 1) && tangent(0, 1, dy1, 1)) {
+          const Vec3 n1 = dx1.cross(dy1);
+          const double n1n = n1.norm();
+          if (!(n1n > 0.0) || std::abs(n.dot(n1)) < s.normal_consistency * n1n) continue;
+        }
+      }
       double c = n.dot(P) / P.norm();
       if (c > 0.0) {
         n = -n;

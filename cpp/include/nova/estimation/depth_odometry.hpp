@@ -48,6 +48,7 @@ struct DepthOdometrySettings {
   int min_inliers = 40;           ///< fewer inliers: kTooFewPoints
   double prior_std_m = 0.1;       ///< std of the prior around the guess (m per frame pair; 3 m/s at 30 Hz)
   double min_information = 1e3;   ///< smallest eigenvalue of Λ (1/m²) for kOk, else kDegenerate
+  double normal_consistency = 0.0;  ///< min |cos| between the ±normal_step and ±1-block normals (0: no check)
 
   /// Throws std::invalid_argument naming the first bad field.
   void validate() const;
