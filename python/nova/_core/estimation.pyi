@@ -466,7 +466,7 @@ class DepthOdometrySettings:
     """
     Translation-only depth odometry settings (docs/estimation.md). Checked on construction (ValueError naming the field).
     """
-    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 5000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0) -> None:
+    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 5000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0, normal_consistency: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> None:
         ...
     @property
     def convergence_m(self) -> float:
@@ -525,6 +525,11 @@ class DepthOdometrySettings:
     def noise_floor_m(self) -> float:
         """
         σ(z) = floor + coeff z² (m)
+        """
+    @property
+    def normal_consistency(self) -> float:
+        """
+        min |cos| between the ±normal_step and ±1-block normals; 0: no check
         """
     @property
     def normal_step_px(self) -> int:
