@@ -313,6 +313,8 @@ class Pipeline:
             # tilted vehicle is brought back rather than kept at its tilt.
             cmd = self._hold(t, v_T, q_TB, "fallback")
             cmd.nmpc_status = status
+            if hasattr(self.controller, "note_command"):
+                self.controller.note_command(cmd.thrust_N)
             self._last_mode = "track"
             return cmd
         return Command(t, out["thrust_N"], out["thrust_normalized"], np.asarray(out["body_rates"], dtype=float),
@@ -579,11 +581,15 @@ class UkfEstimator:
 class NmpcController:
     """:class:`nova._core.control.Nmpc` + the reference generator behind the pipeline's controller interface.
 
-    The reference ramp restarts (t_since_start = 0) whenever tracking (re)starts.
+    The reference ramp restarts (t_since_start = 0) whenever tracking (re)starts. With
+    ``control.reference.disturbance_feedforward`` a :class:`nova.control.DisturbanceObserver` estimates the
+    relative acceleration the NMPC's model lacks (target acceleration, drag, wind, mass error) and the reference
+    feeds it forward over the horizon; :func:`nova.control.fov_extra_height` raises the goal when the tilt that
+    acceleration needs would put the target above the camera's view (docs/control.md). Both restart with tracking.
     """
 
     def __init__(self, config: NovaConfig, pipeline: "Pipeline") -> None:
-        from nova.control import ReferenceGenerator, ReferenceSettings, nmpc_from_config, \
+        from nova.control import DisturbanceObserver, ReferenceGenerator, ReferenceSettings, nmpc_from_config, \
             reference_settings_from_config
 
         self._nmpc = nmpc_from_config(config)
@@ -591,8 +597,18 @@ class NmpcController:
         self._ref = ReferenceGenerator(ReferenceSettings(
             d_safe=pipeline.d_safe_m, ramp_s=r.ramp_s, vertical_offset=pipeline.vertical_offset_m, fx=r.fx, cx=r.cx,
             horizon=r.horizon, dt=r.dt))
+        rc = config.control.reference
+        self._rc = rc
+        self._d_safe_m = pipeline.d_safe_m
+        self._vertical_offset_m = pipeline.vertical_offset_m
+        self._optical_axis_B = pipeline._R_BC[:, 2].copy()
+        self._observer = DisturbanceObserver(config.control.vehicle.mass_kg, rc.disturbance_bandwidth_rad_s,
+                                             rc.disturbance_max_mps2) if rc.disturbance_feedforward else None
         self.max_obstacles = int(config.control.nmpc.max_obstacles)
         self._t_start: Optional[float] = None
+        self._t_last: Optional[float] = None
+        self.extra_height_m = 0.0
+        self.a_dist_T = np.zeros(3)
         self.last_result: Any = None
 
     @property
@@ -601,16 +617,41 @@ class NmpcController:
 
     def restart(self, t: float) -> None:
         self._t_start = t
+        self._t_last = None
+        self.extra_height_m = 0.0
+        self.a_dist_T = np.zeros(3)
+        if self._observer is not None:
+            self._observer.reset()
+
+    def note_command(self, thrust_N: float) -> None:
+        """The thrust actually sent this tick when the pipeline overrides the NMPC (its fallback hold)."""
+        if self._observer is not None:
+            self._observer.set_thrust(thrust_N)
 
     def command(self, t: float, p_T: np.ndarray, v_T: np.ndarray, q_TB: np.ndarray, w_B: np.ndarray,
                 pixel_x: Optional[float], obstacles_T: np.ndarray) -> dict:
+        from nova.control import fov_extra_height
+
         if self._t_start is None:
             self._t_start = t
-        ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x)
+        if self._observer is not None:
+            self.a_dist_T = self._observer.update(t, v_T, q_TB).copy()
+        rc = self._rc
+        if rc.fov_max_extra_height_m > 0:
+            want = fov_extra_height(p_T, self.a_dist_T, self._optical_axis_B, self._vertical_offset_m,
+                                    self._d_safe_m, rc.fov_margin_deg, rc.fov_max_extra_height_m)
+            dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+            step = rc.fov_climb_rate_mps * dt
+            self.extra_height_m = float(np.clip(want, self.extra_height_m - step, self.extra_height_m + step))
+        self._t_last = t
+        ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x, a_dist_T=self.a_dist_T,
+                                 extra_height=self.extra_height_m)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
         res = self._nmpc.solve(x0, ref, obs)
         self.last_result = res
+        if self._observer is not None:
+            self._observer.set_thrust(float(res.thrust_N))
         return {"thrust_N": float(res.thrust_N), "thrust_normalized": float(res.thrust_normalized),
                 "body_rates": np.asarray(res.body_rates, dtype=float), "status": res.status,
                 "solve_us": float(res.solve_time_us), "max_slack": float(res.max_slack)}

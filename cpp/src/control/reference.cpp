@@ -1,11 +1,16 @@
 #include "nova/control/reference.hpp"
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <stdexcept>
 #include <string>
 
 namespace nova {
 namespace control {
+
+namespace {
+constexpr double kGravity = 9.81;  ///< m/s², QuadrotorParams' default (the tilt of q̄ only)
+}  // namespace
 
 void ReferenceSettings::validate() const {
   auto bad = [](const char* what, double v) {
@@ -21,8 +26,14 @@ void ReferenceSettings::validate() const {
 }
 
 void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
-                    double t_since_start, const ReferenceSettings& s, RefMatrix& out) {
+                    double t_since_start, const ReferenceSettings& s, RefMatrix& out,
+                    const Eigen::Vector3d& a_dist_T, double extra_height) {
   if (!p_T.allFinite()) throw std::invalid_argument("p_T must be finite");
+  if (!a_dist_T.allFinite()) throw std::invalid_argument("a_dist_T must be finite");
+  if (!(a_dist_T[2] < 0.9 * kGravity))
+    throw std::invalid_argument("a_dist_T z must be < 0.9 g (the thrust axis must point up), got " +
+                                std::to_string(a_dist_T[2]));
+  if (!std::isfinite(extra_height)) throw std::invalid_argument("extra_height must be finite");
   const double qn = q_TB_wxyz.norm();
   if (!q_TB_wxyz.allFinite() || qn < 1e-9) throw std::invalid_argument("q_TB must be a finite non-zero quaternion");
   if (!std::isfinite(t_since_start)) throw std::invalid_argument("t_since_start must be finite");
@@ -35,12 +46,23 @@ void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz
   if (dist > 1e-6) dir /= dist;
   else dir = Eigen::Vector2d(-std::cos(psi), -std::sin(psi));  // on top of the target: keep the heading
   const Eigen::Vector2d goal_xy = s.d_safe * dir;
-  const double goal_z = s.vertical_offset;
+  const double goal_z = s.vertical_offset + extra_height;
 
   double psi_ref;
   if (std::isfinite(pixel_x)) psi_ref = psi - std::atan((pixel_x - s.cx) / s.fx);
   else psi_ref = dist > 1e-6 ? std::atan2(-p_T[1], -p_T[0]) : psi;
   Eigen::Vector4d q_ref(std::cos(0.5 * psi_ref), 0.0, 0.0, std::sin(0.5 * psi_ref));
+  if (!a_dist_T.isZero(0.0)) {
+    // Thrust axis along a_thr = −a − g, heading ψ̄: z_d = a_thr/‖a_thr‖, y_d ∝ z_d × (cos ψ̄, sin ψ̄, 0).
+    const Eigen::Vector3d z_d = Eigen::Vector3d(-a_dist_T[0], -a_dist_T[1], kGravity - a_dist_T[2]).normalized();
+    const Eigen::Vector3d y_d = z_d.cross(Eigen::Vector3d(std::cos(psi_ref), std::sin(psi_ref), 0.0)).normalized();
+    Eigen::Matrix3d R;
+    R.col(0) = y_d.cross(z_d);
+    R.col(1) = y_d;
+    R.col(2) = z_d;
+    const Eigen::Quaterniond qd(R);
+    q_ref = Eigen::Vector4d(qd.w(), qd.x(), qd.y(), qd.z());
+  }
   if (q_ref.dot(q) < 0.0) q_ref = -q_ref;
 
   const int N = s.horizon;
@@ -53,7 +75,12 @@ void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz
   x_ref[kIp + 1] = a_h * p_T[1] + (1.0 - a_h) * goal_xy[1];
   x_ref[kIp + 2] = a_v * p_T[2] + (1.0 - a_v) * goal_z;
   x_ref.segment<4>(kIq) = q_ref;
-  for (int k = 0; k <= N; ++k) out.row(k) = x_ref.transpose();
+  for (int k = 0; k <= N; ++k) {
+    const double tk = k * s.dt;
+    out.row(k) = x_ref.transpose();
+    out.row(k).segment<3>(kIp) -= (0.5 * tk * tk) * a_dist_T.transpose();
+    out.row(k).segment<3>(kIv) = -tk * a_dist_T.transpose();
+  }
 }
 
 ReferenceGenerator::ReferenceGenerator(const ReferenceSettings& s) : s_(s) {
@@ -62,8 +89,9 @@ ReferenceGenerator::ReferenceGenerator(const ReferenceSettings& s) : s_(s) {
 }
 
 const RefMatrix& ReferenceGenerator::generate(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz,
-                                              double pixel_x, double t_since_start) {
-  make_reference(p_T, q_TB_wxyz, pixel_x, t_since_start, s_, out_);
+                                              double pixel_x, double t_since_start,
+                                              const Eigen::Vector3d& a_dist_T, double extra_height) {
+  make_reference(p_T, q_TB_wxyz, pixel_x, t_since_start, s_, out_, a_dist_T, extra_height);
   return out_;
 }
 

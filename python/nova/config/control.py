@@ -67,11 +67,28 @@ class NmpcConfig(Section):
 
 
 class ReferenceConfig(Section):
-    """Goal shifting and ramp (seed reference generation)."""
+    """Goal shifting and ramp (seed reference generation), plus two terms the seed does not have (docs/control.md,
+    "Disturbance feed-forward" and "Field-of-view height"): the relative acceleration the NMPC's model lacks
+    (target acceleration, rotor drag, wind, mass error), estimated from the UKF's v_T and the commanded thrust and
+    fed forward over the horizon; and a climb above the vertical offset when the tilt that acceleration needs
+    would put the target above the body-fixed camera's view."""
 
     d_safe_m: float = Field(6.0, gt=0, le=100, description="horizontal distance kept from the target (m)")
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
     vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
+    disturbance_feedforward: bool = Field(
+        True, description="estimate the unmodelled relative acceleration and feed it forward over the horizon")
+    disturbance_bandwidth_rad_s: float = Field(
+        3.0, gt=0, le=50, description="bandwidth ω of the disturbance observer (critically damped, 1/s)")
+    disturbance_max_mps2: float = Field(
+        6.0, ge=0, le=50, description="largest fed-forward disturbance, per horizontal norm and vertically (m/s²)")
+    fov_margin_deg: float = Field(
+        12.0, ge=0, le=90, description="the target may sit this far above the optical axis before the reference "
+                                       "climbs (deg; the D455's vertical half field of view is 29°)")
+    fov_max_extra_height_m: float = Field(
+        4.0, ge=0, le=50, description="largest climb above the vertical offset for the field of view (m); 0 = off")
+    fov_climb_rate_mps: float = Field(
+        1.5, gt=0, le=20, description="rate limit of that climb and of its release (m/s)")
 
 
 class ControlConfig(Section):

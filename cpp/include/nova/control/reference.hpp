@@ -11,7 +11,14 @@
 /// * yaw: ψ̄ = ψ − atan((x − cx)/fx) from the target's pixel column x (without a pixel: the line of sight
 ///   atan2(−p_y, −p_x)); q̄ is the yaw-only quaternion on the same hemisphere as q_TB (q̄·q ≥ 0), so the double
 ///   cover q ≡ −q never asks for a full turn;
-/// * v̄ = 0, ω̄ = 0.
+/// * v̄ = 0, ω̄ = 0;
+/// * disturbance feed-forward (optional `a_dist_T`, m/s² in T): the relative acceleration the NMPC's model does
+///   not contain (the target's own acceleration, rotor drag, wind, mass error), assumed constant over the
+///   horizon. The model's prediction then misses ½ a t² in position and a t in velocity, so node k (t_k = k·dt)
+///   is shifted: p̄_k = p̄ − ½ a t_k², v̄_k = −a t_k, and q̄ tilts the thrust axis along a_thr = −a − g (yaw kept):
+///   the model tracking the shifted reference is the real vehicle tracking the goal (offset-free while a is
+///   estimated well). a = 0 gives the rows above exactly.
+/// * `extra_height` (m) is added to `vertical_offset` (the pipeline's field-of-view term).
 
 #include <Eigen/Core>
 
@@ -36,15 +43,18 @@ struct ReferenceSettings {
 };
 
 /// Fill `out` ((N+1)×13, resized once) with the reference. `pixel_x` NaN means "no pixel": line-of-sight yaw.
+/// `a_dist_T` (m/s², T; finite, |a_z| < g) and `extra_height` (m) as above; zero leaves the seed's reference.
 void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
-                    double t_since_start, const ReferenceSettings& s, RefMatrix& out);
+                    double t_since_start, const ReferenceSettings& s, RefMatrix& out,
+                    const Eigen::Vector3d& a_dist_T = Eigen::Vector3d::Zero(), double extra_height = 0.0);
 
 /// Thin stateful wrapper: keeps the settings and the output buffer.
 class ReferenceGenerator {
  public:
   explicit ReferenceGenerator(const ReferenceSettings& s);
   const RefMatrix& generate(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
-                            double t_since_start);
+                            double t_since_start, const Eigen::Vector3d& a_dist_T = Eigen::Vector3d::Zero(),
+                            double extra_height = 0.0);
   const ReferenceSettings& settings() const { return s_; }
 
  private:
