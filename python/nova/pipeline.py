@@ -177,6 +177,7 @@ class Pipeline:
         self.stale_after_s = config.estimation.ukf.stale_after_s
         self._q_TB_fc: Optional[np.ndarray] = None
         self._w_B_imu = np.zeros(3)
+        self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
         self.acquired = False
         self.t_acquired: Optional[float] = None
         self.t_last_update: Optional[float] = None
@@ -196,6 +197,7 @@ class Pipeline:
         """IMU sample (specific force, angular rate in B) → UKF predict (the estimator ignores samples before it
         is initialised, but keeps their time so that initialisation starts from the latest sample)."""
         self._w_B_imu = np.asarray(sample.gyro_B, dtype=float)
+        self.f_B_imu = np.asarray(sample.accel_B, dtype=float)
         self.estimator.predict(sample)
         if self.acquired:
             self._att_hist.append((float(sample.t), self.estimator.state()[2]))
@@ -602,9 +604,13 @@ class NmpcController:
         self._d_safe_m = pipeline.d_safe_m
         self._vertical_offset_m = pipeline.vertical_offset_m
         self._optical_axis_B = pipeline._R_BC[:, 2].copy()
+        self._pipeline = pipeline
         self._observer = DisturbanceObserver(config.control.vehicle.mass_kg, rc.disturbance_bandwidth_rad_s,
-                                             rc.disturbance_max_mps2) if rc.disturbance_feedforward else None
+                                             rc.disturbance_max_mps2, rc.disturbance_imu_bandwidth_rad_s) \
+            if rc.disturbance_feedforward != "off" or rc.fov_max_extra_height_m > 0 else None
+        self._cbf_radius_m = float(config.control.nmpc.cbf_radius_m)
         self.max_obstacles = int(config.control.nmpc.max_obstacles)
+        self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._t_start: Optional[float] = None
         self._t_last: Optional[float] = None
         self.extra_height_m = 0.0
@@ -628,17 +634,44 @@ class NmpcController:
         if self._observer is not None:
             self._observer.set_thrust(thrust_N)
 
+    def range_barrier_point(self, p_T: np.ndarray) -> Optional[np.ndarray]:
+        """The virtual obstacle point of the range barrier (T), or None: on the horizontal line of sight at
+        d_safe − margin − cbf_radius from the target, at the drone's height, so the NMPC's HOCBF keeps the
+        estimated horizontal range ≥ d_safe − margin and brakes a closing drone early (λ acts on ḣ)."""
+        m = self._rc.range_barrier_margin_m
+        if m is None or self.max_obstacles < 1:
+            return None
+        r_s = self._d_safe_m - m - self._cbf_radius_m
+        dist = math.hypot(p_T[0], p_T[1])
+        if r_s <= 0.0 or dist < 1e-6:
+            return None
+        return np.array([p_T[0] * r_s / dist, p_T[1] * r_s / dist, float(p_T[2])])
+
+    def _rates_ahead(self, res: Any, w_B: np.ndarray) -> np.ndarray:
+        """ω of the plan `rate_command_lead_s` ahead: node f = lead/dt of X (node 0 = the measured ω_B), linear
+        between nodes; exactly the NMPC's own command (node 1) when the lead is one dt."""
+        f = self._rate_lead_nodes
+        if not res.ok or abs(f - 1.0) < 1e-9:
+            return np.asarray(res.body_rates, dtype=float)
+        X = np.asarray(res.X)
+        k = min(int(f), X.shape[0] - 2)
+        a = min(f - k, 1.0)
+        return (1.0 - a) * X[k, 10:13] + a * X[k + 1, 10:13]
+
     def command(self, t: float, p_T: np.ndarray, v_T: np.ndarray, q_TB: np.ndarray, w_B: np.ndarray,
                 pixel_x: Optional[float], obstacles_T: np.ndarray) -> dict:
         from nova.control import fov_extra_height
 
         if self._t_start is None:
             self._t_start = t
-        if self._observer is not None:
-            self.a_dist_T = self._observer.update(t, v_T, q_TB).copy()
         rc = self._rc
+        d_hat = np.zeros(3)
+        if self._observer is not None:
+            d_hat = self._observer.update(t, v_T, q_TB, getattr(self._pipeline, "f_B_imu", None)).copy()
+        self.a_dist_T = (d_hat if rc.disturbance_feedforward == "all" else
+                         self._observer.d_drone_clipped() if rc.disturbance_feedforward == "drone" else np.zeros(3))
         if rc.fov_max_extra_height_m > 0:
-            want = fov_extra_height(p_T, self.a_dist_T, self._optical_axis_B, self._vertical_offset_m,
+            want = fov_extra_height(p_T, d_hat, self._optical_axis_B, self._vertical_offset_m,
                                     self._d_safe_m, rc.fov_margin_deg, rc.fov_max_extra_height_m)
             dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
             step = rc.fov_climb_rate_mps * dt
@@ -648,10 +681,13 @@ class NmpcController:
                                  extra_height=self.extra_height_m)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
+        barrier = self.range_barrier_point(p_T)
+        if barrier is not None:
+            obs = barrier[None, :] if obs is None else np.vstack([barrier, obs[: self.max_obstacles - 1]])
         res = self._nmpc.solve(x0, ref, obs)
         self.last_result = res
         if self._observer is not None:
             self._observer.set_thrust(float(res.thrust_N))
         return {"thrust_N": float(res.thrust_N), "thrust_normalized": float(res.thrust_normalized),
-                "body_rates": np.asarray(res.body_rates, dtype=float), "status": res.status,
+                "body_rates": self._rates_ahead(res, w_B), "status": res.status,
                 "solve_us": float(res.solve_time_us), "max_slack": float(res.max_slack)}
