@@ -92,6 +92,9 @@ def nmpc_settings_from_config(cfg: Optional[NovaConfig] = None, **overrides) -> 
         max_obstacles=n.max_obstacles,
         shift_s=1.0 / cfg.control.rate_hz,
         qp_max_iterations=n.qp_max_iterations,
+        tilt_max=math.radians(n.tilt_max_deg),
+        multiple_shooting=n.shooting == "multiple",
+        gap_weight=n.gap_weight,
     )
     unknown = set(overrides) - set(kw) - {"step_tol", "line_search_steps"}
     if unknown:
