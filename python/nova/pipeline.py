@@ -608,7 +608,6 @@ class NmpcController:
         self._observer = DisturbanceObserver(config.control.vehicle.mass_kg, rc.disturbance_bandwidth_rad_s,
                                              rc.disturbance_max_mps2, rc.disturbance_imu_bandwidth_rad_s) \
             if rc.disturbance_feedforward != "off" or rc.fov_max_extra_height_m > 0 else None
-        self._cbf_radius_m = float(config.control.nmpc.cbf_radius_m)
         self.max_obstacles = int(config.control.nmpc.max_obstacles)
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._t_start: Optional[float] = None
@@ -634,19 +633,6 @@ class NmpcController:
         if self._observer is not None:
             self._observer.set_thrust(thrust_N)
 
-    def range_barrier_point(self, p_T: np.ndarray) -> Optional[np.ndarray]:
-        """The virtual obstacle point of the range barrier (T), or None: on the horizontal line of sight at
-        d_safe − margin − cbf_radius from the target, at the drone's height, so the NMPC's HOCBF keeps the
-        estimated horizontal range ≥ d_safe − margin and brakes a closing drone early (λ acts on ḣ)."""
-        m = self._rc.range_barrier_margin_m
-        if m is None or self.max_obstacles < 1:
-            return None
-        r_s = self._d_safe_m - m - self._cbf_radius_m
-        dist = math.hypot(p_T[0], p_T[1])
-        if r_s <= 0.0 or dist < 1e-6:
-            return None
-        return np.array([p_T[0] * r_s / dist, p_T[1] * r_s / dist, float(p_T[2])])
-
     def _rates_ahead(self, res: Any, w_B: np.ndarray) -> np.ndarray:
         """ω of the plan `rate_command_lead_s` ahead: node f = lead/dt of X (node 0 = the measured ω_B), linear
         between nodes; exactly the NMPC's own command (node 1) when the lead is one dt."""
@@ -668,8 +654,19 @@ class NmpcController:
         d_hat = np.zeros(3)
         if self._observer is not None:
             d_hat = self._observer.update(t, v_T, q_TB, getattr(self._pipeline, "f_B_imu", None)).copy()
-        self.a_dist_T = (d_hat if rc.disturbance_feedforward == "all" else
-                         self._observer.d_drone_clipped() if rc.disturbance_feedforward == "drone" else np.zeros(3))
+        mode = rc.disturbance_feedforward
+        self.a_dist_T = np.zeros(3)
+        if mode == "all":
+            self.a_dist_T = d_hat
+        elif mode == "drone":
+            self.a_dist_T = self._observer.d_drone_clipped()
+        elif mode == "closing":
+            # Only the target's part that pushes the drone toward it (braking, turning toward the drone), along the
+            # horizontal line of sight: its lag then errs on the side of a larger distance.
+            r = math.hypot(p_T[0], p_T[1])
+            if r > 1e-6:
+                u = -np.array([p_T[0], p_T[1], 0.0]) / r
+                self.a_dist_T = max(0.0, float(self._observer.d_target @ u)) * u
         if rc.fov_max_extra_height_m > 0:
             want = fov_extra_height(p_T, d_hat, self._optical_axis_B, self._vertical_offset_m,
                                     self._d_safe_m, rc.fov_margin_deg, rc.fov_max_extra_height_m)
@@ -681,9 +678,6 @@ class NmpcController:
                                  extra_height=self.extra_height_m)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
-        barrier = self.range_barrier_point(p_T)
-        if barrier is not None:
-            obs = barrier[None, :] if obs is None else np.vstack([barrier, obs[: self.max_obstacles - 1]])
         res = self._nmpc.solve(x0, ref, obs)
         self.last_result = res
         if self._observer is not None:

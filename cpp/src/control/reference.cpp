@@ -53,12 +53,13 @@ void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz
   else psi_ref = dist > 1e-6 ? std::atan2(-p_T[1], -p_T[0]) : psi;
   Eigen::Vector4d q_ref(std::cos(0.5 * psi_ref), 0.0, 0.0, std::sin(0.5 * psi_ref));
   if (!a_dist_T.isZero(0.0)) {
-    // Thrust axis along a_thr = −a − g, heading ψ̄: z_d = a_thr/‖a_thr‖, y_d ∝ z_d × (cos ψ̄, sin ψ̄, 0).
+    // Thrust axis along a_thr = −a − g, ZYX yaw ψ̄: z_d = a_thr/‖a_thr‖, x_d ∝ (−sin ψ̄, cos ψ̄, 0) × z_d (in the
+    // vertical plane of the heading), y_d = z_d × x_d.
     const Eigen::Vector3d z_d = Eigen::Vector3d(-a_dist_T[0], -a_dist_T[1], kGravity - a_dist_T[2]).normalized();
-    const Eigen::Vector3d y_d = z_d.cross(Eigen::Vector3d(std::cos(psi_ref), std::sin(psi_ref), 0.0)).normalized();
+    const Eigen::Vector3d x_d = Eigen::Vector3d(-std::sin(psi_ref), std::cos(psi_ref), 0.0).cross(z_d).normalized();
     Eigen::Matrix3d R;
-    R.col(0) = y_d.cross(z_d);
-    R.col(1) = y_d;
+    R.col(0) = x_d;
+    R.col(1) = z_d.cross(x_d);
     R.col(2) = z_d;
     const Eigen::Quaterniond qd(R);
     q_ref = Eigen::Vector4d(qd.w(), qd.x(), qd.y(), qd.z());

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -79,12 +79,14 @@ class ReferenceConfig(Section):
     d_safe_m: float = Field(6.0, gt=0, le=100, description="horizontal distance kept from the target (m)")
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
     vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
-    disturbance_feedforward: Literal["off", "drone", "all"] = Field(
-        "drone", description="feed the estimated relative acceleration forward over the horizon: the drone's own "
-                             "part from the IMU (drag, wind, mass error), all of it (also the target's, from v_T: "
-                             "lags ~1 s, measured worse) or none (the estimate still drives the field-of-view climb)")
+    disturbance_feedforward: Literal["off", "closing", "drone", "all"] = Field(
+        "closing", description="what of the estimated relative acceleration is fed forward over the horizon: "
+                               "'closing' = the target's part that pushes the drone toward it, along the line of "
+                               "sight (braking, turns); 'drone' = the drone's own from the IMU (drag, wind, mass "
+                               "error); 'all'; 'off'. The estimate always drives the field-of-view climb. "
+                               "Measured in docs/control.md: only 'closing' helped")
     disturbance_bandwidth_rad_s: float = Field(
-        1.5, gt=0, le=50, description="bandwidth ω of the target-acceleration observer on v_T (critically damped, "
+        8.0, gt=0, le=50, description="bandwidth ω of the target-acceleration observer on v_T (critically damped, "
                                       "1/s)")
     disturbance_imu_bandwidth_rad_s: float = Field(
         5.0, gt=0, le=100, description="low-pass bandwidth of the drone's own disturbance from the IMU (1/s)")
@@ -95,10 +97,6 @@ class ReferenceConfig(Section):
                                        "climbs (deg; the D455's vertical half field of view is 29°)")
     fov_max_extra_height_m: float = Field(
         4.0, ge=0, le=50, description="largest climb above the vertical offset for the field of view (m); 0 = off")
-    range_barrier_margin_m: Optional[float] = Field(
-        0.5, ge=0, le=50, description="a control barrier on the estimated horizontal range at d_safe minus this "
-                                      "(m): a virtual obstacle point on the line of sight, cbf_radius_m nearer the "
-                                      "target (docs/control.md); None = off")
     fov_climb_rate_mps: float = Field(
         1.5, gt=0, le=20, description="rate limit of that climb and of its release (m/s)")
 

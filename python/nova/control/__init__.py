@@ -250,9 +250,9 @@ def fov_extra_height(p_T: Sequence[float], a_dist_T: Sequence[float], optical_ax
     psi = math.atan2(-p[1], -p[0]) if math.hypot(p[0], p[1]) > 1e-6 else 0.0
     z_d = np.array([-a[0], -a[1], GRAVITY_MPS2 - a[2]])
     z_d /= np.linalg.norm(z_d)
-    y_d = np.cross(z_d, [math.cos(psi), math.sin(psi), 0.0])
-    y_d /= np.linalg.norm(y_d)
-    R = np.column_stack([np.cross(y_d, z_d), y_d, z_d])
+    x_d = np.cross([-math.sin(psi), math.cos(psi), 0.0], z_d)
+    x_d /= np.linalg.norm(x_d)
+    R = np.column_stack([x_d, np.cross(z_d, x_d), z_d])
     c = R @ c_B
     eps = math.atan2(c[2], math.hypot(c[0], c[1]))
     e_max = eps + math.radians(margin_deg)  # the target may not sit higher than this elevation

@@ -1,0 +1,215 @@
+"""Disturbance feed-forward in the reference, the disturbance observer, the field-of-view climb, the range barrier
+point and the rate-command lead of the pipeline's NMPC controller (docs/control.md)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nova._core import geometry as g
+from nova.config import NovaConfig
+from nova.control import (
+    DisturbanceObserver,
+    QuadrotorParams,
+    fov_extra_height,
+    make_reference,
+    nmpc_from_config,
+    rk4_step,
+)
+
+P = QuadrotorParams()
+G = 9.81
+
+
+def _R(q):
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def test_zero_disturbance_is_the_seed_reference():
+    q = g.yaw_quat(0.3)
+    a = make_reference([7.0, 2.0, 1.0], q, 0.4, d_safe=6.0, vertical_offset=1.0)
+    b = make_reference([7.0, 2.0, 1.0], q, 0.4, d_safe=6.0, vertical_offset=1.0, a_dist_T=[0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(a, b)
+
+
+def test_disturbance_shifts_nodes_and_tilts_the_thrust_axis():
+    a = np.array([1.5, -2.0, 0.5])
+    q = g.yaw_quat(2.0)
+    dt, N = 0.2, 10
+    r0 = make_reference([8.0, 3.0, 0.5], q, 3.0, d_safe=8.0)
+    r = make_reference([8.0, 3.0, 0.5], q, 3.0, d_safe=8.0, a_dist_T=a)
+    assert r.shape == (N + 1, 13)
+    tk = np.arange(N + 1) * dt
+    np.testing.assert_allclose(r[:, 0:3], r0[:, 0:3] - 0.5 * tk[:, None] ** 2 * a, atol=1e-12)
+    np.testing.assert_allclose(r[:, 3:6], -tk[:, None] * a, atol=1e-12)
+    qr = r[0, 6:10]
+    assert abs(np.linalg.norm(qr) - 1.0) < 1e-12
+    z_axis = _R(qr)[:, 2]
+    want = np.array([-a[0], -a[1], G - a[2]])
+    np.testing.assert_allclose(z_axis, want / np.linalg.norm(want), atol=1e-9)
+    # The heading is the yaw-only reference's: body x projected on the ground points along ψ̄.
+    x_axis = _R(qr)[:, 0]
+    x0 = _R(r0[0, 6:10])[:, 0]
+    assert math.atan2(x_axis[1], x_axis[0]) == pytest.approx(math.atan2(x0[1], x0[0]), abs=1e-9)
+    assert np.dot(qr, q) >= 0.0  # same hemisphere as the current attitude
+
+
+def test_extra_height_raises_the_goal():
+    r = make_reference([8.0, 0.0, 0.0], g.yaw_quat(math.pi), 5.0, d_safe=8.0, vertical_offset=1.0, extra_height=2.5)
+    assert r[0, 2] == pytest.approx(3.5)
+
+
+@pytest.mark.parametrize("kw", [dict(a_dist_T=[np.nan, 0.0, 0.0]), dict(a_dist_T=[0.0, 0.0, 9.0]),
+                                dict(a_dist_T=[0.0, 0.0]), dict(extra_height=math.inf)])
+def test_bad_feedforward_input_raises(kw):
+    with pytest.raises((ValueError, TypeError)):
+        make_reference([8.0, 0.0, 0.0], g.yaw_quat(0.0), 1.0, **kw)
+
+
+def _closed_loop(d_true, d_ff, steps=200):
+    """The NMPC on its own model plus a constant acceleration d_true (m/s², T) at 50 Hz, the reference fed d_ff."""
+    cfg = NovaConfig()
+    mpc = nmpc_from_config(cfg)
+    x = np.zeros(13)
+    x[0:3] = [6.0, 0.0, 0.0]
+    x[6:10] = g.yaw_quat(math.pi)
+    dt = 0.02
+    for i in range(steps):
+        ref = make_reference(x[0:3], x[6:10], 5.0, d_safe=6.0, a_dist_T=d_ff)
+        res = mpc.solve(x, ref, None)
+        assert res.ok
+        x = np.asarray(rk4_step(x, res.u0, dt, P), dtype=float)
+        x[6:10] /= np.linalg.norm(x[6:10])
+        x[0:3] += 0.5 * d_true * dt * dt
+        x[3:6] += d_true * dt
+    return x
+
+
+def test_feedforward_removes_the_steady_lag_of_a_constant_disturbance():
+    d = np.array([3.0, 0.0, -0.5])  # e.g. drag pulling the drone away from the target, 5 % heavier
+    x_without = _closed_loop(d, np.zeros(3))
+    x_with = _closed_loop(d, d)
+    err_without = np.linalg.norm(x_without[0:3] - [6.0, 0.0, 0.0])
+    err_with = np.linalg.norm(x_with[0:3] - [6.0, 0.0, 0.0])
+    assert err_without > 0.3
+    assert err_with < 0.25 * err_without
+    assert np.linalg.norm(x_with[3:6]) < 0.2
+
+
+def test_observer_finds_the_drone_disturbance_from_the_imu():
+    obs = DisturbanceObserver(1.3, bandwidth_rad_s=1.5, max_mps2=6.0, imu_bandwidth_rad_s=5.0)
+    q = g.yaw_quat(0.7)
+    thrust = 1.3 * G
+    drag_B = np.array([-1.2, 0.4, -0.3])
+    f_B = np.array([0.0, 0.0, thrust / 1.3]) + drag_B  # specific force = thrust/m + drag (body)
+    v = np.zeros(3)
+    for i in range(200):
+        obs.set_thrust(thrust)
+        v = v + 0.02 * (_R(q) @ drag_B)  # the hovering drone drifts with the drag
+        d = obs.update(0.02 * i, v, q, f_B)
+    np.testing.assert_allclose(obs.d_drone, _R(q) @ drag_B, atol=1e-6)
+    np.testing.assert_allclose(d, _R(q) @ drag_B, atol=0.05)
+    np.testing.assert_allclose(obs.d_target, 0.0, atol=0.05)
+
+
+def test_observer_finds_the_target_acceleration_from_v_T():
+    obs = DisturbanceObserver(1.3, bandwidth_rad_s=1.5)
+    q = g.yaw_quat(0.0)
+    a_target = np.array([0.0, 2.0, 0.0])
+    f_B = np.array([0.0, 0.0, G])
+    for i in range(400):  # 8 s: the hovering drone sees the relative velocity v_T = −a_target t
+        obs.set_thrust(1.3 * G)
+        d = obs.update(0.02 * i, -a_target * 0.02 * i, q, f_B)
+    np.testing.assert_allclose(d, -a_target, atol=0.05)
+
+
+def test_observer_clips_and_checks_input():
+    obs = DisturbanceObserver(1.3, max_mps2=2.0)
+    q = g.yaw_quat(0.0)
+    for i in range(100):
+        obs.set_thrust(0.0)  # free fall in the model, hover in reality: a large upward disturbance
+        d = obs.update(0.02 * i, np.zeros(3), q, np.array([0.0, 0.0, G]))
+    assert abs(d[2]) <= 2.0 + 1e-12 and math.hypot(d[0], d[1]) <= 2.0 + 1e-12
+    with pytest.raises(ValueError):
+        obs.update(3.0, [np.nan, 0.0, 0.0], q)
+    with pytest.raises(ValueError):
+        obs.update(3.0, [0.0, 0.0, 0.0], q, [0.0, 1.0])
+    with pytest.raises(ValueError):
+        DisturbanceObserver(0.0)
+
+
+def test_fov_climb_geometry():
+    axis_B = np.array([1.0, 0.0, 0.0])  # forward camera
+    p = np.array([8.0, 0.0, 0.0])       # 8 m behind the target (target at −x of the drone)
+    assert fov_extra_height(p, np.zeros(3), axis_B, 0.0, 8.0, 12.0, 4.0) == 0.0
+    # Drag of 4.5 m/s² pushes the drone back (+x): the thrust axis tilts 24.6° toward the target.
+    a = np.array([4.5, 0.0, 0.0])
+    tilt = math.atan2(4.5, G)
+    h = fov_extra_height(p, a, axis_B, 0.0, 8.0, 12.0, 10.0)
+    assert h == pytest.approx(8.0 * math.tan(tilt - math.radians(12.0)), rel=1e-9)
+    assert fov_extra_height(p, a, axis_B, 0.0, 8.0, 12.0, 1.0) == 1.0   # capped
+    assert fov_extra_height(p, a, axis_B, 5.0, 8.0, 12.0, 4.0) == 0.0   # already high enough
+    assert fov_extra_height(p, a, axis_B, 0.0, 8.0, 12.0, 0.0) == 0.0   # off
+    # Braking (disturbance toward the target) tilts the camera up: never a descent.
+    assert fov_extra_height(p, -a, axis_B, 0.0, 8.0, 12.0, 4.0) == 0.0
+
+
+class _FakePipelineForController:
+    def __init__(self, d_safe=6.0, offset=0.0):
+        self.d_safe_m = d_safe
+        self.vertical_offset_m = offset
+        self._R_BC = _R(np.array([0.5, -0.5, 0.5, -0.5]))  # optical z → body x
+        self.f_B_imu = None
+
+
+def _controller(**ctl):
+    from nova.pipeline import NmpcController
+
+    data = NovaConfig().model_dump(mode="json")
+    for k, v in ctl.items():
+        if k in data["control"]["reference"]:
+            data["control"]["reference"][k] = v
+        else:
+            data["control"][k] = v
+    return NmpcController(NovaConfig.from_dict(data), _FakePipelineForController())
+
+
+def test_closing_feedforward_keeps_only_the_push_toward_the_target():
+    c = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
+    p = np.array([6.0, 0.0, 0.0])  # the target lies along −x
+    q = g.yaw_quat(math.pi)
+    f_B = np.array([0.0, 0.0, G])
+    c._pipeline.f_B_imu = f_B
+    # The target brakes at 1.5 m/s² while turning (lateral 2 m/s²): the hovering drone sees v_T grow along −x
+    # (toward the target) and along −y.
+    a_rel = np.array([-1.5, -2.0, 0.0])
+    for i in range(100):
+        c.command(0.02 * i, p, a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
+    np.testing.assert_allclose(c.a_dist_T, [-1.5, 0.0, 0.0], atol=0.1)
+    # Accelerating away (the drone falls behind) is not fed forward.
+    c2 = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
+    c2._pipeline.f_B_imu = f_B
+    for i in range(100):
+        c2.command(0.02 * i, p, -a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
+    np.testing.assert_array_equal(c2.a_dist_T, np.zeros(3))
+
+
+def test_rate_command_lead_of_one_dt_is_the_nmpc_command():
+    x = np.zeros(13)
+    x[0:3] = [7.0, 1.0, 0.5]
+    x[6:10] = g.yaw_quat(math.pi)
+    outs = []
+    for lead in (0.2, 0.3):
+        c = _controller(rate_command_lead_s=lead, disturbance_feedforward="off",
+                        fov_max_extra_height_m=0.0)
+        out = c.command(0.0, x[0:3], x[3:6], x[6:10], x[10:13], None, np.zeros((0, 3)))
+        outs.append((out, c.last_result))
+    (o2, r2), (o3, r3) = outs
+    np.testing.assert_array_equal(o2["body_rates"], np.asarray(r2.body_rates))
+    X = np.asarray(r3.X)
+    np.testing.assert_allclose(o3["body_rates"], 0.5 * (X[1, 10:13] + X[2, 10:13]), atol=1e-12)
