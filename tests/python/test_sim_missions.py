@@ -18,6 +18,7 @@ from test_pipeline import FakeWorld
 for _mod in ("nova.control", "nova.estimation", "nova.perception", "nova.detection", "nova.depth"):
     pytest.importorskip(_mod)
 
+from nova.config import NovaConfig  # noqa: E402
 from nova.sim.runner import make_mission_world, run_mission  # noqa: E402
 
 FOLLOW_S = 10.0
@@ -70,8 +71,20 @@ def test_target_stops_and_drone_holds_d_safe():
     assert np.all(np.abs(d - world.d_safe_m) < 0.5), (d.min(), d.max())
     assert np.all(np.linalg.norm(log["v_W"][late], axis=1) < 0.5)
     assert r.metrics["collisions"] == 0
-    # The follower does not know the target's deceleration: it closes in by ~1.5 m before settling back.
+    # The follower learns the target's deceleration only through the UKF's v_T: it closes in by ~1.4 m before
+    # settling back (2.3 m without the 'closing' feed-forward, see the next test).
     assert r.metrics["distance_m_min"] > world.d_safe_m - 2.0
+
+
+def test_closing_feedforward_reduces_the_overshoot_when_the_target_stops():
+    def dmin(mode):
+        data = NovaConfig().model_dump(mode="json")
+        data["control"]["reference"]["disturbance_feedforward"] = mode
+        world = FakeWorld(speed=4.0, stop_at=5.0, accel_time=1.5)
+        return run_mission(world, seed=0, duration_s=9.0, config=NovaConfig.from_dict(data)).metrics["distance_m_min"]
+
+    # Measured: 4.58 m with the feed-forward, 3.71 m without (d_safe 6 m).
+    assert dmin("closing") > dmin("off") + 0.5
 
 
 @pytest.mark.xfail(strict=True, reason=(
