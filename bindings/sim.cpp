@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "common.hpp"
+#include "nova/sim/mono_disparity.hpp"
 #include "nova/sim/raycast.hpp"
 #include "nova/sim/stereo.hpp"
 #include "nova/sim/upsample.hpp"
@@ -265,6 +266,56 @@ void upsample_into(const py::object& src_obj, const py::object& dst_obj, int str
                        py::str(src.dtype()).cast<std::string>());
 }
 
+py::tuple disparity_runs_py(const py::object& z_obj) {
+  ArrayF32 z = image_f32(z_obj, "depth_m", -1, -1);
+  const py::ssize_t n = z.size();
+  if (n >= (py::ssize_t{1} << 31)) throw py::value_error("depth_m has too many pixels (>= 2^31)");
+  std::vector<float> d(static_cast<std::size_t>(n));
+  std::vector<std::int32_t> starts(static_cast<std::size_t>(n));
+  long runs;
+  {
+    py::gil_scoped_release release;
+    runs = disparity_runs(z.data(), static_cast<long>(n), d.data(), starts.data());
+  }
+  py::array_t<float> od(runs);
+  py::array_t<std::int32_t> os(runs);
+  std::copy(d.begin(), d.begin() + runs, od.mutable_data());
+  std::copy(starts.begin(), starts.begin() + runs, os.mutable_data());
+  return py::make_tuple(od, os);
+}
+
+py::array_t<float> compose_relative_disparity_py(const py::object& p_obj, const py::object& starts_obj,
+                                                 const py::object& gain_obj, const py::object& noise_obj,
+                                                 double scale, double noise_gain, double offset) {
+  ArrayF32 gain = image_f32(gain_obj, "gain", -1, -1);
+  const py::ssize_t h = gain.shape(0), w = gain.shape(1);
+  ArrayF32 noise = image_f32(noise_obj, "noise", h, w);
+  auto p = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(p_obj);
+  if (!p || p.ndim() != 1) throw py::value_error("p_runs must be a 1-D float32 array");
+  ArrayI64 st64 = as_i64(starts_obj, "run_start");
+  if (st64.ndim() != 1 || st64.shape(0) != p.shape(0)) {
+    throw py::value_error("run_start must have shape (" + std::to_string(p.shape(0)) + ",), got " + shape_str(st64));
+  }
+  const py::ssize_t runs = p.shape(0), n = h * w;
+  std::vector<std::int32_t> starts(static_cast<std::size_t>(runs));
+  for (py::ssize_t j = 0; j < runs; ++j) {
+    const std::int64_t v = st64.data()[j];
+    if ((j == 0 && v != 0) || (j > 0 && v <= st64.data()[j - 1]) || v >= n) {
+      throw py::value_error("run_start must start at 0 and increase strictly below " + std::to_string(n));
+    }
+    starts[static_cast<std::size_t>(j)] = static_cast<std::int32_t>(v);
+  }
+  if (runs == 0 && n > 0) throw py::value_error("run_start is empty for a non-empty image");
+  py::array_t<float> out({h, w});
+  {
+    py::gil_scoped_release release;
+    compose_relative_disparity(p.data(), starts.data(), static_cast<long>(runs), static_cast<long>(n), gain.data(),
+                               noise.data(), static_cast<float>(scale), static_cast<float>(noise_gain),
+                               static_cast<float>(offset), out.mutable_data());
+  }
+  return out;
+}
+
 }  // namespace
 
 void bind_sim(py::module_& m) {
@@ -334,4 +385,12 @@ void bind_sim(py::module_& m) {
         "blob < min(hole_base + hole_per_m z, hole_max), thin_m (m) narrower than thin_min_px on the image,\n"
         "outside [z_min, z_max], and in the occlusion shadow (d_{j+k} - d_j >= k stride + 1, k <= shadow_max_px /\n"
         "stride). normal, blob: (h, w) pre-drawn fields. The kernel of nova.sim.world.stereo.StereoModel.apply.");
+  m.def("disparity_runs", &disparity_runs_py, py::arg("depth_m"),
+        "SIMULATED mono-depth pass 1: d = 1 / max(z, 1e-3) (float32) where depth_m (H, W) is finite and > 0, else 0,\n"
+        "run-length compacted in row-major order. Returns (d_runs (K,) float32, run_start (K,) int32 first pixel).");
+  m.def("compose_relative_disparity", &compose_relative_disparity_py, py::arg("p_runs"), py::arg("run_start"),
+        py::arg("gain"), py::arg("noise"), py::arg("scale"), py::arg("noise_gain"), py::arg("offset"),
+        "SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,\n"
+        "(H, W)) with p = p_runs[j] on run j's pixels (run_start from disparity_runs). The kernel of\n"
+        "nova.depth.SimulatedRelativeDisparity, bit-identical to its numpy reference.");
 }

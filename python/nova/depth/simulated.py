@@ -27,6 +27,7 @@ class SimulatedRelativeDisparity:
         self.offset = float(self._rng.uniform(0.0, 0.05))
         self.gain_noise, self.pixel_noise, self.drift = gain_noise, pixel_noise, drift
         self._bank = None
+        self._native = True  # False: the numpy reference below (same fields, same float32 arithmetic, same bits)
 
     def _fields(self, H: int, W: int):
         if self._bank is None or self._bank[0].shape != (H, W):
@@ -50,10 +51,20 @@ class SimulatedRelativeDisparity:
         H, W = z.shape
         gain, noise = self._fields(H, W)
         self.scale *= float(np.exp(self.drift * self._rng.standard_normal()))
+        k = int(self._rng.integers(noise.shape[0]))
+        noise_gain = float(np.float32(self.pixel_noise * self.scale))
+        if self._native:
+            from nova._core import sim as _native
+
+            # d is constant over the fast mode's 8×8 blocks: numpy's power (the reference's own) once per run of
+            # equal d, the rest in one native pass.
+            d_runs, starts = _native.disparity_runs(z)
+            p_runs = np.power(d_runs, self.gamma, dtype=np.float32)
+            return _native.compose_relative_disparity(p_runs, starts, gain, noise[k], self.scale, noise_gain,
+                                                      self.offset)
         with np.errstate(divide="ignore"):
             d = np.where(np.isfinite(z) & (z > 0), 1.0 / np.maximum(z, 1e-3), 0.0).astype(np.float32)
         r = self.scale * np.power(d, self.gamma, dtype=np.float32) * gain
-        k = int(self._rng.integers(noise.shape[0]))
         r += self.pixel_noise * self.scale * noise[k] * np.float32(0.2)
         r += np.float32(self.offset)
         return np.maximum(r, 0.0).astype(np.float32, copy=False)

@@ -64,14 +64,15 @@ class SimulatedDetector:
         cols = np.minimum((x0 + (np.arange(iw) + 0.5) * sx).astype(np.int64), x0 + cw - 1)
         rows = np.minimum((y0 + (np.arange(ih) + 0.5) * sy).astype(np.int64), y0 + ch - 1)
         view = truth.seg[rows[:, None], cols[None, :]]
-        labels = np.unique(view)
+        # Labels present, ascending, with their pixel counts (np.unique sorts the whole view; labels are small ints).
+        counts = np.bincount(view.ravel()) if view.size else np.zeros(1, np.int64)
         out: List[Detection] = []
         s = self.settings
-        for lab in labels[labels > 0]:
-            mask = view == lab
-            n_px = int(mask.sum())
+        for lab in np.flatnonzero(counts[1:]) + 1:
+            n_px = int(counts[lab])
             if n_px < s.min_pixels:
                 continue
+            mask = view == lab
             ys = np.nonzero(mask.any(axis=1))[0]
             xs = np.nonzero(mask.any(axis=0))[0]
             u0, u1, v0, v1 = xs[0], xs[-1] + 1, ys[0], ys[-1] + 1  # input px, half-open

@@ -21,7 +21,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -78,14 +78,14 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     y0, y1 = int(max(0, by0)), int(min(h, by1 + 1))
     if x1 <= x0 or y1 <= y0:
         return None
-    labels = np.unique(seg[y0:y1, x0:x1])
+    labels = np.flatnonzero(np.bincount(seg[y0:y1, x0:x1].ravel()))
     labels = labels[labels > 0]
     if labels.size == 0:
         return 0
+    bounds = _label_bounds(truth)
     best, best_iou = 0, -1.0
     for lab in labels:
-        ys, xs = np.nonzero(seg == lab)
-        lx0, lx1, ly0, ly1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+        lx0, lx1, ly0, ly1 = bounds[int(lab)]
         iw = max(0.0, min(bx1, lx1) - max(bx0, lx0))
         ih = max(0.0, min(by1, ly1) - max(by0, ly0))
         inter = iw * ih
@@ -94,6 +94,22 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
         if iou > best_iou:
             best, best_iou = int(lab), iou
     return best
+
+
+def _label_bounds(truth: Any) -> Dict[int, Tuple[int, int, int, int]]:
+    """Bounding box (x0, x1, y0, y1), half-open px, of every label > 0 of ``truth.seg``: one pass over the frame,
+    then only the labelled pixels (metrics only)."""
+    ys, xs = np.nonzero(truth.seg)
+    labs = truth.seg[ys, xs]
+    out: Dict[int, Tuple[int, int, int, int]] = {}
+    if labs.size:
+        order = np.argsort(labs, kind="stable")
+        labs, xs, ys = labs[order], xs[order], ys[order]
+        cuts = np.flatnonzero(np.diff(labs)) + 1
+        for lo, hi in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [labs.size]])):
+            out[int(labs[lo])] = (int(xs[lo:hi].min()), int(xs[lo:hi].max()) + 1, int(ys[lo:hi].min()),
+                                  int(ys[lo:hi].max()) + 1)
+    return out
 
 
 def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
