@@ -7,6 +7,7 @@
 #include "nova/sim/raycast.hpp"
 #include "nova/sim/stereo.hpp"
 #include "nova/sim/upsample.hpp"
+#include "nova/sim/vehicle.hpp"
 
 namespace py = pybind11;
 using namespace nova;
@@ -270,18 +271,15 @@ py::tuple disparity_runs_py(const py::object& z_obj) {
   ArrayF32 z = image_f32(z_obj, "depth_m", -1, -1);
   const py::ssize_t n = z.size();
   if (n >= (py::ssize_t{1} << 31)) throw py::value_error("depth_m has too many pixels (>= 2^31)");
-  std::vector<float> d(static_cast<std::size_t>(n));
-  std::vector<std::int32_t> starts(static_cast<std::size_t>(n));
+  py::array_t<float> d(n);  // uninitialised; the first `runs` entries are returned as views
+  py::array_t<std::int32_t> starts(n);
   long runs;
   {
     py::gil_scoped_release release;
-    runs = disparity_runs(z.data(), static_cast<long>(n), d.data(), starts.data());
+    runs = disparity_runs(z.data(), static_cast<long>(n), d.mutable_data(), starts.mutable_data());
   }
-  py::array_t<float> od(runs);
-  py::array_t<std::int32_t> os(runs);
-  std::copy(d.begin(), d.begin() + runs, od.mutable_data());
-  std::copy(starts.begin(), starts.begin() + runs, os.mutable_data());
-  return py::make_tuple(od, os);
+  py::slice head(0, runs, 1);
+  return py::make_tuple(d[head], starts[head]);
 }
 
 py::array_t<float> compose_relative_disparity_py(const py::object& p_obj, const py::object& starts_obj,
@@ -314,6 +312,91 @@ py::array_t<float> compose_relative_disparity_py(const py::object& p_obj, const 
                                static_cast<float>(offset), out.mutable_data());
   }
   return out;
+}
+
+template <int R, int C>
+void fill_matrix(const py::object& obj, const char* name, double (&out)[R][C]) {
+  ArrayF64 a = as_f64(obj, name);
+  if (a.ndim() != 2 || a.shape(0) != R || a.shape(1) != C) {
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(R) + ", " + std::to_string(C) +
+                          "), got " + shape_str(a));
+  }
+  for (int r = 0; r < R; ++r)
+    for (int c = 0; c < C; ++c) out[r][c] = a.data()[r * C + c];
+}
+
+void fill3(const py::object& obj, const char* name, double (&out)[3]) {
+  const Eigen::Vector3d v = vec<3>(obj, name);
+  for (int i = 0; i < 3; ++i) out[i] = v[i];
+}
+
+VehicleParams make_vehicle_params(double mass_kg, const py::object& inertia, const py::object& mixer,
+                                  const py::object& mixer_inverse, const py::object& rotor_drag,
+                                  const py::object& wind_mean, double motor_tau_s, double gust_std, double gust_tau_s,
+                                  double ground_z, double u_min, double u_max, const py::object& rate_kp,
+                                  const py::object& rate_ki, const py::object& rate_max, double integrator_limit) {
+  VehicleParams p;
+  auto finite = [](double v, const char* name) {
+    if (!std::isfinite(v)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(v));
+  };
+  finite(mass_kg, "mass_kg");
+  finite(motor_tau_s, "motor_tau_s");
+  finite(gust_std, "gust_std");
+  finite(ground_z, "ground_z");
+  finite(integrator_limit, "integrator_limit");
+  if (!(mass_kg > 0)) throw py::value_error("mass_kg must be > 0, got " + std::to_string(mass_kg));
+  if (gust_std < 0) throw py::value_error("gust_std must be >= 0, got " + std::to_string(gust_std));
+  if (!(gust_tau_s > 0) || !std::isfinite(gust_tau_s)) throw py::value_error("gust_tau_s must be finite and > 0");
+  if (!(u_min >= 0 && u_max > u_min && std::isfinite(u_max))) {
+    throw py::value_error("need 0 <= u_min < u_max (finite), got " + std::to_string(u_min) + ", " + std::to_string(u_max));
+  }
+  p.mass_kg = mass_kg;
+  fill3(inertia, "inertia", p.J);
+  if (!(p.J[0] > 0 && p.J[1] > 0 && p.J[2] > 0)) throw py::value_error("inertia must be > 0 on every axis");
+  fill_matrix<4, 4>(mixer, "mixer", p.A);
+  fill_matrix<4, 4>(mixer_inverse, "mixer_inverse", p.A_inv);
+  fill3(rotor_drag, "rotor_drag", p.drag);
+  fill3(wind_mean, "wind_mean", p.wind_mean);
+  p.motor_tau_s = motor_tau_s;
+  p.gust_std = gust_std;
+  p.gust_tau_s = gust_tau_s;
+  p.ground_z = ground_z;
+  p.u_min = u_min;
+  p.u_max = u_max;
+  fill3(rate_kp, "rate_kp", p.kp);
+  fill3(rate_ki, "rate_ki", p.ki);
+  fill3(rate_max, "rate_max", p.rate_max);
+  p.integrator_limit = integrator_limit;
+  return p;
+}
+
+void vehicle_advance(const VehicleParams& p, const py::object& state, int n, double dt, double thrust_N,
+                     const py::object& body_rates, bool armed, const py::object& noise) {
+  if (!py::isinstance<py::array_t<double>>(state)) throw py::type_error("state must be a float64 numpy array");
+  auto x = py::reinterpret_borrow<py::array_t<double>>(state);
+  if (x.ndim() != 1 || x.shape(0) != VehicleState::kSize || x.strides(0) != sizeof(double)) {
+    throw py::value_error("state must be a contiguous float64 array of shape (" + std::to_string(VehicleState::kSize) +
+                          ",), got " + shape_str(x));
+  }
+  if (!x.writeable()) throw py::value_error("state is read-only");
+  if (n < 0) throw py::value_error("n must be >= 0, got " + std::to_string(n));
+  if (!(dt > 0) || !std::isfinite(dt)) throw py::value_error("dt must be finite and > 0, got " + std::to_string(dt));
+  if (!std::isfinite(thrust_N)) throw py::value_error("thrust_N must be finite, got " + std::to_string(thrust_N));
+  const Eigen::Vector3d r = vec<3>(body_rates, "body_rates");
+  const double rates[3] = {r[0], r[1], r[2]};
+  ArrayF64 nz;
+  const double* noise_ptr = nullptr;
+  if (p.gust_std > 0 && n > 0) {
+    if (noise.is_none()) throw py::value_error("noise (n, 3) is required when gust_std > 0");
+    nz = as_f64(noise, "noise");
+    if (nz.ndim() != 2 || nz.shape(0) < n || nz.shape(1) != 3) {
+      throw py::value_error("noise must have shape (>= " + std::to_string(n) + ", 3), got " + shape_str(nz));
+    }
+    noise_ptr = nz.data();
+  }
+  double* xp = x.mutable_data();
+  py::gil_scoped_release release;
+  advance_vehicle(p, xp, n, dt, thrust_N, rates, armed, noise_ptr);
 }
 
 }  // namespace
@@ -393,4 +476,21 @@ void bind_sim(py::module_& m) {
         "SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,\n"
         "(H, W)) with p = p_runs[j] on run j's pixels (run_start from disparity_runs). The kernel of\n"
         "nova.depth.SimulatedRelativeDisparity, bit-identical to its numpy reference.");
+  py::class_<VehicleParams>(m, "VehicleKernel",
+                            "The simulated vehicle's plant + PX4-like rate loop in C++ (the kernel of\n"
+                            "nova.sim.vehicle.Plant.advance; Plant.step and InnerLoop.motor_commands are the reference,\n"
+                            "bit-identical).")
+      .def(py::init(&make_vehicle_params), py::arg("mass_kg"), py::arg("inertia"), py::arg("mixer"),
+           py::arg("mixer_inverse"), py::arg("rotor_drag"), py::arg("wind_mean"), py::arg("motor_tau_s"),
+           py::arg("gust_std"), py::arg("gust_tau_s"), py::arg("ground_z"), py::arg("u_min"), py::arg("u_max"),
+           py::arg("rate_kp"), py::arg("rate_ki"), py::arg("rate_max"), py::arg("integrator_limit"),
+           "True mass (kg), diagonal inertia (3,) kg m^2, mixer A (4, 4) and the rate loop's nominal inverse (4, 4),\n"
+           "rotor drag (3,) 1/s, mean wind (3,) m/s in W, motor lag (s), OU gust std (m/s) and time constant (s),\n"
+           "ground height (m), motor range, rate-loop gains (3,), rate limits (3,) rad/s, integrator clamp (rad).")
+      .def_property_readonly_static("state_size", [](const py::object&) { return VehicleState::kSize; })
+      .def("advance", &vehicle_advance, py::arg("state"), py::arg("n"), py::arg("dt"), py::arg("thrust_N"),
+           py::arg("body_rates"), py::arg("armed"), py::arg("noise") = py::none(),
+           "Advance state (27,) float64 in place by n ticks of dt (s) with the command held. Layout: p_W (3), v_W\n"
+           "(3), q_WB (4), w_B (3), u (4), a_W (3), gust_W (3), rate-loop integral (3), on_ground (0/1). noise:\n"
+           "(>= n, 3) standard normals, one row per tick (required when gust_std > 0).");
 }

@@ -291,11 +291,27 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
       const double delta = S.huber_delta_px;
       const std::ptrdiff_t stride = (m + S.robust_max_px - 1) / S.robust_max_px;
       const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
-      for (int it = 0; it < S.robust_iterations && ok; ++it) {
-        Moments w;
+      // The subsample's (u, y), gathered once in row-major order: every iteration adds the same terms in the same
+      // order as a pass over the image would.
+      irls_u_.clear();
+      irls_y_.clear();
+      if (S.robust_iterations > 0) {
+        const std::size_t cap = static_cast<std::size_t>(n / stride + 1);
+        irls_u_.reserve(cap);  // allocates on the first frame (and if the image grows) only
+        irls_y_.reserve(cap);
         for (std::ptrdiff_t i = 0; i < n; i += stride) {
           if (!fit_pixel(speckle_, R, i)) continue;
-          const double u = static_cast<double>(R[i]) - shift, y = abs_disparity(D[i], fBf, epsf);
+          irls_u_.push_back(static_cast<double>(R[i]) - shift);
+          irls_y_.push_back(abs_disparity(D[i], fBf, epsf));
+        }
+      }
+      const std::size_t k_sub = irls_u_.size();
+      const double* us = irls_u_.data();
+      const double* ys = irls_y_.data();
+      for (int it = 0; it < S.robust_iterations && ok; ++it) {
+        Moments w;
+        for (std::size_t k = 0; k < k_sub; ++k) {
+          const double u = us[k], y = ys[k];
           const double res = std::fabs(y - fit_u(u));
           w.add(u, y, res <= delta ? 1.0 : delta / res);
         }

@@ -8,16 +8,17 @@ namespace sim {
 
 long disparity_runs(const float* z, long n, float* d_runs, std::int32_t* run_start) {
   long runs = 0;
-  float last = 0.0f;
+  float last_d = 0.0f, last_z = 0.0f;
   for (long i = 0; i < n; ++i) {
     const float zi = z[i];
+    if (runs > 0 && zi == last_z) continue;  // same depth, same d (NaN never compares equal)
+    last_z = zi;
     const float d = (std::isfinite(zi) && zi > 0.0f) ? 1.0f / std::max(zi, 1e-3f) : 0.0f;
-    // Bit equality: distinct bit patterns (0 and −0 cannot occur, d ≥ 0) are distinct runs.
-    if (runs == 0 || d != last) {
+    if (runs == 0 || d != last_d) {  // d ≥ 0 and never NaN: equal values are equal bits
       d_runs[runs] = d;
       run_start[runs] = static_cast<std::int32_t>(i);
       ++runs;
-      last = d;
+      last_d = d;
     }
   }
   return runs;

@@ -82,7 +82,7 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     labels = labels[labels > 0]
     if labels.size == 0:
         return 0
-    bounds = _label_bounds(truth)
+    bounds = _label_bounds(seg, labels)
     best, best_iou = 0, -1.0
     for lab in labels:
         lx0, lx1, ly0, ly1 = bounds[int(lab)]
@@ -96,19 +96,16 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     return best
 
 
-def _label_bounds(truth: Any) -> Dict[int, Tuple[int, int, int, int]]:
-    """Bounding box (x0, x1, y0, y1), half-open px, of every label > 0 of ``truth.seg``: one pass over the frame,
-    then only the labelled pixels (metrics only)."""
-    ys, xs = np.nonzero(truth.seg)
-    labs = truth.seg[ys, xs]
+def _label_bounds(seg: np.ndarray, labels: np.ndarray) -> Dict[int, Tuple[int, int, int, int]]:
+    """Bounding box (x0, x1, y0, y1), half-open px, of each of ``labels`` (> 0) in ``seg``: one pass over the frame,
+    then only over its labelled pixels (metrics only)."""
+    ys, xs = np.nonzero(seg)
+    labs = seg[ys, xs]
     out: Dict[int, Tuple[int, int, int, int]] = {}
-    if labs.size:
-        order = np.argsort(labs, kind="stable")
-        labs, xs, ys = labs[order], xs[order], ys[order]
-        cuts = np.flatnonzero(np.diff(labs)) + 1
-        for lo, hi in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [labs.size]])):
-            out[int(labs[lo])] = (int(xs[lo:hi].min()), int(xs[lo:hi].max()) + 1, int(ys[lo:hi].min()),
-                                  int(ys[lo:hi].max()) + 1)
+    for lab in labels:
+        sel = labs == lab
+        lx, ly = xs[sel], ys[sel]
+        out[int(lab)] = (int(lx.min()), int(lx.max()) + 1, int(ly.min()), int(ly.max()) + 1)
     return out
 
 
@@ -259,7 +256,9 @@ def run_mission(
                    bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
     pc = time.perf_counter
     wall0 = pc()
-    for i in range(n_steps + 1):
+    every = (imu_every, att_every, ctl_every, clr_every, rec_every)
+    i = 0
+    while True:
         t = i * dt
         st = plant.state
         if i % imu_every == 0:
@@ -323,10 +322,16 @@ def run_mission(
                 break
         if i == n_steps:
             break
+        # Nothing above happens before the next scheduled tick: advance the plant (and its inner loop) to it.
+        nxt = min(min((i // e + 1) * e for e in every), n_steps)
+        if next_cam > i:
+            nxt = min(nxt, next_cam)
+        if pending:
+            nxt = min(nxt, max(pending[0][0], i + 1))
         t0 = pc()
-        u = inner.motor_commands(cmd.thrust_N, cmd.body_rates, plant._w, dt, armed=cmd.armed)
-        plant.step(dt, u)
+        plant.advance(nxt - i, dt, inner, cmd.thrust_N, cmd.body_rates, armed=cmd.armed)
         prof["plant"] += pc() - t0
+        i = nxt
     wall = pc() - wall0
     if bar is not None:
         bar.update(round(n_steps * dt - bar.n, 2))

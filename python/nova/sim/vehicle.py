@@ -137,6 +137,8 @@ class Plant:
         self._u = [u_idle] * 4
         self._a = [0.0, 0.0, 0.0]
         self._on_ground = p[2] <= self.ground_z + 1e-9
+        self.native = True  # advance() in C++; False: the Python step() below (the reference)
+        self._kernel = None
 
     @property
     def state(self) -> PlantState:
@@ -233,6 +235,69 @@ class Plant:
             self._w = [0.0, 0.0, 0.0]
             self._level()
             self._on_ground = True
+
+    def _noise_rows(self, n: int) -> np.ndarray:
+        """The next n gust-noise rows (n, 3), drawn in the same 1024-row blocks as :meth:`_next_noise`."""
+        have = len(self._noise) - self._noise_i
+        if have >= n:
+            rows = self._noise[self._noise_i:self._noise_i + n]
+            self._noise_i += n
+            return rows
+        parts = [self._noise[self._noise_i:]]
+        need = n - have
+        while need > 0:
+            self._noise = self._rng.standard_normal((1024, 3))
+            take = min(need, len(self._noise))
+            parts.append(self._noise[:take])
+            self._noise_i = take
+            need -= take
+        return np.concatenate(parts)
+
+    def _kernel_for(self, inner: "InnerLoop"):
+        """The native plant + rate loop for this plant and `inner` (None: use the Python reference)."""
+        if not self.native:
+            return None
+        key = id(inner)
+        if self._kernel is not None and self._kernel[0] == key:
+            return self._kernel[1]
+        if tuple(float(j) for j in inner.vehicle.inertia) != self._J:
+            return None  # the kernel shares one inertia between the plant and the rate loop
+        try:
+            from nova._core import sim as _native
+        except ImportError:  # pragma: no cover - the pure-Python fallback
+            return None
+        cfg, ic, veh = self.cfg, inner.cfg, inner.vehicle
+        kernel = _native.VehicleKernel(
+            mass_kg=self.mass_kg, inertia=list(self._J), mixer=np.asarray(self._A_rows),
+            mixer_inverse=np.asarray(inner._Ainv_rows), rotor_drag=list(self._drag),
+            wind_mean=[float(c) for c in cfg.wind_mean_mps], motor_tau_s=cfg.motor_tau_s, gust_std=cfg.gust_std_mps,
+            gust_tau_s=cfg.gust_tau_s, ground_z=self.ground_z, u_min=veh.u_min, u_max=veh.u_max,
+            rate_kp=list(inner._kp), rate_ki=list(inner._ki), rate_max=list(inner._rmax),
+            integrator_limit=ic.integrator_limit)
+        self._kernel = (key, kernel)
+        return kernel
+
+    def advance(self, n: int, dt: float, inner: "InnerLoop", thrust_N: float, body_rates: Sequence[float],
+                armed: bool = True) -> None:
+        """n plant ticks of dt (s) with the command (thrust N, body rates rad/s) held: per tick
+        ``step(dt, inner.motor_commands(thrust_N, body_rates, ω_B, dt, armed))``. Runs in C++
+        (:class:`nova._core.sim.VehicleKernel`, bit-identical) unless ``native`` is False."""
+        if n <= 0:
+            return
+        kernel = self._kernel_for(inner)
+        if kernel is None:
+            for _ in range(n):
+                self.step(dt, inner.motor_commands(thrust_N, body_rates, self._w, dt, armed=armed))
+            return
+        noise = self._noise_rows(n) if self.cfg.gust_std_mps > 0 else None
+        x = np.array(self._p + self._v + list(self._q) + self._w + self._u + self._a + self._gust + inner._integral
+                     + [1.0 if self._on_ground else 0.0])
+        kernel.advance(x, n, dt, float(thrust_N), np.asarray(body_rates, dtype=float), bool(armed), noise)
+        xl = x.tolist()
+        self._p, self._v, self._q, self._w = xl[0:3], xl[3:6], tuple(xl[6:10]), xl[10:13]
+        self._u, self._a, self._gust = xl[13:17], xl[17:20], xl[20:23]
+        inner._integral = xl[23:26]
+        self._on_ground = xl[26] != 0.0
 
     def _level(self) -> None:
         w, x, y, z = self._q

@@ -101,6 +101,7 @@ class DepthCompletion {
   SpeckleFilter speckle_;
   bool has_theta_ = false;
   DisparityPolynomial theta_;
+  std::vector<double> irls_u_, irls_y_;  ///< the IRLS subsample (capacity kept across frames)
 };
 
 }  // namespace perception
