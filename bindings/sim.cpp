@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "common.hpp"
+#include "nova/sim/labels.hpp"
 #include "nova/sim/mono_disparity.hpp"
 #include "nova/sim/raycast.hpp"
 #include "nova/sim/stereo.hpp"
@@ -267,16 +268,36 @@ void upsample_into(const py::object& src_obj, const py::object& dst_obj, int str
                        py::str(src.dtype()).cast<std::string>());
 }
 
-py::tuple disparity_runs_py(const py::object& z_obj) {
+py::tuple disparity_runs_py(const py::object& z_obj, const py::object& d_out, const py::object& start_out) {
   ArrayF32 z = image_f32(z_obj, "depth_m", -1, -1);
   const py::ssize_t n = z.size();
   if (n >= (py::ssize_t{1} << 31)) throw py::value_error("depth_m has too many pixels (>= 2^31)");
-  py::array_t<float> d(n);  // uninitialised; the first `runs` entries are returned as views
-  py::array_t<std::int32_t> starts(n);
+  // Scratch of n entries (the caller's, reused across frames, or new); the first `runs` are returned as views.
+  py::array_t<float> d;
+  py::array_t<std::int32_t> starts;
+  if (d_out.is_none() != start_out.is_none()) throw py::value_error("give both d_out and start_out, or neither");
+  if (d_out.is_none()) {
+    d = py::array_t<float>(n);
+    starts = py::array_t<std::int32_t>(n);
+  } else {
+    if (!py::isinstance<py::array_t<float>>(d_out) || !py::isinstance<py::array_t<std::int32_t>>(start_out)) {
+      throw py::type_error("d_out must be a float32 and start_out an int32 numpy array");
+    }
+    d = py::reinterpret_borrow<py::array_t<float>>(d_out);
+    starts = py::reinterpret_borrow<py::array_t<std::int32_t>>(start_out);
+    if (d.ndim() != 1 || starts.ndim() != 1 || d.shape(0) < n || starts.shape(0) < n ||
+        d.strides(0) != sizeof(float) || starts.strides(0) != sizeof(std::int32_t) || !d.writeable() ||
+        !starts.writeable()) {
+      throw py::value_error("d_out and start_out must be writeable contiguous 1-D arrays of >= " + std::to_string(n) +
+                            " entries");
+    }
+  }
   long runs;
+  float* dp = d.mutable_data();
+  std::int32_t* sp = starts.mutable_data();
   {
     py::gil_scoped_release release;
-    runs = disparity_runs(z.data(), static_cast<long>(n), d.mutable_data(), starts.mutable_data());
+    runs = disparity_runs(z.data(), static_cast<long>(n), dp, sp);
   }
   py::slice head(0, runs, 1);
   return py::make_tuple(d[head], starts[head]);
@@ -399,6 +420,29 @@ void vehicle_advance(const VehicleParams& p, const py::object& state, int n, dou
   advance_vehicle(p, xp, n, dt, thrust_N, rates, armed, noise_ptr);
 }
 
+py::tuple label_boxes_py(const py::object& seg_obj) {
+  if (!py::isinstance<py::array>(seg_obj)) throw py::type_error("seg must be a numpy int32 array");
+  py::array raw = py::reinterpret_borrow<py::array>(seg_obj);
+  if (!py::isinstance<py::array_t<std::int32_t>>(raw)) {
+    throw py::type_error("seg must hold int32 labels, got dtype " + py::str(raw.dtype()).cast<std::string>());
+  }
+  if (raw.ndim() != 2) throw py::value_error("seg must be 2-D (H, W), got " + shape_str(raw));
+  py::array_t<std::int32_t> a = py::reinterpret_borrow<py::array_t<std::int32_t>>(raw);
+  const py::ssize_t es = static_cast<py::ssize_t>(sizeof(std::int32_t));
+  if (a.strides(1) != es || a.strides(0) % es) a = py::array_t<std::int32_t, py::array::c_style>::ensure(raw);
+  LabelBoxes lb;
+  {
+    py::gil_scoped_release release;
+    label_boxes(a.data(), a.shape(0), a.shape(1), a.strides(0) / es, lb);
+  }
+  const py::ssize_t K = static_cast<py::ssize_t>(lb.count.size());
+  py::array_t<std::int64_t> count(K);
+  py::array_t<std::int64_t> box({K, py::ssize_t{4}});
+  std::copy(lb.count.begin(), lb.count.end(), count.mutable_data());
+  std::copy(lb.box.begin(), lb.box.end(), box.mutable_data());
+  return py::make_tuple(count, box);
+}
+
 }  // namespace
 
 void bind_sim(py::module_& m) {
@@ -468,9 +512,11 @@ void bind_sim(py::module_& m) {
         "blob < min(hole_base + hole_per_m z, hole_max), thin_m (m) narrower than thin_min_px on the image,\n"
         "outside [z_min, z_max], and in the occlusion shadow (d_{j+k} - d_j >= k stride + 1, k <= shadow_max_px /\n"
         "stride). normal, blob: (h, w) pre-drawn fields. The kernel of nova.sim.world.stereo.StereoModel.apply.");
-  m.def("disparity_runs", &disparity_runs_py, py::arg("depth_m"),
+  m.def("disparity_runs", &disparity_runs_py, py::arg("depth_m"), py::arg("d_out") = py::none(),
+        py::arg("start_out") = py::none(),
         "SIMULATED mono-depth pass 1: d = 1 / max(z, 1e-3) (float32) where depth_m (H, W) is finite and > 0, else 0,\n"
-        "run-length compacted in row-major order. Returns (d_runs (K,) float32, run_start (K,) int32 first pixel).");
+        "run-length compacted in row-major order. Returns (d_runs (K,) float32, run_start (K,) int32 first pixel),\n"
+        "views into d_out / start_out (scratch of >= H*W entries, reused across frames) when given.");
   m.def("compose_relative_disparity", &compose_relative_disparity_py, py::arg("p_runs"), py::arg("run_start"),
         py::arg("gain"), py::arg("noise"), py::arg("scale"), py::arg("noise_gain"), py::arg("offset"),
         "SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,\n"
@@ -493,4 +539,7 @@ void bind_sim(py::module_& m) {
            "Advance state (27,) float64 in place by n ticks of dt (s) with the command held. Layout: p_W (3), v_W\n"
            "(3), q_WB (4), w_B (3), u (4), a_W (3), gust_W (3), rate-loop integral (3), on_ground (0/1). noise:\n"
            "(>= n, 3) standard normals, one row per tick (required when gust_std > 0).");
+  m.def("label_boxes", &label_boxes_py, py::arg("seg"),
+        "Per-label pixel count (K,) int64 and bounding box (K, 4) int64 [x0, x1, y0, y1] (half-open px, zeros when\n"
+        "absent) of an (H, W) int32 segmentation (labels >= 0; any row stride), K = max label + 1, in one pass.");
 }

@@ -27,6 +27,7 @@ class SimulatedRelativeDisparity:
         self.offset = float(self._rng.uniform(0.0, 0.05))
         self.gain_noise, self.pixel_noise, self.drift = gain_noise, pixel_noise, drift
         self._bank = None
+        self._runs = None  # scratch of the native run-length pass
         self._native = True  # False: the numpy reference below (same fields, same float32 arithmetic, same bits)
 
     def _fields(self, H: int, W: int):
@@ -58,7 +59,9 @@ class SimulatedRelativeDisparity:
 
             # d is constant over the fast mode's 8×8 blocks: numpy's power (the reference's own) once per run of
             # equal d, the rest in one native pass.
-            d_runs, starts = _native.disparity_runs(z)
+            if self._runs is None or self._runs[0].size < z.size:
+                self._runs = (np.empty(z.size, np.float32), np.empty(z.size, np.int32))
+            d_runs, starts = _native.disparity_runs(z, *self._runs)
             p_runs = np.power(d_runs, self.gamma, dtype=np.float32)
             return _native.compose_relative_disparity(p_runs, starts, gain, noise[k], self.scale, noise_gain,
                                                       self.offset)

@@ -13,6 +13,24 @@ from nova.sensors import CameraFrame
 __all__ = ["SimulatedDetector", "SimulatedDetectorSettings"]
 
 
+def _label_boxes(view: np.ndarray):
+    """(count (K,), bounds (K, 4) [x0, x1, y0, y1] half-open) per label 0 … K − 1 of an int32 label image."""
+    try:
+        from nova._core import sim as _native
+    except ImportError:  # pragma: no cover - numpy fallback without the native module
+        _native = None
+    if _native is not None:
+        return _native.label_boxes(np.ascontiguousarray(view, dtype=np.int32))
+    counts = np.bincount(view.ravel()) if view.size else np.zeros(1, np.int64)
+    bounds = np.zeros((counts.size, 4), np.int64)
+    for lab in np.flatnonzero(counts):
+        mask = view == lab
+        ys = np.nonzero(mask.any(axis=1))[0]
+        xs = np.nonzero(mask.any(axis=0))[0]
+        bounds[lab] = (xs[0], xs[-1] + 1, ys[0], ys[-1] + 1)
+    return counts, bounds
+
+
 @dataclass(frozen=True)
 class SimulatedDetectorSettings:
     """Error model at detector-input scale (px of the resized crop)."""
@@ -64,18 +82,15 @@ class SimulatedDetector:
         cols = np.minimum((x0 + (np.arange(iw) + 0.5) * sx).astype(np.int64), x0 + cw - 1)
         rows = np.minimum((y0 + (np.arange(ih) + 0.5) * sy).astype(np.int64), y0 + ch - 1)
         view = truth.seg[rows[:, None], cols[None, :]]
-        # Labels present, ascending, with their pixel counts (np.unique sorts the whole view; labels are small ints).
-        counts = np.bincount(view.ravel()) if view.size else np.zeros(1, np.int64)
+        # Labels present, ascending, with their pixel counts and input-px bounds (one native pass over the view).
+        counts, bounds = _label_boxes(view)
         out: List[Detection] = []
         s = self.settings
         for lab in np.flatnonzero(counts[1:]) + 1:
             n_px = int(counts[lab])
             if n_px < s.min_pixels:
                 continue
-            mask = view == lab
-            ys = np.nonzero(mask.any(axis=1))[0]
-            xs = np.nonzero(mask.any(axis=0))[0]
-            u0, u1, v0, v1 = xs[0], xs[-1] + 1, ys[0], ys[-1] + 1  # input px, half-open
+            u0, u1, v0, v1 = (int(b) for b in bounds[lab])  # input px, half-open
             h_in, w_in = float(v1 - v0), float(u1 - u0)
             if self._rng.random() < self.miss_probability(h_in, truth.illumination):
                 continue

@@ -27,6 +27,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="simulated seconds (default: the mission's length)")
     p.add_argument("--out", default="sim_out", metavar="DIR", help="output folder (default: sim_out)")
     p.add_argument("--fast", action="store_true", help="no rendering: geometry-only depth and segmentation")
+    p.add_argument("--rgb", action="store_true",
+                   help="rendered mode: also draw the RGB image (off by default: the simulated detector and mono-depth "
+                        "read the segmentation and true depth, and the RGB pass is ~40%% of the rendering cost)")
     p.add_argument("--camera-hz", type=float, choices=(30.0, 60.0), default=30.0, help="camera rate (Hz)")
     p.add_argument("--control-hz", type=float, default=50.0, help="control rate (Hz)")
     p.add_argument("--latency", type=float, default=0.04, metavar="SECONDS", help="perception latency (s)")
@@ -64,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rows = []
     for name in names:
-        world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config)
+        world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config,
+                                                   render_rgb=args.rgb)
         result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
                              progress=not args.no_progress)
         target = out / name if args.all else out

@@ -78,14 +78,16 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     y0, y1 = int(max(0, by0)), int(min(h, by1 + 1))
     if x1 <= x0 or y1 <= y0:
         return None
+    from nova.detection.simulated import _label_boxes
+
     labels = np.flatnonzero(np.bincount(seg[y0:y1, x0:x1].ravel()))
     labels = labels[labels > 0]
     if labels.size == 0:
         return 0
-    bounds = _label_bounds(seg, labels)
+    _, bounds = _label_boxes(seg)
     best, best_iou = 0, -1.0
     for lab in labels:
-        lx0, lx1, ly0, ly1 = bounds[int(lab)]
+        lx0, lx1, ly0, ly1 = (int(b) for b in bounds[lab])
         iw = max(0.0, min(bx1, lx1) - max(bx0, lx0))
         ih = max(0.0, min(by1, ly1) - max(by0, ly0))
         inter = iw * ih
@@ -96,19 +98,6 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     return best
 
 
-def _label_bounds(seg: np.ndarray, labels: np.ndarray) -> Dict[int, Tuple[int, int, int, int]]:
-    """Bounding box (x0, x1, y0, y1), half-open px, of each of ``labels`` (> 0) in ``seg``: one pass over the frame,
-    then only over its labelled pixels (metrics only)."""
-    ys, xs = np.nonzero(seg)
-    labs = seg[ys, xs]
-    out: Dict[int, Tuple[int, int, int, int]] = {}
-    for lab in labels:
-        sel = labs == lab
-        lx, ly = xs[sel], ys[sel]
-        out[int(lab)] = (int(lx.min()), int(lx.max()) + 1, int(ly.min()), int(ly.max()) + 1)
-    return out
-
-
 def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
     """Downward camera tilt for a mission flown above the target (deg): half of atan(offset / d_safe), so the
     target stays inside the ±29° vertical field of view both from the ground at take-off (target slightly above
@@ -116,7 +105,8 @@ def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
     return 0.0 if vertical_offset_m <= 0 else 0.5 * math.degrees(math.atan2(vertical_offset_m, d_safe_m))
 
 
-def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None):
+def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None,
+                       render_rgb: bool = True):
     """(world, config) for a mission. The elevated mission (6 m above the target at d_safe 8 m) puts the target
     37° below the horizon, outside the forward camera's ±29° vertical field of view, so it flies with the camera
     tilted down by :func:`camera_tilt_deg` (18.4°) about the body y axis; the tilt goes into both the world's camera
@@ -125,7 +115,8 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     from nova.sim.world import make_world
 
     config = config or NovaConfig()
-    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
+    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
+                       render_rgb=render_rgb)
     tilt = camera_tilt_deg(world.vertical_offset_m, world.d_safe_m)
     if tilt == 0.0:
         return world, config
@@ -143,7 +134,8 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     data["control"]["reference"]["ramp_s"] = max(float(data["control"]["reference"]["ramp_s"]),
                                                  world.vertical_offset_m / 2.0)
     config = NovaConfig.from_dict(data)
-    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
+    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
+                       render_rgb=render_rgb)
     return world, config
 
 
