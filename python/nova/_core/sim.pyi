@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Scene', 'stereo_apply', 'upsample_into']
+__all__: list[str] = ['Scene', 'VehicleKernel', 'compose_relative_disparity', 'disparity_runs', 'label_boxes', 'stereo_apply', 'upsample_into']
 class Scene:
     """
     Vertical cylinders (kind 0: radius half[0], half-height half[2]) and yaw-rotated boxes (kind 1)
@@ -38,6 +38,42 @@ class Scene:
         corners on the width x height image (near-plane clipped). Returns (idx (P,) int64 ascending, rects (P, 4)
         [u0, u1, v0, v1] px clipped to [-2, max(W, H) + 2], dist (P,) m horizontal distance to the footprint).
         """
+class VehicleKernel:
+    """
+    The simulated vehicle's plant + PX4-like rate loop in C++ (the kernel of
+    nova.sim.vehicle.Plant.advance; Plant.step and InnerLoop.motor_commands are the reference,
+    bit-identical).
+    """
+    state_size: typing.ClassVar[int] = 27
+    def __init__(self, mass_kg: typing.SupportsFloat | typing.SupportsIndex, inertia: typing.Any, mixer: typing.Any, mixer_inverse: typing.Any, rotor_drag: typing.Any, wind_mean: typing.Any, motor_tau_s: typing.SupportsFloat | typing.SupportsIndex, gust_std: typing.SupportsFloat | typing.SupportsIndex, gust_tau_s: typing.SupportsFloat | typing.SupportsIndex, ground_z: typing.SupportsFloat | typing.SupportsIndex, u_min: typing.SupportsFloat | typing.SupportsIndex, u_max: typing.SupportsFloat | typing.SupportsIndex, rate_kp: typing.Any, rate_ki: typing.Any, rate_max: typing.Any, integrator_limit: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        True mass (kg), diagonal inertia (3,) kg m^2, mixer A (4, 4) and the rate loop's nominal inverse (4, 4),
+        rotor drag (3,) 1/s, mean wind (3,) m/s in W, motor lag (s), OU gust std (m/s) and time constant (s),
+        ground height (m), motor range, rate-loop gains (3,), rate limits (3,) rad/s, integrator clamp (rad).
+        """
+    def advance(self, state: typing.Any, n: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, thrust_N: typing.SupportsFloat | typing.SupportsIndex, body_rates: typing.Any, armed: bool, noise: typing.Any = None) -> None:
+        """
+        Advance state (27,) float64 in place by n ticks of dt (s) with the command held. Layout: p_W (3), v_W
+        (3), q_WB (4), w_B (3), u (4), a_W (3), gust_W (3), rate-loop integral (3), on_ground (0/1). noise:
+        (>= n, 3) standard normals, one row per tick (required when gust_std > 0).
+        """
+def compose_relative_disparity(p_runs: typing.Any, run_start: typing.Any, gain: typing.Any, noise: typing.Any, scale: typing.SupportsFloat | typing.SupportsIndex, noise_gain: typing.SupportsFloat | typing.SupportsIndex, offset: typing.SupportsFloat | typing.SupportsIndex) -> numpy.typing.NDArray[numpy.float32]:
+    """
+    SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,
+    (H, W)) with p = p_runs[j] on run j's pixels (run_start from disparity_runs). The kernel of
+    nova.depth.SimulatedRelativeDisparity, bit-identical to its numpy reference.
+    """
+def disparity_runs(depth_m: typing.Any, d_out: typing.Any = None, start_out: typing.Any = None) -> tuple:
+    """
+    SIMULATED mono-depth pass 1: d = 1 / max(z, 1e-3) (float32) where depth_m (H, W) is finite and > 0, else 0,
+    run-length compacted in row-major order. Returns (d_runs (K,) float32, run_start (K,) int32 first pixel),
+    views into d_out / start_out (scratch of >= H*W entries, reused across frames) when given.
+    """
+def label_boxes(seg: typing.Any) -> tuple:
+    """
+    Per-label pixel count (K,) int64 and bounding box (K, 4) int64 [x0, x1, y0, y1] (half-open px, zeros when
+    absent) of an (H, W) int32 segmentation (labels >= 0; any row stride), K = max label + 1, in one pass.
+    """
 def stereo_apply(z_true: typing.Any, low_texture: typing.Any, thin_m: typing.Any, normal: typing.Any, blob: typing.Any, stride: typing.SupportsInt | typing.SupportsIndex, fx: typing.SupportsFloat | typing.SupportsIndex, baseline_m: typing.SupportsFloat | typing.SupportsIndex, z_min: typing.SupportsFloat | typing.SupportsIndex, z_max: typing.SupportsFloat | typing.SupportsIndex, sigma_disparity_px: typing.SupportsFloat | typing.SupportsIndex, hole_base: typing.SupportsFloat | typing.SupportsIndex, hole_per_m: typing.SupportsFloat | typing.SupportsIndex, hole_max: typing.SupportsFloat | typing.SupportsIndex, thin_min_px: typing.SupportsFloat | typing.SupportsIndex, shadow_max_px: typing.SupportsInt | typing.SupportsIndex) -> numpy.typing.NDArray[numpy.float32]:
     """
     D455-like stereo depth (float32 (h, w), 0 = invalid) of the true depth z_true (h, w) m (inf = nothing),
