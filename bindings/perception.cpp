@@ -210,7 +210,7 @@ void bind_perception(py::module_& m) {
       .def(py::init([](double epsilon, double min_depth_m, double max_depth_m, int min_valid_px, int speckle_max_px,
                        double speckle_max_diff_m, const std::string& robust, double huber_delta_px,
                        int robust_iterations, int robust_max_px, double smoothing_alpha, double fx,
-                       double baseline_m) {
+                       double baseline_m, int fit_stride) {
              DepthCompletionSettings s;
              s.epsilon = epsilon;
              s.min_depth_m = min_depth_m;
@@ -221,6 +221,7 @@ void bind_perception(py::module_& m) {
              s.huber_delta_px = huber_delta_px;
              s.robust_iterations = robust_iterations;
              s.robust_max_px = robust_max_px;
+             s.fit_stride = fit_stride;
              s.smoothing_alpha = smoothing_alpha;
              s.fx = fx;
              s.baseline_m = baseline_m;
@@ -230,7 +231,8 @@ void bind_perception(py::module_& m) {
            py::arg("epsilon") = 1e-6, py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
            py::arg("min_valid_px") = 200, py::arg("speckle_max_px") = 40, py::arg("speckle_max_diff_m") = 0.3,
            py::arg("robust") = "huber", py::arg("huber_delta_px") = 1.0, py::arg("robust_iterations") = 3,
-           py::arg("robust_max_px") = 20000, py::arg("smoothing_alpha") = 0.1, py::arg("fx") = 325.2, py::arg("baseline_m") = 0.095)
+           py::arg("robust_max_px") = 20000, py::arg("smoothing_alpha") = 0.1, py::arg("fx") = 325.2, py::arg("baseline_m") = 0.095,
+           py::arg("fit_stride") = 1)
       .def_readonly("epsilon", &DepthCompletionSettings::epsilon)
       .def_readonly("min_depth_m", &DepthCompletionSettings::min_depth_m)
       .def_readonly("max_depth_m", &DepthCompletionSettings::max_depth_m)
@@ -242,6 +244,8 @@ void bind_perception(py::module_& m) {
       .def_readonly("huber_delta_px", &DepthCompletionSettings::huber_delta_px)
       .def_readonly("robust_iterations", &DepthCompletionSettings::robust_iterations)
       .def_readonly("robust_max_px", &DepthCompletionSettings::robust_max_px)
+      .def_readonly("fit_stride", &DepthCompletionSettings::fit_stride,
+                    "The fit on every fit_stride-th pixel of every fit_stride-th row; applied at full resolution.")
       .def_readonly("smoothing_alpha", &DepthCompletionSettings::smoothing_alpha)
       .def_readonly("fx", &DepthCompletionSettings::fx)
       .def_readonly("baseline_m", &DepthCompletionSettings::baseline_m);

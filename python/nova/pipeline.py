@@ -484,7 +484,8 @@ class NativeKernels:
                 epsilon=dc.epsilon, min_depth_m=cam.depth_min_m, max_depth_m=cam.depth_max_m,
                 min_valid_px=dc.min_valid_px, speckle_max_px=dc.speckle_max_px,
                 speckle_max_diff_m=dc.speckle_max_diff_m, robust=dc.robust, huber_delta_px=dc.huber_delta_px,
-                robust_iterations=dc.robust_iterations, smoothing_alpha=dc.smoothing_alpha))
+                robust_iterations=dc.robust_iterations, smoothing_alpha=dc.smoothing_alpha,
+                fit_stride=dc.fit_stride))
         K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
         E = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
         self._selector = P.CollisionPointSelector(

@@ -324,3 +324,43 @@ def test_matches_reference_on_adversarial_frames(name):
         out_r, rep_r = ref.complete(s, r)
         assert_equivalent(out, rep, out_r, rep_r, coefficients=not scaled)
         assert np.all(np.isfinite(out))
+
+
+def test_fit_stride_fits_the_decimated_image_and_applies_to_every_pixel():
+    rng = np.random.default_rng(5)
+    _, rel = smooth_scene(rng, 61, 83)  # sizes not divisible by the stride
+    abc = (2.0, 25.0, 0.3)
+    stereo = stereo_from(rel, abc)
+    stereo[rng.random(stereo.shape) < 0.3] = 0.0  # holes
+    s = 3
+    strided = P.DepthCompletion(FX, B, P.DepthCompletionSettings(fit_stride=s, smoothing_alpha=1.0, robust="none",
+                                                                 speckle_max_px=0))
+    out, rep = strided.complete(stereo, rel)
+    # The same fit as a full-resolution fit of the decimated frame …
+    sub = P.DepthCompletion(FX, B, P.DepthCompletionSettings(smoothing_alpha=1.0, robust="none", speckle_max_px=0))
+    _, rep_sub = sub.complete(np.ascontiguousarray(stereo[::s, ::s]), np.ascontiguousarray(rel[::s, ::s]))
+    assert rep.n_valid == rep_sub.n_valid == int((stereo[::s, ::s] > 0).sum())
+    assert (rep.a, rep.b, rep.c) == (rep_sub.a, rep_sub.b, rep_sub.c)
+    np.testing.assert_allclose([rep.a, rep.b, rep.c], abc, rtol=1e-3, atol=1e-3)
+    # … applied to every pixel, holes included.
+    full = P.DepthCompletion(FX, B, P.DepthCompletionSettings(smoothing_alpha=1.0, robust="none", speckle_max_px=0))
+    out_full, _ = full.complete(stereo, rel)
+    assert out.shape == stereo.shape and rep.n_completed == out.size
+    np.testing.assert_allclose(out, out_full, rtol=1e-4)
+    assert strided.settings.fit_stride == s
+
+
+def test_fit_stride_scales_the_pixel_thresholds_and_is_validated():
+    rng = np.random.default_rng(6)
+    _, rel = smooth_scene(rng)
+    stereo = stereo_from(rel, (0.0, 30.0, 0.0))
+    stereo[:, :] = 0.0
+    stereo[:10, :10] = 5.0  # a 10 × 10 block: 25 pixels of the stride-2 image
+    dc = P.DepthCompletion(FX, B, P.DepthCompletionSettings(fit_stride=2, min_valid_px=80))
+    _, rep = dc.complete(stereo, rel)  # 25 decimated px ≥ ⌈80 / 4⌉ = 20
+    assert rep.n_valid == 25 and rep.status != "too_few_pixels"
+    _, rep = P.DepthCompletion(FX, B, P.DepthCompletionSettings(fit_stride=2, min_valid_px=120)).complete(stereo, rel)
+    assert rep.status == "too_few_pixels"  # 25 < ⌈120 / 4⌉ = 30
+    for bad in (0, 17):
+        with pytest.raises(ValueError, match="fit_stride"):
+            P.DepthCompletionSettings(fit_stride=bad)

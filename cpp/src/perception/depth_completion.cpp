@@ -62,6 +62,9 @@ void DepthCompletionSettings::validate() const {
   if (robust_iterations < 0 || robust_iterations > 100) {
     throw std::invalid_argument("robust_iterations must be in [0, 100], got " + std::to_string(robust_iterations));
   }
+  if (fit_stride < 1 || fit_stride > 16) {
+    throw std::invalid_argument("fit_stride must be in [1, 16], got " + std::to_string(fit_stride));
+  }
   if (!(smoothing_alpha > 0.0 && smoothing_alpha <= 1.0)) {
     throw std::invalid_argument("smoothing_alpha must be in (0, 1], got " + std::to_string(smoothing_alpha));
   }
@@ -244,9 +247,10 @@ DisparityPolynomial unshift(const DisparityPolynomial& p, double s) {
 }  // namespace
 
 DepthCompletion::DepthCompletion(const DepthCompletionSettings& settings)
-    : settings_(settings), speckle_(settings.speckle) {
-  settings_.validate();
-}
+    : settings_((settings.validate(), settings)),
+      speckle_(settings.speckle),
+      speckle_sub_(SpeckleSettings{settings.speckle.max_px / (settings.fit_stride * settings.fit_stride),
+                                   settings.speckle.max_diff_m}) {}
 
 void DepthCompletion::reset() {
   has_theta_ = false;
@@ -260,20 +264,45 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   }
   const DepthCompletionSettings& S = settings_;
   const double fB = S.fx * S.baseline_m, eps = S.epsilon;
-  const std::ptrdiff_t n = stereo.size();
   FitReport rep;
-  rep.n_speckle = speckle_.apply(stereo, S.min_depth_m, S.max_depth_m);
+  // The fit's working image: the frame itself, or every fit_stride-th pixel of every fit_stride-th row.
+  const int fs = S.fit_stride;
+  ImageView fit_d = stereo, fit_r = rel;
+  if (fs > 1) {
+    const int hs = (stereo.height + fs - 1) / fs, ws = (stereo.width + fs - 1) / fs;
+    const std::size_t ns = static_cast<std::size_t>(hs) * static_cast<std::size_t>(ws);
+    if (sub_d_.size() != ns) {  // first frame (or a new size) only
+      sub_d_.resize(ns);
+      sub_r_.resize(ns);
+    }
+    for (int y = 0; y < hs; ++y) {
+      const float* d_row = stereo.row(y * fs);
+      const float* r_row = rel.row(y * fs);
+      float* d_out = sub_d_.data() + static_cast<std::ptrdiff_t>(y) * ws;
+      float* r_out = sub_r_.data() + static_cast<std::ptrdiff_t>(y) * ws;
+      for (int x = 0; x < ws; ++x) {
+        d_out[x] = d_row[x * fs];
+        r_out[x] = r_row[x * fs];
+      }
+    }
+    fit_d = ImageView{sub_d_.data(), hs, ws};
+    fit_r = ImageView{sub_r_.data(), hs, ws};
+  }
+  SpeckleFilter& speckle = fs > 1 ? speckle_sub_ : speckle_;
+  const std::ptrdiff_t n = fit_d.size();
+  const int min_valid = fs > 1 ? std::max(3, (S.min_valid_px + fs * fs - 1) / (fs * fs)) : S.min_valid_px;
+  rep.n_speckle = speckle.apply(fit_d, S.min_depth_m, S.max_depth_m);
 
   // One masked pass over the image accumulates the normal equations (in double) about the first fit pixel's
   // Δ_rel: the shift keeps them well conditioned when Δ_rel is far from 0.
-  const float* D = stereo.data;
-  const float* R = rel.data;
+  const float* D = fit_d.data;
+  const float* R = fit_r.data;
   std::ptrdiff_t first = 0;
-  while (first < n && !fit_pixel(speckle_, R, first)) ++first;
+  while (first < n && !fit_pixel(speckle, R, first)) ++first;
   const double shift = first < n ? R[first] : 0.0;
   std::ptrdiff_t m = 0;
   float rmin = 0.0f, rmax = 0.0f;
-  Moments mom = accumulate_image(speckle_, R, D, n, shift, fB, eps, m, rmin, rmax), plain;
+  Moments mom = accumulate_image(speckle, R, D, n, shift, fB, eps, m, rmin, rmax), plain;
   rep.n_valid = static_cast<int>(m);
   plain = mom;
   rep.rel_min = m > 0 ? rmin : 0.0;
@@ -281,7 +310,7 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
 
   DisparityPolynomial fit_u;  // in u = r − shift
   bool have_frame_coeffs = false;
-  if (m < S.min_valid_px) {
+  if (m < min_valid) {
     rep.status = FitStatus::TooFewPixels;
   } else {
     bool ok = solve_quadratic(mom, S.singular_rcond, fit_u);
@@ -300,7 +329,7 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
         irls_u_.reserve(cap);  // allocates on the first frame (and if the image grows) only
         irls_y_.reserve(cap);
         for (std::ptrdiff_t i = 0; i < n; i += stride) {
-          if (!fit_pixel(speckle_, R, i)) continue;
+          if (!fit_pixel(speckle, R, i)) continue;
           irls_u_.push_back(static_cast<double>(R[i]) - shift);
           irls_y_.push_back(abs_disparity(D[i], fBf, epsf));
         }
@@ -357,7 +386,7 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
 
   float* o = out.data;
   if (!has_theta_) {
-    std::fill(o, o + n, 0.0f);
+    std::fill(o, o + out.size(), 0.0f);
     return rep;
   }
   rep.applied = theta_;
@@ -369,7 +398,7 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
 
   // D_com = f·B / (Δ_com + ε), clamped to the valid range; Δ_com ≤ 0 or a non-finite Δ_rel → invalid (0).
   const double lo = S.min_depth_m, hi = S.max_depth_m;
-  const std::ptrdiff_t completed = apply_polynomial(R, o, n, theta_, fB, eps, lo, hi);
+  const std::ptrdiff_t completed = apply_polynomial(rel.data, o, out.size(), theta_, fB, eps, lo, hi);
   rep.n_completed = static_cast<int>(completed);
   return rep;
 }

@@ -79,7 +79,7 @@ class DepthCompletionSettings:
     """
     Depth completion settings (fx and baseline_m are set by DepthCompletion).
     """
-    def __init__(self, epsilon: typing.SupportsFloat | typing.SupportsIndex = 1e-06, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 20.0, min_valid_px: typing.SupportsInt | typing.SupportsIndex = 200, speckle_max_px: typing.SupportsInt | typing.SupportsIndex = 40, speckle_max_diff_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, robust: str = 'huber', huber_delta_px: typing.SupportsFloat | typing.SupportsIndex = 1.0, robust_iterations: typing.SupportsInt | typing.SupportsIndex = 3, robust_max_px: typing.SupportsInt | typing.SupportsIndex = 20000, smoothing_alpha: typing.SupportsFloat | typing.SupportsIndex = 0.1, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, baseline_m: typing.SupportsFloat | typing.SupportsIndex = 0.095) -> None:
+    def __init__(self, epsilon: typing.SupportsFloat | typing.SupportsIndex = 1e-06, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 20.0, min_valid_px: typing.SupportsInt | typing.SupportsIndex = 200, speckle_max_px: typing.SupportsInt | typing.SupportsIndex = 40, speckle_max_diff_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, robust: str = 'huber', huber_delta_px: typing.SupportsFloat | typing.SupportsIndex = 1.0, robust_iterations: typing.SupportsInt | typing.SupportsIndex = 3, robust_max_px: typing.SupportsInt | typing.SupportsIndex = 20000, smoothing_alpha: typing.SupportsFloat | typing.SupportsIndex = 0.1, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, baseline_m: typing.SupportsFloat | typing.SupportsIndex = 0.095, fit_stride: typing.SupportsInt | typing.SupportsIndex = 1) -> None:
         ...
     @property
     def baseline_m(self) -> float:
@@ -87,6 +87,11 @@ class DepthCompletionSettings:
     @property
     def epsilon(self) -> float:
         ...
+    @property
+    def fit_stride(self) -> int:
+        """
+        The fit on every fit_stride-th pixel of every fit_stride-th row; applied at full resolution.
+        """
     @property
     def fx(self) -> float:
         ...

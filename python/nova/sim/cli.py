@@ -30,6 +30,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--rgb", action="store_true",
                    help="rendered mode: also draw the RGB image (off by default: the simulated detector and mono-depth "
                         "read the segmentation and true depth, and the RGB pass is ~40%% of the rendering cost)")
+    p.add_argument("--render-scale", type=float, choices=(1.0, 0.5, 0.25), default=1.0,
+                   help="rendered mode: MuJoCo draws at this fraction of 640×480 and the images are upsampled by "
+                        "repetition (default 1: full resolution; 0.5 is ~4× less fill cost but blockier depth)")
     p.add_argument("--camera-hz", type=float, choices=(30.0, 60.0), default=30.0, help="camera rate (Hz)")
     p.add_argument("--control-hz", type=float, default=50.0, help="control rate (Hz)")
     p.add_argument("--latency", type=float, default=0.04, metavar="SECONDS", help="perception latency (s)")
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     rows = []
     for name in names:
         world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config,
-                                                   render_rgb=args.rgb)
+                                                   render_rgb=args.rgb, render_scale=args.render_scale)
         result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
                              progress=not args.no_progress)
         target = out / name if args.all else out

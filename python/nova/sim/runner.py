@@ -106,7 +106,7 @@ def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
 
 
 def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None,
-                       render_rgb: bool = True):
+                       render_rgb: bool = True, render_scale: float = 1.0):
     """(world, config) for a mission. The elevated mission (6 m above the target at d_safe 8 m) puts the target
     37° below the horizon, outside the forward camera's ±29° vertical field of view, so it flies with the camera
     tilted down by :func:`camera_tilt_deg` (18.4°) about the body y axis; the tilt goes into both the world's camera
@@ -116,7 +116,7 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
 
     config = config or NovaConfig()
     world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
-                       render_rgb=render_rgb)
+                       render_rgb=render_rgb, render_scale=render_scale)
     tilt = camera_tilt_deg(world.vertical_offset_m, world.d_safe_m)
     if tilt == 0.0:
         return world, config
@@ -135,7 +135,7 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
                                                  world.vertical_offset_m / 2.0)
     config = NovaConfig.from_dict(data)
     world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
-                       render_rgb=render_rgb)
+                       render_rgb=render_rgb, render_scale=render_scale)
     return world, config
 
 

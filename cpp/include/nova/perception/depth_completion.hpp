@@ -52,6 +52,10 @@ struct DepthCompletionSettings {
   int robust_iterations = 3;    ///< IRLS re-weightings after the plain least-squares fit
   int robust_max_px = 20000;    ///< IRLS runs on the fit pixels among every ⌈n_fit / robust_max_px⌉-th image pixel
   double smoothing_alpha = 0.1; ///< θ ← (1 − α) θ + α θ_frame; 1 = no smoothing
+  /// The fit (speckle filter, normal equations, IRLS) runs on every fit_stride-th pixel of every fit_stride-th row
+  /// (speckle max_px and min_valid_px scaled by 1 / fit_stride²); the completion is applied to every pixel.
+  /// 1 = the full-resolution fit (default).
+  int fit_stride = 1;
   /// Scaled normal equations with λ_min / λ_max below this are singular.
   double singular_rcond = 1e-12;
 
@@ -72,7 +76,7 @@ struct FitReport {
   /// RMS of Δ_abs − applied(Δ_rel) over the valid stereo pixels (px), in closed form from the unweighted normal
   /// equations; 0 when there are none or no coefficients.
   double residual_px = 0.0;
-  int n_valid = 0;               ///< stereo pixels that entered the fit
+  int n_valid = 0;               ///< stereo pixels that entered the fit (of the decimated image when fit_stride > 1)
   int n_speckle = 0;             ///< stereo pixels removed by the speckle filter
   int n_completed = 0;           ///< valid pixels of the completed map
   double rel_min = 0.0, rel_max = 0.0;  ///< observed Δ_rel range of the fit pixels
@@ -99,6 +103,8 @@ class DepthCompletion {
  private:
   DepthCompletionSettings settings_;
   SpeckleFilter speckle_;
+  SpeckleFilter speckle_sub_;            ///< the filter of the fit_stride-decimated image
+  std::vector<float> sub_d_, sub_r_;     ///< the decimated stereo depth and relative disparity (fit_stride > 1)
   bool has_theta_ = false;
   DisparityPolynomial theta_;
   std::vector<double> irls_u_, irls_y_;  ///< the IRLS subsample (capacity kept across frames)
