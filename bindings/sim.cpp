@@ -6,6 +6,7 @@
 #include "nova/sim/labels.hpp"
 #include "nova/sim/mono_disparity.hpp"
 #include "nova/sim/raycast.hpp"
+#include "nova/sim/render_decode.hpp"
 #include "nova/sim/stereo.hpp"
 #include "nova/sim/upsample.hpp"
 #include "nova/sim/vehicle.hpp"
@@ -443,6 +444,64 @@ py::tuple label_boxes_py(const py::object& seg_obj) {
   return py::make_tuple(count, box);
 }
 
+template <typename T>
+py::array_t<T, py::array::c_style> exact_array(const py::object& obj, const char* name, const char* dtype) {
+  if (!py::isinstance<py::array_t<T>>(obj)) throw py::type_error(std::string(name) + " must be a " + dtype + " numpy array");
+  return py::array_t<T, py::array::c_style>::ensure(obj);
+}
+
+py::tuple decode_render_py(const py::object& id_rgb_obj, const py::object& depth_obj, const py::object& segid_obj,
+                           const py::object& label_obj, const py::object& prim_obj, const py::object& low_obj,
+                           const py::object& thin_obj, int geom_objtype, double c_coef, double d_coef,
+                           double far_thr) {
+  auto rgb = exact_array<std::uint8_t>(id_rgb_obj, "id_rgb", "uint8");
+  auto depth = exact_array<float>(depth_obj, "depth_buffer", "float32");
+  auto segid = exact_array<std::int32_t>(segid_obj, "segid_table", "int32");
+  auto label = exact_array<std::int32_t>(label_obj, "geom_label", "int32");
+  auto prim = exact_array<std::int64_t>(prim_obj, "geom_prim", "int64");
+  auto low = exact_array<bool>(low_obj, "low_texture", "bool");
+  auto thin = exact_array<float>(thin_obj, "thin_m", "float32");
+  if (rgb.ndim() != 3 || rgb.shape(2) != 3) throw py::value_error("id_rgb must have shape (H, W, 3), got " + shape_str(rgb));
+  const py::ssize_t h = rgb.shape(0), w = rgb.shape(1);
+  if (depth.ndim() != 2 || depth.shape(0) != h || depth.shape(1) != w) {
+    throw py::value_error("depth_buffer must have shape (" + std::to_string(h) + ", " + std::to_string(w) + "), got " +
+                          shape_str(depth));
+  }
+  if (segid.ndim() != 2 || segid.shape(1) != 2 || segid.shape(0) < 1) {
+    throw py::value_error("segid_table must have shape (K, 2), got " + shape_str(segid));
+  }
+  if (label.ndim() != 1 || prim.ndim() != 1 || label.shape(0) != prim.shape(0) || label.shape(0) < 1) {
+    throw py::value_error("geom_label and geom_prim must both have shape (ngeom + 1,)");
+  }
+  if (low.ndim() != 1 || thin.ndim() != 1 || low.shape(0) != thin.shape(0)) {
+    throw py::value_error("low_texture and thin_m must both have shape (P,)");
+  }
+  if (!std::isfinite(c_coef) || !std::isfinite(d_coef)) throw py::value_error("c_coef and d_coef must be finite");
+  RenderDecodeTables t;
+  t.segid_table = segid.data();
+  t.n_segid = static_cast<long>(segid.shape(0));
+  t.geom_label = label.data();
+  t.geom_prim = prim.data();
+  t.ngeom = static_cast<long>(label.shape(0)) - 1;
+  t.low_texture = reinterpret_cast<const std::uint8_t*>(low.data());
+  t.thin_m = thin.data();
+  t.n_prims = static_cast<long>(low.shape(0));
+  t.geom_objtype = geom_objtype;
+  t.c_coef = c_coef;
+  t.d_coef = d_coef;
+  t.far_thr = static_cast<float>(far_thr);
+  py::array_t<float> z({h, w});
+  py::array_t<std::int32_t> seg({h, w});
+  py::array_t<bool> lo({h, w});
+  py::array_t<float> th({h, w});
+  {
+    py::gil_scoped_release release;
+    decode_render(t, rgb.data(), depth.data(), static_cast<int>(h), static_cast<int>(w), z.mutable_data(),
+                  seg.mutable_data(), reinterpret_cast<std::uint8_t*>(lo.mutable_data()), th.mutable_data());
+  }
+  return py::make_tuple(z, seg, lo, th);
+}
+
 }  // namespace
 
 void bind_sim(py::module_& m) {
@@ -542,4 +601,12 @@ void bind_sim(py::module_& m) {
   m.def("label_boxes", &label_boxes_py, py::arg("seg"),
         "Per-label pixel count (K,) int64 and bounding box (K, 4) int64 [x0, x1, y0, y1] (half-open px, zeros when\n"
         "absent) of an (H, W) int32 segmentation (labels >= 0; any row stride), K = max label + 1, in one pass.");
+  m.def("decode_render", &decode_render_py, py::arg("id_rgb"), py::arg("depth_buffer"), py::arg("segid_table"),
+        py::arg("geom_label"), py::arg("geom_prim"), py::arg("low_texture"), py::arg("thin_m"),
+        py::arg("geom_objtype"), py::arg("c_coef"), py::arg("d_coef"), py::arg("far_thr"),
+        "Decode one MuJoCo segmentation-flag render read with mjr_readPixels (id colours (H, W, 3) uint8, depth\n"
+        "buffer (H, W) float32, bottom row first) into (z (H, W) float32 m, +inf = nothing or far; seg int32 labels;\n"
+        "low_texture bool; thin_m float32), top row first: depth = d / (buffer + c) in double, seg id = r + 256 g +\n"
+        "65536 b -> (objid, objtype) by segid_table (K, 2), model geom -> geom_label / geom_prim (ngeom + 1,), obstacle\n"
+        "-> low_texture / thin_m (P,). Same bits as mujoco.Renderer's depth and segmentation passes + numpy.");
 }

@@ -155,3 +155,49 @@ def test_label_boxes_reject_bad_input():
         _native.label_boxes(np.zeros((2, 2), np.float32))
     with pytest.raises(ValueError, match="2-D"):
         _native.label_boxes(np.zeros(4, np.int32))
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_native_render_decode_gives_the_mujoco_renderer_bits(scale):
+    from nova.sim.world import make_world
+    from nova.sim.world.render import egl_available
+
+    ok, why = egl_available()
+    if not ok:
+        pytest.skip(why)
+    # building-transition: decoys (labels 2, 3), low-texture walls; one render pass instead of two, same images.
+    a = make_world("building-transition", 0, render=True, render_rgb=False, render_scale=scale)
+    b = make_world("building-transition", 0, render=True, render_rgb=False, render_scale=scale)
+    assert a._renderer.native_decode
+    b._renderer.native_decode = False
+    labels = set()
+    for k in range(3):
+        t = 2.0 + 4.0 * k
+        st = a.target_state(t)
+        p = np.asarray(st.p_W, float) - 7.0 * np.array([np.cos(st.yaw), np.sin(st.yaw), 0.0])
+        p[2] = 1.5
+        q = np.array([np.cos(st.yaw / 2), 0.0, 0.0, np.sin(st.yaw / 2)])
+        fa, fb = a.observe(t, p, q), b.observe(t, p, q)
+        for x, y in ((fa.depth_m, fb.depth_m), (fa.sim_truth.depth_m, fb.sim_truth.depth_m)):
+            assert x.dtype == y.dtype == np.float32 and np.array_equal(x.view(np.uint32), y.view(np.uint32))
+        assert fa.sim_truth.seg.dtype == np.int32 and np.array_equal(fa.sim_truth.seg, fb.sim_truth.seg)
+        labels |= set(np.unique(fa.sim_truth.seg).tolist())
+        assert np.isinf(fa.sim_truth.depth_m).any() and np.isfinite(fa.sim_truth.depth_m).any()
+    assert 1 in labels
+
+
+def test_render_decode_rejects_bad_input():
+    rgb = np.zeros((2, 3, 3), np.uint8)
+    depth = np.zeros((2, 3), np.float32)
+    table = np.full((1, 2), -1, np.int32)
+    lab, prim = np.zeros(2, np.int32), np.full(2, -1, np.int64)
+    low, thin = np.zeros(0, bool), np.zeros(0, np.float32)
+    z, seg, lo, th = _native.decode_render(rgb, depth, table, lab, prim, low, thin, 5, -0.5, 0.1, 396.0)
+    assert np.all(np.isinf(z)) and not seg.any() and not lo.any() and not th.any()  # nothing hit
+    rgb[0, 0] = (7, 0, 0)
+    with pytest.raises(IndexError, match="segmentation id 7"):
+        _native.decode_render(rgb, depth, table, lab, prim, low, thin, 5, -0.5, 0.1, 396.0)
+    with pytest.raises(TypeError, match="depth_buffer"):
+        _native.decode_render(rgb, depth.astype(np.float64), table, lab, prim, low, thin, 5, -0.5, 0.1, 396.0)
+    with pytest.raises(ValueError, match="depth_buffer must have shape"):
+        _native.decode_render(rgb, depth[:1], table, lab, prim, low, thin, 5, -0.5, 0.1, 396.0)

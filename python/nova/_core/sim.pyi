@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Scene', 'VehicleKernel', 'compose_relative_disparity', 'disparity_runs', 'label_boxes', 'stereo_apply', 'upsample_into']
+__all__: list[str] = ['Scene', 'VehicleKernel', 'compose_relative_disparity', 'decode_render', 'disparity_runs', 'label_boxes', 'stereo_apply', 'upsample_into']
 class Scene:
     """
     Vertical cylinders (kind 0: radius half[0], half-height half[2]) and yaw-rotated boxes (kind 1)
@@ -62,6 +62,14 @@ def compose_relative_disparity(p_runs: typing.Any, run_start: typing.Any, gain: 
     SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,
     (H, W)) with p = p_runs[j] on run j's pixels (run_start from disparity_runs). The kernel of
     nova.depth.SimulatedRelativeDisparity, bit-identical to its numpy reference.
+    """
+def decode_render(id_rgb: typing.Any, depth_buffer: typing.Any, segid_table: typing.Any, geom_label: typing.Any, geom_prim: typing.Any, low_texture: typing.Any, thin_m: typing.Any, geom_objtype: typing.SupportsInt | typing.SupportsIndex, c_coef: typing.SupportsFloat | typing.SupportsIndex, d_coef: typing.SupportsFloat | typing.SupportsIndex, far_thr: typing.SupportsFloat | typing.SupportsIndex) -> tuple:
+    """
+    Decode one MuJoCo segmentation-flag render read with mjr_readPixels (id colours (H, W, 3) uint8, depth
+    buffer (H, W) float32, bottom row first) into (z (H, W) float32 m, +inf = nothing or far; seg int32 labels;
+    low_texture bool; thin_m float32), top row first: depth = d / (buffer + c) in double, seg id = r + 256 g +
+    65536 b -> (objid, objtype) by segid_table (K, 2), model geom -> geom_label / geom_prim (ngeom + 1,), obstacle
+    -> low_texture / thin_m (P,). Same bits as mujoco.Renderer's depth and segmentation passes + numpy.
     """
 def disparity_runs(depth_m: typing.Any, d_out: typing.Any = None, start_out: typing.Any = None) -> tuple:
     """

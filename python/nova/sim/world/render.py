@@ -159,6 +159,21 @@ class PoolRenderer:
                 self.geom_label[gid(f"decoy{k}_{i}")] = k + 2
         self.geom_prim = np.full(m.ngeom + 1, -1, np.int64)
         self.renderer = mujoco.Renderer(m, H, W)
+        r = self.renderer
+        # The native decode reads the renderer's scene, context and rectangle (private in mujoco 3.x/4.x); without
+        # them, or for an orthographic camera, the renderer's own depth and segmentation passes are used.
+        self.native_decode = all(hasattr(r, a) for a in ("_scene", "_rect", "_mjr_context", "_gl_context"))
+        self._id_buf = np.empty((H, W, 3), np.uint8)
+        self._depth_buf = np.empty((H, W), np.float32)
+        # Reverse-Z coefficients in float32, as mujoco.Renderer computes them: depth = d / (buffer + c).
+        extent = m.stat.extent
+        zfar, znear = np.float32(m.vis.map.zfar * extent), np.float32(m.vis.map.znear * extent)
+        c_coef = -(zfar + znear) / (zfar - znear)
+        d_coef = -(np.float32(2) * zfar * znear) / (zfar - znear)
+        self._c_coef = float(np.float32(-0.5) * c_coef - np.float32(0.5))
+        self._d_coef = float(np.float32(-0.5) * d_coef)
+        self._low_texture = np.ascontiguousarray(world.obstacles.low_texture, dtype=bool)
+        self._thin_m32 = np.ascontiguousarray(world.obstacles.thin_m, dtype=np.float32)
         self.scene_option = mujoco.MjvOption()
         self.scene_option.geomgroup[:] = 1
         self.scene_option.geomgroup[HIDDEN_GROUP] = 0
@@ -220,6 +235,14 @@ class PoolRenderer:
         t0 = time.perf_counter()
         r.update_scene(d, camera="cam", scene_option=self.scene_option)
         rgb = r.render().copy() if self.draw_rgb else None
+        if self.native_decode and not r._scene.camera[0].orthographic:
+            z, seg, low, thin = self._depth_and_labels()
+            w._stats["gl_ms"].append(1e3 * (time.perf_counter() - t0))
+            if self.factor > 1:
+                z, seg, low, thin = (self._up(a) for a in (z, seg, low, thin))
+                rgb = self._up(rgb) if rgb is not None else None
+            meas = w.stereo.apply(z, low, thin)
+            return CameraFrame(t, rgb, meas, SimTruth(z, seg, illum))
         r.enable_depth_rendering()
         depth = r.render().copy()
         r.disable_depth_rendering()
@@ -243,6 +266,35 @@ class PoolRenderer:
             rgb = self._up(rgb) if rgb is not None else None
         meas = w.stereo.apply(z, low, thin)
         return CameraFrame(t, rgb, meas, SimTruth(z, seg.astype(np.int32), illum))
+
+    def _depth_and_labels(self):
+        """One segmentation-flag render read as depth + id colours together (mujoco.Renderer renders the scene
+        twice for its depth and segmentation passes, with the same flags), decoded natively: the same bits as the
+        numpy path below (``native_decode = False``)."""
+        from nova._core import sim as _native
+
+        mj, r = self.mj, self.renderer
+        scn = r._scene
+        flags = scn.flags.copy()
+        try:
+            scn.flags[mj.mjtRndFlag.mjRND_SEGMENT] = True
+            scn.flags[mj.mjtRndFlag.mjRND_IDCOLOR] = True
+            if r._gl_context:
+                r._gl_context.make_current()
+            mj.mjr_render(r._rect, scn, r._mjr_context)
+            mj.mjr_readPixels(self._id_buf, self._depth_buf, r._rect, r._mjr_context)
+        finally:
+            np.copyto(scn.flags, flags)
+        # Seg id → (objid, objtype), exactly as mujoco.Renderer builds it.
+        ngeoms = scn.ngeom
+        table = np.full((ngeoms + 1, 2), -1, dtype=np.int32)
+        vis = [g for g in scn.geoms[:ngeoms] if g.segid != -1]
+        ids = np.array([g.segid + 1 for g in vis], np.int32)
+        table[ids, 0] = np.array([g.objid for g in vis], np.int32)
+        table[ids, 1] = np.array([g.objtype for g in vis], np.int32)
+        return _native.decode_render(self._id_buf, self._depth_buf, table, self.geom_label, self.geom_prim,
+                                     self._low_texture, self._thin_m32, int(mj.mjtObj.mjOBJ_GEOM), self._c_coef,
+                                     self._d_coef, float(np.float32(0.99 * Z_FAR)))
 
     def _up(self, a: np.ndarray) -> np.ndarray:
         f = self.factor
