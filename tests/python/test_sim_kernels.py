@@ -149,7 +149,7 @@ def test_label_boxes_match_numpy(h, w, kmax, seed):
 
 
 def test_label_boxes_reject_bad_input():
-    with pytest.raises(ValueError, match="negative"):
+    with pytest.raises(ValueError, match="-1 is negative"):
         _native.label_boxes(np.array([[0, -1]], np.int32))
     with pytest.raises(TypeError, match="int32"):
         _native.label_boxes(np.zeros((2, 2), np.float32))

@@ -8,17 +8,15 @@ namespace nova {
 namespace sim {
 
 void label_boxes(const std::int32_t* seg, long h, long w, long row_stride, LabelBoxes& out) {
-  std::int32_t kmax = 0;
+  std::int32_t kmax = 0, kmin = 0;
   for (long r = 0; r < h; ++r) {
     const std::int32_t* row = seg + r * row_stride;
-    for (long c = 0; c < w; ++c) {
-      if (row[c] < 0) {
-        throw std::invalid_argument("segmentation label " + std::to_string(row[c]) + " at (" + std::to_string(r) +
-                                    ", " + std::to_string(c) + ") is negative");
-      }
+    for (long c = 0; c < w; ++c) {  // branch-free: vectorises
       kmax = std::max(kmax, row[c]);
+      kmin = std::min(kmin, row[c]);
     }
   }
+  if (kmin < 0) throw std::invalid_argument("segmentation label " + std::to_string(kmin) + " is negative");
   const std::size_t K = static_cast<std::size_t>(kmax) + 1;
   out.count.assign(K, 0);
   out.box.assign(4 * K, 0);
