@@ -81,7 +81,7 @@ class SimulatedDetector:
         sx, sy = cw / iw, ch / ih
         cols = np.minimum((x0 + (np.arange(iw) + 0.5) * sx).astype(np.int64), x0 + cw - 1)
         rows = np.minimum((y0 + (np.arange(ih) + 0.5) * sy).astype(np.int64), y0 + ch - 1)
-        view = truth.seg[rows[:, None], cols[None, :]]
+        view = np.take(np.take(truth.seg, rows, axis=0), cols, axis=1)  # = seg[rows[:, None], cols[None, :]]
         # Labels present, ascending, with their pixel counts and input-px bounds (one native pass over the view).
         counts, bounds = _label_boxes(view)
         out: List[Detection] = []
