@@ -154,18 +154,15 @@ Moments accumulate_image(const SpeckleFilter& sf, const float* R, const float* D
   }
   std::ptrdiff_t i = 0;
   for (; i + kLanes <= n; i += kLanes) {
-    double w[kLanes], u[kLanes], y[kLanes];
-    bool oks[kLanes];
-    bool any = false;
-    for (int j = 0; j < kLanes; ++j) {
-      oks[j] = fit_pixel(sf, R, i + j);
-      any = any || oks[j];
-    }
     // A block without fit pixels would add +0 to every sum (never −0: the sums start at +0), so skipping it
-    // keeps the bits; invalid stereo comes in long runs (sky, beyond range, the fast mode's 8-px blocks).
-    if (!any) continue;
+    // keeps the bits; invalid stereo comes in long runs (sky, beyond range, the fast mode's 8-px blocks). The
+    // short-circuit test costs one look-up on a valid pixel.
+    if (!fit_pixel(sf, R, i) && !fit_pixel(sf, R, i + 1) && !fit_pixel(sf, R, i + 2) && !fit_pixel(sf, R, i + 3)) {
+      continue;
+    }
+    double w[kLanes], u[kLanes], y[kLanes];
     for (int j = 0; j < kLanes; ++j) {
-      const bool ok = oks[j];
+      const bool ok = fit_pixel(sf, R, i + j);
       const float r = ok ? R[i + j] : 0.0f;
       w[j] = ok ? 1.0 : 0.0;
       u[j] = ok ? static_cast<double>(r) - shift : 0.0;
