@@ -28,8 +28,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", default="sim_out", metavar="DIR", help="output folder (default: sim_out)")
     p.add_argument("--fast", action="store_true", help="no rendering: geometry-only depth and segmentation")
     p.add_argument("--rgb", action="store_true",
-                   help="rendered mode: also draw the RGB image (off by default: the simulated detector and mono-depth "
-                        "read the segmentation and true depth, and the RGB pass is ~40%% of the rendering cost)")
+                   help="rendered mode: also draw the RGB image (on with --video; off otherwise: the simulated detector and "
+                        "mono-depth read the segmentation and true depth, and the RGB pass is ~40%% of the rendering cost)")
     p.add_argument("--render-scale", type=float, choices=(1.0, 0.5, 0.25), default=1.0,
                    help="rendered mode: MuJoCo draws at this fraction of 640×480 and the images are upsampled by "
                         "repetition (default 1: full resolution; 0.5 is ~4× less fill cost but blockier depth)")
@@ -40,6 +40,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--video", action="store_true",
+                   help="also write DIR/onboard.gif: the onboard view with the zoom crop and boxes (every 3rd frame)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -70,12 +72,21 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rows = []
     for name in names:
+        # RGB only where something reads it: the simulated sensors read the segmentation and depth.
         world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config,
-                                                   render_rgb=args.rgb, render_scale=args.render_scale)
-        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
-                             progress=not args.no_progress)
+                                                   render_rgb=args.rgb or args.video,
+                                                   render_scale=args.render_scale)
         target = out / name if args.all else out
+        video = None
+        if args.video:
+            from nova.sim.video import OnboardVideo
+
+            video = OnboardVideo(target / "onboard.gif")
+        result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
+                             progress=not args.no_progress, frame_callback=None if video is None else video.add)
         result.write(target, plots=not args.no_plots)
+        if video is not None:
+            video.save()
         rows.append((name + (" (fast)" if args.fast else ""), result.metrics))
         if not args.all:
             print(json.dumps(result.metrics, indent=2))
