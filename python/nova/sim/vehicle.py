@@ -257,8 +257,7 @@ class Plant:
         """The native plant + rate loop for this plant and `inner` (None: use the Python reference)."""
         if not self.native:
             return None
-        key = id(inner)
-        if self._kernel is not None and self._kernel[0] == key:
+        if self._kernel is not None and self._kernel[0] is inner:
             return self._kernel[1]
         if tuple(float(j) for j in inner.vehicle.inertia) != self._J:
             return None  # the kernel shares one inertia between the plant and the rate loop
@@ -274,7 +273,7 @@ class Plant:
             gust_tau_s=cfg.gust_tau_s, ground_z=self.ground_z, u_min=veh.u_min, u_max=veh.u_max,
             rate_kp=list(inner._kp), rate_ki=list(inner._ki), rate_max=list(inner._rmax),
             integrator_limit=ic.integrator_limit)
-        self._kernel = (key, kernel)
+        self._kernel = (inner, kernel)
         return kernel
 
     def advance(self, n: int, dt: float, inner: "InnerLoop", thrust_N: float, body_rates: Sequence[float],
