@@ -29,7 +29,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true", help="no rendering: geometry-only depth and segmentation")
     p.add_argument("--rgb", action="store_true",
                    help="rendered mode: also draw the RGB image (on with --video; off otherwise: the simulated detector and "
-                        "mono-depth read the segmentation and true depth, and the RGB pass is ~40%% of the rendering cost)")
+                        "mono-depth read the segmentation and true depth, and the RGB pass is over half of the rendering cost)")
     p.add_argument("--render-scale", type=float, choices=(1.0, 0.5, 0.25), default=1.0,
                    help="rendered mode: MuJoCo draws at this fraction of 640×480 and the images are upsampled by "
                         "repetition (default 1: full resolution; 0.5 is ~4× less fill cost but blockier depth)")
