@@ -3,9 +3,13 @@
 #include <vector>
 
 #include "common.hpp"
+#include "nova/sim/labels.hpp"
+#include "nova/sim/mono_disparity.hpp"
 #include "nova/sim/raycast.hpp"
+#include "nova/sim/render_decode.hpp"
 #include "nova/sim/stereo.hpp"
 #include "nova/sim/upsample.hpp"
+#include "nova/sim/vehicle.hpp"
 
 namespace py = pybind11;
 using namespace nova;
@@ -265,6 +269,239 @@ void upsample_into(const py::object& src_obj, const py::object& dst_obj, int str
                        py::str(src.dtype()).cast<std::string>());
 }
 
+py::tuple disparity_runs_py(const py::object& z_obj, const py::object& d_out, const py::object& start_out) {
+  ArrayF32 z = image_f32(z_obj, "depth_m", -1, -1);
+  const py::ssize_t n = z.size();
+  if (n >= (py::ssize_t{1} << 31)) throw py::value_error("depth_m has too many pixels (>= 2^31)");
+  // Scratch of n entries (the caller's, reused across frames, or new); the first `runs` are returned as views.
+  py::array_t<float> d;
+  py::array_t<std::int32_t> starts;
+  if (d_out.is_none() != start_out.is_none()) throw py::value_error("give both d_out and start_out, or neither");
+  if (d_out.is_none()) {
+    d = py::array_t<float>(n);
+    starts = py::array_t<std::int32_t>(n);
+  } else {
+    if (!py::isinstance<py::array_t<float>>(d_out) || !py::isinstance<py::array_t<std::int32_t>>(start_out)) {
+      throw py::type_error("d_out must be a float32 and start_out an int32 numpy array");
+    }
+    d = py::reinterpret_borrow<py::array_t<float>>(d_out);
+    starts = py::reinterpret_borrow<py::array_t<std::int32_t>>(start_out);
+    if (d.ndim() != 1 || starts.ndim() != 1 || d.shape(0) < n || starts.shape(0) < n ||
+        d.strides(0) != sizeof(float) || starts.strides(0) != sizeof(std::int32_t) || !d.writeable() ||
+        !starts.writeable()) {
+      throw py::value_error("d_out and start_out must be writeable contiguous 1-D arrays of >= " + std::to_string(n) +
+                            " entries");
+    }
+  }
+  long runs;
+  float* dp = d.mutable_data();
+  std::int32_t* sp = starts.mutable_data();
+  {
+    py::gil_scoped_release release;
+    runs = disparity_runs(z.data(), static_cast<long>(n), dp, sp);
+  }
+  py::slice head(0, runs, 1);
+  return py::make_tuple(d[head], starts[head]);
+}
+
+py::array_t<float> compose_relative_disparity_py(const py::object& p_obj, const py::object& starts_obj,
+                                                 const py::object& gain_obj, const py::object& noise_obj,
+                                                 double scale, double noise_gain, double offset) {
+  ArrayF32 gain = image_f32(gain_obj, "gain", -1, -1);
+  const py::ssize_t h = gain.shape(0), w = gain.shape(1);
+  ArrayF32 noise = image_f32(noise_obj, "noise", h, w);
+  auto p = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(p_obj);
+  if (!p || p.ndim() != 1) throw py::value_error("p_runs must be a 1-D float32 array");
+  ArrayI64 st64 = as_i64(starts_obj, "run_start");
+  if (st64.ndim() != 1 || st64.shape(0) != p.shape(0)) {
+    throw py::value_error("run_start must have shape (" + std::to_string(p.shape(0)) + ",), got " + shape_str(st64));
+  }
+  const py::ssize_t runs = p.shape(0), n = h * w;
+  std::vector<std::int32_t> starts(static_cast<std::size_t>(runs));
+  for (py::ssize_t j = 0; j < runs; ++j) {
+    const std::int64_t v = st64.data()[j];
+    if ((j == 0 && v != 0) || (j > 0 && v <= st64.data()[j - 1]) || v >= n) {
+      throw py::value_error("run_start must start at 0 and increase strictly below " + std::to_string(n));
+    }
+    starts[static_cast<std::size_t>(j)] = static_cast<std::int32_t>(v);
+  }
+  if (runs == 0 && n > 0) throw py::value_error("run_start is empty for a non-empty image");
+  py::array_t<float> out({h, w});
+  {
+    py::gil_scoped_release release;
+    compose_relative_disparity(p.data(), starts.data(), static_cast<long>(runs), static_cast<long>(n), gain.data(),
+                               noise.data(), static_cast<float>(scale), static_cast<float>(noise_gain),
+                               static_cast<float>(offset), out.mutable_data());
+  }
+  return out;
+}
+
+template <int R, int C>
+void fill_matrix(const py::object& obj, const char* name, double (&out)[R][C]) {
+  ArrayF64 a = as_f64(obj, name);
+  if (a.ndim() != 2 || a.shape(0) != R || a.shape(1) != C) {
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(R) + ", " + std::to_string(C) +
+                          "), got " + shape_str(a));
+  }
+  for (int r = 0; r < R; ++r)
+    for (int c = 0; c < C; ++c) out[r][c] = a.data()[r * C + c];
+}
+
+void fill3(const py::object& obj, const char* name, double (&out)[3]) {
+  const Eigen::Vector3d v = vec<3>(obj, name);
+  for (int i = 0; i < 3; ++i) out[i] = v[i];
+}
+
+VehicleParams make_vehicle_params(double mass_kg, const py::object& inertia, const py::object& mixer,
+                                  const py::object& mixer_inverse, const py::object& rotor_drag,
+                                  const py::object& wind_mean, double motor_tau_s, double gust_std, double gust_tau_s,
+                                  double ground_z, double u_min, double u_max, const py::object& rate_kp,
+                                  const py::object& rate_ki, const py::object& rate_max, double integrator_limit) {
+  VehicleParams p;
+  auto finite = [](double v, const char* name) {
+    if (!std::isfinite(v)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(v));
+  };
+  finite(mass_kg, "mass_kg");
+  finite(motor_tau_s, "motor_tau_s");
+  finite(gust_std, "gust_std");
+  finite(ground_z, "ground_z");
+  finite(integrator_limit, "integrator_limit");
+  if (!(mass_kg > 0)) throw py::value_error("mass_kg must be > 0, got " + std::to_string(mass_kg));
+  if (gust_std < 0) throw py::value_error("gust_std must be >= 0, got " + std::to_string(gust_std));
+  if (!(gust_tau_s > 0) || !std::isfinite(gust_tau_s)) throw py::value_error("gust_tau_s must be finite and > 0");
+  if (!(u_min >= 0 && u_max > u_min && std::isfinite(u_max))) {
+    throw py::value_error("need 0 <= u_min < u_max (finite), got " + std::to_string(u_min) + ", " + std::to_string(u_max));
+  }
+  p.mass_kg = mass_kg;
+  fill3(inertia, "inertia", p.J);
+  if (!(p.J[0] > 0 && p.J[1] > 0 && p.J[2] > 0)) throw py::value_error("inertia must be > 0 on every axis");
+  fill_matrix<4, 4>(mixer, "mixer", p.A);
+  fill_matrix<4, 4>(mixer_inverse, "mixer_inverse", p.A_inv);
+  fill3(rotor_drag, "rotor_drag", p.drag);
+  fill3(wind_mean, "wind_mean", p.wind_mean);
+  p.motor_tau_s = motor_tau_s;
+  p.gust_std = gust_std;
+  p.gust_tau_s = gust_tau_s;
+  p.ground_z = ground_z;
+  p.u_min = u_min;
+  p.u_max = u_max;
+  fill3(rate_kp, "rate_kp", p.kp);
+  fill3(rate_ki, "rate_ki", p.ki);
+  fill3(rate_max, "rate_max", p.rate_max);
+  p.integrator_limit = integrator_limit;
+  return p;
+}
+
+void vehicle_advance(const VehicleParams& p, const py::object& state, int n, double dt, double thrust_N,
+                     const py::object& body_rates, bool armed, const py::object& noise) {
+  if (!py::isinstance<py::array_t<double>>(state)) throw py::type_error("state must be a float64 numpy array");
+  auto x = py::reinterpret_borrow<py::array_t<double>>(state);
+  if (x.ndim() != 1 || x.shape(0) != VehicleState::kSize || x.strides(0) != sizeof(double)) {
+    throw py::value_error("state must be a contiguous float64 array of shape (" + std::to_string(VehicleState::kSize) +
+                          ",), got " + shape_str(x));
+  }
+  if (!x.writeable()) throw py::value_error("state is read-only");
+  if (n < 0) throw py::value_error("n must be >= 0, got " + std::to_string(n));
+  if (!(dt > 0) || !std::isfinite(dt)) throw py::value_error("dt must be finite and > 0, got " + std::to_string(dt));
+  if (!std::isfinite(thrust_N)) throw py::value_error("thrust_N must be finite, got " + std::to_string(thrust_N));
+  const Eigen::Vector3d r = vec<3>(body_rates, "body_rates");
+  const double rates[3] = {r[0], r[1], r[2]};
+  ArrayF64 nz;
+  const double* noise_ptr = nullptr;
+  if (p.gust_std > 0 && n > 0) {
+    if (noise.is_none()) throw py::value_error("noise (n, 3) is required when gust_std > 0");
+    nz = as_f64(noise, "noise");
+    if (nz.ndim() != 2 || nz.shape(0) < n || nz.shape(1) != 3) {
+      throw py::value_error("noise must have shape (>= " + std::to_string(n) + ", 3), got " + shape_str(nz));
+    }
+    noise_ptr = nz.data();
+  }
+  double* xp = x.mutable_data();
+  py::gil_scoped_release release;
+  advance_vehicle(p, xp, n, dt, thrust_N, rates, armed, noise_ptr);
+}
+
+py::tuple label_boxes_py(const py::object& seg_obj) {
+  if (!py::isinstance<py::array>(seg_obj)) throw py::type_error("seg must be a numpy int32 array");
+  py::array raw = py::reinterpret_borrow<py::array>(seg_obj);
+  if (!py::isinstance<py::array_t<std::int32_t>>(raw)) {
+    throw py::type_error("seg must hold int32 labels, got dtype " + py::str(raw.dtype()).cast<std::string>());
+  }
+  if (raw.ndim() != 2) throw py::value_error("seg must be 2-D (H, W), got " + shape_str(raw));
+  py::array_t<std::int32_t> a = py::reinterpret_borrow<py::array_t<std::int32_t>>(raw);
+  const py::ssize_t es = static_cast<py::ssize_t>(sizeof(std::int32_t));
+  if (a.strides(1) != es || a.strides(0) % es) a = py::array_t<std::int32_t, py::array::c_style>::ensure(raw);
+  LabelBoxes lb;
+  {
+    py::gil_scoped_release release;
+    label_boxes(a.data(), a.shape(0), a.shape(1), a.strides(0) / es, lb);
+  }
+  const py::ssize_t K = static_cast<py::ssize_t>(lb.count.size());
+  py::array_t<std::int64_t> count(K);
+  py::array_t<std::int64_t> box({K, py::ssize_t{4}});
+  std::copy(lb.count.begin(), lb.count.end(), count.mutable_data());
+  std::copy(lb.box.begin(), lb.box.end(), box.mutable_data());
+  return py::make_tuple(count, box);
+}
+
+template <typename T>
+py::array_t<T, py::array::c_style> exact_array(const py::object& obj, const char* name, const char* dtype) {
+  if (!py::isinstance<py::array_t<T>>(obj)) throw py::type_error(std::string(name) + " must be a " + dtype + " numpy array");
+  return py::array_t<T, py::array::c_style>::ensure(obj);
+}
+
+py::tuple decode_render_py(const py::object& id_rgb_obj, const py::object& depth_obj, const py::object& segid_obj,
+                           const py::object& label_obj, const py::object& prim_obj, const py::object& low_obj,
+                           const py::object& thin_obj, int geom_objtype, double c_coef, double d_coef,
+                           double far_thr) {
+  auto rgb = exact_array<std::uint8_t>(id_rgb_obj, "id_rgb", "uint8");
+  auto depth = exact_array<float>(depth_obj, "depth_buffer", "float32");
+  auto segid = exact_array<std::int32_t>(segid_obj, "segid_table", "int32");
+  auto label = exact_array<std::int32_t>(label_obj, "geom_label", "int32");
+  auto prim = exact_array<std::int64_t>(prim_obj, "geom_prim", "int64");
+  auto low = exact_array<bool>(low_obj, "low_texture", "bool");
+  auto thin = exact_array<float>(thin_obj, "thin_m", "float32");
+  if (rgb.ndim() != 3 || rgb.shape(2) != 3) throw py::value_error("id_rgb must have shape (H, W, 3), got " + shape_str(rgb));
+  const py::ssize_t h = rgb.shape(0), w = rgb.shape(1);
+  if (depth.ndim() != 2 || depth.shape(0) != h || depth.shape(1) != w) {
+    throw py::value_error("depth_buffer must have shape (" + std::to_string(h) + ", " + std::to_string(w) + "), got " +
+                          shape_str(depth));
+  }
+  if (segid.ndim() != 2 || segid.shape(1) != 2 || segid.shape(0) < 1) {
+    throw py::value_error("segid_table must have shape (K, 2), got " + shape_str(segid));
+  }
+  if (label.ndim() != 1 || prim.ndim() != 1 || label.shape(0) != prim.shape(0) || label.shape(0) < 1) {
+    throw py::value_error("geom_label and geom_prim must both have shape (ngeom + 1,)");
+  }
+  if (low.ndim() != 1 || thin.ndim() != 1 || low.shape(0) != thin.shape(0)) {
+    throw py::value_error("low_texture and thin_m must both have shape (P,)");
+  }
+  if (!std::isfinite(c_coef) || !std::isfinite(d_coef)) throw py::value_error("c_coef and d_coef must be finite");
+  RenderDecodeTables t;
+  t.segid_table = segid.data();
+  t.n_segid = static_cast<long>(segid.shape(0));
+  t.geom_label = label.data();
+  t.geom_prim = prim.data();
+  t.ngeom = static_cast<long>(label.shape(0)) - 1;
+  t.low_texture = reinterpret_cast<const std::uint8_t*>(low.data());
+  t.thin_m = thin.data();
+  t.n_prims = static_cast<long>(low.shape(0));
+  t.geom_objtype = geom_objtype;
+  t.c_coef = c_coef;
+  t.d_coef = d_coef;
+  t.far_thr = static_cast<float>(far_thr);
+  py::array_t<float> z({h, w});
+  py::array_t<std::int32_t> seg({h, w});
+  py::array_t<bool> lo({h, w});
+  py::array_t<float> th({h, w});
+  {
+    py::gil_scoped_release release;
+    decode_render(t, rgb.data(), depth.data(), static_cast<int>(h), static_cast<int>(w), z.mutable_data(),
+                  seg.mutable_data(), reinterpret_cast<std::uint8_t*>(lo.mutable_data()), th.mutable_data());
+  }
+  return py::make_tuple(z, seg, lo, th);
+}
+
 }  // namespace
 
 void bind_sim(py::module_& m) {
@@ -334,4 +571,42 @@ void bind_sim(py::module_& m) {
         "blob < min(hole_base + hole_per_m z, hole_max), thin_m (m) narrower than thin_min_px on the image,\n"
         "outside [z_min, z_max], and in the occlusion shadow (d_{j+k} - d_j >= k stride + 1, k <= shadow_max_px /\n"
         "stride). normal, blob: (h, w) pre-drawn fields. The kernel of nova.sim.world.stereo.StereoModel.apply.");
+  m.def("disparity_runs", &disparity_runs_py, py::arg("depth_m"), py::arg("d_out") = py::none(),
+        py::arg("start_out") = py::none(),
+        "SIMULATED mono-depth pass 1: d = 1 / max(z, 1e-3) (float32) where depth_m (H, W) is finite and > 0, else 0,\n"
+        "run-length compacted in row-major order. Returns (d_runs (K,) float32, run_start (K,) int32 first pixel),\n"
+        "views into d_out / start_out (scratch of >= H*W entries, reused across frames) when given.");
+  m.def("compose_relative_disparity", &compose_relative_disparity_py, py::arg("p_runs"), py::arg("run_start"),
+        py::arg("gain"), py::arg("noise"), py::arg("scale"), py::arg("noise_gain"), py::arg("offset"),
+        "SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,\n"
+        "(H, W)) with p = p_runs[j] on run j's pixels (run_start from disparity_runs). The kernel of\n"
+        "nova.depth.SimulatedRelativeDisparity, bit-identical to its numpy reference.");
+  py::class_<VehicleParams>(m, "VehicleKernel",
+                            "The simulated vehicle's plant + PX4-like rate loop in C++ (the kernel of\n"
+                            "nova.sim.vehicle.Plant.advance; Plant.step and InnerLoop.motor_commands are the reference,\n"
+                            "bit-identical).")
+      .def(py::init(&make_vehicle_params), py::arg("mass_kg"), py::arg("inertia"), py::arg("mixer"),
+           py::arg("mixer_inverse"), py::arg("rotor_drag"), py::arg("wind_mean"), py::arg("motor_tau_s"),
+           py::arg("gust_std"), py::arg("gust_tau_s"), py::arg("ground_z"), py::arg("u_min"), py::arg("u_max"),
+           py::arg("rate_kp"), py::arg("rate_ki"), py::arg("rate_max"), py::arg("integrator_limit"),
+           "True mass (kg), diagonal inertia (3,) kg m^2, mixer A (4, 4) and the rate loop's nominal inverse (4, 4),\n"
+           "rotor drag (3,) 1/s, mean wind (3,) m/s in W, motor lag (s), OU gust std (m/s) and time constant (s),\n"
+           "ground height (m), motor range, rate-loop gains (3,), rate limits (3,) rad/s, integrator clamp (rad).")
+      .def_property_readonly_static("state_size", [](const py::object&) { return VehicleState::kSize; })
+      .def("advance", &vehicle_advance, py::arg("state"), py::arg("n"), py::arg("dt"), py::arg("thrust_N"),
+           py::arg("body_rates"), py::arg("armed"), py::arg("noise") = py::none(),
+           "Advance state (27,) float64 in place by n ticks of dt (s) with the command held. Layout: p_W (3), v_W\n"
+           "(3), q_WB (4), w_B (3), u (4), a_W (3), gust_W (3), rate-loop integral (3), on_ground (0/1). noise:\n"
+           "(>= n, 3) standard normals, one row per tick (required when gust_std > 0).");
+  m.def("label_boxes", &label_boxes_py, py::arg("seg"),
+        "Per-label pixel count (K,) int64 and bounding box (K, 4) int64 [x0, x1, y0, y1] (half-open px, zeros when\n"
+        "absent) of an (H, W) int32 segmentation (labels >= 0; any row stride), K = max label + 1, in one pass.");
+  m.def("decode_render", &decode_render_py, py::arg("id_rgb"), py::arg("depth_buffer"), py::arg("segid_table"),
+        py::arg("geom_label"), py::arg("geom_prim"), py::arg("low_texture"), py::arg("thin_m"),
+        py::arg("geom_objtype"), py::arg("c_coef"), py::arg("d_coef"), py::arg("far_thr"),
+        "Decode one MuJoCo segmentation-flag render read with mjr_readPixels (id colours (H, W, 3) uint8, depth\n"
+        "buffer (H, W) float32, bottom row first) into (z (H, W) float32 m, +inf = nothing or far; seg int32 labels;\n"
+        "low_texture bool; thin_m float32), top row first: depth = d / (buffer + c) in double, seg id = r + 256 g +\n"
+        "65536 b -> (objid, objtype) by segid_table (K, 2), model geom -> geom_label / geom_prim (ngeom + 1,), obstacle\n"
+        "-> low_texture / thin_m (P,). Same bits as mujoco.Renderer's depth and segmentation passes + numpy.");
 }
