@@ -71,10 +71,10 @@ class NmpcConfig(Section):
 
 class ReferenceConfig(Section):
     """Goal shifting and ramp (seed reference generation), plus two terms the seed does not have (docs/control.md,
-    "Disturbance feed-forward" and "Field-of-view height"): the relative acceleration the NMPC's model lacks
-    (target acceleration, rotor drag, wind, mass error), estimated from the UKF's v_T and the commanded thrust and
-    fed forward over the horizon; and a climb above the vertical offset when the tilt that acceleration needs
-    would put the target above the body-fixed camera's view."""
+    "Disturbance feed-forward, field-of-view climb, rate lead"): the relative acceleration the NMPC's model lacks
+    (target acceleration, rotor drag, wind, mass error), estimated from the IMU and the UKF's v_T, of which the
+    part pushing the drone toward the target is fed forward over the horizon; and a climb above the vertical offset
+    when the tilt that acceleration needs would put the target above the body-fixed camera's view."""
 
     d_safe_m: float = Field(6.0, gt=0, le=100, description="horizontal distance kept from the target (m)")
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
