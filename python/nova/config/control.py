@@ -70,11 +70,35 @@ class NmpcConfig(Section):
 
 
 class ReferenceConfig(Section):
-    """Goal shifting and ramp (seed reference generation)."""
+    """Goal shifting and ramp (seed reference generation), plus two terms the seed does not have (docs/control.md,
+    "Disturbance feed-forward, field-of-view climb, rate lead"): the relative acceleration the NMPC's model lacks
+    (target acceleration, rotor drag, wind, mass error), estimated from the IMU and the UKF's v_T, of which the
+    part pushing the drone toward the target is fed forward over the horizon; and a climb above the vertical offset
+    when the tilt that acceleration needs would put the target above the body-fixed camera's view."""
 
     d_safe_m: float = Field(6.0, gt=0, le=100, description="horizontal distance kept from the target (m)")
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
     vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
+    disturbance_feedforward: Literal["off", "closing", "drone", "all"] = Field(
+        "closing", description="what of the estimated relative acceleration is fed forward over the horizon: "
+                               "'closing' = the target's part that pushes the drone toward it, along the line of "
+                               "sight (braking, turns); 'drone' = the drone's own from the IMU (drag, wind, mass "
+                               "error); 'all'; 'off'. The estimate always drives the field-of-view climb. "
+                               "Measured in docs/control.md: only 'closing' helped")
+    disturbance_bandwidth_rad_s: float = Field(
+        8.0, gt=0, le=50, description="bandwidth ω of the target-acceleration observer on v_T (critically damped, "
+                                      "1/s)")
+    disturbance_imu_bandwidth_rad_s: float = Field(
+        5.0, gt=0, le=100, description="low-pass bandwidth of the drone's own disturbance from the IMU (1/s)")
+    disturbance_max_mps2: float = Field(
+        6.0, ge=0, le=50, description="largest fed-forward disturbance, per horizontal norm and vertically (m/s²)")
+    fov_margin_deg: float = Field(
+        12.0, ge=0, le=90, description="the target may sit this far above the optical axis before the reference "
+                                       "climbs (deg; the D455's vertical half field of view is 29°)")
+    fov_max_extra_height_m: float = Field(
+        4.0, ge=0, le=50, description="largest climb above the vertical offset for the field of view (m); 0 = off")
+    fov_climb_rate_mps: float = Field(
+        1.5, gt=0, le=20, description="rate limit of that climb and of its release (m/s)")
 
 
 class ControlConfig(Section):
@@ -82,3 +106,7 @@ class ControlConfig(Section):
     nmpc: NmpcConfig = NmpcConfig()
     reference: ReferenceConfig = ReferenceConfig()
     rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz)")
+    rate_command_lead_s: float = Field(
+        0.3, ge=0, le=2, description="the body-rate command is the NMPC plan's ω this far ahead (s), linearly "
+                                     "interpolated between nodes (the NMPC's own command is node 1, dt ahead); the "
+                                     "lead covers the rate loop's and the motors' lag (docs/control.md)")
