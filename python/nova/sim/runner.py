@@ -21,7 +21,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -78,14 +78,16 @@ def frame_identity(frame: Any, box: Any) -> Optional[int]:
     y0, y1 = int(max(0, by0)), int(min(h, by1 + 1))
     if x1 <= x0 or y1 <= y0:
         return None
-    labels = np.unique(seg[y0:y1, x0:x1])
+    from nova.detection.simulated import _label_boxes
+
+    labels = np.flatnonzero(np.bincount(seg[y0:y1, x0:x1].ravel()))
     labels = labels[labels > 0]
     if labels.size == 0:
         return 0
+    _, bounds = _label_boxes(seg)
     best, best_iou = 0, -1.0
     for lab in labels:
-        ys, xs = np.nonzero(seg == lab)
-        lx0, lx1, ly0, ly1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+        lx0, lx1, ly0, ly1 = (int(b) for b in bounds[lab])
         iw = max(0.0, min(bx1, lx1) - max(bx0, lx0))
         ih = max(0.0, min(by1, ly1) - max(by0, ly0))
         inter = iw * ih
@@ -103,7 +105,8 @@ def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
     return 0.0 if vertical_offset_m <= 0 else 0.5 * math.degrees(math.atan2(vertical_offset_m, d_safe_m))
 
 
-def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None):
+def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None,
+                       render_rgb: bool = True, render_scale: float = 1.0):
     """(world, config) for a mission. The elevated mission (6 m above the target at d_safe 8 m) puts the target
     37° below the horizon, outside the forward camera's ±29° vertical field of view, so it flies with the camera
     tilted down by :func:`camera_tilt_deg` (18.4°) about the body y axis; the tilt goes into both the world's camera
@@ -112,7 +115,8 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     from nova.sim.world import make_world
 
     config = config or NovaConfig()
-    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
+    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
+                       render_rgb=render_rgb, render_scale=render_scale)
     tilt = camera_tilt_deg(world.vertical_offset_m, world.d_safe_m)
     if tilt == 0.0:
         return world, config
@@ -130,7 +134,8 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     data["control"]["reference"]["ramp_s"] = max(float(data["control"]["reference"]["ramp_s"]),
                                                  world.vertical_offset_m / 2.0)
     config = NovaConfig.from_dict(data)
-    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics)
+    world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
+                       render_rgb=render_rgb, render_scale=render_scale)
     return world, config
 
 
@@ -245,7 +250,9 @@ def run_mission(
                    bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
     pc = time.perf_counter
     wall0 = pc()
-    for i in range(n_steps + 1):
+    every = (imu_every, att_every, ctl_every, clr_every, rec_every)
+    i = 0
+    while True:
         t = i * dt
         st = plant.state
         if i % imu_every == 0:
@@ -313,10 +320,16 @@ def run_mission(
                 break
         if i == n_steps:
             break
+        # Nothing above happens before the next scheduled tick: advance the plant (and its inner loop) to it.
+        nxt = min(min((i // e + 1) * e for e in every), n_steps)
+        if next_cam > i:
+            nxt = min(nxt, next_cam)
+        if pending:
+            nxt = min(nxt, max(pending[0][0], i + 1))
         t0 = pc()
-        u = inner.motor_commands(cmd.thrust_N, cmd.body_rates, plant._w, dt, armed=cmd.armed)
-        plant.step(dt, u)
+        plant.advance(nxt - i, dt, inner, cmd.thrust_N, cmd.body_rates, armed=cmd.armed)
         prof["plant"] += pc() - t0
+        i = nxt
     wall = pc() - wall0
     if bar is not None:
         bar.update(round(n_steps * dt - bar.n, 2))
