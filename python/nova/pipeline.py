@@ -92,8 +92,9 @@ class PipelineSettings:
     the earlier behaviour (TTC with v_T, points held static in T), for ablations."""
     world_velocity: WorldVelocitySettings = WorldVelocitySettings()
     """The drone's world-velocity filter (IMU + depth odometry, docs/estimation.md)."""
-    obstacle_memory_s: float = 0.0
-    """Keep obstacle points this long (s), moved at w in T, nearest first (0: only the last frame's points)."""
+    obstacle_memory_s: float = 1.0
+    """Keep obstacle points this long (s), moved at w in T, nearest max_obstacles first (0: only the last frame's
+    points). The corridor drops a post once the drone sidesteps it; remembered, it still constrains the NMPC."""
     odometry_exclude_margin: float = 0.25
     """The target's box, grown by this fraction per side, is left out of the depth odometry (it moves)."""
 
