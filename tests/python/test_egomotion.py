@@ -167,3 +167,23 @@ def test_fuzz_updates_keep_the_state_finite(pairs):
         f.update_odometry(0.1, 0.13, np.array([dv, -dv, 0.5 * dv]) * 0.03, info)
         assert np.all(np.isfinite(f.v)) and np.all(np.isfinite(f.P))
         assert np.all(np.linalg.eigvalsh(f.P) > 0)
+
+
+def test_pipeline_obstacle_memory_moves_points_at_w_and_forgets_them():
+    from test_pipeline import CFG, FakeDetector, FakeMono, fake_pipeline
+
+    from nova.pipeline import PipelineSettings
+
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(obstacle_memory_s=1.0))
+    pl.world_velocity.v = np.array([2.0, 0.0, 0.0])  # not acquired: v_T = 0, so w = −v_W
+    p_T = np.zeros(3)
+    seen = np.array([[3.0, 0.0, 0.0], [5.0, 1.0, 0.0]])
+    out = pl._remember(seen, 0.0, p_T)
+    assert np.allclose(out, seen)
+    out = pl._remember(np.zeros((0, 3)), 0.5, p_T)  # the corridor lost them: remembered, moved by w · 0.5 s
+    assert np.allclose(out, seen + np.array([-1.0, 0.0, 0.0]))
+    assert len(pl._remember(np.zeros((0, 3)), 1.6, p_T)) == 0  # older than the memory
+    many = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
+    out = pl._remember(many, 2.0, p_T)
+    assert len(out) == 10  # the fake controller has no max_obstacles: 10, the default K
+    assert np.allclose(out[0], [0.0, 0.0, 0.0])  # nearest first
