@@ -27,6 +27,7 @@ from typing import Any, List, Optional, Protocol, Sequence, Tuple
 import numpy as np
 
 from nova.config import NovaConfig
+from nova.egomotion import WorldVelocityFilter, WorldVelocitySettings
 
 __all__ = [
     "Command",
@@ -86,6 +87,16 @@ class PipelineSettings:
     """Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target (m)."""
     ground_margin_m: Optional[float] = 0.5
     """Obstacle points lower than this above the ground estimate are ground, not obstacles (m); None: keep all."""
+    use_world_velocity: bool = True
+    """Obstacles from the world-velocity estimate: TTC with v_W, static points moving at w = v_T − v_W in T. False:
+    the earlier behaviour (TTC with v_T, points held static in T), for ablations."""
+    world_velocity: WorldVelocitySettings = WorldVelocitySettings()
+    """The drone's world-velocity filter (IMU + depth odometry, docs/estimation.md)."""
+    obstacle_memory_s: float = 1.0
+    """Keep obstacle points this long (s), moved at w in T, nearest max_obstacles first (0: only the last frame's
+    points). The corridor drops a post once the drone sidesteps it; remembered, it still constrains the NMPC."""
+    odometry_exclude_margin: float = 0.25
+    """The target's box, grown by this fraction per side, is left out of the depth odometry (it moves)."""
 
 
 @dataclass
@@ -101,6 +112,10 @@ class FrameReport:
     accepted: bool = False
     reason: str = ""
     obstacles_T: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    v_W_est: Optional[np.ndarray] = None
+    """The drone's world-velocity estimate after this frame (m/s, T axes)."""
+    odometry: str = ""
+    """Depth odometry of this frame pair: "" (not run), its status, and the filter outcome, e.g. "ok/applied"."""
 
 
 @dataclass
@@ -157,6 +172,7 @@ class Pipeline:
         kernels: Optional[Any] = None,
         estimator: Optional[Any] = None,
         controller: Optional[Any] = None,
+        odometry: Optional[Any] = None,
     ) -> None:
         self.config = config
         self.settings = settings
@@ -174,6 +190,15 @@ class Pipeline:
         self.kernels = kernels if kernels is not None else NativeKernels(config)
         self.estimator = estimator if estimator is not None else UkfEstimator(config)
         self.controller = controller if controller is not None else NmpcController(config, self)
+        self.odometry = odometry if odometry is not None else _default_odometry(config)
+        self.world_velocity = WorldVelocityFilter(settings.world_velocity)
+        self._prev_shape: Optional[Tuple[int, ...]] = None
+        self._prev_t: Optional[float] = None
+        self._prev_exclude: Optional[Box] = None
+        self._obstacles_t: Optional[float] = None
+        self._memory: List[Tuple[float, np.ndarray]] = []
+        self._controller_takes_velocities = _accepts(getattr(self.controller, "command", None),
+                                                     "obstacle_velocities_T")
         self.stale_after_s = config.estimation.ukf.stale_after_s
         self._q_TB_fc: Optional[np.ndarray] = None
         self._w_B_imu = np.zeros(3)
@@ -201,6 +226,12 @@ class Pipeline:
         self.estimator.predict(sample)
         if self.acquired:
             self._att_hist.append((float(sample.t), self.estimator.state()[2]))
+        # The flight controller's attitude (the UKF's is coupled to its accel-bias block, which also absorbs the
+        # target's acceleration); the UKF's before the first attitude message.
+        q = self._q_TB_fc if self._q_TB_fc is not None else (self.estimator.state()[2] if self.acquired else None)
+        b_a, b_g = self._biases()
+        self.world_velocity.predict(sample.t, sample.accel_B, sample.gyro_B,
+                                    np.array([1.0, 0.0, 0.0, 0.0]) if q is None else q, b_a, b_g)
 
     def on_attitude(self, t: float, q_TB: Sequence[float]) -> None:
         """The flight controller's attitude estimate (T shares W's axes, so q_TB = q_WB) → UKF attitude update."""
@@ -278,20 +309,105 @@ class Pipeline:
                     report.reason = "rejected by the UKF"
         if report.accepted:
             self._update_ground(report.chosen.box, report.depth_m, q_TB, report.p_T_measured)
+        report.odometry = self._odometry_step(frame, q_TB, report.chosen.box if report.chosen is not None else None)
+        if report.accepted and self.acquired:
+            # The target walks or drives on the ground: its vertical speed is small, so the drone's own vertical
+            # world velocity ≈ the UKF's v_T,z (a weak pseudo-measurement; it keeps the vertical bias observable
+            # when no horizontal surface is in view).
+            self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
+        v_W = self.v_W_est
+        report.v_W_est = v_W
         if self.acquired:
             p_T, v_T, q_est, _ = self.estimator.state()
-            # TTC needs the closing speed on static obstacles, which a target-centric filter does not know (v_T is
-            # relative to the target, ≈ 0 while following). Below min_speed the selector ranks by depth; pass an
-            # exact zero then, so the nearest points in the corridor always constrain the NMPC.
-            v_C = self._v_C(v_T, q_est)
+            # TTC needs the closing speed on static obstacles: the drone's world velocity v_W, not the
+            # target-relative v_T (≈ 0 while following). Below min_speed the selector ranks by depth; pass an exact
+            # zero then, so the nearest points in the corridor always constrain the NMPC.
+            v_C = self._v_C(v_W if self.settings.use_world_velocity else v_T, q_est)
             if float(np.linalg.norm(v_C)) < self.config.perception.obstacles.min_speed_mps:
                 v_C = np.zeros(3)
             pts = self.kernels.obstacle_points(depth, v_C, p_T, q_est)
             if self.ground_z_T is not None and self.settings.ground_margin_m is not None and len(pts):
                 pts = pts[pts[:, 2] > self.ground_z_T + self.settings.ground_margin_m]
+            # The points were seen at the capture time but placed around the current p_T (the UKF is ahead by the
+            # latency): a static point has moved by w·latency = (v_T − v_W)·latency in T since, not by v_T·latency.
+            t_now = self.world_velocity.t if self.world_velocity.t is not None else frame.t
+            if len(pts) and self.settings.use_world_velocity:
+                pts = pts - v_W * max(0.0, t_now - frame.t)
+            report.obstacles_T = pts
+            if self.settings.obstacle_memory_s > 0 and self.settings.use_world_velocity:
+                pts = self._remember(pts, t_now, p_T)
             self.obstacles_T = pts
-            report.obstacles_T = self.obstacles_T
+            self._obstacles_t = t_now
         return report
+
+    @property
+    def v_W_est(self) -> np.ndarray:
+        """The drone's velocity relative to the static world (m/s, T axes), from the IMU and depth odometry."""
+        return self.world_velocity.v.copy()
+
+    def obstacle_velocity_T(self) -> np.ndarray:
+        """Velocity in T of every static obstacle point, w = v_T − v_W (m/s)."""
+        v_T = self.estimator.state()[1] if self.acquired else np.zeros(3)
+        return np.asarray(v_T, dtype=float) - self.world_velocity.v
+
+    def _odometry_step(self, frame: Any, q_TB1: np.ndarray, box: Optional[Box]) -> str:
+        """Depth odometry between the previous frame and this one → world-velocity update. Returns its status.
+        The odometry keeps the previous frame itself (``estimate_next``); a frame with no usable pair only
+        becomes the next pair's frame 0 (``set_last``)."""
+        if self.odometry is None:
+            return ""
+        depth = np.asarray(frame.depth_m)
+        t1 = float(frame.t)
+        exclude = self._grown(box) if box is not None else None
+        status = ""
+        wv = self.world_velocity
+        t0 = self._prev_t
+        q0 = wv.relative_attitude(q_TB1, t0, t1) if t0 is not None else None
+        if t0 is not None and q0 is not None and 0.0 < t1 - t0 <= wv.settings.max_pair_dt_s \
+                and self._prev_shape == depth.shape:
+            res = self.odometry.estimate_next(depth, q0, q_TB1, wv.displacement_guess(t0, t1), self._prev_exclude,
+                                              exclude)
+            status = str(res.status)
+            if res.usable:
+                status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, res.information_T)
+        else:
+            self.odometry.set_last(depth)
+        self._prev_t = t1
+        self._prev_shape = depth.shape
+        self._prev_exclude = exclude
+        return status
+
+    def _remember(self, pts: np.ndarray, t_now: float, p_T: np.ndarray) -> np.ndarray:
+        """This frame's points plus those of the last obstacle_memory_s, each moved by w since it was seen (static
+        in the world), the nearest max_obstacles to the drone first: a post that left the corridor once the drone
+        started to sidestep it still constrains the NMPC until it is behind."""
+        w = self.obstacle_velocity_T()
+        keep = []
+        for t_seen, old in self._memory:
+            if t_now - t_seen <= self.settings.obstacle_memory_s and len(old):
+                keep.append((t_seen, old))
+        self._memory = keep
+        if len(pts):
+            self._memory.append((t_now, pts.copy()))
+        if not self._memory:
+            return pts
+        allp = np.concatenate([old + w * (t_now - t_seen) for t_seen, old in self._memory])
+        k = int(getattr(self.controller, "max_obstacles", 10) or 10)
+        d = np.linalg.norm(allp - np.asarray(p_T, dtype=float), axis=1)
+        # Drop points behind the drone's motion over the ground (passed) and far ones; nearest first.
+        order = np.argsort(d, kind="stable")[:k]
+        return allp[order]
+
+    def _grown(self, box: Box) -> Box:
+        g = 1.0 + 2.0 * self.settings.odometry_exclude_margin
+        return (float(box[0]), float(box[1]), float(box[2]) * g, float(box[3]) * g)
+
+    def _biases(self) -> Tuple[Optional[np.ndarray], Optional[np.ndarray]]:
+        """(None, gyro bias): the UKF's accelerometer-bias block also absorbs the target's unknown acceleration
+        (relative measurements cannot separate them, docs/estimation.md), so it is not a bias for v_W."""
+        if self.acquired and hasattr(self.estimator, "biases"):
+            return None, self.estimator.biases()[1]
+        return None, None
 
     # -- sink ------------------------------------------------------------------------------------------------
 
@@ -308,7 +424,15 @@ class Pipeline:
         # ψ̄ = ψ − atan((x − cx)/fx) needs the pixel column of a recent box; otherwise line-of-sight yaw.
         recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         pixel_x = float(self.last_box[0]) if recent else None
-        out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, self.obstacles_T)
+        obstacles = self.obstacles_T
+        w = self.obstacle_velocity_T() if self.settings.use_world_velocity else np.zeros(3)
+        if len(obstacles) and self._obstacles_t is not None and self.settings.use_world_velocity:
+            obstacles = obstacles + w * (t - self._obstacles_t)  # static points move at w in T
+        if self._controller_takes_velocities:
+            out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, obstacles,
+                                          obstacle_velocities_T=np.tile(w, (len(obstacles), 1)))
+        else:
+            out = self.controller.command(t, p_T, v_T, q_TB, w_B, pixel_x, obstacles)
         status = str(out.get("status", ""))
         if status not in ("success", "fake", ""):
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
@@ -537,6 +661,51 @@ class NativeKernels:
         return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
 
+class NativeOdometry:
+    """:class:`nova._core.estimation.DepthOdometry` for the configured camera."""
+
+    def __init__(self, config: NovaConfig, settings: Any = None) -> None:
+        from nova._core import estimation as E  # noqa: N812
+        from nova._core import geometry as G  # noqa: N812
+
+        cam, ext = config.camera, config.extrinsics
+        K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
+        X = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
+        if settings is None:
+            # 8-px blocks: 4800 samples, stereo noise / 8; they also coincide with the simulator's fast-mode ray
+            # grid (one ray per 8 × 8 block, nearest-upsampled), whose image-fixed staircase biased 4-px blocks
+            # toward "no lateral motion" (docs/estimation.md).
+            settings = E.DepthOdometrySettings(stride_px=8, min_depth_m=max(cam.depth_min_m, 0.3),
+                                               max_depth_m=min(12.0, cam.depth_max_m))
+        self._odo = E.DepthOdometry(K, X, settings)
+
+    def estimate_next(self, depth1: np.ndarray, q_TB0: np.ndarray, q_TB1: np.ndarray, guess: np.ndarray,
+                      exclude0: Optional[Box], exclude1: Optional[Box]) -> Any:
+        """Frame 0 = the previous call's (or set_last's) depth."""
+        return self._odo.estimate_next(depth1, q_TB0, q_TB1, guess, exclude0, exclude1)
+
+    def set_last(self, depth: np.ndarray) -> None:
+        self._odo.set_last(depth)
+
+
+def _default_odometry(config: NovaConfig) -> Optional[Any]:
+    try:
+        return NativeOdometry(config)
+    except ImportError:  # the pure-Python fakes run without the native module: IMU-only world velocity
+        return None
+
+
+def _accepts(fn: Any, name: str) -> bool:
+    import inspect
+
+    if fn is None:
+        return False
+    try:
+        return name in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def _make_zoom(config: NovaConfig) -> Any:
     from nova.perception import AdaptiveZoom
 
@@ -580,6 +749,10 @@ class UkfEstimator:
         f = self._ukf
         return f.p_T, f.v_T, f.q_TB, f.omega_B
 
+    def biases(self) -> Tuple[np.ndarray, np.ndarray]:
+        """(accelerometer bias, gyroscope bias) in B."""
+        return self._ukf.accel_bias, self._ukf.gyro_bias
+
 
 class NmpcController:
     """:class:`nova._core.control.Nmpc` + the reference generator behind the pipeline's controller interface.
@@ -610,6 +783,8 @@ class NmpcController:
                                              rc.disturbance_max_mps2, rc.disturbance_imu_bandwidth_rad_s) \
             if rc.disturbance_feedforward != "off" or rc.fov_max_extra_height_m > 0 else None
         self.max_obstacles = int(config.control.nmpc.max_obstacles)
+        self.takes_velocities = "obstacle_velocities_T" in (self._nmpc.solve.__doc__ or "")
+        """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._t_start: Optional[float] = None
         self._t_last: Optional[float] = None
@@ -646,7 +821,10 @@ class NmpcController:
         return (1.0 - a) * X[k, 10:13] + a * X[k + 1, 10:13]
 
     def command(self, t: float, p_T: np.ndarray, v_T: np.ndarray, q_TB: np.ndarray, w_B: np.ndarray,
-                pixel_x: Optional[float], obstacles_T: np.ndarray) -> dict:
+                pixel_x: Optional[float], obstacles_T: np.ndarray,
+                obstacle_velocities_T: Optional[np.ndarray] = None) -> dict:
+        """One NMPC step. obstacle_velocities_T (K, 3): each point's velocity in T (passed on when the NMPC takes
+        them; otherwise the points are held static over the horizon)."""
         from nova.control import fov_extra_height
 
         if self._t_start is None:
@@ -679,7 +857,11 @@ class NmpcController:
                                  extra_height=self.extra_height_m)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
-        res = self._nmpc.solve(x0, ref, obs)
+        if obs is not None and obstacle_velocities_T is not None and self.takes_velocities:
+            res = self._nmpc.solve(x0, ref, obs, obstacle_velocities_T=np.asarray(obstacle_velocities_T,
+                                                                                 dtype=float)[: len(obs)])
+        else:
+            res = self._nmpc.solve(x0, ref, obs)
         self.last_result = res
         if self._observer is not None:
             self._observer.set_thrust(float(res.thrust_N))
