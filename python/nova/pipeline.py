@@ -27,7 +27,7 @@ from typing import Any, List, Optional, Protocol, Sequence, Tuple
 import numpy as np
 
 from nova.config import NovaConfig
-from nova.egomotion import WorldVelocityFilter, WorldVelocitySettings
+from nova.estimation.world_velocity import WorldVelocityFilter, WorldVelocitySettings
 
 __all__ = [
     "Command",

@@ -1,4 +1,4 @@
-"""World-velocity filter (nova.egomotion): IMU prediction, delayed odometry updates in information form, degenerate
+"""World-velocity filter (nova.estimation.world_velocity): IMU prediction, delayed odometry updates in information form, degenerate
 pairs, the gate, gyro relative attitude, bad input never turning into NaN. Pure numpy: no native module needed."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nova.egomotion import WorldVelocityFilter, WorldVelocitySettings
+from nova.estimation.world_velocity import WorldVelocityFilter, WorldVelocitySettings
 
 G = np.array([0.0, 0.0, 9.81])
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
