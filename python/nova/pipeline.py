@@ -95,6 +95,10 @@ class PipelineSettings:
     obstacle_memory_s: float = 1.0
     """Keep obstacle points this long (s), moved at w in T, nearest max_obstacles first (0: only the last frame's
     points). The corridor drops a post once the drone sidesteps it; remembered, it still constrains the NMPC."""
+    obstacle_memory_max_speed_mps: float = 5.0
+    """Remember points only while the world-velocity estimate is below this speed (m/s): the depth odometry tracks
+    v_W to 0.05–0.2 m/s at low speed but under-estimates it along track at speed, and points moved with a wrong w
+    became phantom obstacles (always on: 4 of 16 mission runs lost the target or collided, docs/estimation.md)."""
     odometry_exclude_margin: float = 0.25
     """The target's box, grown by this fraction per side, is left out of the depth odometry (it moves)."""
 
@@ -382,6 +386,9 @@ class Pipeline:
         in the world), the nearest max_obstacles to the drone first: a post that left the corridor once the drone
         started to sidestep it still constrains the NMPC until it is behind."""
         w = self.obstacle_velocity_T()
+        if float(np.linalg.norm(self.v_W_est)) > self.settings.obstacle_memory_max_speed_mps:
+            self._memory = []
+            return pts
         keep = []
         for t_seen, old in self._memory:
             if t_now - t_seen <= self.settings.obstacle_memory_s and len(old):
