@@ -305,8 +305,8 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
     gate *= 0.5;
     if (n_in < s.min_inliers) break;
     const Mat3 A = H + lp * Mat3::Identity();
-    const Vec3 b = g + lp * (t - t_guess);
-    const Vec3 step = -A.ldlt().solve(b);
+    const Vec3 rhs = g + lp * (t - t_guess);
+    const Vec3 step = -A.ldlt().solve(rhs);
     if (!step.allFinite()) break;
     t += step;
     if (step.norm() < s.convergence_m && it >= 2) break;
