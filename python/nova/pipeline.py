@@ -793,6 +793,7 @@ class NmpcController:
         self.takes_velocities = "obstacle_velocities_T" in (self._nmpc.solve.__doc__ or "")
         """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
+        self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
         self._t_start: Optional[float] = None
         self._t_last: Optional[float] = None
         self.extra_height_m = 0.0
@@ -842,6 +843,11 @@ class NmpcController:
             d_hat = self._observer.update(t, v_T, q_TB, getattr(self._pipeline, "f_B_imu", None)).copy()
         mode = rc.disturbance_feedforward
         self.a_dist_T = np.zeros(3)
+        t_upd = getattr(self._pipeline, "t_last_update", None)
+        if t_upd is None or t - t_upd > self._feedforward_max_age_s:
+            # Coasting without measurements, v_T is the UKF's prediction and the observer's target part is not
+            # information (rendered urban-maze: it ran to 43 m/s² a few frames after the detector lost the target).
+            mode = "off"
         if mode == "all":
             self.a_dist_T = d_hat
         elif mode == "drone":
@@ -852,7 +858,10 @@ class NmpcController:
             r = math.hypot(p_T[0], p_T[1])
             if r > 1e-6:
                 u = -np.array([p_T[0], p_T[1], 0.0]) / r
-                self.a_dist_T = max(0.0, float(self._observer.d_target @ u)) * u
+                # bounded like the observer's other outputs: a glitch in the target part (seen: 43 m/s² while the
+                # estimate coasted without measurements) must not become a 19 rad/s roll command
+                push = min(max(0.0, float(self._observer.d_target @ u)), self._observer.max_mps2)
+                self.a_dist_T = push * u
         if rc.fov_max_extra_height_m > 0:
             want = fov_extra_height(p_T, d_hat, self._optical_axis_B, self._vertical_offset_m,
                                     self._d_safe_m, rc.fov_margin_deg, rc.fov_max_extra_height_m)

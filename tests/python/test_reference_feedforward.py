@@ -165,6 +165,7 @@ class _FakePipelineForController:
         self.vertical_offset_m = offset
         self._R_BC = _R(np.array([0.5, -0.5, 0.5, -0.5]))  # optical z → body x
         self.f_B_imu = None
+        self.t_last_update = 0.0  # a fresh estimate (the tests set it per tick)
 
 
 def _controller(**ctl):
@@ -189,14 +190,31 @@ def test_closing_feedforward_keeps_only_the_push_toward_the_target():
     # (toward the target) and along −y.
     a_rel = np.array([-1.5, -2.0, 0.0])
     for i in range(100):
+        c._pipeline.t_last_update = 0.02 * i
         c.command(0.02 * i, p, a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
     np.testing.assert_allclose(c.a_dist_T, [-1.5, 0.0, 0.0], atol=0.1)
     # Accelerating away (the drone falls behind) is not fed forward.
     c2 = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
     c2._pipeline.f_B_imu = f_B
     for i in range(100):
+        c2._pipeline.t_last_update = 0.02 * i
         c2.command(0.02 * i, p, -a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
     np.testing.assert_array_equal(c2.a_dist_T, np.zeros(3))
+
+
+def test_closing_feedforward_is_bounded_and_off_while_the_estimate_coasts():
+    c = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
+    p = np.array([6.0, 0.0, 0.0])
+    q = g.yaw_quat(math.pi)
+    c._pipeline.f_B_imu = np.array([0.0, 0.0, G])
+    a_rel = np.array([-40.0, 0.0, 0.0])  # a glitch: 40 m/s² toward the target
+    for i in range(60):
+        c._pipeline.t_last_update = 0.02 * i
+        c.command(0.02 * i, p, a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
+    assert np.linalg.norm(c.a_dist_T) == pytest.approx(c._observer.max_mps2)  # clipped, like the other parts
+    # no measurement for 0.2 s: v_T is the UKF's prediction, nothing is fed forward
+    c.command(1.4, p, a_rel * 1.4, q, np.zeros(3), None, np.zeros((0, 3)))
+    np.testing.assert_array_equal(c.a_dist_T, np.zeros(3))
 
 
 def test_rate_command_lead_of_one_dt_is_the_nmpc_command():
