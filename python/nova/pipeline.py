@@ -28,6 +28,7 @@ import numpy as np
 
 from nova.config import NovaConfig
 from nova.estimation.world_velocity import WorldVelocityFilter, WorldVelocitySettings
+from nova.rotations import quat_mul as _quat_mul, rotation_matrix as _R
 
 __all__ = [
     "Command",
@@ -139,17 +140,6 @@ class Command:
 
 # --------------------------------------------------------------------------------------------------------------
 # Small quaternion helpers (numpy, [w, x, y, z]); the native ones are used on hot paths where they exist.
-
-
-def _R(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _yaw(q: np.ndarray) -> float:
@@ -566,17 +556,6 @@ class Pipeline:
     def _seed_consistent(self) -> bool:
         s = self._seed
         return all(np.linalg.norm(s[i] - s[i - 1]) < self.settings.seed_consistency_m for i in range(1, len(s)))
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
 
 
 def _rotvec_between(q: np.ndarray, q_des: np.ndarray) -> np.ndarray:

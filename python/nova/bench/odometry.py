@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from nova.rotations import rotation_matrix as _R
+
 NAME = "odometry"
 HELP = "depth odometry (translation, known rotation): µs per frame pair and error on a noisy synthetic yard"
 
@@ -22,13 +24,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=200, help="timed calls")
     parser.add_argument("--stride", type=int, default=8, help="block size (px); 8 as in the pipeline")
     parser.add_argument("--seed", type=int, default=0, help="depth noise realisation")
-
-
-def _R(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def render_yard(cfg, p_T: np.ndarray, q_TB: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:

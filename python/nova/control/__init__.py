@@ -31,6 +31,7 @@ from nova._core.control import (
     solve_qp,
 )
 from nova.config import NovaConfig
+from nova.rotations import rotation_matrix as _rotation
 
 __all__ = [
     "DisturbanceObserver",
@@ -220,15 +221,6 @@ class DisturbanceObserver:
             d[:2] *= self.max_mps2 / h
         d[2] = float(np.clip(d[2], -self.max_mps2, self.max_mps2))
         return d
-
-
-def _rotation(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def fov_extra_height(p_T: Sequence[float], a_dist_T: Sequence[float], optical_axis_B: Sequence[float],

@@ -29,6 +29,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from nova.rotations import quat_mul as _quat_mul, rotation_matrix
+
 __all__ = ["WorldVelocityFilter", "WorldVelocitySettings"]
 
 GRAVITY_MPS2 = 9.81
@@ -246,28 +248,6 @@ class WorldVelocityFilter:
         return np.sqrt(np.clip(np.diag(self.P)[:3], 0.0, None))
 
 
-def _rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
-
-
 def _conj(q: np.ndarray) -> np.ndarray:
     return np.array([q[0], -q[1], -q[2], -q[3]])
 
@@ -278,3 +258,7 @@ def _exp(r: np.ndarray) -> np.ndarray:
         return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]])
     s = math.sin(a / 2) / a
     return np.array([math.cos(a / 2), s * r[0], s * r[1], s * r[2]])
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    return rotation_matrix(q / np.linalg.norm(q))
