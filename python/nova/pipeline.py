@@ -313,17 +313,22 @@ class Pipeline:
         return np.asarray(v_T, dtype=float) - self.world_velocity.v
 
     def _odometry_step(self, frame: Any, q_TB1: np.ndarray, box: Optional[Box]) -> str:
-        """Depth odometry between the previous frame and this one → world-velocity update. Returns its status.
-        The odometry keeps the previous frame itself (``estimate_next``); a frame with no usable pair only
-        becomes the next pair's frame 0 (``set_last``)."""
+        """Depth odometry between the pair's first frame and this one → world-velocity update. Returns its status.
+
+        A pair spans ``odometry_window_s``: frames inside the window are skipped (status ""), and the pair's second
+        frame becomes the next pair's first. The odometry keeps that frame itself (``estimate_next``); a frame with
+        no usable pair only becomes the next pair's first frame (``set_last``)."""
         if self.odometry is None:
             return ""
         depth = np.asarray(frame.depth_m)
         t1 = float(frame.t)
+        t0 = self._prev_t
+        window = self.settings.odometry_window_s
+        if t0 is not None and self._prev_shape == depth.shape and 0.0 <= t1 - t0 < window - 1e-6:
+            return ""  # inside the window: the pair's first frame (the odometry's last one) stays
         exclude = self._grown(box) if box is not None else None
         status = ""
         wv = self.world_velocity
-        t0 = self._prev_t
         q0 = wv.relative_attitude(q_TB1, t0, t1) if t0 is not None else None
         if t0 is not None and q0 is not None and 0.0 < t1 - t0 <= wv.settings.max_pair_dt_s \
                 and self._prev_shape == depth.shape:

@@ -187,3 +187,30 @@ def test_pipeline_obstacle_memory_moves_points_at_w_and_forgets_them():
     out = pl._remember(many, 2.0, p_T)
     assert len(out) == 10  # the fake controller has no max_obstacles: 10, the default K
     assert np.allclose(out[0], [0.0, 0.0, 0.0])  # nearest first
+
+
+def test_long_pair_is_carried_exactly_under_varying_acceleration():
+    """A 0.5 s pair (the pipeline's odometry window) while the acceleration swings: Δp/dt is the mean velocity
+    over the pair, not v(t_mid); the filter carries it with the mean of the IMU increments and lands on v(t)."""
+    f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0, max_pair_dt_s=0.8))
+
+    def a_W(t):
+        return np.array([4.0 * math.sin(6.0 * t), 0.0, 0.0])
+
+    def v_x(t):  # ∫ a from 0
+        return 4.0 / 6.0 * (1.0 - math.cos(6.0 * t))
+
+    def p_x(t):
+        return 4.0 / 6.0 * (t - math.sin(6.0 * t) / 6.0)
+
+    _fly(f, a_W, 1.0)
+    t0, t1 = 0.45, 0.95
+    dp = np.array([p_x(t1) - p_x(t0), 0.0, 0.0])
+    mid_point_error = abs(dp[0] / (t1 - t0) - v_x(0.5 * (t0 + t1)))
+    assert mid_point_error > 0.1  # the mid-point reading would be off by this much
+    f.P = np.diag([1.0] * 3 + [1e-12] * 3)
+    f.v = f.v + np.array([0.5, 0.0, 0.0])
+    assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
+    # The IMU samples are zero-order holds of a(t) at 5 ms: a few mm/s of integration error remain.
+    assert abs(f.v[0] - v_x(1.0)) < 0.02, (f.v, v_x(1.0))
+    assert f.update_odometry(0.1, 0.9 + 0.5, dp, np.eye(3) * 1e9) == "skipped"  # beyond max_pair_dt_s

@@ -523,3 +523,51 @@ def test_pipeline_settings_come_from_the_typed_configuration():
                 {"no_such_key": 1}):
         with pytest.raises(ConfigError):
             NovaConfig.from_dict({"pipeline": bad})
+
+
+def test_depth_odometry_pairs_span_the_window():
+    """The depth odometry runs between frames odometry_window_s apart (the pair's second frame is the next pair's
+    first), not on consecutive frames: 0.5 s of motion against the same per-frame stereo noise."""
+
+    class Result:
+        status, usable = "ok", True
+        information_T = np.eye(3) * 1e7
+
+        def __init__(self, dp):
+            self.delta_p_T = dp
+
+    class RecordingOdometry:
+        def __init__(self):
+            self.calls, self.seeds = [], 0
+
+        def estimate_next(self, depth1, q0, q1, guess, ex0, ex1):
+            self.calls.append(np.asarray(guess, dtype=float))
+            return Result(np.asarray(guess, dtype=float))
+
+        def set_last(self, depth):
+            self.seeds += 1
+
+    world, q = FakeWorld(), np.array([1.0, 0, 0, 0])
+    counts = {}
+    for window in (0.5, 0.0):
+        odo = RecordingOdometry()
+        cfg = NovaConfig.from_dict({"pipeline": {"odometry_window_s": window}})
+        pl = Pipeline(cfg, FakeDetector(), FakeMono(), kernels=FakeKernels(), estimator=FakeEstimator(),
+                      controller=object(), odometry=odo)
+        statuses = []
+        for k in range(61):  # 2 s of 30 Hz frames, IMU at 200 Hz in between
+            t = k / 30.0
+            for j in range(7):
+                pl.on_imu(ImuSample(t - (6 - j) * 0.005, np.array([0.0, 0.0, 9.81]), np.zeros(3)))
+            pl.on_attitude(t, q)
+            statuses.append(pl.on_frame(world.observe(t, np.array([-8.0, 0.0, 1.0]), q)).odometry)
+        counts[window] = len(odo.calls)
+        assert odo.seeds == 1  # only the first frame seeds frame 0
+        if window == 0.5:
+            assert [k for k, s in enumerate(statuses) if s] == [15, 30, 45, 60]
+            assert all(s.startswith("ok/") for s in statuses if s)
+    assert counts == {0.5: 4, 0.0: 60}
+    from nova.config import ConfigError
+
+    with pytest.raises(ConfigError, match="odometry_window_s"):
+        NovaConfig.from_dict({"pipeline": {"odometry_window_s": 1.5}})

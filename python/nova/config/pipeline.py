@@ -49,8 +49,9 @@ class WorldVelocityConfig(Section):
         description="After this many consecutive gated pairs the next usable one is applied ungated (recover from a"
         " bad state).")
     max_pair_dt_s: float = Field(
-        0.2, gt=0, le=5,
-        description="Frame pairs further apart are not used (a dropped frame or a pause).")
+        0.8, gt=0, le=5,
+        description="Frame pairs further apart are not used (a dropped frame or a pause); at least the pipeline's "
+        "odometry_window_s.")
     history_s: float = Field(
         1.0, gt=0, le=10,
         description="IMU history kept for the delayed updates and the attitude interpolation (s).")
@@ -127,7 +128,15 @@ class PipelineConfig(Section):
         description="Remember points only while the world-velocity estimate is below this speed (m/s): the depth "
         "odometry tracks v_W to 0.05–0.2 m/s at low speed but under-estimates it along track at speed, "
         "and points moved with a wrong w became phantom obstacles (always on: 4 of 16 mission runs lost"
-        " the target or collided, docs/estimation.md).")
+        " the target or collided, docs/estimation.md). With 0.5 s odometry pairs, 30 m/s still raised the "
+        "peak effort of forest-trail and elevated-tracking to 23–27 m/s² (from 6–12).")
+    odometry_window_s: float = Field(
+        0.5, ge=0, le=5,
+        description="Depth odometry runs between frames this far apart (s; the first frame at least this much after "
+        "the last pair's second one, which becomes the next pair's first): 15 frames' motion against the "
+        "same stereo noise. Consecutive 30 Hz pairs (0) moved 0.1–0.2 m against noise of that size, and "
+        "their along-track estimate stuck near the guess (v_W RMSE 2.4 m/s in urban-maze, "
+        "docs/estimation.md).")
     odometry_exclude_margin: float = Field(
         0.25, ge=0, le=5,
         description="The target's box, grown by this fraction per side, is left out of the depth odometry (it "
@@ -146,4 +155,8 @@ class PipelineConfig(Section):
             raise ValueError("min_box_size_m and truncation_tol entries must be >= 0")
         if self.gate_max_m < self.gate_m:
             raise ValueError(f"gate_max_m ({self.gate_max_m}) must be >= gate_m ({self.gate_m})")
+        wv = self.world_velocity
+        if self.odometry_window_s > min(wv.max_pair_dt_s, wv.history_s):
+            raise ValueError(f"odometry_window_s ({self.odometry_window_s}) must be <= world_velocity.max_pair_dt_s "
+                             f"({wv.max_pair_dt_s}) and world_velocity.history_s ({wv.history_s})")
         return self

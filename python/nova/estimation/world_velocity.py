@@ -8,8 +8,9 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
   biases up to 0.18 m/s², which integrate to metres per second within seconds);
 * **predict** with every IMU sample: ``v ← v + (R_TB (f_B − b_a) + g) dt`` (specific force rotated into T plus
   gravity), ``b_a`` a random walk;
-* **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (mean velocity Δp / (t1 − t0) at
-  the interval's middle), carried to the filter's time with the IMU's own velocity increments since then, in
+* **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (the pipeline's pairs span 0.5 s):
+  the mean velocity Δp / (t1 − t0) is carried to the filter's time with the IMU's own velocity increments
+  (``v(t) = Δp/dt + V(t) − mean of V over the pair``, exact for any acceleration the IMU saw), in
   information form with the odometry's 3 × 3 information: only eigen-directions with at least
   ``min_direction_information`` are used (a lone plane or a lone post leaves the others to the IMU), χ²-gated;
 * **target on the ground** (optional, weak): ``v_W,z ≈ v_T,z`` with std ``target_vertical_std_mps`` — the
@@ -17,7 +18,7 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
   the vertical bias observable when no horizontal surface is in view.
 
 The same class keeps a gyro-integrated attitude history, so the odometry gets the *relative* rotation between the
-two frames from the gyro (sub-milliradian over 33 ms) rather than from two noisy absolute attitudes.
+two frames from the gyro (sub-milliradian over a pair) rather than from two noisy absolute attitudes.
 """
 
 from __future__ import annotations
@@ -130,6 +131,22 @@ class WorldVelocityFilter:
                 return Vp + a_k * tau, _quat_mul(qp, _exp(w_k * tau))
         return h[0][1].copy(), h[0][3].copy()
 
+    def _mean_V(self, t0: float, t1: float) -> Optional[np.ndarray]:
+        """Mean of V(s) over [t0, t1] (V is piecewise linear between the samples: trapezoids are exact), None
+        when the interval leaves the history."""
+        a, b = self._at(t0), self._at(t1)
+        if a is None or b is None or not t1 > t0:
+            return None
+        area = np.zeros(3)
+        t_prev, V_prev = t0, a[0]
+        for tk, Vk, _, _, _ in self._hist:
+            if tk <= t0 or tk >= t1:
+                continue
+            area += 0.5 * (V_prev + Vk) * (tk - t_prev)
+            t_prev, V_prev = tk, Vk
+        area += 0.5 * (V_prev + b[0]) * (t1 - t_prev)
+        return area / (t1 - t0)
+
     def relative_attitude(self, q_TB1: np.ndarray, t0: float, t1: float) -> Optional[np.ndarray]:
         """q_TB at t0 from the attitude q_TB1 at t1 and the gyro rotation between them:
         q_TB1 ⊗ q_g(t1)⁻¹ ⊗ q_g(t0).
@@ -161,9 +178,8 @@ class WorldVelocityFilter:
         dt = float(t1) - float(t0)
         dp = np.asarray(delta_p_T, dtype=float).reshape(3)
         L = np.asarray(information_T, dtype=float).reshape(3, 3)
-        tm = 0.5 * (float(t0) + float(t1))
-        st = self._at(tm)
-        if not (0.0 < dt <= s.max_pair_dt_s) or st is None or not (np.all(np.isfinite(dp)) and np.all(np.isfinite(L))):
+        V_mean = self._mean_V(float(t0), float(t1)) if 0.0 < dt <= s.max_pair_dt_s else None
+        if V_mean is None or not (np.all(np.isfinite(dp)) and np.all(np.isfinite(L))):
             self.counters["skipped"] += 1
             return "skipped"
         # Velocity information: Δp/dt has information Λ dt²; deflated for correlated pixels, with a floor on the
@@ -177,8 +193,10 @@ class WorldVelocityFilter:
         if not np.any(info > 0):
             self.counters["skipped"] += 1
             return "skipped"
-        # The measurement is of v(t_mid); the state is v(t): z_t = Δp/dt + (V(t) − V(t_mid)).
-        z = dp / dt + (self._V - st[0])
+        # Δp = ∫ v(s) ds over [t0, t1] and v(s) = v(t) − (V(t) − V(s)), so v(t) = Δp/dt + V(t) − mean V over the
+        # pair: exact for any acceleration the IMU saw (a 0.5 s pair while braking, e.g.), and equal to the
+        # mid-point value V(t_mid) for a constant one.
+        z = dp / dt + (self._V - V_mean)
         r = z - self.x[:3]
         Hl = np.zeros((6, 6))
         Hl[:3, :3] = Lv  # Hᵀ Λ H with H = [I 0]
