@@ -527,7 +527,7 @@ def test_pipeline_settings_come_from_the_typed_configuration():
 
 def test_depth_odometry_pairs_span_the_window():
     """The depth odometry runs between frames odometry_window_s apart (the pair's second frame is the next pair's
-    first), not on consecutive frames: 0.5 s of motion against the same per-frame stereo noise."""
+    first), not on consecutive frames: here 0.5 s of motion against the same per-frame stereo noise."""
 
     class Result:
         status, usable = "ok", True

@@ -131,9 +131,9 @@ class PipelineConfig(Section):
         " the target or collided, docs/estimation.md). With 0.5 s odometry pairs, 30 m/s still raised the "
         "peak effort of forest-trail and elevated-tracking to 23–27 m/s² (from 6–12).")
     odometry_window_s: float = Field(
-        0.5, ge=0, le=5,
+        0.7, ge=0, le=5,
         description="Depth odometry runs between frames this far apart (s; the first frame at least this much after "
-        "the last pair's second one, which becomes the next pair's first): 15 frames' motion against the "
+        "the last pair's second one, which becomes the next pair's first): 21 frames' motion against the "
         "same stereo noise. Consecutive 30 Hz pairs (0) moved 0.1–0.2 m against noise of that size, and "
         "their along-track estimate stuck near the guess (v_W RMSE 2.4 m/s in urban-maze, "
         "docs/estimation.md).")

@@ -8,7 +8,7 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
   biases up to 0.18 m/s², which integrate to metres per second within seconds);
 * **predict** with every IMU sample: ``v ← v + (R_TB (f_B − b_a) + g) dt`` (specific force rotated into T plus
   gravity), ``b_a`` a random walk;
-* **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (the pipeline's pairs span 0.5 s):
+* **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (the pipeline's pairs span 0.7 s):
   the mean velocity Δp / (t1 − t0) is carried to the filter's time with the IMU's own velocity increments
   (``v(t) = Δp/dt + V(t) − mean of V over the pair``, exact for any acceleration the IMU saw), in
   information form with the odometry's 3 × 3 information: only eigen-directions with at least
@@ -194,7 +194,7 @@ class WorldVelocityFilter:
             self.counters["skipped"] += 1
             return "skipped"
         # Δp = ∫ v(s) ds over [t0, t1] and v(s) = v(t) − (V(t) − V(s)), so v(t) = Δp/dt + V(t) − mean V over the
-        # pair: exact for any acceleration the IMU saw (a 0.5 s pair while braking, e.g.), and equal to the
+        # pair: exact for any acceleration the IMU saw (a 0.7 s pair while braking, e.g.), and equal to the
         # mid-point value V(t_mid) for a constant one.
         z = dp / dt + (self._V - V_mean)
         r = z - self.x[:3]
