@@ -190,8 +190,9 @@ def test_pipeline_obstacle_memory_moves_points_at_w_and_forgets_them():
 
 
 def test_long_pair_is_carried_exactly_under_varying_acceleration():
-    """A 0.5 s pair (the size of the pipeline's odometry window) while the acceleration swings: Δp/dt is the mean velocity
-    over the pair, not v(t_mid); the filter carries it with the mean of the IMU increments and lands on v(t)."""
+    """A 0.5 s pair (the size of the pipeline's odometry window) while the acceleration swings: Δp/dt is the mean
+    velocity over the pair, not v(t_mid); the filter carries it with the mean of the IMU increments and lands on
+    v(t)."""
     f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0, max_pair_dt_s=0.8))
 
     def a_W(t):
