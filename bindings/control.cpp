@@ -284,41 +284,48 @@ void bind_control(py::module_& m) {
       .def(
           "generate",
           [](ReferenceGenerator& self, const py::object& p_T, const py::object& q_TB, double t_since_start,
-             const py::object& pixel_x, const py::object& a_dist_T, double extra_height, double yaw_offset) {
+             const py::object& pixel_x, const py::object& a_dist_T, double extra_height, double yaw_offset,
+             const py::object& goal_direction) {
             const Eigen::Vector3d a = a_dist_T.is_none() ? Eigen::Vector3d::Zero() : vec<3>(a_dist_T, "a_dist_T");
+            const Eigen::Vector2d g =
+                goal_direction.is_none() ? Eigen::Vector2d::Zero() : vec<2>(goal_direction, "goal_direction");
             return to_numpy(self.generate(vec<3>(p_T, "p_T"), vec<4>(q_TB, "q_TB"), pixel_arg(pixel_x),
-                                          t_since_start, a, extra_height, yaw_offset),
+                                          t_since_start, a, extra_height, yaw_offset, g),
                             false);
           },
           py::arg("p_T"), py::arg("q_TB"), py::arg("t_since_start"), py::arg("pixel_x") = py::none(),
           py::arg("a_dist_T") = py::none(), py::arg("extra_height") = 0.0, py::arg("yaw_offset") = 0.0,
+          py::arg("goal_direction") = py::none(),
           "Reference (N+1, 13) from the robot position p_T (m), attitude q_TB [w, x, y, z], time since the start "
           "of the approach (s) and the target's pixel column x (px; None: line-of-sight yaw). a_dist_T (m/s², T; "
           "None: zero): relative acceleration the NMPC's model lacks, fed forward over the horizon "
           "(p̄_k −= ½ a t_k², v̄_k = −a t_k, q̄ tilted along −a − g). extra_height (m) is added to the vertical "
-          "offset, yaw_offset (rad) to the yaw reference.")
+          "offset, yaw_offset (rad) to the yaw reference. goal_direction (2, T; None or zero: the line of sight): "
+          "the goal's horizontal bearing from the target, at d_safe.")
       .def_property_readonly("settings", &ReferenceGenerator::settings);
 
   m.def(
       "make_reference",
       [](const py::object& p_T, const py::object& q_TB, double t_since_start, double d_safe, double ramp_s,
          double vertical_offset, const py::object& pixel_x, double fx, double cx, int horizon, double dt,
-         const py::object& a_dist_T, double extra_height, double yaw_offset) {
+         const py::object& a_dist_T, double extra_height, double yaw_offset, const py::object& goal_direction) {
         ReferenceSettings s{d_safe, ramp_s, vertical_offset, fx, cx, horizon, dt};
         s.validate();
         const Eigen::Vector3d a = a_dist_T.is_none() ? Eigen::Vector3d::Zero() : vec<3>(a_dist_T, "a_dist_T");
+        const Eigen::Vector2d g =
+            goal_direction.is_none() ? Eigen::Vector2d::Zero() : vec<2>(goal_direction, "goal_direction");
         RefMatrix out;
         make_reference(vec<3>(p_T, "p_T"), vec<4>(q_TB, "q_TB"), pixel_arg(pixel_x), t_since_start, s, out, a,
-                       extra_height, yaw_offset);
+                       extra_height, yaw_offset, g);
         return to_numpy(out, false);
       },
       py::arg("p_T"), py::arg("q_TB"), py::arg("t_since_start"), py::arg("d_safe") = 6.0, py::arg("ramp_s") = 1.0,
       py::arg("vertical_offset") = 0.0, py::arg("pixel_x") = py::none(), py::arg("fx") = 325.2,
       py::arg("cx") = 323.1, py::arg("horizon") = 10, py::arg("dt") = 0.2, py::arg("a_dist_T") = py::none(),
-      py::arg("extra_height") = 0.0, py::arg("yaw_offset") = 0.0,
-      "Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight, ramp α(t), yaw-only q̄ "
-      "(tilted and shifted over the horizon by the disturbance feed-forward a_dist_T, see ReferenceGenerator), "
-      "yaw_offset (rad) added to ψ̄.");
+      py::arg("extra_height") = 0.0, py::arg("yaw_offset") = 0.0, py::arg("goal_direction") = py::none(),
+      "Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight (or along goal_direction, "
+      "2 in T, when given and non-zero), ramp α(t), yaw-only q̄ (tilted and shifted over the horizon by the "
+      "disturbance feed-forward a_dist_T, see ReferenceGenerator), yaw_offset (rad) added to ψ̄.");
 
   m.def(
       "quadrotor_dynamics",

@@ -27,6 +27,7 @@ from typing import Any, List, Optional, Protocol, Sequence, Tuple
 import numpy as np
 
 from nova.config import NovaConfig, PipelineConfig
+from nova.estimation.trail import TargetTrail
 from nova.estimation.world_velocity import WorldVelocityFilter
 from nova.rotations import quat_mul as _quat_mul, rotation_matrix as _R
 
@@ -147,6 +148,11 @@ class Pipeline:
         self._prev_exclude: Optional[Box] = None
         self._obstacles_t: Optional[float] = None
         self._memory: List[Tuple[float, np.ndarray]] = []
+        rc = config.control.reference
+        self.trail = TargetTrail(rc.trail_spacing_m, rc.trail_max_age_s)
+        self.goal_bearing_T: Optional[np.ndarray] = None  # the goal's bearing from the target (T), None: the LOS
+        self._goal_angle = 0.0  # its angle from the line of sight (rad), rate-limited
+        self._goal_t: Optional[float] = None
         self._controller_takes_velocities = _accepts(getattr(self.controller, "command", None),
                                                      "obstacle_velocities_T")
         self.stale_after_s = config.estimation.ukf.stale_after_s
@@ -386,6 +392,8 @@ class Pipeline:
         if not self.acquired:
             return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
         p_T, v_T, q_TB, w_B = self.estimator.state()
+        # Every tick (also while holding): the trail integrates v_W; it takes a point only on a fresh measurement.
+        self.trail.update(t, p_T, self.v_W_est, locked=self.t_last_update is not None and t - self.t_last_update < 0.2)
         if self.is_stale(t):
             return self._hold(t, v_T, q_TB, "hold")
         if self._last_mode != "track" and hasattr(self.controller, "restart"):
@@ -394,6 +402,7 @@ class Pipeline:
         # ψ̄ = ψ − atan((x − cx)/fx) needs the pixel column of a recent box; otherwise line-of-sight yaw.
         recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         pixel_x = float(self.last_box[0]) if recent else None
+        self.goal_bearing_T = self._goal_bearing(t, p_T)
         obstacles = self.obstacles_T
         w = self.obstacle_velocity_T() if self.settings.use_world_velocity else np.zeros(3)
         if len(obstacles) and self._obstacles_t is not None and self.settings.use_world_velocity:
@@ -415,6 +424,26 @@ class Pipeline:
             return cmd
         return Command(t, out["thrust_N"], out["thrust_normalized"], np.asarray(out["body_rates"], dtype=float),
                        armed=True, mode="track", nmpc_status=status, solve_us=float(out.get("solve_us", 0.0)))
+
+    def _goal_bearing(self, t: float, p_T: np.ndarray) -> Optional[np.ndarray]:
+        """The goal's horizontal bearing from the target (unit, T) with ``control.reference.goal = "trail"``: the
+        line of sight turned by an angle that follows, at most ``trail_turn_rate_deg_s``, the angle to where the
+        target's trail leaves the d_safe circle (clamped to ``trail_max_angle_deg``), or 0 while the trail is
+        shorter than d_safe. None (the line of sight) for the seed's goal."""
+        rc = self.config.control.reference
+        if rc.goal != "trail" or not self.settings.use_world_velocity or math.hypot(p_T[0], p_T[1]) < 1e-6:
+            return None
+        los = math.atan2(p_T[1], p_T[0])
+        want = 0.0
+        b = self.trail.bearing(self.d_safe_m)
+        if b is not None:
+            lim = math.radians(rc.trail_max_angle_deg)
+            want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)
+        dt = 0.0 if self._goal_t is None else max(0.0, t - self._goal_t)
+        step = math.radians(rc.trail_turn_rate_deg_s) * dt
+        self._goal_angle = min(max(want, self._goal_angle - step), self._goal_angle + step)
+        self._goal_t = t
+        return np.array([math.cos(los + self._goal_angle), math.sin(los + self._goal_angle)])
 
     def _hold(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str) -> Command:
         """Level attitude, hover thrust with vertical-speed damping; yaw toward the target's bearing at the last
@@ -873,7 +902,8 @@ class NmpcController:
         self._t_last = t
         self._update_floor(p_T, dt)
         ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x, a_dist_T=self.a_dist_T,
-                                 extra_height=self.extra_height_m)
+                                 extra_height=self.extra_height_m,
+                                 goal_direction=getattr(self._pipeline, "goal_bearing_T", None))
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
         if obs is not None and obstacle_velocities_T is not None and self.takes_velocities:

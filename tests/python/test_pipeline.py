@@ -571,3 +571,37 @@ def test_depth_odometry_pairs_span_the_window():
 
     with pytest.raises(ConfigError, match="odometry_window_s"):
         NovaConfig.from_dict({"pipeline": {"odometry_window_s": 1.5}})
+
+
+def _trail_pipeline(**reference):
+    data = NovaConfig().model_dump(mode="json")
+    data["control"]["reference"].update(reference)
+    cfg = NovaConfig.from_dict(data)
+    return Pipeline(cfg, detector=None, relative_disparity=None)
+
+
+def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_the_line_of_sight():
+    pl = _trail_pipeline(trail_max_angle_deg=30.0, trail_turn_rate_deg_s=45.0)
+    # The target came from the south (−y) and is now at T's origin; the drone is 6 m west of it (LOS bearing 180°).
+    p_T = np.array([-6.0, 0.0, 0.0])
+    for i, y in enumerate(np.arange(-10.0, 0.01, 0.1)):
+        pl.trail.update(0.02 * i, p_T + np.array([0.0, -y, 0.0]), np.zeros(3))  # target at (0, y) in W
+    assert pl.trail.bearing(pl.d_safe_m) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
+
+    def deg(b):
+        return math.degrees(math.atan2(b[1], b[0])) % 360.0
+
+    assert deg(pl._goal_bearing(0.0, p_T)) == pytest.approx(180.0)  # first tick: no turn yet
+    assert deg(pl._goal_bearing(0.4, p_T)) == pytest.approx(198.0)  # 0.4 s at 45°/s toward the trail
+    assert deg(pl._goal_bearing(2.0, p_T)) == pytest.approx(210.0)  # the trail is 90° off: clamped at 30°
+    wide = _trail_pipeline(trail_max_angle_deg=120.0)
+    wide.trail = pl.trail
+    wide._goal_bearing(0.0, p_T)
+    assert wide._goal_bearing(5.0, p_T) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
+    # Without a trail beyond d_safe (it aged out: the target stopped) the goal turns back to the line of sight.
+    pl.trail.reset()
+    assert deg(pl._goal_bearing(2.2, p_T)) == pytest.approx(201.0)
+    assert deg(pl._goal_bearing(5.0, p_T)) == pytest.approx(180.0)
+    seed = _trail_pipeline(goal="line_of_sight")
+    seed.trail = wide.trail
+    assert seed._goal_bearing(0.0, p_T) is None

@@ -261,3 +261,31 @@ def test_floor_follows_the_ground_estimate_rises_rate_limited_and_falls_at_once(
     c._pipeline.ground_z_T = -1.2
     c.command(0.52, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
     assert c.floor_z_T == pytest.approx(-0.2)  # down at once
+
+
+def test_goal_direction_moves_the_goal_along_it_at_d_safe_and_is_checked():
+    p, q = [-9.0, 3.0, 1.0], g.yaw_quat(0.3)
+    los = make_reference(p, q, 5.0)
+    side = make_reference(p, q, 5.0, goal_direction=[0.0, -3.0])
+    np.testing.assert_allclose(side[:, 0:2], np.tile([0.0, -6.0], (side.shape[0], 1)), atol=1e-12)
+    np.testing.assert_array_equal(side[:, 2:], los[:, 2:])  # height, velocity, attitude: unchanged
+    np.testing.assert_array_equal(make_reference(p, q, 5.0, goal_direction=[0.0, 0.0]), los)  # zero: the LOS
+    from nova.control import ReferenceGenerator, ReferenceSettings
+
+    gen = ReferenceGenerator(ReferenceSettings())
+    np.testing.assert_allclose(gen.generate(p, q, 5.0, goal_direction=[0.0, -3.0]), side)
+    with pytest.raises(ValueError, match="goal_direction"):
+        make_reference(p, q, 5.0, goal_direction=[math.inf, 0.0])
+    with pytest.raises(ValueError, match="goal_direction"):
+        gen.generate(p, q, 5.0, goal_direction=[1.0, 0.0, 0.0])
+
+
+def test_controller_puts_the_goal_on_the_pipelines_bearing():
+    c = _controller(disturbance_feedforward="off", fov_max_extra_height_m=0.0)
+    p, q = np.array([-6.0, 0.0, 0.0]), g.yaw_quat(0.0)
+    c._pipeline.goal_bearing_T = np.array([0.0, -1.0])
+    for i in range(60):  # 1.2 s: past the 1 s ramp, the goal is (0, −6)
+        c._pipeline.t_last_update = 0.02 * i
+        c.command(0.02 * i, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+    X = np.asarray(c.last_result.X)
+    assert X[-1, 1] < -1.0 and X[-1, 0] > -5.5  # the plan heads for (0, −6), away from (−6, 0)

@@ -27,7 +27,8 @@ void ReferenceSettings::validate() const {
 
 void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
                     double t_since_start, const ReferenceSettings& s, RefMatrix& out,
-                    const Eigen::Vector3d& a_dist_T, double extra_height, double yaw_offset) {
+                    const Eigen::Vector3d& a_dist_T, double extra_height, double yaw_offset,
+                    const Eigen::Vector2d& goal_direction) {
   if (!p_T.allFinite()) throw std::invalid_argument("p_T must be finite");
   if (!a_dist_T.allFinite()) throw std::invalid_argument("a_dist_T must be finite");
   if (!(a_dist_T[2] < 0.9 * kGravity))
@@ -35,6 +36,7 @@ void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz
                                 std::to_string(a_dist_T[2]));
   if (!std::isfinite(extra_height)) throw std::invalid_argument("extra_height must be finite");
   if (!std::isfinite(yaw_offset)) throw std::invalid_argument("yaw_offset must be finite");
+  if (!goal_direction.allFinite()) throw std::invalid_argument("goal_direction must be finite");
   const double qn = q_TB_wxyz.norm();
   if (!q_TB_wxyz.allFinite() || qn < 1e-9) throw std::invalid_argument("q_TB must be a finite non-zero quaternion");
   if (!std::isfinite(t_since_start)) throw std::invalid_argument("t_since_start must be finite");
@@ -46,7 +48,8 @@ void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz
   const double dist = dir.norm();
   if (dist > 1e-6) dir /= dist;
   else dir = Eigen::Vector2d(-std::cos(psi), -std::sin(psi));  // on top of the target: keep the heading
-  const Eigen::Vector2d goal_xy = s.d_safe * dir;
+  const double gn = goal_direction.norm();
+  const Eigen::Vector2d goal_xy = s.d_safe * (gn > 1e-9 ? Eigen::Vector2d(goal_direction / gn) : dir);
   const double goal_z = s.vertical_offset + extra_height;
 
   double psi_ref;
@@ -93,8 +96,10 @@ ReferenceGenerator::ReferenceGenerator(const ReferenceSettings& s) : s_(s) {
 
 const RefMatrix& ReferenceGenerator::generate(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz,
                                               double pixel_x, double t_since_start,
-                                              const Eigen::Vector3d& a_dist_T, double extra_height, double yaw_offset) {
-  make_reference(p_T, q_TB_wxyz, pixel_x, t_since_start, s_, out_, a_dist_T, extra_height, yaw_offset);
+                                              const Eigen::Vector3d& a_dist_T, double extra_height, double yaw_offset,
+                                              const Eigen::Vector2d& goal_direction) {
+  make_reference(p_T, q_TB_wxyz, pixel_x, t_since_start, s_, out_, a_dist_T, extra_height, yaw_offset,
+                 goal_direction);
   return out_;
 }
 

@@ -284,9 +284,9 @@ class ReferenceGenerator:
     """
     def __init__(self, settings: ReferenceSettings) -> None:
         ...
-    def generate(self, p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, pixel_x: typing.Any = None, a_dist_T: typing.Any = None, extra_height: typing.SupportsFloat | typing.SupportsIndex = 0.0, yaw_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> numpy.typing.NDArray[numpy.float64]:
+    def generate(self, p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, pixel_x: typing.Any = None, a_dist_T: typing.Any = None, extra_height: typing.SupportsFloat | typing.SupportsIndex = 0.0, yaw_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, goal_direction: typing.Any = None) -> numpy.typing.NDArray[numpy.float64]:
         """
-        Reference (N+1, 13) from the robot position p_T (m), attitude q_TB [w, x, y, z], time since the start of the approach (s) and the target's pixel column x (px; None: line-of-sight yaw). a_dist_T (m/s², T; None: zero): relative acceleration the NMPC's model lacks, fed forward over the horizon (p̄_k −= ½ a t_k², v̄_k = −a t_k, q̄ tilted along −a − g). extra_height (m) is added to the vertical offset, yaw_offset (rad) to the yaw reference.
+        Reference (N+1, 13) from the robot position p_T (m), attitude q_TB [w, x, y, z], time since the start of the approach (s) and the target's pixel column x (px; None: line-of-sight yaw). a_dist_T (m/s², T; None: zero): relative acceleration the NMPC's model lacks, fed forward over the horizon (p̄_k −= ½ a t_k², v̄_k = −a t_k, q̄ tilted along −a − g). extra_height (m) is added to the vertical offset, yaw_offset (rad) to the yaw reference. goal_direction (2, T; None or zero: the line of sight): the goal's horizontal bearing from the target, at d_safe.
         """
     @property
     def settings(self) -> ReferenceSettings:
@@ -295,9 +295,9 @@ def hocbf(x: typing.Any, u: typing.Any, s_T: typing.Any, params: QuadrotorParams
     """
     HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u; w_T is the point's velocity in T (None: 0).
     """
-def make_reference(p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, d_safe: typing.SupportsFloat | typing.SupportsIndex = 6.0, ramp_s: typing.SupportsFloat | typing.SupportsIndex = 1.0, vertical_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, pixel_x: typing.Any = None, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, cx: typing.SupportsFloat | typing.SupportsIndex = 323.1, horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, a_dist_T: typing.Any = None, extra_height: typing.SupportsFloat | typing.SupportsIndex = 0.0, yaw_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> numpy.typing.NDArray[numpy.float64]:
+def make_reference(p_T: typing.Any, q_TB: typing.Any, t_since_start: typing.SupportsFloat | typing.SupportsIndex, d_safe: typing.SupportsFloat | typing.SupportsIndex = 6.0, ramp_s: typing.SupportsFloat | typing.SupportsIndex = 1.0, vertical_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, pixel_x: typing.Any = None, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, cx: typing.SupportsFloat | typing.SupportsIndex = 323.1, horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, a_dist_T: typing.Any = None, extra_height: typing.SupportsFloat | typing.SupportsIndex = 0.0, yaw_offset: typing.SupportsFloat | typing.SupportsIndex = 0.0, goal_direction: typing.Any = None) -> numpy.typing.NDArray[numpy.float64]:
     """
-    Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight, ramp α(t), yaw-only q̄ (tilted and shifted over the horizon by the disturbance feed-forward a_dist_T, see ReferenceGenerator), yaw_offset (rad) added to ψ̄.
+    Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight (or along goal_direction, 2 in T, when given and non-zero), ramp α(t), yaw-only q̄ (tilted and shifted over the horizon by the disturbance feed-forward a_dist_T, see ReferenceGenerator), yaw_offset (rad) added to ψ̄.
     """
 def quadrotor_dynamics(x: typing.Any, u: typing.Any, params: QuadrotorParams) -> numpy.typing.NDArray[numpy.float64]:
     """

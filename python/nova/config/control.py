@@ -35,7 +35,8 @@ class VehicleConfig(Section):
 
 
 class NmpcConfig(Section):
-    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20). Choices the seed leaves open are documented
+    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20; here Q_o = 0 and a heavier yaw, see Q_orbit).
+    Choices the seed leaves open are documented
     in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 100 (20 let the loop cut through a 3-point cluster at 0.29 m, 100 keeps 1.75 m; acados diverged at 1e3, this solver stays finite there), soft
     velocity/rate boxes with weight 1e5, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
     below the issue's 0.1 m threshold, so the hover input stays an option only).
@@ -43,9 +44,15 @@ class NmpcConfig(Section):
 
     horizon: int = Field(10, ge=1, le=100, description="shooting intervals N")
     dt: float = Field(0.2, gt=0, le=5, description="interval length (s), RK4 integrated")
-    Qx: vector(13, "state weights (p, v, q, ω)") = [150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5]
+    Qx: vector(13, "state weights (p, v, q, ω); the quaternion's w and z weights (yaw) are 100, not 50: with the "
+               "trail goal the drone moves across the line of sight and must turn its camera faster") = [
+        150, 100, 150, 15, 15, 15, 100, 15, 15, 100, 5, 5, 5]
     Qu: vector(4, "input weights") = [1.0, 1.0, 1.0, 1.0]
-    Q_orbit: float = Field(20.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²")
+    Q_orbit: float = Field(
+        0.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²; the seed's 20 turned the body "
+                                       "(and camera) toward the motion, off the target, when the trail goal moves "
+                                       "the drone across the line of sight (urban-maze lost the target; "
+                                       "docs/control.md, \"Goal on the target's trail\")")
     v_max: float = Field(25.0, gt=0, le=200, description="velocity box (m/s)")
     omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
     cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
@@ -79,6 +86,26 @@ class ReferenceConfig(Section):
     d_safe_m: float = Field(6.0, gt=0, le=100, description="horizontal distance kept from the target (m)")
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
     vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
+    goal: Literal["trail", "line_of_sight"] = Field(
+        "trail", description="where on the d_safe circle around the target the goal lies: 'trail' = where the "
+                             "target's own past path crosses it (dead-reckoned from the drone's velocity over the "
+                             "ground, nova.estimation.TargetTrail), so the drone follows the target around a "
+                             "corner instead of cutting it; 'line_of_sight' = the seed's, on the line target → "
+                             "drone. Urban-maze seeds 0-5 (docs/control.md, \"Goal on the target's trail\"): "
+                             "the seed's cut a corner into a pole (seed 1) and let the target come within 5.41 m")
+    trail_max_angle_deg: float = Field(
+        60.0, gt=0, le=180, description="the trail goal's bearing is kept within this angle of the line of sight "
+                                        "(deg)")
+    trail_max_age_s: float = Field(
+        3.0, gt=0, le=120, description="trail points older than this are dropped (s): their error grows with age "
+                                       "as the integral of the world-velocity error. A target slower than d_safe "
+                                       "/ this age (or stopped) leaves no trail beyond d_safe, and the goal goes "
+                                       "back to the line of sight")
+    trail_turn_rate_deg_s: float = Field(
+        45.0, gt=0, le=3600, description="the goal's angle from the line of sight moves toward the trail's (or back "
+                                         "to 0 without a trail) at most this fast (deg/s): no goal jumps")
+    trail_spacing_m: float = Field(
+        0.25, gt=0, le=10, description="a trail point is kept each time the target has moved this far (m)")
     disturbance_feedforward: Literal["off", "closing", "drone", "all"] = Field(
         "closing", description="what of the estimated relative acceleration is fed forward over the horizon: "
                                "'closing' = the target's part that pushes the drone toward it, along the line of "

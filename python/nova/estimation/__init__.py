@@ -20,10 +20,12 @@ from nova._core.estimation import (
 )
 from nova.config import EstimationConfig, NovaConfig
 from nova.config.estimation import UkfConfig
+from nova.estimation.trail import TargetTrail
 
 __all__ = [
     "STATE_DIM",
     "TANGENT_ORDER",
+    "TargetTrail",
     "Ukf",
     "UkfSettings",
     "UkfStatus",

@@ -19,6 +19,9 @@
 ///   the model tracking the shifted reference is the real vehicle tracking the goal (offset-free while a is
 ///   estimated well). a = 0 gives the rows above exactly.
 /// * `extra_height` (m) is added to `vertical_offset` (the pipeline's field-of-view term).
+/// * `goal_direction` (T, horizontal, any non-zero length): the goal's bearing from the target instead of the line
+///   of sight, still at d_safe (the pipeline's goal on the target's trail, docs/control.md); zero keeps the seed's
+///   line of sight.
 
 #include <Eigen/Core>
 
@@ -45,10 +48,11 @@ struct ReferenceSettings {
 /// Fill `out` ((N+1)×13, resized once) with the reference. `pixel_x` NaN means "no pixel": line-of-sight yaw.
 /// `a_dist_T` (m/s², T; finite, |a_z| < g) and `extra_height` (m) as above; zero leaves the seed's reference.
 /// `yaw_offset` (rad, finite) is added to the yaw reference ψ̄ (e.g. to keep the direction of motion in view).
+/// `goal_direction` (finite; zero: the line of sight) sets the goal's horizontal bearing from the target.
 void make_reference(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
                     double t_since_start, const ReferenceSettings& s, RefMatrix& out,
                     const Eigen::Vector3d& a_dist_T = Eigen::Vector3d::Zero(), double extra_height = 0.0,
-                    double yaw_offset = 0.0);
+                    double yaw_offset = 0.0, const Eigen::Vector2d& goal_direction = Eigen::Vector2d::Zero());
 
 /// Thin stateful wrapper: keeps the settings and the output buffer.
 class ReferenceGenerator {
@@ -56,7 +60,8 @@ class ReferenceGenerator {
   explicit ReferenceGenerator(const ReferenceSettings& s);
   const RefMatrix& generate(const Eigen::Vector3d& p_T, const Eigen::Vector4d& q_TB_wxyz, double pixel_x,
                             double t_since_start, const Eigen::Vector3d& a_dist_T = Eigen::Vector3d::Zero(),
-                            double extra_height = 0.0, double yaw_offset = 0.0);
+                            double extra_height = 0.0, double yaw_offset = 0.0,
+                            const Eigen::Vector2d& goal_direction = Eigen::Vector2d::Zero());
   const ReferenceSettings& settings() const { return s_; }
 
  private:
