@@ -153,6 +153,7 @@ class Pipeline:
         self.goal_bearing_T: Optional[np.ndarray] = None  # the goal's bearing from the target (T), None: the LOS
         self._goal_angle = 0.0  # its angle from the line of sight (rad), rate-limited
         self._goal_t: Optional[float] = None
+        self.t_odometry_applied: Optional[float] = None  # the last frame pair the world-velocity filter took
         self._controller_takes_velocities = _accepts(getattr(self.controller, "command", None),
                                                      "obstacle_velocities_T")
         self.stale_after_s = config.estimation.ukf.stale_after_s
@@ -343,6 +344,8 @@ class Pipeline:
             status = str(res.status)
             if res.usable:
                 status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, res.information_T)
+                if status.endswith("/applied"):
+                    self.t_odometry_applied = t1
         else:
             self.odometry.set_last(depth)
         self._prev_t = t1
@@ -429,14 +432,16 @@ class Pipeline:
         """The goal's horizontal bearing from the target (unit, T) with ``control.reference.goal = "trail"``: the
         line of sight turned by an angle that follows, at most ``trail_turn_rate_deg_s``, the angle to where the
         target's trail leaves the d_safe circle (clamped to ``trail_max_angle_deg``), or 0 while the trail is
-        shorter than d_safe. None (the line of sight) for the seed's goal."""
+        shorter than d_safe or the depth odometry has not corrected v_W for ``trail_max_odometry_age_s`` (the trail
+        is then dead reckoning on the IMU alone). None (the line of sight) for the seed's goal."""
         rc = self.config.control.reference
         if rc.goal != "trail" or not self.settings.use_world_velocity or math.hypot(p_T[0], p_T[1]) < 1e-6:
             return None
         los = math.atan2(p_T[1], p_T[0])
         want = 0.0
         b = self.trail.bearing(self.d_safe_m)
-        if b is not None:
+        fresh = self.t_odometry_applied is not None and t - self.t_odometry_applied <= rc.trail_max_odometry_age_s
+        if b is not None and fresh:
             lim = math.radians(rc.trail_max_angle_deg)
             want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)
         dt = 0.0 if self._goal_t is None else max(0.0, t - self._goal_t)

@@ -591,17 +591,26 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     def deg(b):
         return math.degrees(math.atan2(b[1], b[0])) % 360.0
 
-    assert deg(pl._goal_bearing(0.0, p_T)) == pytest.approx(180.0)  # first tick: no turn yet
-    assert deg(pl._goal_bearing(0.4, p_T)) == pytest.approx(198.0)  # 0.4 s at 45°/s toward the trail
-    assert deg(pl._goal_bearing(2.0, p_T)) == pytest.approx(210.0)  # the trail is 90° off: clamped at 30°
+    def at(p, t):
+        p.t_odometry_applied = t - 0.5  # the depth odometry corrected v_W 0.5 s ago
+        return p._goal_bearing(t, p_T)
+
+    assert deg(at(pl, 0.0)) == pytest.approx(180.0)  # first tick: no turn yet
+    assert deg(at(pl, 0.4)) == pytest.approx(198.0)  # 0.4 s at 45°/s toward the trail
+    assert deg(at(pl, 2.0)) == pytest.approx(210.0)  # the trail is 90° off: clamped at 30°
+    # No odometry correction for 2 s (> trail_max_odometry_age_s): the trail is IMU dead reckoning, back to the LOS.
+    pl.t_odometry_applied = 0.2
+    assert deg(pl._goal_bearing(2.2, p_T)) == pytest.approx(201.0)
+    assert deg(pl._goal_bearing(3.0, p_T)) == pytest.approx(180.0)
+    assert deg(at(pl, 3.4)) == pytest.approx(198.0)  # corrected again: toward the trail
     wide = _trail_pipeline(trail_max_angle_deg=120.0)
     wide.trail = pl.trail
-    wide._goal_bearing(0.0, p_T)
-    assert wide._goal_bearing(5.0, p_T) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
+    at(wide, 0.0)
+    assert at(wide, 5.0) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
     # Without a trail beyond d_safe (it aged out: the target stopped) the goal turns back to the line of sight.
     pl.trail.reset()
-    assert deg(pl._goal_bearing(2.2, p_T)) == pytest.approx(201.0)
-    assert deg(pl._goal_bearing(5.0, p_T)) == pytest.approx(180.0)
+    assert deg(at(pl, 3.6)) == pytest.approx(189.0)
+    assert deg(at(pl, 5.0)) == pytest.approx(180.0)
     seed = _trail_pipeline(goal="line_of_sight")
     seed.trail = wide.trail
     assert seed._goal_bearing(0.0, p_T) is None
