@@ -250,6 +250,15 @@ void bind_control(py::module_& m) {
           "Soft floor p_z >= z_min (m, in T) on the predicted nodes from the next solve on, weighted like the "
           "velocity box; -inf (the default) turns it off.")
       .def_property_readonly("floor", &Nmpc::floor, "The floor z_min (m, in T; -inf: off).")
+      .def(
+          "set_orbit_weight",
+          [](Nmpc& self, double q_orbit) {
+            if (!std::isfinite(q_orbit) || q_orbit < 0.0)
+              throw py::value_error("Q_orbit must be finite and >= 0, got " + std::to_string(q_orbit));
+            self.set_orbit_weight(q_orbit);
+          },
+          py::arg("q_orbit"), "The orbit weight Q_o on (v_y^B)² from the next solve on.")
+      .def_property_readonly("orbit_weight", &Nmpc::orbit_weight, "The orbit weight Q_o in use.")
       .def("reset", &Nmpc::reset, "Forget the warm start.")
       .def(
           "set_warm_start",

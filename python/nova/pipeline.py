@@ -804,6 +804,8 @@ class NmpcController:
                                              rc.disturbance_max_mps2, rc.disturbance_imu_bandwidth_rad_s) \
             if rc.disturbance_feedforward != "off" or rc.fov_max_extra_height_m > 0 else None
         self.max_obstacles = int(config.control.nmpc.max_obstacles)
+        self._orbit_weight = float(config.control.nmpc.Q_orbit)
+        self._can_set_orbit = hasattr(self._nmpc, "set_orbit_weight")
         self.takes_velocities = "obstacle_velocities_T" in (self._nmpc.solve.__doc__ or "")
         """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
@@ -906,9 +908,14 @@ class NmpcController:
             self.extra_height_m = float(np.clip(want, self.extra_height_m - step, self.extra_height_m + step))
         self._t_last = t
         self._update_floor(p_T, dt)
+        bearing = getattr(self._pipeline, "goal_bearing_T", None)
+        if self._can_set_orbit:
+            # The orbit cost fights a goal that moves the drone across the line of sight: faded out with its angle.
+            angle = abs(float(getattr(self._pipeline, "_goal_angle", 0.0))) if bearing is not None else 0.0
+            fade = math.radians(rc.trail_orbit_fade_deg)
+            self._nmpc.set_orbit_weight(self._orbit_weight * max(0.0, 1.0 - angle / fade))
         ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x, a_dist_T=self.a_dist_T,
-                                 extra_height=self.extra_height_m,
-                                 goal_direction=getattr(self._pipeline, "goal_bearing_T", None))
+                                 extra_height=self.extra_height_m, goal_direction=bearing)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
         obs = obstacles_T[: self.max_obstacles] if len(obstacles_T) and self.max_obstacles > 0 else None
         if obs is not None and obstacle_velocities_T is not None and self.takes_velocities:

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <limits>
 #include <random>
+#include <stdexcept>
 
 #include "nova/control/nmpc.hpp"
 
@@ -177,4 +178,15 @@ TEST_CASE("the floor keeps a descent toward a goal below it above the floor, and
   CHECK(std::isinf(mpc.floor()));
   CHECK_THROWS_AS(mpc.set_floor(std::nan("")), std::invalid_argument);
   CHECK_THROWS_AS(mpc.set_floor(std::numeric_limits<double>::infinity()), std::invalid_argument);
+}
+
+TEST_CASE("the orbit weight can be changed between solves and is checked") {
+  NmpcSettings s;
+  Nmpc mpc(s);
+  CHECK(mpc.orbit_weight() == doctest::Approx(s.Q_orbit));
+  mpc.set_orbit_weight(3.5);
+  CHECK(mpc.orbit_weight() == doctest::Approx(3.5));
+  CHECK_THROWS_AS(mpc.set_orbit_weight(-1.0), std::invalid_argument);
+  CHECK_THROWS_AS(mpc.set_orbit_weight(std::numeric_limits<double>::quiet_NaN()), std::invalid_argument);
+  CHECK(mpc.orbit_weight() == doctest::Approx(3.5));
 }

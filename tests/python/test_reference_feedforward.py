@@ -289,3 +289,21 @@ def test_controller_puts_the_goal_on_the_pipelines_bearing():
         c.command(0.02 * i, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
     X = np.asarray(c.last_result.X)
     assert X[-1, 1] < -1.0 and X[-1, 0] > -5.5  # the plan heads for (0, −6), away from (−6, 0)
+
+
+def test_orbit_weight_fades_with_the_trail_goals_angle_and_is_checked():
+    c = _controller(disturbance_feedforward="off", fov_max_extra_height_m=0.0, trail_orbit_fade_deg=10.0)
+    p, q = np.array([-6.0, 0.0, 0.0]), g.yaw_quat(0.0)
+    base = NovaConfig().control.nmpc.Q_orbit
+    for angle_deg, expected in ((0.0, base), (4.0, 0.6 * base), (-7.5, 0.25 * base), (30.0, 0.0)):
+        c._pipeline._goal_angle = math.radians(angle_deg)
+        c._pipeline.goal_bearing_T = np.array([math.cos(math.pi + c._pipeline._goal_angle),
+                                               math.sin(math.pi + c._pipeline._goal_angle)])
+        c.command(0.0, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+        assert c.nmpc.orbit_weight == pytest.approx(expected)
+    c._pipeline.goal_bearing_T = None  # the seed's goal: the full orbit weight
+    c.command(0.02, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+    assert c.nmpc.orbit_weight == pytest.approx(base)
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="Q_orbit"):
+            c.nmpc.set_orbit_weight(bad)

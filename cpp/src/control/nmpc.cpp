@@ -90,6 +90,11 @@ void Nmpc::set_floor(double z_min) {
   z_floor_ = z_min;
 }
 
+void Nmpc::set_orbit_weight(double q_orbit) {
+  if (!std::isfinite(q_orbit) || q_orbit < 0.0) throw std::invalid_argument("Q_orbit must be finite and >= 0");
+  s_.Q_orbit = q_orbit;
+}
+
 void Nmpc::set_warm_start(const Eigen::Ref<const TrajU>& U) {
   if (U.rows() != N_) throw std::invalid_argument("warm start must have N = " + std::to_string(N_) + " rows");
   if (!U.allFinite()) throw std::invalid_argument("warm start must be finite");

@@ -230,6 +230,10 @@ class Nmpc:
         """
         Soft floor p_z >= z_min (m, in T) on the predicted nodes from the next solve on, weighted like the velocity box; -inf (the default) turns it off.
         """
+    def set_orbit_weight(self, q_orbit: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        The orbit weight Q_o on (v_y^B)² from the next solve on.
+        """
     def set_warm_start(self, U: typing.Any) -> None:
         """
         Replace the warm-start inputs (N, 4).
@@ -242,6 +246,11 @@ class Nmpc:
     def floor(self) -> float:
         """
         The floor z_min (m, in T; -inf: off).
+        """
+    @property
+    def orbit_weight(self) -> float:
+        """
+        The orbit weight Q_o in use.
         """
     @property
     def settings(self) -> NmpcSettings:

@@ -35,7 +35,7 @@ class VehicleConfig(Section):
 
 
 class NmpcConfig(Section):
-    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20; here Q_o = 0 and a heavier yaw, see Q_orbit).
+    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20; here a heavier yaw, see Qx and Q_orbit).
     Choices the seed leaves open are documented
     in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 100 (20 let the loop cut through a 3-point cluster at 0.29 m, 100 keeps 1.75 m; acados diverged at 1e3, this solver stays finite there), soft
     velocity/rate boxes with weight 1e5, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
@@ -49,10 +49,12 @@ class NmpcConfig(Section):
         150, 100, 150, 15, 15, 15, 100, 15, 15, 100, 5, 5, 5]
     Qu: vector(4, "input weights") = [1.0, 1.0, 1.0, 1.0]
     Q_orbit: float = Field(
-        0.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²; the seed's 20 turned the body "
-                                       "(and camera) toward the motion, off the target, when the trail goal moves "
-                                       "the drone across the line of sight (urban-maze lost the target; "
-                                       "docs/control.md, \"Goal on the target's trail\")")
+        20.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²; with the trail goal the pipeline "
+                                        "fades it out as the goal turns away from the line of sight "
+                                        "(control.reference.trail_orbit_fade_deg): held at 20 it turned the body "
+                                        "(and camera) toward the motion, off the target, while the drone moved "
+                                        "across the line of sight (docs/control.md, \"Goal on the target's "
+                                        "trail\")")
     v_max: float = Field(25.0, gt=0, le=200, description="velocity box (m/s)")
     omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
     cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
@@ -101,6 +103,9 @@ class ReferenceConfig(Section):
                                        "as the integral of the world-velocity error. A target slower than d_safe "
                                        "/ this age (or stopped) leaves no trail beyond d_safe, and the goal goes "
                                        "back to the line of sight")
+    trail_orbit_fade_deg: float = Field(
+        10.0, gt=0, le=180, description="the NMPC's orbit weight falls linearly from control.nmpc.Q_orbit to 0 as "
+                                        "the trail goal's angle from the line of sight grows to this (deg)")
     trail_max_odometry_age_s: float = Field(
         1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
                                       "most this long ago (s; pairs are 0.7 s apart); without it the trail is "

@@ -118,6 +118,11 @@ class Nmpc {
   void set_floor(double z_min);
   double floor() const { return z_floor_; }
 
+  /// The orbit weight Q_o from the next solve on (the pipeline fades it with its goal's turn away from the line of
+  /// sight). Throws std::invalid_argument unless finite and >= 0.
+  void set_orbit_weight(double q_orbit);
+  double orbit_weight() const { return s_.Q_orbit; }
+
   /// Forget the warm start (next solve starts from ū).
   void reset();
   /// Replace the warm start (N×4).
