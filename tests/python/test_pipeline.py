@@ -575,7 +575,7 @@ def test_depth_odometry_pairs_span_the_window():
 
 def _trail_pipeline(**reference):
     data = NovaConfig().model_dump(mode="json")
-    data["control"]["reference"].update(reference)
+    data["control"]["reference"].update({"goal": "trail", **reference})
     cfg = NovaConfig.from_dict(data)
     return Pipeline(cfg, detector=None, relative_disparity=None)
 
@@ -614,3 +614,4 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     seed = _trail_pipeline(goal="line_of_sight")
     seed.trail = wide.trail
     assert seed._goal_bearing(0.0, p_T) is None
+    assert Pipeline(NovaConfig(), detector=None, relative_disparity=None)._goal_bearing(0.0, p_T) is None  # default

@@ -35,7 +35,7 @@ class VehicleConfig(Section):
 
 
 class NmpcConfig(Section):
-    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20; here a heavier yaw, see Qx and Q_orbit).
+    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20).
     Choices the seed leaves open are documented
     in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 100 (20 let the loop cut through a 3-point cluster at 0.29 m, 100 keeps 1.75 m; acados diverged at 1e3, this solver stays finite there), soft
     velocity/rate boxes with weight 1e5, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
@@ -44,13 +44,13 @@ class NmpcConfig(Section):
 
     horizon: int = Field(10, ge=1, le=100, description="shooting intervals N")
     dt: float = Field(0.2, gt=0, le=5, description="interval length (s), RK4 integrated")
-    Qx: vector(13, "state weights (p, v, q, ω); the quaternion's w and z weights (yaw) are 100, not 50: with the "
-               "trail goal the drone moves across the line of sight and must turn its camera faster") = [
-        150, 100, 150, 15, 15, 15, 100, 15, 15, 100, 5, 5, 5]
+    Qx: vector(13, "state weights (p, v, q, ω); with control.reference.goal = 'trail' raise the quaternion's w "
+               "and z weights (yaw) to 100: the drone then moves across the line of sight and must turn its camera "
+               "faster (docs/control.md)") = [150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5]
     Qu: vector(4, "input weights") = [1.0, 1.0, 1.0, 1.0]
     Q_orbit: float = Field(
         20.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²; with the trail goal the pipeline "
-                                        "fades it out as the goal turns away from the line of sight "
+                                        "fades it out as that goal turns away from the line of sight "
                                         "(control.reference.trail_orbit_fade_deg): held at 20 it turned the body "
                                         "(and camera) toward the motion, off the target, while the drone moved "
                                         "across the line of sight (docs/control.md, \"Goal on the target's "
@@ -89,12 +89,13 @@ class ReferenceConfig(Section):
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
     vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
     goal: Literal["trail", "line_of_sight"] = Field(
-        "trail", description="where on the d_safe circle around the target the goal lies: 'trail' = where the "
-                             "target's own past path crosses it (dead-reckoned from the drone's velocity over the "
-                             "ground, nova.estimation.TargetTrail), so the drone follows the target around a "
-                             "corner instead of cutting it; 'line_of_sight' = the seed's, on the line target → "
-                             "drone. Urban-maze seeds 0-5 (docs/control.md, \"Goal on the target's trail\"): "
-                             "the seed's cut a corner into a pole (seed 1) and let the target come within 5.41 m")
+        "line_of_sight",
+        description="where on the d_safe circle around the target the goal lies: 'line_of_sight' = the seed's, on "
+        "the line target → drone; 'trail' = where the target's own past path crosses it (dead-reckoned from the "
+        "drone's velocity over the ground, nova.estimation.TargetTrail), so the drone follows the target around a "
+        "corner instead of cutting it. 'trail' (with yaw weights 100 in control.nmpc.Qx) met 23 of 24 goal runs "
+        "against 21, but the whole urban missions collide as often and the forest's distance min fell to 7.26 m: "
+        "opt-in until the velocity over the ground is better (docs/control.md, \"Goal on the target's trail\")")
     trail_max_angle_deg: float = Field(
         60.0, gt=0, le=180, description="the trail goal's bearing is kept within this angle of the line of sight "
                                         "(deg)")
