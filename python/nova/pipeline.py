@@ -151,7 +151,7 @@ class Pipeline:
         rc = config.control.reference
         self.trail = TargetTrail(rc.trail_spacing_m, rc.trail_max_age_s)
         self.goal_bearing_T: Optional[np.ndarray] = None  # the goal's bearing from the target (T), None: the LOS
-        self._goal_angle = 0.0  # its angle from the line of sight (rad), rate-limited
+        self.goal_angle_rad = 0.0  # its angle from the line of sight (rate-limited)
         self._goal_t: Optional[float] = None
         self.t_odometry_applied: Optional[float] = None  # the last frame pair the world-velocity filter took
         self._controller_takes_velocities = _accepts(getattr(self.controller, "command", None),
@@ -396,7 +396,8 @@ class Pipeline:
             return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
         p_T, v_T, q_TB, w_B = self.estimator.state()
         # Every tick (also while holding): the trail integrates v_W; it takes a point only on a fresh measurement.
-        self.trail.update(t, p_T, self.v_W_est, locked=self.t_last_update is not None and t - self.t_last_update < 0.2)
+        fresh = self.t_last_update is not None and t - self.t_last_update < 0.2
+        self.trail.update(t, p_T, self.v_W_est, locked=fresh)
         if self.is_stale(t):
             return self._hold(t, v_T, q_TB, "hold")
         if self._last_mode != "track" and hasattr(self.controller, "restart"):
@@ -446,9 +447,9 @@ class Pipeline:
             want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)
         dt = 0.0 if self._goal_t is None else max(0.0, t - self._goal_t)
         step = math.radians(rc.trail_turn_rate_deg_s) * dt
-        self._goal_angle = min(max(want, self._goal_angle - step), self._goal_angle + step)
+        self.goal_angle_rad = min(max(want, self.goal_angle_rad - step), self.goal_angle_rad + step)
         self._goal_t = t
-        return np.array([math.cos(los + self._goal_angle), math.sin(los + self._goal_angle)])
+        return np.array([math.cos(los + self.goal_angle_rad), math.sin(los + self.goal_angle_rad)])
 
     def _hold(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str) -> Command:
         """Level attitude, hover thrust with vertical-speed damping; yaw toward the target's bearing at the last
@@ -911,7 +912,7 @@ class NmpcController:
         bearing = getattr(self._pipeline, "goal_bearing_T", None)
         if self._can_set_orbit:
             # The orbit cost fights a goal that moves the drone across the line of sight: faded out with its angle.
-            angle = abs(float(getattr(self._pipeline, "_goal_angle", 0.0))) if bearing is not None else 0.0
+            angle = abs(float(getattr(self._pipeline, "goal_angle_rad", 0.0))) if bearing is not None else 0.0
             fade = math.radians(rc.trail_orbit_fade_deg)
             self._nmpc.set_orbit_weight(self._orbit_weight * max(0.0, 1.0 - angle / fade))
         ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x, a_dist_T=self.a_dist_T,

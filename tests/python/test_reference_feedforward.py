@@ -296,9 +296,9 @@ def test_orbit_weight_fades_with_the_trail_goals_angle_and_is_checked():
     p, q = np.array([-6.0, 0.0, 0.0]), g.yaw_quat(0.0)
     base = NovaConfig().control.nmpc.Q_orbit
     for angle_deg, expected in ((0.0, base), (4.0, 0.6 * base), (-7.5, 0.25 * base), (30.0, 0.0)):
-        c._pipeline._goal_angle = math.radians(angle_deg)
-        c._pipeline.goal_bearing_T = np.array([math.cos(math.pi + c._pipeline._goal_angle),
-                                               math.sin(math.pi + c._pipeline._goal_angle)])
+        c._pipeline.goal_angle_rad = math.radians(angle_deg)
+        c._pipeline.goal_bearing_T = np.array([math.cos(math.pi + c._pipeline.goal_angle_rad),
+                                               math.sin(math.pi + c._pipeline.goal_angle_rad)])
         c.command(0.0, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
         assert c.nmpc.orbit_weight == pytest.approx(expected)
     c._pipeline.goal_bearing_T = None  # the seed's goal: the full orbit weight

@@ -35,8 +35,7 @@ class VehicleConfig(Section):
 
 
 class NmpcConfig(Section):
-    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20).
-    Choices the seed leaves open are documented
+    """Nonlinear MPC (seed: N = 10, dt = 0.2 s, Qx, Qu = I, Q_o = 20). Choices the seed leaves open are documented
     in docs/control.md: λ = 2, Q_max = 1 m, L1 slack weight 100 (20 let the loop cut through a 3-point cluster at 0.29 m, 100 keeps 1.75 m; acados diverged at 1e3, this solver stays finite there), soft
     velocity/rate boxes with weight 1e5, ū = 0 (the seed's; the measured steady hover error it causes is < 1 mm,
     below the issue's 0.1 m threshold, so the hover input stays an option only).
