@@ -395,9 +395,11 @@ class Pipeline:
         if not self.acquired:
             return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
         p_T, v_T, q_TB, w_B = self.estimator.state()
-        # Every tick (also while holding): the trail integrates v_W; it takes a point only on a fresh measurement.
-        fresh = self.t_last_update is not None and t - self.t_last_update < 0.2
-        self.trail.update(t, p_T, self.v_W_est, locked=fresh)
+        if self.config.control.reference.goal == "trail":
+            # Every tick (also while holding): the trail integrates v_W; it takes a point only on a fresh
+            # measurement.
+            fresh = self.t_last_update is not None and t - self.t_last_update < 0.2
+            self.trail.update(t, p_T, self.v_W_est, locked=fresh)
         if self.is_stale(t):
             return self._hold(t, v_T, q_TB, "hold")
         if self._last_mode != "track" and hasattr(self.controller, "restart"):
@@ -913,8 +915,9 @@ class NmpcController:
         if self._can_set_orbit:
             # The orbit cost fights a goal that moves the drone across the line of sight: faded out with its angle.
             angle = abs(float(getattr(self._pipeline, "goal_angle_rad", 0.0))) if bearing is not None else 0.0
-            fade = math.radians(rc.trail_orbit_fade_deg)
-            self._nmpc.set_orbit_weight(self._orbit_weight * max(0.0, 1.0 - angle / fade))
+            q_orbit = self._orbit_weight * max(0.0, 1.0 - angle / math.radians(rc.trail_orbit_fade_deg))
+            if q_orbit != self._nmpc.orbit_weight:
+                self._nmpc.set_orbit_weight(q_orbit)
         ref = self._ref.generate(p_T, q_TB, t - self._t_start, pixel_x=pixel_x, a_dist_T=self.a_dist_T,
                                  extra_height=self.extra_height_m, goal_direction=bearing)
         x0 = np.concatenate([p_T, v_T, q_TB, w_B])
