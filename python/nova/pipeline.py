@@ -331,7 +331,8 @@ class Pipeline:
         t1 = float(frame.t)
         t0 = self._prev_t
         window = self.settings.odometry_window_s
-        if t0 is not None and self._prev_shape == depth.shape and 0.0 <= t1 - t0 < window - 1e-6:
+        if t0 is not None and self._prev_shape == depth.shape and 0.0 <= t1 - t0 < window - 1e-6 \
+                and not self._pair_moved_enough(t1 - t0):
             return ""  # inside the window: the pair's first frame (the odometry's last one) stays
         exclude = self._grown(box) if box is not None else None
         status = ""
@@ -352,6 +353,14 @@ class Pipeline:
         self._prev_shape = depth.shape
         self._prev_exclude = exclude
         return status
+
+    def _pair_moved_enough(self, dt: float) -> bool:
+        """The pair's expected motion ‖v_W‖ dt reached odometry_max_displacement_m (after odometry_min_window_s)."""
+        d = self.settings.odometry_max_displacement_m
+        if d is None or dt < self.settings.odometry_min_window_s - 1e-6:
+            return False
+        v = self.world_velocity.v
+        return math.sqrt(float(v[0]) ** 2 + float(v[1]) ** 2 + float(v[2]) ** 2) * dt >= d
 
     def _remember(self, pts: np.ndarray, t_now: float, p_T: np.ndarray) -> np.ndarray:
         """This frame's points plus those of the last obstacle_memory_s, each moved by w since it was seen (static
