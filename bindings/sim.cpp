@@ -237,6 +237,49 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
   return out;
 }
 
+void pixel_noise_into(const py::object& out_obj, const py::object& z_true, const py::object& normal, double fx,
+                      double baseline_m, double z_min, double z_max, double sigma_disparity_px) {
+  if (!py::isinstance<py::array_t<float>>(out_obj)) throw py::type_error("out must be a float32 numpy array");
+  py::array_t<float> out = py::reinterpret_borrow<py::array_t<float>>(out_obj);
+  if (out.ndim() != 2 || out.strides(1) != static_cast<py::ssize_t>(sizeof(float)) ||
+      out.strides(0) != out.shape(1) * static_cast<py::ssize_t>(sizeof(float)) || !out.writeable()) {
+    throw py::value_error("out must be a writeable C-contiguous 2-D float32 array, got " + shape_str(out));
+  }
+  const py::ssize_t h = out.shape(0), w = out.shape(1);
+  if (h == 0 || w == 0) throw py::value_error("out must not be empty");
+  ArrayF32 z = image_f32(z_true, "z_true", h, w);
+  auto n = py::array_t<float>::ensure(normal);
+  if (!n || n.ndim() != 2 || n.shape(0) != h || n.shape(1) != w) {
+    throw py::value_error("normal must be a float32 array of shape (" + std::to_string(h) + ", " + std::to_string(w) +
+                          ")");
+  }
+  if (n.strides(0) % 4 || n.strides(1) % 4 || n.strides(1) <= 0 || n.strides(0) <= 0) {
+    n = py::array_t<float>(py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(n));
+  }
+  if (!(fx > 0.0) || !(baseline_m > 0.0) || !std::isfinite(fx) || !std::isfinite(baseline_m)) {
+    throw py::value_error("fx and baseline_m must be finite and > 0");
+  }
+  if (!(z_min >= 0.0) || !(z_max > z_min) || !std::isfinite(z_max)) {
+    throw py::value_error("need 0 <= z_min < z_max (finite), got z_min=" + std::to_string(z_min) + ", z_max=" +
+                          std::to_string(z_max));
+  }
+  if (!(sigma_disparity_px >= 0.0) || !std::isfinite(sigma_disparity_px)) {
+    throw py::value_error("sigma_disparity_px must be finite and >= 0");
+  }
+  StereoSettings s;
+  s.noise_gain = static_cast<float>(sigma_disparity_px / (fx * baseline_m));
+  s.z_min = static_cast<float>(z_min);
+  s.z_max = static_cast<float>(z_max);
+  const float* zp = z.data();
+  const float* np_ = n.data();
+  const long rs = static_cast<long>(n.strides(0) / 4), cs = static_cast<long>(n.strides(1) / 4);
+  float* op = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    add_pixel_noise(s, static_cast<int>(h), static_cast<int>(w), zp, np_, rs, cs, op);
+  }
+}
+
 template <typename T>
 bool upsample_typed(const py::array& src, py::array& dst, int stride) {
   if (!py::isinstance<py::array_t<T>>(src) || !py::isinstance<py::array_t<T>>(dst)) return false;
@@ -562,6 +605,11 @@ void bind_sim(py::module_& m) {
         "Nearest-neighbour upsampling in place: dst[r, c] = src[r // stride, c // stride] (float32, float64 or\n"
         "int32; dst may be a row slice of a larger C-contiguous array; src must cover ceil(H/stride) x\n"
         "ceil(W/stride)).");
+  m.def("pixel_noise_into", &pixel_noise_into, py::arg("out"), py::arg("z_true"), py::arg("normal"), py::arg("fx"),
+        py::arg("baseline_m"), py::arg("z_min"), py::arg("z_max"), py::arg("sigma_disparity_px"),
+        "Per-pixel stereo noise in place on a depth map upsampled from a coarse grid: every out > 0 becomes\n"
+        "z_true + z_true^2 sigma_d/(fx B) * normal, or 0 outside [z_min, z_max]; out == 0 (a hole) stays 0.\n"
+        "out: C-contiguous float32 (H, W); z_true, normal: (H, W) (normal may be a strided view).");
   m.def("stereo_apply", &stereo_apply, py::arg("z_true"), py::arg("low_texture"), py::arg("thin_m"),
         py::arg("normal"), py::arg("blob"), py::arg("stride"), py::arg("fx"), py::arg("baseline_m"), py::arg("z_min"),
         py::arg("z_max"), py::arg("sigma_disparity_px"), py::arg("hole_base"), py::arg("hole_per_m"),

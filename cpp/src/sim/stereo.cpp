@@ -57,5 +57,23 @@ void apply_stereo(const StereoSettings& s, const StereoImage& im) {
   }
 }
 
+void add_pixel_noise(const StereoSettings& s, int h, int w, const float* z_true, const float* normal,
+                     long normal_row_stride, long normal_col_stride, float* out) {
+  if (h <= 0 || w <= 0) throw std::invalid_argument("pixel noise needs h, w > 0");
+  if (!z_true || !normal || !out) throw std::invalid_argument("pixel noise has a null buffer");
+  const float k_noise = s.noise_gain;
+  for (int r = 0; r < h; ++r) {
+    const float* nrow = normal + r * normal_row_stride;
+    const float* zrow = z_true + static_cast<long>(r) * w;
+    float* orow = out + static_cast<long>(r) * w;
+    for (int c = 0; c < w; ++c) {
+      if (!(orow[c] > 0.0f)) continue;
+      const float z = zrow[c];
+      const float o = z + z * z * k_noise * nrow[c * normal_col_stride];
+      orow[c] = (std::isfinite(z) && o >= s.z_min && o <= s.z_max) ? o : 0.0f;
+    }
+  }
+}
+
 }  // namespace sim
 }  // namespace nova

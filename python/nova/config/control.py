@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 from pydantic import Field, model_validator
 
@@ -110,6 +110,11 @@ class ReferenceConfig(Section):
         1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
                                       "most this long ago (s; pairs are 0.7 s apart); without it the trail is "
                                       "IMU dead reckoning and the goal goes back to the line of sight")
+    trail_max_velocity_std_mps: Optional[float] = Field(
+        None, gt=0, le=100, description="the trail goal needs the world-velocity filter's horizontal std (its "
+                                        "largest, m/s) at most this; a direction of motion the odometry does not "
+                                        "observe (the forest's along-track) lets it grow, and the goal goes back "
+                                        "to the line of sight. None: no check")
     trail_turn_rate_deg_s: float = Field(
         45.0, gt=0, le=3600, description="the goal's angle from the line of sight moves toward the trail's (or back "
                                          "to 0 without a trail) at most this fast (deg/s): no goal jumps")

@@ -145,6 +145,10 @@ class PipelineConfig(Section):
     odometry_min_window_s: float = Field(
         0.1, ge=0, le=5,
         description="The shortest pair that odometry_max_displacement_m may end (s).")
+    odometry_min_along_information: Optional[float] = Field(
+        None, ge=0, le=1e12,
+        description="An odometry pair whose information along its direction of motion is below this (1/m²) gives "
+        "the world-velocity filter nothing along that direction. None: no check.")
     odometry_exclude_margin: float = Field(
         0.25, ge=0, le=5,
         description="The target's box, grown by this fraction per side, is left out of the depth odometry (it "

@@ -38,5 +38,13 @@ struct StereoImage {
 /// Throws std::invalid_argument for a non-positive size or stride or a null buffer.
 void apply_stereo(const StereoSettings& s, const StereoImage& img);
 
+/// Per-pixel noise on a depth map upsampled from a coarse grid (the fast mode casts one ray per block, so its
+/// stereo noise would otherwise be one draw per block, which block averaging cannot reduce). For each pixel with
+/// out > 0: out = z + z² · noise_gain · normal, or 0 outside [z_min, z_max]; out == 0 stays 0 (the coarse model's
+/// holes). z_true, out: h × w contiguous; normal: h × w with the given row / column strides (elements).
+/// Throws std::invalid_argument for a non-positive size or a null buffer.
+void add_pixel_noise(const StereoSettings& s, int h, int w, const float* z_true, const float* normal,
+                     long normal_row_stride, long normal_col_stride, float* out);
+
 }  // namespace sim
 }  // namespace nova

@@ -62,6 +62,23 @@ class StereoModel:
         sl = (k, slice(oy + y0, oy + y0 + h * stride, stride), slice(ox + x0, ox + x0 + w * stride, stride))
         return self._normal[sl], self._blob[sl]
 
+    def pixel_noise(self, meas: np.ndarray, z_true: np.ndarray) -> np.ndarray:
+        """Per-pixel noise, in place, on a full-resolution map `meas` upsampled from a coarse grid: every valid
+        pixel (> 0) becomes z + z² σ_d/(f_x B) n with its own draw n (0 outside [z_min, z_max]); holes stay holes.
+        The fast mode casts one ray per block: without this its noise would be one draw per block, which the
+        depth odometry's block averages cannot reduce (docs/simulation-world.md)."""
+        h, w = meas.shape
+        n, _ = self._fields(0, 0, h, w, 1)
+        if self._native:
+            _native.pixel_noise_into(meas, z_true, n, self.fx, self.B, self.z_min, self.z_max,
+                                     self.s.sigma_disparity_px)
+            return meas
+        z = np.where(np.isfinite(z_true), z_true, 0.0).astype(np.float32)
+        o = z + z * z * np.float32(self.s.sigma_disparity_px / (self.fx * self.B)) * n
+        ok = (meas > 0) & np.isfinite(z_true) & (o >= self.z_min) & (o <= self.z_max)
+        meas[...] = np.where(ok, o, np.float32(0.0))
+        return meas
+
     def apply(self, z_true: np.ndarray, low_texture: np.ndarray, thin_m: np.ndarray, *, stride: int = 1,
               y0: int = 0, x0: int = 0) -> np.ndarray:
         """Stereo depth (float32, 0 = invalid) of the true depth image `z_true` (inf = nothing).

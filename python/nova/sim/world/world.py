@@ -47,14 +47,15 @@ class World:
     """One mission. Use :func:`nova.sim.world.make_world`.
 
     Fast mode (render=False) ray-casts the true primitives on a grid of every `fast_stride`-th pixel (upsampled by
-    repetition) and at full resolution inside the target's and decoys' screen boxes; render mode draws them with
-    MuJoCo (a pool of bodies re-placed around the camera every frame).
+    repetition) and at full resolution inside the target's and decoys' screen boxes; the stereo model's holes
+    follow the grid, its noise is drawn per pixel (`fast_pixel_noise`). Render mode draws them with MuJoCo (a
+    pool of bodies re-placed around the camera every frame).
     """
 
     def __init__(self, mission: Mission, seed: int, render: bool, camera: CameraConfig,
                  extrinsics: ExtrinsicsConfig, fast_stride: int = 8, pool_cylinders: int = 160,
                  pool_boxes: int = 160, render_scale: float = 1.0, render_rgb: bool = True,
-                 fast_window_px: int = 128) -> None:
+                 fast_window_px: int = 128, fast_pixel_noise: bool = True) -> None:
         if not isinstance(camera, CameraConfig):
             raise TypeError(f"camera must be a CameraConfig, got {type(camera).__name__}")
         if not isinstance(extrinsics, ExtrinsicsConfig):
@@ -115,6 +116,7 @@ class World:
                                   camera.height, camera.width, seed=self.seed)
         self.fast_stride = fast_stride
         self.fast_window_px = fast_window_px
+        self.pixel_noise = bool(fast_pixel_noise)  # False: the stereo noise is one draw per ray (before 2026-12-14)
         s = fast_stride
         # Coarse grid: the centre of every s×s block (the last block may overhang the image).
         self._xs = np.arange(-(-camera.width // s)) * s + (s / 2 - 0.5)
@@ -235,6 +237,8 @@ class World:
                                    x0=s // 2)
         depth_true = _upsample(z_c.astype(np.float32), s, H, W, self._native)
         depth_meas = _upsample(meas_c, s, H, W, self._native)
+        if s > 1 and self.pixel_noise:
+            self.stereo.pixel_noise(depth_meas, depth_true)  # one noise draw per pixel, not per ray
         self._coarse_lt = lt_c.reshape(ny, nx)
         self._coarse_thin = thin_c.reshape(ny, nx)
         seg = np.zeros((H, W), np.int32)
