@@ -344,8 +344,7 @@ class Pipeline:
             res = self.odometry.estimate_next(depth, q0, q_TB1, guess, self._prev_exclude, exclude)
             status = str(res.status)
             if res.usable:
-                status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, self._along_track_checked(
-                    np.asarray(res.information_T, dtype=float), guess))
+                status += "/" + wv.update_odometry(t0, t1, res.delta_p_T, res.information_T)
                 if status.endswith("/applied"):
                     self.t_odometry_applied = t1
         else:
@@ -354,20 +353,6 @@ class Pipeline:
         self._prev_shape = depth.shape
         self._prev_exclude = exclude
         return status
-
-    def _along_track_checked(self, L: np.ndarray, guess: np.ndarray) -> np.ndarray:
-        """The odometry information with the direction of motion removed when the pair observes it less than
-        ``odometry_min_along_information`` (1/m²): along track a pair that cannot see the motion returns its guess
-        pulled toward no motion, and through the other eigen-directions that pull leaks into v_W."""
-        lim = self.settings.odometry_min_along_information
-        n = float(np.linalg.norm(guess))
-        if lim is None or not n > 1e-3:
-            return L
-        u = np.asarray(guess, dtype=float) / n
-        if float(u @ L @ u) >= lim:
-            return L
-        P = np.eye(3) - np.outer(u, u)
-        return P @ L @ P
 
     def _pair_moved_enough(self, dt: float) -> bool:
         """The pair's expected motion ‖v_W‖ dt reached odometry_max_displacement_m (after odometry_min_window_s)."""
@@ -468,8 +453,6 @@ class Pipeline:
         want = 0.0
         b = self.trail.bearing(self.d_safe_m)
         fresh = self.t_odometry_applied is not None and t - self.t_odometry_applied <= rc.trail_max_odometry_age_s
-        if fresh and rc.trail_max_velocity_std_mps is not None:
-            fresh = self.world_velocity.horizontal_std() <= rc.trail_max_velocity_std_mps
         if b is not None and fresh:
             lim = math.radians(rc.trail_max_angle_deg)
             want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <stdexcept>
 #include <vector>
 
 #include "nova/sim/raycast.hpp"
@@ -212,4 +213,28 @@ TEST_CASE("stereo kernel: range limits, noise scale, low-texture holes, occlusio
   CHECK(shadow == 8);
   for (int c = 12; c < 20; ++c) CHECK(out[c] == 0.0f);
   CHECK(out[20] > 0.0f);
+}
+
+TEST_CASE("pixel noise on an upsampled map: own draw per pixel, holes kept, range checked, strided field") {
+  const int h = 2, w = 4;
+  std::vector<float> z = {5.0f, 5.0f, 5.0f, 5.0f, std::numeric_limits<float>::infinity(), 19.99f, 0.302f, 5.0f};
+  std::vector<float> out = {4.9f, 4.9f, 0.0f, 4.9f, 4.9f, 19.9f, 0.35f, 4.9f};  // the coarse model's values
+  // Field of 2 × 8 floats read at column stride 2: per-pixel draws +1, −1, +2, −2, …
+  std::vector<float> field(16, 0.0f);
+  const float draws[8] = {1.0f, -1.0f, 2.0f, -2.0f, 1.0f, 30.0f, -30.0f, 0.0f};
+  for (int i = 0; i < 8; ++i) field[(i / w) * 8 + (i % w) * 2] = draws[i];
+  StereoSettings s;
+  s.noise_gain = static_cast<float>(0.08 / (325.2 * 0.095));
+  add_pixel_noise(s, h, w, z.data(), field.data(), 8, 2, out.data());
+  const float k = s.noise_gain;
+  CHECK(out[0] == 5.0f + 5.0f * 5.0f * k * 1.0f);
+  CHECK(out[1] == 5.0f + 5.0f * 5.0f * k * -1.0f);
+  CHECK(out[2] == 0.0f);  // a hole stays a hole
+  CHECK(out[3] == 5.0f + 5.0f * 5.0f * k * -2.0f);
+  CHECK(out[4] == 0.0f);  // nothing hit
+  CHECK(out[5] == 0.0f);  // pushed beyond z_max by its draw
+  CHECK(out[6] == 0.0f);  // pushed below z_min
+  CHECK(out[7] == 5.0f);  // a zero draw: the true depth, not the coarse model's
+  CHECK_THROWS_AS(add_pixel_noise(s, 0, w, z.data(), field.data(), 8, 2, out.data()), std::invalid_argument);
+  CHECK_THROWS_AS(add_pixel_noise(s, h, w, nullptr, field.data(), 8, 2, out.data()), std::invalid_argument);
 }

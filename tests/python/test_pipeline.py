@@ -573,6 +573,53 @@ def test_depth_odometry_pairs_span_the_window():
         NovaConfig.from_dict({"pipeline": {"odometry_window_s": 1.5}})
 
 
+def test_depth_odometry_pair_ends_once_the_drone_has_moved_far_enough():
+    """At speed a 0.7 s pair moves farther than a corridor's walls are deep (frame 0's points leave frame 1's view):
+    the pair ends once ‖v_W‖·Δt reaches odometry_max_displacement_m, but not before odometry_min_window_s."""
+
+    class Result:
+        status, usable = "ok", True
+        information_T = np.eye(3) * 1e7
+
+        def __init__(self, dp):
+            self.delta_p_T = dp
+
+    class RecordingOdometry:
+        def __init__(self):
+            self.calls = []
+
+        def estimate_next(self, depth1, q0, q1, guess, ex0, ex1):
+            self.calls.append(np.asarray(guess, dtype=float))
+            return Result(np.asarray(guess, dtype=float))
+
+        def set_last(self, depth):
+            pass
+
+    world, q = FakeWorld(), np.array([1.0, 0, 0, 0])
+
+    def pair_frames(speed, max_disp):
+        cfg = NovaConfig.from_dict({"pipeline": {"odometry_max_displacement_m": max_disp}})
+        pl = Pipeline(cfg, FakeDetector(), FakeMono(), kernels=FakeKernels(), estimator=FakeEstimator(),
+                      controller=object(), odometry=RecordingOdometry())
+        pl.world_velocity.x[:3] = [speed, 0.0, 0.0]  # the IMU below reads exactly gravity: v_W stays
+        ends = []
+        for k in range(43):
+            t = k / 30.0
+            for j in range(7):
+                pl.on_imu(ImuSample(t - (6 - j) * 0.005, np.array([0.0, 0.0, 9.81]), np.zeros(3)))
+            pl.on_attitude(t, q)
+            if pl.on_frame(world.observe(t, np.array([-8.0, 0.0, 1.0]), q)).odometry:
+                ends.append(k)
+        return ends, pl.odometry.calls
+
+    ends, calls = pair_frames(6.0, 1.25)  # 1.25 m / 6 m/s = 0.21 s → every 7th frame (0.233 s)
+    assert ends == [7, 14, 21, 28, 35, 42]
+    assert calls[1] == pytest.approx([6.0 * 7 / 30.0, 0.0, 0.0], abs=1e-3)
+    assert pair_frames(30.0, 1.25)[0] == list(range(3, 43, 3))  # 0.04 s of motion, held to the 0.1 s minimum
+    assert pair_frames(6.0, None)[0] == [21, 42]  # the window alone: 0.7 s
+    assert pair_frames(0.5, 1.25)[0] == [21, 42]  # slow: the window ends it first
+
+
 def _trail_pipeline(**reference):
     data = NovaConfig().model_dump(mode="json")
     data["control"]["reference"].update({"goal": "trail", **reference})
@@ -614,4 +661,7 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     seed = _trail_pipeline(goal="line_of_sight")
     seed.trail = wide.trail
     assert seed._goal_bearing(0.0, p_T) is None
-    assert Pipeline(NovaConfig(), detector=None, relative_disparity=None)._goal_bearing(0.0, p_T) is None  # default
+    # The default is the trail: without a trail yet, its bearing is the line of sight (not None).
+    default = Pipeline(NovaConfig(), detector=None, relative_disparity=None)
+    assert NovaConfig().control.reference.goal == "trail"
+    assert default._goal_bearing(0.0, p_T) == pytest.approx(np.array([-1.0, 0.0]))

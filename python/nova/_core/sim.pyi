@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Scene', 'VehicleKernel', 'compose_relative_disparity', 'decode_render', 'disparity_runs', 'label_boxes', 'stereo_apply', 'upsample_into']
+__all__: list[str] = ['Scene', 'VehicleKernel', 'compose_relative_disparity', 'decode_render', 'disparity_runs', 'label_boxes', 'pixel_noise_into', 'stereo_apply', 'upsample_into']
 class Scene:
     """
     Vertical cylinders (kind 0: radius half[0], half-height half[2]) and yaw-rotated boxes (kind 1)
@@ -81,6 +81,12 @@ def label_boxes(seg: typing.Any) -> tuple:
     """
     Per-label pixel count (K,) int64 and bounding box (K, 4) int64 [x0, x1, y0, y1] (half-open px, zeros when
     absent) of an (H, W) int32 segmentation (labels >= 0; any row stride), K = max label + 1, in one pass.
+    """
+def pixel_noise_into(out: typing.Any, z_true: typing.Any, normal: typing.Any, fx: typing.SupportsFloat | typing.SupportsIndex, baseline_m: typing.SupportsFloat | typing.SupportsIndex, z_min: typing.SupportsFloat | typing.SupportsIndex, z_max: typing.SupportsFloat | typing.SupportsIndex, sigma_disparity_px: typing.SupportsFloat | typing.SupportsIndex) -> None:
+    """
+    Per-pixel stereo noise in place on a depth map upsampled from a coarse grid: every out > 0 becomes
+    z_true + z_true^2 sigma_d/(fx B) * normal, or 0 outside [z_min, z_max]; out == 0 (a hole) stays 0.
+    out: C-contiguous float32 (H, W); z_true, normal: (H, W) (normal may be a strided view).
     """
 def stereo_apply(z_true: typing.Any, low_texture: typing.Any, thin_m: typing.Any, normal: typing.Any, blob: typing.Any, stride: typing.SupportsInt | typing.SupportsIndex, fx: typing.SupportsFloat | typing.SupportsIndex, baseline_m: typing.SupportsFloat | typing.SupportsIndex, z_min: typing.SupportsFloat | typing.SupportsIndex, z_max: typing.SupportsFloat | typing.SupportsIndex, sigma_disparity_px: typing.SupportsFloat | typing.SupportsIndex, hole_base: typing.SupportsFloat | typing.SupportsIndex, hole_per_m: typing.SupportsFloat | typing.SupportsIndex, hole_max: typing.SupportsFloat | typing.SupportsIndex, thin_min_px: typing.SupportsFloat | typing.SupportsIndex, shadow_max_px: typing.SupportsInt | typing.SupportsIndex) -> numpy.typing.NDArray[numpy.float32]:
     """

@@ -43,9 +43,9 @@ class NmpcConfig(Section):
 
     horizon: int = Field(10, ge=1, le=100, description="shooting intervals N")
     dt: float = Field(0.2, gt=0, le=5, description="interval length (s), RK4 integrated")
-    Qx: vector(13, "state weights (p, v, q, ω); with control.reference.goal = 'trail' raise the quaternion's w "
-               "and z weights (yaw) to 100: the drone then moves across the line of sight and must turn its camera "
-               "faster (docs/control.md)") = [150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5]
+    Qx: vector(13, "state weights (p, v, q, ω); the quaternion's w and z weights (yaw) are 100, not 50: with "
+               "the trail goal (control.reference.goal) the drone moves across the line of sight and must turn its "
+               "camera faster (docs/control.md)") = [150, 100, 150, 15, 15, 15, 100, 15, 15, 100, 5, 5, 5]
     Qu: vector(4, "input weights") = [1.0, 1.0, 1.0, 1.0]
     Q_orbit: float = Field(
         20.0, ge=0, le=1e6, description="weight on body lateral velocity (v_y^B)²; with the trail goal the pipeline "
@@ -88,7 +88,7 @@ class ReferenceConfig(Section):
     ramp_s: float = Field(1.0, gt=0, le=60, description="ramp time blending the goal from the current position (s)")
     vertical_offset_m: float = Field(0.0, ge=-50, le=100, description="height above the target (m)")
     goal: Literal["trail", "line_of_sight"] = Field(
-        "line_of_sight",
+        "trail",
         description="where on the d_safe circle around the target the goal lies: 'line_of_sight' = the seed's, on "
         "the line target → drone; 'trail' = where the target's own past path crosses it (dead-reckoned from the "
         "drone's velocity over the ground, nova.estimation.TargetTrail), so the drone follows the target around a "
@@ -110,11 +110,6 @@ class ReferenceConfig(Section):
         1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
                                       "most this long ago (s; pairs are 0.7 s apart); without it the trail is "
                                       "IMU dead reckoning and the goal goes back to the line of sight")
-    trail_max_velocity_std_mps: Optional[float] = Field(
-        None, gt=0, le=100, description="the trail goal needs the world-velocity filter's horizontal std (its "
-                                        "largest, m/s) at most this; a direction of motion the odometry does not "
-                                        "observe (the forest's along-track) lets it grow, and the goal goes back "
-                                        "to the line of sight. None: no check")
     trail_turn_rate_deg_s: float = Field(
         45.0, gt=0, le=3600, description="the goal's angle from the line of sight moves toward the trail's (or back "
                                          "to 0 without a trail) at most this fast (deg/s): no goal jumps")

@@ -138,17 +138,13 @@ class PipelineConfig(Section):
         "their along-track estimate stuck near the guess (v_W RMSE 2.4 m/s in urban-maze, "
         "docs/estimation.md).")
     odometry_max_displacement_m: Optional[float] = Field(
-        None, gt=0, le=100,
+        1.25, gt=0, le=100,
         description="A pair also ends, before odometry_window_s, once the world-velocity estimate has moved the "
         "drone this far (m) and odometry_min_window_s has passed: at speed a 0.7 s pair moves farther than "
         "the corridor's walls are deep, and frame 0's points leave frame 1's view. None: the window only.")
     odometry_min_window_s: float = Field(
         0.1, ge=0, le=5,
         description="The shortest pair that odometry_max_displacement_m may end (s).")
-    odometry_min_along_information: Optional[float] = Field(
-        None, ge=0, le=1e12,
-        description="An odometry pair whose information along its direction of motion is below this (1/m²) gives "
-        "the world-velocity filter nothing along that direction. None: no check.")
     odometry_exclude_margin: float = Field(
         0.25, ge=0, le=5,
         description="The target's box, grown by this fraction per side, is left out of the depth odometry (it "
