@@ -452,7 +452,8 @@ class Pipeline:
         los = math.atan2(p_T[1], p_T[0])
         want = 0.0
         b = self.trail.bearing(self.d_safe_m)
-        fresh = self.t_odometry_applied is not None and t - self.t_odometry_applied <= rc.trail_max_odometry_age_s
+        fresh = self.t_odometry_applied is not None and t - self.t_odometry_applied <= rc.trail_max_odometry_age_s \
+            and self.world_velocity.horizontal_std() <= rc.trail_max_velocity_std_mps
         if b is not None and fresh:
             lim = math.radians(rc.trail_max_angle_deg)
             want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)

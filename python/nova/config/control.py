@@ -110,6 +110,11 @@ class ReferenceConfig(Section):
         1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
                                       "most this long ago (s; pairs are 0.7 s apart); without it the trail is "
                                       "IMU dead reckoning and the goal goes back to the line of sight")
+    trail_max_velocity_std_mps: float = Field(
+        1.5, gt=0, le=100, description="the trail goal also needs the world-velocity filter's horizontal std (its "
+                                       "larger eigenvalue, m/s) at most this: a view the depth odometry cannot "
+                                       "place horizontally (a ground plane seen from above) leaves it to grow, "
+                                       "and the goal goes back to the line of sight")
     trail_turn_rate_deg_s: float = Field(
         45.0, gt=0, le=3600, description="the goal's angle from the line of sight moves toward the trail's (or back "
                                          "to 0 without a trail) at most this fast (deg/s): no goal jumps")

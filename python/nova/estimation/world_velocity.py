@@ -249,6 +249,12 @@ class WorldVelocityFilter:
         """Per-axis std of v_W (m/s)."""
         return np.sqrt(np.clip(np.diag(self.P)[:3], 0.0, None))
 
+    def horizontal_std(self) -> float:
+        """The largest std of v_W in the horizontal plane (m/s): the square root of the larger eigenvalue of its
+        2 × 2 covariance block."""
+        a, b, c = float(self.P[0, 0]), float(self.P[0, 1]), float(self.P[1, 1])
+        return math.sqrt(max(0.0, 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)))
+
 
 _GRAVITY_T = np.array([0.0, 0.0, -GRAVITY_MPS2])
 
