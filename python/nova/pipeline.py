@@ -444,8 +444,9 @@ class Pipeline:
         """The goal's horizontal bearing from the target (unit, T) with ``control.reference.goal = "trail"``: the
         line of sight turned by an angle that follows, at most ``trail_turn_rate_deg_s``, the angle to where the
         target's trail leaves the d_safe circle (clamped to ``trail_max_angle_deg``), or 0 while the trail is
-        shorter than d_safe or the depth odometry has not corrected v_W for ``trail_max_odometry_age_s`` (the trail
-        is then dead reckoning on the IMU alone). None (the line of sight) for the seed's goal."""
+        shorter than d_safe, the depth odometry has not corrected v_W for ``trail_max_odometry_age_s``, or the
+        world-velocity filter's horizontal std exceeds ``trail_max_velocity_std_mps`` (the trail is then dead
+        reckoning on the IMU alone). None (the line of sight) for the seed's goal."""
         rc = self.config.control.reference
         if rc.goal != "trail" or not self.settings.use_world_velocity or math.hypot(p_T[0], p_T[1]) < 1e-6:
             return None

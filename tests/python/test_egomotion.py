@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -215,3 +216,11 @@ def test_long_pair_is_carried_exactly_under_varying_acceleration():
     # The IMU samples are zero-order holds of a(t) at 5 ms: a few mm/s of integration error remain.
     assert abs(f.v[0] - v_x(1.0)) < 0.02, (f.v, v_x(1.0))
     assert f.update_odometry(0.1, 0.9 + 0.5, dp, np.eye(3) * 1e9) == "skipped"  # beyond max_pair_dt_s
+
+
+def test_horizontal_std_is_the_larger_eigenvalue_of_the_horizontal_block():
+    f = WorldVelocityFilter(WorldVelocitySettings())
+    f.P[:3, :3] = np.array([[1.0, 0.5, 0.3], [0.5, 2.0, 0.1], [0.3, 0.1, 9.0]])  # z's variance does not count
+    lam = np.linalg.eigvalsh(f.P[:2, :2])[-1]
+    assert f.horizontal_std() == pytest.approx(math.sqrt(lam), rel=1e-12)
+    assert f.horizontal_std() > max(math.sqrt(f.P[0, 0]), math.sqrt(f.P[1, 1]))  # the correlation counts

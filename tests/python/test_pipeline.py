@@ -658,6 +658,13 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     pl.trail.reset()
     assert deg(at(pl, 3.6)) == pytest.approx(189.0)
     assert deg(at(pl, 5.0)) == pytest.approx(180.0)
+    # A world-velocity filter that cannot place v_W horizontally (std above trail_max_velocity_std_mps, 1.5 m/s,
+    # e.g. a ground plane seen from above): back to the line of sight although a pair was just applied.
+    assert wide.world_velocity.horizontal_std() == pytest.approx(0.5)  # the initial std
+    wide.world_velocity.P[0, 1] = wide.world_velocity.P[1, 0] = 0.2
+    wide.world_velocity.P[1, 1] = 2.0 ** 2
+    assert deg(at(wide, 6.0)) == pytest.approx(225.0)  # 90° off the line of sight → 45° in 1 s at 45°/s
+    assert deg(at(wide, 7.0)) == pytest.approx(180.0)
     seed = _trail_pipeline(goal="line_of_sight")
     seed.trail = wide.trail
     assert seed._goal_bearing(0.0, p_T) is None

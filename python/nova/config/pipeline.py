@@ -140,8 +140,10 @@ class PipelineConfig(Section):
     odometry_max_displacement_m: Optional[float] = Field(
         1.25, gt=0, le=100,
         description="A pair also ends, before odometry_window_s, once the world-velocity estimate has moved the "
-        "drone this far (m) and odometry_min_window_s has passed: at speed a 0.7 s pair moves farther than "
-        "the corridor's walls are deep, and frame 0's points leave frame 1's view. None: the window only.")
+        "drone this far (m) and odometry_min_window_s has passed: at 6 m/s a 0.7 s pair moved 4–5 m in "
+        "corridors whose walls were 4–5 m deep, and 85–92 % of frame 0's points had left frame 1's view "
+        "(too_few_points in 62 of 99 pairs of urban-maze seed 1). 0.75 m: the along-track estimate sticks "
+        "to its guess; 1.0–1.25 m measured best (docs/estimation.md). None: the window only.")
     odometry_min_window_s: float = Field(
         0.1, ge=0, le=5,
         description="The shortest pair that odometry_max_displacement_m may end (s).")

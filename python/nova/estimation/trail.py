@@ -7,7 +7,7 @@ the ground (with an unknown, slowly drifting origin); the target was then at ``c
 trail seen at time ``t_i`` lies, in the current T, at ``c_i − c_now``.
 
 The trail is what the target drove through: free of obstacles for the target's width. With
-``control.reference.goal = "trail"`` (opt-in) the pipeline places the NMPC's goal where the trail crosses the
+``control.reference.goal = "trail"`` (the default) the pipeline places the NMPC's goal where the trail crosses the
 ``d_safe`` circle around the target (:meth:`TargetTrail.bearing`) rather than on the line of sight, so a drone following a target around a corner flies around the corner instead of
 cutting it toward whatever stands on the inside of the turn (docs/control.md, "Goal on the target's trail").
 The error of a trail point grows with its age as the integral of the ``v_W`` error (≈ 0.1–1 m/s RMSE here): at
