@@ -525,27 +525,31 @@ def test_pipeline_settings_come_from_the_typed_configuration():
             NovaConfig.from_dict({"pipeline": bad})
 
 
+class _OdometryResult:
+    status, usable = "ok", True
+    information_T = np.eye(3) * 1e7
+
+    def __init__(self, dp):
+        self.delta_p_T = dp
+
+
+class RecordingOdometry:
+    """Depth odometry that returns its guess and records every call."""
+
+    def __init__(self):
+        self.calls, self.seeds = [], 0
+
+    def estimate_next(self, depth1, q0, q1, guess, ex0, ex1):
+        self.calls.append(np.asarray(guess, dtype=float))
+        return _OdometryResult(np.asarray(guess, dtype=float))
+
+    def set_last(self, depth):
+        self.seeds += 1
+
+
 def test_depth_odometry_pairs_span_the_window():
     """The depth odometry runs between frames odometry_window_s apart (the pair's second frame is the next pair's
     first), not on consecutive frames: here 0.5 s of motion against the same per-frame stereo noise."""
-
-    class Result:
-        status, usable = "ok", True
-        information_T = np.eye(3) * 1e7
-
-        def __init__(self, dp):
-            self.delta_p_T = dp
-
-    class RecordingOdometry:
-        def __init__(self):
-            self.calls, self.seeds = [], 0
-
-        def estimate_next(self, depth1, q0, q1, guess, ex0, ex1):
-            self.calls.append(np.asarray(guess, dtype=float))
-            return Result(np.asarray(guess, dtype=float))
-
-        def set_last(self, depth):
-            self.seeds += 1
 
     world, q = FakeWorld(), np.array([1.0, 0, 0, 0])
     counts = {}
@@ -576,25 +580,6 @@ def test_depth_odometry_pairs_span_the_window():
 def test_depth_odometry_pair_ends_once_the_drone_has_moved_far_enough():
     """At speed a 0.7 s pair moves farther than a corridor's walls are deep (frame 0's points leave frame 1's view):
     the pair ends once ‖v_W‖·Δt reaches odometry_max_displacement_m, but not before odometry_min_window_s."""
-
-    class Result:
-        status, usable = "ok", True
-        information_T = np.eye(3) * 1e7
-
-        def __init__(self, dp):
-            self.delta_p_T = dp
-
-    class RecordingOdometry:
-        def __init__(self):
-            self.calls = []
-
-        def estimate_next(self, depth1, q0, q1, guess, ex0, ex1):
-            self.calls.append(np.asarray(guess, dtype=float))
-            return Result(np.asarray(guess, dtype=float))
-
-        def set_last(self, depth):
-            pass
-
     world, q = FakeWorld(), np.array([1.0, 0, 0, 0])
 
     def pair_frames(speed, max_disp):

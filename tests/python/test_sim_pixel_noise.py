@@ -12,6 +12,7 @@ import pytest
 from nova._core import sim as native
 from nova.config import NovaConfig
 from nova.pipeline import NativeOdometry
+from nova.rotations import quat_mul
 from nova.sim.world import make_world
 from nova.sim.world.stereo import StereoModel
 
@@ -79,12 +80,8 @@ def test_pixel_noise_rejects_bad_input():
 
 def _q(yaw: float, pitch: float) -> np.ndarray:
     """q_WB for a yaw, then a nose-down pitch (FLU body)."""
-    qy = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    qp = np.array([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0])
-    w1, x1, y1, z1 = qy
-    w2, x2, y2, z2 = qp
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return quat_mul(np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]),
+                    np.array([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]))
 
 
 @pytest.mark.parametrize("pixel_noise, recovered", [(True, True), (False, False)])
