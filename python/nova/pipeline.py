@@ -215,6 +215,7 @@ class Pipeline:
             report.reason = "no attitude yet"
             return report
         candidates = []
+        too_small = 0
         cam = self.config.camera
         wmin, hmin = self.settings.min_box_size_m
         for d in dets:
@@ -223,13 +224,17 @@ class Pipeline:
                 continue
             if d.box[2] * z / cam.fx < wmin or d.box[3] * z / cam.fy < hmin:
                 continue
+            if self._too_small_for_the_target(d.box, z):
+                too_small += 1
+                continue
             box, cut = self.complete_box(d.box, z, crop)
             candidates.append((d, z, self.measured_p_T(box, z, q_TB), cut))
-        if dets and not candidates:
+        if dets and not candidates and not too_small:
             self.counters["no_depth"] += 1
         chosen = self._associate(frame.t, candidates)
         if chosen is None:
-            report.reason = "no detection" if not dets else ("no depth" if not candidates else "gated out")
+            report.reason = "no detection" if not dets else (
+                ("too small for the target" if too_small else "no depth") if not candidates else "gated out")
             if dets and candidates:
                 self.counters["gated_out"] += 1
             self.counters["misses"] += 1
@@ -580,6 +585,16 @@ class Pipeline:
         s = self.settings
         age = 0.0 if self.t_last_update is None else max(0.0, t - self.t_last_update)
         return min(s.gate_max_m, s.gate_m + s.gate_growth_mps * age)
+
+    def _too_small_for_the_target(self, box: Box, z: float) -> bool:
+        """While tracking: both the box's metric width and height are below size_consistency_ratio × the target's
+        tracked size (a decoy's sliver beside the target, whose depth came from the target's own pixels)."""
+        r = self.settings.size_consistency_ratio
+        if r is None or not self.acquired or self.target_size_m is None:
+            return False
+        cam = self.config.camera
+        return (box[2] * z / cam.fx < r * float(self.target_size_m[0])
+                and box[3] * z / cam.fy < r * float(self.target_size_m[1]))
 
     def _associate(self, t: float, candidates: list):
         """Seeding: the most confident detection. Tracking: the nearest to the prediction inside the 3-D gate,

@@ -369,6 +369,38 @@ def test_decoy_far_from_prediction_is_gated_out():
     assert pl.kernels.zoom_boxes[-1] is None  # a miss grows the zoom window
 
 
+def test_a_sliver_beside_the_target_is_not_the_target():
+    """A decoy mostly hidden behind the target shows as a sliver whose depth comes from the target's pixels, so it
+    lands inside the 3-D gate: while tracking, a box far smaller than the target's tracked size in both width and
+    height at its depth (size_consistency_ratio) is not a candidate."""
+
+    class SliverDetector(FakeDetector):
+        sliver = False
+
+        def detect(self, frame, crop):
+            out = super().detect(frame, crop)
+            if not self.sliver:
+                return out
+            (cx, cy, w, h), conf = out[0].box, out[0].confidence
+            return [Det((cx + 0.2 * w, cy, 0.32 * w, 0.27 * h), conf)]  # 0.2 × 0.5 m: above min_box_size_m
+
+    world = FakeWorld()
+    q = np.array([1.0, 0, 0, 0])
+    p_W = np.array([-8.0, 0.0, 1.0])
+    for ratio, accepted in ((0.35, False), (None, True)):
+        det = SliverDetector()
+        pl = fake_pipeline(CFG, det, FakeMono(), PipelineSettings(seed_frames=1, size_consistency_ratio=ratio))
+        for k in range(3):
+            pl.on_attitude(k / 30, q)
+            pl.on_frame(world.observe(k / 30, p_W, q))
+        assert pl.acquired and pl.target_size_m is not None
+        det.sliver = True
+        rep = pl.on_frame(world.observe(0.1, p_W, q))
+        assert rep.accepted is accepted
+        if not accepted:
+            assert rep.reason == "too small for the target"
+
+
 def test_stale_estimate_holds_level():
     world = FakeWorld()
     pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(seed_frames=1))

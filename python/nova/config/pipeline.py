@@ -101,6 +101,12 @@ class PipelineConfig(Section):
     min_box_size_m: vector(2,
         "Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target "
         "(m).") = [0.15, 0.3]
+    size_consistency_ratio: Optional[float] = Field(
+        0.35, gt=0, le=1,
+        description="While tracking, a box whose width and height at its depth are both below this fraction of the "
+        "target's tracked metric size is not the target (None: no check). A decoy's sliver seen beside the "
+        "target takes its depth from the target's pixels and lands inside the 3-D gate "
+        "(building-transition: 6 × 20 px boxes against the target's 60 × 130 px).")
     target_exclusion_m: float = Field(
         2.5, ge=0, le=50,
         description="Obstacle points within this distance of the target (T's origin) are the target itself (the "
