@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -92,10 +92,9 @@ class ReferenceConfig(Section):
         description="where on the d_safe circle around the target the goal lies: 'trail' = where the target's own "
         "past path crosses it (dead-reckoned from the drone's velocity over the ground, "
         "nova.estimation.TargetTrail), so the drone follows the target around a corner instead of cutting it; "
-        "'line_of_sight' = the seed's, on the line target → drone. The trail meets the goals on 16 of 16 whole "
-        "missions of urban-maze and forest-trail (line of sight: 10 collisions in 6 whole urban missions) and "
-        "falls back to the line of sight where v_W is not observed (docs/control.md, \"Goal on the target's "
-        "trail\")")
+        "'line_of_sight' = the seed's, on the line target → drone. With the trail all 24 whole missions (four, "
+        "seeds 0–5) meet the goals; the line of sight collides 10 times in the 6 whole urban missions. It falls "
+        "back to the line of sight where v_W is not observed (docs/control.md, \"Goal on the target's trail\")")
     trail_max_angle_deg: float = Field(
         60.0, gt=0, le=180, description="the trail goal's bearing is kept within this angle of the line of sight "
                                         "(deg)")
@@ -109,7 +108,7 @@ class ReferenceConfig(Section):
                                         "the trail goal's angle from the line of sight grows to this (deg)")
     trail_max_odometry_age_s: float = Field(
         1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
-                                      "most this long ago (s; pairs are 0.7 s apart); without it the trail is "
+                                      "most this long ago (s; pairs are 0.1–0.7 s apart); without it the trail is "
                                       "IMU dead reckoning and the goal goes back to the line of sight")
     trail_max_velocity_std_mps: float = Field(
         1.5, gt=0, le=100, description="the trail goal also needs the world-velocity filter's horizontal std (its "
