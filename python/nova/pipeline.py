@@ -409,18 +409,17 @@ class Pipeline:
         if not self.acquired:
             return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
         p_T, v_T, q_TB, w_B = self.estimator.state()
+        recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         if self.config.control.reference.goal == "trail":
             # Every tick (also while holding): the trail integrates v_W; it takes a point only on a fresh
             # measurement.
-            fresh = self.t_last_update is not None and t - self.t_last_update < 0.2
-            self.trail.update(t, p_T, self.v_W_est, locked=fresh)
+            self.trail.update(t, p_T, self.v_W_est, locked=recent)
         if self.is_stale(t):
             return self._hold(t, v_T, q_TB, "hold")
         if self._last_mode != "track" and hasattr(self.controller, "restart"):
             self.controller.restart(t)
         self._last_mode = "track"
         # ψ̄ = ψ − atan((x − cx)/fx) needs the pixel column of a recent box; otherwise line-of-sight yaw.
-        recent = self.last_box is not None and self.t_last_update is not None and t - self.t_last_update < 0.2
         pixel_x = float(self.last_box[0]) if recent else None
         self.goal_bearing_T = self._goal_bearing(t, p_T)
         obstacles = self.obstacles_T
