@@ -188,7 +188,7 @@ void bind_perception(py::module_& m) {
       .def(py::init([](double epsilon, double min_depth_m, double max_depth_m, int min_valid_px, int speckle_max_px,
                        double speckle_max_diff_m, const std::string& robust, double huber_delta_px,
                        int robust_iterations, int robust_max_px, double smoothing_alpha, double fx,
-                       double baseline_m, int fit_stride) {
+                       double baseline_m, int fit_stride, double min_relative_spread, double flat_tolerance) {
              DepthCompletionSettings s;
              s.epsilon = epsilon;
              s.min_depth_m = min_depth_m;
@@ -200,6 +200,8 @@ void bind_perception(py::module_& m) {
              s.robust_iterations = robust_iterations;
              s.robust_max_px = robust_max_px;
              s.fit_stride = fit_stride;
+             s.min_relative_spread = min_relative_spread;
+             s.flat_tolerance = flat_tolerance;
              s.smoothing_alpha = smoothing_alpha;
              s.fx = fx;
              s.baseline_m = baseline_m;
@@ -210,7 +212,7 @@ void bind_perception(py::module_& m) {
            py::arg("min_valid_px") = 200, py::arg("speckle_max_px") = 40, py::arg("speckle_max_diff_m") = 0.3,
            py::arg("robust") = "huber", py::arg("huber_delta_px") = 1.0, py::arg("robust_iterations") = 3,
            py::arg("robust_max_px") = 20000, py::arg("smoothing_alpha") = 0.1, py::arg("fx") = 325.2, py::arg("baseline_m") = 0.095,
-           py::arg("fit_stride") = 1)
+           py::arg("fit_stride") = 1, py::arg("min_relative_spread") = 1e-4, py::arg("flat_tolerance") = 1e-2)
       .def_readonly("epsilon", &DepthCompletionSettings::epsilon)
       .def_readonly("min_depth_m", &DepthCompletionSettings::min_depth_m)
       .def_readonly("max_depth_m", &DepthCompletionSettings::max_depth_m)
@@ -225,11 +227,17 @@ void bind_perception(py::module_& m) {
       .def_readonly("fit_stride", &DepthCompletionSettings::fit_stride,
                     "The fit on every fit_stride-th pixel of every fit_stride-th row; applied at full resolution.")
       .def_readonly("smoothing_alpha", &DepthCompletionSettings::smoothing_alpha)
+      .def_readonly("min_relative_spread", &DepthCompletionSettings::min_relative_spread,
+                    "(max − min) / max(|min|, |max|) of the fit pixels' Δ_rel below this: 'rank_deficient'.")
+      .def_readonly("flat_tolerance", &DepthCompletionSettings::flat_tolerance,
+                    "The fit may fall by this fraction of the mean Δ_abs across the observed Δ_rel range and still "
+                    "count as increasing.")
       .def_readonly("fx", &DepthCompletionSettings::fx)
       .def_readonly("baseline_m", &DepthCompletionSettings::baseline_m);
 
   py::class_<FitReport>(m, "FitReport",
-                        "Outcome of one completion. status: 'ok', 'too_few_pixels', 'singular', 'non_monotonic'; "
+                        "Outcome of one completion. status: 'ok', 'too_few_pixels', 'rank_deficient', 'singular', "
+                        "'non_monotonic'; "
                         "source of the applied coefficients: 'fit', 'linear_fallback', 'last_good', 'none'.")
       .def_property_readonly("status", [](const FitReport& r) { return to_string(r.status); })
       .def_property_readonly("source", [](const FitReport& r) { return to_string(r.source); })

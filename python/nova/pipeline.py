@@ -29,6 +29,7 @@ import numpy as np
 from nova.config import NovaConfig, PipelineConfig
 from nova.estimation.trail import TargetTrail
 from nova.estimation.world_velocity import WorldVelocityFilter
+from nova.perception import depth_completion_from_config
 from nova.rotations import quat_mul as _quat_mul, rotation_matrix as _R
 
 __all__ = [
@@ -645,7 +646,7 @@ class NativeKernels:
         from nova._core import perception as P  # noqa: N812
 
         pc, cam, ext = config.perception, config.camera, config.extrinsics
-        h, dc, ob = pc.histogram, pc.depth_completion, pc.obstacles
+        h, ob = pc.histogram, pc.obstacles
         self._hist = P.HistogramDepthEstimator(
             P.HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m, max_depth_m=h.max_depth_m,
                                 estimate=h.estimate))
@@ -655,14 +656,7 @@ class NativeKernels:
             P.HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m,
                                 max_depth_m=min(h.max_depth_m, cam.depth_max_m) - 1e-3, estimate=h.estimate))
         self.min_stereo_fraction = 0.2
-        self._completion = P.DepthCompletion(
-            fx=cam.fx, baseline_m=cam.baseline_m,
-            settings=P.DepthCompletionSettings(
-                epsilon=dc.epsilon, min_depth_m=cam.depth_min_m, max_depth_m=cam.depth_max_m,
-                min_valid_px=dc.min_valid_px, speckle_max_px=dc.speckle_max_px,
-                speckle_max_diff_m=dc.speckle_max_diff_m, robust=dc.robust, huber_delta_px=dc.huber_delta_px,
-                robust_iterations=dc.robust_iterations, smoothing_alpha=dc.smoothing_alpha,
-                fit_stride=dc.fit_stride))
+        self._completion = depth_completion_from_config(pc, cam)
         K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
         E = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
         self._selector = P.CollisionPointSelector(

@@ -1,5 +1,6 @@
 #include <doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <random>
@@ -68,9 +69,49 @@ TEST_CASE("degenerate frames keep the last good coefficients") {
   const DisparityPolynomial good = dc.coefficients();
   std::vector<float> flat(H * W, 0.3f);
   rep = dc.complete(ImageView{depth.data(), H, W}, ImageView{flat.data(), H, W}, ov);
-  CHECK(rep.status == FitStatus::Singular);
+  CHECK(rep.status == FitStatus::RankDeficient);
   CHECK(rep.source == CoefficientSource::LastGood);
   CHECK(dc.coefficients().b == good.b);
+  // A relative spread of 1e-6 (a few float32 steps) is rank-deficient as well, whatever the stereo says.
+  std::vector<float> narrow(H * W);
+  for (int i = 0; i < H * W; ++i) narrow[i] = static_cast<float>(0.3 * (1.0 + 1e-6 * i / (H * W)));
+  rep = dc.complete(ImageView{depth.data(), H, W}, ImageView{narrow.data(), H, W}, ov);
+  CHECK(rep.status == FitStatus::RankDeficient);
+  CHECK(rep.source == CoefficientSource::LastGood);
+}
+
+TEST_CASE("a flat fit (constant depth) is valid and completes to that depth") {
+  std::vector<float> rel, depth, out(H * W);
+  synth(1.0, 20.0, 0.3, rel, depth);
+  std::fill(depth.begin(), depth.end(), 4.0f);
+  for (RobustLoss loss : {RobustLoss::None, RobustLoss::Huber}) {
+    DepthCompletionSettings s = exact_settings();
+    s.robust = loss;
+    DepthCompletion dc(s);
+    const FitReport rep = dc.complete(ImageView{depth.data(), H, W}, ImageView{rel.data(), H, W},
+                                      MutableImageView{out.data(), H, W});
+    CHECK(rep.status == FitStatus::Ok);
+    CHECK(rep.source == CoefficientSource::Fit);
+    CHECK(std::fabs(rep.applied.a) < 1e-9);
+    CHECK(std::fabs(rep.applied.b) < 1e-9);
+    for (int i = 0; i < H * W; ++i) REQUIRE(out[i] == doctest::Approx(4.0).epsilon(1e-5));
+  }
+}
+
+TEST_CASE("two Δ_rel levels: a singular quadratic, the linear fit through both") {
+  std::vector<float> rel(H * W), depth(H * W), out(H * W);
+  for (int i = 0; i < H * W; ++i) {
+    const bool near = (i % W) >= W / 2;
+    rel[i] = near ? 0.5f : 0.25f;
+    depth[i] = near ? 2.0f : 4.0f;
+  }
+  DepthCompletion dc(exact_settings());
+  const FitReport rep = dc.complete(ImageView{depth.data(), H, W}, ImageView{rel.data(), H, W},
+                                    MutableImageView{out.data(), H, W});
+  CHECK(rep.status == FitStatus::Singular);
+  CHECK(rep.source == CoefficientSource::LinearFallback);
+  CHECK(rep.applied.a == 0.0);
+  for (int i = 0; i < H * W; ++i) REQUIRE(out[i] == doctest::Approx(depth[i]).epsilon(1e-5));
 }
 
 TEST_CASE("speckle filter: small blobs removed, large kept, labels consistent") {

@@ -138,9 +138,9 @@ def test_degenerate_cases_keep_the_last_good_coefficients_and_say_so():
     _, rep = dc.complete(sparse, rel)
     assert (rep.status, rep.source, rep.used_last_good) == ("too_few_pixels", "last_good", True)
     assert dc.coefficients == theta and (rep.a, rep.b, rep.c) == theta
-    # Constant Δ_rel: singular normal equations → last good.
+    # Constant Δ_rel: no spread to fit → last good.
     _, rep = dc.complete(stereo, np.full_like(rel, 0.25))
-    assert (rep.status, rep.source) == ("singular", "last_good") and dc.coefficients == theta
+    assert (rep.status, rep.source) == ("rank_deficient", "last_good") and dc.coefficients == theta
     # Disparity decreasing in Δ_rel (wrong sign) → non-monotonic, linear also decreasing → last good.
     _, rep = dc.complete(stereo, (-rel).astype(np.float32))
     assert (rep.status, rep.source) == ("non_monotonic", "last_good") and dc.coefficients == theta
@@ -245,7 +245,7 @@ def test_fuzz_never_crashes_or_leaks_nan(seed, h, w):
     for _ in range(2):
         out, rep = dc.complete(stereo.astype(np.float32), rel)
         assert np.all(np.isfinite(out)) and np.all(out >= 0)
-        assert rep.status in {"ok", "too_few_pixels", "singular", "non_monotonic"}
+        assert rep.status in {"ok", "too_few_pixels", "rank_deficient", "singular", "non_monotonic"}
         if rep.has_coefficients:
             assert np.isfinite([rep.a, rep.b, rep.c, rep.residual]).all()
 
@@ -364,3 +364,118 @@ def test_fit_stride_scales_the_pixel_thresholds_and_is_validated():
     for bad in (0, 17):
         with pytest.raises(ValueError, match="fit_stride"):
             P.DepthCompletionSettings(fit_stride=bad)
+
+
+# ---------------------------------------------------------------- degenerate Δ_rel and flat fits (issue 14)
+# Each case is built so that its outcome is decided with a margin of decades, never by the sign of a rounding error:
+# a flat fit's ±1e-15 slope against a 1 % tolerance, a relative spread of ≤ 1e-6 against 1e-4, an exactly rank-2
+# normal matrix (λ_min / λ_max ≈ 1e-16) against 1e-12.
+
+def _rel_with_spread(spread, mean, h=H, w=W):
+    """Δ_rel = mean · (1 + spread · t), t from 0 to 1 across the image (float32: ≤ 1e-7 relative collapses)."""
+    t = np.linspace(0.0, 1.0, h * w).reshape(h, w)
+    return (mean * (1.0 + spread * t)).astype(np.float32)
+
+
+def _two_level_rel(mean, h=H, w=W):
+    rel = np.full((h, w), mean, np.float32)
+    rel[:, w // 2:] = np.float32(mean * 2.0)
+    return rel
+
+
+def _degenerate_case(name, mean=0.25, depth=4.0):
+    """(stereo, rel, expected status, expected source on a first frame, expected completed depth or None)."""
+    _, smooth_rel = smooth_scene(np.random.default_rng(21))
+    if name == "constant_depth":  # a wall at constant depth, a mono network that varies across it
+        return np.full((H, W), depth, np.float32), smooth_rel * np.float32(mean / 0.25), "ok", "fit", depth
+    if name == "constant_depth_two_level_rel":  # singular quadratic, flat linear fit
+        return np.full((H, W), depth, np.float32), _two_level_rel(mean), "singular", "linear_fallback", depth
+    if name == "two_level_rel":  # two surfaces at two depths: the linear fit through both
+        rel = _two_level_rel(mean)
+        stereo = np.where(rel > mean * 1.5, depth / 2.0, depth).astype(np.float32)
+        return stereo, rel, "singular", "linear_fallback", stereo
+    if name == "constant_rel":
+        return np.full((H, W), depth, np.float32), np.full((H, W), mean, np.float32), "rank_deficient", "none", None
+    spread = {"spread_1e-6": 1e-6, "spread_1e-9": 1e-9, "spread_1e-12": 1e-12}[name]
+    rel = _rel_with_spread(spread, mean)
+    stereo = (depth * mean / rel.astype(np.float64)).astype(np.float32)  # consistent with Δ_rel, but unobservable
+    return stereo, rel, "rank_deficient", "none", None
+
+
+DEGENERATE = ["constant_depth", "constant_depth_two_level_rel", "two_level_rel", "constant_rel", "spread_1e-6",
+              "spread_1e-9", "spread_1e-12"]
+
+
+def _check_degenerate(name, mean, robust, depth=4.0):
+    stereo, rel, status, source, expected = _degenerate_case(name, mean, depth)
+    native, ref = pair(min_valid_px=50, robust=robust, smoothing_alpha=1.0)
+    out, rep = native.complete(stereo, rel)
+    out_r, rep_r = ref.complete(stereo, rel)
+    assert (rep.status, rep.source) == (status, source), name
+    assert (rep_r.status, rep_r.source) == (status, source), name
+    assert_equivalent(out, rep, out_r, rep_r)
+    if expected is None:
+        assert np.all(out == 0) and np.all(out_r == 0)
+    else:
+        np.testing.assert_allclose(out, expected, rtol=1e-4)
+        np.testing.assert_allclose(out_r, expected, rtol=1e-4)
+    # After a good frame the degenerate frame keeps (rank_deficient) or updates (the others) the coefficients.
+    good_depth, good_rel = smooth_scene(np.random.default_rng(22))
+    native.complete(good_depth.astype(np.float32), good_rel)
+    ref.complete(good_depth.astype(np.float32), good_rel)
+    theta = native.coefficients
+    out, rep = native.complete(stereo, rel)
+    out_r, rep_r = ref.complete(stereo, rel)
+    assert rep.status == rep_r.status == status
+    assert rep.source == rep_r.source == ("last_good" if source == "none" else source)
+    assert_equivalent(out, rep, out_r, rep_r)
+    if source == "none":
+        assert native.coefficients == theta
+
+
+@pytest.mark.parametrize("robust", ["none", "huber"])
+@pytest.mark.parametrize("name", DEGENERATE)
+def test_degenerate_relative_disparity_has_one_defined_outcome(name, robust):
+    _check_degenerate(name, 0.25, robust)
+
+
+@settings(max_examples=60, deadline=None)
+@given(name=st.sampled_from(DEGENERATE), log_mean=st.floats(-3.0, 3.0), robust=st.sampled_from(["none", "huber"]),
+       depth=st.floats(1.0, 15.0))
+def test_degenerate_relative_disparity_agrees_with_the_reference_at_any_scale(name, log_mean, robust, depth):
+    """Any Δ_rel offset (a network's raw output ranges from 1e-3 to 1e3) and any wall depth."""
+    _check_degenerate(name, 10.0 ** log_mean, robust, depth)
+
+
+@pytest.mark.parametrize("drop, status", [(0.002, "ok"), (0.05, "non_monotonic")])
+def test_flatness_is_a_tolerance_on_the_fall_across_the_observed_range(drop, status):
+    """A fit that falls by 0.2 % of the mean disparity across the whole Δ_rel range is flat (accepted); one that
+    falls by 5 % is decreasing (its linear fit falls too: the last good coefficients stay)."""
+    rel = np.tile(np.linspace(0.2, 0.6, W, dtype=np.float32), (H, 1))
+    u = (rel.astype(np.float64) - 0.2) / 0.4
+    disp = 20.0 * (1.0 - drop * u)  # mean disparity ≈ 20 px, falling by drop × 20 px across the range
+    stereo = (FB / disp).astype(np.float32)
+    native, ref = pair(min_valid_px=50, robust="none", smoothing_alpha=1.0)
+    out, rep = native.complete(stereo, rel)
+    out_r, rep_r = ref.complete(stereo, rel)
+    assert rep.status == rep_r.status == status
+    assert_equivalent(out, rep, out_r, rep_r)
+    if status == "ok":
+        np.testing.assert_allclose(out, stereo, rtol=1e-4)
+    else:
+        assert rep.source == "none" and np.all(out == 0)
+
+
+def test_spread_and_flatness_settings_are_validated_and_used():
+    s = P.DepthCompletionSettings(min_relative_spread=0.0, flat_tolerance=0.0)
+    assert (s.min_relative_spread, s.flat_tolerance) == (0.0, 0.0)
+    for bad in (-1e-3, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="min_relative_spread"):
+            P.DepthCompletionSettings(min_relative_spread=bad)
+        with pytest.raises(ValueError, match="flat_tolerance"):
+            P.DepthCompletionSettings(flat_tolerance=bad)
+    # With the spread check off, a 1e-6 spread reaches the normal equations (and is singular or fitted there).
+    stereo, rel, *_ = _degenerate_case("spread_1e-6")
+    _, rep = P.DepthCompletion(FX, B, P.DepthCompletionSettings(min_valid_px=50, min_relative_spread=0.0)).complete(
+        stereo, rel)
+    assert rep.status != "rank_deficient"

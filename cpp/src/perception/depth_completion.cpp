@@ -18,6 +18,8 @@ const char* to_string(FitStatus s) {
       return "ok";
     case FitStatus::TooFewPixels:
       return "too_few_pixels";
+    case FitStatus::RankDeficient:
+      return "rank_deficient";
     case FitStatus::Singular:
       return "singular";
     case FitStatus::NonMonotonic:
@@ -53,6 +55,12 @@ void DepthCompletionSettings::validate() const {
   finite_pos(max_depth_m, "max_depth_m");
   finite_pos(huber_delta_px, "huber_delta_px");
   finite_pos(singular_rcond, "singular_rcond");
+  if (!(std::isfinite(min_relative_spread) && min_relative_spread >= 0.0 && min_relative_spread < 1.0)) {
+    throw std::invalid_argument("min_relative_spread must be in [0, 1), got " + std::to_string(min_relative_spread));
+  }
+  if (!(std::isfinite(flat_tolerance) && flat_tolerance >= 0.0 && flat_tolerance < 1.0)) {
+    throw std::invalid_argument("flat_tolerance must be in [0, 1), got " + std::to_string(flat_tolerance));
+  }
   if (!(std::isfinite(min_depth_m) && min_depth_m >= 0.0 && min_depth_m < max_depth_m)) {
     throw std::invalid_argument("need 0 <= min_depth_m < max_depth_m, got min=" + std::to_string(min_depth_m) +
                                 ", max=" + std::to_string(max_depth_m));
@@ -240,9 +248,18 @@ bool solve_linear(const Moments& m, double rcond, DisparityPolynomial& out) {
   return std::isfinite(out.b) && std::isfinite(out.c);
 }
 
-/// Increasing over [u_min, u_max]: the derivative 2a·u + b is linear, so checking both ends suffices.
-bool increasing(const DisparityPolynomial& p, double u_min, double u_max) {
-  return 2.0 * p.a * u_min + p.b > 0.0 && 2.0 * p.a * u_max + p.b > 0.0;
+/// Relative spread of the observed Δ_rel range, (max − min) / max(|min|, |max|); 0 for an all-zero range.
+/// Exact inputs (float values) and one correctly rounded division: the same bits in the numpy reference.
+double relative_spread(double r_min, double r_max) {
+  const double mag = std::max(std::fabs(r_min), std::fabs(r_max));
+  return mag > 0.0 ? (r_max - r_min) / mag : 0.0;
+}
+
+/// Not decreasing beyond the tolerance over [u_min, u_max]: the derivative 2a·u + b is linear, so its minimum is
+/// at an end; that slope times the range may fall to −flat_tolerance × mean Δ_abs (see the setting).
+bool increasing(const DisparityPolynomial& p, double u_min, double u_max, double max_drop) {
+  const double slope = std::min(2.0 * p.a * u_min + p.b, 2.0 * p.a * u_max + p.b);
+  return slope * (u_max - u_min) >= -max_drop;
 }
 
 /// Coefficients in u = r − s back to r.
@@ -316,8 +333,13 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
 
   DisparityPolynomial fit_u;  // in u = r − shift
   bool have_frame_coeffs = false;
+  const double umin = static_cast<double>(rmin) - shift, umax = static_cast<double>(rmax) - shift;
+  // How far the fitted disparity may fall across the observed range and still count as increasing (px).
+  const double max_drop = m > 0 ? S.flat_tolerance * plain.t0 / plain.s0 : 0.0;
   if (m < min_valid) {
     rep.status = FitStatus::TooFewPixels;
+  } else if (!(relative_spread(rmin, rmax) >= S.min_relative_spread)) {
+    rep.status = FitStatus::RankDeficient;
   } else {
     bool ok = solve_quadratic(mom, S.singular_rcond, fit_u);
     if (ok && S.robust == RobustLoss::Huber) {
@@ -354,23 +376,19 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
         ok = solve_quadratic(mom, S.singular_rcond, fit_u);
       }
     }
-    if (!ok) {
-      rep.status = FitStatus::Singular;
+    if (ok) rep.frame_fit = unshift(fit_u, shift);
+    if (ok && increasing(fit_u, umin, umax, max_drop)) {
+      rep.status = FitStatus::Ok;
+      rep.source = CoefficientSource::Fit;
+      have_frame_coeffs = true;
     } else {
-      rep.frame_fit = unshift(fit_u, shift);
-      const double umin = static_cast<double>(rmin) - shift, umax = static_cast<double>(rmax) - shift;
-      if (increasing(fit_u, umin, umax)) {
-        rep.status = FitStatus::Ok;
-        rep.source = CoefficientSource::Fit;
+      // A singular quadratic (Δ_rel on two levels) or a decreasing one: the linear fit with the same weights.
+      rep.status = ok ? FitStatus::NonMonotonic : FitStatus::Singular;
+      DisparityPolynomial lin;
+      if (solve_linear(mom, S.singular_rcond, lin) && increasing(lin, umin, umax, max_drop)) {
+        fit_u = lin;
+        rep.source = CoefficientSource::LinearFallback;
         have_frame_coeffs = true;
-      } else {
-        rep.status = FitStatus::NonMonotonic;
-        DisparityPolynomial lin;
-        if (solve_linear(mom, S.singular_rcond, lin) && increasing(lin, umin, umax)) {
-          fit_u = lin;
-          rep.source = CoefficientSource::LinearFallback;
-          have_frame_coeffs = true;
-        }
       }
     }
   }

@@ -79,7 +79,7 @@ class DepthCompletionSettings:
     """
     Depth completion settings (fx and baseline_m are set by DepthCompletion).
     """
-    def __init__(self, epsilon: typing.SupportsFloat | typing.SupportsIndex = 1e-06, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 20.0, min_valid_px: typing.SupportsInt | typing.SupportsIndex = 200, speckle_max_px: typing.SupportsInt | typing.SupportsIndex = 40, speckle_max_diff_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, robust: str = 'huber', huber_delta_px: typing.SupportsFloat | typing.SupportsIndex = 1.0, robust_iterations: typing.SupportsInt | typing.SupportsIndex = 3, robust_max_px: typing.SupportsInt | typing.SupportsIndex = 20000, smoothing_alpha: typing.SupportsFloat | typing.SupportsIndex = 0.1, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, baseline_m: typing.SupportsFloat | typing.SupportsIndex = 0.095, fit_stride: typing.SupportsInt | typing.SupportsIndex = 1) -> None:
+    def __init__(self, epsilon: typing.SupportsFloat | typing.SupportsIndex = 1e-06, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 20.0, min_valid_px: typing.SupportsInt | typing.SupportsIndex = 200, speckle_max_px: typing.SupportsInt | typing.SupportsIndex = 40, speckle_max_diff_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, robust: str = 'huber', huber_delta_px: typing.SupportsFloat | typing.SupportsIndex = 1.0, robust_iterations: typing.SupportsInt | typing.SupportsIndex = 3, robust_max_px: typing.SupportsInt | typing.SupportsIndex = 20000, smoothing_alpha: typing.SupportsFloat | typing.SupportsIndex = 0.1, fx: typing.SupportsFloat | typing.SupportsIndex = 325.2, baseline_m: typing.SupportsFloat | typing.SupportsIndex = 0.095, fit_stride: typing.SupportsInt | typing.SupportsIndex = 1, min_relative_spread: typing.SupportsFloat | typing.SupportsIndex = 0.0001, flat_tolerance: typing.SupportsFloat | typing.SupportsIndex = 0.01) -> None:
         ...
     @property
     def baseline_m(self) -> float:
@@ -93,6 +93,11 @@ class DepthCompletionSettings:
         The fit on every fit_stride-th pixel of every fit_stride-th row; applied at full resolution.
         """
     @property
+    def flat_tolerance(self) -> float:
+        """
+        The fit may fall by this fraction of the mean Δ_abs across the observed Δ_rel range and still count as increasing.
+        """
+    @property
     def fx(self) -> float:
         ...
     @property
@@ -104,6 +109,11 @@ class DepthCompletionSettings:
     @property
     def min_depth_m(self) -> float:
         ...
+    @property
+    def min_relative_spread(self) -> float:
+        """
+        (max − min) / max(|min|, |max|) of the fit pixels' Δ_rel below this: 'rank_deficient'.
+        """
     @property
     def min_valid_px(self) -> int:
         ...
@@ -127,7 +137,7 @@ class DepthCompletionSettings:
         ...
 class FitReport:
     """
-    Outcome of one completion. status: 'ok', 'too_few_pixels', 'singular', 'non_monotonic'; source of the applied coefficients: 'fit', 'linear_fallback', 'last_good', 'none'.
+    Outcome of one completion. status: 'ok', 'too_few_pixels', 'rank_deficient', 'singular', 'non_monotonic'; source of the applied coefficients: 'fit', 'linear_fallback', 'last_good', 'none'.
     """
     def __repr__(self) -> str:
         ...

@@ -52,6 +52,11 @@ class DepthCompletionConfig(Section):
     huber_delta_px: float = Field(1.0, gt=0, le=1000, description="Huber threshold on the disparity residual")
     robust_iterations: int = Field(3, ge=0, le=50, description="IRLS iterations")
     smoothing_alpha: float = Field(0.1, gt=0, le=1.0, description="exponential average of (a, b, c); 1 = none")
+    min_relative_spread: float = Field(1e-4, ge=0, lt=1.0, description="Δ_rel range / its magnitude below this: "
+                                                                        "rank_deficient, no fit from the frame")
+    flat_tolerance: float = Field(1e-2, ge=0, lt=1.0, description="the fit may fall by this fraction of the mean "
+                                                                   "disparity across the Δ_rel range and still "
+                                                                   "count as increasing")
     fit_stride: int = Field(1, ge=1, le=16, description="fit (speckle filter, least squares, IRLS) on every n-th "
                                                          "pixel of every n-th row, applied to all pixels; 1 = full "
                                                          "resolution (default)")

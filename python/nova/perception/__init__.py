@@ -83,6 +83,7 @@ def depth_completion_settings_from_config(perception, camera) -> DepthCompletion
         min_valid_px=d.min_valid_px, speckle_max_px=d.speckle_max_px, speckle_max_diff_m=d.speckle_max_diff_m,
         robust=d.robust, huber_delta_px=d.huber_delta_px, robust_iterations=d.robust_iterations,
         smoothing_alpha=d.smoothing_alpha, fx=camera.fx, baseline_m=camera.baseline_m, fit_stride=d.fit_stride,
+        min_relative_spread=d.min_relative_spread, flat_tolerance=d.flat_tolerance,
     )
 
 

@@ -167,6 +167,13 @@ class FitResult:
     n_completed: int
 
 
+def _relative_spread(r: np.ndarray) -> float:
+    """(max − min) / max(|min|, |max|) of Δ_rel (float32 values in float64: exact); 0 for an all-zero range."""
+    lo, hi = float(r.min()), float(r.max())
+    mag = max(abs(lo), abs(hi))
+    return (hi - lo) / mag if mag > 0.0 else 0.0
+
+
 def _scaled_ok(A: np.ndarray, rcond: float) -> bool:
     diag = np.diag(A)
     if not np.all(diag > 0.0) or not np.all(np.isfinite(A)):
@@ -191,7 +198,8 @@ class DepthCompletionReference:
 
     def __init__(self, fx, baseline_m, epsilon=1e-6, min_depth_m=0.3, max_depth_m=20.0, min_valid_px=200,
                  speckle_max_px=40, speckle_max_diff_m=0.3, robust="huber", huber_delta_px=1.0, robust_iterations=3,
-                 robust_max_px=20000, smoothing_alpha=0.1, singular_rcond=1e-12):
+                 robust_max_px=20000, smoothing_alpha=0.1, singular_rcond=1e-12, min_relative_spread=1e-4,
+                 flat_tolerance=1e-2):
         self.fB = float(fx) * float(baseline_m)
         self.eps = epsilon
         self.lo, self.hi = min_depth_m, max_depth_m
@@ -201,6 +209,8 @@ class DepthCompletionReference:
         self.robust_max_px = robust_max_px
         self.alpha = smoothing_alpha
         self.rcond = singular_rcond
+        self.min_spread = min_relative_spread
+        self.flat_tol = flat_tolerance
         self.theta: Optional[np.ndarray] = None
 
     def complete(self, stereo_depth, rel_disparity) -> Tuple[np.ndarray, FitResult]:
@@ -212,7 +222,9 @@ class DepthCompletionReference:
         y = (self.fB / (stereo[mask].astype(np.float64) + self.eps)).astype(np.float32).astype(np.float64)
         n = r.size
         status, source, frame_fit, new = "too_few_pixels", None, None, None
-        if n >= self.min_valid_px:
+        if n >= self.min_valid_px and not _relative_spread(r) >= self.min_spread:
+            status = "rank_deficient"
+        elif n >= self.min_valid_px:
             s = r[0]
             u = r - s
             X = np.stack([u * u, u, np.ones_like(u)], axis=1)
@@ -230,22 +242,21 @@ class DepthCompletionReference:
                     p = _weighted_fit(Xf, yf, w, self.rcond)
                     if p is None:
                         break
-            if p is None:
-                status = "singular"
-            else:
+            umin, umax = u.min(), u.max()
+            max_drop = self.flat_tol * y.mean()
+
+            def increasing(q):  # a, b of a·u² + b·u + c; the slope is linear in u, so its minimum is at an end
+                return min(2 * q[0] * umin + q[1], 2 * q[0] * umax + q[1]) * (umax - umin) >= -max_drop
+
+            if p is not None:
                 frame_fit = self._unshift(p, s)
-                umin, umax = u.min(), u.max()
-
-                def increasing(q):
-                    return 2 * q[0] * umin + q[1] > 0 and 2 * q[0] * umax + q[1] > 0
-
-                if increasing(p):
-                    status, source, new = "ok", "fit", self._unshift(p, s)
-                else:
-                    status = "non_monotonic"
-                    lin = _weighted_fit(Xf[:, 1:], yf, w, self.rcond)
-                    if lin is not None and lin[0] > 0:
-                        source, new = "linear_fallback", self._unshift(np.array([0.0, lin[0], lin[1]]), s)
+            if p is not None and increasing(p):
+                status, source, new = "ok", "fit", self._unshift(p, s)
+            else:  # a singular quadratic (two Δ_rel levels) or a decreasing one: the linear fit, same weights
+                status = "non_monotonic" if p is not None else "singular"
+                lin = _weighted_fit(Xf[:, 1:], yf, w, self.rcond)
+                if lin is not None and increasing((0.0, lin[0])):
+                    source, new = "linear_fallback", self._unshift(np.array([0.0, lin[0], lin[1]]), s)
         if new is not None:
             self.theta = new if self.theta is None else (1 - self.alpha) * self.theta + self.alpha * new
         elif source is None:

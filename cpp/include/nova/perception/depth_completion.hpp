@@ -4,9 +4,10 @@
 /// stereo pixels only, then complete the whole map: `Δ_com = a·Δ_rel² + b·Δ_rel + c`, `D_com = f·B / (Δ_com + ε)`.
 ///
 /// Beyond the seed: a speckle filter on the stereo depth, Huber IRLS against stereo outliers, an exponential
-/// average of (a, b, c) across frames, and explicit degenerate cases (too few pixels, singular normal equations,
-/// a mapping not increasing over the observed Δ_rel range) that keep the last good coefficients or fall back to a
-/// linear fit, as reported in FitReport.
+/// average of (a, b, c) across frames, and explicit degenerate cases (too few pixels, a Δ_rel without spread,
+/// singular normal equations, a mapping not increasing over the observed Δ_rel range) that keep the last good
+/// coefficients or fall back to a linear fit, as reported in FitReport. No branch is decided by the sign of a
+/// quantity that is zero up to rounding: spread and monotonicity are compared with tolerances scaled to the data.
 
 #include <cstdint>
 #include <vector>
@@ -22,15 +23,16 @@ enum class RobustLoss { None, Huber };
 /// Outcome of this frame's fit.
 enum class FitStatus {
   Ok,            ///< the quadratic fit was accepted
-  TooFewPixels,  ///< fewer than min_valid_px valid stereo pixels
-  Singular,      ///< the normal equations are (numerically) singular, e.g. Δ_rel constant over valid pixels
-  NonMonotonic,  ///< the quadratic is not increasing over [min Δ_rel, max Δ_rel] of the valid pixels
+  TooFewPixels,   ///< fewer than min_valid_px valid stereo pixels
+  RankDeficient,  ///< Δ_rel (nearly) constant over the fit pixels: relative spread below min_relative_spread
+  Singular,       ///< the quadratic's normal equations are singular although Δ_rel spreads (e.g. two Δ_rel levels)
+  NonMonotonic,   ///< the quadratic falls by more than flat_tolerance over [min Δ_rel, max Δ_rel]
 };
 
 /// Where the coefficients applied this frame come from.
 enum class CoefficientSource {
   Fit,             ///< this frame's quadratic (smoothed)
-  LinearFallback,  ///< this frame's linear fit a = 0 (smoothed), after a non-monotonic quadratic
+  LinearFallback,  ///< this frame's linear fit a = 0 (smoothed), after a singular or non-monotonic quadratic
   LastGood,        ///< the previous frame's coefficients, unchanged
   None,            ///< no coefficients yet: the completed map is all invalid (0)
 };
@@ -56,8 +58,18 @@ struct DepthCompletionSettings {
   /// (speckle max_px and min_valid_px scaled by 1 / fit_stride²); the completion is applied to every pixel.
   /// 1 = the full-resolution fit (default).
   int fit_stride = 1;
-  /// Scaled normal equations with λ_min / λ_max below this are singular.
+  /// Scaled normal equations with λ_min / λ_max below this are singular. An exactly rank-deficient system (two
+  /// Δ_rel levels for three coefficients) gives λ_min / λ_max ≈ 1e-16 (double rounding), 4 decades below.
   double singular_rcond = 1e-12;
+  /// (max Δ_rel − min Δ_rel) / max(|min Δ_rel|, |max Δ_rel|) of the fit pixels below this is RankDeficient: the
+  /// range then holds fewer than ≈ 840 float32 steps (2⁻²³ relative), too few to observe a slope and a curvature;
+  /// no coefficients come from such a frame. A real scene's Δ_rel spreads by 1e-2 or more.
+  double min_relative_spread = 1e-4;
+  /// The fitted mapping counts as increasing (Ok) when min(slope at the ends of the observed Δ_rel range) × that
+  /// range ≥ −flat_tolerance × mean Δ_abs: it may fall by at most this fraction of the mean disparity across the
+  /// whole range (a flat fit, a wall at constant depth, is valid; ±1e-15 coefficients never decide). 1 % of
+  /// disparity is 1 % of depth.
+  double flat_tolerance = 1e-2;
 
   void validate() const;
 };
