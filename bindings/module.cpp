@@ -13,6 +13,11 @@ PYBIND11_MODULE(_core, m) {
 #ifdef NOVA_VERSION_INFO
   m.attr("__version__") = NOVA_VERSION_INFO;
 #endif
+  // Capabilities are declared here, never discovered from docstrings: what this build of the native core offers.
+  //   "nmpc.obstacle_velocities_T": Nmpc.solve takes each obstacle point's velocity in T (moving CBF points).
+  py::list features;
+  features.append("nmpc.obstacle_velocities_T");
+  m.attr("features") = py::frozenset(features);
   auto geometry = m.def_submodule("geometry", "Frames, quaternions ([w, x, y, z], Hamilton) and the pinhole camera.");
   bind_geometry(geometry);
   auto perception = m.def_submodule("perception", "Perception kernels: histogram target depth, depth completion, TTC obstacle points.");
