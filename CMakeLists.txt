@@ -8,6 +8,7 @@ endif()
 
 option(NOVA_BUILD_TESTS "Build the C++ unit tests (doctest, run with ctest)" OFF)
 option(NOVA_BUILD_PYTHON "Build the pybind11 extension nova._core" ON)
+option(NOVA_BUILD_SIM "Build the simulator's kernels (nova_sim, nova._core.sim); OFF builds the onboard core alone" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)

@@ -6,7 +6,9 @@ void bind_geometry(py::module_& m);
 void bind_perception(py::module_& m);
 void bind_estimation(py::module_& m);
 void bind_control(py::module_& m);
+#ifdef NOVA_WITH_SIM
 void bind_sim(py::module_& m);
+#endif
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "NOVA native core: geometry, perception kernels, estimation and control (C++17, Eigen).";
@@ -14,9 +16,13 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__version__") = NOVA_VERSION_INFO;
 #endif
   // Capabilities are declared here, never discovered from docstrings: what this build of the native core offers.
-  //   "nmpc.obstacle_velocities_T": Nmpc.solve takes each obstacle point's velocity in T (moving CBF points).
+  //   "nmpc.obstacle_velocities_T": Nmpc.solve takes each obstacle point's velocity in T (moving CBF points);
+  //   "sim": the simulator's kernels (nova._core.sim, the nova_sim library) are built in.
   py::list features;
   features.append("nmpc.obstacle_velocities_T");
+#ifdef NOVA_WITH_SIM
+  features.append("sim");
+#endif
   m.attr("features") = py::frozenset(features);
   auto geometry = m.def_submodule("geometry", "Frames, quaternions ([w, x, y, z], Hamilton) and the pinhole camera.");
   bind_geometry(geometry);
@@ -26,6 +32,8 @@ PYBIND11_MODULE(_core, m) {
   bind_estimation(estimation);
   auto control = m.def_submodule("control", "Quadrotor model, reference generation and the SQP-RTI NMPC with HOCBFs.");
   bind_control(control);
+#ifdef NOVA_WITH_SIM
   auto sim = m.def_submodule("sim", "Simulator geometry: analytic ray casting and exact clearance.");
   bind_sim(sim);
+#endif
 }

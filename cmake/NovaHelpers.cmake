@@ -21,11 +21,12 @@ macro(nova_find_eigen)
   endif()
 endmacro()
 
-# nova_add_test(<name> SOURCES <files...>): one doctest executable linked to nova_core, registered with ctest.
+# nova_add_test(<name> SOURCES <files...> [LIBS <targets...>]): one doctest executable linked to nova_core (and
+# LIBS), registered with ctest.
 function(nova_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE nova_core nova_doctest)
+  target_link_libraries(${name} PRIVATE nova_core ${ARG_LIBS} nova_doctest)
   target_compile_options(${name} PRIVATE ${NOVA_WARNINGS})
   add_test(NAME ${name} COMMAND ${name})
 endfunction()

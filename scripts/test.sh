@@ -19,11 +19,15 @@ PY="$VENV/bin/python"
 echo "== installing NOVA with the test and simulator extras"
 "$PY" -m pip install -q ".[test,sim]"
 
-echo "== C++ unit tests (ctest)"
-"$VENV/bin/cmake" -S . -B build/ctest -G Ninja -DCMAKE_MAKE_PROGRAM="$VENV/bin/ninja" -DNOVA_BUILD_TESTS=ON \
-  -DNOVA_BUILD_PYTHON=OFF -DPython_EXECUTABLE="$PY" -DCMAKE_BUILD_TYPE=Release >/dev/null
-"$VENV/bin/cmake" --build build/ctest -j "$JOBS"
-"$VENV/bin/ctest" --test-dir build/ctest --output-on-failure -j "$JOBS"
+# The onboard core first, configured without the simulator (it must build and pass alone), then the same tree with
+# the simulator's kernels added: the core's objects are reused, only nova_sim and its tests are compiled.
+for sim in OFF ON; do
+  echo "== C++ unit tests (ctest), NOVA_BUILD_SIM=$sim"
+  "$VENV/bin/cmake" -S . -B build/ctest -G Ninja -DCMAKE_MAKE_PROGRAM="$VENV/bin/ninja" -DNOVA_BUILD_TESTS=ON \
+    -DNOVA_BUILD_PYTHON=OFF -DNOVA_BUILD_SIM=$sim -DPython_EXECUTABLE="$PY" -DCMAKE_BUILD_TYPE=Release >/dev/null
+  "$VENV/bin/cmake" --build build/ctest -j "$JOBS"
+  "$VENV/bin/ctest" --test-dir build/ctest --output-on-failure -j "$JOBS"
+done
 
 echo "== Python tests (pytest)"
 # Run from tests/ so that `import nova` resolves to the installed wheel, not the source tree.
