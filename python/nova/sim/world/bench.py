@@ -50,7 +50,7 @@ def bench(names, frames: int, render: bool, render_scale: float = 1.0, render_rg
         if render:
             w = make_world(name, 0, render=True, render_scale=render_scale, render_rgb=render_rgb)
             w.observe(float(ts[0]), *_follow(w, float(ts[0])))  # warm-up (GL context, shaders)
-            w._stats = {k: [] for k in w._stats}
+            w.reset_stats()
             c0 = time.process_time()
             for t in ts:
                 w.observe(float(t), *_follow(w, float(t)))

@@ -120,11 +120,11 @@ class PoolRenderer:
             f'sensorsize="{W * 1e-5} {H * 1e-5}"/></body>',
             '<body name="target" mocap="true">',
         ]
-        tgt = world._target_local
+        tgt = world.target_parts
         for i in range(len(tgt)):
             parts.append(_geom_xml(tgt.kind[i], tgt.centre[i], tgt.half[i], tgt.yaw[i], tgt.rgba[i], f"target{i}"))
         parts.append("</body>")
-        for k, dec in enumerate(world._decoys):
+        for k, dec in enumerate(world.decoy_parts):
             parts.append(f'<body name="decoy{k}">')
             for i in range(len(dec)):
                 parts.append(_geom_xml(dec.kind[i], dec.centre[i], dec.half[i], dec.yaw[i], dec.rgba[i],
@@ -154,14 +154,15 @@ class PoolRenderer:
         self.geom_label = np.zeros(m.ngeom + 1, np.int32)  # last entry: sky / nothing
         for i in range(len(tgt)):
             self.geom_label[gid(f"target{i}")] = 1
-        for k, dec in enumerate(world._decoys):
+        for k, dec in enumerate(world.decoy_parts):
             for i in range(len(dec)):
                 self.geom_label[gid(f"decoy{k}_{i}")] = k + 2
         self.geom_prim = np.full(m.ngeom + 1, -1, np.int64)
         self.renderer = mujoco.Renderer(m, H, W)
         r = self.renderer
-        # The native decode reads the renderer's scene, context and rectangle (private in mujoco 3.x/4.x); without
-        # them, or for an orthographic camera, the renderer's own depth and segmentation passes are used.
+        # The native decode reads the renderer's scene, context and rectangle (private in mujoco 3.1-4.1, the range
+        # pyproject.toml admits); without them, or for an orthographic camera, the renderer's own depth and
+        # segmentation passes are used.
         self.native_decode = all(hasattr(r, a) for a in ("_scene", "_rect", "_mjr_context", "_gl_context"))
         self._id_buf = np.empty((H, W, 3), np.uint8)
         self._depth_buf = np.empty((H, W), np.float32)
@@ -191,8 +192,8 @@ class PoolRenderer:
         order = idx[np.argsort(dist, kind="stable")]
         cyl = order[obs.kind[order] == CYLINDER][: self.n_cyl]
         box = order[obs.kind[order] != CYLINDER][: self.n_box]
-        w._stats["pool_wanted"].append(int(idx.size))
-        w._stats["pool_used"].append(int(cyl.size + box.size))
+        w.record_stat("pool_wanted", int(idx.size))
+        w.record_stat("pool_used", int(cyl.size + box.size))
         self.geom_prim[:] = -1
         for prims, mocap, geom in ((cyl, self.cyl_mocap, self.cyl_geom), (box, self.box_mocap, self.box_geom)):
             n = prims.size
@@ -237,7 +238,7 @@ class PoolRenderer:
         rgb = r.render().copy() if self.draw_rgb else None
         if self.native_decode and not r._scene.camera[0].orthographic:
             z, seg, low, thin = self._depth_and_labels()
-            w._stats["gl_ms"].append(1e3 * (time.perf_counter() - t0))
+            w.record_stat("gl_ms", 1e3 * (time.perf_counter() - t0))
             if self.factor > 1:
                 z, seg, low, thin = (self._up(a) for a in (z, seg, low, thin))
                 rgb = self._up(rgb) if rgb is not None else None
@@ -249,7 +250,7 @@ class PoolRenderer:
         r.enable_segmentation_rendering()
         seg_raw = r.render()
         r.disable_segmentation_rendering()
-        w._stats["gl_ms"].append(1e3 * (time.perf_counter() - t0))
+        w.record_stat("gl_ms", 1e3 * (time.perf_counter() - t0))
         geom = np.where(seg_raw[..., 1] == int(mj.mjtObj.mjOBJ_GEOM), seg_raw[..., 0], -1)
         geom = np.where(geom < 0, m.ngeom, geom)
         seg = self.geom_label[geom]

@@ -82,16 +82,18 @@ class World:
         self._obs_corners = self.obstacles.corners()
         self._obs_xy = self.obstacles.centre[:, :2]
         self._obs_rxy = self.obstacles.radius_xy
-        self._target_local = target_primitives()
+        self.target_parts = target_primitives()
+        """The target's primitives in its own frame (the renderer draws them; ``target_primitives_at`` moves them)."""
         # Decoys: static mannequins, labels 2, 3, …
         decoys = []
         for k, (x, y) in enumerate(mission.decoys_xy):
             b = PrimitiveBuilder()
             mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
             decoys.append(b.build())
-        self._decoys = decoys
+        self.decoy_parts = decoys
+        """Per decoy, its primitives in W (static); segmentation labels 2, 3, … in this order."""
         # Agents (target + decoys) as one table sorted by kind; per frame only the target's rows move.
-        parts = [self._target_local] + decoys
+        parts = [self.target_parts] + decoys
         labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
         allp = Primitives.concat(parts)
         order = np.argsort(allp.kind, kind="stable")
@@ -157,7 +159,7 @@ class World:
 
     def target_primitives(self, t: float) -> Primitives:
         st = self.target_state(t)
-        return self._target_local.transformed(np.array([st.p_W[0], st.p_W[1], 0.0]), st.yaw)
+        return self.target_parts.transformed(np.array([st.p_W[0], st.p_W[1], 0.0]), st.yaw)
 
     # ------------------------------------------------------------------ geometry
     def clearance(self, p_W: np.ndarray) -> float:
@@ -217,11 +219,11 @@ class World:
         if self.render:
             t0 = time.perf_counter()
             frame = self._renderer.observe(t, p_WC, R_WC)
-            self._stats["render_ms"].append(1e3 * (time.perf_counter() - t0))
+            self.record_stat("render_ms", 1e3 * (time.perf_counter() - t0))
             return frame
         t0 = time.perf_counter()
         frame = self._observe_fast(t, p_WC, R_WC)
-        self._stats["fast_ms"].append(1e3 * (time.perf_counter() - t0))
+        self.record_stat("fast_ms", 1e3 * (time.perf_counter() - t0))
         return frame
 
     def _observe_fast(self, t: float, p_WC: np.ndarray, R_WC: np.ndarray) -> CameraFrame:
@@ -390,6 +392,14 @@ class World:
             ax.add_collection(PatchCollection(patches, facecolors=colours, edgecolors="none"))
         ax.set_aspect("equal", adjustable="datalim")
         ax.autoscale_view()
+
+    def record_stat(self, name: str, value: float) -> None:
+        """One sample of a per-frame cost (``fast_ms``, ``render_ms``, ``gl_ms``, ``pool_used``, ``pool_wanted``)."""
+        self._stats[name].append(value)
+
+    def reset_stats(self) -> None:
+        """Forget the per-frame costs (e.g. after a warm-up frame)."""
+        self._stats = {k: [] for k in self._stats}
 
     @property
     def render_stats(self) -> dict:
