@@ -322,11 +322,8 @@ void Nmpc::fallback(const StateVec& x0, NmpcStatus st) {
   reset();
 }
 
-const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const TrajX>& x_ref,
-                              const Eigen::Ref<const PointsT>& obstacles_T,
-                              const Eigen::Ref<const PointsT>& velocities_T) {
-  const auto t_start = std::chrono::steady_clock::now();
-  const std::clock_t c_start = std::clock();
+void Nmpc::check_inputs(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obstacles_T,
+                        const Eigen::Ref<const PointsT>& velocities_T) const {
   if (x_ref.rows() != 1 && x_ref.rows() != N_ + 1)
     throw std::invalid_argument("reference must have 1 or N+1 = " + std::to_string(N_ + 1) + " rows, got " +
                                 std::to_string(x_ref.rows()));
@@ -336,6 +333,104 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
   if (velocities_T.rows() != 0 && velocities_T.rows() != obstacles_T.rows())
     throw std::invalid_argument("velocities_T must have 0 or K = " + std::to_string(obstacles_T.rows()) +
                                 " rows, got " + std::to_string(velocities_T.rows()));
+}
+
+void Nmpc::shift_warm_start() {
+  // Shift the previous inputs (and nodes) by shift_s (linear interpolation between nodes, the last held).
+  const double f = s_.shift_s / s_.dt;
+  for (int k = 0; k < N_; ++k) {
+    const double src = k + f;
+    const int i0 = std::min(static_cast<int>(std::floor(src)), N_ - 1);
+    const int i1 = std::min(i0 + 1, N_ - 1);
+    const double a = std::min(src - std::floor(src), 1.0);
+    U_tmp_.row(k) = (1.0 - a) * U_.row(i0) + a * U_.row(i1);
+  }
+  U_ = U_tmp_;
+  if (!nodes_valid_) return;
+  for (int k = 1; k <= N_; ++k) {
+    const double src = k + f;
+    const int i0 = std::min(static_cast<int>(std::floor(src)), N_);
+    const int i1 = std::min(i0 + 1, N_);
+    const double a = std::min(src - std::floor(src), 1.0);
+    X_tmp_.row(k) = (1.0 - a) * Xlin_.row(i0) + a * Xlin_.row(i1);
+  }
+  Xlin_.bottomRows(N_) = X_tmp_.bottomRows(N_);
+}
+
+void Nmpc::node_steps(const Eigen::VectorXd& dU) {
+  // δx_k = Γ δU + c_k (multiple shooting moves the nodes along them).
+  dX_.col(0).setZero();
+  for (int k = 1; k <= N_; ++k) {
+    StateVec dx = c_.col(k);
+    for (int j = 0; j < k; ++j) dx.noalias() += G(k, j) * dU.segment<kNu>(kNu * j);
+    dX_.col(k) = dx;
+  }
+}
+
+Nmpc::Merit Nmpc::line_search(const Eigen::VectorXd& dU, double qp_objective, const Merit& mer, const StateVec& x0,
+                              const Eigen::Ref<const TrajX>& x_ref, double& alpha, double& step) {
+  // Predicted decrease of the QP model m(δ) − m(0) (m(0) = the L1 penalties at the linearisation point; the
+  // linearised gaps vanish at the full step).
+  double m0 = 0.0;
+  for (int r = 0; r < qp_.m; ++r) m0 += qp_.rho[r] * std::max(0.0, std::max(qp_.cl[r], -qp_.cu[r]));
+  const double predicted = std::min(qp_objective - m0, 0.0) - s_.gap_weight * mer.gap_l1;
+  alpha = 1.0;
+  Merit trial;
+  for (int ls = 0;; ++ls) {
+    step = 0.0;
+    for (int k = 0; k < N_; ++k) {
+      for (int i = 0; i < kNu; ++i) {
+        const double du = alpha * dU[kNu * k + i];
+        step = std::max(step, std::abs(du));
+        U_tmp_(k, i) = std::min(std::max(U_(k, i) + du, s_.model.u_min), s_.model.u_max);
+      }
+    }
+    X_trial_.row(0) = x0.transpose();
+    if (s_.multiple_shooting) {
+      for (int k = 1; k <= N_; ++k) {
+        X_trial_.row(k) = Xlin_.row(k) + alpha * dX_.col(k).transpose();  // RK4 does not keep ‖q‖ = 1: no
+                                                                            // renormalising (it opens gaps)
+      }
+    }
+    trial = merit(U_tmp_, X_trial_, x_ref);
+    if (trial.phi <= mer.phi + 1e-4 * alpha * predicted || ls >= s_.line_search_steps) break;
+    alpha *= 0.5;
+  }
+  return trial;
+}
+
+NmpcStatus Nmpc::sqp_iterations(const StateVec& x0, const Eigen::Ref<const TrajX>& x_ref, Merit& mer) {
+  for (int it = 0; it < s_.max_iterations; ++it) {
+    linearize();
+    build_qp(x_ref);
+    const QpResult& qr = qp_solver_.solve(qp_, warm_ || it > 0);
+    res_.iterations = it + 1;
+    res_.qp_iterations += qr.iterations;
+    if (qr.status != QpStatus::Solved) {
+      return qr.status == QpStatus::MaxIterations ? NmpcStatus::QpMaxIterations
+             : qr.status == QpStatus::Infeasible  ? NmpcStatus::QpInfeasible
+             : qr.status == QpStatus::NonFinite   ? NmpcStatus::NonFinite
+                                                  : NmpcStatus::QpFailed;
+    }
+    if (s_.multiple_shooting) node_steps(qr.z);
+    double alpha = 1.0, step = 0.0;
+    const Merit trial = line_search(qr.z, qr.objective, mer, x0, x_ref, alpha, step);
+    if (!std::isfinite(trial.phi)) return NmpcStatus::NonFinite;
+    U_ = U_tmp_;
+    Xlin_ = X_trial_;
+    res_.step_length = alpha;
+    mer = trial;
+    if (step < s_.step_tol && mer.max_gap < 1e-6) break;
+  }
+  return NmpcStatus::Success;
+}
+
+const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const TrajX>& x_ref,
+                              const Eigen::Ref<const PointsT>& obstacles_T,
+                              const Eigen::Ref<const PointsT>& velocities_T) {
+  const auto t_start = std::chrono::steady_clock::now();
+  const std::clock_t c_start = std::clock();
+  check_inputs(x_ref, obstacles_T, velocities_T);
   res_.iterations = 0;
   res_.qp_iterations = 0;
   res_.max_slack = 0.0;
@@ -363,93 +458,14 @@ const NmpcResult& Nmpc::solve(const StateVec& x0_in, const Eigen::Ref<const Traj
     else vel_.row(i) = velocities_T.row(i);
   }
 
-  // Warm start: shift the previous inputs (and nodes) by shift_s (linear interpolation between nodes, the last
-  // held). Node 0 is the new measurement x̂; in multiple shooting the gap it opens is closed by the QP.
-  if (warm_ && s_.shift_s > 0.0) {
-    const double f = s_.shift_s / s_.dt;
-    for (int k = 0; k < N_; ++k) {
-      const double src = k + f;
-      const int i0 = std::min(static_cast<int>(std::floor(src)), N_ - 1);
-      const int i1 = std::min(i0 + 1, N_ - 1);
-      const double a = std::min(src - std::floor(src), 1.0);
-      U_tmp_.row(k) = (1.0 - a) * U_.row(i0) + a * U_.row(i1);
-    }
-    U_ = U_tmp_;
-    if (nodes_valid_) {
-      for (int k = 1; k <= N_; ++k) {
-        const double src = k + f;
-        const int i0 = std::min(static_cast<int>(std::floor(src)), N_);
-        const int i1 = std::min(i0 + 1, N_);
-        const double a = std::min(src - std::floor(src), 1.0);
-        X_tmp_.row(k) = (1.0 - a) * Xlin_.row(i0) + a * Xlin_.row(i1);
-      }
-      Xlin_.bottomRows(N_) = X_tmp_.bottomRows(N_);
-    }
-  }
+  // Warm start from the previous plan. Node 0 is the new measurement x̂; in multiple shooting the gap it opens is
+  // closed by the QP.
+  if (warm_ && s_.shift_s > 0.0) shift_warm_start();
   Xlin_.row(0) = x0.transpose();
   if (!nodes_valid_ || !s_.multiple_shooting) rollout(U_, Xlin_);
 
-  NmpcStatus status = NmpcStatus::Success;
   Merit mer = merit(U_, Xlin_, x_ref);
-  for (int it = 0; it < s_.max_iterations; ++it) {
-    linearize();
-    build_qp(x_ref);
-    const QpResult& qr = qp_solver_.solve(qp_, warm_ || it > 0);
-    res_.iterations = it + 1;
-    res_.qp_iterations += qr.iterations;
-    if (qr.status != QpStatus::Solved) {
-      status = qr.status == QpStatus::MaxIterations ? NmpcStatus::QpMaxIterations
-               : qr.status == QpStatus::Infeasible  ? NmpcStatus::QpInfeasible
-               : qr.status == QpStatus::NonFinite   ? NmpcStatus::NonFinite
-                                                    : NmpcStatus::QpFailed;
-      break;
-    }
-    // Node steps δx_k = Γ δU + c_k (multiple shooting moves the nodes along them).
-    if (s_.multiple_shooting) {
-      dX_.col(0).setZero();
-      for (int k = 1; k <= N_; ++k) {
-        StateVec dx = c_.col(k);
-        for (int j = 0; j < k; ++j) dx.noalias() += G(k, j) * qr.z.segment<kNu>(kNu * j);
-        dX_.col(k) = dx;
-      }
-    }
-    // Predicted decrease of the QP model m(δ) − m(0) (m(0) = the L1 penalties at the linearisation point; the
-    // linearised gaps vanish at the full step).
-    double m0 = 0.0;
-    for (int r = 0; r < qp_.m; ++r) m0 += qp_.rho[r] * std::max(0.0, std::max(qp_.cl[r], -qp_.cu[r]));
-    const double predicted = std::min(qr.objective - m0, 0.0) - s_.gap_weight * mer.gap_l1;
-    double alpha = 1.0, step = 0.0;
-    Merit trial;
-    for (int ls = 0;; ++ls) {
-      step = 0.0;
-      for (int k = 0; k < N_; ++k) {
-        for (int i = 0; i < kNu; ++i) {
-          const double du = alpha * qr.z[kNu * k + i];
-          step = std::max(step, std::abs(du));
-          U_tmp_(k, i) = std::min(std::max(U_(k, i) + du, s_.model.u_min), s_.model.u_max);
-        }
-      }
-      X_trial_.row(0) = x0.transpose();
-      if (s_.multiple_shooting) {
-        for (int k = 1; k <= N_; ++k) {
-          X_trial_.row(k) = Xlin_.row(k) + alpha * dX_.col(k).transpose();  // RK4 does not keep ‖q‖ = 1: no
-                                                                              // renormalising (it opens gaps)
-        }
-      }
-      trial = merit(U_tmp_, X_trial_, x_ref);
-      if (trial.phi <= mer.phi + 1e-4 * alpha * predicted || ls >= s_.line_search_steps) break;
-      alpha *= 0.5;
-    }
-    if (!std::isfinite(trial.phi)) {
-      status = NmpcStatus::NonFinite;
-      break;
-    }
-    U_ = U_tmp_;
-    Xlin_ = X_trial_;
-    res_.step_length = alpha;
-    mer = trial;
-    if (step < s_.step_tol && mer.max_gap < 1e-6) break;
-  }
+  const NmpcStatus status = sqp_iterations(x0, x_ref, mer);
   if (status != NmpcStatus::Success) {
     fallback(x0, status);
     return finish();

@@ -79,7 +79,7 @@ void DepthCompletionSettings::validate() const {
   speckle.validate();
 }
 
-namespace {
+namespace detail {
 
 /// Weighted moments of u = Δ_rel − shift and y = Δ_abs: s_k = Σ w u^k, t_k = Σ w y u^k (double precision).
 struct Moments {
@@ -104,6 +104,12 @@ struct Moments {
     return std::max(0.0, yy - 2.0 * cross + fit2);
   }
 };
+
+}  // namespace detail
+
+namespace {
+
+using detail::Moments;
 
 /// D_com = clamp(f·B / (Δ_com + ε), lo, hi) per pixel, 0 where Δ_com ≤ 0 or not finite; returns the valid count.
 /// Branch-free so that it vectorises.
@@ -280,6 +286,105 @@ void DepthCompletion::reset() {
   theta_ = DisparityPolynomial{};
 }
 
+ImageView DepthCompletion::fit_image(const ImageView& src, std::vector<float>& buf) const {
+  const int fs = settings_.fit_stride;
+  if (fs == 1) return src;
+  const int hs = (src.height + fs - 1) / fs, ws = (src.width + fs - 1) / fs;
+  const std::size_t ns = static_cast<std::size_t>(hs) * static_cast<std::size_t>(ws);
+  if (buf.size() != ns) buf.resize(ns);  // first frame (or a new size) only
+  for (int y = 0; y < hs; ++y) {
+    const float* row = src.row(y * fs);
+    float* dst = buf.data() + static_cast<std::ptrdiff_t>(y) * ws;
+    for (int x = 0; x < ws; ++x) dst[x] = row[x * fs];
+  }
+  return ImageView{buf.data(), hs, ws};
+}
+
+bool DepthCompletion::huber_refit(const SpeckleFilter& speckle, const ImageView& fit_d, const ImageView& fit_r,
+                                  std::ptrdiff_t m, double shift, DisparityPolynomial& fit_u, Moments& mom) {
+  const DepthCompletionSettings& S = settings_;
+  // IRLS on a deterministic subsample: the fit pixels among every stride-th image pixel (row-major), about
+  // robust_max_px of them.
+  const double delta = S.huber_delta_px;
+  const std::ptrdiff_t n = fit_d.size(), stride = (m + S.robust_max_px - 1) / S.robust_max_px;
+  const float fBf = static_cast<float>(S.fx * S.baseline_m), epsf = static_cast<float>(S.epsilon);
+  const float* D = fit_d.data;
+  const float* R = fit_r.data;
+  // The subsample's (u, y), gathered once in row-major order: every iteration adds the same terms in the same
+  // order as a pass over the image would.
+  irls_u_.clear();
+  irls_y_.clear();
+  if (S.robust_iterations > 0) {
+    const std::size_t cap = static_cast<std::size_t>(n / stride + 1);
+    irls_u_.reserve(cap);  // allocates on the first frame (and if the image grows) only
+    irls_y_.reserve(cap);
+    for (std::ptrdiff_t i = 0; i < n; i += stride) {
+      if (!fit_pixel(speckle, R, i)) continue;
+      irls_u_.push_back(static_cast<double>(R[i]) - shift);
+      irls_y_.push_back(abs_disparity(D[i], fBf, epsf));
+    }
+  }
+  const std::size_t k_sub = irls_u_.size();
+  const double* us = irls_u_.data();
+  const double* ys = irls_y_.data();
+  bool ok = true;
+  for (int it = 0; it < S.robust_iterations && ok; ++it) {
+    Moments w;
+    for (std::size_t k = 0; k < k_sub; ++k) {
+      const double u = us[k], y = ys[k];
+      const double res = std::fabs(y - fit_u(u));
+      w.add(u, y, res <= delta ? 1.0 : delta / res);
+    }
+    mom = w;
+    ok = solve_quadratic(mom, S.singular_rcond, fit_u);
+  }
+  return ok;
+}
+
+bool DepthCompletion::fit_frame(const FitInputs& in, Moments mom, FitReport& rep, DisparityPolynomial& fit_u) {
+  const DepthCompletionSettings& S = settings_;
+  if (in.m < in.min_valid) {
+    rep.status = FitStatus::TooFewPixels;
+    return false;
+  }
+  if (!(relative_spread(in.rmin, in.rmax) >= S.min_relative_spread)) {
+    rep.status = FitStatus::RankDeficient;
+    return false;
+  }
+  const double umin = static_cast<double>(in.rmin) - in.shift, umax = static_cast<double>(in.rmax) - in.shift;
+  // How far the fitted disparity may fall across the observed range and still count as increasing (px).
+  const double max_drop = S.flat_tolerance * mom.t0 / mom.s0;
+  bool ok = solve_quadratic(mom, S.singular_rcond, fit_u);
+  if (ok && S.robust == RobustLoss::Huber) ok = huber_refit(*in.speckle, in.fit_d, in.fit_r, in.m, in.shift, fit_u, mom);
+  if (ok) rep.frame_fit = unshift(fit_u, in.shift);
+  if (ok && increasing(fit_u, umin, umax, max_drop)) {
+    rep.status = FitStatus::Ok;
+    rep.source = CoefficientSource::Fit;
+    return true;
+  }
+  // A singular quadratic (Δ_rel on two levels) or a decreasing one: the linear fit with the same weights.
+  rep.status = ok ? FitStatus::NonMonotonic : FitStatus::Singular;
+  DisparityPolynomial lin;
+  if (solve_linear(mom, S.singular_rcond, lin) && increasing(lin, umin, umax, max_drop)) {
+    fit_u = lin;
+    rep.source = CoefficientSource::LinearFallback;
+    return true;
+  }
+  return false;
+}
+
+void DepthCompletion::smooth(const DisparityPolynomial& f) {
+  if (!has_theta_) {
+    theta_ = f;
+    has_theta_ = true;
+    return;
+  }
+  const double a = settings_.smoothing_alpha;
+  theta_.a = (1.0 - a) * theta_.a + a * f.a;
+  theta_.b = (1.0 - a) * theta_.b + a * f.b;
+  theta_.c = (1.0 - a) * theta_.c + a * f.c;
+}
+
 FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& rel, const MutableImageView& out) {
   if (stereo.width != rel.width || stereo.height != rel.height || out.width != rel.width ||
       out.height != rel.height) {
@@ -290,120 +395,29 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
   FitReport rep;
   // The fit's working image: the frame itself, or every fit_stride-th pixel of every fit_stride-th row.
   const int fs = S.fit_stride;
-  ImageView fit_d = stereo, fit_r = rel;
-  if (fs > 1) {
-    const int hs = (stereo.height + fs - 1) / fs, ws = (stereo.width + fs - 1) / fs;
-    const std::size_t ns = static_cast<std::size_t>(hs) * static_cast<std::size_t>(ws);
-    if (sub_d_.size() != ns) {  // first frame (or a new size) only
-      sub_d_.resize(ns);
-      sub_r_.resize(ns);
-    }
-    for (int y = 0; y < hs; ++y) {
-      const float* d_row = stereo.row(y * fs);
-      const float* r_row = rel.row(y * fs);
-      float* d_out = sub_d_.data() + static_cast<std::ptrdiff_t>(y) * ws;
-      float* r_out = sub_r_.data() + static_cast<std::ptrdiff_t>(y) * ws;
-      for (int x = 0; x < ws; ++x) {
-        d_out[x] = d_row[x * fs];
-        r_out[x] = r_row[x * fs];
-      }
-    }
-    fit_d = ImageView{sub_d_.data(), hs, ws};
-    fit_r = ImageView{sub_r_.data(), hs, ws};
-  }
-  SpeckleFilter& speckle = fs > 1 ? speckle_sub_ : speckle_;
-  const std::ptrdiff_t n = fit_d.size();
-  const int min_valid = fs > 1 ? std::max(3, (S.min_valid_px + fs * fs - 1) / (fs * fs)) : S.min_valid_px;
-  rep.n_speckle = speckle.apply(fit_d, S.min_depth_m, S.max_depth_m);
+  FitInputs in;
+  in.fit_d = fit_image(stereo, sub_d_);
+  in.fit_r = fit_image(rel, sub_r_);
+  in.speckle = fs > 1 ? &speckle_sub_ : &speckle_;
+  in.min_valid = fs > 1 ? std::max(3, (S.min_valid_px + fs * fs - 1) / (fs * fs)) : S.min_valid_px;
+  rep.n_speckle = in.speckle->apply(in.fit_d, S.min_depth_m, S.max_depth_m);
 
   // One masked pass over the image accumulates the normal equations (in double) about the first fit pixel's
   // Δ_rel: the shift keeps them well conditioned when Δ_rel is far from 0.
-  const float* D = fit_d.data;
-  const float* R = fit_r.data;
+  const std::ptrdiff_t n = in.fit_d.size();
+  const float* R = in.fit_r.data;
   std::ptrdiff_t first = 0;
-  while (first < n && !fit_pixel(speckle, R, first)) ++first;
-  const double shift = first < n ? R[first] : 0.0;
-  std::ptrdiff_t m = 0;
-  float rmin = 0.0f, rmax = 0.0f;
-  Moments mom = accumulate_image(speckle, R, D, n, shift, fB, eps, m, rmin, rmax), plain;
-  rep.n_valid = static_cast<int>(m);
-  plain = mom;
-  rep.rel_min = m > 0 ? rmin : 0.0;
-  rep.rel_max = m > 0 ? rmax : 0.0;
+  while (first < n && !fit_pixel(*in.speckle, R, first)) ++first;
+  in.shift = first < n ? R[first] : 0.0;
+  const Moments plain =
+      accumulate_image(*in.speckle, R, in.fit_d.data, n, in.shift, fB, eps, in.m, in.rmin, in.rmax);
+  rep.n_valid = static_cast<int>(in.m);
+  rep.rel_min = in.m > 0 ? in.rmin : 0.0;
+  rep.rel_max = in.m > 0 ? in.rmax : 0.0;
 
   DisparityPolynomial fit_u;  // in u = r − shift
-  bool have_frame_coeffs = false;
-  const double umin = static_cast<double>(rmin) - shift, umax = static_cast<double>(rmax) - shift;
-  // How far the fitted disparity may fall across the observed range and still count as increasing (px).
-  const double max_drop = m > 0 ? S.flat_tolerance * plain.t0 / plain.s0 : 0.0;
-  if (m < min_valid) {
-    rep.status = FitStatus::TooFewPixels;
-  } else if (!(relative_spread(rmin, rmax) >= S.min_relative_spread)) {
-    rep.status = FitStatus::RankDeficient;
-  } else {
-    bool ok = solve_quadratic(mom, S.singular_rcond, fit_u);
-    if (ok && S.robust == RobustLoss::Huber) {
-      // IRLS on a deterministic subsample: the fit pixels among every stride-th image pixel (row-major), about
-      // robust_max_px of them.
-      const double delta = S.huber_delta_px;
-      const std::ptrdiff_t stride = (m + S.robust_max_px - 1) / S.robust_max_px;
-      const float fBf = static_cast<float>(fB), epsf = static_cast<float>(eps);
-      // The subsample's (u, y), gathered once in row-major order: every iteration adds the same terms in the same
-      // order as a pass over the image would.
-      irls_u_.clear();
-      irls_y_.clear();
-      if (S.robust_iterations > 0) {
-        const std::size_t cap = static_cast<std::size_t>(n / stride + 1);
-        irls_u_.reserve(cap);  // allocates on the first frame (and if the image grows) only
-        irls_y_.reserve(cap);
-        for (std::ptrdiff_t i = 0; i < n; i += stride) {
-          if (!fit_pixel(speckle, R, i)) continue;
-          irls_u_.push_back(static_cast<double>(R[i]) - shift);
-          irls_y_.push_back(abs_disparity(D[i], fBf, epsf));
-        }
-      }
-      const std::size_t k_sub = irls_u_.size();
-      const double* us = irls_u_.data();
-      const double* ys = irls_y_.data();
-      for (int it = 0; it < S.robust_iterations && ok; ++it) {
-        Moments w;
-        for (std::size_t k = 0; k < k_sub; ++k) {
-          const double u = us[k], y = ys[k];
-          const double res = std::fabs(y - fit_u(u));
-          w.add(u, y, res <= delta ? 1.0 : delta / res);
-        }
-        mom = w;
-        ok = solve_quadratic(mom, S.singular_rcond, fit_u);
-      }
-    }
-    if (ok) rep.frame_fit = unshift(fit_u, shift);
-    if (ok && increasing(fit_u, umin, umax, max_drop)) {
-      rep.status = FitStatus::Ok;
-      rep.source = CoefficientSource::Fit;
-      have_frame_coeffs = true;
-    } else {
-      // A singular quadratic (Δ_rel on two levels) or a decreasing one: the linear fit with the same weights.
-      rep.status = ok ? FitStatus::NonMonotonic : FitStatus::Singular;
-      DisparityPolynomial lin;
-      if (solve_linear(mom, S.singular_rcond, lin) && increasing(lin, umin, umax, max_drop)) {
-        fit_u = lin;
-        rep.source = CoefficientSource::LinearFallback;
-        have_frame_coeffs = true;
-      }
-    }
-  }
-
-  if (have_frame_coeffs) {
-    const DisparityPolynomial f = unshift(fit_u, shift);
-    if (has_theta_) {
-      const double a = S.smoothing_alpha;
-      theta_.a = (1.0 - a) * theta_.a + a * f.a;
-      theta_.b = (1.0 - a) * theta_.b + a * f.b;
-      theta_.c = (1.0 - a) * theta_.c + a * f.c;
-    } else {
-      theta_ = f;
-      has_theta_ = true;
-    }
+  if (fit_frame(in, plain, rep, fit_u)) {
+    smooth(unshift(fit_u, in.shift));
   } else {
     rep.source = has_theta_ ? CoefficientSource::LastGood : CoefficientSource::None;
   }
@@ -414,15 +428,14 @@ FitReport DepthCompletion::complete(const ImageView& stereo, const ImageView& re
     return rep;
   }
   rep.applied = theta_;
-
-  if (m > 0) {
-    const DisparityPolynomial t_u{theta_.a, 2.0 * theta_.a * shift + theta_.b, (theta_.a * shift + theta_.b) * shift + theta_.c};
-    rep.residual_px = std::sqrt(plain.sum_sq_residual(t_u) / static_cast<double>(m));
+  if (in.m > 0) {
+    const double s = in.shift;
+    const DisparityPolynomial t_u{theta_.a, 2.0 * theta_.a * s + theta_.b, (theta_.a * s + theta_.b) * s + theta_.c};
+    rep.residual_px = std::sqrt(plain.sum_sq_residual(t_u) / static_cast<double>(in.m));
   }
-
   // D_com = f·B / (Δ_com + ε), clamped to the valid range; Δ_com ≤ 0 or a non-finite Δ_rel → invalid (0).
-  const double lo = S.min_depth_m, hi = S.max_depth_m;
-  const std::ptrdiff_t completed = apply_polynomial(rel.data, o, out.size(), theta_, fB, eps, lo, hi);
+  const std::ptrdiff_t completed =
+      apply_polynomial(rel.data, o, out.size(), theta_, fB, eps, S.min_depth_m, S.max_depth_m);
   rep.n_completed = static_cast<int>(completed);
   return rep;
 }

@@ -141,6 +141,18 @@ class Nmpc {
     double phi = 0.0, cbf_violation = 0.0, gap_l1 = 0.0, max_gap = 0.0, bound_violation = 0.0, max_tilt = 0.0;
   };
   Merit merit(const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>& x_ref) const;
+  void check_inputs(const Eigen::Ref<const TrajX>& x_ref, const Eigen::Ref<const PointsT>& obstacles_T,
+                    const Eigen::Ref<const PointsT>& velocities_T) const;
+  /// The previous inputs (and nodes) moved shift_s along the horizon: the warm start.
+  void shift_warm_start();
+  /// SQP-RTI iterations from the merit `mer` of the current plan; `mer` ends as the accepted plan's.
+  NmpcStatus sqp_iterations(const StateVec& x0, const Eigen::Ref<const TrajX>& x_ref, Merit& mer);
+  /// Multiple shooting: the node steps δx_k = Γ δU + c_k of the QP's input step δU (into dX_).
+  void node_steps(const Eigen::VectorXd& dU);
+  /// Backtracking on the merit along the QP step (into U_tmp_, X_trial_); the trial's merit, its step length
+  /// `alpha` and the largest input change `step`.
+  Merit line_search(const Eigen::VectorXd& dU, double qp_objective, const Merit& mer, const StateVec& x0,
+                    const Eigen::Ref<const TrajX>& x_ref, double& alpha, double& step);
   /// The obstacle point i at node k: s_i + w_i k dt.
   Eigen::Vector3d point_at(int i, int k) const;
   void rollout(const TrajU& U, TrajX& X) const;

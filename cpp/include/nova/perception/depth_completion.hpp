@@ -9,6 +9,7 @@
 /// coefficients or fall back to a linear fit, as reported in FitReport. No branch is decided by the sign of a
 /// quantity that is zero up to rounding: spread and monotonicity are compared with tolerances scaled to the data.
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -17,6 +18,10 @@
 
 namespace nova {
 namespace perception {
+
+namespace detail {
+struct Moments;  ///< the fit's weighted normal equations (depth_completion.cpp)
+}
 
 enum class RobustLoss { None, Huber };
 
@@ -113,6 +118,26 @@ class DepthCompletion {
   const DisparityPolynomial& coefficients() const { return theta_; }
 
  private:
+  /// What one frame's fit works on.
+  struct FitInputs {
+    ImageView fit_d, fit_r;            ///< the stereo depth and Δ_rel of the fit (decimated when fit_stride > 1)
+    SpeckleFilter* speckle = nullptr;
+    int min_valid = 0;                 ///< min_valid_px, scaled to the fit image
+    double shift = 0.0;                ///< the first fit pixel's Δ_rel: the fit is in u = Δ_rel − shift
+    std::ptrdiff_t m = 0;              ///< fit pixels
+    float rmin = 0.0f, rmax = 0.0f;    ///< their Δ_rel range
+  };
+  /// The fit's working image: `src` itself, or every fit_stride-th pixel of every fit_stride-th row (into `buf`).
+  ImageView fit_image(const ImageView& src, std::vector<float>& buf) const;
+  /// This frame's coefficients in u (fit_u) from the unweighted moments, with the status and the source in `rep`;
+  /// false when the frame gives none (too few pixels, rank-deficient, or no increasing fit).
+  bool fit_frame(const FitInputs& in, detail::Moments plain, FitReport& rep, DisparityPolynomial& fit_u);
+  /// Huber IRLS from fit_u; `mom` ends as the last weighted moments. False when they become singular.
+  bool huber_refit(const SpeckleFilter& speckle, const ImageView& fit_d, const ImageView& fit_r, std::ptrdiff_t m,
+                   double shift, DisparityPolynomial& fit_u, detail::Moments& mom);
+  /// θ ← (1 − α) θ + α f, or θ = f on the first good frame.
+  void smooth(const DisparityPolynomial& f);
+
   DepthCompletionSettings settings_;
   SpeckleFilter speckle_;
   SpeckleFilter speckle_sub_;            ///< the filter of the fit_stride-decimated image

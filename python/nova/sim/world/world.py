@@ -208,7 +208,7 @@ class World:
 
     # ------------------------------------------------------------------ observation
     def observe(self, t: float, p_WB: np.ndarray, q_WB: np.ndarray) -> CameraFrame:
-        """The camera frame seen from the drone pose at time t (s); see SIM_INTERFACES.md."""
+        """The camera frame seen from the drone pose at time t (s); see docs/simulation-world.md, "Interfaces"."""
         try:
             t = float(t)
         except (TypeError, ValueError):
