@@ -29,6 +29,18 @@ for sim in OFF ON; do
   "$VENV/bin/ctest" --test-dir build/ctest --output-on-failure -j "$JOBS"
 done
 
+# The same C++ tests once more as "another machine": fused multiply-add contraction and AVX2 lanes (what GCC does by
+# default on aarch64, e.g. a Jetson, or with -march=native) round differently; a branch decided by rounding flips
+# there (issue 14). Only where this CPU has FMA; the onboard core alone.
+if grep -qw fma /proc/cpuinfo 2>/dev/null; then
+  echo "== C++ unit tests (ctest), FMA contraction, NOVA_BUILD_SIM=OFF"
+  "$VENV/bin/cmake" -S . -B build/ctest-fma -G Ninja -DCMAKE_MAKE_PROGRAM="$VENV/bin/ninja" -DNOVA_BUILD_TESTS=ON \
+    -DNOVA_BUILD_PYTHON=OFF -DNOVA_BUILD_SIM=OFF -DPython_EXECUTABLE="$PY" -DCMAKE_BUILD_TYPE=Release \
+    -DCMAKE_CXX_FLAGS="-march=haswell -ffp-contract=fast" >/dev/null
+  "$VENV/bin/cmake" --build build/ctest-fma -j "$JOBS"
+  "$VENV/bin/ctest" --test-dir build/ctest-fma --output-on-failure -j "$JOBS"
+fi
+
 echo "== Python tests (pytest)"
 # Run from tests/ so that `import nova` resolves to the installed wheel, not the source tree.
 (cd tests && MUJOCO_GL=${MUJOCO_GL:-egl} "$PY" -m pytest -q -c ../pyproject.toml --rootdir .. python "$@")

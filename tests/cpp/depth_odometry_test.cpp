@@ -283,3 +283,35 @@ TEST_CASE("estimate does not allocate") {
   }
   CHECK(g_allocations.load() == before);
 }
+
+TEST_CASE("a lone plane is degenerate with min_information = 0 too: no sign test on a rounding-level eigenvalue") {
+  Fixture f;
+  DepthOdometrySettings st;
+  st.min_information = 0.0;
+  DepthOdometry odo(f.K, f.E, st);
+  const std::vector<Plane> ground = {{Vec3(0, 0, 1), 0.0}};
+  const Vec3 p0(0, 0, 1.5), dp(0.2, 0.1, -0.05);
+  for (int k = 0; k < 12; ++k) {  // λ_min of Λ is ±1e-16 λ_max here: its sign depends on the pose and the build
+    const Quat q = ypr(0.1 * k, 0.25 + 0.02 * k, 0.0);
+    const auto d0 = render(ground, p0, q, f.K, f.E), d1 = render(ground, p0 + dp, q, f.K, f.E);
+    const DepthOdometryResult& r = odo.estimate(f.view(d0), q, f.view(d1), q, Vec3(0.1, 0.0, 0.0));
+    CAPTURE(k);
+    CAPTURE(r.information_eigenvalues.transpose());
+    CHECK(r.status == DepthOdometryStatus::kDegenerate);
+  }
+}
+
+TEST_CASE("normal_consistency = 1 keeps the plane interiors: normals of one plane are parallel up to rounding") {
+  Fixture f;
+  DepthOdometrySettings st;
+  st.normal_consistency = 1.0;
+  DepthOdometry checked(f.K, f.E, st), loose(f.K, f.E, [] { DepthOdometrySettings s; s.normal_consistency = 0.94; return s; }());
+  const auto planes = yard();
+  const Vec3 p0(0, 0, 1), dp(0.1, -0.05, 0.02);
+  const Quat q = ypr(0.2, 0.05, 0.0);
+  const auto d0 = render(planes, p0, q, f.K, f.E), d1 = render(planes, p0 + dp, q, f.K, f.E);
+  const int n_loose = loose.estimate(f.view(d0), q, f.view(d1), q).n_samples;
+  const DepthOdometryResult& r = checked.estimate(f.view(d0), q, f.view(d1), q);
+  CHECK(r.n_samples > 0.9 * n_loose);
+  CHECK(r.status == DepthOdometryStatus::kOk);
+}

@@ -190,3 +190,27 @@ TEST_CASE("the orbit weight can be changed between solves and is checked") {
   CHECK_THROWS_AS(mpc.set_orbit_weight(std::numeric_limits<double>::quiet_NaN()), std::invalid_argument);
   CHECK(mpc.orbit_weight() == doctest::Approx(3.5));
 }
+
+TEST_CASE("at an exact hover equilibrium the full step is taken: no line search on a rounding-level merit change") {
+  for (bool ms : {false, true})
+    for (int iters : {1, 2, 4}) {
+      NmpcSettings s;
+      s.u_ref = InputReference::Hover;  // x̂ = x_ref at hover with ū = hover: the QP step and the decrease are ≈ 0
+      s.multiple_shooting = ms;
+      s.max_iterations = iters;
+      s.step_tol = 0.0;
+      Nmpc mpc(s);
+      const StateVec x = hover_state(6.0, 0.0, 2.0);
+      TrajX ref(1, kNx);
+      ref.row(0) = x.transpose();
+      PointsT none(0, 3);
+      for (int call = 0; call < 3; ++call) {
+        const NmpcResult& r = mpc.solve(x, ref, none);
+        CAPTURE(ms);
+        CAPTURE(iters);
+        CAPTURE(call);
+        REQUIRE(r.ok);
+        CHECK(r.step_length == 1.0);
+      }
+    }
+}

@@ -30,6 +30,13 @@ UkfState random_state(std::mt19937& rng) {
   return x;
 }
 
+/// Bit-identical states. `minus` goes through q⁻¹ ⊗ q, exactly the identity only without FMA contraction
+/// (x·y − x·y fused is the rounding error of x·y, ~1e-18): "untouched" compares the fields themselves.
+bool same_state(const UkfState& a, const UkfState& b) {
+  return a.p_T == b.p_T && a.v_T == b.v_T && a.q_TB.coeffs() == b.q_TB.coeffs() && a.omega_B == b.omega_B &&
+         a.accel_bias == b.accel_bias && a.gyro_bias == b.gyro_bias;
+}
+
 bool is_spd(const UkfState::Covariance& P) {
   if ((P - P.transpose()).cwiseAbs().maxCoeff() > 1e-12 * std::max(1.0, P.cwiseAbs().maxCoeff())) return false;
   Eigen::SelfAdjointEigenSolver<UkfState::Covariance> es(P);
@@ -200,7 +207,7 @@ TEST_CASE("too-old measurements are dropped and counted, state untouched") {
   const UkfState before = f.state();
   CHECK(f.update_position(0.5 - 0.2, Vec3(-8, 0, 3)) == UkfStatus::kDroppedTooOld);
   CHECK(f.counters().dropped_too_old == 1);
-  CHECK(f.state().minus(before).norm() == 0.0);
+  CHECK(same_state(f.state(), before));
   CHECK(f.update_position(0.5 - 0.05, Vec3(-8, 0, 3)) == UkfStatus::kApplied);
 }
 
@@ -222,7 +229,7 @@ TEST_CASE("gating rejects an injected 5 m outlier and counts it") {
   CHECK(f.update_position(f.time(), w.p_T + Vec3(0.0, 5.0, 0.0)) == UkfStatus::kGated);
   CHECK(f.counters().gated == gated + 1);
   CHECK(f.last_nis() > f.gate_threshold());
-  CHECK(f.state().minus(before).norm() == 0.0);
+  CHECK(same_state(f.state(), before));
   CHECK((f.covariance() - P_before).norm() == 0.0);
   CHECK(f.update_position(f.time(), w.vision()) == UkfStatus::kApplied);  // the next good one still goes in
   // A delayed outlier is gated too.
@@ -258,7 +265,7 @@ TEST_CASE("non-finite inputs and time going backwards are rejected, state untouc
   CHECK(f.predict(2 * kDt, Vec3(0, 0, 1e200), Vec3::Zero()) == UkfStatus::kRejectedInvalid);
   CHECK(f.update_position(kDt, Vec3(-8e10, 0, 3)) == UkfStatus::kRejectedInvalid);
   CHECK(f.update_position_range(kDt, Vec3(-8, 0, 3), 1e300) == UkfStatus::kRejectedInvalid);
-  CHECK(f.state().minus(before).norm() == 0.0);
+  CHECK(same_state(f.state(), before));
   CHECK((f.covariance() - P).norm() == 0.0);
   CHECK(f.time() == kDt);
   CHECK(f.counters().rejected_nonfinite == 8);

@@ -12,6 +12,10 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kPi = 3.141592653589793;
 constexpr int kBoundIdx[6] = {kIv, kIv + 1, kIv + 2, kIw, kIw + 1, kIw + 2};
+/// Rounding level of the merit, per unit of |φ| + ρ_d‖X‖₁: each node and RK4 gap is rounded to ~ε|x| and enters φ
+/// through ρ_d|gap|. A trial worse by less than that is not worse (IPOPT relaxes its Armijo test likewise): at an
+/// equilibrium the predicted decrease is ≈ 0 and the merit change pure rounding, which must not decide the step.
+constexpr double kMeritRoundoff = 64.0 * std::numeric_limits<double>::epsilon();
 }  // namespace
 
 const char* to_string(NmpcStatus s) {
@@ -374,6 +378,8 @@ Nmpc::Merit Nmpc::line_search(const Eigen::VectorXd& dU, double qp_objective, co
   double m0 = 0.0;
   for (int r = 0; r < qp_.m; ++r) m0 += qp_.rho[r] * std::max(0.0, std::max(qp_.cl[r], -qp_.cu[r]));
   const double predicted = std::min(qp_objective - m0, 0.0) - s_.gap_weight * mer.gap_l1;
+  const double roundoff =
+      kMeritRoundoff * (1.0 + std::abs(mer.phi) + (s_.multiple_shooting ? s_.gap_weight * Xlin_.cwiseAbs().sum() : 0.0));
   alpha = 1.0;
   Merit trial;
   for (int ls = 0;; ++ls) {
@@ -393,7 +399,7 @@ Nmpc::Merit Nmpc::line_search(const Eigen::VectorXd& dU, double qp_objective, co
       }
     }
     trial = merit(U_tmp_, X_trial_, x_ref);
-    if (trial.phi <= mer.phi + 1e-4 * alpha * predicted || ls >= s_.line_search_steps) break;
+    if (trial.phi <= mer.phi + 1e-4 * alpha * predicted + roundoff || ls >= s_.line_search_steps) break;
     alpha *= 0.5;
   }
   return trial;

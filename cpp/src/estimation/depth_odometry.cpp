@@ -15,6 +15,13 @@ using perception::PixelRect;
 
 namespace {
 
+/// Eigenvalues of Lambda are only known to about eps * lambda_max: an exactly rank-deficient Lambda (a lone plane)
+/// gives +-1e-16 lambda_max. Below this fraction of lambda_max a direction is unobserved, whatever min_information.
+constexpr double kUnobservedRel = 1e-12;
+/// Two normals of one plane (from float depths) have |cos| within ~1e-10 of 1 (measured on rendered planes), edges
+/// 1e-8 and more: a normal_consistency closer to 1 than this would keep or drop a plane sample by rounding.
+constexpr double kParallelCosSlack = 1e-9;
+
 void require(bool ok, const char* field, const std::string& what) {
   if (!ok) throw std::invalid_argument(std::string("DepthOdometrySettings.") + field + " " + what);
 }
@@ -274,7 +281,8 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
         if (tangent(1, 0, dx1, 1) && tangent(0, 1, dy1, 1)) {
           const Vec3 n1 = dx1.cross(dy1);
           const double n1n = n1.norm();
-          if (!(n1n > 0.0) || std::abs(n.dot(n1)) < s.normal_consistency * n1n) continue;
+          const double min_cos = std::min(s.normal_consistency, 1.0 - kParallelCosSlack);
+          if (!(n1n > 0.0) || std::abs(n.dot(n1)) < min_cos * n1n) continue;
         }
       }
       double c = n.dot(P) / P.norm();
@@ -332,10 +340,11 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
   Mat3 cov = R_TC1 * (H + lp * Mat3::Identity()).inverse() * R_TC1.transpose();
   res.covariance_T = 0.5 * (cov + cov.transpose());
   Eigen::SelfAdjointEigenSolver<Mat3> es;
-  es.compute(info, Eigen::EigenvaluesOnly);  // iterative: the small eigenvalues of an ill-conditioned Λ stay >= 0
+  es.compute(info, Eigen::EigenvaluesOnly);  // a rank-deficient Λ gives small eigenvalues of either sign
   res.information_eigenvalues = es.eigenvalues();
-  res.status = res.information_eigenvalues(0) >= s.min_information ? DepthOdometryStatus::kOk
-                                                                     : DepthOdometryStatus::kDegenerate;
+  const Vec3& lam = res.information_eigenvalues;
+  res.status = lam(0) >= s.min_information && lam(0) > kUnobservedRel * lam(2) ? DepthOdometryStatus::kOk
+                                                                                : DepthOdometryStatus::kDegenerate;
   return finish();
 }
 
