@@ -7,5 +7,6 @@ from . import perception
 from . import estimation
 from . import control
 from . import sim
-__all__: list[str] = ['control', 'estimation', 'geometry', 'perception', 'sim']
+__all__: list[str] = ['control', 'estimation', 'features', 'geometry', 'perception', 'sim']
 __version__: str = '0.1.0'
+features: frozenset
