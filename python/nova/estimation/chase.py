@@ -15,29 +15,12 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from nova.rotations import quat_conj, quat_mul, rotation_matrix
+
 GRAVITY = 9.81
 
 
-# ---- vectorised quaternion helpers, [w, x, y, z], Hamilton -------------------------------------------------------
-
-
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conjugate(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+# ---- vectorised quaternion helpers, [w, x, y, z], Hamilton (products and matrices: nova.rotations) -----------
 
 
 def quat_exp(r: np.ndarray) -> np.ndarray:
@@ -56,18 +39,6 @@ def quat_log(q: np.ndarray) -> np.ndarray:
     th = 2.0 * np.arctan2(s, q[..., :1])
     small = s < 1e-12
     return np.where(small, 2.0 * v / q[..., :1], th / np.where(small, 1.0, s) * v)
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
@@ -236,8 +207,8 @@ def generate(cfg: Optional[ChaseConfig] = None) -> ChaseData:
     _, _, a_mid, q_mid = _kinematics(cfg, tm)
     hq = 1e-4
     qa, qb = _attitude(cfg, tm - hq), _attitude(cfg, tm + hq)
-    omega = quat_log(quat_multiply(quat_conjugate(qa), qb)) / (2 * hq)
-    R_mid = quat_to_matrix(q_mid)
+    omega = quat_log(quat_mul(quat_conj(qa), qb)) / (2 * hq)
+    R_mid = rotation_matrix(q_mid)
     f_true = np.einsum("nji,nj->ni", R_mid, a_mid + np.array([0.0, 0.0, GRAVITY]))
     ba = np.asarray(cfg.accel_bias) + np.cumsum(rng.normal(0, cfg.accel_bias_walk * np.sqrt(dt), (n + 1, 3)), 0)
     bg = np.asarray(cfg.gyro_bias) + np.cumsum(rng.normal(0, cfg.gyro_bias_walk * np.sqrt(dt), (n + 1, 3)), 0)
@@ -258,7 +229,7 @@ def generate(cfg: Optional[ChaseConfig] = None) -> ChaseData:
 
     # Attitude from the flight controller, on time.
     att_t = np.arange(1, int(cfg.duration_s * cfg.attitude_rate_hz)) / cfg.attitude_rate_hz
-    att_q = quat_multiply(_attitude(cfg, att_t), quat_exp(rng.normal(0, 2 * cfg.attitude_noise, (att_t.size, 3))))
+    att_q = quat_mul(_attitude(cfg, att_t), quat_exp(rng.normal(0, 2 * cfg.attitude_noise, (att_t.size, 3))))
 
     events: List[Tuple[float, int, int]] = [(float(t[k]), 0, k) for k in range(1, n + 1)]
     events += [(float(s + cfg.vision_delay_s), 1, i) for i, s in enumerate(stamps)]
@@ -270,7 +241,7 @@ def generate(cfg: Optional[ChaseConfig] = None) -> ChaseData:
 
 def tangent_error(data: ChaseData, k: int, ukf) -> np.ndarray:
     """Truth ⊟ estimate at IMU index k, in the filter's tangent order (18,)."""
-    q_err = quat_log(quat_multiply(quat_conjugate(ukf.q_TB), data.q_TB[k]))
+    q_err = quat_log(quat_mul(quat_conj(ukf.q_TB), data.q_TB[k]))
     return np.concatenate([data.p_T[k] - ukf.p_T, data.v_T[k] - ukf.v_T, q_err, data.omega_B[k] - ukf.omega_B,
                            data.accel_bias[k] - ukf.accel_bias, data.gyro_bias[k] - ukf.gyro_bias])
 

@@ -30,7 +30,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from nova.config.pipeline import WorldVelocityConfig
-from nova.rotations import quat_mul as _quat_mul
+from nova.rotations import quat_conj, quat_mul, rotation_matrix
 
 __all__ = ["WorldVelocityFilter", "WorldVelocitySettings"]
 
@@ -80,7 +80,7 @@ class WorldVelocityFilter:
             b_g = np.asarray(gyro_bias_B, dtype=float)
             if _finite(b_g):
                 w = w - b_g
-        R = _rot(q)
+        R = rotation_matrix(q / math.sqrt(float(q.dot(q))))
         a_T = R @ (f - self.x[3:]) + _GRAVITY_T
         # _V and _q_g are rebound, never written in place: the history holds them without copies.
         if self.t is None:
@@ -111,7 +111,7 @@ class WorldVelocityFilter:
         P[3:, :3] = Pvb_new.T
         P[3:, 3:] = Pbb_new
         self._V = self._V + a_T * dt
-        self._q_g = _qmul(self._q_g, _exp(w * dt))
+        self._q_g = quat_mul(self._q_g, _exp(w * dt))
         self.t = t
         self._hist.append((t, self._V, a_T, self._q_g, w))
         self.counters["predictions"] += 1
@@ -128,7 +128,7 @@ class WorldVelocityFilter:
                 _, Vp, _, qp, _ = h[k - 1]
                 _, _, a_k, _, w_k = h[k]
                 tau = min(max(t - tp, 0.0), tk - tp)
-                return Vp + a_k * tau, _quat_mul(qp, _exp(w_k * tau))
+                return Vp + a_k * tau, quat_mul(qp, _exp(w_k * tau))
         return h[0][1].copy(), h[0][3].copy()
 
     def _mean_V(self, t0: float, t1: float) -> Optional[np.ndarray]:
@@ -154,8 +154,8 @@ class WorldVelocityFilter:
         a, b = self._at(t0), self._at(t1)
         if a is None or b is None:
             return None
-        q_rel = _quat_mul(_conj(b[1]), a[1])
-        q = _quat_mul(np.asarray(q_TB1, dtype=float), q_rel)
+        q_rel = quat_mul(quat_conj(b[1]), a[1])
+        q = quat_mul(np.asarray(q_TB1, dtype=float), q_rel)
         return q / np.linalg.norm(q)
 
     def displacement_guess(self, t0: float, t1: float) -> np.ndarray:
@@ -269,22 +269,6 @@ def _add_diagonal(M: np.ndarray, c: float) -> None:
     M.flat[:: M.shape[0] + 1] += c
 
 
-def _conj(q: np.ndarray) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """nova.rotations.quat_mul on Python floats (same IEEE operations, same bits, without numpy scalars)."""
-    aw, ax, ay, az = a.tolist()
-    bw, bx, by, bz = b.tolist()
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
-
-
 def _exp(r: np.ndarray) -> np.ndarray:
     a = math.sqrt(float(r.dot(r)))  # = np.linalg.norm(r) (its own formula for a real vector)
     rx, ry, rz = r.tolist()
@@ -292,13 +276,3 @@ def _exp(r: np.ndarray) -> np.ndarray:
         return np.array([1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz])
     s = math.sin(a / 2) / a
     return np.array([math.cos(a / 2), s * rx, s * ry, s * rz])
-
-
-def _rot(q: np.ndarray) -> np.ndarray:
-    """rotation_matrix(q / np.linalg.norm(q)) on Python floats (the same operations, the same bits)."""
-    w, x, y, z = (q / math.sqrt(float(q.dot(q)))).tolist()
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])

@@ -16,6 +16,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from nova.rotations import rotation_matrix
+
 __all__ = [
     "CollisionResult",
     "DepthCompletionReference",
@@ -282,12 +284,7 @@ class DepthCompletionReference:
 
 def quat_to_matrix(q) -> np.ndarray:
     """Rotation matrix of a [w, x, y, z] quaternion (normalised first)."""
-    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return rotation_matrix(np.asarray(q, dtype=np.float64) / np.linalg.norm(q))
 
 
 @dataclass(frozen=True)

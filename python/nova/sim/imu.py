@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from nova.rotations import rotation_matrix
 from nova.sim.config import ImuNoiseConfig
 from nova.sim.vehicle import GRAVITY_MPS2, PlantState
 
@@ -20,17 +21,8 @@ __all__ = ["SimulatedImu"]
 
 
 def _rotate_transpose(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R(q)ᵀ v for a unit [w, x, y, z]. R is built from Python floats (the same IEEE operations as on numpy
-    scalars, without their overhead) and the product stays numpy's, so the result is bit for bit unchanged."""
-    w, x, y, z = q.tolist()
-    R = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    return R.T @ v
+    """R(q)ᵀ v for a unit [w, x, y, z]."""
+    return rotation_matrix(q).T @ v
 
 
 _GRAVITY_W = np.array([0.0, 0.0, -GRAVITY_MPS2])

@@ -20,6 +20,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from nova.config.control import VehicleConfig
+from nova.rotations import quat_mul, rotation_matrix, yaw as yaw_of
 from nova.sim.config import InnerLoopConfig, PlantConfig
 
 GRAVITY_MPS2 = 9.81
@@ -53,27 +54,6 @@ def mixer_matrix(vehicle: VehicleConfig) -> np.ndarray:
     )
 
 
-def _quat_mul(a: Sequence[float], b: Sequence[float]) -> Tuple[float, float, float, float]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-def _rotation(q: Sequence[float]) -> Tuple[float, ...]:
-    """Row-major R(q) for a unit [w, x, y, z]."""
-    w, x, y, z = q
-    return (
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    )
-
-
 def model_derivative(x: np.ndarray, u: np.ndarray, vehicle: VehicleConfig = VehicleConfig()) -> np.ndarray:
     """ẋ of the NMPC's 13-state model x = (p, v, q, ω) for motor commands u (4,). No lag, drag, wind or error."""
     x = np.asarray(x, dtype=float)
@@ -84,9 +64,9 @@ def model_derivative(x: np.ndarray, u: np.ndarray, vehicle: VehicleConfig = Vehi
     w = x[10:13]
     J = np.asarray(vehicle.inertia)
     wrench = mixer_matrix(vehicle) @ (u * u)
-    R = np.asarray(_rotation(q)).reshape(3, 3)
+    R = rotation_matrix(q)
     dv = R @ np.array([0.0, 0.0, wrench[0]]) / vehicle.mass_kg + np.array([0.0, 0.0, -GRAVITY_MPS2])
-    dq = 0.5 * np.asarray(_quat_mul(q, (0.0, w[0], w[1], w[2])))
+    dq = 0.5 * quat_mul(q, (0.0, w[0], w[1], w[2]))
     dw = (wrench[1:] - np.cross(w, J * w)) / J
     return np.concatenate([x[3:6], dv, dq, dw])
 
@@ -183,7 +163,7 @@ class Plant:
             for i in range(3):
                 g[i] = g[i] * phi + sig * n[i]
         wind = self.wind_W
-        R = _rotation(self._q)
+        R = rotation_matrix(self._q).ravel().tolist()  # row-major
         v = self._v
         rel = (v[0] - wind[0], v[1] - wind[1], v[2] - wind[2])
         # Rotor drag in B: a_B = −D · (Rᵀ v_rel).
@@ -225,7 +205,7 @@ class Plant:
         if n > 1e-12:
             half = 0.5 * n * dt
             sh = math.sin(half) / n
-            q = _quat_mul(self._q, (math.cos(half), w[0] * sh, w[1] * sh, w[2] * sh))
+            q = quat_mul(self._q, (math.cos(half), w[0] * sh, w[1] * sh, w[2] * sh)).tolist()
             qn = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
             self._q = (q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn)
         if p[2] < self.ground_z:
@@ -299,9 +279,8 @@ class Plant:
         self._on_ground = xl[26] != 0.0
 
     def _level(self) -> None:
-        w, x, y, z = self._q
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        self._q = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        psi = yaw_of(self._q)
+        self._q = (math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2))
 
 
 class InnerLoop:

@@ -9,6 +9,7 @@ import numpy as np
 
 from nova._core import sim as _native
 from nova.config import CameraConfig, ExtrinsicsConfig
+from nova.rotations import rotation_matrix
 from nova.sensors import CameraFrame, SimTruth
 from nova.sim.world.missions import MISSIONS, Mission, mannequin_primitives, target_primitives
 from nova.sim.world.path import TargetState
@@ -16,19 +17,9 @@ from nova.sim.world.primitives import (ClearanceIndex, PrimitiveBuilder, Primiti
                                        screen_rects)
 from nova.sim.world.stereo import StereoModel
 
-__all__ = ["World", "quat_to_matrix"]
+__all__ = ["World"]
 
 VIEW_RADIUS_M = 45.0  # primitives farther than this from the camera are not drawn (stereo is blind past 20 m)
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion [w, x, y, z]."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def _vec(name: str, v, n: int) -> np.ndarray:
@@ -73,7 +64,7 @@ class World:
         self.render = bool(render)
         self.camera = camera
         self.extrinsics = extrinsics
-        self.R_BC = quat_to_matrix(np.asarray(extrinsics.q_BC))
+        self.R_BC = rotation_matrix(np.asarray(extrinsics.q_BC))
         self.t_BC = np.asarray(extrinsics.t_BC, dtype=np.float64)
         # Cylinders first, then boxes: the ray caster's pairs then come grouped by kind.
         mission.obstacles = mission.obstacles.subset(np.argsort(mission.obstacles.kind, kind="stable"),
@@ -177,7 +168,7 @@ class World:
         n = np.linalg.norm(q)
         if abs(n - 1.0) > 1e-3:
             raise ValueError(f"q_WB must be a unit quaternion [w, x, y, z], norm is {n:.6g}")
-        R_WB = quat_to_matrix(q / n)
+        R_WB = rotation_matrix(q / n)
         return p + R_WB @ self.t_BC, R_WB @ self.R_BC
 
     def visible_obstacles(self, p_WC: np.ndarray, R_WC: np.ndarray, radius: float = VIEW_RADIUS_M):
