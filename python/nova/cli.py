@@ -36,11 +36,11 @@ def _cmd_config(args: argparse.Namespace) -> int:
 def _cmd_frames(args: argparse.Namespace) -> int:
     """Walk one pixel + depth through the frame chain C → B → T with the configured camera."""
     from nova._core import geometry as g
+    from nova.perception import camera_models
 
     cfg = load_config(args.config)
-    cam, ext = cfg.camera, cfg.extrinsics
-    K = g.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
-    E = g.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
+    cam = cfg.camera
+    K, E = camera_models(cfg)
     x, y = args.pixel
     if not (0 <= x < cam.width and 0 <= y < cam.height):
         raise ValueError(f"pixel ({x}, {y}) lies outside the {cam.width}×{cam.height} image")

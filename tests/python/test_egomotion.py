@@ -170,24 +170,38 @@ def test_fuzz_updates_keep_the_state_finite(pairs):
         assert np.all(np.linalg.eigvalsh(f.P) > 0)
 
 
-def test_pipeline_obstacle_memory_moves_points_at_w_and_forgets_them():
-    from test_pipeline import CFG, FakeDetector, FakeMono, fake_pipeline
+def test_obstacle_memory_moves_points_at_w_and_forgets_them():
+    from nova.pipeline.obstacles import ObstacleMemory
 
-    from nova.pipeline import PipelineSettings
-
-    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(obstacle_memory_s=1.0))
-    pl.world_velocity.v = np.array([2.0, 0.0, 0.0])  # not acquired: v_T = 0, so w = −v_W
+    mem = ObstacleMemory(memory_s=1.0, max_speed_mps=5.0, max_points=10)
+    v_W = np.array([2.0, 0.0, 0.0])
+    w = -v_W  # the target at rest (v_T = 0): static points move at w = −v_W in T
     p_T = np.zeros(3)
     seen = np.array([[3.0, 0.0, 0.0], [5.0, 1.0, 0.0]])
-    out = pl._remember(seen, 0.0, p_T)
+    out = mem.remember(seen, 0.0, p_T, w, v_W)
     assert np.allclose(out, seen)
-    out = pl._remember(np.zeros((0, 3)), 0.5, p_T)  # the corridor lost them: remembered, moved by w · 0.5 s
+    out = mem.remember(np.zeros((0, 3)), 0.5, p_T, w, v_W)  # the corridor lost them: remembered, moved by w · 0.5 s
     assert np.allclose(out, seen + np.array([-1.0, 0.0, 0.0]))
-    assert len(pl._remember(np.zeros((0, 3)), 1.6, p_T)) == 0  # older than the memory
+    assert len(mem.remember(np.zeros((0, 3)), 1.6, p_T, w, v_W)) == 0  # older than the memory
     many = np.column_stack([np.arange(30.0), np.zeros(30), np.zeros(30)])
-    out = pl._remember(many, 2.0, p_T)
-    assert len(out) == 10  # the fake controller has no max_obstacles: 10, the default K
+    out = mem.remember(many, 2.0, p_T, w, v_W)
+    assert len(out) == 10  # the nearest max_points
     assert np.allclose(out[0], [0.0, 0.0, 0.0])  # nearest first
+    # Above max_speed_mps the world velocity (hence w) is least trustworthy: this frame's points only, memory gone.
+    fast = np.array([6.0, 0.0, 0.0])
+    assert np.array_equal(mem.remember(seen, 2.1, p_T, -fast, fast), seen)
+    assert len(mem.remember(np.zeros((0, 3)), 2.2, p_T, w, v_W)) == 0
+
+
+def test_pipeline_remembers_as_many_points_as_the_nmpc_takes():
+    from test_pipeline import CFG, FakeDetector, FakeMono, fake_pipeline
+
+    from nova.config import NovaConfig
+    from nova.pipeline import PipelineSettings
+
+    assert fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings()).obstacles.memory.max_points == 10
+    cfg = NovaConfig.from_dict({"control": {"nmpc": {"max_obstacles": 4}}})
+    assert fake_pipeline(cfg, FakeDetector(), FakeMono(), PipelineSettings()).obstacles.memory.max_points == 4
 
 
 def test_long_pair_is_carried_exactly_under_varying_acceleration():

@@ -6,6 +6,7 @@ geometric controller) are also used by test_sim_runner.py to exercise the runner
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -13,7 +14,11 @@ import numpy as np
 import pytest
 
 from nova.config import NovaConfig
-from nova.pipeline import Pipeline, PipelineSettings, _R, _rotvec_between
+from nova.control import ControlInput, ControlOutput
+from nova.pipeline import Pipeline, PipelineSettings
+from nova.pipeline.association import complete_box
+from nova.pipeline.trail_goal import TrailGoal
+from nova.rotations import rotation_matrix as _R
 from nova.sensors import CameraFrame, ImuSample, SimTruth
 
 CFG = NovaConfig()
@@ -249,20 +254,30 @@ class FakeEstimator:
     def state(self):
         return self.p.copy(), self.v.copy(), self.q.copy(), self.w.copy()
 
+    def biases(self):
+        return np.zeros(3), np.zeros(3)
+
 
 class FakeController:
     """Geometric position controller (stand-in for the NMPC): goal at d_safe on the horizontal line of sight."""
 
-    def __init__(self, pipeline):
-        self.pl = pipeline
+    def __init__(self, d_safe_m, vertical_offset_m):
+        self.d_safe_m, self.vertical_offset_m = d_safe_m, vertical_offset_m
+        self.restarts = []
 
-    def command(self, t, p_T, v_T, q_TB, w_B, pixel_x, obstacles_T):
+    def restart(self, t):
+        self.restarts.append(t)
+
+    def note_command(self, thrust_N):
+        pass
+
+    def command(self, inp: ControlInput) -> ControlOutput:
         veh = CFG.control.vehicle
-        d = self.pl.d_safe_m
+        p_T, v_T = inp.p_T, inp.v_T
         h = np.array([p_T[0], p_T[1], 0.0])
         n = np.linalg.norm(h)
-        goal = h / n * d if n > 1e-6 else h
-        goal[2] = self.pl.vertical_offset_m
+        goal = h / n * self.d_safe_m if n > 1e-6 else h
+        goal[2] = self.vertical_offset_m
         a = 1.5 * (goal - p_T) - 2.0 * v_T + np.array([0, 0, 9.81])
         a[2] = max(a[2], 2.0)
         zb = a / np.linalg.norm(a)
@@ -272,20 +287,19 @@ class FakeController:
         yb /= np.linalg.norm(yb)
         xb = np.cross(yb, zb)
         Rd = np.column_stack([xb, yb, zb])
-        R = _R(q_TB)
+        R = _R(inp.q_TB)
         thrust = float(veh.mass_kg * a @ R[:, 2])
         E = 0.5 * (Rd.T @ R - R.T @ Rd)
         e = np.array([E[2, 1], E[0, 2], E[1, 0]])
-        rates = -6.0 * e
-        return {"thrust_N": thrust, "thrust_normalized": thrust / (4 * veh.k_tau * veh.u_max ** 2),
-                "body_rates": rates, "status": "fake"}
+        return ControlOutput(thrust, thrust / (4 * veh.k_tau * veh.u_max ** 2), -6.0 * e, "success")
 
 
 def fake_pipeline(config, detector, mono, settings):
-    pl = Pipeline(config, detector, mono, settings, kernels=FakeKernels(), estimator=FakeEstimator(),
-                  controller=object())
-    pl.controller = FakeController(pl)  # it needs the pipeline's d_safe / vertical offset
-    return pl
+    ref = config.control.reference
+    d_safe = ref.d_safe_m if settings.d_safe_m is None else settings.d_safe_m
+    offset = ref.vertical_offset_m if settings.vertical_offset_m is None else settings.vertical_offset_m
+    return Pipeline(config, detector, mono, settings, kernels=FakeKernels(), estimator=FakeEstimator(),
+                    controller=FakeController(d_safe, offset))
 
 
 # ------------------------------------------------------------------------------------------------------ tests
@@ -301,10 +315,10 @@ def test_measured_p_T_matches_geometry():
     pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings())
     p_W = np.array([-8.0, 0.5, 1.2])
     frame, q = _frame_from(world, 0.0, p_W, yaw=0.1)
-    det = FakeDetector().detect(frame, pl.full_frame_crop())
+    det = FakeDetector().detect(frame, pl.camera.full_frame())
     assert len(det) == 1
     z = pl.kernels.target_depth(frame.depth_m, frame.depth_m, det[0].box)
-    p_T = pl.measured_p_T(det[0].box, z, q)
+    p_T = pl.camera.drone_in_T(det[0].box, z, q)
     truth = p_W - world.target_state(0.0).p_W
     # Box-centre back-projection of an analytic 0.6 m box: within a few cm.
     assert np.linalg.norm(p_T - truth) < 0.15
@@ -393,7 +407,7 @@ def test_a_sliver_beside_the_target_is_not_the_target():
         for k in range(3):
             pl.on_attitude(k / 30, q)
             pl.on_frame(world.observe(k / 30, p_W, q))
-        assert pl.acquired and pl.target_size_m is not None
+        assert pl.acquired and pl.association.target_size_m is not None
         det.sliver = True
         rep = pl.on_frame(world.observe(0.1, p_W, q))
         assert rep.accepted is accepted
@@ -414,16 +428,13 @@ def test_stale_estimate_holds_level():
     # Yaws toward the target's last accepted bearing (straight ahead here: at most a few mrad of roll coupling);
     # with that disabled it keeps its yaw exactly.
     assert abs(cmd.body_rates[2]) < 0.05
-    pl.settings = PipelineSettings(seed_frames=1, hold_yaw_to_last_bearing=False)
-    assert abs(pl.control(0.0 + CFG.estimation.ukf.stale_after_s + 0.1).body_rates[2]) < 1e-9
+    keep_yaw = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(seed_frames=1,
+                                                                               hold_yaw_to_last_bearing=False))
+    keep_yaw.on_attitude(0.0, q)
+    keep_yaw.on_frame(world.observe(0.0, np.array([-8.0, 0.0, 1.0]), np.array([1.0, 0, 0, 0])))
+    assert abs(keep_yaw.control(0.0 + CFG.estimation.ukf.stale_after_s + 0.1).body_rates[2]) < 1e-9
     hover = CFG.control.vehicle.mass_kg * 9.81
     assert hover < cmd.thrust_N < 1.2 * hover  # tilt-compensated hover thrust
-
-
-def test_rotvec_between_double_cover():
-    q = np.array([math.cos(0.2), 0, 0, math.sin(0.2)])
-    assert np.allclose(_rotvec_between(q, -q), 0.0)
-    assert np.allclose(_rotvec_between(np.array([1.0, 0, 0, 0]), q), [0, 0, 0.4])
 
 
 def _acquired_then_stale(p_W, yaw=0.0):
@@ -432,7 +443,7 @@ def _acquired_then_stale(p_W, yaw=0.0):
     frame, q = _frame_from(world, 0.0, p_W, yaw)
     pl.on_attitude(0.0, q)
     pl.on_frame(frame)
-    assert pl.acquired and pl.p_T_last_update is not None
+    assert pl.acquired and pl.track.p_T_last_update is not None
     return world, pl, q, CFG.estimation.ukf.stale_after_s + 0.1
 
 
@@ -467,7 +478,7 @@ def test_hold_thrust_is_bounded_when_the_velocity_estimate_diverges():
 
 def test_stale_track_reacquires_around_the_last_accepted_position():
     world, pl, q, t_stale = _acquired_then_stale(np.array([-8.0, 0.0, 1.0]))
-    p_last = pl.p_T_last_update.copy()
+    p_last = pl.track.p_T_last_update.copy()
     # Blind for > stale_after_s; meanwhile the prediction drifted 20 m (unobserved velocity).
     pl.estimator.p = pl.estimator.p + np.array([0.0, 20.0, 0.0])
     assert pl.is_stale(t_stale)
@@ -493,27 +504,35 @@ def test_box_cut_by_the_image_top_is_completed_from_the_target_size():
         pl.on_attitude(k * 0.033, level)
         rep = pl.on_frame(world.observe(k * 0.033, p_W, level))
         assert not any(rep.cut)
-    assert pl.acquired and pl.target_size_m[1] == pytest.approx(1.8, abs=0.1)
+    assert pl.acquired and pl.association.target_size_m[1] == pytest.approx(1.8, abs=0.1)
     a = math.radians(28.0)
     q = np.array([math.cos(a / 2), 0.0, math.sin(a / 2), 0.0])  # nose down about body y (FLU)
     frame = world.observe(0.1, p_W, q)
-    crop = pl.full_frame_crop()
+    crop = pl.camera.full_frame()
     (det,) = FakeDetector().detect(frame, crop)
     z = pl.kernels.target_depth(frame.depth_m, frame.depth_m, det.box)
     truth = p_W - world.target_state(0.1).p_W
-    raw = pl.measured_p_T(det.box, z, q)
-    box, cut = pl.complete_box(det.box, z, crop)
+    raw = pl.camera.drone_in_T(det.box, z, q)
+
+    def complete(box):
+        return complete_box(box, z, crop, pl.association.target_size_m, CFG.camera.fx, CFG.camera.fy,
+                            pl.settings.truncation_tol)
+
+    box, cut = complete(det.box)
     assert cut == (False, True, False, False)
     assert box[3] > det.box[3] and box[1] + box[3] / 2 == pytest.approx(det.box[1] + det.box[3] / 2)
-    fixed = pl.measured_p_T(box, z, q)
+    fixed = pl.camera.drone_in_T(box, z, q)
     assert raw[2] - truth[2] > 0.3
     assert abs(fixed[2] - truth[2]) < 0.15
     # an uncut box, or a box cut on both sides, keeps its centre
     level_frame = world.observe(0.1, p_W, level)
     (det2,) = FakeDetector().detect(level_frame, crop)
-    assert pl.complete_box(det2.box, z, crop)[0] == pytest.approx(det2.box)
+    assert complete(det2.box)[0] == pytest.approx(det2.box)
     tall = (320.0, 240.0, 100.0, 480.0)
-    assert pl.complete_box(tall, z, crop) == ((320.0, 240.0, 100.0, 480.0), (False, True, False, True))
+    assert complete(tall) == ((320.0, 240.0, 100.0, 480.0), (False, True, False, True))
+    # without a learned size (no uncut box seen yet) a cut box keeps its centre
+    assert complete_box(det.box, z, crop, None, CFG.camera.fx, CFG.camera.fy, (2.0, 0.05)) == (
+        tuple(float(c) for c in det.box), (False, True, False, False))
 
 
 def test_obstacle_points_on_the_target_itself_are_dropped():
@@ -529,7 +548,7 @@ def test_obstacle_points_on_the_target_itself_are_dropped():
     for excl in (2.5, 0.0):
         pl = Pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(target_exclusion_m=excl, ground_margin_m=None,
                                                                          obstacle_memory_s=0.0),
-                      kernels=PointKernels(), estimator=FakeEstimator(), controller=object())
+                      kernels=PointKernels(), estimator=FakeEstimator(), controller=FakeController(6.0, 0.0))
         p_W, q = np.array([-8.0, 0.0, 1.0]), np.array([1.0, 0, 0, 0])
         for k in range(3):
             pl.on_attitude(k * 0.033, q)
@@ -546,7 +565,7 @@ def test_pipeline_settings_come_from_the_typed_configuration():
 
     cfg = NovaConfig.from_dict({"pipeline": {"seed_frames": 1, "world_velocity": {"gate_chi2": 9.0}}})
     pl = Pipeline(cfg, FakeDetector(), FakeMono(), kernels=FakeKernels(), estimator=FakeEstimator(),
-                  controller=object())
+                  controller=FakeController(6.0, 0.0))
     assert pl.settings.seed_frames == 1 and pl.world_velocity.settings.gate_chi2 == 9.0
     world, q = FakeWorld(), np.array([1.0, 0, 0, 0])
     pl.on_attitude(0.0, q)
@@ -589,7 +608,7 @@ def test_depth_odometry_pairs_span_the_window():
         odo = RecordingOdometry()
         cfg = NovaConfig.from_dict({"pipeline": {"odometry_window_s": window}})
         pl = Pipeline(cfg, FakeDetector(), FakeMono(), kernels=FakeKernels(), estimator=FakeEstimator(),
-                      controller=object(), odometry=odo)
+                      controller=FakeController(6.0, 0.0), odometry=odo)
         statuses = []
         for k in range(61):  # 2 s of 30 Hz frames, IMU at 200 Hz in between
             t = k / 30.0
@@ -617,7 +636,7 @@ def test_depth_odometry_pair_ends_once_the_drone_has_moved_far_enough():
     def pair_frames(speed, max_disp):
         cfg = NovaConfig.from_dict({"pipeline": {"odometry_max_displacement_m": max_disp}})
         pl = Pipeline(cfg, FakeDetector(), FakeMono(), kernels=FakeKernels(), estimator=FakeEstimator(),
-                      controller=object(), odometry=RecordingOdometry())
+                      controller=FakeController(6.0, 0.0), odometry=RecordingOdometry())
         pl.world_velocity.x[:3] = [speed, 0.0, 0.0]  # the IMU below reads exactly gravity: v_W stays
         ends = []
         for k in range(43):
@@ -637,55 +656,63 @@ def test_depth_odometry_pair_ends_once_the_drone_has_moved_far_enough():
     assert pair_frames(0.5, 1.25)[0] == [21, 42]  # slow: the window ends it first
 
 
-def _trail_pipeline(**reference):
+def _trail_goal(**reference):
     data = NovaConfig().model_dump(mode="json")
     data["control"]["reference"].update({"goal": "trail", **reference})
-    cfg = NovaConfig.from_dict(data)
-    return Pipeline(cfg, detector=None, relative_disparity=None)
+    return TrailGoal(NovaConfig.from_dict(data).control.reference, d_safe_m=6.0)
 
 
 def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_the_line_of_sight():
-    pl = _trail_pipeline(trail_max_angle_deg=30.0, trail_turn_rate_deg_s=45.0)
+    goal = _trail_goal(trail_max_angle_deg=30.0, trail_turn_rate_deg_s=45.0)
     # The target came from the south (−y) and is now at T's origin; the drone is 6 m west of it (LOS bearing 180°).
     p_T = np.array([-6.0, 0.0, 0.0])
     for i, y in enumerate(np.arange(-10.0, 0.01, 0.1)):
-        pl.trail.update(0.02 * i, p_T + np.array([0.0, -y, 0.0]), np.zeros(3))  # target at (0, y) in W
-    assert pl.trail.bearing(pl.d_safe_m) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
+        goal.observe(0.02 * i, p_T + np.array([0.0, -y, 0.0]), np.zeros(3), recent=True)  # target at (0, y) in W
+    assert goal.trail.bearing(goal.d_safe_m) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
+    std = 0.5  # the world-velocity filter's initial horizontal std (m/s)
 
     def deg(b):
-        return math.degrees(math.atan2(b[1], b[0])) % 360.0
+        return math.degrees(math.atan2(b.bearing_T[1], b.bearing_T[0])) % 360.0
 
-    def at(p, t):
-        p.t_odometry_applied = t - 0.5  # the depth odometry corrected v_W 0.5 s ago
-        return p._goal_bearing(t, p_T)
+    def at(g, t, v_std=std):
+        return g.bearing(t, p_T, t - 0.5, v_std)  # the depth odometry corrected v_W 0.5 s ago
 
-    assert deg(at(pl, 0.0)) == pytest.approx(180.0)  # first tick: no turn yet
-    assert deg(at(pl, 0.4)) == pytest.approx(198.0)  # 0.4 s at 45°/s toward the trail
-    assert deg(at(pl, 2.0)) == pytest.approx(210.0)  # the trail is 90° off: clamped at 30°
+    assert deg(at(goal, 0.0)) == pytest.approx(180.0)  # first tick: no turn yet
+    assert deg(at(goal, 0.4)) == pytest.approx(198.0)  # 0.4 s at 45°/s toward the trail
+    b = at(goal, 2.0)
+    assert deg(b) == pytest.approx(210.0) and b.angle_rad == pytest.approx(math.radians(30.0))  # clamped at 30°
     # No odometry correction for 2 s (> trail_max_odometry_age_s): the trail is IMU dead reckoning, back to the LOS.
-    pl.t_odometry_applied = 0.2
-    assert deg(pl._goal_bearing(2.2, p_T)) == pytest.approx(201.0)
-    assert deg(pl._goal_bearing(3.0, p_T)) == pytest.approx(180.0)
-    assert deg(at(pl, 3.4)) == pytest.approx(198.0)  # corrected again: toward the trail
-    wide = _trail_pipeline(trail_max_angle_deg=120.0)
-    wide.trail = pl.trail
+    assert deg(goal.bearing(2.2, p_T, 0.2, std)) == pytest.approx(201.0)
+    assert deg(goal.bearing(3.0, p_T, 0.2, std)) == pytest.approx(180.0)
+    assert deg(goal.bearing(3.1, p_T, None, std)) == pytest.approx(180.0)  # never corrected
+    assert deg(at(goal, 3.5)) == pytest.approx(198.0)  # corrected again: toward the trail
+    wide = _trail_goal(trail_max_angle_deg=120.0)
+    wide.trail = copy.deepcopy(goal.trail)
     at(wide, 0.0)
-    assert at(wide, 5.0) == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
+    assert at(wide, 5.0).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
     # Without a trail beyond d_safe (it aged out: the target stopped) the goal turns back to the line of sight.
-    pl.trail.reset()
-    assert deg(at(pl, 3.6)) == pytest.approx(189.0)
-    assert deg(at(pl, 5.0)) == pytest.approx(180.0)
+    goal.trail.reset()
+    assert deg(at(goal, 3.7)) == pytest.approx(189.0)
+    assert deg(at(goal, 5.0)) == pytest.approx(180.0)
     # A world-velocity filter that cannot place v_W horizontally (std above trail_max_velocity_std_mps, 1.5 m/s,
     # e.g. a ground plane seen from above): back to the line of sight although a pair was just applied.
-    assert wide.world_velocity.horizontal_std() == pytest.approx(0.5)  # the initial std
-    wide.world_velocity.P[0, 1] = wide.world_velocity.P[1, 0] = 0.2
-    wide.world_velocity.P[1, 1] = 2.0 ** 2
-    assert deg(at(wide, 6.0)) == pytest.approx(225.0)  # 90° off the line of sight → 45° in 1 s at 45°/s
-    assert deg(at(wide, 7.0)) == pytest.approx(180.0)
-    seed = _trail_pipeline(goal="line_of_sight")
+    assert at(wide, 5.5).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)  # the trail is still there
+    assert deg(at(wide, 6.5, v_std=2.0)) == pytest.approx(225.0)  # 90° off the LOS → 45° in 1 s at 45°/s
+    assert deg(at(wide, 7.5, v_std=2.0)) == pytest.approx(180.0)
+    seed = _trail_goal(goal="line_of_sight")
     seed.trail = wide.trail
-    assert seed._goal_bearing(0.0, p_T) is None
+    assert at(seed, 0.0).bearing_T is None
     # The default is the trail: without a trail yet, its bearing is the line of sight (not None).
     default = Pipeline(NovaConfig(), detector=None, relative_disparity=None)
     assert NovaConfig().control.reference.goal == "trail"
-    assert default._goal_bearing(0.0, p_T) == pytest.approx(np.array([-1.0, 0.0]))
+    assert default.goal.bearing(0.0, p_T, None, std).bearing_T == pytest.approx(np.array([-1.0, 0.0]))
+
+
+def test_horizontal_velocity_std_of_the_world_velocity_filter():
+    """What the pipeline passes to the trail goal: the larger std of v_W in the horizontal plane."""
+    pl = Pipeline(NovaConfig(), detector=None, relative_disparity=None)
+    wv = pl.world_velocity
+    assert wv.horizontal_std() == pytest.approx(0.5)  # the initial std
+    wv.P[0, 1] = wv.P[1, 0] = 0.2
+    wv.P[1, 1] = 2.0 ** 2
+    assert wv.horizontal_std() == pytest.approx(math.sqrt(0.5 * 4.25 + math.hypot(0.5 * 3.75, 0.2)))

@@ -159,17 +159,9 @@ def test_fov_climb_geometry():
     assert fov_extra_height(p, -a, axis_B, 0.0, 8.0, 12.0, 4.0) == 0.0
 
 
-class _FakePipelineForController:
-    def __init__(self, d_safe=6.0, offset=0.0):
-        self.d_safe_m = d_safe
-        self.vertical_offset_m = offset
-        self._R_BC = _R(np.array([0.5, -0.5, 0.5, -0.5]))  # optical z → body x
-        self.f_B_imu = None
-        self.t_last_update = 0.0  # a fresh estimate (the tests set it per tick)
-
-
 def _controller(**ctl):
-    from nova.pipeline import NmpcController
+    """The control stage alone: built from the configuration and explicit values, no pipeline anywhere."""
+    from nova.control import NmpcController
 
     data = NovaConfig().model_dump(mode="json")
     for k, v in ctl.items():
@@ -177,7 +169,17 @@ def _controller(**ctl):
             data["control"]["reference"][k] = v
         else:
             data["control"][k] = v
-    return NmpcController(NovaConfig.from_dict(data), _FakePipelineForController())
+    return NmpcController(NovaConfig.from_dict(data), d_safe_m=6.0, vertical_offset_m=0.0,
+                          optical_axis_B=_R(np.array([0.5, -0.5, 0.5, -0.5]))[:, 2])  # optical z → body x
+
+
+def _tick(c, t, p, v, q, w=np.zeros(3), **inputs):
+    """One control tick; a fresh measurement at t unless t_last_update is given."""
+    from nova.control import ControlInput
+
+    inputs.setdefault("t_last_update", t)
+    return c.command(ControlInput(t, np.asarray(p, dtype=float), np.asarray(v, dtype=float),
+                                  np.asarray(q, dtype=float), np.asarray(w, dtype=float), **inputs))
 
 
 def test_closing_feedforward_keeps_only_the_push_toward_the_target():
@@ -185,20 +187,16 @@ def test_closing_feedforward_keeps_only_the_push_toward_the_target():
     p = np.array([6.0, 0.0, 0.0])  # the target lies along −x
     q = g.yaw_quat(math.pi)
     f_B = np.array([0.0, 0.0, G])
-    c._pipeline.f_B_imu = f_B
     # The target brakes at 1.5 m/s² while turning (lateral 2 m/s²): the hovering drone sees v_T grow along −x
     # (toward the target) and along −y.
     a_rel = np.array([-1.5, -2.0, 0.0])
     for i in range(100):
-        c._pipeline.t_last_update = 0.02 * i
-        c.command(0.02 * i, p, a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
+        _tick(c, 0.02 * i, p, a_rel * 0.02 * i, q, f_B_imu=f_B)
     np.testing.assert_allclose(c.a_dist_T, [-1.5, 0.0, 0.0], atol=0.1)
     # Accelerating away (the drone falls behind) is not fed forward.
     c2 = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
-    c2._pipeline.f_B_imu = f_B
     for i in range(100):
-        c2._pipeline.t_last_update = 0.02 * i
-        c2.command(0.02 * i, p, -a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
+        _tick(c2, 0.02 * i, p, -a_rel * 0.02 * i, q, f_B_imu=f_B)
     np.testing.assert_array_equal(c2.a_dist_T, np.zeros(3))
 
 
@@ -206,14 +204,15 @@ def test_closing_feedforward_is_bounded_and_off_while_the_estimate_coasts():
     c = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
     p = np.array([6.0, 0.0, 0.0])
     q = g.yaw_quat(math.pi)
-    c._pipeline.f_B_imu = np.array([0.0, 0.0, G])
+    f_B = np.array([0.0, 0.0, G])
     a_rel = np.array([-40.0, 0.0, 0.0])  # a glitch: 40 m/s² toward the target
     for i in range(60):
-        c._pipeline.t_last_update = 0.02 * i
-        c.command(0.02 * i, p, a_rel * 0.02 * i, q, np.zeros(3), None, np.zeros((0, 3)))
-    assert np.linalg.norm(c.a_dist_T) == pytest.approx(c._observer.max_mps2)  # clipped, like the other parts
+        _tick(c, 0.02 * i, p, a_rel * 0.02 * i, q, f_B_imu=f_B)
+    assert np.linalg.norm(c.a_dist_T) == pytest.approx(c.observer.max_mps2)  # clipped, like the other parts
     # no measurement for 0.2 s: v_T is the UKF's prediction, nothing is fed forward
-    c.command(1.4, p, a_rel * 1.4, q, np.zeros(3), None, np.zeros((0, 3)))
+    _tick(c, 1.4, p, a_rel * 1.4, q, f_B_imu=f_B, t_last_update=0.02 * 59)
+    np.testing.assert_array_equal(c.a_dist_T, np.zeros(3))
+    _tick(c, 1.42, p, a_rel * 1.42, q, f_B_imu=f_B, t_last_update=None)  # never measured: nothing either
     np.testing.assert_array_equal(c.a_dist_T, np.zeros(3))
 
 
@@ -225,12 +224,13 @@ def test_rate_command_lead_of_one_dt_is_the_nmpc_command():
     for lead in (0.2, 0.3):
         c = _controller(rate_command_lead_s=lead, disturbance_feedforward="off",
                         fov_max_extra_height_m=0.0)
-        out = c.command(0.0, x[0:3], x[3:6], x[6:10], x[10:13], None, np.zeros((0, 3)))
+        out = _tick(c, 0.0, x[0:3], x[3:6], x[6:10], x[10:13])
         outs.append((out, c.last_result))
     (o2, r2), (o3, r3) = outs
-    np.testing.assert_array_equal(o2["body_rates"], np.asarray(r2.body_rates))
+    assert o2.ok and o3.ok
+    np.testing.assert_array_equal(o2.body_rates, np.asarray(r2.body_rates))
     X = np.asarray(r3.X)
-    np.testing.assert_allclose(o3["body_rates"], 0.5 * (X[1, 10:13] + X[2, 10:13]), atol=1e-12)
+    np.testing.assert_allclose(o3.body_rates, 0.5 * (X[1, 10:13] + X[2, 10:13]), atol=1e-12)
 
 
 def test_yaw_offset_turns_the_yaw_reference_and_is_checked():
@@ -250,17 +250,16 @@ def test_yaw_offset_turns_the_yaw_reference_and_is_checked():
 def test_floor_follows_the_ground_estimate_rises_rate_limited_and_falls_at_once():
     c = _controller(disturbance_feedforward="off", fov_max_extra_height_m=0.0)
     p, q = np.array([-6.0, 0.0, 1.0]), g.yaw_quat(0.0)
-    c._pipeline.ground_z_T = -1.2  # the drone 2.2 m above the ground under the target
-    c.command(0.0, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+    _tick(c, 0.0, p, np.zeros(3), q, ground_z_T=-1.2)  # the drone 2.2 m above the ground under the target
     assert c.floor_z_T == pytest.approx(-1.2 + 1.0) and c.nmpc.floor == pytest.approx(c.floor_z_T)
-    c._pipeline.ground_z_T = 0.5  # a wrong box bottom: the ground estimate jumps 1.7 m up
-    for i in range(1, 26):
-        c._pipeline.t_last_update = 0.02 * i
-        c.command(0.02 * i, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+    for i in range(1, 26):  # a wrong box bottom: the ground estimate jumps 1.7 m up
+        _tick(c, 0.02 * i, p, np.zeros(3), q, ground_z_T=0.5)
     assert c.floor_z_T == pytest.approx(-0.2 + 0.5, abs=1e-9)  # 0.5 s at 1 m/s, not 1.5 m at once
-    c._pipeline.ground_z_T = -1.2
-    c.command(0.52, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+    _tick(c, 0.52, p, np.zeros(3), q, ground_z_T=-1.2)
     assert c.floor_z_T == pytest.approx(-0.2)  # down at once
+    floor = c.floor_z_T
+    _tick(c, 0.54, p, np.zeros(3), q)  # no ground estimate: the floor stays
+    assert c.floor_z_T == floor
 
 
 def test_goal_direction_moves_the_goal_along_it_at_d_safe_and_is_checked():
@@ -280,13 +279,11 @@ def test_goal_direction_moves_the_goal_along_it_at_d_safe_and_is_checked():
         gen.generate(p, q, 5.0, goal_direction=[1.0, 0.0, 0.0])
 
 
-def test_controller_puts_the_goal_on_the_pipelines_bearing():
+def test_controller_puts_the_goal_on_the_given_bearing():
     c = _controller(disturbance_feedforward="off", fov_max_extra_height_m=0.0)
     p, q = np.array([-6.0, 0.0, 0.0]), g.yaw_quat(0.0)
-    c._pipeline.goal_bearing_T = np.array([0.0, -1.0])
     for i in range(60):  # 1.2 s: past the 1 s ramp, the goal is (0, −6)
-        c._pipeline.t_last_update = 0.02 * i
-        c.command(0.02 * i, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+        _tick(c, 0.02 * i, p, np.zeros(3), q, goal_bearing_T=np.array([0.0, -1.0]))
     X = np.asarray(c.last_result.X)
     assert X[-1, 1] < -1.0 and X[-1, 0] > -5.5  # the plan heads for (0, −6), away from (−6, 0)
 
@@ -296,14 +293,26 @@ def test_orbit_weight_fades_with_the_trail_goals_angle_and_is_checked():
     p, q = np.array([-6.0, 0.0, 0.0]), g.yaw_quat(0.0)
     base = NovaConfig().control.nmpc.Q_orbit
     for angle_deg, expected in ((0.0, base), (4.0, 0.6 * base), (-7.5, 0.25 * base), (30.0, 0.0)):
-        c._pipeline.goal_angle_rad = math.radians(angle_deg)
-        c._pipeline.goal_bearing_T = np.array([math.cos(math.pi + c._pipeline.goal_angle_rad),
-                                               math.sin(math.pi + c._pipeline.goal_angle_rad)])
-        c.command(0.0, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+        a = math.radians(angle_deg)
+        _tick(c, 0.0, p, np.zeros(3), q, goal_bearing_T=np.array([math.cos(math.pi + a), math.sin(math.pi + a)]),
+              goal_angle_rad=a)
         assert c.nmpc.orbit_weight == pytest.approx(expected)
-    c._pipeline.goal_bearing_T = None  # the seed's goal: the full orbit weight
-    c.command(0.02, p, np.zeros(3), q, np.zeros(3), None, np.zeros((0, 3)))
+    _tick(c, 0.02, p, np.zeros(3), q, goal_angle_rad=0.3)  # the seed's goal (no bearing): the full orbit weight
     assert c.nmpc.orbit_weight == pytest.approx(base)
     for bad in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="Q_orbit"):
             c.nmpc.set_orbit_weight(bad)
+
+
+def test_obstacle_velocities_reach_the_nmpc():
+    """A point closing on the drone at 3 m/s constrains the plan more than the same point held static."""
+    p, q = np.array([-6.0, 0.0, 0.0]), g.yaw_quat(0.0)
+    point = np.array([[-3.5, 0.0, 0.0]])
+    plans = []
+    for vel in (None, np.array([[-3.0, 0.0, 0.0]])):
+        c = _controller(disturbance_feedforward="off", fov_max_extra_height_m=0.0)
+        assert c.takes_velocities  # this build declares nmpc.obstacle_velocities_T
+        out = _tick(c, 0.0, p, np.zeros(3), q, obstacles_T=point, obstacle_velocities_T=vel)
+        assert out.ok
+        plans.append(np.asarray(c.last_result.X))
+    assert not np.allclose(plans[0], plans[1])

@@ -53,12 +53,14 @@ def scene(seed: int = 0):
 
 
 def measure(repeats: int = 300, numpy_repeats: int = 15, seed: int = 0) -> Dict[str, Dict[str, float]]:
-    from nova._core import geometry as g
     from nova._core import perception as P
+    from nova.config import NovaConfig
+    from nova.perception import camera_models, collision_selector_from_config, depth_completion_from_config
     from nova.perception import reference as R
 
+    cfg = NovaConfig()  # its defaults are the kernels' own (the numpy references use the same)
     stereo, rel, true = scene(seed)
-    K, E = g.PinholeIntrinsics(), g.CameraExtrinsics()
+    K, E = camera_models(cfg)
     q_TB, p_T, v_C = np.array([1.0, 0, 0, 0]), np.array([-8.0, 0.0, 1.5]), np.array([0.3, 0.1, 2.0])
 
     def median(fn, n):
@@ -69,13 +71,13 @@ def measure(repeats: int = 300, numpy_repeats: int = 15, seed: int = 0) -> Dict[
         "native_us": median(lambda: P.histogram_depth(stereo, TARGET_BOX), repeats),
         "numpy_us": median(lambda: R.histogram_depth(stereo, TARGET_BOX), max(numpy_repeats, 50)),
     }
-    dc = P.DepthCompletion(K.fx, 0.095)
-    ref = R.DepthCompletionReference(K.fx, 0.095)
+    dc = depth_completion_from_config(cfg.perception, cfg.camera)
+    ref = R.DepthCompletionReference(K.fx, cfg.camera.baseline_m)
     out["depth_completion"] = {
         "native_us": median(lambda: dc.complete(stereo, rel), repeats),
         "numpy_us": median(lambda: ref.complete(stereo, rel), numpy_repeats),
     }
-    sel = P.CollisionPointSelector(K, E)
+    sel = collision_selector_from_config(cfg)
     out["collision_points"] = {
         "native_us": median(lambda: sel.select(true, v_C, q_TB, p_T), repeats),
         "numpy_us": median(lambda: R.collision_points(true, v_C, K.fx, K.fy, K.cx, K.cy, E.q_BC, E.t_BC, q_TB, p_T),

@@ -50,17 +50,15 @@ def render_yard(cfg, p_T: np.ndarray, q_TB: np.ndarray, noise: float, rng: np.ra
 
 def measure(repeats: int = 200, stride: int = 8, seed: int = 0) -> dict:
     from nova._core import estimation as E  # noqa: N812
-    from nova._core import geometry as G  # noqa: N812
     from nova.bench import timeit_us
     from nova.config import NovaConfig
+    from nova.estimation import depth_odometry_from_config
 
     if not 1 <= repeats <= 100_000:
         raise ValueError(f"--repeats must lie in [1, 1e5], got {repeats}")
     cfg = NovaConfig()
-    cam, ext = cfg.camera, cfg.extrinsics
-    K = G.PinholeIntrinsics(fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy, width=cam.width, height=cam.height)
-    X = G.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
-    odo = E.DepthOdometry(K, X, E.DepthOdometrySettings(stride_px=stride))
+    cam = cfg.camera
+    odo = depth_odometry_from_config(cfg, E.DepthOdometrySettings(stride_px=stride))
     rng = np.random.default_rng(seed)
     noise = 0.08 / (cam.fx * cam.baseline_m)  # the simulator's stereo: σ_z = z² σ_d / (f B), σ_d = 0.08 px
     yaw = 0.2

@@ -6,10 +6,12 @@ the numpy chase generator used by tests and ``nova bench ukf``.
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Optional, Union
 
 from nova._core.estimation import (
     STATE_DIM,
+    DepthOdometry,
+    DepthOdometrySettings,
     TANGENT_ORDER,
     Ukf,
     UkfSettings,
@@ -21,8 +23,11 @@ from nova._core.estimation import (
 from nova.config import EstimationConfig, NovaConfig
 from nova.config.estimation import UkfConfig
 from nova.estimation.trail import TargetTrail
+from nova.perception import camera_models
 
 __all__ = [
+    "DepthOdometry",
+    "DepthOdometrySettings",
     "STATE_DIM",
     "TANGENT_ORDER",
     "TargetTrail",
@@ -31,6 +36,8 @@ __all__ = [
     "UkfStatus",
     "VisionNoiseModel",
     "chi2_quantile",
+    "depth_odometry_from_config",
+    "depth_odometry_settings_from_config",
     "settings_from_config",
     "status_reason",
     "ukf_from_config",
@@ -86,3 +93,22 @@ def settings_from_config(cfg: ConfigLike = None) -> UkfSettings:
 def ukf_from_config(cfg: ConfigLike = None) -> Ukf:
     """A ready (not yet initialised) :class:`Ukf` from the typed configuration."""
     return Ukf(settings_from_config(cfg))
+
+
+def depth_odometry_settings_from_config(cfg: Optional[NovaConfig] = None) -> DepthOdometrySettings:
+    """The pipeline's depth-odometry settings for `cfg.camera`: 8-px blocks (4800 samples, stereo noise / 8; they
+    also coincide with the simulator's fast-mode ray grid, one ray per 8 × 8 block, nearest-upsampled, whose
+    image-fixed staircase biased 4-px blocks toward "no lateral motion", docs/estimation.md), depths inside the
+    camera's valid range, at least 0.3 m and at most 12 m."""
+    cam = (cfg or NovaConfig()).camera
+    return DepthOdometrySettings(stride_px=8, min_depth_m=max(cam.depth_min_m, 0.3),
+                                 max_depth_m=min(12.0, cam.depth_max_m))
+
+
+def depth_odometry_from_config(cfg: Optional[NovaConfig] = None,
+                               settings: Optional[DepthOdometrySettings] = None) -> DepthOdometry:
+    """A :class:`DepthOdometry` for the configured camera (intrinsics and extrinsics); `settings` default to
+    :func:`depth_odometry_settings_from_config`."""
+    cfg = cfg or NovaConfig()
+    K, X = camera_models(cfg)
+    return DepthOdometry(K, X, depth_odometry_settings_from_config(cfg) if settings is None else settings)

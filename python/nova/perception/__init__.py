@@ -10,6 +10,8 @@ Depth maps are (H, W) metres, float32 C-contiguous arrays pass zero-copy, other 
 
 from __future__ import annotations
 
+from typing import Optional
+
 from nova._core import geometry as _geometry
 from nova._core.perception import (
     CollisionPointSelector,
@@ -65,14 +67,15 @@ def camera_models(cfg):
     return K, _geometry.CameraExtrinsics(q_BC=ext.q_BC, t_BC=ext.t_BC)
 
 
-def histogram_settings_from_config(perception) -> HistogramSettings:
-    """From `cfg.perception` (its `histogram` section)."""
+def histogram_settings_from_config(perception, *, max_depth_m: Optional[float] = None) -> HistogramSettings:
+    """From `cfg.perception` (its `histogram` section); `max_depth_m` replaces its max_depth_m."""
     h = perception.histogram
-    return HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m, max_depth_m=h.max_depth_m, estimate=h.estimate)
+    return HistogramSettings(bin_m=h.bin_m, min_depth_m=h.min_depth_m,
+                             max_depth_m=h.max_depth_m if max_depth_m is None else max_depth_m, estimate=h.estimate)
 
 
-def histogram_estimator_from_config(perception) -> HistogramDepthEstimator:
-    return HistogramDepthEstimator(histogram_settings_from_config(perception))
+def histogram_estimator_from_config(perception, *, max_depth_m: Optional[float] = None) -> HistogramDepthEstimator:
+    return HistogramDepthEstimator(histogram_settings_from_config(perception, max_depth_m=max_depth_m))
 
 
 def depth_completion_settings_from_config(perception, camera) -> DepthCompletionSettings:

@@ -1,0 +1,256 @@
+"""The control stage: the native NMPC + the reference generator, with what the NMPC's model lacks compensated
+(disturbance feed-forward, field-of-view climb, floor, orbit fade, rate lead; docs/control.md).
+
+It is built from the configuration and the few values that are the mission's or the vehicle's own (d_safe, the
+vertical offset, the camera's optical axis in B); each tick receives everything else as a :class:`ControlInput`
+and returns a :class:`ControlOutput`. It knows nothing of the pipeline that feeds it.
+
+Frames: T the target frame (gravity aligned, at the target), B body FLU. Quaternions [w, x, y, z].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from nova import _core
+from nova.config import NovaConfig
+from nova.control.disturbance import DisturbanceObserver, fov_extra_height
+from nova.control.factories import nmpc_from_config, reference_generator_from_config
+from nova.rotations import rotation_matrix
+
+__all__ = ["ControlInput", "ControlOutput", "NmpcController"]
+
+FEATURE_OBSTACLE_VELOCITIES = "nmpc.obstacle_velocities_T"
+"""The native capability (``nova._core.features``) of Nmpc.solve taking each obstacle point's velocity in T."""
+
+
+def _no_points() -> np.ndarray:
+    return np.zeros((0, 3))
+
+
+@dataclass(frozen=True)
+class ControlInput:
+    """What one control tick needs (SI units; T axes = W axes)."""
+
+    t: float
+    """Tick time (s)."""
+    p_T: np.ndarray
+    """Estimated drone position in T (m)."""
+    v_T: np.ndarray
+    """Estimated drone velocity in T (m/s)."""
+    q_TB: np.ndarray
+    """Estimated attitude [w, x, y, z]."""
+    w_B: np.ndarray
+    """Estimated body rates (rad/s, B)."""
+    pixel_x: Optional[float] = None
+    """Pixel column of a recent target box (yaw reference ψ̄ = ψ − atan((x − cx)/fx)); None: line-of-sight yaw."""
+    obstacles_T: np.ndarray = field(default_factory=_no_points)
+    """(K, 3) obstacle points in T (m), nearest first."""
+    obstacle_velocities_T: Optional[np.ndarray] = None
+    """(K, 3) velocity of each point in T (m/s); None: the points are static in T over the horizon."""
+    f_B_imu: Optional[np.ndarray] = None
+    """Latest accelerometer specific force (m/s², B); None: none yet."""
+    t_last_update: Optional[float] = None
+    """Time of the last accepted target measurement (s); None: none. The disturbance is fed forward only while
+    it is recent."""
+    ground_z_T: Optional[float] = None
+    """Height of the ground under the target in T (m); None: unknown (no floor)."""
+    goal_bearing_T: Optional[np.ndarray] = None
+    """Unit horizontal bearing of the goal from the target in T; None: the line of sight."""
+    goal_angle_rad: float = 0.0
+    """Angle of that bearing from the line of sight (rad); fades the orbit cost."""
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """The NMPC's command for one tick."""
+
+    thrust_N: float
+    thrust_normalized: float
+    body_rates: np.ndarray
+    """Body-rate command (rad/s, B)."""
+    status: str
+    """The NMPC's status: "success", or the reason its fallback (level hover thrust, zero rates) was returned."""
+    solve_us: float = 0.0
+    max_slack: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "success"
+
+
+class NmpcController:
+    """:class:`nova._core.control.Nmpc` + the reference generator.
+
+    The reference ramp restarts (t_since_start = 0) whenever tracking (re)starts (:meth:`restart`). With
+    ``control.reference.disturbance_feedforward`` a :class:`nova.control.DisturbanceObserver` estimates the
+    relative acceleration the NMPC's model lacks (target acceleration, drag, wind, mass error) and the reference
+    feeds it forward over the horizon; :func:`nova.control.fov_extra_height` raises the goal when the tilt that
+    acceleration needs would put the target above the camera's view (docs/control.md). Both restart with tracking.
+
+    ``d_safe_m`` and ``vertical_offset_m`` default to ``control.reference``'s; ``optical_axis_B`` (the camera's
+    optical axis in B) to the configured extrinsics'.
+    """
+
+    def __init__(self, config: NovaConfig, *, d_safe_m: Optional[float] = None,
+                 vertical_offset_m: Optional[float] = None,
+                 optical_axis_B: Optional[Sequence[float]] = None) -> None:
+        rc = config.control.reference
+        self._rc = rc
+        self._d_safe_m = rc.d_safe_m if d_safe_m is None else float(d_safe_m)
+        self._vertical_offset_m = rc.vertical_offset_m if vertical_offset_m is None else float(vertical_offset_m)
+        if optical_axis_B is None:
+            optical_axis_B = rotation_matrix(np.asarray(config.extrinsics.q_BC, dtype=float))[:, 2]
+        self._optical_axis_B = np.array(optical_axis_B, dtype=float)
+        self._nmpc = nmpc_from_config(config)
+        self._ref = reference_generator_from_config(config, d_safe_m=self._d_safe_m,
+                                                    vertical_offset_m=self._vertical_offset_m)
+        self._observer = DisturbanceObserver(config.control.vehicle.mass_kg, rc.disturbance_bandwidth_rad_s,
+                                             rc.disturbance_max_mps2, rc.disturbance_imu_bandwidth_rad_s) \
+            if rc.disturbance_feedforward != "off" or rc.fov_max_extra_height_m > 0 else None
+        self.max_obstacles = int(config.control.nmpc.max_obstacles)
+        self._orbit_weight = float(config.control.nmpc.Q_orbit)
+        self.takes_velocities = FEATURE_OBSTACLE_VELOCITIES in _core.features
+        """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
+        self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
+        self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
+        self._has_floor = rc.floor_clearance_m > 0
+        self._t_start: Optional[float] = None
+        self._t_last: Optional[float] = None
+        self.last_result: Any = None
+        self.restart(None)
+
+    @property
+    def nmpc(self) -> Any:
+        return self._nmpc
+
+    @property
+    def observer(self) -> Optional[DisturbanceObserver]:
+        """The disturbance observer (None when neither the feed-forward nor the field-of-view climb is on)."""
+        return self._observer
+
+    def restart(self, t: Optional[float]) -> None:
+        """Tracking (re)starts at t (s): the reference ramp, the observer, the climb and the floor start over."""
+        self._t_start = t
+        self._t_last = None
+        self.extra_height_m = 0.0
+        self._height_max_m = -math.inf  # highest estimated height above the ground since tracking (re)started
+        self.floor_z_T = -math.inf
+        self.a_dist_T = np.zeros(3)
+        if self._observer is not None:
+            self._observer.reset()
+
+    def note_command(self, thrust_N: float) -> None:
+        """The thrust actually sent this tick when the caller overrides the NMPC (its fallback hold)."""
+        if self._observer is not None:
+            self._observer.set_thrust(thrust_N)
+
+    def command(self, inp: ControlInput) -> ControlOutput:
+        """One NMPC step."""
+        if self._t_start is None:
+            self._t_start = inp.t
+        d_hat = self._update_disturbance(inp)
+        dt = 0.0 if self._t_last is None else max(0.0, inp.t - self._t_last)
+        self._climb_for_the_view(inp.p_T, d_hat, dt)
+        self._t_last = inp.t
+        self._update_floor(inp.p_T, inp.ground_z_T, dt)
+        self._fade_orbit(inp.goal_bearing_T, inp.goal_angle_rad)
+        ref = self._ref.generate(inp.p_T, inp.q_TB, inp.t - self._t_start, pixel_x=inp.pixel_x,
+                                 a_dist_T=self.a_dist_T, extra_height=self.extra_height_m,
+                                 goal_direction=inp.goal_bearing_T)
+        res = self._solve(inp, ref)
+        self.last_result = res
+        if self._observer is not None:
+            self._observer.set_thrust(float(res.thrust_N))
+        return ControlOutput(thrust_N=float(res.thrust_N), thrust_normalized=float(res.thrust_normalized),
+                             body_rates=self._rates_ahead(res, inp.w_B), status=str(res.status),
+                             solve_us=float(res.solve_time_us), max_slack=float(res.max_slack))
+
+    # -- the parts of a step -----------------------------------------------------------------------------------
+
+    def _update_disturbance(self, inp: ControlInput) -> np.ndarray:
+        """Observer step → d̂ (returned, for the climb) and the part fed forward, :attr:`a_dist_T`."""
+        d_hat = np.zeros(3)
+        if self._observer is not None:
+            d_hat = self._observer.update(inp.t, inp.v_T, inp.q_TB, inp.f_B_imu).copy()
+        mode = self._rc.disturbance_feedforward
+        self.a_dist_T = np.zeros(3)
+        if inp.t_last_update is None or inp.t - inp.t_last_update > self._feedforward_max_age_s:
+            # Coasting without measurements, v_T is the UKF's prediction and the observer's target part is not
+            # information (rendered urban-maze: it ran to 43 m/s² a few frames after the detector lost the target).
+            mode = "off"
+        if mode == "all":
+            self.a_dist_T = d_hat
+        elif mode == "drone":
+            self.a_dist_T = self._observer.d_drone_clipped()
+        elif mode == "closing":
+            self.a_dist_T = self._closing_part(inp.p_T)
+        return d_hat
+
+    def _closing_part(self, p_T: np.ndarray) -> np.ndarray:
+        """Only the target's part that pushes the drone toward it (braking, turning toward the drone), along the
+        horizontal line of sight: its lag then errs on the side of a larger distance."""
+        r = math.hypot(p_T[0], p_T[1])
+        if not r > 1e-6:
+            return np.zeros(3)
+        u = -np.array([p_T[0], p_T[1], 0.0]) / r
+        # bounded like the observer's other outputs: a glitch in the target part (seen: 43 m/s² while the estimate
+        # coasted without measurements) must not become a 19 rad/s roll command
+        push = min(max(0.0, float(self._observer.d_target @ u)), self._observer.max_mps2)
+        return push * u
+
+    def _climb_for_the_view(self, p_T: np.ndarray, d_hat: np.ndarray, dt: float) -> None:
+        """The field-of-view climb :attr:`extra_height_m`, rate-limited to fov_climb_rate_mps."""
+        rc = self._rc
+        if rc.fov_max_extra_height_m > 0:
+            want = fov_extra_height(p_T, d_hat, self._optical_axis_B, self._vertical_offset_m,
+                                    self._d_safe_m, rc.fov_margin_deg, rc.fov_max_extra_height_m)
+            step = rc.fov_climb_rate_mps * dt
+            self.extra_height_m = float(np.clip(want, self.extra_height_m - step, self.extra_height_m + step))
+
+    def _update_floor(self, p_T: np.ndarray, ground_z_T: Optional[float], dt: float) -> None:
+        """The NMPC's floor in T: the ground under the target + floor_clearance_m, but never above the highest
+        height (above that ground) reached since tracking (re)started minus 0.1 m, so a take-off from the ground is
+        not a violation; it rises by at most floor_rise_mps · dt per tick (a jump of the ground estimate must not
+        become a sudden climb) and falls at once."""
+        if not self._has_floor or ground_z_T is None:
+            return
+        ground = float(ground_z_T)
+        h = float(p_T[2]) - ground
+        self._height_max_m = max(self._height_max_m, h)
+        want = ground + min(self._rc.floor_clearance_m, self._height_max_m - 0.1)
+        if math.isfinite(self.floor_z_T):
+            want = min(want, self.floor_z_T + self._rc.floor_rise_mps * dt)
+        self.floor_z_T = want
+        self._nmpc.set_floor(self.floor_z_T)
+
+    def _fade_orbit(self, goal_bearing_T: Optional[np.ndarray], goal_angle_rad: float) -> None:
+        """The orbit cost fights a goal that moves the drone across the line of sight: faded out with its angle."""
+        angle = abs(float(goal_angle_rad)) if goal_bearing_T is not None else 0.0
+        q_orbit = self._orbit_weight * max(0.0, 1.0 - angle / math.radians(self._rc.trail_orbit_fade_deg))
+        if q_orbit != self._nmpc.orbit_weight:
+            self._nmpc.set_orbit_weight(q_orbit)
+
+    def _solve(self, inp: ControlInput, ref: np.ndarray) -> Any:
+        x0 = np.concatenate([inp.p_T, inp.v_T, inp.q_TB, inp.w_B])
+        pts = inp.obstacles_T
+        obs = pts[: self.max_obstacles] if len(pts) and self.max_obstacles > 0 else None
+        if obs is not None and inp.obstacle_velocities_T is not None and self.takes_velocities:
+            vel = np.asarray(inp.obstacle_velocities_T, dtype=float)[: len(obs)]
+            return self._nmpc.solve(x0, ref, obs, obstacle_velocities_T=vel)
+        return self._nmpc.solve(x0, ref, obs)
+
+    def _rates_ahead(self, res: Any, w_B: np.ndarray) -> np.ndarray:
+        """ω of the plan `rate_command_lead_s` ahead: node f = lead/dt of X (node 0 = the measured ω_B), linear
+        between nodes; exactly the NMPC's own command (node 1) when the lead is one dt."""
+        f = self._rate_lead_nodes
+        if not res.ok or abs(f - 1.0) < 1e-9:
+            return np.asarray(res.body_rates, dtype=float)
+        X = np.asarray(res.X)
+        k = min(int(f), X.shape[0] - 2)
+        a = min(f - k, 1.0)
+        return (1.0 - a) * X[k, 10:13] + a * X[k + 1, 10:13]

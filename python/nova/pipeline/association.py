@@ -1,0 +1,155 @@
+"""Data association: which detection is the target.
+
+Each detection with a depth becomes a :class:`Candidate` (sliver and size checks, a box cut by the crop's border
+completed from the target's metric size, back-projected into T); seeding takes the most confident one until
+``seed_frames`` consistent ones acquire the target; tracking takes the nearest to the prediction inside a 3-D gate
+that grows with the time since the last accepted measurement, so a decoy (same label, same look) elsewhere in the
+image never takes over the identity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from nova.config import PipelineConfig
+from nova.pipeline.camera import CameraGeometry
+from nova.pipeline.messages import Box, Candidate, Crop, Cut, TrackStatus
+
+__all__ = ["Association", "AssociationResult", "complete_box"]
+
+
+def complete_box(box: Box, depth_m: float, crop: Crop, target_size_m: Optional[np.ndarray], fx: float, fy: float,
+                 truncation_tol: Sequence[float]) -> Tuple[Box, Cut]:
+    """The box with a side cut by the crop's border restored from the target's metric size (w, h) (m).
+
+    A detector only sees the crop, so a target that leaves it (the camera pitches down to accelerate, and a tall
+    target near the drone goes out at the top) comes back as a box clipped to the border, whose centre is biased
+    toward the inside: back-projected, the drone seems higher (or further aside) than it is, and the loop follows
+    the bias (urban-maze seed 1: a descent into the ground). A side is cut when it lies within
+    ``truncation_tol = (px, fraction of the box's size)`` of the border. Along an axis with one side cut, the box
+    keeps its uncut side and takes the extent max(detected, size · f / z); with both sides cut, or without a size
+    (no uncut box seen yet), the centre is kept as is. Returns (box, cut flags (left, top, right, bottom))."""
+    cx, cy, w, h = (float(c) for c in box)
+    x0, y0, cw, ch = (float(c) for c in crop)
+    px, frac = truncation_tol
+    l, r = cx - w / 2, cx + w / 2
+    t, b = cy - h / 2, cy + h / 2
+    cut = (l <= x0 + px + frac * w, t <= y0 + px + frac * h, r >= x0 + cw - px - frac * w,
+           b >= y0 + ch - px - frac * h)
+    if not any(cut) or target_size_m is None or not depth_m > 0:
+        return (cx, cy, w, h), cut
+    want_w = max(w, float(target_size_m[0]) * fx / depth_m)
+    want_h = max(h, float(target_size_m[1]) * fy / depth_m)
+    if cut[0] != cut[2]:
+        cx, w = (r - want_w / 2, want_w) if cut[0] else (l + want_w / 2, want_w)
+    if cut[1] != cut[3]:
+        cy, h = (b - want_h / 2, want_h) if cut[1] else (t + want_h / 2, want_h)
+    return (cx, cy, w, h), cut
+
+
+@dataclass(frozen=True)
+class AssociationResult:
+    """The chosen candidate, or why there is none."""
+
+    chosen: Optional[Candidate]
+    miss: str = ""
+    """"" when a candidate was chosen; else "no detection", "too small for the target", "no depth" (no detection
+    with a usable depth and size) or "gated out"."""
+
+
+class Association:
+    """Candidates, seeding and gating (``pipeline`` settings: gates, seed_frames, seed_consistency_m,
+    min_box_size_m, size_consistency_ratio, truncation_tol, size_alpha)."""
+
+    def __init__(self, settings: PipelineConfig, camera: CameraGeometry) -> None:
+        self.settings = settings
+        self.camera = camera
+        self.target_size_m: Optional[np.ndarray] = None
+        """(w, h) of the target's box at its depth (m), smoothed over accepted, uncut boxes."""
+        self._seed: List[np.ndarray] = []
+
+    # -- per frame -------------------------------------------------------------------------------------------
+
+    def associate(self, ranged: Sequence[Tuple[object, Optional[float]]], crop: Crop, q_TB: np.ndarray,
+                  track: TrackStatus) -> AssociationResult:
+        """``ranged``: (detection, its histogram depth or None) of one frame; ``q_TB`` the attitude at its capture
+        time."""
+        candidates, too_small = self._candidates(ranged, crop, q_TB, track.acquired)
+        chosen = self._choose(candidates, track)
+        if chosen is not None:
+            return AssociationResult(chosen)
+        if not ranged:
+            return AssociationResult(None, "no detection")
+        if not candidates:
+            return AssociationResult(None, "too small for the target" if too_small else "no depth")
+        return AssociationResult(None, "gated out")
+
+    def _candidates(self, ranged, crop: Crop, q_TB: np.ndarray, tracking: bool) -> Tuple[List[Candidate], int]:
+        """The detections with a depth and a target's size, back-projected; and how many were too small for the
+        tracked target."""
+        wmin, hmin = self.settings.min_box_size_m
+        out, too_small = [], 0
+        for d, z in ranged:
+            if z is None:
+                continue
+            w_m, h_m = self.camera.metric_size(d.box, z)
+            if w_m < wmin or h_m < hmin:
+                continue
+            if tracking and self._too_small_for_the_target(w_m, h_m):
+                too_small += 1
+                continue
+            box, cut = complete_box(d.box, z, crop, self.target_size_m, self.camera.fx, self.camera.fy,
+                                    self.settings.truncation_tol)
+            out.append(Candidate(d, z, self.camera.drone_in_T(box, z, q_TB), cut))
+        return out, too_small
+
+    def _too_small_for_the_target(self, w_m: float, h_m: float) -> bool:
+        """Both the box's metric width and height are below size_consistency_ratio × the target's tracked size (a
+        decoy's sliver beside the target, whose depth came from the target's own pixels)."""
+        r = self.settings.size_consistency_ratio
+        if r is None or self.target_size_m is None:
+            return False
+        return w_m < r * float(self.target_size_m[0]) and h_m < r * float(self.target_size_m[1])
+
+    def _choose(self, candidates: List[Candidate], track: TrackStatus) -> Optional[Candidate]:
+        """Seeding: the most confident detection. Tracking: the nearest to the prediction inside the 3-D gate."""
+        if not candidates:
+            return None
+        if not track.acquired:
+            return max(candidates, key=lambda c: c.detection.confidence)
+        # Once stale, the UKF's prediction has integrated an unobserved velocity for > stale_after_s and drifts
+        # (metres per second); the last accepted relative position is the better reference to re-acquire around.
+        p_pred, gate = track.p_T_predicted, self.gate_m(track.age_s)
+        if track.stale and track.p_T_last_update is not None:
+            p_pred, gate = track.p_T_last_update, self.settings.gate_stale_m
+        best, best_d = None, math.inf
+        for c in candidates:
+            dist = float(np.linalg.norm(c.p_T - p_pred))
+            if dist < gate and dist < best_d:
+                best, best_d = c, dist
+        return best
+
+    def gate_m(self, age_s: float) -> float:
+        """The fresh track's gate (m) after age_s without an accepted measurement."""
+        s = self.settings
+        return min(s.gate_max_m, s.gate_m + s.gate_growth_mps * age_s)
+
+    # -- seeding and the target's size -------------------------------------------------------------------------
+
+    def seed(self, p_T: np.ndarray) -> bool:
+        """A seeding frame's chosen position: True once the last seed_frames ones are mutually consistent."""
+        self._seed.append(p_T)
+        self._seed = self._seed[-self.settings.seed_frames:]
+        s = self._seed
+        return len(s) >= self.settings.seed_frames and all(
+            np.linalg.norm(s[i] - s[i - 1]) < self.settings.seed_consistency_m for i in range(1, len(s)))
+
+    def learn_size(self, box: Box, depth_m: float) -> None:
+        """An accepted box with no side cut: its metric size updates the target's (smoothing size_alpha)."""
+        size = np.array(self.camera.metric_size(box, depth_m))
+        a = self.settings.size_alpha
+        self.target_size_m = size if self.target_size_m is None else (1 - a) * self.target_size_m + a * size

@@ -1,0 +1,99 @@
+"""The messages between the pipeline's stages and to its sinks.
+
+Frames: W world ENU; T the target frame (gravity aligned, at the target; T shares W's axes); B body FLU; C camera
+optical. Quaternions [w, x, y, z]. Boxes are (cx, cy, w, h) px; crops (x0, y0, w, h) px.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional, Protocol, Tuple
+
+import numpy as np
+
+__all__ = ["Box", "Candidate", "Command", "Crop", "Cut", "FrameReport", "TrackStatus"]
+
+Box = Tuple[float, float, float, float]
+Crop = Tuple[int, int, int, int]
+Cut = Tuple[bool, bool, bool, bool]
+"""Sides (left, top, right, bottom) of a box cut by the crop's border."""
+
+NOT_CUT: Cut = (False, False, False, False)
+
+
+class Detection(Protocol):
+    box: Box
+    confidence: float
+
+
+def _no_points() -> np.ndarray:
+    return np.zeros((0, 3))
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A detection that could be the target: its histogram depth and the drone's position in T it implies."""
+
+    detection: Any
+    depth_m: float
+    p_T: np.ndarray
+    """Drone position in T from the (completed) box centre at depth_m (m)."""
+    cut: Cut
+    """Sides of the box cut by the crop's border (completed from the target's size before the back-projection)."""
+
+
+@dataclass(frozen=True)
+class TrackStatus:
+    """What association needs to know of the track at a frame's capture time."""
+
+    acquired: bool
+    stale: bool
+    """The last accepted measurement is older than the estimator's stale_after_s (or there is none)."""
+    age_s: float
+    """Time since the last accepted measurement (s; 0 without one)."""
+    p_T_predicted: Optional[np.ndarray] = None
+    """The estimator's position in T (m), None before acquisition."""
+    p_T_last_update: Optional[np.ndarray] = None
+    """The position in T after the last accepted measurement (m)."""
+
+
+@dataclass(frozen=True)
+class FrameReport:
+    """What one camera frame did in the pipeline (for logs, plots and the metrics)."""
+
+    t: float
+    crop: Crop
+    detections: list
+    chosen: Optional[Any] = None
+    depth_m: Optional[float] = None
+    p_T_measured: Optional[np.ndarray] = None
+    accepted: bool = False
+    reason: str = ""
+    obstacles_T: np.ndarray = field(default_factory=_no_points)
+    v_W_est: Optional[np.ndarray] = None
+    """The drone's world-velocity estimate after this frame (m/s, T axes)."""
+    odometry: str = ""
+    """Depth odometry of this frame pair: "" (not run), its status, and the filter outcome, e.g. "ok/applied"."""
+    cut: Cut = NOT_CUT
+    """Sides (left, top, right, bottom) of the chosen box cut by the crop's border (completed before use)."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """The command sent to the flight controller: collective thrust and body rates."""
+
+    t: float
+    thrust_N: float
+    thrust_normalized: float
+    body_rates: np.ndarray
+    armed: bool
+    mode: str
+    """"idle" (disarmed, target never acquired), "track" (NMPC), "hold" (stale estimate: level hover), "fallback"
+    (the NMPC returned its fallback: level hover)."""
+    nmpc_status: str = ""
+    solve_us: float = 0.0
+
+    @staticmethod
+    def idle(t: float) -> "Command":
+        """Disarmed, nothing commanded."""
+        return Command(t, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")

@@ -1,0 +1,266 @@
+"""The onboard loop, wired from its stages; shared verbatim by the simulator and the (future) onboard runner.
+
+* camera frame → zoom crop → detector (on the crop) → depth completion → histogram depth in each box →
+  association (back-projection C → B → T at the frame's *capture* time) → estimate (UKF position update; the UKF
+  re-propagates over the perception latency) → depth odometry → obstacle points;
+* IMU sample → UKF predict, world-velocity predict; flight-controller attitude → UKF attitude update;
+* control tick → goal bearing → NMPC with the obstacle points moved to the tick → command (or the hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any, Optional, Sequence, Tuple
+
+import numpy as np
+
+from nova.config import NovaConfig, PipelineConfig
+from nova.control import ControlInput, NmpcController
+from nova.estimation.world_velocity import WorldVelocityFilter
+from nova.pipeline.association import Association, AssociationResult
+from nova.pipeline.attitude import AttitudeHistory
+from nova.pipeline.camera import CameraGeometry
+from nova.pipeline.ground import GroundEstimate
+from nova.pipeline.hold import Hold
+from nova.pipeline.messages import Command, FrameReport
+from nova.pipeline.native import NativeKernels, UkfEstimator, default_odometry
+from nova.pipeline.obstacles import Obstacles
+from nova.pipeline.odometry_schedule import DepthOdometry, OdometrySchedule
+from nova.pipeline.ports import Controller, Detector, Estimator, Kernels, RelativeDisparity
+from nova.pipeline.track import Track
+from nova.pipeline.trail_goal import TrailGoal
+
+__all__ = ["Pipeline", "PipelineSettings"]
+
+PipelineSettings = PipelineConfig
+"""The pipeline's orchestration settings: the typed configuration section ``pipeline`` (nova.config.pipeline);
+``Pipeline`` uses ``config.pipeline`` unless given its own."""
+
+_NO_POINTS = np.zeros((0, 3))
+
+
+class Pipeline:
+    """The onboard loop. Feed it :meth:`on_imu`, :meth:`on_attitude`, :meth:`on_frame`; ask :meth:`control`.
+
+    ``kernels``, ``estimator``, ``controller`` and ``odometry`` default to NOVA's native implementations
+    (:class:`~nova.pipeline.native.NativeKernels`, :class:`~nova.pipeline.native.UkfEstimator`,
+    :class:`nova.control.NmpcController`, :class:`~nova.pipeline.native.NativeOdometry`); tests may inject fakes
+    with the interfaces of :mod:`nova.pipeline.ports`.
+    """
+
+    def __init__(self, config: NovaConfig, detector: Detector, relative_disparity: Optional[RelativeDisparity],
+                 settings: Optional[PipelineSettings] = None, *, kernels: Optional[Kernels] = None,
+                 estimator: Optional[Estimator] = None, controller: Optional[Controller] = None,
+                 odometry: Optional[DepthOdometry] = None) -> None:
+        self.config = config
+        self.settings = settings = config.pipeline if settings is None else settings
+        self.detector, self.relative_disparity = detector, relative_disparity
+        ref = config.control.reference
+        self.d_safe_m = ref.d_safe_m if settings.d_safe_m is None else float(settings.d_safe_m)
+        self.vertical_offset_m = ref.vertical_offset_m if settings.vertical_offset_m is None \
+            else float(settings.vertical_offset_m)
+        self.camera = CameraGeometry(config)
+        self.kernels = kernels if kernels is not None else NativeKernels(config)
+        self.estimator = estimator if estimator is not None else UkfEstimator(config)
+        self.controller = controller if controller is not None else NmpcController(
+            config, d_safe_m=self.d_safe_m, vertical_offset_m=self.vertical_offset_m,
+            optical_axis_B=self.camera.optical_axis_B)
+        self.odometry = odometry if odometry is not None else default_odometry(config)
+        self.odometry_schedule = OdometrySchedule(settings, self.odometry)
+        self.world_velocity = WorldVelocityFilter(settings.world_velocity)
+        self.attitude = AttitudeHistory()
+        self.track = Track(config.estimation.ukf.stale_after_s)
+        self.association = Association(settings, self.camera)
+        self.ground = GroundEstimate(self.camera)
+        self.obstacles = Obstacles(settings, self.camera, config.perception.obstacles.min_speed_mps,
+                                   config.control.nmpc.max_obstacles)
+        self.goal = TrailGoal(ref, self.d_safe_m, settings.use_world_velocity)
+        self.hold = Hold(settings, config.control.vehicle)
+        self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
+        self._last_mode = "idle"
+        self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
+                         "misses": 0}
+
+    # -- sources ---------------------------------------------------------------------------------------------
+
+    def on_imu(self, sample: Any) -> None:
+        """IMU sample (specific force, angular rate in B) → UKF predict (the estimator ignores samples before it
+        is initialised, but keeps their time so that initialisation starts from the latest sample) → the
+        world-velocity filter, with the flight controller's attitude (the UKF's is coupled to its accel-bias
+        block, which also absorbs the target's acceleration; the UKF's before the first attitude message)."""
+        self.f_B_imu = np.asarray(sample.accel_B, dtype=float)
+        self.estimator.predict(sample)
+        q_est = self.estimator.state()[2] if self.acquired else None
+        if q_est is not None:
+            self.attitude.add(sample.t, q_est)
+        q = self.attitude.q_TB_fc if self.attitude.q_TB_fc is not None else q_est
+        # The UKF's accelerometer-bias block also absorbs the target's unknown acceleration (relative measurements
+        # cannot separate them, docs/estimation.md): only its gyro bias is one for v_W.
+        b_g = self.estimator.biases()[1] if self.acquired else None
+        self.world_velocity.predict(sample.t, sample.accel_B, sample.gyro_B,
+                                    np.array([1.0, 0.0, 0.0, 0.0]) if q is None else q, None, b_g)
+
+    def on_attitude(self, t: float, q_TB: Sequence[float]) -> None:
+        """The flight controller's attitude estimate (q_TB = q_WB) → UKF attitude update."""
+        q = self.attitude.flight_controller(q_TB)
+        if self.acquired:
+            self.estimator.update_attitude(t, q)
+        else:
+            self.attitude.add(t, q)
+
+    def on_frame(self, frame: Any) -> FrameReport:
+        """Process one camera frame (called when it arrives; ``frame.t`` is its capture time)."""
+        self.counters["frames"] += 1
+        t = frame.t
+        crop = self.kernels.crop() if self.acquired else self.camera.full_frame()
+        min_confidence = self.config.perception.detector.min_confidence
+        dets = [d for d in self.detector.detect(frame, crop) if d.confidence >= min_confidence]
+        rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
+        depth = self.kernels.complete_depth(frame.depth_m, rel)
+        q_TB = self._attitude_at(t)
+        if q_TB is None:
+            return FrameReport(t=t, crop=crop, detections=dets, reason="no attitude yet")
+        ranged = [(d, self.kernels.target_depth(frame.depth_m, depth, d.box)) for d in dets]
+        p_pred = self.estimator.state()[0] if self.acquired else None
+        found = self.association.associate(ranged, crop, q_TB, self.track.status(t, p_pred))
+        accepted, reason = self._estimate(t, found, q_TB)
+        c = found.chosen
+        if accepted:
+            self._learn_the_target(c.detection.box, c.depth_m, c.cut, q_TB, c.p_T)
+        odometry = self.odometry_schedule.step(frame.depth_m, t, q_TB, c.detection.box if c is not None else None,
+                                               self.world_velocity)
+        if accepted:
+            # The target walks or drives on the ground: its vertical speed is small, so the drone's own vertical
+            # world velocity ≈ the UKF's v_T,z (a weak pseudo-measurement; it keeps the vertical bias observable
+            # when no horizontal surface is in view).
+            self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
+        v_W = self.v_W_est
+        obstacles_T = self._obstacle_points(t, depth, v_W) if self.acquired else _NO_POINTS
+        if c is None:
+            return FrameReport(t=t, crop=crop, detections=dets, reason=reason, obstacles_T=obstacles_T,
+                               v_W_est=v_W, odometry=odometry.status)
+        return FrameReport(t=t, crop=crop, detections=dets, chosen=c.detection, depth_m=c.depth_m,
+                           p_T_measured=c.p_T, accepted=accepted, reason=reason, obstacles_T=obstacles_T,
+                           v_W_est=v_W, odometry=odometry.status, cut=c.cut)
+
+    def _estimate(self, t: float, found: AssociationResult, q_TB: np.ndarray) -> Tuple[bool, str]:
+        """The chosen candidate → seeding / acquisition, or the UKF's position update; the zoom follows.
+        Returns (accepted, reason)."""
+        c = found.chosen
+        if c is None:
+            if found.miss == "no depth":
+                self.counters["no_depth"] += 1
+            elif found.miss == "gated out":
+                self.counters["gated_out"] += 1
+            self.counters["misses"] += 1
+            if self.acquired:
+                self.kernels.zoom_update(None)
+            return False, found.miss
+        box = c.detection.box
+        if not self.acquired:
+            if not self.association.seed(c.p_T):
+                return False, "seeding"
+            self.estimator.initialize(t, c.p_T, q_TB)
+            self.track.acquire(t, box, c.p_T)
+            self.kernels.zoom_update(box)
+            return True, "acquired"
+        if not self.estimator.update_position(t, c.p_T, c.depth_m):
+            self.counters["rejected_by_ukf"] += 1
+            self.kernels.zoom_update(None)
+            return False, "rejected by the UKF"
+        self.counters["accepted"] += 1
+        self.track.accept(t, box, self.estimator.state()[0])
+        self.kernels.zoom_update(box)
+        return True, "updated"
+
+    def _learn_the_target(self, box, depth_m: float, cut, q_TB: np.ndarray, p_T: np.ndarray) -> None:
+        """An accepted box: the ground under it (bottom not cut) and the target's metric size (no side cut)."""
+        if not cut[3]:
+            self.ground.update(box, depth_m, q_TB, p_T)
+        if not any(cut):
+            self.association.learn_size(box, depth_m)
+
+    def _obstacle_points(self, t_capture: float, depth: np.ndarray, v_W: np.ndarray) -> np.ndarray:
+        """The frame's TTC obstacle points (filtered, moved to the latest IMU time); the stage keeps them, with
+        the remembered ones, for the control ticks."""
+        p_T, v_T, q_TB, _ = self.estimator.state()
+        v_C = self.obstacles.ttc_velocity_C(v_T, v_W, q_TB)
+        pts = self.kernels.obstacle_points(depth, v_C, p_T, q_TB)
+        t_now = self.world_velocity.t if self.world_velocity.t is not None else t_capture
+        pts = self.obstacles.frame_points(pts, self.ground.z_T, v_W, max(0.0, t_now - t_capture))
+        self.obstacles.update(pts, t_now, p_T, v_T - self.world_velocity.v, v_W)
+        return pts
+
+    # -- sink ------------------------------------------------------------------------------------------------
+
+    def control(self, t: float) -> Command:
+        """The command for the control tick at time t (s)."""
+        if not self.acquired:
+            return Command.idle(t)
+        p_T, v_T, q_TB, w_B = self.estimator.state()
+        box = self.track.recent_box(t)
+        self.goal.observe(t, p_T, self.v_W_est, recent=box is not None)
+        if self.track.is_stale(t):
+            return self._hold(t, v_T, q_TB, "hold")
+        if self._last_mode != "track":
+            self.controller.restart(t)
+        self._last_mode = "track"
+        goal = self.goal.bearing(t, p_T, self.odometry_schedule.t_applied, self.world_velocity.horizontal_std())
+        w = v_T - self.world_velocity.v if self.settings.use_world_velocity else np.zeros(3)
+        obstacles = self.obstacles.at(t, w)
+        out = self.controller.command(ControlInput(
+            t, p_T, v_T, q_TB, w_B, pixel_x=float(box[0]) if box is not None else None, obstacles_T=obstacles,
+            obstacle_velocities_T=np.tile(w, (len(obstacles), 1)), f_B_imu=self.f_B_imu,
+            t_last_update=self.track.t_last_update, ground_z_T=self.ground.z_T, goal_bearing_T=goal.bearing_T,
+            goal_angle_rad=goal.angle_rad))
+        if not out.ok:
+            # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
+            # tilted vehicle is brought back rather than kept at its tilt.
+            cmd = replace(self._hold(t, v_T, q_TB, "fallback"), nmpc_status=out.status)
+            self.controller.note_command(cmd.thrust_N)
+            self._last_mode = "track"
+            return cmd
+        return Command(t, out.thrust_N, out.thrust_normalized, np.asarray(out.body_rates, dtype=float),
+                       armed=True, mode="track", nmpc_status=out.status, solve_us=out.solve_us)
+
+    def _hold(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str) -> Command:
+        """The hold on the flight controller's attitude (the estimate's before the first attitude message)."""
+        q = q_TB if self.attitude.q_TB_fc is None else self.attitude.q_TB_fc
+        self._last_mode = mode
+        return self.hold.command(t, v_T, q, mode, self.track.p_T_last_update)
+
+    # -- state -----------------------------------------------------------------------------------------------
+
+    @property
+    def acquired(self) -> bool:
+        return self.track.acquired
+
+    @property
+    def t_acquired(self) -> Optional[float]:
+        return self.track.t_acquired
+
+    def is_stale(self, t: float) -> bool:
+        return self.track.is_stale(t)
+
+    def locked(self, t: float) -> bool:
+        """Acquired and fresh: the NMPC is following the target."""
+        return self.track.locked(t)
+
+    @property
+    def v_W_est(self) -> np.ndarray:
+        """The drone's velocity relative to the static world (m/s, T axes), from the IMU and depth odometry."""
+        return self.world_velocity.v.copy()
+
+    def predicted_pixel(self) -> Optional[Tuple[float, float, float]]:
+        """Predicted (x, y, z) of the target in the image from the estimate; None if behind the camera."""
+        if not self.acquired:
+            return None
+        p_T, _, q_TB, _ = self.estimator.state()
+        return self.camera.pixel_of_target(p_T, q_TB)
+
+    def _attitude_at(self, t: float) -> Optional[np.ndarray]:
+        """q_TB at time t (the frame's capture time): the stored attitude of then, else the current one."""
+        q = self.attitude.at(t)
+        if q is None:
+            q = self.estimator.state()[2] if self.acquired else self.attitude.q_TB_fc
+        return q
