@@ -13,7 +13,7 @@ from nova.config import ConfigError, NovaConfig, load_config
 def test_defaults_are_the_seed_values():
     c = NovaConfig()
     assert (c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy) == (325.2, 430.9, 323.1, 246.9)
-    assert (c.camera.width, c.camera.height, c.camera.rate_hz) == (640, 480, 60.0)
+    assert (c.camera.width, c.camera.height, c.camera.rate_hz) == (640, 480, 30.0)
     assert c.extrinsics.q_BC == [-0.5, 0.5, -0.5, 0.5]
     assert c.extrinsics.t_BC == [0.061, 0.047, -0.065]
     assert c.perception.histogram.bin_m == 0.15
@@ -24,13 +24,21 @@ def test_defaults_are_the_seed_values():
     assert (c.control.nmpc.horizon, c.control.nmpc.dt) == (10, 0.2)
 
 
+def test_updated_applies_nested_changes_and_validates_them():
+    c = NovaConfig().updated({"control": {"rate_hz": 100.0}, "camera": {"rate_hz": 60.0}})
+    assert c.control.rate_hz == 100.0 and c.camera.rate_hz == 60.0
+    assert c.control.nmpc == NovaConfig().control.nmpc and c.camera.fx == NovaConfig().camera.fx  # the rest kept
+    with pytest.raises(ConfigError, match="control.rate_hz"):
+        NovaConfig().updated({"control": {"rate_hz": -1.0}})
+
+
 def test_yaml_round_trip_and_partial_override(tmp_path):
     f = tmp_path / "cfg.yaml"
     f.write_text(NovaConfig().to_yaml())
     assert NovaConfig.from_yaml(f) == NovaConfig()
-    f.write_text("camera:\n  rate_hz: 30\ncontrol:\n  reference:\n    d_safe_m: 8\n")
+    f.write_text("camera:\n  rate_hz: 60\ncontrol:\n  reference:\n    d_safe_m: 8\n")
     c = load_config(f)
-    assert c.camera.rate_hz == 30.0 and c.control.reference.d_safe_m == 8.0
+    assert c.camera.rate_hz == 60.0 and c.control.reference.d_safe_m == 8.0
     assert c.camera.fx == 325.2  # untouched keys keep their defaults
 
 

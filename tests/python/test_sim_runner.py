@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from test_pipeline import FakeDetector, FakeMono, FakeWorld, fake_pipeline
 
-from nova.sim.config import RatesConfig, SimConfig
+from nova.config import NovaConfig
+from nova.sim.config import SimConfig
 from nova.sim.metrics import METRIC_FIELDS, markdown_table
 from nova.sim.runner import run_mission
 
@@ -46,9 +47,39 @@ def test_frames_arrive_after_the_latency(run8):
 
 
 def test_camera_rate_and_latency_are_configurable():
-    r = _run(duration=2.0, sim=SimConfig(rates=RatesConfig(camera_hz=60.0), perception_latency_s=0.0))
+    cfg = NovaConfig.from_dict({"camera": {"rate_hz": 60.0}})
+    r = _run(duration=2.0, sim=SimConfig(perception_latency_s=0.0), config=cfg)
     assert len(r.frames) == pytest.approx(121, abs=1)
     assert all(f["t_arrival"] == f["t"] for f in r.frames)
+
+
+def test_control_and_imu_rates_are_the_stacks_configuration():
+    """One setting per rate: the runner ticks the pipeline's control at control.rate_hz (the NMPC's warm-start
+    shift comes from the same field) and samples the IMU at imu.rate_hz."""
+    calls = {"control": [], "imu": []}
+
+    def counting(config, detector, mono, settings):
+        pl = fake_pipeline(config, detector, mono, settings)
+        control, on_imu = pl.control, pl.on_imu
+        pl.control = lambda t: calls["control"].append(t) or control(t)
+        pl.on_imu = lambda s: calls["imu"].append(s.t) or on_imu(s)
+        return pl
+
+    cfg = NovaConfig.from_dict({"control": {"rate_hz": 100.0}, "imu": {"rate_hz": 250.0}})
+    run_mission(FakeWorld(speed=3.0), duration_s=1.0, config=cfg, pipeline_factory=counting,
+                detector=FakeDetector(), relative_disparity=FakeMono())
+    assert np.allclose(np.diff(calls["control"]), 0.01) and len(calls["control"]) == 101
+    assert np.allclose(np.diff(calls["imu"]), 0.004) and len(calls["imu"]) == 251
+
+
+def test_cli_rates_set_the_stacks_configuration():
+    from nova.control import nmpc_settings_from_config
+    from nova.sim.cli import _with_rates
+
+    cfg = _with_rates(NovaConfig(), 60.0, 100.0)
+    assert cfg.camera.rate_hz == 60.0 and cfg.control.rate_hz == 100.0
+    assert nmpc_settings_from_config(cfg).shift_s == pytest.approx(0.01)
+    assert _with_rates(NovaConfig(), None, None) == NovaConfig()
 
 
 def test_deterministic_for_a_seed(run8):

@@ -69,9 +69,24 @@ class NovaConfig(Section):
             raise ConfigError(f"{path} is not valid YAML: {exc}") from None
         return cls.from_dict(data)
 
+    def updated(self, changes: Mapping[str, Any]) -> "NovaConfig":
+        """This configuration with the (partial, nested) `changes` applied, validated again, e.g.
+        ``cfg.updated({"control": {"rate_hz": 100.0}})``."""
+        return NovaConfig.from_dict(_merged(self.model_dump(mode="json"), changes))
+
     def to_yaml(self) -> str:
         """The configuration as YAML (every value, defaults included)."""
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+def _merged(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict:
+    out = dict(base)
+    for key, value in changes.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def load_config(path: Union[str, Path, None] = None) -> NovaConfig:

@@ -19,7 +19,7 @@ class CameraConfig(Section):
     cy: float = Field(246.9, ge=0, le=1e5, description="principal point y (px)")
     width: int = Field(640, ge=16, le=8192, description="image width (px)")
     height: int = Field(480, ge=16, le=8192, description="image height (px)")
-    rate_hz: float = Field(60.0, gt=0, le=1000, description="frame rate (Hz)")
+    rate_hz: float = Field(30.0, gt=0, le=1000, description="frame rate (Hz; the D455 streams depth at 30 or 60 Hz)")
     baseline_m: float = Field(0.095, gt=0, le=2.0, description="stereo baseline (m); D455: 95 mm")
     depth_min_m: float = Field(0.3, ge=0, le=100, description="closest valid stereo depth (m)")
     depth_max_m: float = Field(20.0, gt=0, le=200, description="farthest valid stereo depth (m)")

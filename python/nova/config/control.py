@@ -154,7 +154,8 @@ class ControlConfig(Section):
     vehicle: VehicleConfig = VehicleConfig()
     nmpc: NmpcConfig = NmpcConfig()
     reference: ReferenceConfig = ReferenceConfig()
-    rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz)")
+    rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz): the tick of the onboard loop "
+                           "and the NMPC's warm-start shift 1/rate_hz")
     rate_command_lead_s: float = Field(
         0.3, ge=0, le=2, description="the body-rate command is the NMPC plan's ω this far ahead (s), linearly "
                                      "interpolated between nodes (the NMPC's own command is node 1, dt ahead); the "

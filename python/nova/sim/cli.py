@@ -33,8 +33,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--render-scale", type=float, choices=(1.0, 0.5, 0.25), default=1.0,
                    help="rendered mode: MuJoCo draws at this fraction of 640×480 and the images are upsampled by "
                         "repetition (default 1: full resolution; 0.5 is ~4× less fill cost but blockier depth)")
-    p.add_argument("--camera-hz", type=float, choices=(30.0, 60.0), default=30.0, help="camera rate (Hz)")
-    p.add_argument("--control-hz", type=float, default=50.0, help="control rate (Hz)")
+    p.add_argument("--camera-hz", type=float, choices=(30.0, 60.0), default=None,
+                   help="camera rate (Hz): sets camera.rate_hz (default: the configuration's, 30)")
+    p.add_argument("--control-hz", type=float, default=None,
+                   help="control rate (Hz): sets control.rate_hz, the tick and the NMPC's warm-start shift (default: "
+                        "the configuration's, 50)")
     p.add_argument("--latency", type=float, default=0.04, metavar="SECONDS", help="perception latency (s)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
     p.add_argument("--seed-ukf-noise", action="store_true",
@@ -50,18 +53,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from nova.config import load_config
-    from nova.sim.config import RatesConfig, SimConfig
+    from nova.sim.config import SimConfig
     from nova.sim.metrics import markdown_table
     from nova.sim.runner import make_mission_world, run_mission
     from nova.sim.world import SCENARIOS
 
-    config = load_config(args.config)
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-    if not args.control_hz > 0 or args.latency < 0:
+    if (args.control_hz is not None and not args.control_hz > 0) or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
-    sim = SimConfig(rates=RatesConfig(camera_hz=float(args.camera_hz), control_hz=float(args.control_hz)),
-                    perception_latency_s=float(args.latency), render=not args.fast,
+    config = _with_rates(load_config(args.config), args.camera_hz, args.control_hz)
+    sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
                     tuned_ukf_noise=not args.seed_ukf_noise)
     for module in ("nova.perception", "nova.estimation", "nova.control", "nova.detection", "nova.depth"):
         try:
@@ -95,3 +97,13 @@ def run(args: argparse.Namespace) -> int:
         (out / "table.md").write_text(table)
     print(table, end="")
     return 0
+
+
+def _with_rates(config, camera_hz, control_hz):
+    """The stack's configuration with the camera and control rates of the command line (None: keep)."""
+    changes = {}
+    if camera_hz is not None:
+        changes["camera"] = {"rate_hz": float(camera_hz)}
+    if control_hz is not None:
+        changes["control"] = {"rate_hz": float(control_hz)}
+    return config.updated(changes) if changes else config

@@ -1,7 +1,7 @@
 """Settings of the closed-loop simulator: loop rates, latency, the plant's extras and the IMU noise.
 
-The stack's own settings (camera, NMPC, UKF, …) stay in :class:`nova.config.NovaConfig`; these are only what the
-simulator adds around it. Values are documented in docs/simulation.md.
+The stack's own settings (camera, IMU and control rates, NMPC, UKF, …) stay in :class:`nova.config.NovaConfig`;
+these are only what the simulator adds around it. Values are documented in docs/simulation.md.
 """
 
 from __future__ import annotations
@@ -14,12 +14,11 @@ from nova.config.base import Section, vector
 
 
 class RatesConfig(Section):
-    """Loop rates (Hz). The plant and the PX4-like inner loop run at `plant_hz`; the others are sampled on it."""
+    """The simulator's own loop rates (Hz). The plant and the PX4-like inner loop run at `plant_hz`; the others are
+    sampled on it. The stack's rates are the stack's configuration: the camera's `camera.rate_hz`, the IMU's
+    `imu.rate_hz` and the control loop's `control.rate_hz` (:class:`nova.config.NovaConfig`)."""
 
     plant_hz: float = Field(1000.0, ge=100, le=10000, description="plant integration + inner rate loop (Hz)")
-    imu_hz: float = Field(200.0, gt=0, le=2000, description="IMU samples to the UKF (Hz)")
-    camera_hz: float = Field(30.0, gt=0, le=240, description="camera frames (Hz)")
-    control_hz: float = Field(50.0, gt=0, le=500, description="NMPC control ticks (Hz)")
     attitude_hz: float = Field(50.0, gt=0, le=500, description="flight-controller attitude to the UKF (Hz)")
     record_hz: float = Field(50.0, gt=0, le=1000, description="ground-truth logging for the metrics (Hz)")
 

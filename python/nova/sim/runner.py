@@ -1,6 +1,8 @@
 """The closed-loop mission runner: world + plant + inner loop + IMU around the onboard :class:`nova.pipeline.Pipeline`.
 
-One integer clock at the plant rate (1 kHz) schedules everything, so a run is deterministic for a seed:
+One integer clock at the plant rate (1 kHz, :class:`Clock`) schedules everything, so a run is deterministic for a
+seed; the camera, IMU and control rates are the stack's configuration (``camera.rate_hz``, ``imu.rate_hz``,
+``control.rate_hz``):
 
     every plant tick      inner rate loop → motor commands → plant step
     every IMU tick        IMU sample (true state + noise + bias) → pipeline.on_imu
@@ -21,18 +23,19 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 
 from nova.config import NovaConfig
-from nova.pipeline import Pipeline, PipelineSettings
-from nova.sim.config import SimConfig, with_sim_ukf_noise
+from nova.pipeline import Command, Pipeline, PipelineSettings
+from nova.rotations import quat_mul
+from nova.sim.config import PlantConfig, SimConfig, with_sim_ukf_noise
 from nova.sim.imu import SimulatedImu
 from nova.sim.metrics import compute_metrics, markdown_table
 from nova.sim.vehicle import InnerLoop, Plant
 
-__all__ = ["MissionResult", "frame_identity", "make_mission_world", "run_mission"]
+__all__ = ["Clock", "MissionResult", "frame_identity", "make_mission_world", "run_mission"]
 
 
 @dataclass
@@ -127,11 +130,7 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
         return world, config
     a = math.radians(tilt) / 2
     q_tilt = np.array([math.cos(a), 0.0, math.sin(a), 0.0])  # about body y (FLU): forward axis pitches down
-    q = np.asarray(config.extrinsics.q_BC, dtype=float)
-    w0, x0, y0, z0 = q_tilt
-    w1, x1, y1, z1 = q
-    q_BC = [w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1, w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
-            w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1]
+    q_BC = quat_mul(q_tilt, np.asarray(config.extrinsics.q_BC, dtype=float)).tolist()
     n = math.sqrt(sum(c * c for c in q_BC))
     data = config.model_dump(mode="json")
     data["extrinsics"]["q_BC"] = [c / n for c in q_BC]
@@ -144,25 +143,15 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
     return world, config
 
 
-def _every(rate_hz: float, plant_hz: float) -> int:
-    return max(1, int(round(plant_hz / rate_hz)))
-
-
 def _noisy_attitude(q: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """The flight controller's attitude: the true q_WB turned by a random rotation vector of std sigma (rad)."""
     if sigma <= 0:
         return q.copy()
     r = rng.normal(0.0, sigma, 3)
     a = float(np.linalg.norm(r))
     dq = np.array([1.0, 0.0, 0.0, 0.0]) if a < 1e-12 else np.concatenate([[math.cos(a / 2)],
                                                                           math.sin(a / 2) * r / a])
-    w, x, y, z = q
-    bw, bx, by, bz = dq
-    out = np.array([
-        w * bw - x * bx - y * by - z * bz,
-        w * bx + x * bw + y * bz - z * by,
-        w * by - x * bz + y * bw + z * bx,
-        w * bz + x * by - y * bx + z * bw,
-    ])
+    out = quat_mul(q, dq)
     return out / np.linalg.norm(out)
 
 
@@ -179,6 +168,241 @@ def default_sensors(world: Any, config: NovaConfig, seed: int):
     return detector, mono
 
 
+PipelineFactory = Callable[[NovaConfig, Any, Any, PipelineSettings], Pipeline]
+
+
+def _mission_pipeline(world: Any, config: NovaConfig, seed: int, factory: Optional[PipelineFactory],
+                      detector: Any, relative_disparity: Any) -> Pipeline:
+    """The onboard stack for the mission: d_safe and the vertical offset are the world's; sensors default to the
+    simulated ones."""
+    if detector is None or relative_disparity is None:
+        d, m = default_sensors(world, config, seed)
+        detector = detector or d
+        relative_disparity = relative_disparity or m
+    settings = config.pipeline.model_copy(update={"d_safe_m": float(world.d_safe_m),
+                                                  "vertical_offset_m": float(world.vertical_offset_m)})
+    factory = factory or (lambda c, det, mono, s: Pipeline(c, det, mono, s))
+    return factory(config, detector, relative_disparity, settings)
+
+
+def _every(rate_hz: float, plant_hz: float) -> int:
+    return max(1, int(round(plant_hz / rate_hz)))
+
+
+@dataclass(frozen=True)
+class Clock:
+    """Every loop's period in ticks of the integer plant clock: the stack's rates (camera, IMU, control) are its
+    configuration's, the simulator's own (plant, attitude messages, recording) are :class:`SimConfig`'s."""
+
+    plant_hz: float
+    camera_hz: float
+    imu: int
+    attitude: int
+    control: int
+    clearance: int
+    record: int
+    latency: int
+    """The perception latency (ticks)."""
+
+    @staticmethod
+    def of(config: NovaConfig, sim: SimConfig) -> "Clock":
+        plant_hz = sim.rates.plant_hz
+        imu = _every(config.imu.rate_hz, plant_hz)
+        return Clock(plant_hz=plant_hz, camera_hz=config.camera.rate_hz, imu=imu,
+                     attitude=_every(sim.rates.attitude_hz, plant_hz), control=_every(config.control.rate_hz, plant_hz),
+                     clearance=imu, record=_every(sim.rates.record_hz, plant_hz),
+                     latency=int(round(sim.perception_latency_s * plant_hz)))
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.plant_hz
+
+    def camera_tick(self, k: int) -> int:
+        """The tick of the k-th camera frame."""
+        return int(round(k * self.plant_hz / self.camera_hz))
+
+    def next_periodic(self, i: int) -> int:
+        """The first tick after i on which a periodic loop runs."""
+        return min((i // e + 1) * e for e in (self.imu, self.attitude, self.control, self.clearance, self.record))
+
+
+class _Camera:
+    """Frames captured at the camera rate, delivered to the pipeline after the perception latency."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.k = 0
+        self.next_tick = 0
+        self.pending: deque = deque()
+
+    def capture(self, i: int, frame: Any, truth_p_T: np.ndarray) -> None:
+        self.pending.append((i + self.clock.latency, frame, truth_p_T))
+        self.k += 1
+        self.next_tick = self.clock.camera_tick(self.k)
+
+    def arrivals(self, i: int):
+        """(frame, true p_T at its capture) of the frames that have arrived by tick i."""
+        while self.pending and self.pending[0][0] <= i:
+            _, frame, truth_p_T = self.pending.popleft()
+            yield frame, truth_p_T
+
+    def next_event(self, i: int) -> Optional[int]:
+        """The next tick after i with a capture or an arrival (None: none scheduled)."""
+        nxt = [self.next_tick] if self.next_tick > i else []
+        if self.pending:
+            nxt.append(max(self.pending[0][0], i + 1))
+        return min(nxt) if nxt else None
+
+
+class _Contacts:
+    """Clearance, collisions and ground strikes (ground truth, metrics only)."""
+
+    def __init__(self, plant: PlantConfig) -> None:
+        self.radius_m = plant.drone_radius_m
+        self.strike_mps = plant.ground_strike_mps
+        self.collisions = 0
+        self.ground_strikes = 0
+        self.min_clearance_m = math.inf
+        self.last_clearance_m = math.inf
+        self._in_contact = False
+        self._on_ground = True
+        self._last_vz = 0.0
+
+    def check(self, clearance_m: float, st: Any) -> None:
+        """The drone's centre is clearance_m from the nearest obstacle surface."""
+        clear = clearance_m - self.radius_m
+        self.last_clearance_m = clear
+        self.min_clearance_m = min(self.min_clearance_m, clear)
+        if clear < 0 and not self._in_contact:
+            self.collisions += 1
+        self._in_contact = clear < 0
+        # The plant stops on the ground at any speed; a touch-down faster than ground_strike_mps (the descent
+        # speed one check, 5 ms, before the contact) is a crash, not a landing.
+        if st.on_ground and not self._on_ground and self._last_vz < -self.strike_mps:
+            self.ground_strikes += 1
+            self.collisions += 1
+        self._on_ground = st.on_ground
+        self._last_vz = float(st.v_W[2])
+
+
+_LOG_FIELDS = ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W", "mode", "stale", "locked", "p_T_est",
+               "thrust_N", "clearance", "nmpc_status", "rates_cmd", "v_W_est")
+
+
+def _record(log: Dict[str, list], t: float, st: Any, target: Any, cmd: Command, pipeline: Pipeline,
+            clearance_m: float) -> None:
+    """One ground-truth log row (metrics, plots)."""
+    row = {"t": t, "p_W": st.p_W, "v_W": st.v_W, "a_W": st.a_W, "q_WB": st.q_WB,
+           "target_p_W": np.asarray(target.p_W, dtype=float), "target_v_W": np.asarray(target.v_W, dtype=float),
+           "mode": cmd.mode, "stale": pipeline.acquired and pipeline.is_stale(t), "locked": pipeline.locked(t),
+           "p_T_est": pipeline.estimator.state()[0] if pipeline.acquired else np.full(3, np.nan),
+           "thrust_N": cmd.thrust_N, "nmpc_status": cmd.nmpc_status,
+           "rates_cmd": np.asarray(cmd.body_rates, dtype=float), "clearance": clearance_m,
+           "v_W_est": np.asarray(pipeline.v_W_est, dtype=float)}
+    for k in _LOG_FIELDS:
+        log[k].append(row[k])
+
+
+def _frame_record(frame: Any, rep: Any, t_arrival: float, truth_p_T: np.ndarray) -> dict:
+    """One processed frame for the metrics (detection rate, identity switches) and the plots."""
+    chosen = rep.chosen
+    return {"t": frame.t, "t_arrival": t_arrival, "accepted": bool(rep.accepted),
+            "identity": frame_identity(frame, chosen.box) if chosen is not None else None,
+            "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
+            "box": tuple(float(c) for c in chosen.box) if chosen is not None else None,
+            "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T)), "depth_m": rep.depth_m,
+            "p_T_measured": rep.p_T_measured, "p_T_true": truth_p_T, "odometry": rep.odometry}
+
+
+class _Flight:
+    """The closed loop of one mission on the integer clock (module docstring): sensors → pipeline → command →
+    inner loop → plant, with the ground-truth log."""
+
+    def __init__(self, world: Any, pipeline: Pipeline, plant: Plant, inner: InnerLoop, imu: SimulatedImu,
+                 clock: Clock, sim: SimConfig, rng_attitude: np.random.Generator,
+                 frame_callback: Optional[Callable[[Any, Any], None]]) -> None:
+        self.world, self.pipeline, self.plant, self.inner, self.imu = world, pipeline, plant, inner, imu
+        self.clock, self.sim, self.rng_attitude = clock, sim, rng_attitude
+        self.frame_callback = frame_callback
+        self.camera = _Camera(clock)
+        self.contacts = _Contacts(sim.plant)
+        self.cmd = Command.idle(0.0)
+        self.log: Dict[str, list] = {k: [] for k in _LOG_FIELDS}
+        self.frames: List[dict] = []
+        self.prof = {"world_observe": 0.0, "pipeline_frame": 0.0, "pipeline_control": 0.0, "pipeline_imu": 0.0,
+                     "plant": 0.0, "clearance": 0.0}
+
+    def fly(self, n_steps: int, stop: Optional[Callable[[float, Plant], bool]], bar: Any) -> int:
+        """Ticks 0 … n_steps (or until ``stop(t, plant)`` on a record tick); returns the last tick."""
+        clock, pc = self.clock, time.perf_counter
+        i = 0
+        while True:
+            t = i * clock.dt
+            st = self.plant.state
+            self._sense(i, t, st)
+            if i % clock.control == 0:
+                t0 = pc()
+                self.cmd = self.pipeline.control(t)
+                self.prof["pipeline_control"] += pc() - t0
+            if i % clock.clearance == 0:
+                t0 = pc()
+                clearance = float(self.world.clearance(st.p_W))
+                self.prof["clearance"] += pc() - t0
+                self.contacts.check(clearance, st)
+            if i % clock.record == 0:
+                _record(self.log, t, st, self.world.target_state(t), self.cmd, self.pipeline,
+                        self.contacts.last_clearance_m)
+                if bar is not None and len(self.log["t"]) % 25 == 0:
+                    bar.update(round(t - bar.n, 2))
+                if stop is not None and stop(t, self.plant):
+                    return i
+            if i == n_steps:
+                return i
+            i = self._advance(i, n_steps)
+
+    def _sense(self, i: int, t: float, st: Any) -> None:
+        """The IMU, attitude and camera ticks at i; the frames that arrive at i go through the pipeline."""
+        clock, pc, pipeline = self.clock, time.perf_counter, self.pipeline
+        if i % clock.imu == 0:
+            t0 = pc()
+            pipeline.on_imu(self.imu.sample(t, st))
+            self.prof["pipeline_imu"] += pc() - t0
+        if i % clock.attitude == 0:
+            pipeline.on_attitude(t, _noisy_attitude(st.q_WB, self.sim.imu.attitude_noise_rad, self.rng_attitude))
+        if i == self.camera.next_tick:
+            t0 = pc()
+            frame = self.world.observe(t, st.p_W, st.q_WB)
+            self.prof["world_observe"] += pc() - t0
+            truth_p_T = st.p_W - np.asarray(self.world.target_state(t).p_W, dtype=float)  # metrics only
+            self.camera.capture(i, frame, truth_p_T)
+        for frame, truth_p_T in self.camera.arrivals(i):
+            t0 = pc()
+            rep = pipeline.on_frame(frame)
+            self.prof["pipeline_frame"] += pc() - t0
+            if self.frame_callback is not None:
+                self.frame_callback(frame, rep)
+            self.frames.append(_frame_record(frame, rep, t, truth_p_T))
+
+    def _advance(self, i: int, n_steps: int) -> int:
+        """Nothing happens before the next scheduled tick: advance the plant (and its inner loop) to it."""
+        nxt = min(self.clock.next_periodic(i), n_steps)
+        camera = self.camera.next_event(i)
+        if camera is not None:
+            nxt = min(nxt, camera)
+        t0 = time.perf_counter()
+        cmd = self.cmd
+        self.plant.advance(nxt - i, self.clock.dt, self.inner, cmd.thrust_N, cmd.body_rates, armed=cmd.armed)
+        self.prof["plant"] += time.perf_counter() - t0
+        return nxt
+
+
+def _progress_bar(world: Any, duration_s: float):
+    from tqdm import tqdm
+
+    return tqdm(total=round(duration_s, 2), unit="sim s", desc=getattr(world, "name", "mission"),
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+
+
 def run_mission(
     world: Any,
     seed: int = 0,
@@ -186,7 +410,7 @@ def run_mission(
     config: Optional[NovaConfig] = None,
     sim: SimConfig = SimConfig(),
     *,
-    pipeline_factory: Optional[Callable[[NovaConfig, Any, Any, PipelineSettings], Pipeline]] = None,
+    pipeline_factory: Optional[PipelineFactory] = None,
     detector: Any = None,
     relative_disparity: Any = None,
     progress: bool = False,
@@ -195,7 +419,8 @@ def run_mission(
 ) -> MissionResult:
     """Fly one mission in ``world`` (a :class:`nova.sim.world.World` or anything with its interface).
 
-    ``config``: the onboard stack's configuration (d_safe and the vertical offset are taken from the world).
+    ``config``: the onboard stack's configuration (d_safe and the vertical offset are taken from the world; the
+    camera, IMU and control rates are its ``camera.rate_hz``, ``imu.rate_hz`` and ``control.rate_hz``).
     ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
     ``frame_callback(frame, report)`` sees every processed camera frame (e.g. :class:`nova.sim.video.OnboardVideo`).
     """
@@ -205,168 +430,43 @@ def run_mission(
     duration_s = float(world.default_duration_s if duration_s is None else duration_s)
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
-    ss = np.random.SeedSequence(seed)
-    rng_plant, rng_imu, rng_att = (np.random.default_rng(s) for s in ss.spawn(3))
-    if detector is None or relative_disparity is None:
-        d, m = default_sensors(world, config, seed)
-        detector = detector or d
-        relative_disparity = relative_disparity or m
-    settings = config.pipeline.model_copy(update={"d_safe_m": float(world.d_safe_m),
-                                                  "vertical_offset_m": float(world.vertical_offset_m)})
-    factory = pipeline_factory or (lambda c, det, mono, s: Pipeline(c, det, mono, s))
-    pipeline = factory(config, detector, relative_disparity, settings)
-
-    rates = sim.rates
-    plant_hz = rates.plant_hz
-    dt = 1.0 / plant_hz
+    rng_plant, rng_imu, rng_att = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
+    pipeline = _mission_pipeline(world, config, seed, pipeline_factory, detector, relative_disparity)
+    clock = Clock.of(config, sim)
     p0, yaw0 = world.drone_start()
     plant = Plant(config.control.vehicle, sim.plant, p0, yaw0, rng_plant)
-    inner = InnerLoop(config.control.vehicle, sim.inner_loop)
-    imu = SimulatedImu(sim.imu, rates.imu_hz, rng_imu)
-    n_steps = int(round(duration_s * plant_hz))
-    imu_every = _every(rates.imu_hz, plant_hz)
-    ctl_every = _every(rates.control_hz, plant_hz)
-    att_every = _every(rates.attitude_hz, plant_hz)
-    rec_every = _every(rates.record_hz, plant_hz)
-    clr_every = imu_every
-    latency_ticks = int(round(sim.perception_latency_s * plant_hz))
-    cam_k = 0
-    next_cam = 0
-    pending: deque = deque()
-
-    from nova.pipeline import Command
-
-    cmd = Command(0.0, 0.0, 0.0, np.zeros(3), armed=False, mode="idle")
-    radius = sim.plant.drone_radius_m
-    log: Dict[str, list] = {k: [] for k in ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W",
-                                             "mode", "stale", "locked", "p_T_est", "thrust_N", "clearance",
-                                             "nmpc_status", "rates_cmd", "v_W_est")}
-    frames: List[dict] = []
-    prof = {"world_observe": 0.0, "pipeline_frame": 0.0, "pipeline_control": 0.0, "pipeline_imu": 0.0,
-            "plant": 0.0, "clearance": 0.0}
-    collisions = 0
-    ground_strikes = 0
-    on_ground = True
-    last_vz = 0.0
-    strike_mps = sim.plant.ground_strike_mps
-    in_contact = False
-    min_clear = math.inf
-    last_clear = math.inf
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=round(duration_s, 2), unit="sim s", desc=getattr(world, "name", "mission"),
-                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
-    pc = time.perf_counter
-    wall0 = pc()
-    every = (imu_every, att_every, ctl_every, clr_every, rec_every)
-    i = 0
-    while True:
-        t = i * dt
-        st = plant.state
-        if i % imu_every == 0:
-            t0 = pc()
-            pipeline.on_imu(imu.sample(t, st))
-            prof["pipeline_imu"] += pc() - t0
-        if i % att_every == 0:
-            pipeline.on_attitude(t, _noisy_attitude(st.q_WB, sim.imu.attitude_noise_rad, rng_att))
-        if i == next_cam:
-            t0 = pc()
-            frame = world.observe(t, st.p_W, st.q_WB)
-            prof["world_observe"] += pc() - t0
-            truth_p_T = st.p_W - np.asarray(world.target_state(t).p_W, dtype=float)  # metrics only
-            pending.append((i + latency_ticks, frame, truth_p_T))
-            cam_k += 1
-            next_cam = int(round(cam_k * plant_hz / rates.camera_hz))
-        while pending and pending[0][0] <= i:
-            _, frame, truth_p_T = pending.popleft()
-            t0 = pc()
-            rep = pipeline.on_frame(frame)
-            prof["pipeline_frame"] += pc() - t0
-            if frame_callback is not None:
-                frame_callback(frame, rep)
-            ident = frame_identity(frame, rep.chosen.box) if rep.chosen is not None else None
-            frames.append({"t": frame.t, "t_arrival": t, "accepted": bool(rep.accepted), "identity": ident,
-                           "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
-                           "box": tuple(float(c) for c in rep.chosen.box) if rep.chosen is not None else None,
-                           "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T)),
-                           "depth_m": rep.depth_m, "p_T_measured": rep.p_T_measured, "p_T_true": truth_p_T,
-                           "odometry": getattr(rep, "odometry", "")})
-        if i % ctl_every == 0:
-            t0 = pc()
-            cmd = pipeline.control(t)
-            prof["pipeline_control"] += pc() - t0
-        if i % clr_every == 0:
-            t0 = pc()
-            last_clear = float(world.clearance(st.p_W)) - radius
-            prof["clearance"] += pc() - t0
-            min_clear = min(min_clear, last_clear)
-            if last_clear < 0 and not in_contact:
-                collisions += 1
-            in_contact = last_clear < 0
-            # The plant stops on the ground at any speed; a touch-down faster than ground_strike_mps (the descent
-            # speed one check, 5 ms, before the contact) is a crash, not a landing.
-            if st.on_ground and not on_ground and last_vz < -strike_mps:
-                ground_strikes += 1
-                collisions += 1
-            on_ground = st.on_ground
-            last_vz = float(st.v_W[2])
-        if i % rec_every == 0:
-            ts = world.target_state(t)
-            log["t"].append(t)
-            log["p_W"].append(st.p_W)
-            log["v_W"].append(st.v_W)
-            log["a_W"].append(st.a_W)
-            log["q_WB"].append(st.q_WB)
-            log["target_p_W"].append(np.asarray(ts.p_W, dtype=float))
-            log["target_v_W"].append(np.asarray(ts.v_W, dtype=float))
-            log["mode"].append(cmd.mode)
-            log["stale"].append(pipeline.acquired and pipeline.is_stale(t))
-            log["locked"].append(pipeline.locked(t))
-            log["p_T_est"].append(pipeline.estimator.state()[0] if pipeline.acquired else np.full(3, np.nan))
-            log["thrust_N"].append(cmd.thrust_N)
-            log["nmpc_status"].append(cmd.nmpc_status)
-            log["rates_cmd"].append(np.asarray(cmd.body_rates, dtype=float))
-            log["clearance"].append(last_clear)
-            log["v_W_est"].append(np.asarray(getattr(pipeline, "v_W_est", np.full(3, np.nan)), dtype=float))
-            if bar is not None and len(log["t"]) % 25 == 0:
-                bar.update(round(t - bar.n, 2))
-            if stop is not None and stop(t, plant):
-                n_steps = i
-                break
-        if i == n_steps:
-            break
-        # Nothing above happens before the next scheduled tick: advance the plant (and its inner loop) to it.
-        nxt = min(min((i // e + 1) * e for e in every), n_steps)
-        if next_cam > i:
-            nxt = min(nxt, next_cam)
-        if pending:
-            nxt = min(nxt, max(pending[0][0], i + 1))
-        t0 = pc()
-        plant.advance(nxt - i, dt, inner, cmd.thrust_N, cmd.body_rates, armed=cmd.armed)
-        prof["plant"] += pc() - t0
-        i = nxt
-    wall = pc() - wall0
+    flight = _Flight(world, pipeline, plant, InnerLoop(config.control.vehicle, sim.inner_loop),
+                     SimulatedImu(sim.imu, config.imu.rate_hz, rng_imu), clock, sim, rng_att, frame_callback)
+    bar = _progress_bar(world, duration_s) if progress else None
+    wall0 = time.perf_counter()
+    n_steps = flight.fly(int(round(duration_s * clock.plant_hz)), stop, bar)
+    wall = time.perf_counter() - wall0
     if bar is not None:
-        bar.update(round(n_steps * dt - bar.n, 2))
+        bar.update(round(n_steps * clock.dt - bar.n, 2))
         bar.close()
-    arr = {k: np.asarray(v) for k, v in log.items()}
+    return _result(world, seed, sim, flight, n_steps, wall)
+
+
+def _result(world: Any, seed: int, sim: SimConfig, flight: _Flight, n_steps: int, wall: float) -> MissionResult:
+    """Metrics, profile and diagnostics of a flown mission."""
+    arr = {k: np.asarray(v) for k, v in flight.log.items()}
+    pipeline, clock, contacts = flight.pipeline, flight.clock, flight.contacts
     t_start = 0.0
     if sim.metrics_start == "acquisition":
         t_start = (pipeline.t_acquired if pipeline.t_acquired is not None else math.inf) + sim.settle_s
-    sim_s = n_steps * dt
-    metrics = compute_metrics(arr, frames, world.d_safe_m, sim_s, wall, rec_every * dt, collisions,
-                              min_clear if math.isfinite(min_clear) else float("nan"), t_start,
-                              ground_strikes=ground_strikes)
+    min_clear = contacts.min_clearance_m
+    metrics = compute_metrics(arr, flight.frames, world.d_safe_m, n_steps * clock.dt, wall, clock.record * clock.dt,
+                              contacts.collisions, min_clear if math.isfinite(min_clear) else float("nan"), t_start,
+                              ground_strikes=contacts.ground_strikes)
+    prof = dict(flight.prof)
     prof["total"] = wall
     prof["other"] = wall - sum(v for k, v in prof.items() if k != "total")
     if hasattr(world, "render_stats"):
         prof.update({f"render_{k}": float(v) for k, v in dict(world.render_stats).items()
                      if isinstance(v, (int, float))})
-    return MissionResult(name=getattr(world, "name", "mission"), seed=seed, metrics=metrics, log=arr, frames=frames,
-                         profile=prof, d_safe_m=world.d_safe_m, world=world, counters=dict(pipeline.counters),
-                         diagnostics=_diagnostics(arr, t_start))
+    return MissionResult(name=getattr(world, "name", "mission"), seed=seed, metrics=metrics, log=arr,
+                         frames=flight.frames, profile=prof, d_safe_m=world.d_safe_m, world=world,
+                         counters=dict(pipeline.counters), diagnostics=_diagnostics(arr, t_start))
 
 
 def _diagnostics(log: Dict[str, np.ndarray], t_start: float) -> Dict[str, Any]:
