@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Tuple
 
 import numpy as np
 
@@ -87,6 +87,52 @@ def _geom_xml(kind: int, centre, half, yaw: float, rgba, name: str) -> str:
             'conaffinity="0"/>')
 
 
+def _scene_xml(world: "World", n_cyl: int, n_box: int, size: Tuple[int, int],
+               intrinsics: Tuple[float, float, float, float]) -> str:
+    """The MJCF of the world's fixed scene: ground, lights, the camera with the (reduced) image's intrinsics, the
+    target's and the decoys' geoms, and the pool of n_cyl cylinder and n_box box slots (parked)."""
+    W, H = size
+    fx, fy, cx, cy = intrinsics
+    parts = [
+        '<mujoco model="nova-world"><compiler angle="radian"/><statistic extent="1" center="0 0 0"/>',
+        f'<visual><global offwidth="{W}" offheight="{H}"/><map znear="{Z_NEAR}" zfar="{Z_FAR}"/>',
+        '<quality shadowsize="0" offsamples="0" numslices="16"/>',
+        '<headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
+        '</visual><asset>',
+        '<texture name="grid" type="2d" builtin="checker" rgb1="{0} {1} {2}" rgb2="{3} {4} {5}" width="256" '
+        'height="256" mark="random" random="0.3" markrgb="0.2 0.2 0.2"/>'.format(
+            *world.mission.ground_rgba[:3], *[0.8 * c for c in world.mission.ground_rgba[:3]]),
+        '<material name="ground" texture="grid" texrepeat="400 400" reflectance="0"/></asset><worldbody>',
+        '<light name="sun" directional="true" pos="0 0 100" dir="-0.3 -0.2 -1" diffuse="0.7 0.7 0.7" '
+        'ambient="0.25 0.25 0.25" specular="0 0 0" castshadow="false"/>',
+        '<geom name="ground" type="plane" size="0 0 1" material="ground" contype="0" conaffinity="0"/>',
+        # MuJoCo's principal point offset is measured from the image centre, with both signs flipped w.r.t.
+        # (cx − W/2, cy − H/2) (checked by the test of the target's projected box).
+        f'<body name="camera" mocap="true"><camera name="cam" focalpixel="{fx} {fy}" '
+        f'principalpixel="{W / 2 - cx} {H / 2 - cy}" resolution="{W} {H}" '
+        f'sensorsize="{W * 1e-5} {H * 1e-5}"/></body>',
+        '<body name="target" mocap="true">',
+    ]
+    tgt = world._target_local
+    for i in range(len(tgt)):
+        parts.append(_geom_xml(tgt.kind[i], tgt.centre[i], tgt.half[i], tgt.yaw[i], tgt.rgba[i], f"target{i}"))
+    parts.append("</body>")
+    for k, dec in enumerate(world._decoys):
+        parts.append(f'<body name="decoy{k}">')
+        for i in range(len(dec)):
+            parts.append(_geom_xml(dec.kind[i], dec.centre[i], dec.half[i], dec.yaw[i], dec.rgba[i],
+                                   f"decoy{k}_{i}"))
+        parts.append("</body>")
+    for i in range(n_cyl):
+        parts.append(f'<body name="pc{i}" mocap="true" pos="0 0 {PARK_Z}"><geom name="pc{i}" type="cylinder" '
+                     'size="0.1 0.1" contype="0" conaffinity="0"/></body>')
+    for i in range(n_box):
+        parts.append(f'<body name="pb{i}" mocap="true" pos="0 0 {PARK_Z}"><geom name="pb{i}" type="box" '
+                     'size="0.1 0.1 0.1" contype="0" conaffinity="0"/></body>')
+    parts.append("</worldbody></mujoco>")
+    return "".join(parts)
+
+
 class PoolRenderer:
     def __init__(self, world: "World", n_cyl: int, n_box: int, scale: float = 1.0, rgb: bool = True) -> None:
         mujoco = _import_mujoco()
@@ -100,44 +146,8 @@ class PoolRenderer:
         # Intrinsics of the reduced image: pixel centres map as u_r = (u + 0.5)/f − 0.5.
         fx, fy = cam.fx / self.factor, cam.fy / self.factor
         cx, cy = (cam.cx + 0.5) / self.factor - 0.5, (cam.cy + 0.5) / self.factor - 0.5
-        parts = [
-            '<mujoco model="nova-world"><compiler angle="radian"/><statistic extent="1" center="0 0 0"/>',
-            f'<visual><global offwidth="{W}" offheight="{H}"/><map znear="{Z_NEAR}" zfar="{Z_FAR}"/>',
-            '<quality shadowsize="0" offsamples="0" numslices="16"/>',
-            '<headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
-            '</visual><asset>',
-            '<texture name="grid" type="2d" builtin="checker" rgb1="{0} {1} {2}" rgb2="{3} {4} {5}" width="256" '
-            'height="256" mark="random" random="0.3" markrgb="0.2 0.2 0.2"/>'.format(
-                *world.mission.ground_rgba[:3], *[0.8 * c for c in world.mission.ground_rgba[:3]]),
-            '<material name="ground" texture="grid" texrepeat="400 400" reflectance="0"/></asset><worldbody>',
-            '<light name="sun" directional="true" pos="0 0 100" dir="-0.3 -0.2 -1" diffuse="0.7 0.7 0.7" '
-            'ambient="0.25 0.25 0.25" specular="0 0 0" castshadow="false"/>',
-            '<geom name="ground" type="plane" size="0 0 1" material="ground" contype="0" conaffinity="0"/>',
-            # MuJoCo's principal point offset is measured from the image centre, with both signs flipped w.r.t.
-            # (cx − W/2, cy − H/2) (checked by the test of the target's projected box).
-            f'<body name="camera" mocap="true"><camera name="cam" focalpixel="{fx} {fy}" '
-            f'principalpixel="{W / 2 - cx} {H / 2 - cy}" resolution="{W} {H}" '
-            f'sensorsize="{W * 1e-5} {H * 1e-5}"/></body>',
-            '<body name="target" mocap="true">',
-        ]
         tgt = world._target_local
-        for i in range(len(tgt)):
-            parts.append(_geom_xml(tgt.kind[i], tgt.centre[i], tgt.half[i], tgt.yaw[i], tgt.rgba[i], f"target{i}"))
-        parts.append("</body>")
-        for k, dec in enumerate(world._decoys):
-            parts.append(f'<body name="decoy{k}">')
-            for i in range(len(dec)):
-                parts.append(_geom_xml(dec.kind[i], dec.centre[i], dec.half[i], dec.yaw[i], dec.rgba[i],
-                                       f"decoy{k}_{i}"))
-            parts.append("</body>")
-        for i in range(n_cyl):
-            parts.append(f'<body name="pc{i}" mocap="true" pos="0 0 {PARK_Z}"><geom name="pc{i}" type="cylinder" '
-                         'size="0.1 0.1" contype="0" conaffinity="0"/></body>')
-        for i in range(n_box):
-            parts.append(f'<body name="pb{i}" mocap="true" pos="0 0 {PARK_Z}"><geom name="pb{i}" type="box" '
-                         'size="0.1 0.1 0.1" contype="0" conaffinity="0"/></body>')
-        parts.append("</worldbody></mujoco>")
-        self.model = mujoco.MjModel.from_xml_string("".join(parts))
+        self.model = mujoco.MjModel.from_xml_string(_scene_xml(world, n_cyl, n_box, (W, H), (fx, fy, cx, cy)))
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.n_slots = n_cyl + n_box

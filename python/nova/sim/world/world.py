@@ -34,6 +34,16 @@ def _vec(name: str, v, n: int) -> np.ndarray:
     return a
 
 
+def _decoy_primitives(decoys_xy) -> List[Primitives]:
+    """Decoys: static mannequins at (x, y), labels 2, 3, …"""
+    decoys = []
+    for k, (x, y) in enumerate(decoys_xy):
+        b = PrimitiveBuilder()
+        mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
+        decoys.append(b.build())
+    return decoys
+
+
 class World:
     """One mission. Use :func:`nova.sim.world.make_world`.
 
@@ -74,23 +84,8 @@ class World:
         self._obs_xy = self.obstacles.centre[:, :2]
         self._obs_rxy = self.obstacles.radius_xy
         self._target_local = target_primitives()
-        # Decoys: static mannequins, labels 2, 3, …
-        decoys = []
-        for k, (x, y) in enumerate(mission.decoys_xy):
-            b = PrimitiveBuilder()
-            mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
-            decoys.append(b.build())
-        self._decoys = decoys
-        # Agents (target + decoys) as one table sorted by kind; per frame only the target's rows move.
-        parts = [self._target_local] + decoys
-        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
-        allp = Primitives.concat(parts)
-        order = np.argsort(allp.kind, kind="stable")
-        self._agent_table = allp.subset(order)
-        self._agent_labels = labels[order]
-        self._agent_label_of_hit = np.concatenate([[0], self._agent_labels]).astype(np.int32)  # index hit + 1
-        self._agent_groups = [np.nonzero(self._agent_labels == k + 1)[0] for k in range(len(parts))]
-        self._agent_tgt = self._agent_groups[0]
+        self._decoys = decoys = _decoy_primitives(mission.decoys_xy)
+        self._index_agents([self._target_local] + decoys)
         # Surface attributes by obstacle hit index + 1 (0: ground or nothing).
         self._lt_of_hit = np.concatenate([[False], self.obstacles.low_texture]).astype(bool)
         self._thin_of_hit = np.concatenate([[0.0], self.obstacles.thin_m]).astype(np.float32)
@@ -124,6 +119,18 @@ class World:
             if render_scale not in (1.0, 0.5, 0.25):
                 raise ValueError(f"render_scale must be 1, 0.5 or 0.25, got {render_scale!r}")
             self._renderer = PoolRenderer(self, pool_cylinders, pool_boxes, float(render_scale), bool(render_rgb))
+
+    def _index_agents(self, parts: List[Primitives]) -> None:
+        """Agents (target + decoys, labels 1, 2, …) as one table sorted by kind; per frame only the target's rows
+        move."""
+        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
+        allp = Primitives.concat(parts)
+        order = np.argsort(allp.kind, kind="stable")
+        self._agent_table = allp.subset(order)
+        self._agent_labels = labels[order]
+        self._agent_label_of_hit = np.concatenate([[0], self._agent_labels]).astype(np.int32)  # index hit + 1
+        self._agent_groups = [np.nonzero(self._agent_labels == k + 1)[0] for k in range(len(parts))]
+        self._agent_tgt = self._agent_groups[0]
 
     # ------------------------------------------------------------------ target and start
     def target_state(self, t: float) -> TargetState:
