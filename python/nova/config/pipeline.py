@@ -160,7 +160,7 @@ class PipelineConfig(Section):
     truncation_tol: vector(2,
         "A box side within (px + fraction of the box's size) of the crop's border is cut by it: the box"
         " is completed from the target's metric size before its centre is back-projected (see "
-        ":meth:`Pipeline.complete_box`).") = [2.0, 0.05]
+        ":func:`nova.pipeline.association.complete_box`).") = [2.0, 0.05]
     size_alpha: float = Field(
         0.2, gt=0, le=1,
         description="Smoothing of the target's metric size (w·z/fx, h·z/fy) over accepted, uncut boxes.")
