@@ -93,7 +93,7 @@ def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: b
 
 
 def _ipopt_part(settings_kwargs, records, samples: int, log):
-    from nova.control import Nmpc, nmpc_settings_from_config
+    from nova.control import nmpc_from_config, nmpc_settings_from_config
 
     try:
         from nova.control.ipopt_reference import IpoptReference
@@ -104,10 +104,8 @@ def _ipopt_part(settings_kwargs, records, samples: int, log):
             "ipopt_median_us and solution_gap are null")
         return None, None
     settings = nmpc_settings_from_config(**settings_kwargs)
-    conv = nmpc_settings_from_config(**{**settings_kwargs, "max_iterations": 1000, "step_tol": 1e-11,
-                                        "shift_s": 0.0})
     ref_solver = IpoptReference(settings, n_obstacles=10)
-    ours = Nmpc(conv)
+    ours = nmpc_from_config(**{**settings_kwargs, "max_iterations": 1000, "step_tol": 1e-11, "shift_s": 0.0})
     idx = np.linspace(len(records) // 10, len(records) - 1, samples).astype(int)
     times, gaps = [], []
     for j in idx:

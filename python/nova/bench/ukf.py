@@ -23,9 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def measure(config=None, vision_model: str = "range", seed: int = 0, duration: float = 60.0,
             repeats: int = 3000) -> dict:
     """All numbers of the benchmark (the JSON keys plus details)."""
-    from nova._core.estimation import STATE_DIM, Ukf, time_ukf
+    from nova._core.estimation import STATE_DIM, time_ukf
     from nova.config import NovaConfig, load_config
-    from nova.estimation import chase, chi2_quantile, settings_from_config
+    from nova.estimation import chase, chi2_quantile, settings_from_config, ukf_from_config
 
     if not duration >= 10.0:
         raise ValueError(f"--duration must be >= 10 s (5 s warm-up excluded), got {duration}")
@@ -39,7 +39,7 @@ def measure(config=None, vision_model: str = "range", seed: int = 0, duration: f
     settings = settings_from_config(cfg)
     timing = time_ukf(settings, repeats)
     scenario = chase.generate(chase.ChaseConfig(duration_s=duration, seed=seed))
-    acc = chase.run_filter(scenario, Ukf(settings))
+    acc = chase.run_filter(scenario, ukf_from_config(cfg))
     return {
         "predict_us": round(timing["predict_us"], 3),
         "update_us": round(timing["update_us"], 3),

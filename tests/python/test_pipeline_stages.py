@@ -1,0 +1,120 @@
+"""The pipeline's stages alone, through their own typed inputs (no Pipeline, no fakes of other stages)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from nova.config import NovaConfig
+from nova.pipeline.association import Association
+from nova.pipeline.camera import CameraGeometry
+from nova.pipeline.hold import Hold
+from nova.pipeline.messages import TrackStatus
+from nova.pipeline.obstacles import Obstacles
+from nova.pipeline.track import Track
+
+CFG = NovaConfig()
+CAM = CameraGeometry(CFG)
+LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class Det:
+    box: tuple
+    confidence: float
+
+
+def _box_at(p_T, q_TB=LEVEL, size=(0.6, 1.8)):
+    """The box (px) of a target of metric size `size` seen from p_T (the target at T's origin)."""
+    x, y, z = CAM.pixel_of_target(np.asarray(p_T, dtype=float), q_TB)
+    return (x, y, size[0] * CAM.fx / z, size[1] * CAM.fy / z), z
+
+
+def test_camera_geometry_round_trips_the_target():
+    p_T = np.array([-7.0, 1.5, 0.8])
+    q = np.array([math.cos(0.15), 0.0, 0.0, math.sin(0.15)])
+    box, z = _box_at(p_T, q)
+    np.testing.assert_allclose(CAM.drone_in_T(box, z, q), p_T, atol=1e-9)
+    assert CAM.metric_size(box, z) == pytest.approx((0.6, 1.8))
+
+
+def test_association_seeds_by_confidence_then_gates_around_the_prediction():
+    a = Association(CFG.pipeline, CAM)
+    target, decoy = _box_at([-8.0, 0.0, 0.0]), _box_at([-8.0, 3.0, 0.0])
+    ranged = [(Det(decoy[0], 0.6), decoy[1]), (Det(target[0], 0.9), target[1])]
+    seeding = TrackStatus(acquired=False, stale=True, age_s=0.0)
+    assert a.associate(ranged, CAM.full_frame(), LEVEL, seeding).chosen.detection.confidence == 0.9
+    # Tracking: the nearest inside the gate wins, whatever its confidence.
+    near_decoy = TrackStatus(acquired=True, stale=False, age_s=0.0, p_T_predicted=np.array([-8.0, 2.8, 0.0]))
+    assert a.associate(ranged, CAM.full_frame(), LEVEL, near_decoy).chosen.detection.confidence == 0.6
+    # Nothing within the 2 m gate of a fresh track; the gate grows with the time since the last update.
+    far = TrackStatus(acquired=True, stale=False, age_s=0.0, p_T_predicted=np.array([-8.0, -2.5, 0.0]))
+    assert a.associate(ranged, CAM.full_frame(), LEVEL, far).miss == "gated out"
+    assert a.gate_m(0.2) == pytest.approx(2.6) and a.gate_m(100.0) == CFG.pipeline.gate_max_m
+    older = TrackStatus(acquired=True, stale=False, age_s=0.2, p_T_predicted=np.array([-8.0, -2.5, 0.0]))
+    assert a.associate(ranged, CAM.full_frame(), LEVEL, older).chosen.detection.confidence == 0.9
+    # Stale: the stale gate around the last accepted position, not the drifted prediction.
+    stale = TrackStatus(acquired=True, stale=True, age_s=5.0, p_T_predicted=np.array([40.0, 0.0, 0.0]),
+                        p_T_last_update=np.array([-8.0, -4.0, 0.0]))
+    assert a.associate(ranged, CAM.full_frame(), LEVEL, stale).chosen.detection.confidence == 0.9
+    assert a.associate([], CAM.full_frame(), LEVEL, stale).miss == "no detection"
+    assert a.associate([(Det(target[0], 0.9), None)], CAM.full_frame(), LEVEL, stale).miss == "no depth"
+
+
+def test_seeding_needs_consistent_positions_and_the_size_is_learned():
+    a = Association(CFG.pipeline, CAM)  # seed_frames 2, consistency 1.5 m
+    assert not a.seed(np.array([-8.0, 0.0, 0.0]))
+    assert not a.seed(np.array([-8.0, 2.0, 0.0]))  # 2 m apart
+    assert a.seed(np.array([-8.0, 2.5, 0.0]))
+    box, z = _box_at([-8.0, 0.0, 0.0])
+    a.learn_size(box, z)
+    np.testing.assert_allclose(a.target_size_m, [0.6, 1.8])
+    a.learn_size((box[0], box[1], 2 * box[2], box[3]), z)
+    np.testing.assert_allclose(a.target_size_m, [0.6 * 1.2, 1.8])  # smoothed (size_alpha 0.2)
+    # A sliver (both sides below 0.35 × the size) is no candidate while tracking.
+    sliver = (box[0], box[1], 0.3 * box[2], 0.3 * box[3])
+    tracking = TrackStatus(acquired=True, stale=False, age_s=0.0, p_T_predicted=np.array([-8.0, 0.0, 0.0]))
+    assert a.associate([(Det(sliver, 0.9), z)], CAM.full_frame(), LEVEL, tracking).miss == \
+        "too small for the target"
+
+
+def test_track_freshness():
+    tr = Track(stale_after_s=0.5)
+    assert not tr.acquired and tr.is_stale(0.0) and tr.recent_box(0.0) is None
+    tr.acquire(1.0, (1.0, 2.0, 3.0, 4.0), np.array([-8.0, 0.0, 0.0]))
+    assert tr.locked(1.4) and tr.recent_box(1.1) == (1.0, 2.0, 3.0, 4.0) and tr.recent_box(1.25) is None
+    tr.accept(0.9, (5.0, 6.0, 7.0, 8.0), np.zeros(3))  # an older frame's measurement arrives late
+    assert tr.t_last_update == 1.0 and tr.is_stale(1.6) and not tr.locked(1.6)
+    status = tr.status(1.3, np.ones(3))
+    assert status.acquired and not status.stale and status.age_s == pytest.approx(0.3)
+
+
+def test_obstacles_drop_the_ground_and_the_target_and_move_at_w():
+    obs = Obstacles(CFG.pipeline, CAM, min_speed_mps=0.3, max_points=10)
+    pts = np.array([[-4.0, 0.0, -1.4], [-4.0, 1.0, 0.5], [-1.0, 0.5, 0.5]])  # ground, a post, the target itself
+    v_W = np.array([2.0, 0.0, 0.0])
+    kept = obs.frame_points(pts, ground_z_T=-1.5, v_W=v_W, latency_s=0.05)
+    np.testing.assert_allclose(kept, [[-4.1, 1.0, 0.5]])
+    obs.update(kept, 10.0, np.array([-6.0, 0.0, 0.0]), -v_W, v_W)
+    np.testing.assert_allclose(obs.at(10.5, -v_W), [[-5.1, 1.0, 0.5]])
+    assert np.array_equal(obs.ttc_velocity_C(np.zeros(3), np.array([0.1, 0.0, 0.0]), LEVEL), np.zeros(3))
+    np.testing.assert_allclose(obs.ttc_velocity_C(np.zeros(3), v_W, LEVEL), [0.0, 0.0, 2.0], atol=1e-12)
+
+
+def test_hold_levels_the_vehicle_within_the_thrust_band():
+    hold = Hold(CFG.pipeline, CFG.control.vehicle)
+    rolled = np.array([math.cos(0.1), math.sin(0.1), 0.0, 0.0])
+    cmd = hold.command(3.0, np.zeros(3), rolled, "hold", None)
+    assert cmd.mode == "hold" and cmd.armed and cmd.body_rates[0] < 0 and abs(cmd.body_rates[2]) < 1e-9
+    band = CFG.pipeline.hold_thrust_band
+    for vz in (-50.0, 50.0):
+        thrust = hold.command(3.0, np.array([0.0, 0.0, vz]), LEVEL, "hold", None).thrust_N
+        assert (1 - band) * hold.hover_N - 1e-9 <= thrust <= (1 + band) * hold.hover_N + 1e-9
+    # "hold" turns toward the last accepted bearing (rate-limited); "fallback" keeps the yaw.
+    behind_left = np.array([-8.0, -8.0, 0.0])
+    assert hold.command(3.0, np.zeros(3), LEVEL, "hold", behind_left).body_rates[2] == pytest.approx(
+        CFG.pipeline.hold_max_yaw_rate)
+    assert abs(hold.command(3.0, np.zeros(3), LEVEL, "fallback", behind_left).body_rates[2]) < 1e-12
