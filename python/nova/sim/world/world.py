@@ -9,6 +9,7 @@ import numpy as np
 
 from nova._core import sim as _native
 from nova.config import CameraConfig, ExtrinsicsConfig
+from nova.rotations import rotation_matrix
 from nova.sensors import CameraFrame, SimTruth
 from nova.sim.world.missions import MISSIONS, Mission, mannequin_primitives, target_primitives
 from nova.sim.world.path import TargetState
@@ -16,19 +17,9 @@ from nova.sim.world.primitives import (ClearanceIndex, PrimitiveBuilder, Primiti
                                        screen_rects)
 from nova.sim.world.stereo import StereoModel
 
-__all__ = ["World", "quat_to_matrix"]
+__all__ = ["World"]
 
 VIEW_RADIUS_M = 45.0  # primitives farther than this from the camera are not drawn (stereo is blind past 20 m)
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion [w, x, y, z]."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def _vec(name: str, v, n: int) -> np.ndarray:
@@ -41,6 +32,16 @@ def _vec(name: str, v, n: int) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite, got {a.tolist()}")
     return a
+
+
+def _decoy_primitives(decoys_xy) -> List[Primitives]:
+    """Decoys: static mannequins at (x, y), labels 2, 3, …"""
+    decoys = []
+    for k, (x, y) in enumerate(decoys_xy):
+        b = PrimitiveBuilder()
+        mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
+        decoys.append(b.build())
+    return decoys
 
 
 class World:
@@ -73,7 +74,7 @@ class World:
         self.render = bool(render)
         self.camera = camera
         self.extrinsics = extrinsics
-        self.R_BC = quat_to_matrix(np.asarray(extrinsics.q_BC))
+        self.R_BC = rotation_matrix(np.asarray(extrinsics.q_BC))
         self.t_BC = np.asarray(extrinsics.t_BC, dtype=np.float64)
         # Cylinders first, then boxes: the ray caster's pairs then come grouped by kind.
         mission.obstacles = mission.obstacles.subset(np.argsort(mission.obstacles.kind, kind="stable"),
@@ -83,25 +84,10 @@ class World:
         self._obs_xy = self.obstacles.centre[:, :2]
         self._obs_rxy = self.obstacles.radius_xy
         self.target_parts = target_primitives()
-        """The target's primitives in its own frame (the renderer draws them; ``target_primitives_at`` moves them)."""
-        # Decoys: static mannequins, labels 2, 3, …
-        decoys = []
-        for k, (x, y) in enumerate(mission.decoys_xy):
-            b = PrimitiveBuilder()
-            mannequin_primitives(b, x, y, 0.0, f"decoy{k + 2}")
-            decoys.append(b.build())
-        self.decoy_parts = decoys
+        """The target's primitives in its own frame (the renderer draws them; ``target_primitives`` moves them)."""
+        self.decoy_parts = decoys = _decoy_primitives(mission.decoys_xy)
         """Per decoy, its primitives in W (static); segmentation labels 2, 3, … in this order."""
-        # Agents (target + decoys) as one table sorted by kind; per frame only the target's rows move.
-        parts = [self.target_parts] + decoys
-        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
-        allp = Primitives.concat(parts)
-        order = np.argsort(allp.kind, kind="stable")
-        self._agent_table = allp.subset(order)
-        self._agent_labels = labels[order]
-        self._agent_label_of_hit = np.concatenate([[0], self._agent_labels]).astype(np.int32)  # index hit + 1
-        self._agent_groups = [np.nonzero(self._agent_labels == k + 1)[0] for k in range(len(parts))]
-        self._agent_tgt = self._agent_groups[0]
+        self._index_agents([self.target_parts] + decoys)
         # Surface attributes by obstacle hit index + 1 (0: ground or nothing).
         self._lt_of_hit = np.concatenate([[False], self.obstacles.low_texture]).astype(bool)
         self._thin_of_hit = np.concatenate([[0.0], self.obstacles.thin_m]).astype(np.float32)
@@ -135,6 +121,18 @@ class World:
             if render_scale not in (1.0, 0.5, 0.25):
                 raise ValueError(f"render_scale must be 1, 0.5 or 0.25, got {render_scale!r}")
             self._renderer = PoolRenderer(self, pool_cylinders, pool_boxes, float(render_scale), bool(render_rgb))
+
+    def _index_agents(self, parts: List[Primitives]) -> None:
+        """Agents (target + decoys, labels 1, 2, …) as one table sorted by kind; per frame only the target's rows
+        move."""
+        labels = np.concatenate([np.full(len(p), k + 1, np.int32) for k, p in enumerate(parts)])
+        allp = Primitives.concat(parts)
+        order = np.argsort(allp.kind, kind="stable")
+        self._agent_table = allp.subset(order)
+        self._agent_labels = labels[order]
+        self._agent_label_of_hit = np.concatenate([[0], self._agent_labels]).astype(np.int32)  # index hit + 1
+        self._agent_groups = [np.nonzero(self._agent_labels == k + 1)[0] for k in range(len(parts))]
+        self._agent_tgt = self._agent_groups[0]
 
     # ------------------------------------------------------------------ target and start
     def target_state(self, t: float) -> TargetState:
@@ -179,7 +177,7 @@ class World:
         n = np.linalg.norm(q)
         if abs(n - 1.0) > 1e-3:
             raise ValueError(f"q_WB must be a unit quaternion [w, x, y, z], norm is {n:.6g}")
-        R_WB = quat_to_matrix(q / n)
+        R_WB = rotation_matrix(q / n)
         return p + R_WB @ self.t_BC, R_WB @ self.R_BC
 
     def visible_obstacles(self, p_WC: np.ndarray, R_WC: np.ndarray, radius: float = VIEW_RADIUS_M):
