@@ -50,6 +50,8 @@ class MissionResult:
     counters: Dict[str, int] = field(default_factory=dict)
     diagnostics: Dict[str, Any] = field(default_factory=dict)
     """Ground-truth checks of the stack's estimates (not metrics of the mission), e.g. ``v_W_rmse_mps``."""
+    recording: Any = None
+    """The run's :class:`nova.sim.postmortem.FlightRecorder` when one was given (the post-mortem's input)."""
 
     def write(self, out_dir: Path, plots: bool = True) -> None:
         """DIR/metrics.json, DIR/table.md, DIR/profile.json and the PNG plots."""
@@ -192,12 +194,14 @@ def run_mission(
     progress: bool = False,
     stop: Optional[Callable[[float, "Plant"], bool]] = None,
     frame_callback: Optional[Callable[[Any, Any], None]] = None,
+    recorder: Any = None,
 ) -> MissionResult:
     """Fly one mission in ``world`` (a :class:`nova.sim.world.World` or anything with its interface).
 
     ``config``: the onboard stack's configuration (d_safe and the vertical offset are taken from the world).
     ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
     ``frame_callback(frame, report)`` sees every processed camera frame (e.g. :class:`nova.sim.video.OnboardVideo`).
+    ``recorder`` (a :class:`nova.sim.postmortem.FlightRecorder`) records what a collision post-mortem needs.
     """
     config = config or NovaConfig()
     if sim.tuned_ukf_noise:
@@ -215,6 +219,8 @@ def run_mission(
                                                   "vertical_offset_m": float(world.vertical_offset_m)})
     factory = pipeline_factory or (lambda c, det, mono, s: Pipeline(c, det, mono, s))
     pipeline = factory(config, detector, relative_disparity, settings)
+    if recorder is not None:
+        recorder.attach(pipeline, world, config, sim)
 
     rates = sim.rates
     plant_hz = rates.plant_hz
@@ -297,11 +303,15 @@ def run_mission(
             t0 = pc()
             cmd = pipeline.control(t)
             prof["pipeline_control"] += pc() - t0
+            if recorder is not None:
+                recorder.on_control(t, st, cmd)
         if i % clr_every == 0:
             t0 = pc()
             last_clear = float(world.clearance(st.p_W)) - radius
             prof["clearance"] += pc() - t0
             min_clear = min(min_clear, last_clear)
+            if recorder is not None:
+                recorder.on_clearance(t, last_clear, st)
             if last_clear < 0 and not in_contact:
                 collisions += 1
             in_contact = last_clear < 0
@@ -366,7 +376,7 @@ def run_mission(
                      if isinstance(v, (int, float))})
     return MissionResult(name=getattr(world, "name", "mission"), seed=seed, metrics=metrics, log=arr, frames=frames,
                          profile=prof, d_safe_m=world.d_safe_m, world=world, counters=dict(pipeline.counters),
-                         diagnostics=_diagnostics(arr, t_start))
+                         diagnostics=_diagnostics(arr, t_start), recording=recorder)
 
 
 def _diagnostics(log: Dict[str, np.ndarray], t_start: float) -> Dict[str, Any]:
