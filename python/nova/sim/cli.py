@@ -18,7 +18,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     p = subparsers.add_parser("sim", help="closed-loop simulation of a mission (metrics, table, plots)",
                               description="Fly the onboard pipeline in a simulated mission. Writes DIR/metrics.json, "
-                                          "DIR/table.md, DIR/profile.json and PNG plots.")
+                                          "DIR/table.md, DIR/profile.json and PNG plots; a run that collides or "
+                                          "comes closer than the CBF radius also DIR/postmortem.{json,md,png}.")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--scenario", choices=SCENARIOS, help="mission to fly")
     g.add_argument("--all", action="store_true", help="fly the four missions and print the Markdown table")
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from nova.config import load_config
     from nova.sim.config import RatesConfig, SimConfig
     from nova.sim.metrics import markdown_table
+    from nova.sim.postmortem import FlightRecorder, write_postmortem
     from nova.sim.runner import make_mission_world, run_mission
     from nova.sim.world import SCENARIOS
 
@@ -83,8 +85,11 @@ def run(args: argparse.Namespace) -> int:
 
             video = OnboardVideo(target / "onboard.gif")
         result = run_mission(world, seed=args.seed, duration_s=args.duration, config=mission_config, sim=sim,
-                             progress=not args.no_progress, frame_callback=None if video is None else video.add)
+                             progress=not args.no_progress, frame_callback=None if video is None else video.add,
+                             recorder=FlightRecorder())
         result.write(target, plots=not args.no_plots)
+        for line in write_postmortem(result.recording, target, plots=not args.no_plots):  # collisions explained
+            print(f"{name}: {line}")
         if video is not None:
             video.save()
         rows.append((name + (" (fast)" if args.fast else ""), result.metrics))
