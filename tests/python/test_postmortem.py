@@ -133,7 +133,8 @@ def test_a_pole_never_among_the_points_is_not_seen_and_its_reason_is_told():
     e = events[0]
     assert e["kind"] == "collision" and e["clearance_m"] == pytest.approx(-0.1, abs=0.01)
     assert e["obstacle"]["label"] == "pole #0" and e["obstacle"]["contact_height_m"] == pytest.approx(1.0)
-    assert e["obstacle"]["angle_from_velocity_deg"] == pytest.approx(0.0, abs=1.0)
+    assert e["obstacle"]["angle_from_velocity_at_entry_deg"] == pytest.approx(0.0, abs=1.0)  # head on
+    assert e["obstacle"]["contact_azimuth_B_deg"] == pytest.approx(0.0, abs=1.0)  # ahead of the nose
     assert e["classification"] == "not seen"
     assert e["track"]["first_seen"] is None
     # straight ahead, in range, in the corridor: the points were simply not there
@@ -160,6 +161,11 @@ def test_points_lost_when_the_camera_turns_away_are_dropped_out_of_view():
     assert e["track"]["first_seen"]["distance_m"] > e["track"]["first_seen"]["braking_distance_m"]
     assert e["dropped_reason"] == "out of view"
     assert e["track"]["last_seen"]["distance_m"] == pytest.approx(6.0, abs=0.3)
+    ticks = e["track"]["per_tick"]
+    turned = [r for r in ticks if r["distance_m"] < 5.9]
+    ahead = [r for r in ticks if 7.0 < r["distance_m"] < 15.0]
+    assert turned and all(not r["in_fov"] and r["missing_reason"] == "out of view" for r in turned)
+    assert ahead and all(r["in_fov"] and r["in_range"] and r["ranks"] == [0, 1] for r in ahead)
 
 
 def test_points_kept_to_the_end_with_slack_mean_the_constraint_gave_way():
@@ -179,6 +185,11 @@ def test_passing_beside_a_pole_is_no_event():
     assert len(e) == 1 and e[0]["kind"] == "clearance below the CBF radius"
     assert e[0]["centre_distance_m"] == pytest.approx(math.hypot(0.3, 1.1) - 0.2, abs=0.005)
     assert e[0]["clearance_m"] == pytest.approx(e[0]["centre_distance_m"] - SIM.plant.drone_radius_m)
+    # entering the radius 1.2 m from the pole's axis, 1.1 m beside it, so 0.48 m before it: atan(1.1 / 0.48) = 66°
+    # off the velocity; at the end the pole is to the right (the drone flies +x at y = +1.1)
+    entry = math.degrees(math.atan2(1.1, math.sqrt(1.2 ** 2 - 1.1 ** 2)))
+    assert e[0]["obstacle"]["angle_from_velocity_at_entry_deg"] == pytest.approx(entry, abs=2.0)
+    assert e[0]["obstacle"]["contact_azimuth_B_deg"] == pytest.approx(-math.degrees(math.atan2(1.1, 0.3)), abs=1.0)
 
 
 def test_recomputed_cbf_rows_give_the_nmpcs_max_slack():

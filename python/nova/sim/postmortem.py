@@ -596,7 +596,14 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
     rel = q - p_e
     R_WB = rotation_matrix(rec.control[-1]["q_WB"]) if not ticks else rotation_matrix(ticks[-1]["q_WB"])
     rel_B = R_WB.T @ rel
-    angle_v = math.degrees(math.acos(np.clip(rel @ v_e / max(np.linalg.norm(rel) * speed_e, 1e-9), -1, 1)))
+    azimuth_B = math.degrees(math.atan2(rel_B[1], rel_B[0]))  # 0 ahead of the nose, +90 left (FLU)
+    # At the worst point of a pass the obstacle is square to the velocity by definition: the approach angle is
+    # taken where the episode began (None when the drone was still, e.g. a start inside the radius).
+    p_a, v_a = clr["p_W"][a], clr["v_W"][a]
+    rel_a = _closest_point(prims, j, p_a) - p_a
+    s_a = float(np.linalg.norm(v_a))
+    angle_v = math.degrees(math.acos(np.clip(rel_a @ v_a / max(np.linalg.norm(rel_a) * s_a, 1e-9), -1, 1))) \
+        if s_a > 0.3 else None
     kind = "collision" if c_e < 0 else "clearance below the CBF radius"
     ev = {
         "kind": kind, "t_s": _num(t_e), "episode_s": [_num(clr["t"][a]), _num(clr["t"][b])],
@@ -619,7 +626,8 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
                      "thin_m": _num(prims.thin_m[j]),
                      "contact_W": [_num(x) for x in q], "contact_height_m": _num(q[2]),
                      "contact_dir_B": [_num(x) for x in rel_B / max(np.linalg.norm(rel_B), 1e-9)],
-                     "angle_from_velocity_deg": _num(angle_v, 1),
+                     "contact_azimuth_B_deg": _num(azimuth_B, 1),
+                     "angle_from_velocity_at_entry_deg": _num(angle_v, 1),
                      "off_camera_axis_deg": _num(track[-1]["off_axis_deg"], 1) if track else None,
                      "truth_note": "simulator ground truth, used only by this post-mortem"},
         "track": {"window_s": _num(st.lookback_s), "K": k_pts,
@@ -633,7 +641,15 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
                   "missing_reasons_ticks": reasons,
                   "fraction_in_fov": _num(np.mean([r["in_fov"] for r in track]) if track else 0.0),
                   "fraction_in_range": _num(np.mean([r["in_range"] for r in track]) if track else 0.0),
-                  "fraction_in_corridor": _num(np.mean([r["in_corridor"] for r in track]) if track else 0.0)},
+                  "fraction_in_corridor": _num(np.mean([r["in_corridor"] for r in track]) if track else 0.0),
+                  "per_tick": [{"t": _num(r["t"]), "mode": r["mode"], "distance_m": _num(r["distance_m"]),
+                                "ttc_s": _num(r["ttc_s"]), "speed_mps": _num(r["speed_mps"]),
+                                "n_points": r["n_points"], "ranks": r["ranks"],
+                                "nearest_point_to_obstacle_m": _num(r["nearest_point_m"]),
+                                "in_fov": r["in_fov"], "in_range": r["in_range"], "occluded": r["occluded"],
+                                "too_thin": r["too_thin"], "in_corridor": r["in_corridor"],
+                                "off_axis_deg": _num(r["off_axis_deg"], 1),
+                                "missing_reason": None if r["ranks"] else _why_missing(r)} for r in track]},
         "cbf": {"window_s": _num(st.cbf_window_s), "lambda": _num(n_cfg.cbf_lambda),
                 "radius_m": _num(n_cfg.cbf_radius_m), "slack_weight": _num(n_cfg.slack_weight),
                 "obstacle_max_slack": _num(slack_obstacle, 4),
@@ -698,11 +714,24 @@ def _reaction_s(config: Any, sim: Any, rec: FlightRecorder) -> float:
     return lat + 1.0 / cam_hz + 1.0 / ctl_hz + tilt / rate_max
 
 
+def _bearing(azimuth_deg: Optional[float]) -> str:
+    if azimuth_deg is None:
+        return "bearing unknown"
+    a = abs(azimuth_deg)
+    side = "left" if azimuth_deg > 0 else "right"
+    return "ahead" if a < 15 else ("behind" if a > 165 else f"{a:.0f}° {side} of the nose")
+
+
+def _approach(angle_deg: Optional[float]) -> str:
+    return "" if angle_deg is None else f", {angle_deg:.0f}° from the velocity at entry"
+
+
 def _summary(ev: dict) -> str:
     tr, dr = ev["track"], ev["drone"]
     ob = ev["obstacle"]
     head = (f"{ev['kind']} at {ev['t_s']:.2f} s: clearance {ev['clearance_m']:+.2f} m, {ob['label']} "
-            f"(contact {ob['contact_height_m']:.1f} m up, {ob['angle_from_velocity_deg']:.0f}° from the velocity), "
+            f"(contact {ob['contact_height_m']:.1f} m up, {_bearing(ob['contact_azimuth_B_deg'])}"
+            f"{_approach(ob['angle_from_velocity_at_entry_deg'])}), "
             f"{dr['speed_kmh']:.0f} km/h, braking {dr['braking_distance_m']:.1f} m — {ev['classification']}")
     f = tr["first_seen"]
     if f is not None:
@@ -794,8 +823,9 @@ def _markdown(events: List[dict], pngs: Dict[int, str]) -> str:
             f"{d['braking_distance_m']} m at a_max {e['braking']['a_max_mps2']} m/s² ({e['braking']['limited_by']}), "
             f"stopping distance with {e['braking']['reaction_s']} s reaction {d['stopping_distance_m']} m.",
             f"* **Obstacle**: {o['label']} ({o['kind']}, centre {o['centre_W']}, half extents {o['half_m']}); "
-            f"contact point {o['contact_W']} ({o['contact_height_m']} m up), {o['angle_from_velocity_deg']}° from "
-            f"the velocity, {o['off_camera_axis_deg']}° off the camera's axis.",
+            f"contact point {o['contact_W']} ({o['contact_height_m']} m up), {_bearing(o['contact_azimuth_B_deg'])}, "
+            f"{o['off_camera_axis_deg']}° off the camera's axis; where the episode began it lay "
+            f"{o['angle_from_velocity_at_entry_deg']}° from the velocity (None: the drone was still).",
             f"* **Track** over the last {tr['window_s']} s ({tr['ticks']} control ticks): on the obstacle in "
             f"{tr['ticks_seen']} ticks, intervals {tr['seen_intervals']}; in the camera's view "
             f"{100 * tr['fraction_in_fov']:.0f} %, within the stereo range {100 * tr['fraction_in_range']:.0f} %, "
