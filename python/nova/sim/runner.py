@@ -53,6 +53,8 @@ class MissionResult:
     counters: Dict[str, int] = field(default_factory=dict)
     diagnostics: Dict[str, Any] = field(default_factory=dict)
     """Ground-truth checks of the stack's estimates (not metrics of the mission), e.g. ``v_W_rmse_mps``."""
+    recording: Any = None
+    """The run's :class:`nova.sim.postmortem.FlightRecorder` when one was given (the post-mortem's input)."""
 
     def write(self, out_dir: Path, plots: bool = True) -> None:
         """DIR/metrics.json, DIR/table.md, DIR/profile.json and the PNG plots."""
@@ -320,10 +322,11 @@ class _Flight:
 
     def __init__(self, world: Any, pipeline: Pipeline, plant: Plant, inner: InnerLoop, imu: SimulatedImu,
                  clock: Clock, sim: SimConfig, rng_attitude: np.random.Generator,
-                 frame_callback: Optional[Callable[[Any, Any], None]]) -> None:
+                 frame_callback: Optional[Callable[[Any, Any], None]], recorder: Any = None) -> None:
         self.world, self.pipeline, self.plant, self.inner, self.imu = world, pipeline, plant, inner, imu
         self.clock, self.sim, self.rng_attitude = clock, sim, rng_attitude
         self.frame_callback = frame_callback
+        self.recorder = recorder
         self.camera = _Camera(clock)
         self.contacts = _Contacts(sim.plant)
         self.cmd = Command.idle(0.0)
@@ -344,11 +347,15 @@ class _Flight:
                 t0 = pc()
                 self.cmd = self.pipeline.control(t)
                 self.prof["pipeline_control"] += pc() - t0
+                if self.recorder is not None:
+                    self.recorder.on_control(t, st, self.cmd)
             if i % clock.clearance == 0:
                 t0 = pc()
                 clearance = float(self.world.clearance(st.p_W))
                 self.prof["clearance"] += pc() - t0
                 self.contacts.check(clearance, st)
+                if self.recorder is not None:
+                    self.recorder.on_clearance(t, self.contacts.last_clearance_m, st)
             if i % clock.record == 0:
                 _record(self.log, t, st, self.world.target_state(t), self.cmd, self.pipeline,
                         self.contacts.last_clearance_m)
@@ -416,6 +423,7 @@ def run_mission(
     progress: bool = False,
     stop: Optional[Callable[[float, "Plant"], bool]] = None,
     frame_callback: Optional[Callable[[Any, Any], None]] = None,
+    recorder: Any = None,
 ) -> MissionResult:
     """Fly one mission in ``world`` (a :class:`nova.sim.world.World` or anything with its interface).
 
@@ -423,6 +431,7 @@ def run_mission(
     camera, IMU and control rates are its ``camera.rate_hz``, ``imu.rate_hz`` and ``control.rate_hz``).
     ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
     ``frame_callback(frame, report)`` sees every processed camera frame (e.g. :class:`nova.sim.video.OnboardVideo`).
+    ``recorder`` (a :class:`nova.sim.postmortem.FlightRecorder`) records what a collision post-mortem needs.
     """
     config = config or NovaConfig()
     if sim.tuned_ukf_noise:
@@ -432,11 +441,14 @@ def run_mission(
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
     rng_plant, rng_imu, rng_att = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
     pipeline = _mission_pipeline(world, config, seed, pipeline_factory, detector, relative_disparity)
+    if recorder is not None:
+        recorder.attach(pipeline, world, config, sim)
     clock = Clock.of(config, sim)
     p0, yaw0 = world.drone_start()
     plant = Plant(config.control.vehicle, sim.plant, p0, yaw0, rng_plant)
     flight = _Flight(world, pipeline, plant, InnerLoop(config.control.vehicle, sim.inner_loop),
-                     SimulatedImu(sim.imu, config.imu.rate_hz, rng_imu), clock, sim, rng_att, frame_callback)
+                     SimulatedImu(sim.imu, config.imu.rate_hz, rng_imu), clock, sim, rng_att, frame_callback,
+                     recorder)
     bar = _progress_bar(world, duration_s) if progress else None
     wall0 = time.perf_counter()
     n_steps = flight.fly(int(round(duration_s * clock.plant_hz)), stop, bar)
@@ -466,7 +478,8 @@ def _result(world: Any, seed: int, sim: SimConfig, flight: _Flight, n_steps: int
                      if isinstance(v, (int, float))})
     return MissionResult(name=getattr(world, "name", "mission"), seed=seed, metrics=metrics, log=arr,
                          frames=flight.frames, profile=prof, d_safe_m=world.d_safe_m, world=world,
-                         counters=dict(pipeline.counters), diagnostics=_diagnostics(arr, t_start))
+                         counters=dict(pipeline.counters), diagnostics=_diagnostics(arr, t_start),
+                         recording=flight.recorder)
 
 
 def _diagnostics(log: Dict[str, np.ndarray], t_start: float) -> Dict[str, Any]:
