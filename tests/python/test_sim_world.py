@@ -140,6 +140,21 @@ def test_path_leaves_room_for_the_target_and_the_follower(name, seed):
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
+def test_launch_point_and_lead_in_are_clear(name):
+    """The drone takes off d_safe behind the target's start and flies that stretch first: the generators keep it as
+    free as the path (issue 24: on 17 of 50 forest seeds a trunk stood within 0.35 m of the launch point, on
+    building-transition seed 33 a parked car)."""
+    worst = np.inf
+    for seed in range(0, 40, 2):
+        w = make_world(name, seed)
+        p0, yaw0 = w.drone_start()
+        ahead = np.array([np.cos(yaw0), np.sin(yaw0), 0.0])
+        for s in np.linspace(0.0, w.d_safe_m - 1.0, 8):  # launch point, then the lead-in, 1 m above the ground
+            worst = min(worst, float(w.clearance(p0 + s * ahead + np.array([0.0, 0.0, 1.0]))))
+    assert worst >= 3.0, f"{name}: an obstacle {worst:.2f} m from the launch point or its lead-in"
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_speed_profile_is_curvature_limited_and_consistent(name):
     w = fast_world(name)
     tr = w.mission.trajectory

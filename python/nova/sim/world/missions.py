@@ -82,6 +82,15 @@ class Mission:
     summary: Dict[str, float] = field(default_factory=dict)
 
 
+def _lead_in(xy: np.ndarray, hd: np.ndarray, d_safe_m: float) -> np.ndarray:
+    """Samples (10, 2) of the stretch the drone flies first: from 2 m behind its launch point (d_safe behind the
+    target's start, on the path's initial heading) to 1 m before the path's first point. The generators keep it
+    as free as the path itself: before 2026-12-19 they did not, and on 17 of 50 forest seeds a trunk stood within
+    0.35 m of the launch point (the take-off collisions of issue 24), on building-transition seed 33 a parked car."""
+    back = np.array([np.cos(hd[0]), np.sin(hd[0])])
+    return xy[0] - np.outer(np.linspace(d_safe_m + 2.0, 1.0, 10), back)
+
+
 def _dist_to_polyline(pts: np.ndarray, path_xy: np.ndarray, reach: float = 30.0) -> np.ndarray:
     """Horizontal distance (m) from points (M, 2) to the nearest path sample, exact up to `reach` (inf beyond).
 
@@ -207,6 +216,7 @@ def forest_trail(seed: int) -> Mission:
     traj = Trajectory(xy, hd, kap, v_max=15.0, a_lat=2.5, a_long=2.0, z_ref=TARGET_Z_REF)
 
     clear = 4.5  # trail half width free of trunks (m)
+    d_safe = 8.0
     spacing = 3.5
     lo = xy.min(axis=0) - 30.0
     hi = xy.max(axis=0) + 30.0
@@ -218,9 +228,13 @@ def forest_trail(seed: int) -> Mission:
     b = PrimitiveBuilder()
     pts, r, d = pts[keep], r[keep], d[keep]
     heights = rng.uniform(8.0, 16.0, pts.shape[0])
-    for (x, y), ri, h in zip(pts, r, heights):
-        b.cylinder(x, y, ri, 0.0, h, BARK, category="tree")
-    n_trees = pts.shape[0]
+    # The clearing also covers the lead-in (_lead_in). Trunks there are dropped after the draws, so the rest of each
+    # seed's forest is unchanged.
+    on_lead_in = _dist_to_polyline(pts, _lead_in(xy, hd, d_safe)) <= clear + r + 0.5
+    for (x, y), ri, h, drop in zip(pts, r, heights, on_lead_in):
+        if not drop:
+            b.cylinder(x, y, ri, 0.0, h, BARK, category="tree")
+    n_trees = int(np.count_nonzero(~on_lead_in))
     # Overhanging branches from the trunks nearest the trail: thin horizontal boxes pointing over it, 3.4–4.8 m up.
     near = np.nonzero(d < clear + 2.5)[0]
     n_br = 0
@@ -230,11 +244,13 @@ def forest_trail(seed: int) -> Mission:
         yaw = float(np.arctan2(to_path[1], to_path[0]))
         length = float(rng.uniform(2.0, 3.5))
         z = float(rng.uniform(3.4, 4.8))
+        if on_lead_in[j]:  # its trunk was dropped (after the draws: the other branches stay as they were)
+            continue
         c = pts[j] + 0.5 * length * np.array([np.cos(yaw), np.sin(yaw)])
         b.box((c[0], c[1], z), (0.5 * length, 0.07, 0.07), yaw, BARK, category="branch", thin=True)
         n_br += 1
     obstacles = b.build()
-    return Mission("forest-trail", 8.0, 0.0, traj, obstacles, ground_rgba=(0.3, 0.36, 0.2, 1.0),
+    return Mission("forest-trail", d_safe, 0.0, traj, obstacles, ground_rgba=(0.3, 0.36, 0.2, 1.0),
                    summary={"path_m": traj.length_m, "trail_clear_half_width_m": clear, "trees": n_trees,
                             "branches": n_br, "target_speed_max_kmh": 3.6 * traj.v_max_reached})
 
@@ -283,14 +299,18 @@ def building_transition(seed: int) -> Mission:
                 b.box((xp + 4.0, y_c + sgn * float(rng.uniform(10.5, 13.0)), 1.0), (1.2, 1.0, 1.0),
                       float(rng.uniform(0, np.pi)), (0.5, 0.4, 0.25, 1), category="crate")
                 n_in += 1
-    # Open lot: parked cars and light poles beside the approach (≥ 7 m from the path).
+    # Open lot: parked cars and light poles beside the approach (≥ 7 m from the path and its lead-in).
     n_lot = 0
+    lead_in = _lead_in(xy0, hd0, 8.0)
     for _ in range(40):
         p = np.array([rng.uniform(-10.0, x_in - 8.0), rng.uniform(y_c - 40.0, y_c + 40.0)])
         if np.min(np.hypot(*(xy0 - p).T)) < 7.5:
             continue
         yaw = float(rng.choice([0.0, np.pi / 2]) + rng.normal(0, 0.05))
-        b.box((p[0], p[1], 0.75), (2.2, 0.9, 0.75), yaw, tuple(rng.uniform(0.2, 0.8, 3)) + (1.0,), category="car")
+        rgba = tuple(rng.uniform(0.2, 0.8, 3)) + (1.0,)
+        if np.min(np.hypot(*(lead_in - p).T)) < 7.5:  # after the draws: the other cars stay where they were
+            continue
+        b.box((p[0], p[1], 0.75), (2.2, 0.9, 0.75), yaw, rgba, category="car")
         n_lot += 1
     for xp in np.arange(0.0, x_in - 10.0, 20.0):
         for sgn in (-1.0, 1.0):
