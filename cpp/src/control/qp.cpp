@@ -188,44 +188,26 @@ void DenseQpSolver::toggle_saturation(int idx, int code) {
   else sat_[i] = 0;
 }
 
-const QpResult& DenseQpSolver::solve(const QpProblem& qp, bool warm_start) {
-  if (qp.H.rows() != n_ || qp.H.cols() != n_ || qp.g.size() != n_ || qp.lb.size() != n_ || qp.ub.size() != n_ ||
-      qp.C.cols() != n_ || qp.C.rows() < qp.m || qp.m > m_max_ || qp.m < 0 || qp.cl.size() < qp.m ||
-      qp.cu.size() < qp.m || qp.rho.size() < qp.m) {
-    throw std::invalid_argument("QpProblem sizes do not match DenseQpSolver::init(n, m_max)");
-  }
-  qp_ = &qp;
+QpStatus DenseQpSolver::check_problem(const QpProblem& qp) {
   const int m = qp.m;
-  res_.iterations = 0;
-  res_.active = 0;
-  res_.objective = 0.0;
-  res_.z.setZero();
-  res_.y_box.setZero();
-  res_.y_row.setZero();
-
-  if (!qp.H.allFinite() || !qp.g.allFinite() || !qp.C.topRows(m).allFinite()) {
-    res_.status = QpStatus::NonFinite;
-    return res_;
-  }
+  if (!qp.H.allFinite() || !qp.g.allFinite() || !qp.C.topRows(m).allFinite()) return QpStatus::NonFinite;
   for (int i = 0; i < n_; ++i) {
-    if (std::isnan(qp.lb[i]) || std::isnan(qp.ub[i])) { res_.status = QpStatus::NonFinite; return res_; }
-    if (qp.lb[i] > qp.ub[i]) { res_.status = QpStatus::Infeasible; return res_; }
+    if (std::isnan(qp.lb[i]) || std::isnan(qp.ub[i])) return QpStatus::NonFinite;
+    if (qp.lb[i] > qp.ub[i]) return QpStatus::Infeasible;
   }
   for (int i = 0; i < m; ++i) {
-    if (std::isnan(qp.cl[i]) || std::isnan(qp.cu[i]) || std::isnan(qp.rho[i])) {
-      res_.status = QpStatus::NonFinite;
-      return res_;
-    }
-    if (qp.cl[i] > qp.cu[i]) { res_.status = QpStatus::Infeasible; return res_; }
+    if (std::isnan(qp.cl[i]) || std::isnan(qp.cu[i]) || std::isnan(qp.rho[i])) return QpStatus::NonFinite;
+    if (qp.cl[i] > qp.cu[i]) return QpStatus::Infeasible;
     const double nr = qp.C.row(i).norm();
     row_norm_[i] = nr > kEps ? nr : 1.0;
   }
+  return QpStatus::Solved;
+}
 
+bool DenseQpSolver::start_unconstrained(const QpProblem& qp, bool warm_start) {
+  const int m = qp.m;
   llt_.compute(qp.H);
-  if (llt_.info() != Eigen::Success) {
-    res_.status = QpStatus::NotConvex;
-    return res_;
-  }
+  if (llt_.info() != Eigen::Success) return false;
   J_.setIdentity();
   llt_.matrixU().solveInPlace(J_);  // J = L⁻ᵀ
   // Saturated soft rows add their fixed force: g_eff = g − Σ ρ_i sat_i C_iᵀ; z = −H⁻¹ g_eff = −J Jᵀ g_eff.
@@ -241,120 +223,105 @@ const QpResult& DenseQpSolver::solve(const QpProblem& qp, bool warm_start) {
   q_ = 0;
   R_norm_ = 1.0;
   active_pos_.setConstant(-1);
+  return true;
+}
 
-  const double tol = settings_.feasibility_tol;
-  int iter = 0;
-  QpStatus status = QpStatus::MaxIterations;
-  bool infeasible = false;
-
-  while (true) {
-    // Most violated candidate (residuals scaled by the row norm).
-    if (m > 0) Cz_.head(m).noalias() = qp.C.topRows(m) * z_;
-    int p = -1, pcode = 0;
-    double worst = -tol;
-    for (int i = 0; i < n_; ++i) {
-      if (active_pos_[i] >= 0) continue;
-      const double sl = z_[i] - qp.lb[i], su = qp.ub[i] - z_[i];
-      if (sl < worst) { worst = sl; p = i; pcode = 1; }
-      if (su < worst) { worst = su; p = i; pcode = -1; }
-    }
-    for (int i = 0; i < m; ++i) {
-      if (active_pos_[n_ + i] >= 0) continue;
-      const double inv = 1.0 / row_norm_[i];
-      if (sat_[i] == 0) {
-        const double sl = (Cz_[i] - qp.cl[i]) * inv, su = (qp.cu[i] - Cz_[i]) * inv;
-        if (sl < worst) { worst = sl; p = n_ + i; pcode = 1; }
-        if (su < worst) { worst = su; p = n_ + i; pcode = -1; }
-      } else if (sat_[i] == 1) {
-        const double s = (qp.cl[i] - Cz_[i]) * inv;
-        if (s < worst) { worst = s; p = n_ + i; pcode = 2; }
-      } else {
-        const double s = (Cz_[i] - qp.cu[i]) * inv;
-        if (s < worst) { worst = s; p = n_ + i; pcode = -2; }
-      }
-    }
-    if (p < 0) {
-      status = QpStatus::Solved;
-      break;
-    }
-
-    double beta;
-    const double sigma = cand_sigma_beta(p, pcode, beta);
-    const double rho_p = cand_rho(p);
-    double u_plus = 0.0;
-    bool next_outer = false;
-    while (!next_outer) {
-      if (++iter > settings_.max_iterations) break;
-      cand_Jt(p, sigma, d_);
-      // primal direction z_step = J(:, q:) d(q:), dual direction r = R⁻¹ d(0:q)
-      zstep_.setZero();
-      double den = 0.0;
-      for (int j = q_; j < n_; ++j) {
-        const double dj = d_[j];
-        den += dj * dj;
-        if (dj != 0.0) zstep_ += dj * J_.col(j);
-      }
-      for (int i = q_ - 1; i >= 0; --i) {
-        double s = d_[i];
-        for (int j = i + 1; j < q_; ++j) s -= R_(i, j) * r_[j];
-        r_[i] = s / R_(i, i);
-      }
-      const double slack_p = sigma * ((p < n_ ? z_[p] : qp.C.row(p - n_).dot(z_)) - beta);
-      double t_drop = kInf, t_sat = kInf;
-      int k_drop = -1, k_sat = -1;
-      for (int j = 0; j < q_; ++j) {
-        if (r_[j] > kEps) {
-          const double t = u_[j] / r_[j];
-          if (t < t_drop) { t_drop = t; k_drop = j; }
-        } else if (r_[j] < -kEps) {
-          const double rj = cand_rho(act_idx_[j]);
-          if (std::isfinite(rj)) {
-            const double t = (rj - u_[j]) / (-r_[j]);
-            if (t < t_sat) { t_sat = t; k_sat = j; }
-          }
-        }
-      }
-      const double t_psat = std::isfinite(rho_p) ? std::max(0.0, rho_p - u_plus) : kInf;
-      const double dnorm2 = d_.squaredNorm();
-      const double t_full = den > 1e-20 * std::max(1.0, dnorm2) ? std::max(0.0, -slack_p / den) : kInf;
-      const double t = std::min(std::min(t_drop, t_sat), std::min(t_psat, t_full));
-      if (!std::isfinite(t)) {
-        infeasible = true;
-        break;
-      }
-      if (std::isfinite(t_full)) z_ += t * zstep_;
-      for (int j = 0; j < q_; ++j) u_[j] -= t * r_[j];
-      u_plus += t;
-
-      if (t == t_full) {
-        if (!add_active(p, pcode, u_plus)) {
-          // numerically dependent: treat as satisfied and move on
-        }
-        next_outer = true;
-      } else if (t == t_psat) {
-        toggle_saturation(p, pcode);
-        next_outer = true;
-      } else if (t == t_drop) {
-        u_[k_drop] = 0.0;
-        drop_active(k_drop);
-      } else {  // an active soft row saturates
-        const int idx = act_idx_[k_sat], code = act_code_[k_sat];
-        drop_active(k_sat);
-        toggle_saturation(idx, code);
-      }
-    }
-    if (infeasible) {
-      status = QpStatus::Infeasible;
-      break;
-    }
-    if (iter > settings_.max_iterations) {
-      iter = settings_.max_iterations;
-      status = QpStatus::MaxIterations;
-      break;
+int DenseQpSolver::most_violated(const QpProblem& qp, int& pcode) {
+  // Residuals scaled by the row norm; only violations beyond the feasibility tolerance count.
+  const int m = qp.m;
+  if (m > 0) Cz_.head(m).noalias() = qp.C.topRows(m) * z_;
+  int p = -1;
+  double worst = -settings_.feasibility_tol;
+  for (int i = 0; i < n_; ++i) {
+    if (active_pos_[i] >= 0) continue;
+    const double sl = z_[i] - qp.lb[i], su = qp.ub[i] - z_[i];
+    if (sl < worst) { worst = sl; p = i; pcode = 1; }
+    if (su < worst) { worst = su; p = i; pcode = -1; }
+  }
+  for (int i = 0; i < m; ++i) {
+    if (active_pos_[n_ + i] >= 0) continue;
+    const double inv = 1.0 / row_norm_[i];
+    if (sat_[i] == 0) {
+      const double sl = (Cz_[i] - qp.cl[i]) * inv, su = (qp.cu[i] - Cz_[i]) * inv;
+      if (sl < worst) { worst = sl; p = n_ + i; pcode = 1; }
+      if (su < worst) { worst = su; p = n_ + i; pcode = -1; }
+    } else if (sat_[i] == 1) {
+      const double s = (qp.cl[i] - Cz_[i]) * inv;
+      if (s < worst) { worst = s; p = n_ + i; pcode = 2; }
+    } else {
+      const double s = (Cz_[i] - qp.cu[i]) * inv;
+      if (s < worst) { worst = s; p = n_ + i; pcode = -2; }
     }
   }
+  return p;
+}
 
-  // Results.
+bool DenseQpSolver::satisfy(const QpProblem& qp, int p, int pcode, int& iter) {
+  double beta;
+  const double sigma = cand_sigma_beta(p, pcode, beta);
+  const double rho_p = cand_rho(p);
+  double u_plus = 0.0;
+  while (true) {
+    if (++iter > settings_.max_iterations) return true;
+    cand_Jt(p, sigma, d_);
+    // primal direction z_step = J(:, q:) d(q:), dual direction r = R⁻¹ d(0:q)
+    zstep_.setZero();
+    double den = 0.0;
+    for (int j = q_; j < n_; ++j) {
+      const double dj = d_[j];
+      den += dj * dj;
+      if (dj != 0.0) zstep_ += dj * J_.col(j);
+    }
+    for (int i = q_ - 1; i >= 0; --i) {
+      double s = d_[i];
+      for (int j = i + 1; j < q_; ++j) s -= R_(i, j) * r_[j];
+      r_[i] = s / R_(i, i);
+    }
+    const double slack_p = sigma * ((p < n_ ? z_[p] : qp.C.row(p - n_).dot(z_)) - beta);
+    double t_drop = kInf, t_sat = kInf;
+    int k_drop = -1, k_sat = -1;
+    for (int j = 0; j < q_; ++j) {
+      if (r_[j] > kEps) {
+        const double t = u_[j] / r_[j];
+        if (t < t_drop) { t_drop = t; k_drop = j; }
+      } else if (r_[j] < -kEps) {
+        const double rj = cand_rho(act_idx_[j]);
+        if (std::isfinite(rj)) {
+          const double t = (rj - u_[j]) / (-r_[j]);
+          if (t < t_sat) { t_sat = t; k_sat = j; }
+        }
+      }
+    }
+    const double t_psat = std::isfinite(rho_p) ? std::max(0.0, rho_p - u_plus) : kInf;
+    const double dnorm2 = d_.squaredNorm();
+    const double t_full = den > 1e-20 * std::max(1.0, dnorm2) ? std::max(0.0, -slack_p / den) : kInf;
+    const double t = std::min(std::min(t_drop, t_sat), std::min(t_psat, t_full));
+    if (!std::isfinite(t)) return false;
+    if (std::isfinite(t_full)) z_ += t * zstep_;
+    for (int j = 0; j < q_; ++j) u_[j] -= t * r_[j];
+    u_plus += t;
+
+    if (t == t_full) {
+      add_active(p, pcode, u_plus);  // false: numerically dependent, treated as satisfied
+      return true;
+    }
+    if (t == t_psat) {
+      toggle_saturation(p, pcode);
+      return true;
+    }
+    if (t == t_drop) {
+      u_[k_drop] = 0.0;
+      drop_active(k_drop);
+    } else {  // an active soft row saturates
+      const int idx = act_idx_[k_sat], code = act_code_[k_sat];
+      drop_active(k_sat);
+      toggle_saturation(idx, code);
+    }
+  }
+}
+
+void DenseQpSolver::write_result(const QpProblem& qp, QpStatus status, int iter) {
+  const int m = qp.m;
   res_.status = status;
   res_.iterations = iter;
   res_.active = q_;
@@ -378,6 +345,42 @@ const QpResult& DenseQpSolver::solve(const QpProblem& qp, bool warm_start) {
     obj += qp.rho[i] * v;
   }
   res_.objective = obj;
+}
+
+const QpResult& DenseQpSolver::solve(const QpProblem& qp, bool warm_start) {
+  if (qp.H.rows() != n_ || qp.H.cols() != n_ || qp.g.size() != n_ || qp.lb.size() != n_ || qp.ub.size() != n_ ||
+      qp.C.cols() != n_ || qp.C.rows() < qp.m || qp.m > m_max_ || qp.m < 0 || qp.cl.size() < qp.m ||
+      qp.cu.size() < qp.m || qp.rho.size() < qp.m) {
+    throw std::invalid_argument("QpProblem sizes do not match DenseQpSolver::init(n, m_max)");
+  }
+  qp_ = &qp;
+  res_.iterations = 0;
+  res_.active = 0;
+  res_.objective = 0.0;
+  res_.z.setZero();
+  res_.y_box.setZero();
+  res_.y_row.setZero();
+  res_.status = check_problem(qp);
+  if (res_.status != QpStatus::Solved) return res_;
+  if (!start_unconstrained(qp, warm_start)) {
+    res_.status = QpStatus::NotConvex;
+    return res_;
+  }
+  // Dual active set (Goldfarb–Idnani): add the most violated constraint until none is left.
+  int iter = 0;
+  QpStatus status = QpStatus::Solved;
+  for (int pcode = 0, p = most_violated(qp, pcode); p >= 0; p = most_violated(qp, pcode)) {
+    if (!satisfy(qp, p, pcode, iter)) {
+      status = QpStatus::Infeasible;
+      break;
+    }
+    if (iter > settings_.max_iterations) {
+      iter = settings_.max_iterations;
+      status = QpStatus::MaxIterations;
+      break;
+    }
+  }
+  write_result(qp, status, iter);
   return res_;
 }
 

@@ -182,52 +182,11 @@ bool DepthOdometry::set_last(const ImageView& depth) {
   return true;
 }
 
-const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, const Quat& q_TB0_in,
-                                              const ImageView& depth1, const Quat& q_TB1_in,
-                                              const Vec3& delta_p_T_guess, const PixelRect& exclude0,
-                                              const PixelRect& exclude1) {
-  const auto t_start = std::chrono::steady_clock::now();
+int DepthOdometry::collect_samples(const Mat3& R_10, const PixelRect& exclude0) {
+  // Frame-0 samples are the valid blocks, with normals from the blocks at ± normal_step_px blocks (averaging b²
+  // pixels divides the stereo noise by b: normals stay usable at range).
   const DepthOdometrySettings& s = settings_;
-  DepthOdometryResult& res = result_;
-  res = DepthOdometryResult();
-  bool swap_on_finish = false;
-  auto finish = [&]() -> const DepthOdometryResult& {
-    if (swap_on_finish) {
-      coarse0_.swap(coarse1_);
-      has_last_ = true;
-    }
-    res.time_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
-    return res;
-  };
-  const bool have0 = depth0_or_last != nullptr ? (depth0_or_last->data != nullptr &&
-                                                  depth0_or_last->height == K_.height &&
-                                                  depth0_or_last->width == K_.width)
-                                               : has_last_;
-  const bool sizes_ok = have0 && depth1.data != nullptr && depth1.height == K_.height && depth1.width == K_.width;
-  const bool finite = q_TB0_in.coeffs().allFinite() && q_TB1_in.coeffs().allFinite() && delta_p_T_guess.allFinite() &&
-                      q_TB0_in.norm() > 1e-9 && q_TB1_in.norm() > 1e-9;
-  if (!sizes_ok || !finite) {
-    if (depth1.data != nullptr && depth1.height == K_.height && depth1.width == K_.width) {
-      downsample(depth1, coarse0_);  // the next estimate_next starts from this frame
-      has_last_ = true;
-    }
-    return finish();
-  }
-
-  const Quat q_TB0 = q_TB0_in.normalized(), q_TB1 = q_TB1_in.normalized();
-  const Mat3 R_TB0 = q_TB0.toRotationMatrix(), R_TB1 = q_TB1.toRotationMatrix();
-  const Mat3 R_BC = E_.q_BC.normalized().toRotationMatrix();
-  const Mat3 R_TC0 = R_TB0 * R_BC, R_TC1 = R_TB1 * R_BC;
-  const Mat3 R_10 = R_TC1.transpose() * R_TC0;
   const Eigen::Matrix3f R_10f = R_10.cast<float>();
-  /// c_1 − c_0 = Δp + (R_TB1 − R_TB0) t_BC (lever arm of the camera).
-  const Vec3 lever = (R_TB1 - R_TB0) * E_.t_BC;
-
-  // Block averages of both frames; frame-0 samples are the valid blocks, with normals from the blocks at
-  // ± normal_step_px blocks (averaging b² pixels divides the stereo noise by b: normals stay usable at range).
-  if (depth0_or_last != nullptr) downsample(*depth0_or_last, coarse0_);  // else coarse0_ holds the last frame 1
-  downsample(depth1, coarse1_);
-  swap_on_finish = true;
   block_var_ = 1.0 / (static_cast<double>(stride_) * stride_);
   const int st = s.normal_step_px;
   const double b = stride_, half = 0.5 * (stride_ - 1);
@@ -298,21 +257,17 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
       smp.var0 = static_cast<float>(s0 * s0 * block_var_);
     }
   }
-  n_samples_ = ns;
-  res.n_samples = ns;
+  return ns;
+}
 
-  // Gauss–Newton on t (C1) with the prior t ~ N(t_guess, prior² I).
-  const Vec3 t_guess = -R_TC1.transpose() * (delta_p_T_guess + lever);
-  const double lp = 1.0 / (s.prior_std_m * s.prior_std_m);
+Vec3 DepthOdometry::gauss_newton(const PixelRect& exclude1, const Vec3& t_guess, double lp, Mat3& H, Vec3& g,
+                                 double& sq, int& iterations, double& gate) const {
+  const DepthOdometrySettings& s = settings_;
   Vec3 t = t_guess;
-  Mat3 H;
-  Vec3 g;
-  double sq = 0.0;
-  double gate = s.initial_gate_m;
-  int n_in = 0;
+  gate = s.initial_gate_m;
   for (int it = 0; it < s.max_iterations; ++it) {
-    n_in = accumulate(exclude1, t, gate, H, g, sq);
-    res.iterations = it + 1;
+    const int n_in = accumulate(exclude1, t, gate, H, g, sq);
+    iterations = it + 1;
     gate *= 0.5;
     if (n_in < s.min_inliers) break;
     const Mat3 A = H + lp * Mat3::Identity();
@@ -322,7 +277,66 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
     t += step;
     if (step.norm() < s.convergence_m && it >= 2) break;
   }
-  n_in = accumulate(exclude1, t, gate, H, g, sq);
+  return t;
+}
+
+const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, const Quat& q_TB0_in,
+                                              const ImageView& depth1, const Quat& q_TB1_in,
+                                              const Vec3& delta_p_T_guess, const PixelRect& exclude0,
+                                              const PixelRect& exclude1) {
+  const auto t_start = std::chrono::steady_clock::now();
+  const DepthOdometrySettings& s = settings_;
+  DepthOdometryResult& res = result_;
+  res = DepthOdometryResult();
+  bool swap_on_finish = false;
+  auto finish = [&]() -> const DepthOdometryResult& {
+    if (swap_on_finish) {
+      coarse0_.swap(coarse1_);
+      has_last_ = true;
+    }
+    res.time_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
+    return res;
+  };
+  const bool have0 = depth0_or_last != nullptr ? (depth0_or_last->data != nullptr &&
+                                                  depth0_or_last->height == K_.height &&
+                                                  depth0_or_last->width == K_.width)
+                                               : has_last_;
+  const bool sizes_ok = have0 && depth1.data != nullptr && depth1.height == K_.height && depth1.width == K_.width;
+  const bool finite = q_TB0_in.coeffs().allFinite() && q_TB1_in.coeffs().allFinite() && delta_p_T_guess.allFinite() &&
+                      q_TB0_in.norm() > 1e-9 && q_TB1_in.norm() > 1e-9;
+  if (!sizes_ok || !finite) {
+    if (depth1.data != nullptr && depth1.height == K_.height && depth1.width == K_.width) {
+      downsample(depth1, coarse0_);  // the next estimate_next starts from this frame
+      has_last_ = true;
+    }
+    return finish();
+  }
+
+  const Quat q_TB0 = q_TB0_in.normalized(), q_TB1 = q_TB1_in.normalized();
+  const Mat3 R_TB0 = q_TB0.toRotationMatrix(), R_TB1 = q_TB1.toRotationMatrix();
+  const Mat3 R_BC = E_.q_BC.normalized().toRotationMatrix();
+  const Mat3 R_TC0 = R_TB0 * R_BC, R_TC1 = R_TB1 * R_BC;
+  const Mat3 R_10 = R_TC1.transpose() * R_TC0;
+  /// c_1 − c_0 = Δp + (R_TB1 − R_TB0) t_BC (lever arm of the camera).
+  const Vec3 lever = (R_TB1 - R_TB0) * E_.t_BC;
+
+  // Block averages of both frames; frame-0 samples are the valid blocks, with normals from the blocks at
+  // ± normal_step_px blocks (averaging b² pixels divides the stereo noise by b: normals stay usable at range).
+  if (depth0_or_last != nullptr) downsample(*depth0_or_last, coarse0_);  // else coarse0_ holds the last frame 1
+  downsample(depth1, coarse1_);
+  swap_on_finish = true;
+  n_samples_ = collect_samples(R_10, exclude0);
+  res.n_samples = n_samples_;
+
+  // Gauss–Newton on t (C1) with the prior t ~ N(t_guess, prior² I).
+  const Vec3 t_guess = -R_TC1.transpose() * (delta_p_T_guess + lever);
+  const double lp = 1.0 / (s.prior_std_m * s.prior_std_m);
+  Mat3 H;
+  Vec3 g;
+  double sq = 0.0;
+  double gate = 0.0;
+  const Vec3 t = gauss_newton(exclude1, t_guess, lp, H, g, sq, res.iterations, gate);
+  const int n_in = accumulate(exclude1, t, gate, H, g, sq);
   res.n_inliers = n_in;
   if (n_in < s.min_inliers || !t.allFinite()) {
     res.status = DepthOdometryStatus::kTooFewPoints;

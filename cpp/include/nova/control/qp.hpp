@@ -83,6 +83,17 @@ class DenseQpSolver {
   double cand_sigma_beta(int idx, int code, double& beta) const;
   void cand_Jt(int idx, double sigma, Eigen::VectorXd& d) const;  ///< d = Jᵀ (σ a)
   double cand_rho(int idx) const;
+  /// NonFinite / Infeasible inputs, else Solved (and the row norms set).
+  QpStatus check_problem(const QpProblem& qp);
+  /// The unconstrained minimiser (saturated soft rows' forces included) and an empty active set; false if H is
+  /// not positive definite.
+  bool start_unconstrained(const QpProblem& qp, bool warm_start);
+  /// The most violated inactive one-sided constraint beyond the tolerance (its code in pcode), −1 if none.
+  int most_violated(const QpProblem& qp, int& pcode);
+  /// Steps until candidate p is satisfied (added, or its soft row saturated), dropping or saturating active
+  /// constraints on the way; counts iterations in `iter`. False when the problem is infeasible.
+  bool satisfy(const QpProblem& qp, int p, int pcode, int& iter);
+  void write_result(const QpProblem& qp, QpStatus status, int iter);
   bool add_active(int idx, int code, double mult);
   void drop_active(int pos);
   void toggle_saturation(int idx, int code);

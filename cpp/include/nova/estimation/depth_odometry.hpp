@@ -122,6 +122,13 @@ class DepthOdometry {
   /// Accumulates H, g over the samples at t (C1). Returns the inlier count; `sq` the sum of squared residuals.
   int accumulate(const perception::PixelRect& exclude1, const Vec3& t, double gate_m, Mat3& H, Vec3& g,
                  double& sq) const;
+  /// The frame-0 surface samples (points and normals of the valid blocks, rotated into C1 by R_10) into samples_;
+  /// returns their count.
+  int collect_samples(const Mat3& R_10, const perception::PixelRect& exclude0);
+  /// Gauss–Newton on the translation t (C1) from t_guess with the prior weight lp; H, g, sq of the last pass, the
+  /// iterations run and the inlier gate it ended with (halved each iteration).
+  Vec3 gauss_newton(const perception::PixelRect& exclude1, const Vec3& t_guess, double lp, Mat3& H, Vec3& g,
+                    double& sq, int& iterations, double& gate) const;
   /// Mean of the valid depths of each stride × stride block (0 when fewer than 3/4 are valid).
   void downsample(const perception::ImageView& depth, std::vector<float>& out);
 
