@@ -21,6 +21,18 @@ macro(nova_find_eigen)
   endif()
 endmacro()
 
+# nova_add_library(<name> <alias> SOURCES <files...>): one of NOVA's static libraries (Eigen, C++17, the include
+# folder cpp/include, our warnings PRIVATE).
+function(nova_add_library name alias)
+  cmake_parse_arguments(ARG "" "" "SOURCES" ${ARGN})
+  add_library(${name} STATIC ${ARG_SOURCES})
+  add_library(${alias} ALIAS ${name})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/cpp/include)
+  target_link_libraries(${name} PUBLIC Eigen3::Eigen)
+  target_compile_features(${name} PUBLIC cxx_std_17)
+  target_compile_options(${name} PRIVATE ${NOVA_WARNINGS})
+endfunction()
+
 # nova_add_test(<name> SOURCES <files...> [LIBS <targets...>]): one doctest executable linked to nova_core (and
 # LIBS), registered with ctest.
 function(nova_add_test name)
