@@ -2,13 +2,44 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from typing import Any, ClassVar, Dict, Mapping
+
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 
 class Section(BaseModel):
     """A configuration section: unknown keys, wrong types and out-of-range values are rejected."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, strict=True)
+
+
+class ProfiledSection(Section):
+    """A section that can also be given by the name of a profile: a named set of its values (``PROFILES``, each
+    a partial mapping over the defaults). In YAML or a dict the section is then just the name, e.g.
+    ``control: {vehicle: quadx-1kg}``; in Python ``VehicleConfig.profile("quadx-1kg")``. The name is resolved to
+    values at validation time and not kept: a dump holds the values."""
+
+    PROFILES: ClassVar[Dict[str, Mapping[str, Any]]] = {}
+    PROFILE_KIND: ClassVar[str] = "profile"
+
+    @classmethod
+    def profile_values(cls, name: Any) -> Dict[str, Any]:
+        """The values of profile `name` (a copy); ValueError naming the valid names when it is not one."""
+        if not isinstance(name, str):
+            raise TypeError(f"a {cls.PROFILE_KIND} profile is named by a string, got {type(name).__name__} {name!r}")
+        if name not in cls.PROFILES:
+            raise ValueError(f"unknown {cls.PROFILE_KIND} profile {name!r}; valid names: {', '.join(cls.PROFILES)}")
+        return dict(cls.PROFILES[name])
+
+    @classmethod
+    def profile(cls, name: str):
+        """The section of profile `name`."""
+        return cls(**cls.profile_values(name))
+
+    @model_validator(mode="before")
+    @classmethod
+    def _named_profile(cls, data: Any) -> Any:
+        return cls.profile_values(data) if isinstance(data, str) else data
 
 
 class ConfigError(ValueError):

@@ -2,20 +2,44 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
 
-from nova.config.base import Section, vector
+from nova.config.base import ProfiledSection, Section, vector
+
+# PX4's SIH quad-x (src/modules/sih/sih_params.c defaults): SIH_MASS 1 kg, SIH_T_MAX 5 N per motor,
+# SIH_Q_MAX 0.1 N·m per motor, SIH_L_ROLL = SIH_L_PITCH = 0.2 m, SIH_IXX/IYY/IZZ 0.025/0.025/0.030 kg·m².
+_SIH_U_MAX = 8.0  # chosen: the seed's command range, so u_min and the NMPC's input weights Qu keep their scale
+_SIH_K_TAU = 4 * 5.0 / (4 * _SIH_U_MAX ** 2)  # 4·k_τ·u_max² = 20 N: 0.078125 N per unit²
 
 
-class VehicleConfig(Section):
+class VehicleConfig(ProfiledSection):
     """Quadrotor model (seed: 1.3 kg, 25 cm motor span, thrust-to-weight ≈ 4 with u ∈ [0.05, 8]).
 
     The seed leaves k_τ, k_μ, l and J open. k_τ makes u = 8 on all four motors give 4·m·g:
     k_τ = 4·1.3·9.81 / (4·8²) ≈ 0.1993 N per unit². l is half the 25 cm diagonal motor span; k_μ = 0.016·k_τ
     (a typical drag-torque/thrust ratio of 1.6 cm); J of a 1.3 kg, 25 cm frame.
+
+    Profiles (:meth:`profile`, or the section given as a name: ``control: {vehicle: quadx-1kg}``):
+    ``seed`` = the defaults above (51 N total thrust); ``quadx-1kg`` = PX4's SIH quad-x, 1 kg and 20 N
+    (docs/configuration.md, "Vehicle profiles").
     """
+
+    PROFILE_KIND = "vehicle"
+    PROFILES = {
+        "seed": {},
+        "quadx-1kg": {
+            "mass_kg": 1.0,
+            "k_tau": _SIH_K_TAU,
+            "k_mu": _SIH_K_TAU * (0.1 / 5.0),  # SIH_Q_MAX / SIH_T_MAX = 2 cm
+            "arm_length_m": 0.2 * math.sqrt(2.0),  # motors at (±0.2, ±0.2) m
+            "inertia": [0.025, 0.025, 0.030],
+            "u_min": 0.05,
+            "u_max": _SIH_U_MAX,
+        },
+    }
 
     mass_kg: float = Field(1.3, gt=0, le=100)
     k_tau: float = Field(0.1993, gt=0, le=100, description="thrust per motor = k_tau·u² (N)")
@@ -32,6 +56,11 @@ class VehicleConfig(Section):
         if min(self.inertia) <= 0:
             raise ValueError(f"inertia entries must be > 0, got {self.inertia}")
         return self
+
+    @property
+    def thrust_max_N(self) -> float:
+        """Total thrust with every motor at u_max: 4·k_τ·u_max² (N)."""
+        return 4.0 * self.k_tau * self.u_max ** 2
 
 
 class NmpcConfig(Section):
@@ -151,7 +180,8 @@ class ReferenceConfig(Section):
 
 
 class ControlConfig(Section):
-    vehicle: VehicleConfig = VehicleConfig()
+    vehicle: VehicleConfig = Field(VehicleConfig(), description="the vehicle model; a profile name "
+                                   "(VehicleConfig.PROFILES: seed, quadx-1kg) or its values")
     nmpc: NmpcConfig = NmpcConfig()
     reference: ReferenceConfig = ReferenceConfig()
     rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz): the tick of the onboard loop "
