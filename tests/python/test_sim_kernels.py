@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from nova.config import NovaConfig
 from nova.sensors import CameraFrame, SimTruth
 from nova.sim.config import InnerLoopConfig, PlantConfig
-from nova.sim.vehicle import InnerLoop, Plant
+from nova.sim.vehicle import InnerLoop, Plant, flight_vehicle
 
 _native = pytest.importorskip("nova._core.sim")
 
@@ -23,19 +23,20 @@ def _snapshot(plant: Plant, inner: InnerLoop):
             list(plant._gust), list(inner._integral), plant._on_ground, plant._noise_i)
 
 
-def _fly(native: bool, plant_cfg: PlantConfig, p0, seed: int = 3, ticks: int = 2500):
+def _fly(native: bool, plant_cfg: PlantConfig, p0, seed: int = 3, ticks: int = 2500, lift: float = 1.0):
     """From 1 m up: fly, manoeuvre with saturating rate commands, cut the motors (fall, touch down), re-arm: in chunks of
-    1..23 ticks with the command held, natively or through Plant.step + InnerLoop.motor_commands."""
+    1..23 ticks with the command held, natively or through Plant.step + InnerLoop.motor_commands. The thrust is
+    `lift` × 0.9–1.3 × the model's weight (a plant weaker than the model needs lift > 1 to stay up)."""
     rng = np.random.default_rng(seed)
-    plant = Plant(VEH, plant_cfg, p0, 0.3, np.random.default_rng(seed + 100), ground_z=0.0)
+    plant, inner = flight_vehicle(VEH, plant_cfg, InnerLoopConfig(), p0, 0.3, np.random.default_rng(seed + 100),
+                                  ground_z=0.0)
     plant.native = native
-    inner = InnerLoop(VEH, InnerLoopConfig())
     dt, i, states = 1e-3, 0, []
     while i < ticks:
         n = int(rng.integers(1, 24))
         phase = i / ticks
         armed = not (0.5 < phase < 0.8)
-        thrust = float(rng.uniform(0.9, 1.3) * VEH.mass_kg * 9.81)
+        thrust = float(lift * rng.uniform(0.9, 1.3) * VEH.mass_kg * 9.81)
         rates = rng.normal(0.0, 5.0 if 0.3 < phase < 0.35 else 0.3, 3)  # beyond the 3.84 rad/s clamp at times
         plant.advance(n, dt, inner, thrust, rates, armed=armed)
         states.append(_snapshot(plant, inner))
@@ -43,11 +44,14 @@ def _fly(native: bool, plant_cfg: PlantConfig, p0, seed: int = 3, ticks: int = 2
     return states
 
 
-@pytest.mark.parametrize("plant_cfg", [PlantConfig(), PlantConfig(gust_std_mps=0.0, motor_tau_s=0.0)],
-                         ids=["default", "no-gust-no-lag"])
-def test_vehicle_kernel_gives_the_python_plant_bits(plant_cfg):
-    ref = _fly(False, plant_cfg, [0.0, 0.0, 1.0])
-    nat = _fly(True, plant_cfg, [0.0, 0.0, 1.0])
+@pytest.mark.parametrize("plant_cfg, lift", [
+    (PlantConfig(), 1.0), (PlantConfig(gust_std_mps=0.0, motor_tau_s=0.0), 1.0),
+    (PlantConfig(thrust_scale=0.7, rate_time_constant_scale=2.0, mass_error=0.2), 1.2 / 0.7),
+    (PlantConfig.profile("quadx-1kg"), 51.0 / 20.0 / 1.3)], ids=["default", "no-gust-no-lag", "thrust-rates-mass",
+                                                                "quadx-1kg-airframe"])
+def test_vehicle_kernel_gives_the_python_plant_bits(plant_cfg, lift):
+    ref = _fly(False, plant_cfg, [0.0, 0.0, 1.0], lift=lift)
+    nat = _fly(True, plant_cfg, [0.0, 0.0, 1.0], lift=lift)
     assert len(ref) == len(nat)
     for k, (a, b) in enumerate(zip(ref, nat)):
         assert a == b, f"chunk {k}: native state differs from Plant.step"

@@ -6,11 +6,12 @@ these are only what the simulator adds around it. Values are documented in docs/
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, Optional
 
 from pydantic import Field
 
-from nova.config.base import Section, vector
+from nova.config.base import ProfiledSection, Section, vector
+from nova.config.control import VehicleConfig
 
 
 class RatesConfig(Section):
@@ -23,10 +24,33 @@ class RatesConfig(Section):
     record_hz: float = Field(50.0, gt=0, le=1000, description="ground-truth logging for the metrics (Hz)")
 
 
-class PlantConfig(Section):
-    """What the real vehicle adds to the NMPC's model."""
+class PlantConfig(ProfiledSection):
+    """What the real vehicle adds to, or has other than, the NMPC's model (docs/simulation.md, "Plant
+    differences"). Profiles (:meth:`profile`, ``nova sim --plant NAME``) are sets of changes over the defaults;
+    ``nominal`` is the defaults, the plant every result so far was measured on."""
 
-    mass_error: float = Field(0.05, ge=-0.5, le=0.5, description="true mass = (1 + mass_error)·nominal")
+    PROFILE_KIND = "plant"
+    PROFILES = {
+        "nominal": {},
+        "heavy": {"mass_error": 0.20},
+        "light": {"mass_error": -0.20},
+        "weak-battery": {"thrust_scale": 0.7},
+        "slow-rates": {"rate_time_constant_scale": 2.0},
+        "fast-rates": {"rate_time_constant_scale": 0.5},
+        "slow-motors": {"motor_tau_s": 0.06},
+        "quadx-1kg": {"vehicle": "quadx-1kg", "mass_error": 0.0, "motor_tau_s": 0.05},  # SIH_T_TAU 0.05 s
+    }
+
+    vehicle: Optional[VehicleConfig] = Field(
+        None, description="the true airframe (a VehicleConfig or a profile name, e.g. 'quadx-1kg'); None = the "
+                          "controller's model (control.vehicle). Its flight controller (InnerLoop) knows it")
+    mass_error: float = Field(0.05, ge=-0.5, le=0.5, description="true mass = (1 + mass_error)·the airframe's mass")
+    thrust_scale: float = Field(
+        1.0, ge=0.1, le=2.0, description="true motor thrust and drag torque = thrust_scale·k·u² of the airframe "
+                                         "(0.7: a battery that lost 30 %); the flight controller does not know it")
+    rate_time_constant_scale: float = Field(
+        1.0, ge=0.25, le=4.0, description="the rate loop's time constant ×this (s): its gains become rate_kp/s and "
+                                          "rate_ki/s²; 1/rate_kp = 50 ms in roll and pitch before the motor lag")
     motor_tau_s: float = Field(0.03, ge=0, le=1, description="first-order motor lag time constant (s); 0 = none")
     rotor_drag: vector(3, "linear rotor drag per unit mass along body x, y, z (1/s)") = [0.30, 0.30, 0.10]
     wind_mean_mps: vector(3, "mean wind in W (m/s)") = [1.0, 0.5, 0.0]

@@ -211,11 +211,14 @@ def _surface_samples(prims: Any, j: int, step: float = 0.25) -> np.ndarray:
 
 
 def _braking(config: Any, sim: Any) -> Dict[str, Any]:
-    """Largest horizontal deceleration at constant height: a_max = √((T_max/m)² − g²) with T_max = 4 k_τ u_max²
-    and the true mass (1 + mass_error)·m, lowered to g·tan(tilt_max) when the NMPC's tilt limit is tighter."""
-    v = config.control.vehicle
-    mass = v.mass_kg * (1.0 + float(getattr(getattr(sim, "plant", None), "mass_error", 0.0)))
-    t_max = 4.0 * v.k_tau * v.u_max ** 2
+    """Largest horizontal deceleration at constant height: a_max = √((T_max/m)² − g²) with the true airframe's
+    T_max = thrust_scale · 4 k_τ u_max² and true mass (1 + mass_error)·m, lowered to g·tan(tilt_max) when the
+    NMPC's tilt limit is tighter."""
+    plant = getattr(sim, "plant", None)
+    v = getattr(plant, "vehicle", None)
+    v = config.control.vehicle if v is None else v
+    mass = v.mass_kg * (1.0 + float(getattr(plant, "mass_error", 0.0)))
+    t_max = float(getattr(plant, "thrust_scale", 1.0)) * 4.0 * v.k_tau * v.u_max ** 2
     a_tot = t_max / mass
     a_h = math.sqrt(max(a_tot ** 2 - GRAVITY ** 2, 0.0))
     tilt = math.radians(float(config.control.nmpc.tilt_max_deg))

@@ -33,7 +33,7 @@ from nova.rotations import quat_mul
 from nova.sim.config import PlantConfig, SimConfig, with_sim_ukf_noise
 from nova.sim.imu import SimulatedImu
 from nova.sim.metrics import compute_metrics, markdown_table
-from nova.sim.vehicle import InnerLoop, Plant
+from nova.sim.vehicle import InnerLoop, Plant, flight_vehicle
 
 __all__ = ["Clock", "MissionResult", "frame_identity", "make_mission_world", "run_mission"]
 
@@ -445,8 +445,8 @@ def run_mission(
         recorder.attach(pipeline, world, config, sim)
     clock = Clock.of(config, sim)
     p0, yaw0 = world.drone_start()
-    plant = Plant(config.control.vehicle, sim.plant, p0, yaw0, rng_plant)
-    flight = _Flight(world, pipeline, plant, InnerLoop(config.control.vehicle, sim.inner_loop),
+    plant, inner = flight_vehicle(config.control.vehicle, sim.plant, sim.inner_loop, p0, yaw0, rng_plant)
+    flight = _Flight(world, pipeline, plant, inner,
                      SimulatedImu(sim.imu, config.imu.rate_hz, rng_imu), clock, sim, rng_att, frame_callback,
                      recorder)
     bar = _progress_bar(world, duration_s) if progress else None

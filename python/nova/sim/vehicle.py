@@ -7,8 +7,10 @@ Model (seed, "Planning and Control"), W = world ENU, B = body FLU, quaternions [
 
 μ from the X-layout mixer (:func:`mixer_matrix`). The plant adds a first-order motor lag, linear rotor drag against
 the air velocity (mean wind + Ornstein-Uhlenbeck gusts), a mass error (the true mass is 5 % above the nominal one
-the NMPC uses) and flat-ground contact. It is integrated at the plant rate (1 kHz) with semi-implicit Euler and the
-exact quaternion exponential; :func:`model_derivative` is the model alone, for cross-checks with the NMPC.
+the NMPC uses) and flat-ground contact; it may also be another airframe than the NMPC's model, with a thrust
+scale and a slower or faster rate loop (:class:`nova.sim.config.PlantConfig`, :func:`flight_vehicle`). It is
+integrated at the plant rate (1 kHz) with semi-implicit Euler and the exact quaternion exponential;
+:func:`model_derivative` is the model alone, for cross-checks with the NMPC.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ __all__ = [
     "InnerLoop",
     "Plant",
     "PlantState",
+    "flight_vehicle",
     "mixer_matrix",
     "model_derivative",
 ]
@@ -84,8 +87,21 @@ class PlantState:
     on_ground: bool
 
 
+def flight_vehicle(model: VehicleConfig, plant: PlantConfig, inner_loop: InnerLoopConfig, p_W: Sequence[float],
+                   yaw: float, rng: np.random.Generator,
+                   ground_z: Optional[float] = None) -> Tuple["Plant", "InnerLoop"]:
+    """The plant and its flight controller for a controller whose vehicle model is `model`: the airframe is
+    ``plant.vehicle`` (None: `model`), its rate loop knows that airframe and runs ``plant.rate_time_constant_scale``
+    times slower, and takes the thrust command in the model's newtons (:class:`InnerLoop`)."""
+    airframe = model if plant.vehicle is None else plant.vehicle
+    return (Plant(airframe, plant, p_W, yaw, rng, ground_z),
+            InnerLoop(airframe, inner_loop, model=model, time_constant_scale=plant.rate_time_constant_scale))
+
+
 class Plant:
-    """The vehicle plant. Call :meth:`step` at the plant rate with the motor commands from :class:`InnerLoop`."""
+    """The vehicle plant. Call :meth:`step` at the plant rate with the motor commands from :class:`InnerLoop`.
+
+    `vehicle` is the true airframe; its motors give ``plant.thrust_scale`` times its k_τ u² (and k_μ u²)."""
 
     def __init__(
         self,
@@ -100,7 +116,7 @@ class Plant:
         self.cfg = plant
         self.mass_kg = vehicle.mass_kg * (1.0 + plant.mass_error)
         self._J = tuple(float(j) for j in vehicle.inertia)
-        self._A = mixer_matrix(vehicle)
+        self._A = mixer_matrix(vehicle) * plant.thrust_scale
         self._A_rows = tuple(tuple(float(c) for c in row) for row in self._A)
         self._drag = tuple(float(d) for d in plant.rotor_drag)
         self._rng = rng
@@ -271,7 +287,8 @@ class Plant:
         noise = self._noise_rows(n) if self.cfg.gust_std_mps > 0 else None
         x = np.array(self._p + self._v + list(self._q) + self._w + self._u + self._a + self._gust + inner._integral
                      + [1.0 if self._on_ground else 0.0])
-        kernel.advance(x, n, dt, float(thrust_N), np.asarray(body_rates, dtype=float), bool(armed), noise)
+        kernel.advance(x, n, dt, inner.airframe_thrust_N(thrust_N), np.asarray(body_rates, dtype=float), bool(armed),
+                       noise)
         xl = x.tolist()
         self._p, self._v, self._q, self._w = xl[0:3], xl[3:6], tuple(xl[6:10]), xl[10:13]
         self._u, self._a, self._gust = xl[13:17], xl[17:20], xl[20:23]
@@ -287,18 +304,31 @@ class InnerLoop:
     """PX4-like rate controller + mixer inverse: (collective thrust N, body rates rad/s) → motor commands u (4,).
 
     The rate setpoint is clamped to PX4's default limits (220/220/200 °/s), then
-    torque μ = J·(K_p e + K_i ∫e) + ω × Jω with e = ω_cmd − ω and the nominal J; then [u²] = A⁻¹ [T, μ] with the
-    nominal mixer, desaturated by scaling down the yaw torque first, then clipping to [u_min², u_max²].
+    torque μ = J·(K_p e + K_i ∫e) + ω × Jω with e = ω_cmd − ω and the airframe's J; then [u²] = A⁻¹ [T, μ] with
+    its mixer (not knowing the plant's thrust_scale), desaturated by scaling down the yaw torque first, then clipping to [u_min², u_max²].
+
+    `vehicle` is the airframe the loop flies (its mixer and J). `model` is the controller's vehicle model, whose
+    newtons the thrust command is in (None: `vehicle`): the command is passed on as the fraction of the model's full
+    thrust, as PX4 takes a normalised thrust, T_airframe = T · thrust_max(vehicle) / thrust_max(model).
+    `time_constant_scale` s makes the loop s times slower: gains K_p/s and K_i/s² (one time constant 1/K_p without
+    the motor lag, 50 ms in roll and pitch by default).
     """
 
-    def __init__(self, vehicle: VehicleConfig, cfg: InnerLoopConfig) -> None:
+    def __init__(self, vehicle: VehicleConfig, cfg: InnerLoopConfig, model: Optional[VehicleConfig] = None,
+                 time_constant_scale: float = 1.0) -> None:
+        if isinstance(time_constant_scale, bool) or not isinstance(time_constant_scale, (int, float)):
+            raise TypeError(f"time_constant_scale must be a number, got {type(time_constant_scale).__name__}")
+        if not (math.isfinite(time_constant_scale) and time_constant_scale > 0):
+            raise ValueError(f"time_constant_scale must be a finite number > 0, got {time_constant_scale}")
         self.vehicle = vehicle
         self.cfg = cfg
+        self._thrust_gain = vehicle.thrust_max_N / (vehicle if model is None else model).thrust_max_N
+        s = float(time_constant_scale)
         self._A_inv = np.linalg.inv(mixer_matrix(vehicle))
         self._Ainv_rows = tuple(tuple(float(c) for c in row) for row in self._A_inv)
         self._J = tuple(float(j) for j in vehicle.inertia)
-        self._kp = tuple(cfg.rate_kp)
-        self._ki = tuple(cfg.rate_ki)
+        self._kp = tuple(k / s for k in cfg.rate_kp)
+        self._ki = tuple(k / (s * s) for k in cfg.rate_ki)
         self._rmax = tuple(cfg.rate_max)
         self._integral = [0.0, 0.0, 0.0]
         self._s_min = vehicle.u_min ** 2
@@ -306,6 +336,10 @@ class InnerLoop:
 
     def reset(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
+
+    def airframe_thrust_N(self, thrust_N: float) -> float:
+        """The collective thrust (N) the airframe's mixer is asked for, for a command in the model's newtons."""
+        return float(thrust_N) * self._thrust_gain
 
     def motor_commands(self, thrust_N: float, rates_cmd: Sequence[float], w_B: Sequence[float], dt: float,
                        armed: bool = True) -> list:
@@ -327,6 +361,7 @@ class InnerLoop:
         my = Jy * tau[1] + (w[2] * Jx * w[0] - w[0] * Jz * w[2])
         mz = Jz * tau[2] + (w[0] * Jy * w[1] - w[1] * Jx * w[0])
         B = self._Ainv_rows
+        thrust_N = self.airframe_thrust_N(thrust_N)
         base = [B[i][0] * thrust_N + B[i][1] * mx + B[i][2] * my for i in range(4)]
         yaw = [B[i][3] * mz for i in range(4)]
         scale = 1.0
