@@ -74,12 +74,12 @@ def test_control_and_imu_rates_are_the_stacks_configuration():
 
 def test_cli_rates_set_the_stacks_configuration():
     from nova.control import nmpc_settings_from_config
-    from nova.sim.cli import _with_rates
+    from nova.sim.cli import _stack_config
 
-    cfg = _with_rates(NovaConfig(), 60.0, 100.0)
+    cfg = _stack_config(NovaConfig(), 60.0, 100.0)
     assert cfg.camera.rate_hz == 60.0 and cfg.control.rate_hz == 100.0
     assert nmpc_settings_from_config(cfg).shift_s == pytest.approx(0.01)
-    assert _with_rates(NovaConfig(), None, None) == NovaConfig()
+    assert _stack_config(NovaConfig(), None, None) == NovaConfig()
 
 
 def test_deterministic_for_a_seed(run8):

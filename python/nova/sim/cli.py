@@ -11,6 +11,9 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
+    from nova.config.control import VehicleConfig
+    from nova.sim.config import PlantConfig
+
     try:
         from nova.sim.world import SCENARIOS
     except ImportError:  # the world package is not installed: keep `nova` usable, fail at run time
@@ -40,6 +43,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="control rate (Hz): sets control.rate_hz, the tick and the NMPC's warm-start shift (default: "
                         "the configuration's, 50)")
     p.add_argument("--latency", type=float, default=0.04, metavar="SECONDS", help="perception latency (s)")
+    p.add_argument("--plant", choices=tuple(PlantConfig.PROFILES), default=None, metavar="PROFILE",
+                   help="the simulated vehicle, a plant profile: " + ", ".join(PlantConfig.PROFILES)
+                        + " (default: nominal; docs/simulation.md, \"Plant differences\")")
+    p.add_argument("--vehicle", choices=tuple(VehicleConfig.PROFILES), default=None, metavar="PROFILE",
+                   help="the controller's vehicle model, a vehicle profile: " + ", ".join(VehicleConfig.PROFILES)
+                        + " (sets control.vehicle; default: the configuration's)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
@@ -54,7 +63,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from nova.config import load_config
-    from nova.sim.config import SimConfig
+    from nova.sim.config import PlantConfig, SimConfig
     from nova.sim.metrics import markdown_table
     from nova.sim.postmortem import FlightRecorder, write_postmortem
     from nova.sim.runner import make_mission_world, run_mission
@@ -64,9 +73,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if (args.control_hz is not None and not args.control_hz > 0) or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
-    config = _with_rates(load_config(args.config), args.camera_hz, args.control_hz)
+    config = _stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle)
     sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
-                    tuned_ukf_noise=not args.seed_ukf_noise)
+                    tuned_ukf_noise=not args.seed_ukf_noise,
+                    plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant))
     for module in ("nova.perception", "nova.estimation", "nova.control", "nova.detection", "nova.depth"):
         try:
             __import__(module)
@@ -104,11 +114,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_rates(config, camera_hz, control_hz):
-    """The stack's configuration with the camera and control rates of the command line (None: keep)."""
+def _stack_config(config, camera_hz, control_hz, vehicle=None):
+    """The stack's configuration with the camera and control rates and the vehicle profile of the command line
+    (None: keep)."""
     changes = {}
     if camera_hz is not None:
         changes["camera"] = {"rate_hz": float(camera_hz)}
+    control = {}
     if control_hz is not None:
-        changes["control"] = {"rate_hz": float(control_hz)}
+        control["rate_hz"] = float(control_hz)
+    if vehicle is not None:
+        control["vehicle"] = vehicle
+    if control:
+        changes["control"] = control
     return config.updated(changes) if changes else config
