@@ -462,6 +462,8 @@ def _ground_strikes(recorder: FlightRecorder) -> List[Dict[str, Any]]:
 
 def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int, w: int,
                     threshold: float) -> Dict[str, Any]:
+    """One collision or close pass: the obstacle at the worst sample w of episode [a, b], its track among the NMPC's
+    points, the CBF rows, the braking numbers and a classification."""
     world, config, sim = rec.world, rec.config, rec.sim
     clr = rec.clearance
     body = float(sim.plant.drone_radius_m)
@@ -470,9 +472,7 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
     p_e, v_e = clr["p_W"][w], clr["v_W"][w]
     c_e = float(clr["clearance_m"][w])
     prims, labels = _all_primitives(world)
-    d_all = prims.distance(p_e)
-    j = int(np.argmin(d_all))
-    q = _closest_point(prims, j, p_e)
+    j = int(np.argmin(prims.distance(p_e)))
     cam = _Camera(world)
     brake = _braking(config, sim)
     a_max = brake["a_max_mps2"]
@@ -481,6 +481,101 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
 
     # control ticks in the look-back window
     ticks = [k for k in rec.control if t_e - st.lookback_s <= k["t"] <= t_e + 1e-9]
+    track = _obstacle_track(rec, st, prims, j, cam, ticks, p_e)
+    first = next((r for r in track if r["ranks"]), None)
+    cbf = _cbf_window(config, st, ticks, track, t_e)
+    cls, flags, dropped_reason, slack_obstacle, slack_obstacle_late = _classify(track, cbf, t_e, st, a_max)
+    stop_extra = _reaction_s(config, sim, rec)
+
+    # where the drone started (the first clearance sample) and how far this obstacle was from there
+    p_start = clr["p_W"][0]
+    start_clear = float(prims.distance(p_start, np.array([j]))[0]) - body
+    notes = []
+    if start_clear + body < cbf_radius:
+        notes.append(f"the drone started {start_clear:.2f} m (clearance) from this obstacle, inside the CBF radius")
+    if first is not None and first["distance_m"] < cbf_radius:
+        notes.append(f"already inside the CBF radius when first seen ({first['distance_m']:.2f} m < "
+                     f"{cbf_radius:g} m): the CBF cannot hold from inside")
+    q_WB = rec.control[-1]["q_WB"] if not ticks else ticks[-1]["q_WB"]
+    kind = "collision" if c_e < 0 else "clearance below the CBF radius"
+    ev = {
+        "kind": kind, "t_s": _num(t_e), "episode_s": [_num(clr["t"][a]), _num(clr["t"][b])],
+        "clearance_m": _num(c_e), "centre_distance_m": _num(c_e + body),
+        "threshold_m": _num(threshold), "cbf_radius_m": _num(cbf_radius), "drone_radius_m": _num(body),
+        "drone": {"p_W": [_num(x) for x in p_e], "v_W": [_num(x) for x in v_e], "speed_mps": _num(speed_e),
+                  "speed_kmh": _num(3.6 * speed_e, 1), "braking_distance_m": _num(speed_e ** 2 / (2 * a_max)),
+                  "distance_from_start_m": _num(np.linalg.norm(p_e - p_start)),
+                  "start_clearance_to_obstacle_m": _num(start_clear),
+                  "stopping_distance_m": _num(speed_e ** 2 / (2 * a_max) + speed_e * stop_extra)},
+        "braking": {k2: (_num(v2) if not isinstance(v2, str) else v2) for k2, v2 in brake.items()}
+        | {"reaction_s": _num(stop_extra),
+           "note": "braking distance v²/(2 a_max), from the speed then; stopping distance adds v × reaction "
+                   "(perception latency + a camera frame + a control tick + pitching through the braking tilt at "
+                   "the inner loop's pitch-rate limit)"},
+        "obstacle": _obstacle_geometry(prims, labels, j, p_e, q_WB, clr["p_W"][a], clr["v_W"][a], track),
+        "track": _track_summary(rec, st, track, a_max, stop_extra),
+        "cbf": {"window_s": _num(st.cbf_window_s), "lambda": _num(n_cfg.cbf_lambda),
+                "radius_m": _num(n_cfg.cbf_radius_m), "slack_weight": _num(n_cfg.slack_weight),
+                "obstacle_max_slack": _num(slack_obstacle, 4),
+                "obstacle_max_slack_last_0.5s": _num(slack_obstacle_late, 4),
+                "max_slack_reported": _num(max((e["max_slack_reported"] or 0.0) for e in cbf) if cbf else None, 4),
+                "rows_note": "c[k, i] recomputed with nova._core.control.hocbf at the returned plan (X, U) and the "
+                             "points it was given (the rows the NMPC's merit and max_slack evaluate); the QP's "
+                             "multipliers (which rows were active) are not exposed",
+                "ticks": cbf},
+        "classification": cls, "flags": flags, "dropped_reason": dropped_reason, "notes": notes,
+    }
+    ev["summary"] = _summary(ev)
+    ev["_series"] = track  # for the plot; not written to JSON
+    return ev
+
+
+def _track_summary(rec: FlightRecorder, st: PostmortemSettings, track: List[dict], a_max: float,
+                   stop_extra: float) -> Dict[str, Any]:
+    """The obstacle's track among the NMPC's points: first and last seen (distance, TTC, speed, braking and
+    stopping distance, rank against K), the intervals it was seen, why it was missing, and every tick."""
+    seen = [r for r in track if r["ranks"]]
+    reasons: Dict[str, int] = {}
+    for r in track:
+        if not r["ranks"]:
+            key = _why_missing(r)
+            reasons[key] = reasons.get(key, 0) + 1
+
+    def at(r):
+        if r is None:
+            return None
+        br = _braking_distance(r["speed_mps"], a_max)
+        return {"t_s": _num(r["t"]), "distance_m": _num(r["distance_m"]), "ttc_s": _num(r["ttc_s"]),
+                "speed_mps": _num(r["speed_mps"]), "braking_distance_m": _num(br),
+                "stopping_distance_m": _num(br + r["speed_mps"] * stop_extra),
+                "rank": min(r["ranks"]) if r["ranks"] else None, "ranks": r["ranks"], "n_points": r["n_points"],
+                "in_fov": r["in_fov"], "in_range": r["in_range"], "in_corridor": r["in_corridor"],
+                "off_axis_deg": _num(r["off_axis_deg"], 1)}
+
+    return {"window_s": _num(st.lookback_s), "K": int(rec.config.control.nmpc.max_obstacles),
+            "points_frame_note": "NMPC input points (T) placed in W with the true drone pose: "
+                                 "s_W = p_W,true + (s_T − p̂_T)",
+            "on_obstacle_rule": f"nearest primitive and within {st.on_obstacle_m} m + "
+                                f"{st.on_obstacle_sigmas:g}·σ_z(range) of its surface",
+            "ticks": len(track), "ticks_seen": len(seen),
+            "first_seen": at(seen[0] if seen else None), "last_seen": at(seen[-1] if seen else None),
+            "seen_intervals": _intervals([r["t"] for r in seen], 1.5 * _tick(rec)),
+            "missing_reasons_ticks": reasons,
+            "fraction_in_fov": _num(np.mean([r["in_fov"] for r in track]) if track else 0.0),
+            "fraction_in_range": _num(np.mean([r["in_range"] for r in track]) if track else 0.0),
+            "fraction_in_corridor": _num(np.mean([r["in_corridor"] for r in track]) if track else 0.0),
+            "per_tick": [_per_tick_json(r) for r in track]}
+
+
+def _braking_distance(speed_mps: float, a_max: float) -> float:
+    return speed_mps ** 2 / (2 * a_max) if a_max > 0 else math.inf
+
+
+def _obstacle_track(rec: FlightRecorder, st: PostmortemSettings, prims: Any, j: int, cam: _Camera,
+                    ticks: List[dict], p_e: np.ndarray) -> List[dict]:
+    """Per control tick of the look-back window: the drone's distance, closing speed and TTC to obstacle j, which of
+    the NMPC's points lay on it (their ranks among the K) and why it was visible or not."""
+    config = rec.config
     path = np.array([k["p_W"] for k in ticks]) if ticks else p_e[None]
     near = np.flatnonzero(np.min(np.linalg.norm(prims.centre[:, None, :2] - path[None, ::10, :2], axis=2), axis=1)
                           < cam.z_max + 10.0)
@@ -488,7 +583,7 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
         near = np.append(near, j)
     samples = _surface_samples(prims, j)
     corridor = getattr(getattr(config, "perception", None), "obstacles", None)
-    k_pts = int(n_cfg.max_obstacles)
+    k_pts = int(config.control.nmpc.max_obstacles)
     track = []
     for k in ticks:
         p, v, qwb = k["p_W"], k["v_W"], k["q_WB"]
@@ -513,16 +608,16 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
             row["points_W"] = S_W
         row.update(_visibility(prims, j, near, samples, cam, p, qwb, corridor, v))
         track.append(row)
-    seen = [r for r in track if r["ranks"]]
-    first = seen[0] if seen else None
-    last = seen[-1] if seen else None
+    return track
 
-    def brake_at(r):
-        return r["speed_mps"] ** 2 / (2 * a_max) if a_max > 0 else math.inf
 
-    # CBF rows of the last cbf_window_s
+def _cbf_window(config: Any, st: PostmortemSettings, ticks: List[dict], track: List[dict],
+                t_e: float) -> List[dict]:
+    """The NMPC's CBF rows over the last ``cbf_window_s``: per tick the smallest row, its node and point, the
+    slack it needs, and the same restricted to the points on the obstacle."""
     from nova.control import quadrotor_params_from_config
 
+    n_cfg = config.control.nmpc
     params = quadrotor_params_from_config(config)
     cbf = []
     for k, r in zip(ticks, track):
@@ -545,128 +640,74 @@ def _obstacle_event(rec: FlightRecorder, st: PostmortemSettings, a: int, b: int,
                 s0 = n["obstacles_T"][r["ranks"]] - n["p_T"]
                 entry["obstacle_h0"] = _num(float(np.min(np.sum(s0 ** 2, axis=1))) - n_cfg.cbf_radius_m ** 2)
         cbf.append(entry)
+    return cbf
 
-    # classification
+
+def _classify(track: List[dict], cbf: List[dict], t_e: float, st: PostmortemSettings,
+              a_max: float) -> Tuple[str, Dict[str, bool], Optional[str], float, float]:
+    """not seen / seen too late (first seen inside its braking distance) / dropped / constraint gave way (slack on
+    its rows in the last 0.5 s) / held on its points; with the flags, why it was dropped, and the slacks."""
+    seen = [r for r in track if r["ranks"]]
     slack_obstacle = max((e["obstacle_max_slack"] or 0.0) for e in cbf) if cbf else 0.0
     gave_way_window = [e for e in cbf if e["t"] is not None and e["t"] >= t_e - 0.5]
     slack_obstacle_late = max(((e["obstacle_max_slack"] or 0.0) for e in gave_way_window), default=0.0)
     dropped_reason = None
     flags = {"seen": bool(seen)}
     if not seen:
-        cls = "not seen"
+        return "not seen", flags, None, slack_obstacle, slack_obstacle_late
+    first, last = seen[0], seen[-1]
+    flags["too_late"] = first["distance_m"] < _braking_distance(first["speed_mps"], a_max)
+    flags["dropped"] = last["t"] < t_e - st.dropped_after_s
+    flags["slack"] = slack_obstacle_late > 0
+    if flags["dropped"]:
+        after = [r for r in track if r["t"] > last["t"]]
+        dropped_reason = _why_missing(after[0]) if after else None
+    if flags["too_late"]:
+        cls = "seen too late"
+    elif flags["dropped"]:
+        cls = "dropped"
+    elif flags["slack"]:
+        cls = "constraint gave way"
     else:
-        flags["too_late"] = first["distance_m"] < brake_at(first)
-        flags["dropped"] = last["t"] < t_e - st.dropped_after_s
-        flags["slack"] = slack_obstacle_late > 0
-        if flags["dropped"]:
-            after = [r for r in track if r["t"] > last["t"]]
-            dropped_reason = _why_missing(after[0]) if after else None
-        if flags["too_late"]:
-            cls = "seen too late"
-        elif flags["dropped"]:
-            cls = "dropped"
-        elif flags["slack"]:
-            cls = "constraint gave way"
-        else:
-            cls = "held on its points"
-    reasons = {}
-    for r in track:
-        if not r["ranks"]:
-            key = _why_missing(r)
-            reasons[key] = reasons.get(key, 0) + 1
-    stop_extra = _reaction_s(config, sim, rec)
+        cls = "held on its points"
+    return cls, flags, dropped_reason, slack_obstacle, slack_obstacle_late
 
-    def at(r):
-        if r is None:
-            return None
-        br = brake_at(r)
-        return {"t_s": _num(r["t"]), "distance_m": _num(r["distance_m"]), "ttc_s": _num(r["ttc_s"]),
-                "speed_mps": _num(r["speed_mps"]), "braking_distance_m": _num(br),
-                "stopping_distance_m": _num(br + r["speed_mps"] * stop_extra),
-                "rank": min(r["ranks"]) if r["ranks"] else None, "ranks": r["ranks"], "n_points": r["n_points"],
-                "in_fov": r["in_fov"], "in_range": r["in_range"], "in_corridor": r["in_corridor"],
-                "off_axis_deg": _num(r["off_axis_deg"], 1)}
 
-    # where the drone started (the first clearance sample) and how far this obstacle was from there
-    p_start = clr["p_W"][0]
-    start_clear = float(prims.distance(p_start, np.array([j]))[0]) - body
-    notes = []
-    if start_clear + body < cbf_radius:
-        notes.append(f"the drone started {start_clear:.2f} m (clearance) from this obstacle, inside the CBF radius")
-    if first is not None and first["distance_m"] < cbf_radius:
-        notes.append(f"already inside the CBF radius when first seen ({first['distance_m']:.2f} m < "
-                     f"{cbf_radius:g} m): the CBF cannot hold from inside")
-    rel = q - p_e
-    R_WB = rotation_matrix(rec.control[-1]["q_WB"]) if not ticks else rotation_matrix(ticks[-1]["q_WB"])
-    rel_B = R_WB.T @ rel
+def _obstacle_geometry(prims: Any, labels: List[str], j: int, p_e: np.ndarray, q_WB: np.ndarray,
+                       p_a: np.ndarray, v_a: np.ndarray, track: List[dict]) -> Dict[str, Any]:
+    """The obstacle hit (simulator truth): its primitive, the contact point, the contact's bearing in the body
+    frame, and the approach angle where the episode began (p_a, v_a)."""
+    q = _closest_point(prims, j, p_e)
+    rel_B = rotation_matrix(q_WB).T @ (q - p_e)
     azimuth_B = math.degrees(math.atan2(rel_B[1], rel_B[0]))  # 0 ahead of the nose, +90 left (FLU)
     # At the worst point of a pass the obstacle is square to the velocity by definition: the approach angle is
     # taken where the episode began (None when the drone was still, e.g. a start inside the radius).
-    p_a, v_a = clr["p_W"][a], clr["v_W"][a]
     rel_a = _closest_point(prims, j, p_a) - p_a
     s_a = float(np.linalg.norm(v_a))
     angle_v = math.degrees(math.acos(np.clip(rel_a @ v_a / max(np.linalg.norm(rel_a) * s_a, 1e-9), -1, 1))) \
         if s_a > 0.3 else None
-    kind = "collision" if c_e < 0 else "clearance below the CBF radius"
-    ev = {
-        "kind": kind, "t_s": _num(t_e), "episode_s": [_num(clr["t"][a]), _num(clr["t"][b])],
-        "clearance_m": _num(c_e), "centre_distance_m": _num(c_e + body),
-        "threshold_m": _num(threshold), "cbf_radius_m": _num(cbf_radius), "drone_radius_m": _num(body),
-        "drone": {"p_W": [_num(x) for x in p_e], "v_W": [_num(x) for x in v_e], "speed_mps": _num(speed_e),
-                  "speed_kmh": _num(3.6 * speed_e, 1), "braking_distance_m": _num(speed_e ** 2 / (2 * a_max)),
-                  "distance_from_start_m": _num(np.linalg.norm(p_e - p_start)),
-                  "start_clearance_to_obstacle_m": _num(start_clear),
-                  "stopping_distance_m": _num(speed_e ** 2 / (2 * a_max) + speed_e * stop_extra)},
-        "braking": {k2: (_num(v2) if not isinstance(v2, str) else v2) for k2, v2 in brake.items()}
-        | {"reaction_s": _num(stop_extra),
-           "note": "braking distance v²/(2 a_max), from the speed then; stopping distance adds v × reaction "
-                   "(perception latency + a camera frame + a control tick + pitching through the braking tilt at "
-                   "the inner loop's pitch-rate limit)"},
-        "obstacle": {"index": j, "label": labels[j], "category": labels[j].split(" #")[0],
-                     "kind": "cylinder" if prims.kind[j] == 0 else "box",
-                     "centre_W": [_num(x) for x in prims.centre[j]],
-                     "half_m": [_num(x) for x in prims.half[j]], "yaw_rad": _num(prims.yaw[j]),
-                     "thin_m": _num(prims.thin_m[j]),
-                     "contact_W": [_num(x) for x in q], "contact_height_m": _num(q[2]),
-                     "contact_dir_B": [_num(x) for x in rel_B / max(np.linalg.norm(rel_B), 1e-9)],
-                     "contact_azimuth_B_deg": _num(azimuth_B, 1),
-                     "angle_from_velocity_at_entry_deg": _num(angle_v, 1),
-                     "off_camera_axis_deg": _num(track[-1]["off_axis_deg"], 1) if track else None,
-                     "truth_note": "simulator ground truth, used only by this post-mortem"},
-        "track": {"window_s": _num(st.lookback_s), "K": k_pts,
-                  "points_frame_note": "NMPC input points (T) placed in W with the true drone pose: "
-                                       "s_W = p_W,true + (s_T − p̂_T)",
-                  "on_obstacle_rule": f"nearest primitive and within {st.on_obstacle_m} m + "
-                                      f"{st.on_obstacle_sigmas:g}·σ_z(range) of its surface",
-                  "ticks": len(track), "ticks_seen": len(seen),
-                  "first_seen": at(first), "last_seen": at(last),
-                  "seen_intervals": _intervals([r["t"] for r in seen], 1.5 * _tick(rec)),
-                  "missing_reasons_ticks": reasons,
-                  "fraction_in_fov": _num(np.mean([r["in_fov"] for r in track]) if track else 0.0),
-                  "fraction_in_range": _num(np.mean([r["in_range"] for r in track]) if track else 0.0),
-                  "fraction_in_corridor": _num(np.mean([r["in_corridor"] for r in track]) if track else 0.0),
-                  "per_tick": [{"t": _num(r["t"]), "mode": r["mode"], "distance_m": _num(r["distance_m"]),
-                                "ttc_s": _num(r["ttc_s"]), "speed_mps": _num(r["speed_mps"]),
-                                "n_points": r["n_points"], "ranks": r["ranks"],
-                                "nearest_point_to_obstacle_m": _num(r["nearest_point_m"]),
-                                "in_fov": r["in_fov"], "in_range": r["in_range"], "occluded": r["occluded"],
-                                "too_thin": r["too_thin"], "in_corridor": r["in_corridor"],
-                                "off_axis_deg": _num(r["off_axis_deg"], 1),
-                                "missing_reason": None if r["ranks"] else _why_missing(r)} for r in track]},
-        "cbf": {"window_s": _num(st.cbf_window_s), "lambda": _num(n_cfg.cbf_lambda),
-                "radius_m": _num(n_cfg.cbf_radius_m), "slack_weight": _num(n_cfg.slack_weight),
-                "obstacle_max_slack": _num(slack_obstacle, 4),
-                "obstacle_max_slack_last_0.5s": _num(slack_obstacle_late, 4),
-                "max_slack_reported": _num(max((e["max_slack_reported"] or 0.0) for e in cbf) if cbf else None, 4),
-                "rows_note": "c[k, i] recomputed with nova._core.control.hocbf at the returned plan (X, U) and the "
-                             "points it was given (the rows the NMPC's merit and max_slack evaluate); the QP's "
-                             "multipliers (which rows were active) are not exposed",
-                "ticks": cbf},
-        "classification": cls, "flags": flags, "dropped_reason": dropped_reason, "notes": notes,
-    }
-    ev["summary"] = _summary(ev)
-    ev["_series"] = track  # for the plot; not written to JSON
-    return ev
+    return {"index": j, "label": labels[j], "category": labels[j].split(" #")[0],
+            "kind": "cylinder" if prims.kind[j] == 0 else "box",
+            "centre_W": [_num(x) for x in prims.centre[j]],
+            "half_m": [_num(x) for x in prims.half[j]], "yaw_rad": _num(prims.yaw[j]),
+            "thin_m": _num(prims.thin_m[j]),
+            "contact_W": [_num(x) for x in q], "contact_height_m": _num(q[2]),
+            "contact_dir_B": [_num(x) for x in rel_B / max(np.linalg.norm(rel_B), 1e-9)],
+            "contact_azimuth_B_deg": _num(azimuth_B, 1),
+            "angle_from_velocity_at_entry_deg": _num(angle_v, 1),
+            "off_camera_axis_deg": _num(track[-1]["off_axis_deg"], 1) if track else None,
+            "truth_note": "simulator ground truth, used only by this post-mortem"}
+
+
+def _per_tick_json(r: dict) -> Dict[str, Any]:
+    return {"t": _num(r["t"]), "mode": r["mode"], "distance_m": _num(r["distance_m"]),
+            "ttc_s": _num(r["ttc_s"]), "speed_mps": _num(r["speed_mps"]),
+            "n_points": r["n_points"], "ranks": r["ranks"],
+            "nearest_point_to_obstacle_m": _num(r["nearest_point_m"]),
+            "in_fov": r["in_fov"], "in_range": r["in_range"], "occluded": r["occluded"],
+            "too_thin": r["too_thin"], "in_corridor": r["in_corridor"],
+            "off_axis_deg": _num(r["off_axis_deg"], 1),
+            "missing_reason": None if r["ranks"] else _why_missing(r)}
 
 
 def _tick(rec: FlightRecorder) -> float:
@@ -861,18 +902,31 @@ def _markdown(events: List[dict], pngs: Dict[int, str]) -> str:
 
 
 def _plot_event(rec: FlightRecorder, ev: dict, series: List[dict], path: Path) -> None:
+    """Four panels: the map, distance against braking distance and visibility, the obstacle's rank among the K
+    points, the CBF slack and speed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon
 
-    world = rec.world
-    prims, _ = _all_primitives(world)
-    j = ev["obstacle"]["index"]
     t = np.array([r["t"] for r in series])
     fig, axes = plt.subplots(2, 2, figsize=(13, 9))
-    ax = axes[0, 0]
+    _plot_map(axes[0, 0], rec, ev, series)
+    _plot_distance(axes[0, 1], ev, series, t)
+    _plot_ranks(axes[1, 0], ev, series, t)
+    _plot_slack(axes[1, 1], ev, series, t)
+    fig.suptitle("\n".join(textwrap.wrap(ev["summary"], 190)[:3]), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _plot_map(ax: Any, rec: FlightRecorder, ev: dict, series: List[dict]) -> None:
+    """Top view: the obstacles near the path (the one hit in red), the drone's true path, the NMPC's points."""
+    from matplotlib.patches import Circle, Polygon
+
+    prims, _ = _all_primitives(rec.world)
+    j = ev["obstacle"]["index"]
     p = np.array([k["p_W"] for k in rec.control if ev["t_s"] - ev["track"]["window_s"] <= k["t"] <= ev["t_s"]])
     lo, hi = p[:, :2].min(0) - 4, p[:, :2].max(0) + 4
     corners = prims.corners()
@@ -905,7 +959,9 @@ def _plot_event(rec: FlightRecorder, ev: dict, series: List[dict], path: Path) -
     ax.set_title(f"{ev['obstacle']['label']}: {ev['classification']}")
     ax.legend(loc="upper left", fontsize=7)
 
-    ax = axes[0, 1]
+
+def _plot_distance(ax: Any, ev: dict, series: List[dict], t: np.ndarray) -> None:
+    """Distance to the obstacle against the braking distance, the CBF radius, and strips of visibility."""
     dist = np.array([r["distance_m"] for r in series])
     speed = np.array([r["speed_mps"] for r in series])
     brake = speed ** 2 / (2 * ev["braking"]["a_max_mps2"])
@@ -926,7 +982,9 @@ def _plot_event(rec: FlightRecorder, ev: dict, series: List[dict], path: Path) -
     ax.legend(loc="upper right", fontsize=7)
     ax.set_title("distance, braking distance, visibility")
 
-    ax = axes[1, 0]
+
+def _plot_ranks(ax: Any, ev: dict, series: List[dict], t: np.ndarray) -> None:
+    """The ranks of the obstacle's points among the K the NMPC was given, and how many it was given."""
     rt = [r["t"] for r in series for _ in r["ranks"]]
     rk = [x for r in series for x in r["ranks"]]
     ax.plot(rt, rk, "o", color="tab:red", ms=3, label="rank of a point on the obstacle")
@@ -938,7 +996,10 @@ def _plot_event(rec: FlightRecorder, ev: dict, series: List[dict], path: Path) -
     ax.legend(loc="upper left", fontsize=7)
     ax.set_title("the obstacle among the K points")
 
-    ax = axes[1, 1]
+
+def _plot_slack(ax: Any, ev: dict, series: List[dict], t: np.ndarray) -> None:
+    """The NMPC's largest slack and the obstacle rows' slack over the CBF window, with the speed."""
+    speed = np.array([r["speed_mps"] for r in series])
     cb = ev["cbf"]["ticks"]
     tc = [r["t"] for r in cb]
     ax.plot(tc, [r["max_slack_reported"] or 0.0 for r in cb], "-", label="max slack (NMPC)")
@@ -950,7 +1011,3 @@ def _plot_event(rec: FlightRecorder, ev: dict, series: List[dict], path: Path) -
     ax2.set_ylabel("speed km/h", color="tab:gray")
     ax.legend(loc="upper left", fontsize=7)
     ax.set_title("CBF slack (last 2 s) and speed")
-    fig.suptitle("\n".join(textwrap.wrap(ev["summary"], 190)[:3]), fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
