@@ -137,14 +137,10 @@ void Nmpc::linearize() {
   }
 }
 
-void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref) {
-  const int n = kNu * N_;
+void Nmpc::node_gradients(const Eigen::Ref<const TrajX>& x_ref) {
   const bool ref_const = x_ref.rows() == 1;
   const auto& Qx = s_.Qx;
   const double Qo = s_.Q_orbit;
-
-  // Node gradients w_k + W_k c_k (the Gauss-Newton model at δx_k = c_k) and W_k Γ (W_k = diag(Qx) + Q_o j jᵀ,
-  // j = ∇ v_y^B).
   for (int k = 1; k <= N_; ++k) {
     const StateVec xk = Xlin_.row(k).transpose();
     const StateVec xr = x_ref.row(ref_const ? 0 : k).transpose();
@@ -159,7 +155,9 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref) {
       WG(k, j).noalias() += (Qo * jo) * jG;
     }
   }
-  // H = 2 (Γᵀ W Γ + Qu), g = 2 (Γᵀ w + Qu (u − ū)); lower blocks i ≥ j then mirrored.
+}
+
+void Nmpc::condense_cost() {
   for (int j = 0; j < N_; ++j) {
     for (int i = j; i < N_; ++i) {
       Eigen::Matrix<double, kNu, kNu> Hij = Eigen::Matrix<double, kNu, kNu>::Zero();
@@ -171,14 +169,32 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref) {
     InputVec gj = s_.Qu.cwiseProduct(U_.row(j).transpose() - u_bar_);
     for (int k = j + 1; k <= N_; ++k) gj.noalias() += G(k, j).transpose() * w_.col(k);
     qp_.g.segment<kNu>(kNu * j) = 2.0 * gj;
+  }
+}
+
+void Nmpc::input_bounds() {
+  for (int j = 0; j < N_; ++j) {
     for (int i = 0; i < kNu; ++i) {
       qp_.lb[kNu * j + i] = s_.model.u_min - U_(j, i);
       qp_.ub[kNu * j + i] = s_.model.u_max - U_(j, i);
     }
   }
+}
 
-  // Soft CBF rows: c + ∂c/∂x (Γ δU + c_k) + ∂c/∂u δu_k ≥ 0, node k = 0..N−1.
-  int r = 0;
+void Nmpc::set_soft_row(int r, double cl, double cu, double rho) {
+  qp_.cl[r] = cl;
+  qp_.cu[r] = cu;
+  qp_.rho[r] = rho;
+}
+
+void Nmpc::state_row(int r, int k, int idx) {
+  auto row = qp_.C.row(r);
+  for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j) = G_.block<1, kNu>(kNx * (k - 1) + idx, kNu * j);
+  row.tail(kNu * N_ - kNu * k).setZero();
+}
+
+int Nmpc::cbf_rows(int r) {
+  const int n = kNu * N_;
   for (int k = 0; k < N_; ++k) {
     const StateVec xk = Xlin_.row(k).transpose();
     const InputVec uk = U_.row(k).transpose();
@@ -191,56 +207,61 @@ void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref) {
       for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j).noalias() = cx.transpose() * G(k, j);
       row.segment<kNu>(kNu * k) = cu.transpose();
       row.tail(n - kNu * (k + 1)).setZero();
-      qp_.cl[r] = -t.c - cx.dot(c_.col(k));
-      qp_.cu[r] = kInf;
-      qp_.rho[r] = s_.slack_weight;
+      set_soft_row(r, -t.c - cx.dot(c_.col(k)), kInf, s_.slack_weight);
       ++r;
     }
   }
-  n_cbf_rows_ = r;
-  // Soft velocity / rate boxes on nodes 1..N: rows of Γ.
+  return r;
+}
+
+int Nmpc::state_box_rows(int r) {
   for (int k = 1; k <= N_; ++k) {
     for (int b = 0; b < 6; ++b) {
       const int idx = kBoundIdx[b];
       const double lim = b < 3 ? s_.v_max : s_.omega_max;
-      auto row = qp_.C.row(r);
-      for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j) = G_.block<1, kNu>(kNx * (k - 1) + idx, kNu * j);
-      row.tail(n - kNu * k).setZero();
+      state_row(r, k, idx);
       const double x_at_zero = Xlin_(k, idx) + c_(idx, k);
-      qp_.cl[r] = -lim - x_at_zero;
-      qp_.cu[r] = lim - x_at_zero;
-      qp_.rho[r] = s_.state_bound_weight;
+      set_soft_row(r, -lim - x_at_zero, lim - x_at_zero, s_.state_bound_weight);
       ++r;
     }
   }
-  // Soft tilt rows on nodes 1..N: r_z(q_k) + ∂r_z/∂q δq_k ≥ cos(tilt_max).
-  if (s_.tilt_max < kPi) {
-    const double cmin = std::cos(s_.tilt_max);
-    for (int k = 1; k <= N_; ++k) {
-      const Eigen::Vector4d q = Xlin_.row(k).segment<4>(kIq).transpose();
-      const Eigen::Matrix<double, 1, 4> J = thrust_axis_jacobian(q).row(2);
-      auto row = qp_.C.row(r);
-      for (int j = 0; j < k; ++j)
-        row.segment<kNu>(kNu * j).noalias() = J * G_.block<4, kNu>(kNx * (k - 1) + kIq, kNu * j);
-      row.tail(n - kNu * k).setZero();
-      qp_.cl[r] = cmin - thrust_axis(q)[2] - J.dot(c_.col(k).segment<4>(kIq));
-      qp_.cu[r] = kInf;
-      qp_.rho[r] = s_.state_bound_weight;
-      ++r;
-    }
+  return r;
+}
+
+int Nmpc::tilt_rows(int r) {
+  const int n = kNu * N_;
+  const double cmin = std::cos(s_.tilt_max);
+  for (int k = 1; k <= N_; ++k) {
+    const Eigen::Vector4d q = Xlin_.row(k).segment<4>(kIq).transpose();
+    const Eigen::Matrix<double, 1, 4> J = thrust_axis_jacobian(q).row(2);
+    auto row = qp_.C.row(r);
+    for (int j = 0; j < k; ++j)
+      row.segment<kNu>(kNu * j).noalias() = J * G_.block<4, kNu>(kNx * (k - 1) + kIq, kNu * j);
+    row.tail(n - kNu * k).setZero();
+    set_soft_row(r, cmin - thrust_axis(q)[2] - J.dot(c_.col(k).segment<4>(kIq)), kInf, s_.state_bound_weight);
+    ++r;
   }
-  // Soft floor rows on nodes 1..N: p_z,k + Γ δU ≥ z_floor.
-  if (z_floor_ > -kInf) {
-    for (int k = 1; k <= N_; ++k) {
-      auto row = qp_.C.row(r);
-      for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j) = G_.block<1, kNu>(kNx * (k - 1) + kIp + 2, kNu * j);
-      row.tail(n - kNu * k).setZero();
-      qp_.cl[r] = z_floor_ - (Xlin_(k, kIp + 2) + c_(kIp + 2, k));
-      qp_.cu[r] = kInf;
-      qp_.rho[r] = s_.state_bound_weight;
-      ++r;
-    }
+  return r;
+}
+
+int Nmpc::floor_rows(int r) {
+  for (int k = 1; k <= N_; ++k) {
+    state_row(r, k, kIp + 2);
+    set_soft_row(r, z_floor_ - (Xlin_(k, kIp + 2) + c_(kIp + 2, k)), kInf, s_.state_bound_weight);
+    ++r;
   }
+  return r;
+}
+
+void Nmpc::build_qp(const Eigen::Ref<const TrajX>& x_ref) {
+  node_gradients(x_ref);
+  condense_cost();
+  input_bounds();
+  int r = cbf_rows(0);
+  n_cbf_rows_ = r;
+  r = state_box_rows(r);
+  if (s_.tilt_max < kPi) r = tilt_rows(r);
+  if (z_floor_ > -kInf) r = floor_rows(r);
   qp_.m = r;
 }
 

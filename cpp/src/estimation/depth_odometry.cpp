@@ -280,6 +280,26 @@ Vec3 DepthOdometry::gauss_newton(const PixelRect& exclude1, const Vec3& t_guess,
   return t;
 }
 
+void DepthOdometry::report_estimate(const Mat3& R_TC1, const Vec3& lever, const Vec3& t, const Mat3& H, double lp,
+                                    double sq, int n_in) {
+  const DepthOdometrySettings& s = settings_;
+  DepthOdometryResult& res = result_;
+  res.rms_residual_m = std::sqrt(sq / n_in);
+  res.delta_c_T = -R_TC1 * t;
+  res.delta_p_T = res.delta_c_T - lever;
+  Mat3 info = R_TC1 * H * R_TC1.transpose();
+  info = 0.5 * (info + info.transpose());
+  res.information_T = info;
+  Mat3 cov = R_TC1 * (H + lp * Mat3::Identity()).inverse() * R_TC1.transpose();
+  res.covariance_T = 0.5 * (cov + cov.transpose());
+  Eigen::SelfAdjointEigenSolver<Mat3> es;
+  es.compute(info, Eigen::EigenvaluesOnly);  // a rank-deficient Λ gives small eigenvalues of either sign
+  res.information_eigenvalues = es.eigenvalues();
+  const Vec3& lam = res.information_eigenvalues;
+  res.status = lam(0) >= s.min_information && lam(0) > kUnobservedRel * lam(2) ? DepthOdometryStatus::kOk
+                                                                                : DepthOdometryStatus::kDegenerate;
+}
+
 const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, const Quat& q_TB0_in,
                                               const ImageView& depth1, const Quat& q_TB1_in,
                                               const Vec3& delta_p_T_guess, const PixelRect& exclude0,
@@ -345,20 +365,7 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
     res.covariance_T = (s.prior_std_m * s.prior_std_m) * Mat3::Identity();
     return finish();
   }
-  res.rms_residual_m = std::sqrt(sq / n_in);
-  res.delta_c_T = -R_TC1 * t;
-  res.delta_p_T = res.delta_c_T - lever;
-  Mat3 info = R_TC1 * H * R_TC1.transpose();
-  info = 0.5 * (info + info.transpose());
-  res.information_T = info;
-  Mat3 cov = R_TC1 * (H + lp * Mat3::Identity()).inverse() * R_TC1.transpose();
-  res.covariance_T = 0.5 * (cov + cov.transpose());
-  Eigen::SelfAdjointEigenSolver<Mat3> es;
-  es.compute(info, Eigen::EigenvaluesOnly);  // a rank-deficient Λ gives small eigenvalues of either sign
-  res.information_eigenvalues = es.eigenvalues();
-  const Vec3& lam = res.information_eigenvalues;
-  res.status = lam(0) >= s.min_information && lam(0) > kUnobservedRel * lam(2) ? DepthOdometryStatus::kOk
-                                                                                : DepthOdometryStatus::kDegenerate;
+  report_estimate(R_TC1, lever, t, H, lp, sq, n_in);
   return finish();
 }
 

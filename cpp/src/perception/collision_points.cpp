@@ -70,31 +70,23 @@ CollisionPointSelector::CollisionPointSelector(const geometry::PinholeIntrinsics
   result_.points.reserve(settings_.k);
 }
 
-const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB,
-                                                     const Vec3& p_T) {
-  if (depth.width != K_.width || depth.height != K_.height) {
-    throw std::invalid_argument("depth map is " + std::to_string(depth.width) + "x" + std::to_string(depth.height) +
-                                " but the camera intrinsics describe " + std::to_string(K_.width) + "x" +
-                                std::to_string(K_.height));
-  }
-  if (!v_C.allFinite() || !p_T.allFinite()) throw std::invalid_argument("v_C and p_T must be finite");
-  const CollisionSettings& S = settings_;
+void CollisionPointSelector::set_corridor(const Vec3& v_C, bool by_depth) {
   ObstaclePoints& out = result_;
-  out.points.clear();
-  const bool by_depth = v_C.norm() < S.min_speed_mps;
   out.mode = by_depth ? RankingMode::Depth : RankingMode::Ttc;
   out.corridor_used = CorridorCentre::OpticalAxis;
   out.corridor_cx = K_.cx;
   out.corridor_cy = K_.cy;
-  if (S.corridor == CorridorCentre::Velocity && !by_depth && v_C.z() > 0.0) {
+  if (settings_.corridor == CorridorCentre::Velocity && !by_depth && v_C.z() > 0.0) {
     out.corridor_used = CorridorCentre::Velocity;
     out.corridor_cx = K_.cx + K_.fx * v_C.x() / v_C.z();
     out.corridor_cy = K_.cy + K_.fy * v_C.y() / v_C.z();
   }
+}
 
+void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C, bool by_depth) {
   constexpr double inf = std::numeric_limits<double>::infinity();
   for (Cell& c : cells_) c = Cell{inf, -1, -1};
-  const double lo = S.min_depth_m, hi = S.max_depth_m;
+  const double lo = settings_.min_depth_m, hi = settings_.max_depth_m;
   const double vx = v_C.x(), vy = v_C.y(), vz = v_C.z();
   const double* xn = xn_.data();
   const double* xn2 = xn2_.data();
@@ -134,9 +126,12 @@ const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, con
       }
     }
   }
+}
 
+int CollisionPointSelector::corridor_cells(const ImageView& depth) {
+  ObstaclePoints& out = result_;
   int n_cells = 0, n_in = 0;
-  const double half_qx = 0.5 * S.robot_qx_m * K_.fx, half_qy = 0.5 * S.robot_qy_m * K_.fy;
+  const double half_qx = 0.5 * settings_.robot_qx_m * K_.fx, half_qy = 0.5 * settings_.robot_qy_m * K_.fy;
   for (int i = 0; i < static_cast<int>(cells_.size()); ++i) {
     const Cell& c = cells_[i];
     if (c.x < 0) continue;
@@ -148,7 +143,13 @@ const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, con
   }
   out.n_cells = n_cells;
   out.n_in_corridor = n_in;
-  const int kept = std::min(n_in, S.k);
+  return n_in;
+}
+
+void CollisionPointSelector::keep_nearest(const ImageView& depth, const Quat& q_TB, const Vec3& p_T, bool by_depth,
+                                          int n_in) {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  const int kept = std::min(n_in, settings_.k);
   std::partial_sort(order_.begin(), order_.begin() + kept, order_.begin() + n_in, [this](int a, int b) {
     return cells_[a].key < cells_[b].key || (cells_[a].key == cells_[b].key && a < b);
   });
@@ -162,9 +163,25 @@ const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, con
     p.p_C = geometry::back_project(K_, c.x, c.y, p.depth_m);
     p.p_B = geometry::camera_to_body(E_, p.p_C);
     p.p_T = geometry::body_point_to_target(q_TB, p_T, p.p_B);
-    out.points.push_back(p);
+    result_.points.push_back(p);
   }
-  return out;
+}
+
+const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB,
+                                                     const Vec3& p_T) {
+  if (depth.width != K_.width || depth.height != K_.height) {
+    throw std::invalid_argument("depth map is " + std::to_string(depth.width) + "x" + std::to_string(depth.height) +
+                                " but the camera intrinsics describe " + std::to_string(K_.width) + "x" +
+                                std::to_string(K_.height));
+  }
+  if (!v_C.allFinite() || !p_T.allFinite()) throw std::invalid_argument("v_C and p_T must be finite");
+  result_.points.clear();
+  const bool by_depth = v_C.norm() < settings_.min_speed_mps;
+  set_corridor(v_C, by_depth);
+  cell_minima(depth, v_C, by_depth);
+  const int n_in = corridor_cells(depth);
+  keep_nearest(depth, q_TB, p_T, by_depth, n_in);
+  return result_;
 }
 
 }  // namespace perception

@@ -25,8 +25,7 @@ std::int32_t SpeckleFilter::find(std::int32_t a) {
   return a;
 }
 
-int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_depth_m) {
-  const std::ptrdiff_t n = depth.size();
+void SpeckleFilter::size_buffers(std::ptrdiff_t n) {
   if (n_ != n) {
     labels_.resize(n);
     parent_.resize(n);
@@ -34,14 +33,11 @@ int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_
     keep_.resize(n + 1);
     n_ = n;
   }
+}
+
+std::int32_t SpeckleFilter::label_pixels(const ImageView& depth, double min_depth_m, double max_depth_m) {
   const int W = depth.width, H = depth.height;
   std::int32_t* L = labels_.data();
-  if (settings_.max_px == 0) {
-    for (std::ptrdiff_t i = 0; i < n; ++i) L[i] = depth_in_range(depth.data[i], min_depth_m, max_depth_m) ? 0 : -1;
-    keep_[0] = 0;
-    keep_[1] = 1;
-    return 0;
-  }
   const double thr = settings_.max_diff_m;
   std::int32_t* parent = parent_.data();
   std::int32_t* count = count_.data();
@@ -90,21 +86,47 @@ int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_
       d_left = d;
     }
   }
+  return next;
+}
+
+void SpeckleFilter::blob_sizes(std::int32_t n_labels) {
   // parent[l] ≤ l: one increasing sweep flattens every label onto its root; then sizes per root.
-  for (std::int32_t l = 0; l < next; ++l) {
+  std::int32_t* parent = parent_.data();
+  std::int32_t* count = count_.data();
+  for (std::int32_t l = 0; l < n_labels; ++l) {
     parent[l] = parent[parent[l]];
     if (parent[l] != l) count[parent[l]] += count[l];
   }
+}
+
+int SpeckleFilter::mark_kept(std::int32_t n_labels) {
+  const std::int32_t* parent = parent_.data();
+  const std::int32_t* count = count_.data();
   int removed = 0;
   const std::int32_t max_px = settings_.max_px;
   std::uint8_t* keep = keep_.data() + 1;
   keep[-1] = 0;
-  for (std::int32_t l = 0; l < next; ++l) {
+  for (std::int32_t l = 0; l < n_labels; ++l) {
     const bool root = parent[l] == l;
     keep[l] = count[parent[l]] > max_px ? 1 : 0;
     if (root && !keep[l]) removed += count[l];
   }
   return removed;
+}
+
+int SpeckleFilter::apply(const ImageView& depth, double min_depth_m, double max_depth_m) {
+  const std::ptrdiff_t n = depth.size();
+  size_buffers(n);
+  if (settings_.max_px == 0) {
+    std::int32_t* L = labels_.data();
+    for (std::ptrdiff_t i = 0; i < n; ++i) L[i] = depth_in_range(depth.data[i], min_depth_m, max_depth_m) ? 0 : -1;
+    keep_[0] = 0;
+    keep_[1] = 1;
+    return 0;
+  }
+  const std::int32_t n_labels = label_pixels(depth, min_depth_m, max_depth_m);
+  blob_sizes(n_labels);
+  return mark_kept(n_labels);
 }
 
 void SpeckleFilter::write_labels(std::uint8_t* out) const {

@@ -134,7 +134,27 @@ class Nmpc {
 
  private:
   void linearize();
+  /// The QP in δU at the nodes Xlin_: cost, input box, then the soft rows (CBF, velocity / rate boxes, tilt, floor).
   void build_qp(const Eigen::Ref<const TrajX>& x_ref);
+  /// Node gradients w_k + W_k c_k (the Gauss-Newton model at δx_k = c_k) and W_k Γ (W_k = diag(Qx) + Q_o j jᵀ,
+  /// j = ∇ v_y^B), k = 1..N.
+  void node_gradients(const Eigen::Ref<const TrajX>& x_ref);
+  /// H = 2 (Γᵀ W Γ + Qu), g = 2 (Γᵀ w + Qu (u − ū)); lower blocks i ≥ j then mirrored.
+  void condense_cost();
+  /// u_min ≤ u_k + δu_k ≤ u_max.
+  void input_bounds();
+  /// Row r of C: the Γ row of state component idx at node k (δx_k[idx] − c_k[idx] = Γ δU), zeros after node k.
+  void state_row(int r, int k, int idx);
+  /// Bounds cl ≤ C_r δU ≤ cu of row r, softened with the L1 weight rho.
+  void set_soft_row(int r, double cl, double cu, double rho);
+  /// Soft CBF rows from row r: c + ∂c/∂x (Γ δU + c_k) + ∂c/∂u δu_k ≥ 0, node k = 0..N−1. Return the next row.
+  int cbf_rows(int r);
+  /// Soft velocity / rate boxes on nodes 1..N: rows of Γ.
+  int state_box_rows(int r);
+  /// Soft tilt rows on nodes 1..N: r_z(q_k) + ∂r_z/∂q δq_k ≥ cos(tilt_max).
+  int tilt_rows(int r);
+  /// Soft floor rows on nodes 1..N: p_z,k + Γ δU ≥ z_floor.
+  int floor_rows(int r);
   /// Exact-penalty merit φ(X, U): the OCP objective at the nodes (single shooting: X is first overwritten with
   /// the RK4 rollout from x0), plus ρ_d Σ‖d_k‖₁ in multiple shooting. Fills the report fields of `m`.
   struct Merit {

@@ -129,6 +129,10 @@ class DepthOdometry {
   /// iterations run and the inlier gate it ended with (halved each iteration).
   Vec3 gauss_newton(const perception::PixelRect& exclude1, const Vec3& t_guess, double lp, Mat3& H, Vec3& g,
                     double& sq, int& iterations, double& gate) const;
+  /// The result of the estimate t (C1) with its Gauss–Newton H and sq over n_in inliers: the displacements in T,
+  /// information and covariance (prior weight lp) rotated into T, and the observability status.
+  void report_estimate(const Mat3& R_TC1, const Vec3& lever, const Vec3& t, const Mat3& H, double lp, double sq,
+                       int n_in);
   /// Mean of the valid depths of each stride × stride block (0 when fewer than 3/4 are valid).
   void downsample(const perception::ImageView& depth, std::vector<float>& out);
 

@@ -75,6 +75,14 @@ class CollisionPointSelector {
     double key;  ///< ranking key: TTC² (TTC mode) or depth (depth mode); +inf when empty
     int x, y;
   };
+  /// The ranking mode and the corridor's centre (optical axis, or the focus of expansion) into result_.
+  void set_corridor(const Vec3& v_C, bool by_depth);
+  /// Each cell's minimum-key pixel (TTC² or depth) over the valid, approaching pixels, into cells_.
+  void cell_minima(const ImageView& depth, const Vec3& v_C, bool by_depth);
+  /// The cells whose pixel lies inside the corridor, into order_; returns their count (result_'s counts set).
+  int corridor_cells(const ImageView& depth);
+  /// The K smallest keys of the n_in corridor cells, back-projected to C, B and T, into result_.points.
+  void keep_nearest(const ImageView& depth, const Quat& q_TB, const Vec3& p_T, bool by_depth, int n_in);
 
   geometry::PinholeIntrinsics K_;
   geometry::CameraExtrinsics E_;

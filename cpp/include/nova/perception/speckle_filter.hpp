@@ -42,6 +42,15 @@ class SpeckleFilter {
 
  private:
   std::int32_t find(std::int32_t a);
+  /// The buffers sized for n pixels (reallocated only when n changes).
+  void size_buffers(std::ptrdiff_t n);
+  /// One raster pass: a provisional label per valid pixel (joined to its left and upper neighbours within
+  /// max_diff_m, the unions recorded in parent_, pixels counted per label); returns the number of labels.
+  std::int32_t label_pixels(const ImageView& depth, double min_depth_m, double max_depth_m);
+  /// Every label flattened onto its root, the pixel counts summed per root.
+  void blob_sizes(std::int32_t n_labels);
+  /// keep_ per label (its blob is larger than max_px); returns the pixels removed as speckles.
+  int mark_kept(std::int32_t n_labels);
 
   SpeckleSettings settings_;
   std::ptrdiff_t n_ = 0;
