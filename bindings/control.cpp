@@ -71,9 +71,7 @@ Eigen::VectorXd vector_arg(const py::object& obj, const char* name, Eigen::Index
   return v;
 }
 
-}  // namespace
-
-void bind_control(py::module_& m) {
+void bind_quadrotor_params(py::module_& m) {
   py::class_<QuadrotorParams>(m, "QuadrotorParams",
                               "Quadrotor constants (SI): thrust per motor k_tau·u², drag torque k_mu·u², X layout.")
       .def(py::init([](double mass, double k_tau, double k_mu, double arm_length, const py::object& inertia,
@@ -103,7 +101,9 @@ void bind_control(py::module_& m) {
       .def_readonly("u_max", &QuadrotorParams::u_max)
       .def_property_readonly("hover_input", &QuadrotorParams::hover_input, "sqrt(m g / (4 k_tau))")
       .def_property_readonly("max_thrust", &QuadrotorParams::max_thrust, "4 k_tau u_max² (N)");
+}
 
+void bind_nmpc_settings(py::module_& m) {
   py::class_<NmpcSettings>(m, "NmpcSettings", "NMPC settings (seed weights by default); validated by Nmpc().")
       .def(py::init([](const QuadrotorParams& model, int horizon, double dt, const py::object& Qx,
                        const py::object& Qu, double Q_orbit, double v_max, double omega_max, double cbf_lambda,
@@ -171,7 +171,9 @@ void bind_control(py::module_& m) {
       .def_readonly("tilt_max", &NmpcSettings::tilt_max, "Largest body-z angle from vertical (rad; pi: no limit).")
       .def_readonly("multiple_shooting", &NmpcSettings::multiple_shooting)
       .def_readonly("gap_weight", &NmpcSettings::gap_weight);
+}
 
+void bind_nmpc_result(py::module_& m) {
   py::class_<NmpcResult>(m, "NmpcResult", "One NMPC step: input, prediction, solver report, flight command.")
       .def_property_readonly("u0", [](const NmpcResult& r) { return np1(r.u0); }, "First motor input (4,).")
       .def_property_readonly("X", [](const NmpcResult& r) { return to_numpy(r.X, false); },
@@ -203,7 +205,9 @@ void bind_control(py::module_& m) {
                std::to_string(r.iterations) + ", solve_time_us=" + std::to_string(r.solve_time_us) +
                ", max_slack=" + std::to_string(r.max_slack) + ")";
       });
+}
 
+void bind_nmpc(py::module_& m) {
   py::class_<Nmpc>(m, "Nmpc", "SQP-RTI NMPC with soft HOCBF obstacle rows (dual active-set QP, no allocation).")
       .def(py::init<const NmpcSettings&>(), py::arg("settings"))
       .def(
@@ -270,7 +274,10 @@ void bind_control(py::module_& m) {
           py::arg("U"), "Replace the warm-start inputs (N, 4).")
       .def_property_readonly("settings", &Nmpc::settings)
       .def_property_readonly("u_ref", [](const Nmpc& self) { return np1(self.u_ref()); }, "ū used in the cost.");
+}
 
+/// ReferenceSettings, ReferenceGenerator and the one-shot make_reference.
+void bind_reference(py::module_& m) {
   py::class_<ReferenceSettings>(m, "ReferenceSettings", "Reference generation: d_safe, ramp, vertical offset.")
       .def(py::init([](double d_safe, double ramp_s, double vertical_offset, double fx, double cx, int horizon,
                        double dt) {
@@ -335,7 +342,10 @@ void bind_control(py::module_& m) {
       "Reference (N+1, 13): goal at horizontal distance d_safe on the line of sight (or along goal_direction, "
       "2 in T, when given and non-zero), ramp α(t), yaw-only q̄ (tilted and shifted over the horizon by the "
       "disturbance feed-forward a_dist_T, see ReferenceGenerator), yaw_offset (rad) added to ψ̄.");
+}
 
+/// The 13-state model: f(x, u), one RK4 step and its sensitivities.
+void bind_dynamics(py::module_& m) {
   m.def(
       "quadrotor_dynamics",
       [](const py::object& x, const py::object& u, const QuadrotorParams& P) {
@@ -361,6 +371,9 @@ void bind_control(py::module_& m) {
         return py::make_tuple(np1(xn), to_numpy(A, false), to_numpy(B, false));
       },
       py::arg("x"), py::arg("u"), py::arg("dt"), py::arg("params"), "(x_next, A = ∂x⁺/∂x, B = ∂x⁺/∂u).");
+}
+
+void bind_hocbf(py::module_& m) {
   m.def(
       "hocbf",
       [](const py::object& x, const py::object& u, const py::object& s_T, const QuadrotorParams& P, double lambda,
@@ -382,6 +395,10 @@ void bind_control(py::module_& m) {
       py::arg("x"), py::arg("u"), py::arg("s_T"), py::arg("params"), py::arg("cbf_lambda") = 2.0,
       py::arg("radius") = 1.0, py::arg("w_T") = py::none(),
       "HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u; w_T is the point's velocity in T (None: 0).");
+}
+
+/// solve_qp: the dense QP solver on numpy data.
+void bind_qp(py::module_& m) {
   m.def(
       "solve_qp",
       [](const py::object& H, const py::object& g, const py::object& lb, const py::object& ub, const py::object& C,
@@ -425,4 +442,17 @@ void bind_control(py::module_& m) {
       py::arg("rho"), py::arg("max_iterations") = 2000,
       "Dense QP min ½zᵀHz + gᵀz + Σ rho_i·dist(C_i z, [cl_i, cu_i]) s.t. lb ≤ z ≤ ub (rho = inf: hard row; "
       "bounds may be ±inf). Returns z, multipliers (Hz + g − y_box − Cᵀy_row = 0), status, iterations.");
+}
+
+}  // namespace
+
+void bind_control(py::module_& m) {
+  bind_quadrotor_params(m);
+  bind_nmpc_settings(m);
+  bind_nmpc_result(m);
+  bind_nmpc(m);
+  bind_reference(m);
+  bind_dynamics(m);
+  bind_hocbf(m);
+  bind_qp(m);
 }

@@ -72,16 +72,18 @@ double finite_time(double t, const char* name) {
   return t;
 }
 
-}  // namespace
-
-void bind_estimation(py::module_& m) {
+void bind_state_layout(py::module_& m) {
   m.attr("STATE_DIM") = UkfState::kDim;
   m.attr("TANGENT_ORDER") = py::make_tuple("p_T", "v_T", "theta_B", "omega_B", "accel_bias", "gyro_bias");
+}
 
+void bind_vision_noise_model(py::module_& m) {
   py::enum_<VisionNoiseModel>(m, "VisionNoiseModel", "Vision measurement noise model.")
       .value("constant", VisionNoiseModel::kConstant, "seed: diagonal std vision_noise on the T axes")
       .value("range", VisionNoiseModel::kRange, "stereo: c·r² along the line of sight, σ_bearing·r across it");
+}
 
+void bind_ukf_status(py::module_& m) {
   py::enum_<UkfStatus>(m, "UkfStatus", "Outcome of one filter call; only applied / reinitialized change the state.")
       .value("applied", UkfStatus::kApplied)
       .value("reinitialized", UkfStatus::kReinitialized)
@@ -95,7 +97,9 @@ void bind_estimation(py::module_& m) {
       .value("rejected_time_jump", UkfStatus::kRejectedTimeJump);
   m.def("status_reason", [](UkfStatus s) { return std::string(to_string(s)); }, py::arg("status"),
         "Human-readable reason of a UkfStatus.");
+}
 
+void bind_ukf_settings(py::module_& m) {
 #define NOVA_VEC3_FIELD(name, doc)                                                                     \
   def_property(                                                                                        \
       #name, [](const UkfSettings& s) { return v3(s.name); },                                          \
@@ -136,68 +140,25 @@ void bind_estimation(py::module_& m) {
       .def_readwrite("init_gyro_bias_std", &UkfSettings::init_gyro_bias_std, "rad/s")
       .def("validate", [](const UkfSettings& s) { s.validate(); }, "Raise ValueError naming the first bad field.");
 #undef NOVA_VEC3_FIELD
+}
 
-  py::class_<Ukf>(m, "Ukf",
-                  "Target-centric error-state UKF: p_T, v_T (robot relative to the target, T frame, gravity "
-                  "aligned, z up), q_TB [w, x, y, z], omega_B, accel/gyro biases. Tangent order TANGENT_ORDER.")
-      .def(py::init<const UkfSettings&>(), py::arg_v("settings", UkfSettings(), "UkfSettings()"))
-      .def_property_readonly_static("state_dim", [](const py::object&) { return UkfState::kDim; })
-      .def(
-          "initialize",
-          [](Ukf& f, double t, const py::object& p_T, const py::object& v_T, const py::object& q_TB,
-             const py::object& omega_B, const py::object& accel_bias, const py::object& gyro_bias,
-             const py::object& covariance) {
-            UkfState x;
-            x.p_T = vec<3>(p_T, "p_T");
-            x.v_T = vec<3>(v_T, "v_T");
-            const Vec4 q = vec<4>(q_TB, "q_TB");
-            if (q.norm() < 1e-9) throw py::value_error("q_TB must be a non-zero quaternion [w, x, y, z]");
-            x.q_TB = Quat(q[0], q[1], q[2], q[3]).normalized();
-            x.omega_B = vec<3>(omega_B, "omega_B");
-            x.accel_bias = vec<3>(accel_bias, "accel_bias");
-            x.gyro_bias = vec<3>(gyro_bias, "gyro_bias");
-            finite_time(t, "t");
-            if (covariance.is_none()) {
-              f.initialize(t, x);
-            } else {
-              bind::ArrayF64 a = bind::as_f64(covariance, "covariance");
-              if (a.ndim() != 2 || a.shape(0) != UkfState::kDim || a.shape(1) != UkfState::kDim) {
-                throw py::value_error("covariance must have shape (18, 18), got " + bind::shape_str(a));
-              }
-              f.initialize(t, x, mat_any<UkfState::kDim, UkfState::kDim>(covariance, "covariance"));
-            }
-          },
-          py::arg("t"), py::arg("p_T"), py::arg("v_T") = py::make_tuple(0.0, 0.0, 0.0),
-          py::arg("q_TB") = py::make_tuple(1.0, 0.0, 0.0, 0.0), py::arg("omega_B") = py::make_tuple(0.0, 0.0, 0.0),
-          py::arg("accel_bias") = py::make_tuple(0.0, 0.0, 0.0), py::arg("gyro_bias") = py::make_tuple(0.0, 0.0, 0.0),
-          py::arg("covariance") = py::none(),
-          "Start at time t (s). covariance (18, 18) in tangent order, default from the settings' init_*_std. "
-          "Raises ValueError on a non-finite value or a covariance that is not symmetric positive definite.")
-      .def(
-          "predict",
-          [](Ukf& f, double t, const py::object& accel_B, const py::object& gyro_B) {
-            return f.predict(t, vec<3>(accel_B, "accel_B", /*require_finite=*/false),
-                             vec<3>(gyro_B, "gyro_B", /*require_finite=*/false));
-          },
-          py::arg("t"), py::arg("accel_B"), py::arg("gyro_B"),
-          "One IMU sample at time t (s): specific force accel_B (m/s², body FLU) and rate gyro_B (rad/s), held "
-          "from the filter time to t. Non-finite values or t <= time give a rejected status, state untouched.")
-      .def(
-          "update_position",
-          [](Ukf& f, double t_meas, const py::object& p_T_meas, const py::object& covariance,
-             std::optional<double> range) {
-            const Vec3 z = vec<3>(p_T_meas, "p_T_meas", /*require_finite=*/false);
-            if (!covariance.is_none() && range) {
-              throw py::value_error("give either covariance or range, not both");
-            }
-            if (!covariance.is_none()) return f.update_position(t_meas, z, mat_any<3, 3>(covariance, "covariance"));
-            if (range) return f.update_position_range(t_meas, z, *range);
-            return f.update_position(t_meas, z);
-          },
-          py::arg("t_meas"), py::arg("p_T_meas"), py::arg("covariance") = py::none(), py::arg("range") = py::none(),
-          "Vision: robot position relative to the target in T (m), measured at t_meas (s; may be up to "
-          "delay_buffer_s old). Noise: covariance (3, 3) m² if given, else the range model at `range` (m) if "
-          "given, else the configured model at |p_T_meas|. χ²-gated; returns a UkfStatus.")
+void bind_ukf_measurements(py::class_<Ukf>& ukf) {
+  ukf.def(
+      "update_position",
+      [](Ukf& f, double t_meas, const py::object& p_T_meas, const py::object& covariance,
+         std::optional<double> range) {
+        const Vec3 z = vec<3>(p_T_meas, "p_T_meas", /*require_finite=*/false);
+        if (!covariance.is_none() && range) {
+          throw py::value_error("give either covariance or range, not both");
+        }
+        if (!covariance.is_none()) return f.update_position(t_meas, z, mat_any<3, 3>(covariance, "covariance"));
+        if (range) return f.update_position_range(t_meas, z, *range);
+        return f.update_position(t_meas, z);
+      },
+      py::arg("t_meas"), py::arg("p_T_meas"), py::arg("covariance") = py::none(), py::arg("range") = py::none(),
+      "Vision: robot position relative to the target in T (m), measured at t_meas (s; may be up to "
+      "delay_buffer_s old). Noise: covariance (3, 3) m² if given, else the range model at `range` (m) if "
+      "given, else the configured model at |p_T_meas|. χ²-gated; returns a UkfStatus.")
       .def(
           "update_attitude",
           [](Ukf& f, double t_meas, const py::object& q_TB) {
@@ -217,8 +178,11 @@ void bind_estimation(py::module_& m) {
           },
           py::arg("p_T_meas"), py::arg("range") = py::none(), py::arg("model") = py::none(),
           "Vision covariance (3, 3) m² the filter uses for p_T_meas (range default |p_T_meas|, model default the "
-          "configured one).")
-      .def_property_readonly("p_T", [](const Ukf& f) { return v3(f.state().p_T); }, "m, robot relative to target, T")
+          "configured one).");
+}
+
+void bind_ukf_state(py::class_<Ukf>& ukf) {
+  ukf.def_property_readonly("p_T", [](const Ukf& f) { return v3(f.state().p_T); }, "m, robot relative to target, T")
       .def_property_readonly("v_T", [](const Ukf& f) { return v3(f.state().v_T); }, "m/s, T")
       .def_property_readonly("q_TB", [](const Ukf& f) { return to_numpy(geometry::to_wxyz(f.state().q_TB).transpose(), true); },
                              "attitude [w, x, y, z]")
@@ -259,8 +223,59 @@ void bind_estimation(py::module_& m) {
             return d;
           },
           "all counters as a dict");
+}
 
-  // ---------------------------------------------------------------- depth odometry
+void bind_ukf(py::module_& m) {
+  py::class_<Ukf> ukf(m, "Ukf",
+                      "Target-centric error-state UKF: p_T, v_T (robot relative to the target, T frame, gravity "
+                      "aligned, z up), q_TB [w, x, y, z], omega_B, accel/gyro biases. Tangent order TANGENT_ORDER.");
+  ukf.def(py::init<const UkfSettings&>(), py::arg_v("settings", UkfSettings(), "UkfSettings()"))
+      .def_property_readonly_static("state_dim", [](const py::object&) { return UkfState::kDim; })
+      .def(
+          "initialize",
+          [](Ukf& f, double t, const py::object& p_T, const py::object& v_T, const py::object& q_TB,
+             const py::object& omega_B, const py::object& accel_bias, const py::object& gyro_bias,
+             const py::object& covariance) {
+            UkfState x;
+            x.p_T = vec<3>(p_T, "p_T");
+            x.v_T = vec<3>(v_T, "v_T");
+            const Vec4 q = vec<4>(q_TB, "q_TB");
+            if (q.norm() < 1e-9) throw py::value_error("q_TB must be a non-zero quaternion [w, x, y, z]");
+            x.q_TB = Quat(q[0], q[1], q[2], q[3]).normalized();
+            x.omega_B = vec<3>(omega_B, "omega_B");
+            x.accel_bias = vec<3>(accel_bias, "accel_bias");
+            x.gyro_bias = vec<3>(gyro_bias, "gyro_bias");
+            finite_time(t, "t");
+            if (covariance.is_none()) {
+              f.initialize(t, x);
+            } else {
+              bind::ArrayF64 a = bind::as_f64(covariance, "covariance");
+              if (a.ndim() != 2 || a.shape(0) != UkfState::kDim || a.shape(1) != UkfState::kDim) {
+                throw py::value_error("covariance must have shape (18, 18), got " + bind::shape_str(a));
+              }
+              f.initialize(t, x, mat_any<UkfState::kDim, UkfState::kDim>(covariance, "covariance"));
+            }
+          },
+          py::arg("t"), py::arg("p_T"), py::arg("v_T") = py::make_tuple(0.0, 0.0, 0.0),
+          py::arg("q_TB") = py::make_tuple(1.0, 0.0, 0.0, 0.0), py::arg("omega_B") = py::make_tuple(0.0, 0.0, 0.0),
+          py::arg("accel_bias") = py::make_tuple(0.0, 0.0, 0.0), py::arg("gyro_bias") = py::make_tuple(0.0, 0.0, 0.0),
+          py::arg("covariance") = py::none(),
+          "Start at time t (s). covariance (18, 18) in tangent order, default from the settings' init_*_std. "
+          "Raises ValueError on a non-finite value or a covariance that is not symmetric positive definite.")
+      .def(
+          "predict",
+          [](Ukf& f, double t, const py::object& accel_B, const py::object& gyro_B) {
+            return f.predict(t, vec<3>(accel_B, "accel_B", /*require_finite=*/false),
+                             vec<3>(gyro_B, "gyro_B", /*require_finite=*/false));
+          },
+          py::arg("t"), py::arg("accel_B"), py::arg("gyro_B"),
+          "One IMU sample at time t (s): specific force accel_B (m/s², body FLU) and rate gyro_B (rad/s), held "
+          "from the filter time to t. Non-finite values or t <= time give a rejected status, state untouched.");
+  bind_ukf_measurements(ukf);
+  bind_ukf_state(ukf);
+}
+
+void bind_depth_odometry_settings(py::module_& m) {
   py::class_<DepthOdometrySettings>(m, "DepthOdometrySettings",
                                     "Translation-only depth odometry settings (docs/estimation.md). Checked on "
                                     "construction (ValueError naming the field).")
@@ -319,7 +334,9 @@ void bind_estimation(py::module_& m) {
                     "smallest eigenvalue of Λ for status 'ok' (1/m²)")
       .def_readonly("normal_consistency", &DepthOdometrySettings::normal_consistency,
                     "min |cos| between the ±normal_step and ±1-block normals; 0: no check");
+}
 
+void bind_depth_odometry_result(py::module_& m) {
   py::class_<DepthOdometryResult>(m, "DepthOdometryResult", "One frame pair's translation estimate.")
       .def_property_readonly("status", [](const DepthOdometryResult& r) { return std::string(to_string(r.status)); },
                              "'ok', 'degenerate' (a direction unobserved: it stays at the guess), "
@@ -341,7 +358,9 @@ void bind_estimation(py::module_& m) {
       .def_readonly("iterations", &DepthOdometryResult::iterations)
       .def_readonly("rms_residual_m", &DepthOdometryResult::rms_residual_m, "inlier point-to-plane RMS (m)")
       .def_readonly("time_us", &DepthOdometryResult::time_us, "wall time of the native estimate (µs)");
+}
 
+void bind_depth_odometry(py::module_& m) {
   py::class_<DepthOdometry>(m, "DepthOdometry",
                             "Camera translation between two depth frames against the static scene, rotation known "
                             "from the attitudes (projective point-to-plane Gauss–Newton). Buffers prepared once.")
@@ -394,7 +413,9 @@ void bind_estimation(py::module_& m) {
             self.set_last(v);
           },
           py::arg("depth"), "Keep depth (H, W) m as the next estimate_next's frame 0 without estimating.");
+}
 
+void bind_ukf_timing(py::module_& m) {
   m.def(
       "time_ukf",
       [](const UkfSettings& s, int repeats) {
@@ -412,6 +433,24 @@ void bind_estimation(py::module_& m) {
       },
       py::arg("settings"), py::arg("repeats") = 2000,
       "Native medians (µs) of predict, on-time vision update, attitude update and a 40 ms delayed vision update.");
+}
+
+void bind_chi2_quantile(py::module_& m) {
   m.def("chi2_quantile", &chi2_quantile, py::arg("p"), py::arg("dof"),
         "χ² quantile (exact for 3 dof, Wilson–Hilferty otherwise).");
+}
+
+}  // namespace
+
+void bind_estimation(py::module_& m) {
+  bind_state_layout(m);
+  bind_vision_noise_model(m);
+  bind_ukf_status(m);
+  bind_ukf_settings(m);
+  bind_ukf(m);
+  bind_depth_odometry_settings(m);
+  bind_depth_odometry_result(m);
+  bind_depth_odometry(m);
+  bind_ukf_timing(m);
+  bind_chi2_quantile(m);
 }

@@ -16,9 +16,7 @@ Quat quat_arg(const py::handle& q, const char* name) { return from_wxyz(vec<4>(q
 
 py::array_t<double> wxyz(const Quat& q) { return to_numpy(to_wxyz(q).transpose(), true); }
 
-}  // namespace
-
-void bind_geometry(py::module_& m) {
+void bind_pinhole_intrinsics(py::module_& m) {
   py::class_<PinholeIntrinsics>(m, "PinholeIntrinsics", "Pinhole intrinsics (px) and image size.")
       .def(py::init([](double fx, double fy, double cx, double cy, int width, int height) {
              PinholeIntrinsics K{fx, fy, cx, cy, width, height};
@@ -38,7 +36,9 @@ void bind_geometry(py::module_& m) {
                ", cx=" + std::to_string(K.cx) + ", cy=" + std::to_string(K.cy) + ", width=" +
                std::to_string(K.width) + ", height=" + std::to_string(K.height) + ")";
       });
+}
 
+void bind_camera_extrinsics(py::module_& m) {
   py::class_<CameraExtrinsics>(m, "CameraExtrinsics", "Camera → body extrinsics: p_B = q_BC ⊙ p_C + t_BC.")
       .def(py::init([](const py::object& q_BC, const py::object& t_BC) {
              CameraExtrinsics e;
@@ -52,7 +52,10 @@ void bind_geometry(py::module_& m) {
                              "Rotation camera → body, [w, x, y, z].")
       .def_property_readonly("t_BC", [](const CameraExtrinsics& e) { return to_numpy(e.t_BC.transpose(), true); },
                              "Camera origin in the body frame (m).");
+}
 
+/// Quaternions [w, x, y, z]: products, exp / log, Euler angles, yaw-only parts.
+void bind_quaternions(py::module_& m) {
   m.def("quat_normalize", [](const py::object& q) { return wxyz(quat_arg(q, "q")); }, py::arg("q"),
         "Unit quaternion [w, x, y, z] from any non-zero [w, x, y, z].");
   m.def("quat_multiply",
@@ -89,7 +92,10 @@ void bind_geometry(py::module_& m) {
       py::arg("yaw"), "Yaw-only quaternion [cos(ψ/2), 0, 0, sin(ψ/2)].");
   m.def("yaw_only", [](const py::object& q) { return wxyz(yaw_only(quat_arg(q, "q"))); }, py::arg("q"),
         "The yaw part of q as a yaw-only quaternion.");
+}
 
+/// The pinhole camera: pixels and depth to p_C and back.
+void bind_projection(py::module_& m) {
   m.def(
       "back_project",
       [](const PinholeIntrinsics& K, const py::object& pixels, const py::object& depth) {
@@ -124,6 +130,10 @@ void bind_geometry(py::module_& m) {
         return to_numpy(out, single);
       },
       py::arg("intrinsics"), py::arg("p_C"), "Pixel [x, y] of camera-frame points (z > 0), (3,) or (N, 3).");
+}
+
+/// Points between the camera, body and target frames.
+void bind_frames(py::module_& m) {
   m.def(
       "camera_to_body",
       [](const CameraExtrinsics& e, const py::object& p_C) {
@@ -146,4 +156,14 @@ void bind_geometry(py::module_& m) {
       },
       py::arg("q_TB"), py::arg("target_B"),
       "Robot position in the target frame from the target's position in the body frame: p_T = −(q_TB ⊙ p_B).");
+}
+
+}  // namespace
+
+void bind_geometry(py::module_& m) {
+  bind_pinhole_intrinsics(m);
+  bind_camera_extrinsics(m);
+  bind_quaternions(m);
+  bind_projection(m);
+  bind_frames(m);
 }

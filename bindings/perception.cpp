@@ -77,10 +77,18 @@ py::array_t<T> column(const std::vector<ObstaclePoint>& pts, F f) {
   return out;
 }
 
-}  // namespace
+/// CollisionPointSelector.select on numpy arguments (a copy of the result).
+ObstaclePoints select_points(CollisionPointSelector& sel, const py::object& depth, const py::object& v_C,
+                             const py::object& q_TB, const py::object& p_T) {
+  ArrayF32 d = map_arg(depth, "depth");
+  const Vec3 v = vec<3>(v_C, "v_C");
+  const Quat q = geometry::from_wxyz(vec<4>(q_TB, "q_TB"));
+  const Vec3 p = vec<3>(p_T, "p_T");
+  py::gil_scoped_release nogil;
+  return sel.select(view(d), v, q, p);
+}
 
-void bind_perception(py::module_& m) {
-  // ---------------------------------------------------------------- histogram depth
+void bind_histogram_settings(py::module_& m) {
   py::class_<HistogramSettings>(m, "HistogramSettings", "Histogram-mode depth settings (bins start at min_depth_m).")
       .def(py::init([](double bin_m, double min_depth_m, double max_depth_m, const std::string& estimate) {
              HistogramSettings s{bin_m, min_depth_m, max_depth_m, estimate_arg(estimate)};
@@ -94,7 +102,9 @@ void bind_perception(py::module_& m) {
       .def_readonly("max_depth_m", &HistogramSettings::max_depth_m)
       .def_property_readonly("estimate", [](const HistogramSettings& s) { return to_string(s.estimate); })
       .def_property_readonly("bin_count", &HistogramSettings::bin_count);
+}
 
+void bind_histogram_depth(py::module_& m) {
   py::class_<DepthEstimate>(m, "HistogramDepth",
                             "A target-depth estimate. `depth_m` is None (never 0 or NaN) when `valid` is False; "
                             "`status` says why: 'ok', 'box_outside' or 'no_valid_pixel'.")
@@ -111,7 +121,10 @@ void bind_perception(py::module_& m) {
                (e.valid() ? std::to_string(e.depth_m) : std::string("None")) + ", count=" + std::to_string(e.count) +
                ", n_valid=" + std::to_string(e.n_valid) + ", fraction=" + std::to_string(e.fraction) + ")";
       });
+}
 
+/// HistogramDepthEstimator and the one-shot histogram_depth.
+void bind_histogram_depth_estimator(py::module_& m) {
   py::class_<HistogramDepthEstimator>(m, "HistogramDepthEstimator",
                                       "Histogram-mode depth with a preallocated bin workspace (no allocation per call).")
       .def(py::init<const HistogramSettings&>(), py::arg_v("settings", HistogramSettings(), "HistogramSettings()"))
@@ -144,6 +157,10 @@ void bind_perception(py::module_& m) {
       "Histogram-mode target depth (seed: histogram-based mode filtering). depth: (H, W) metres (0, negative, NaN, "
       "inf are invalid); box: (cx, cy, w, h) px, clipped to the image. estimate: 'bin_mean' (mean of the modal "
       "bin's samples) or 'bin_centre'.");
+}
+
+/// The baselines the histogram is compared with: centre pixel and box mean.
+void bind_baseline_depths(py::module_& m) {
   m.def(
       "center_pixel_depth",
       [](const py::object& depth, const py::object& box, double min_depth_m, double max_depth_m) {
@@ -162,8 +179,9 @@ void bind_perception(py::module_& m) {
       },
       py::arg("depth"), py::arg("box"), py::arg("min_depth_m") = 0.3, py::arg("max_depth_m") = 20.0,
       "Baseline: the mean of the valid depths inside the box.");
+}
 
-  // ---------------------------------------------------------------- speckle filter
+void bind_speckle_filter(py::module_& m) {
   m.def(
       "speckle_labels",
       [](const py::object& depth, int max_px, double max_diff_m, double min_depth_m, double max_depth_m) {
@@ -181,8 +199,9 @@ void bind_perception(py::module_& m) {
       py::arg("depth"), py::arg("max_px") = 40, py::arg("max_diff_m") = 0.3, py::arg("min_depth_m") = 0.3,
       py::arg("max_depth_m") = 20.0,
       "Speckle filter labels (H, W) uint8: 1 invalid, 2 kept, 3 removed speckle; and the number removed.");
+}
 
-  // ---------------------------------------------------------------- depth completion
+void bind_depth_completion_settings(py::module_& m) {
   py::class_<DepthCompletionSettings>(m, "DepthCompletionSettings",
                                       "Depth completion settings (fx and baseline_m are set by DepthCompletion).")
       .def(py::init([](double epsilon, double min_depth_m, double max_depth_m, int min_valid_px, int speckle_max_px,
@@ -234,7 +253,9 @@ void bind_perception(py::module_& m) {
                     "count as increasing.")
       .def_readonly("fx", &DepthCompletionSettings::fx)
       .def_readonly("baseline_m", &DepthCompletionSettings::baseline_m);
+}
 
+void bind_fit_report(py::module_& m) {
   py::class_<FitReport>(m, "FitReport",
                         "Outcome of one completion. status: 'ok', 'too_few_pixels', 'rank_deficient', 'singular', "
                         "'non_monotonic'; "
@@ -269,7 +290,9 @@ void bind_perception(py::module_& m) {
                std::to_string(r.applied.c) + ", residual=" + std::to_string(r.residual_px) +
                ", n_valid=" + std::to_string(r.n_valid) + ")";
       });
+}
 
+void bind_depth_completion(py::module_& m) {
   py::class_<DepthCompletion>(m, "DepthCompletion",
                               "Stereo depth + monocular relative disparity → completed depth (seed eqs. Δ_abs, θ*, "
                               "Δ_com, D_com). Holds the smoothed coefficients across frames.")
@@ -321,8 +344,9 @@ void bind_perception(py::module_& m) {
           py::arg("stereo_depth"), py::arg("rel_disparity"), py::arg("out") = py::none(),
           "Complete one frame: returns (completed depth (H, W) float32 metres, 0 = invalid; FitReport). "
           "`out` may be a preallocated (H, W) float32 array to write into.");
+}
 
-  // ---------------------------------------------------------------- collision points
+void bind_collision_settings(py::module_& m) {
   py::class_<CollisionSettings>(m, "CollisionSettings", "High-risk collision point selection settings.")
       .def(py::init([](int grid_cols, int grid_rows, int cell_px, int k, double robot_qx_m, double robot_qy_m,
                        const std::string& corridor, double min_speed_mps, double min_depth_m, double max_depth_m) {
@@ -353,7 +377,9 @@ void bind_perception(py::module_& m) {
       .def_readonly("min_speed_mps", &CollisionSettings::min_speed_mps)
       .def_readonly("min_depth_m", &CollisionSettings::min_depth_m)
       .def_readonly("max_depth_m", &CollisionSettings::max_depth_m);
+}
 
+void bind_obstacle_points(py::module_& m) {
   py::class_<ObstaclePoints>(m, "ObstaclePoints",
                              "Up to K high-risk points, smallest TTC (or depth, when hovering) first.")
       .def_property_readonly("n", [](const ObstaclePoints& o) { return o.points.size(); })
@@ -391,17 +417,10 @@ void bind_perception(py::module_& m) {
                              [](const ObstaclePoints& o) { return py::make_tuple(o.corridor_cx, o.corridor_cy); })
       .def_readonly("n_cells", &ObstaclePoints::n_cells, "Cells with a threatening pixel.")
       .def_readonly("n_in_corridor", &ObstaclePoints::n_in_corridor, "Of those, inside the corridor.");
+}
 
-  auto select = [](CollisionPointSelector& sel, const py::object& depth, const py::object& v_C,
-                   const py::object& q_TB, const py::object& p_T) {
-    ArrayF32 d = map_arg(depth, "depth");
-    const Vec3 v = vec<3>(v_C, "v_C");
-    const Quat q = geometry::from_wxyz(vec<4>(q_TB, "q_TB"));
-    const Vec3 p = vec<3>(p_T, "p_T");
-    py::gil_scoped_release nogil;
-    return sel.select(view(d), v, q, p);
-  };
-
+/// CollisionPointSelector and the one-shot collision_points.
+void bind_collision_point_selector(py::module_& m) {
   py::class_<CollisionPointSelector>(m, "CollisionPointSelector",
                                      "Collision point selection for one camera; buffers prepared once.")
       .def(py::init<const geometry::PinholeIntrinsics&, const geometry::CameraExtrinsics&, const CollisionSettings&>(),
@@ -409,21 +428,37 @@ void bind_perception(py::module_& m) {
       .def_property_readonly("settings", &CollisionPointSelector::settings)
       .def_property_readonly("grid_cols", &CollisionPointSelector::grid_cols)
       .def_property_readonly("grid_rows", &CollisionPointSelector::grid_rows)
-      .def("select", select, py::arg("depth"), py::arg("v_C"), py::arg("q_TB"), py::arg("p_T"),
+      .def("select", &select_points, py::arg("depth"), py::arg("v_C"), py::arg("q_TB"), py::arg("p_T"),
            "Select the points for one depth map (H, W) m, velocity v_C (3,) m/s, attitude q_TB [w, x, y, z], robot "
            "position p_T (3,) m.");
 
   m.def(
       "collision_points",
-      [select](const py::object& depth, const py::object& v_C, const geometry::PinholeIntrinsics& K,
-               const geometry::CameraExtrinsics& E, const py::object& q_TB, const py::object& p_T,
-               const py::object& settings) {
+      [](const py::object& depth, const py::object& v_C, const geometry::PinholeIntrinsics& K,
+         const geometry::CameraExtrinsics& E, const py::object& q_TB, const py::object& p_T,
+         const py::object& settings) {
         const CollisionSettings s = settings_arg<CollisionSettings>(settings, "CollisionSettings");
         CollisionPointSelector sel(K, E, s);
-        return select(sel, depth, v_C, q_TB, p_T);
+        return select_points(sel, depth, v_C, q_TB, p_T);
       },
       py::arg("depth"), py::arg("v_C"), py::arg("intrinsics"), py::arg("extrinsics"), py::arg("q_TB"), py::arg("p_T"),
       py::arg("settings") = py::none(),
       "High-risk collision points (seed: TTC T = D / (v_C · R), 17×17 grid minima, corridor filter, top-K), "
       "back-projected to C, B and T.");
+}
+
+}  // namespace
+
+void bind_perception(py::module_& m) {
+  bind_histogram_settings(m);
+  bind_histogram_depth(m);
+  bind_histogram_depth_estimator(m);
+  bind_baseline_depths(m);
+  bind_speckle_filter(m);
+  bind_depth_completion_settings(m);
+  bind_fit_report(m);
+  bind_depth_completion(m);
+  bind_collision_settings(m);
+  bind_obstacle_points(m);
+  bind_collision_point_selector(m);
 }

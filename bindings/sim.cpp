@@ -1,5 +1,6 @@
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common.hpp"
@@ -165,14 +166,8 @@ ArrayF32 image_f32(const py::handle& obj, const char* name, py::ssize_t h, py::s
   return a;
 }
 
-py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_texture, const py::object& thin_m,
-                                const py::object& normal, const py::object& blob, int stride, double fx,
-                                double baseline_m, double z_min, double z_max, double sigma_disparity_px,
-                                double hole_base, double hole_per_m, double hole_max, double thin_min_px,
-                                int shadow_max_px) {
-  ArrayF32 z = image_f32(z_true, "z_true", -1, -1);
-  const py::ssize_t h = z.shape(0), w = z.shape(1);
-  if (h == 0 || w == 0) throw py::value_error("z_true must not be empty, got shape " + shape_str(z));
+py::array_t<bool, py::array::c_style | py::array::forcecast> low_texture_arg(const py::object& low_texture,
+                                                                             py::ssize_t h, py::ssize_t w) {
   py::array lt_raw = py::module_::import("numpy").attr("asarray")(low_texture);
   if (lt_raw.dtype().kind() != 'b') {
     throw py::type_error("low_texture must be a bool array, got dtype " + py::str(lt_raw.dtype()).cast<std::string>());
@@ -182,8 +177,13 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
     throw py::value_error("low_texture must have shape (" + std::to_string(h) + ", " + std::to_string(w) + "), got " +
                           shape_str(lt));
   }
-  ArrayF32 th = image_f32(thin_m, "thin_m", h, w);
-  // The noise fields are strided views into the pre-drawn banks: read them in place when they share strides.
+  return lt;
+}
+
+/// The noise fields normal and blob (h, w) float32. They are strided views into the pre-drawn banks: read in place
+/// when they share strides (in whole floats), else as contiguous copies.
+std::pair<py::array_t<float>, py::array_t<float>> noise_fields(const py::object& normal, const py::object& blob,
+                                                               py::ssize_t h, py::ssize_t w) {
   auto n = py::array_t<float>::ensure(normal);
   auto u = py::array_t<float>::ensure(blob);
   if (!n || !u || n.ndim() != 2 || u.ndim() != 2 || n.shape(0) != h || n.shape(1) != w || u.shape(0) != h ||
@@ -195,7 +195,11 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
     n = py::array_t<float>(py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(n));
     u = py::array_t<float>(py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(u));
   }
-  if (stride < 1) throw py::value_error("stride must be >= 1, got " + std::to_string(stride));
+  return {n, u};
+}
+
+/// ValueError unless fx, baseline_m > 0 and 0 <= z_min < z_max, all finite.
+void check_stereo_range(double fx, double baseline_m, double z_min, double z_max) {
   if (!(fx > 0.0) || !(baseline_m > 0.0) || !std::isfinite(fx) || !std::isfinite(baseline_m)) {
     throw py::value_error("fx and baseline_m must be finite and > 0");
   }
@@ -203,6 +207,12 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
     throw py::value_error("need 0 <= z_min < z_max (finite), got z_min=" + std::to_string(z_min) + ", z_max=" +
                           std::to_string(z_max));
   }
+}
+
+StereoSettings stereo_settings(double fx, double baseline_m, double z_min, double z_max, double sigma_disparity_px,
+                               double hole_base, double hole_per_m, double hole_max, double thin_min_px,
+                               int shadow_max_px) {
+  check_stereo_range(fx, baseline_m, z_min, z_max);
   if (shadow_max_px < 0) throw py::value_error("shadow_max_px must be >= 0");
   StereoSettings s;
   s.fx = static_cast<float>(fx);
@@ -215,6 +225,23 @@ py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_
   s.hole_max = static_cast<float>(hole_max);
   s.thin_min_px = static_cast<float>(thin_min_px);
   s.shadow_max_px = shadow_max_px;
+  return s;
+}
+
+py::array_t<float> stereo_apply(const py::object& z_true, const py::object& low_texture, const py::object& thin_m,
+                                const py::object& normal, const py::object& blob, int stride, double fx,
+                                double baseline_m, double z_min, double z_max, double sigma_disparity_px,
+                                double hole_base, double hole_per_m, double hole_max, double thin_min_px,
+                                int shadow_max_px) {
+  ArrayF32 z = image_f32(z_true, "z_true", -1, -1);
+  const py::ssize_t h = z.shape(0), w = z.shape(1);
+  if (h == 0 || w == 0) throw py::value_error("z_true must not be empty, got shape " + shape_str(z));
+  auto lt = low_texture_arg(low_texture, h, w);
+  ArrayF32 th = image_f32(thin_m, "thin_m", h, w);
+  auto [n, u] = noise_fields(normal, blob, h, w);
+  if (stride < 1) throw py::value_error("stride must be >= 1, got " + std::to_string(stride));
+  const StereoSettings s = stereo_settings(fx, baseline_m, z_min, z_max, sigma_disparity_px, hole_base, hole_per_m,
+                                           hole_max, thin_min_px, shadow_max_px);
   py::array_t<float> out({h, w});
   std::vector<float> disparity(static_cast<std::size_t>(h * w));
   StereoImage im;
@@ -256,13 +283,7 @@ void pixel_noise_into(const py::object& out_obj, const py::object& z_true, const
   if (n.strides(0) % 4 || n.strides(1) % 4 || n.strides(1) <= 0 || n.strides(0) <= 0) {
     n = py::array_t<float>(py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(n));
   }
-  if (!(fx > 0.0) || !(baseline_m > 0.0) || !std::isfinite(fx) || !std::isfinite(baseline_m)) {
-    throw py::value_error("fx and baseline_m must be finite and > 0");
-  }
-  if (!(z_min >= 0.0) || !(z_max > z_min) || !std::isfinite(z_max)) {
-    throw py::value_error("need 0 <= z_min < z_max (finite), got z_min=" + std::to_string(z_min) + ", z_max=" +
-                          std::to_string(z_max));
-  }
+  check_stereo_range(fx, baseline_m, z_min, z_max);
   if (!(sigma_disparity_px >= 0.0) || !std::isfinite(sigma_disparity_px)) {
     throw py::value_error("sigma_disparity_px must be finite and >= 0");
   }
@@ -545,9 +566,7 @@ py::tuple decode_render_py(const py::object& id_rgb_obj, const py::object& depth
   return py::make_tuple(z, seg, lo, th);
 }
 
-}  // namespace
-
-void bind_sim(py::module_& m) {
+void bind_scene(py::module_& m) {
   py::class_<Scene>(m, "Scene",
                     "Vertical cylinders (kind 0: radius half[0], half-height half[2]) and yaw-rotated boxes (kind 1)\n"
                     "in the world frame W (z up, ground z = 0), with an exact uniform-grid clearance index.")
@@ -600,11 +619,17 @@ void bind_sim(py::module_& m) {
            "(optical frame). Candidate idx[k] is tested on the pixels inside rects[k] = [u0, u1, v0, v1] (and in\n"
            "mask (ny*nx,) bool if given); ground: the plane z = 0 is a surface. Returns (depth (ny, nx) float64 z-depth\n"
            "m, +inf = nothing; hit (ny, nx) int32 scene index, -1 = ground or nothing).");
+}
 
+void bind_upsample(py::module_& m) {
   m.def("upsample_into", &upsample_into, py::arg("src"), py::arg("dst"), py::arg("stride"),
         "Nearest-neighbour upsampling in place: dst[r, c] = src[r // stride, c // stride] (float32, float64 or\n"
         "int32; dst may be a row slice of a larger C-contiguous array; src must cover ceil(H/stride) x\n"
         "ceil(W/stride)).");
+}
+
+/// The stereo depth model: per-pixel noise and the whole D455-like pass.
+void bind_stereo(py::module_& m) {
   m.def("pixel_noise_into", &pixel_noise_into, py::arg("out"), py::arg("z_true"), py::arg("normal"), py::arg("fx"),
         py::arg("baseline_m"), py::arg("z_min"), py::arg("z_max"), py::arg("sigma_disparity_px"),
         "Per-pixel stereo noise in place on a depth map upsampled from a coarse grid: every out > 0 becomes\n"
@@ -619,6 +644,10 @@ void bind_sim(py::module_& m) {
         "blob < min(hole_base + hole_per_m z, hole_max), thin_m (m) narrower than thin_min_px on the image,\n"
         "outside [z_min, z_max], and in the occlusion shadow (d_{j+k} - d_j >= k stride + 1, k <= shadow_max_px /\n"
         "stride). normal, blob: (h, w) pre-drawn fields. The kernel of nova.sim.world.stereo.StereoModel.apply.");
+}
+
+/// The simulated mono-depth network's two passes.
+void bind_mono_disparity(py::module_& m) {
   m.def("disparity_runs", &disparity_runs_py, py::arg("depth_m"), py::arg("d_out") = py::none(),
         py::arg("start_out") = py::none(),
         "SIMULATED mono-depth pass 1: d = 1 / max(z, 1e-3) (float32) where depth_m (H, W) is finite and > 0, else 0,\n"
@@ -629,6 +658,9 @@ void bind_sim(py::module_& m) {
         "SIMULATED mono-depth pass 2: r = max(scale * p * gain + noise_gain * noise * 0.2 + offset, 0) (float32,\n"
         "(H, W)) with p = p_runs[j] on run j's pixels (run_start from disparity_runs). The kernel of\n"
         "nova.depth.SimulatedRelativeDisparity, bit-identical to its numpy reference.");
+}
+
+void bind_vehicle(py::module_& m) {
   py::class_<VehicleParams>(m, "VehicleKernel",
                             "The simulated vehicle's plant + PX4-like rate loop in C++ (the kernel of\n"
                             "nova.sim.vehicle.Plant.advance; Plant.step and InnerLoop.motor_commands are the reference,\n"
@@ -646,9 +678,15 @@ void bind_sim(py::module_& m) {
            "Advance state (27,) float64 in place by n ticks of dt (s) with the command held. Layout: p_W (3), v_W\n"
            "(3), q_WB (4), w_B (3), u (4), a_W (3), gust_W (3), rate-loop integral (3), on_ground (0/1). noise:\n"
            "(>= n, 3) standard normals, one row per tick (required when gust_std > 0).");
+}
+
+void bind_labels(py::module_& m) {
   m.def("label_boxes", &label_boxes_py, py::arg("seg"),
         "Per-label pixel count (K,) int64 and bounding box (K, 4) int64 [x0, x1, y0, y1] (half-open px, zeros when\n"
         "absent) of an (H, W) int32 segmentation (labels >= 0; any row stride), K = max label + 1, in one pass.");
+}
+
+void bind_render_decode(py::module_& m) {
   m.def("decode_render", &decode_render_py, py::arg("id_rgb"), py::arg("depth_buffer"), py::arg("segid_table"),
         py::arg("geom_label"), py::arg("geom_prim"), py::arg("low_texture"), py::arg("thin_m"),
         py::arg("geom_objtype"), py::arg("c_coef"), py::arg("d_coef"), py::arg("far_thr"),
@@ -657,4 +695,16 @@ void bind_sim(py::module_& m) {
         "low_texture bool; thin_m float32), top row first: depth = d / (buffer + c) in double, seg id = r + 256 g +\n"
         "65536 b -> (objid, objtype) by segid_table (K, 2), model geom -> geom_label / geom_prim (ngeom + 1,), obstacle\n"
         "-> low_texture / thin_m (P,). Same bits as mujoco.Renderer's depth and segmentation passes + numpy.");
+}
+
+}  // namespace
+
+void bind_sim(py::module_& m) {
+  bind_scene(m);
+  bind_upsample(m);
+  bind_stereo(m);
+  bind_mono_disparity(m);
+  bind_vehicle(m);
+  bind_labels(m);
+  bind_render_decode(m);
 }
