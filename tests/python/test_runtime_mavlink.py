@@ -1,16 +1,24 @@
-"""nova.runtime: frame conversions and thrust normalisation against hand-computed cases."""
+"""nova.runtime: frame conversions and thrust normalisation against hand-computed cases, Px4Offboard's bytes
+decoded by pymavlink's own parser, and the link against the PX4 stand-in on loopback UDP (ephemeral ports)."""
 
 from __future__ import annotations
 
 import math
+import socket
+import time
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink  # the [test] extra installs pymavlink
 
 from nova.config.control import VehicleConfig
-from nova.rotations import rotation_matrix
+from nova.rotations import quat_mul, rotation_matrix
 from nova.runtime import frames
+from nova.runtime.px4_offboard import FlightControllerRefused, OffboardSettings, Px4Offboard
+from nova.runtime.px4_protocol import PX4_MODES, px4_custom_mode, px4_mode_name
+from nova.runtime.px4_standin import Px4StandIn, StandInSettings
 from nova.runtime.thrust import ThrustModel
+from nova.runtime.transport import parse_fc_address
 
 D = math.radians
 
@@ -23,6 +31,15 @@ def same_rotation(a, b, tol=1e-12):
 def q_axis(axis, angle):
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+
+
+def wait_until(pred, timeout_s=3.0):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.005)
+    return pred()
 
 
 # ---- frames -------------------------------------------------------------------------------------------------
@@ -140,3 +157,313 @@ def test_thrust_inputs_are_checked():
         ThrustModel(thrust_max_N=10.0, weight_N=5.0, curve_factor=1.5)
     with pytest.raises(ValueError, match="hover_normalized"):
         ThrustModel.from_hover(1.0, 1.0)
+
+
+# ---- addresses and PX4 modes --------------------------------------------------------------------------------
+def test_fc_addresses():
+    a = parse_fc_address("udp:127.0.0.1:14540")
+    assert (a.kind, a.host, a.port, str(a)) == ("udp", "127.0.0.1", 14540, "udp:127.0.0.1:14540")
+    s = parse_fc_address("serial:/dev/ttyTHS1:921600")
+    assert (s.kind, s.device, s.baud) == ("serial", "/dev/ttyTHS1", 921600)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("udp:localhost", "must be udp:HOST:PORT"),
+    ("udp::14540", "must be udp:HOST:PORT"),
+    ("udp:127.0.0.1:99999", r"PORT must be an integer in \[0, 65535\]"),
+    ("udpout:127.0.0.1:0", r"PORT must be an integer in \[1, 65535\]"),
+    ("tcp:127.0.0.1:5760", "must be udp:HOST:PORT, udpout:HOST:PORT or serial:DEVICE:BAUD"),
+    ("serial:/dev/ttyUSB0", "must be serial:DEVICE:BAUD"),
+    ("serial:/dev/ttyUSB0:fast", "BAUD must be an integer"),
+    ("/dev/ttyUSB0", "must be udp:HOST:PORT"),
+])
+def test_bad_fc_addresses_fail_before_anything_opens(bad, match):
+    with pytest.raises(ValueError, match=match):
+        Px4Offboard(bad, ThrustModel.from_hover(0.5, 1.0))
+
+
+def test_missing_serial_device_fails_on_start():
+    link = Px4Offboard("serial:/dev/nova-no-such-tty:57600", ThrustModel.from_hover(0.5, 1.0))
+    with pytest.raises(ValueError, match="serial device '/dev/nova-no-such-tty' does not exist"):
+        link.start()
+    link.close()
+
+
+def test_px4_custom_modes():
+    assert px4_custom_mode("OFFBOARD") == 6 << 16
+    assert px4_custom_mode("LAND") == (4 << 16) | (6 << 24)
+    assert all(px4_mode_name(px4_custom_mode(name)) == name for name in PX4_MODES)
+
+
+# ---- the bytes Px4Offboard sends, decoded by pymavlink ------------------------------------------------------
+FAST = OffboardSettings(heartbeat_rate_hz=10.0, stream_rate_hz=50.0, setpoint_max_age_s=0.1, prestream_s=0.35,
+                        heartbeat_timeout_s=0.3, ack_timeout_s=0.6)
+THRUST = ThrustModel.from_hover(0.4, 1.0)
+
+
+def test_recorded_byte_stream_decodes_with_pymavlink():
+    rec = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rec.bind(("127.0.0.1", 0))
+    rec.settimeout(0.05)
+    stream = bytearray()
+    try:
+        with Px4Offboard(f"udpout:127.0.0.1:{rec.getsockname()[1]}", THRUST, FAST) as link:
+            link.send_rates([0.1, 0.2, -0.3], 9.81)
+            end = time.monotonic() + 0.4  # the command, then stale after 0.1 s: the hold setpoint
+            while time.monotonic() < end:
+                try:
+                    stream += rec.recv(65535)
+                except socket.timeout:
+                    pass
+            assert link.status().setpoint == "hold (stale rates)"
+    finally:
+        rec.close()
+    parser = mavlink.MAVLink(None)  # pymavlink's own parser, strict: a bad CRC raises
+    msgs = parser.parse_buffer(bytes(stream))
+    kinds = {m.get_type() for m in msgs}
+    assert kinds == {"HEARTBEAT", "SET_ATTITUDE_TARGET"}  # no mode change, no arming without being asked
+    assert all((m.get_srcSystem(), m.get_srcComponent()) == (1, 191) for m in msgs)
+    hb = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+    assert hb[0].type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER and hb[0].autopilot == mavlink.MAV_AUTOPILOT_INVALID
+    assert 3 <= len(hb) <= 6  # 10 Hz for 0.4 s
+    sp = [m for m in msgs if m.get_type() == "SET_ATTITUDE_TARGET"]
+    cmd = [m for m in sp if m.body_roll_rate != 0.0]
+    assert cmd and cmd[0].type_mask == mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+    np.testing.assert_allclose([cmd[0].body_roll_rate, cmd[0].body_pitch_rate, cmd[0].body_yaw_rate],
+                               [0.1, -0.2, 0.3], rtol=1e-6)  # FLU → FRD
+    assert cmd[0].thrust == pytest.approx(0.4, rel=1e-6)  # 9.81 N is the hover point
+    held = sp[-1]  # no attitude heard: zero rates at hover thrust
+    assert (held.body_roll_rate, held.body_pitch_rate, held.body_yaw_rate) == (0.0, 0.0, 0.0)
+    assert held.thrust == pytest.approx(0.4, rel=1e-6)
+    assert len(sp) >= 15  # ≥ 50 Hz streaming
+
+
+# ---- against the PX4 stand-in -------------------------------------------------------------------------------
+STANDIN = StandInSettings(offboard_signal_s=0.3, offboard_loss_timeout_s=0.3, heartbeat_rate_hz=20.0,
+                          attitude_rate_hz=50.0, ext_sys_state_rate_hz=20.0)
+
+
+@pytest.fixture
+def linked():
+    """(link, stand-in): Px4Offboard listening on an ephemeral port, the stand-in sending to it (PX4 SITL's
+    topology), each closed at the end."""
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, FAST).start()
+    standin = Px4StandIn(companion=link.local_address, settings=STANDIN).start()
+    try:
+        assert link.wait_for_heartbeat(2.0)
+        yield link, standin
+    finally:
+        link.close()
+        standin.close()
+
+
+class RawClient:
+    """A bare MAVLink client of the stand-in: only what a test sends is sent."""
+
+    def __init__(self, standin):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.dest = standin.address
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+        self.mav.robust_parsing = True
+
+    def send(self, msg):
+        self.sock.sendto(msg.pack(self.mav), self.dest)
+        self.mav.seq = (self.mav.seq + 1) % 256
+
+    def setpoint(self):
+        self.send(self.mav.set_attitude_target_encode(0, 1, 1, 128, [1, 0, 0, 0], 0.0, 0.0, 0.0, 0.3))
+
+    def set_mode(self, name):
+        main, sub = PX4_MODES[name]
+        self.send(self.mav.command_long_encode(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, main, sub, 0, 0, 0, 0))
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            try:
+                data = self.sock.recv(65535)
+            except socket.timeout:
+                continue
+            for m in self.mav.parse_buffer(data) or []:
+                if m.get_type() == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DO_SET_MODE:
+                    return m.result
+        return None
+
+    def close(self):
+        self.sock.close()
+
+
+def test_standin_refuses_offboard_until_setpoints_stream():
+    with Px4StandIn(settings=STANDIN) as standin:  # replies to the last sender
+        client = RawClient(standin)
+        try:
+            assert client.set_mode("OFFBOARD") == mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # nothing streamed
+            for _ in range(2):  # 1.6 Hz: below PX4's 2 Hz
+                client.setpoint()
+                time.sleep(0.6)
+            assert client.set_mode("OFFBOARD") == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+            end = time.monotonic() + 0.4  # 50 Hz for longer than offboard_signal_s
+            while time.monotonic() < end:
+                client.setpoint()
+                time.sleep(0.02)
+            client.setpoint()
+            assert client.set_mode("OFFBOARD") == mavlink.MAV_RESULT_ACCEPTED
+            assert standin.mode == "OFFBOARD" and not standin.armed  # a mode switch never arms
+        finally:
+            client.close()
+
+
+def test_attitude_and_landed_state_reach_the_link_in_novas_frames(linked):
+    link, standin = linked
+    standin.set_attitude(q_axis([0, 0, 1], D(90)), [0.1, 0.2, 0.3])  # PX4: facing east, FRD rates
+    standin.set_landed_state("in_air")
+    assert wait_until(lambda: link.attitude is not None and same_rotation(link.attitude.q_WB, [1, 0, 0, 0], 1e-6))
+    np.testing.assert_allclose(link.attitude.omega_B, [0.1, -0.2, -0.3], rtol=1e-6)
+    assert wait_until(lambda: link.status().landed_state == "in_air")
+    st = link.status()
+    assert st.mode == "LOITER" and not st.armed and not st.heartbeat_lost
+
+
+def test_rates_reach_the_standin_in_frd(linked):
+    link, standin = linked
+    link.send_rates([0.5, 0.0, 0.25], 9.81 * 0.5)
+    assert wait_until(lambda: standin.latest_setpoint is not None and standin.latest_setpoint.body_rates_F is not None
+                      and standin.latest_setpoint.body_rates_F[0] != 0.0)
+    got = standin.latest_setpoint
+    np.testing.assert_allclose(got.body_rates_F, [0.5, 0.0, -0.25], rtol=1e-6)
+    assert got.q_NF is None and got.thrust == pytest.approx(THRUST.normalized(9.81 * 0.5), rel=1e-6)
+
+
+def test_hold_is_level_at_the_current_yaw(linked):
+    link, standin = linked
+    standin.set_attitude(frames.q_NF_from_q_WB(_yaw_tilt()))  # ENU yaw 30°, then 20° of roll
+    assert wait_until(lambda: link.attitude is not None and same_rotation(link.attitude.q_WB, _yaw_tilt(), 1e-6))
+    link.hold()
+    assert wait_until(lambda: standin.latest_setpoint is not None and standin.latest_setpoint.q_NF is not None)
+    sp = standin.latest_setpoint
+    assert same_rotation(frames.q_WB_from_q_NF(sp.q_NF), q_axis([0, 0, 1], D(30)), 1e-6)
+    assert sp.body_rates_F is None and sp.thrust == pytest.approx(0.4, rel=1e-6)
+    assert link.status().setpoint == "hold"
+
+
+def _yaw_tilt():
+    return quat_mul(q_axis([0, 0, 1], D(30)), q_axis([1, 0, 0], D(20)))
+
+
+def test_arming_needs_the_stream_and_the_confirmation(linked):
+    link, standin = linked
+    with pytest.raises(TypeError, match="confirm must be a callable"):
+        link.arm(True)
+    assert wait_until(lambda: link.status().stream_s > FAST.prestream_s)
+    prompts = []
+    with pytest.raises(FlightControllerRefused, match="not confirmed; nothing was sent"):
+        link.arm(lambda prompt: prompts.append(prompt) or False)
+    assert "OFFBOARD" in prompts[0] and "ARM" in prompts[0]
+    with pytest.raises(FlightControllerRefused, match="not confirmed"):
+        link.arm(lambda prompt: "yes")  # only True confirms
+    time.sleep(0.05)
+    assert standin.commands == [] and not standin.armed and standin.mode == "LOITER"
+    link.arm(lambda prompt: True)
+    assert standin.mode == "OFFBOARD" and standin.armed
+    assert [c for c, _ in standin.commands] == [mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert wait_until(lambda: link.status().armed and link.status().mode == "OFFBOARD")
+
+
+def test_link_refuses_to_arm_before_the_prestream():
+    long_prestream = OffboardSettings(heartbeat_rate_hz=10.0, prestream_s=30.0)
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, long_prestream).start()
+    standin = Px4StandIn(companion=link.local_address, settings=STANDIN).start()
+    try:
+        assert link.wait_for_heartbeat(2.0)
+        with pytest.raises(FlightControllerRefused, match="setpoints have streamed for .* nothing was sent"):
+            link.arm(lambda prompt: True)
+        time.sleep(0.05)
+        assert standin.commands == [] and not standin.armed
+    finally:
+        link.close()
+        standin.close()
+
+
+def test_standin_refusal_reaches_the_caller():
+    slow = StandInSettings(offboard_signal_s=5.0, heartbeat_rate_hz=20.0)  # longer than the link's prestream
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, FAST).start()
+    standin = Px4StandIn(companion=link.local_address, settings=slow).start()
+    try:
+        assert wait_until(lambda: link.status().stream_s > FAST.prestream_s)
+        with pytest.raises(FlightControllerRefused, match="MAV_CMD_DO_SET_MODE refused .*TEMPORARILY_REJECTED"):
+            link.arm(lambda prompt: True)
+        assert not standin.armed and standin.mode == "LOITER"
+    finally:
+        link.close()
+        standin.close()
+
+
+def test_heartbeat_loss_is_detected_within_its_timeout(linked):
+    link, standin = linked
+    lost = []
+    link._on_heartbeat_lost = lambda age: lost.append((time.monotonic(), age))
+    standin.heartbeats_enabled = False
+    t_off = time.monotonic()
+    assert wait_until(lambda: link.status().heartbeat_lost, 2.0)
+    assert wait_until(lambda: lost, 1.0)
+    t_lost, age = lost[0]
+    assert age > FAST.heartbeat_timeout_s  # never early
+    assert t_lost - t_off < FAST.heartbeat_timeout_s + 0.5  # generous bound over the 50 ms heartbeat period
+    standin.heartbeats_enabled = True
+    assert wait_until(lambda: not link.status().heartbeat_lost)
+    assert len(lost) == 1
+
+
+def test_setpoint_loss_makes_the_standin_leave_offboard(linked):
+    link, standin = linked
+    assert wait_until(lambda: link.status().stream_s > FAST.prestream_s)
+    link.arm(lambda prompt: True)
+    assert standin.mode == "OFFBOARD"
+    link.close()  # the companion dies: no more setpoints
+    t_stop = time.monotonic()
+    assert wait_until(lambda: standin.mode == "LOITER", 2.0)
+    assert time.monotonic() - t_stop < STANDIN.offboard_loss_timeout_s + 0.5
+    assert "failsafe: offboard setpoints lost" in standin.events[-1].text
+
+
+def test_land_is_acknowledged(linked):
+    link, standin = linked
+    standin.set_landed_state("in_air")
+    link.land()
+    assert standin.mode == "LAND"
+    assert standin.commands[-1] == (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_ACCEPTED)
+    with pytest.raises(FlightControllerRefused, match="DENIED"):
+        link.disarm()  # in the air without force
+
+
+def test_stale_rates_become_the_hold_setpoint(linked):
+    link, standin = linked
+    standin.set_attitude(frames.q_NF_from_q_WB(q_axis([0, 0, 1], D(-45))))
+    assert wait_until(lambda: link.attitude is not None)
+    link.send_rates([0.0, 0.0, 1.0], 9.81)
+    assert wait_until(lambda: link.status().setpoint == "hold (stale rates)", 1.0)
+    assert wait_until(lambda: standin.latest_setpoint.q_NF is not None)
+    assert same_rotation(frames.q_WB_from_q_NF(standin.latest_setpoint.q_NF), q_axis([0, 0, 1], D(-45)), 1e-6)
+
+
+def test_link_lifetime_errors():
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, FAST)
+    with pytest.raises(RuntimeError, match="not started"):
+        link.send_rates([0.0, 0.0, 0.0], 1.0)
+    link.start()
+    with pytest.raises(ValueError, match="body_rates_B must be 3 finite rates"):
+        link.send_rates([0.0, float("nan"), 0.0], 1.0)
+    with pytest.raises(ValueError, match="thrust_N must be >= 0"):
+        link.send_rates([0.0, 0.0, 0.0], -2.0)
+    link.close()
+    link.close()  # idempotent
+    with pytest.raises(RuntimeError, match="closed"):
+        link.land()
+    with pytest.raises(RuntimeError, match="after close"):
+        link.start()
+    with pytest.raises(ValueError, match="stream_rate_hz must lie in"):
+        OffboardSettings(stream_rate_hz=2.0)
+    with pytest.raises(ValueError, match="heartbeat_rate_hz must lie in"):
+        OffboardSettings(heartbeat_rate_hz=1.0)
+    with pytest.raises(ValueError, match="offboard_loss_mode"):
+        StandInSettings(offboard_loss_mode="OFFBOARD")

@@ -19,18 +19,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from nova.runtime._checks import finite_number
+
 __all__ = ["ThrustModel"]
 
 GRAVITY_MPS2 = 9.81  # the value nova.sim and nova.pipeline.hold use
-
-
-def _number(x, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise TypeError(f"{name} must be a number, got {type(x).__name__}")
-    v = float(x)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -45,9 +38,9 @@ class ThrustModel:
     """k ∈ [0, 1]: 0 linear (PX4's THR_MDL_FAC matches the motors), 1 quadratic."""
 
     def __post_init__(self) -> None:
-        t_max = _number(self.thrust_max_N, "thrust_max_N")
-        w = _number(self.weight_N, "weight_N")
-        k = _number(self.curve_factor, "curve_factor")
+        t_max = finite_number(self.thrust_max_N, "thrust_max_N")
+        w = finite_number(self.weight_N, "weight_N")
+        k = finite_number(self.curve_factor, "curve_factor")
         if t_max <= 0:
             raise ValueError(f"thrust_max_N must be > 0 N, got {t_max}")
         if not 0 < w < t_max:
@@ -63,9 +56,9 @@ class ThrustModel:
     @classmethod
     def from_hover(cls, hover_normalized: float, mass_kg: float, curve_factor: float = 0.0) -> "ThrustModel":
         """T_max from the normalised hover thrust u_h (PX4's MPC_THR_HOVER) of a vehicle of mass_kg."""
-        u_h = _number(hover_normalized, "hover_normalized")
-        m = _number(mass_kg, "mass_kg")
-        k = _number(curve_factor, "curve_factor")
+        u_h = finite_number(hover_normalized, "hover_normalized")
+        m = finite_number(mass_kg, "mass_kg")
+        k = finite_number(curve_factor, "curve_factor")
         if not 0.0 < u_h < 1.0:
             raise ValueError(f"hover_normalized must lie in (0, 1), got {u_h}")
         if m <= 0:
@@ -82,7 +75,7 @@ class ThrustModel:
 
     def normalized(self, thrust_N: float) -> float:
         """u ∈ [0, 1] for a collective thrust (N) ≥ 0; thrust above T_max saturates at 1, as PX4's mixer does."""
-        t = _number(thrust_N, "thrust_N")
+        t = finite_number(thrust_N, "thrust_N")
         if t < 0:
             raise ValueError(f"thrust_N must be >= 0 N (a quadrotor cannot push down), got {t}")
         r = min(t / self.thrust_max_N, 1.0)
@@ -94,7 +87,7 @@ class ThrustModel:
 
     def newtons(self, normalized: float) -> float:
         """T (N) for PX4's normalised thrust u ∈ [0, 1]."""
-        u = _number(normalized, "normalized")
+        u = finite_number(normalized, "normalized")
         if not 0.0 <= u <= 1.0:
             raise ValueError(f"normalized thrust must lie in [0, 1], got {u}")
         k = self.curve_factor
