@@ -467,3 +467,37 @@ def test_link_lifetime_errors():
         OffboardSettings(heartbeat_rate_hz=1.0)
     with pytest.raises(ValueError, match="offboard_loss_mode"):
         StandInSettings(offboard_loss_mode="OFFBOARD")
+
+
+def test_arming_thrust_must_suit_the_landed_state(linked):
+    link, standin = linked
+    assert wait_until(lambda: link.status().stream_s > FAST.prestream_s and link.status().landed_state == "on_ground")
+    link.hold()  # hover thrust on the ground: arming would lift off
+    with pytest.raises(FlightControllerRefused, match="on the ground the streamed setpoint must be idle"):
+        link.arm(lambda prompt: True)
+    link.idle()
+    link.arm(lambda prompt: True)
+    assert standin.armed and standin.mode == "OFFBOARD"
+    standin.set_landed_state("in_air")
+    assert wait_until(lambda: link.status().landed_state == "in_air")
+    with pytest.raises(FlightControllerRefused, match="would drop the vehicle"):
+        link.arm(lambda prompt: True)  # idle while flying
+    n = len(standin.commands)
+    link.hold()
+    link.arm(lambda prompt: True)  # taking over in the air: already armed, ACCEPTED
+    assert standin.commands[n:] == [(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_ACCEPTED),
+                                    (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED)]
+
+
+def test_arming_rechecks_after_the_confirmation(linked):
+    link, standin = linked
+    assert wait_until(lambda: link.status().stream_s > FAST.prestream_s)
+
+    def slow_answer(prompt):  # the heartbeat goes while the person reads the prompt
+        standin.heartbeats_enabled = False
+        assert wait_until(lambda: link.status().heartbeat_lost, 2.0)
+        return True
+
+    with pytest.raises(FlightControllerRefused, match="while waiting for the confirmation: no heartbeat"):
+        link.arm(slow_answer)
+    assert standin.commands == [] and not standin.armed

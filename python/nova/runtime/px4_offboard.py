@@ -10,7 +10,8 @@ What PX4 requires, and what this link does about it (docs/runtime.md cites the P
   rate command while it is younger than ``setpoint_max_age_s``, the "hold" setpoint (level attitude at the current
   yaw, hover thrust) after that: a stale rate command is never repeated (held body rates keep turning the vehicle).
 * The switch to OFFBOARD and arming happen only in :meth:`Px4Offboard.arm`, after the stream has run for
-  ``prestream_s`` and the caller's ``confirm(prompt)`` returned True; otherwise nothing is sent.
+  ``prestream_s`` and the caller's ``confirm(prompt)`` returned True, with the idle setpoint on the ground (no
+  thrust at arming) and a non-idle one in the air (no drop at the switch); otherwise nothing is sent.
 
 Frames: the caller speaks NOVA's (body FLU, world ENU: :mod:`nova.runtime.frames`), the wire PX4's (FRD, NED);
 thrust is in newtons for the caller and normalised on the wire (:class:`nova.runtime.thrust.ThrustModel`).
@@ -243,22 +244,36 @@ class Px4Offboard:
         PX4 answers anything but ACCEPTED."""
         if not callable(confirm):
             raise TypeError("confirm must be a callable(prompt) -> bool, e.g. lambda p: input(p).strip() == 'yes'")
-        st = self.status()
-        if st.heartbeat_lost:
-            raise FlightControllerRefused(
-                f"arming refused: no heartbeat from the flight controller at {self.address} for "
-                f"{st.heartbeat_age_s:.1f} s (timeout {self.settings.heartbeat_timeout_s} s); nothing was sent")
-        if st.stream_s < self.settings.prestream_s:
-            raise FlightControllerRefused(
-                f"arming refused: setpoints have streamed for {st.stream_s:.2f} s, {self.settings.prestream_s} s "
-                "needed first (PX4 accepts OFFBOARD after > 1 s of setpoints at > 2 Hz); nothing was sent")
-        prompt = (f"Switch the flight controller at {self.address} (mode {st.mode}, {st.landed_state}) to OFFBOARD "
-                  "and ARM it? ")
+        st = self._arm_gate("")
+        prompt = (f"Switch the flight controller at {self.address} (mode {st.mode}, {st.landed_state}, streaming "
+                  f"{st.setpoint}) to OFFBOARD and ARM it? ")
         if confirm(prompt) is not True:
             raise FlightControllerRefused("arming not confirmed; nothing was sent")
+        self._arm_gate(" while waiting for the confirmation")  # a person may take seconds to answer
         main, sub = PX4_MODES["OFFBOARD"]
         self._command_accepted(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
         self._command_accepted(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+
+    def _arm_gate(self, when: str) -> FcStatus:
+        """The link's own conditions for OFFBOARD + arm; FlightControllerRefused naming the first one not met."""
+        st = self.status()
+
+        def refuse(why: str) -> None:
+            raise FlightControllerRefused(f"arming refused{when}: {why}; nothing was sent")
+
+        if st.heartbeat_lost:
+            refuse(f"no heartbeat from the flight controller at {self.address} for {st.heartbeat_age_s:.1f} s "
+                   f"(timeout {self.settings.heartbeat_timeout_s} s)")
+        if st.stream_s < self.settings.prestream_s:
+            refuse(f"setpoints have streamed for {st.stream_s:.2f} s, {self.settings.prestream_s} s needed first "
+                   "(PX4 accepts OFFBOARD after > 1 s of setpoints at > 2 Hz)")
+        if st.landed_state == "on_ground" and st.setpoint != "idle":
+            refuse(f"on the ground the streamed setpoint must be idle (zero thrust), not {st.setpoint!r}: call idle()")
+        if st.landed_state in ("in_air", "takeoff", "landing") and st.setpoint == "idle":
+            refuse("in the air an idle setpoint (zero thrust) would drop the vehicle: call hold() or send rates")
+        if st.landed_state not in ("on_ground", "in_air", "takeoff", "landing"):
+            refuse(f"the landed state is {st.landed_state!r} (no EXTENDED_SYS_STATE heard)")
+        return st
 
     def land(self) -> None:
         """MAV_CMD_NAV_LAND at the current position (PX4's Land mode); raises unless ACCEPTED."""

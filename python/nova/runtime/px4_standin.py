@@ -9,7 +9,8 @@ reports. The rules it models (docs/runtime.md, "PX4 stand-in", cites the PX4 pag
 * OFFBOARD (MAV_CMD_DO_SET_MODE) is accepted only while setpoints stream with no gap longer than 1 / 2 Hz and have
   done so for ``offboard_signal_s`` (PX4: "> 2 Hz", "for more than a second"); otherwise TEMPORARILY_REJECTED.
 * Arming (MAV_CMD_COMPONENT_ARM_DISARM) happens only on that command, only on the ground, and in OFFBOARD only
-  with the signal present; disarming in the air needs the force value 21196.
+  with the signal present (an armed vehicle stays armed: ACCEPTED); disarming in the air needs the force value
+  21196.
 * In OFFBOARD, no setpoint for ``offboard_loss_timeout_s`` (COM_OF_LOSS_T, 1 s) switches to
   ``offboard_loss_mode`` (COM_OBL_RC_ACT; here Hold) and records the event.
 * MAV_CMD_NAV_LAND switches to Land. Other commands: UNSUPPORTED.
@@ -238,12 +239,13 @@ class Px4StandIn:
             return mavlink.MAV_RESULT_ACCEPTED
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 == 1.0:
+                if self._armed:
+                    return mavlink.MAV_RESULT_ACCEPTED  # already armed: nothing changes
                 on_ground = self._landed == mavlink.MAV_LANDED_STATE_ON_GROUND
                 if not on_ground or (self._mode == "OFFBOARD" and not self._signal_ok(now)):
                     self.events.append(StandInEvent(now, "arming refused"))
                     return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-                if not self._armed:
-                    self.events.append(StandInEvent(now, "armed"))
+                self.events.append(StandInEvent(now, "armed"))
                 self._armed = True
                 return mavlink.MAV_RESULT_ACCEPTED
             if msg.param1 == 0.0:
