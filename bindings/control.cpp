@@ -263,6 +263,17 @@ void bind_nmpc(py::module_& m) {
           },
           py::arg("q_orbit"), "The orbit weight Q_o on (v_y^B)² from the next solve on.")
       .def_property_readonly("orbit_weight", &Nmpc::orbit_weight, "The orbit weight Q_o in use.")
+      .def(
+          "set_mass",
+          [](Nmpc& self, double mass_kg) {
+            if (!std::isfinite(mass_kg) || mass_kg <= 0.0)
+              throw py::value_error("mass must be finite and > 0 kg, got " + std::to_string(mass_kg));
+            self.set_mass(mass_kg);
+          },
+          py::arg("mass_kg"),
+          "The model's mass (kg) from the next solve on: the hover-thrust estimate's effective mass θ̂·T_max/g "
+          "(the thrust command stays in the model's newtons); ū follows when u_ref is hover.")
+      .def_property_readonly("mass", &Nmpc::mass, "The model's mass in use (kg).")
       .def("reset", &Nmpc::reset, "Forget the warm start.")
       .def(
           "set_warm_start",

@@ -17,9 +17,11 @@ PYBIND11_MODULE(_core, m) {
 #endif
   // Capabilities are declared here, never discovered from docstrings: what this build of the native core offers.
   //   "nmpc.obstacle_velocities_T": Nmpc.solve takes each obstacle point's velocity in T (moving CBF points);
+  //   "nmpc.set_mass": Nmpc.set_mass replaces the model's mass between solves (the hover-thrust estimate);
   //   "sim": the simulator's kernels (nova._core.sim, the nova_sim library) are built in.
   py::list features;
   features.append("nmpc.obstacle_velocities_T");
+  features.append("nmpc.set_mass");
 #ifdef NOVA_WITH_SIM
   features.append("sim");
 #endif

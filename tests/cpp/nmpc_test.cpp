@@ -191,6 +191,29 @@ TEST_CASE("the orbit weight can be changed between solves and is checked") {
   CHECK(mpc.orbit_weight() == doctest::Approx(3.5));
 }
 
+TEST_CASE("set_mass: the model's mass is replaced, the hover command follows it, bad masses throw") {
+  NmpcSettings s;
+  Nmpc mpc(s);
+  CHECK(mpc.mass() == doctest::Approx(s.model.mass));
+  const double m = 1.4 * s.model.mass;
+  mpc.set_mass(m);
+  CHECK(mpc.mass() == doctest::Approx(m));
+  StateVec x0 = StateVec::Zero();
+  x0(6) = 1.0;
+  TrajX ref(1, kNx);
+  ref.row(0) = x0.transpose();
+  double thrust = 0.0;
+  for (int i = 0; i < 40; ++i) thrust = mpc.solve(x0, ref, PointsT(0, 3)).thrust_N;
+  CHECK(thrust == doctest::Approx(m * 9.81).epsilon(0.01));  // the hover of the new mass, in the model's newtons
+  CHECK_THROWS_AS(mpc.set_mass(0.0), std::invalid_argument);
+  CHECK_THROWS_AS(mpc.set_mass(std::numeric_limits<double>::infinity()), std::invalid_argument);
+  CHECK(mpc.mass() == doctest::Approx(m));
+  s.u_ref = InputReference::Hover;
+  Nmpc hover_ref(s);
+  hover_ref.set_mass(m);
+  CHECK(hover_ref.u_ref()(0) == doctest::Approx(std::sqrt(m * 9.81 / (4.0 * s.model.k_tau))));
+}
+
 TEST_CASE("at an exact hover equilibrium the full step is taken: no line search on a rounding-level merit change") {
   for (bool ms : {false, true})
     for (int iters : {1, 2, 4}) {

@@ -99,6 +99,12 @@ void Nmpc::set_orbit_weight(double q_orbit) {
   s_.Q_orbit = q_orbit;
 }
 
+void Nmpc::set_mass(double mass_kg) {
+  if (!std::isfinite(mass_kg) || mass_kg <= 0.0) throw std::invalid_argument("mass must be finite and > 0 kg");
+  s_.model.mass = mass_kg;
+  if (s_.u_ref == InputReference::Hover) u_bar_ = InputVec::Constant(s_.model.hover_input());
+}
+
 void Nmpc::set_warm_start(const Eigen::Ref<const TrajU>& U) {
   if (U.rows() != N_) throw std::invalid_argument("warm start must have N = " + std::to_string(N_) + " rows");
   if (!U.allFinite()) throw std::invalid_argument("warm start must be finite");

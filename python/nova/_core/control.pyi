@@ -230,6 +230,10 @@ class Nmpc:
         """
         Soft floor p_z >= z_min (m, in T) on the predicted nodes from the next solve on, weighted like the velocity box; -inf (the default) turns it off.
         """
+    def set_mass(self, mass_kg: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        The model's mass (kg) from the next solve on: the hover-thrust estimate's effective mass θ̂·T_max/g (the thrust command stays in the model's newtons); ū follows when u_ref is hover.
+        """
     def set_orbit_weight(self, q_orbit: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         The orbit weight Q_o on (v_y^B)² from the next solve on.
@@ -246,6 +250,11 @@ class Nmpc:
     def floor(self) -> float:
         """
         The floor z_min (m, in T; -inf: off).
+        """
+    @property
+    def mass(self) -> float:
+        """
+        The model's mass in use (kg).
         """
     @property
     def orbit_weight(self) -> float:

@@ -123,6 +123,12 @@ class Nmpc {
   void set_orbit_weight(double q_orbit);
   double orbit_weight() const { return s_.Q_orbit; }
 
+  /// The model's mass (kg) from the next solve on: the hover-thrust estimate's effective mass θ̂·T_max/g
+  /// (docs/control.md, "Thrust honesty"); the thrust command stays k_τ Σu² in the model's newtons. The hover input
+  /// ū (u_ref = hover) follows. Throws std::invalid_argument unless finite and > 0.
+  void set_mass(double mass_kg);
+  double mass() const { return s_.model.mass; }
+
   /// Forget the warm start (next solve starts from ū).
   void reset();
   /// Replace the warm start (N×4).
