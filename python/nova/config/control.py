@@ -179,14 +179,80 @@ class ReferenceConfig(Section):
                                       "ground estimate (a wrong box bottom) must not become a sudden climb")
 
 
+class HoverThrustConfig(Section):
+    """Online estimate of the hover thrust (PX4's mc_hover_thrust_estimator; docs/control.md, "Thrust honesty"):
+    a scalar Kalman filter on θ, the fraction of the model's full thrust that holds the real vehicle in hover,
+    from the commanded thrust against the IMU's specific force along body z. The NMPC, the disturbance observer
+    and the hold then see the mass m_eff = θ̂ · T_max / g (their thrust stays in the model's newtons, the unit
+    the flight controller takes it in). Off by default (the model's mass, today's behaviour)."""
+
+    enabled: bool = Field(False, description="estimate the hover thrust and scale the NMPC's mass by it")
+    init_std: float = Field(0.1, gt=0, le=1, description="initial std of θ (fraction of full thrust); PX4's "
+                                                         "HTE_HT_ERR_INIT")
+    process_std: float = Field(0.01, ge=0, le=1, description="random walk of θ (per √s)")
+    accel_noise_mps2: float = Field(0.5, gt=0, le=50, description="std of the specific force along body z about "
+                                                                  "g·c/θ (m/s²): IMU noise, motor lag, drag")
+    accel_gate_mps2: float = Field(3.0, gt=0, le=50, description="fuse only while the vertical acceleration "
+                                                                 "|(R f_B)_z − g| is below this (m/s²)")
+    innovation_gate: float = Field(3.0, gt=0, le=100, description="fuse only innovations within this many std; "
+                                                                  "PX4's HTE_ACC_GATE")
+    command_min: float = Field(0.05, ge=0, le=1, description="fuse only commands c (fraction of full thrust) "
+                                                             "within [command_min, command_max]: at the limits "
+                                                             "the mixer does not deliver what was asked")
+    command_max: float = Field(0.95, gt=0, le=1, description="see command_min")
+    hover_min: float = Field(0.1, gt=0, lt=1, description="θ̂ is kept within [hover_min, hover_max]; PX4's "
+                                                          "MPC_THR_HOVER range")
+    hover_max: float = Field(0.9, gt=0, le=1, description="see hover_min")
+    airborne_height_m: float = Field(
+        0.5, gt=0, le=50, description="the drone counts as airborne above this height over the ground estimated "
+                                      "under the target (m; the missions start at 0.15 m); without a ground "
+                                      "estimate, once it rose this much above its lowest estimated height")
+    takeoff_ramp_per_s: float = Field(
+        0.5, ge=0, le=10, description="on the ground, while the command asks for more than θ̂, θ̂ rises by this "
+                                      "× the model's hover thrust per second (a take-off ramp: the NMPC has no "
+                                      "integral action)")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> "HoverThrustConfig":
+        if self.command_min >= self.command_max:
+            raise ValueError(f"command_min ({self.command_min}) must be < command_max ({self.command_max})")
+        if self.hover_min >= self.hover_max:
+            raise ValueError(f"hover_min ({self.hover_min}) must be < hover_max ({self.hover_max})")
+        return self
+
+
+class SaturationConfig(Section):
+    """What the controller does when its command saturates: attitude before thrust (docs/control.md, "Thrust
+    honesty"). The defaults change nothing (today's behaviour); each action logs one warning per controller."""
+
+    thrust_max_fraction: float = Field(
+        1.0, ge=0.5, le=1, description="the collective thrust sent is at most this fraction of the model's full "
+                                       "thrust, the rest left to the rate loop's torques (attitude before "
+                                       "thrust, as PX4's mixer desaturates); 1 = no cap")
+    tilt_guard: bool = Field(
+        False, description="when the estimated tilt exceeds control.nmpc.tilt_max_deg (the NMPC's tilt rows are "
+                           "soft and linearised), the roll/pitch rate command is corrected so that the tilt "
+                           "returns to the limit at tilt_return_rate; needs a tilt limit below 180°")
+    tilt_return_rate: float = Field(5.0, gt=0, le=100, description="rate of that return (1/s)")
+
+
 class ControlConfig(Section):
     vehicle: VehicleConfig = Field(VehicleConfig(), description="the vehicle model; a profile name "
                                    "(VehicleConfig.PROFILES: seed, quadx-1kg) or its values")
     nmpc: NmpcConfig = NmpcConfig()
     reference: ReferenceConfig = ReferenceConfig()
+    hover_thrust: HoverThrustConfig = HoverThrustConfig()
+    saturation: SaturationConfig = SaturationConfig()
     rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz): the tick of the onboard loop "
                            "and the NMPC's warm-start shift 1/rate_hz")
     rate_command_lead_s: float = Field(
         0.3, ge=0, le=2, description="the body-rate command is the NMPC plan's ω this far ahead (s), linearly "
                                      "interpolated between nodes (the NMPC's own command is node 1, dt ahead); the "
                                      "lead covers the rate loop's and the motors' lag (docs/control.md)")
+
+    @model_validator(mode="after")
+    def _tilt_guard_needs_a_limit(self) -> "ControlConfig":
+        if self.saturation.tilt_guard and self.nmpc.tilt_max_deg >= 180.0:
+            raise ValueError("control.saturation.tilt_guard needs a tilt limit: set control.nmpc.tilt_max_deg "
+                             f"below 180 (got {self.nmpc.tilt_max_deg})")
+        return self

@@ -10,6 +10,7 @@ Frames: T the target frame (gravity aligned, at the target), B body FLU. Quatern
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any, Optional, Sequence
@@ -20,12 +21,17 @@ from nova import _core
 from nova.config import NovaConfig
 from nova.control.disturbance import DisturbanceObserver, fov_extra_height
 from nova.control.factories import nmpc_from_config, reference_generator_from_config
+from nova.control.hover_thrust import GRAVITY_MPS2, HoverThrustEstimator
 from nova.rotations import rotation_matrix
 
 __all__ = ["ControlInput", "ControlOutput", "NmpcController"]
 
+_log = logging.getLogger(__name__)
+
 FEATURE_OBSTACLE_VELOCITIES = "nmpc.obstacle_velocities_T"
 """The native capability (``nova._core.features``) of Nmpc.solve taking each obstacle point's velocity in T."""
+FEATURE_SET_MASS = "nmpc.set_mass"
+"""The native capability of Nmpc.set_mass (the hover-thrust estimate's effective mass)."""
 
 
 def _no_points() -> np.ndarray:
@@ -119,6 +125,21 @@ class NmpcController:
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
         self._has_floor = rc.floor_clearance_m > 0
+        veh = config.control.vehicle
+        self._thrust_max_N = veh.thrust_max_N
+        ht = config.control.hover_thrust
+        if ht.enabled and FEATURE_SET_MASS not in _core.features:
+            raise RuntimeError(f"control.hover_thrust.enabled needs a native core with {FEATURE_SET_MASS!r}; this "
+                               f"build offers {sorted(_core.features)}: rebuild (pip install .)")
+        self._hover_thrust = HoverThrustEstimator(veh.mass_kg * GRAVITY_MPS2 / veh.thrust_max_N, ht) \
+            if ht.enabled else None
+        self._airborne_height_m = ht.airborne_height_m
+        self._z_lowest = math.inf  # lowest estimated height since the start (take-off without a ground estimate)
+        self._saturation = config.control.saturation
+        self._tilt_cos_max = math.cos(math.radians(config.control.nmpc.tilt_max_deg))
+        self.saturation_ticks = {"thrust_capped": 0, "tilt_guard": 0}
+        """Control ticks on which the saturation rule acted (control.saturation)."""
+        self._warned: set = set()
         self._t_start: Optional[float] = None
         self._t_last: Optional[float] = None
         self.last_result: Any = None
@@ -141,18 +162,33 @@ class NmpcController:
         self._height_max_m = -math.inf  # highest estimated height above the ground since tracking (re)started
         self.floor_z_T = -math.inf
         self.a_dist_T = np.zeros(3)
+        self._last_thrust_normalized: Optional[float] = None  # the command of the previous tick (hover thrust)
         if self._observer is not None:
             self._observer.reset()
+
+    @property
+    def hover_thrust(self) -> Optional[HoverThrustEstimator]:
+        """The hover-thrust estimate (None unless control.hover_thrust.enabled)."""
+        return self._hover_thrust
+
+    @property
+    def hover_thrust_N(self) -> Optional[float]:
+        """The estimated hover thrust in the model's newtons, θ̂ · T_max (None without the estimate: the model's
+        m g holds)."""
+        return None if self._hover_thrust is None else self._hover_thrust.hover * self._thrust_max_N
 
     def note_command(self, thrust_N: float) -> None:
         """The thrust actually sent this tick when the caller overrides the NMPC (its fallback hold)."""
         if self._observer is not None:
             self._observer.set_thrust(thrust_N)
+        self._last_thrust_normalized = float(thrust_N) / self._thrust_max_N
 
     def command(self, inp: ControlInput) -> ControlOutput:
         """One NMPC step."""
         if self._t_start is None:
             self._t_start = inp.t
+        if self._hover_thrust is not None:
+            self._update_hover_thrust(inp)
         d_hat = self._update_disturbance(inp)
         dt = 0.0 if self._t_last is None else max(0.0, inp.t - self._t_last)
         self._climb_for_the_view(inp.p_T, d_hat, dt)
@@ -164,13 +200,72 @@ class NmpcController:
                                  goal_direction=inp.goal_bearing_T)
         res = self._solve(inp, ref)
         self.last_result = res
+        thrust_N, thrust_normalized = float(res.thrust_N), float(res.thrust_normalized)
+        rates = self._rates_ahead(res, inp.w_B)
+        if res.ok:
+            thrust_N, thrust_normalized = self._cap_thrust(thrust_N, thrust_normalized)
+            rates = self._guard_tilt(inp.q_TB, rates)
         if self._observer is not None:
-            self._observer.set_thrust(float(res.thrust_N))
-        return ControlOutput(thrust_N=float(res.thrust_N), thrust_normalized=float(res.thrust_normalized),
-                             body_rates=self._rates_ahead(res, inp.w_B), status=str(res.status),
-                             solve_us=float(res.solve_time_us), max_slack=float(res.max_slack))
+            self._observer.set_thrust(thrust_N)
+        self._last_thrust_normalized = thrust_normalized
+        return ControlOutput(thrust_N=thrust_N, thrust_normalized=thrust_normalized, body_rates=rates,
+                             status=str(res.status), solve_us=float(res.solve_time_us),
+                             max_slack=float(res.max_slack))
 
     # -- the parts of a step -----------------------------------------------------------------------------------
+
+    def _update_hover_thrust(self, inp: ControlInput) -> None:
+        """θ̂ from the previous tick's command and the latest specific force → the mass the NMPC and the
+        observer see, m_eff = θ̂ T_max / g (their thrust stays in the model's newtons)."""
+        z = float(inp.p_T[2])
+        self._z_lowest = min(self._z_lowest, z)
+        if inp.ground_z_T is not None:
+            airborne = z - float(inp.ground_z_T) > self._airborne_height_m
+        else:
+            airborne = z - self._z_lowest > self._airborne_height_m
+        c = math.nan if self._last_thrust_normalized is None else self._last_thrust_normalized
+        theta = self._hover_thrust.update(inp.t, c, inp.f_B_imu, inp.q_TB, airborne)
+        m_eff = theta * self._thrust_max_N / GRAVITY_MPS2
+        self._nmpc.set_mass(m_eff)
+        if self._observer is not None:
+            self._observer.set_mass(m_eff)
+
+    def _warn_once(self, what: str, message: str) -> None:
+        self.saturation_ticks[what] += 1
+        if what not in self._warned:
+            self._warned.add(what)
+            _log.warning(message + " (logged once per flight; control.saturation, docs/control.md)")
+
+    def _cap_thrust(self, thrust_N: float, thrust_normalized: float) -> tuple:
+        """Attitude before thrust: the collective sent is at most thrust_max_fraction of full thrust."""
+        cap = self._saturation.thrust_max_fraction
+        if cap >= 1.0 or thrust_normalized <= cap:
+            return thrust_N, thrust_normalized
+        self._warn_once("thrust_capped", f"thrust command saturated: {thrust_normalized:.2f} of full thrust asked, "
+                                         f"{cap:.2f} sent, the rest left to the attitude")
+        return thrust_N * cap / thrust_normalized, cap
+
+    def _guard_tilt(self, q_TB: np.ndarray, rates: np.ndarray) -> np.ndarray:
+        """Attitude before the plan: above the tilt limit, the roll/pitch rate command is corrected so that the
+        tilt returns to the limit, d(R₂₂)/dt ≥ k (cos tilt_max − R₂₂), with d(R₂₂)/dt = ω · (e_z × Rᵀe_z)."""
+        if not self._saturation.tilt_guard:
+            return rates
+        q = np.asarray(q_TB, dtype=float)
+        up_B = rotation_matrix(q / np.linalg.norm(q))[2]  # world up in B
+        if up_B[2] >= self._tilt_cos_max:
+            return rates
+        n = np.array([-up_B[1], up_B[0], 0.0])  # e_z × up_B
+        n2 = float(n @ n)
+        if n2 < 1e-6:  # upside down: any horizontal axis turns it back
+            n, n2 = np.array([1.0, 0.0, 0.0]), 1.0
+        want = self._saturation.tilt_return_rate * (self._tilt_cos_max - float(up_B[2]))
+        have = float(rates @ n)
+        self._warn_once("tilt_guard", f"tilt {math.degrees(math.acos(max(-1.0, min(1.0, float(up_B[2]))))):.0f}° "
+                                      f"above the limit {math.degrees(math.acos(self._tilt_cos_max)):.0f}°: the "
+                                      f"rate command brings it back")
+        if have >= want:
+            return rates
+        return np.asarray(rates, dtype=float) + (want - have) * n / n2
 
     def _update_disturbance(self, inp: ControlInput) -> np.ndarray:
         """Observer step → d̂ (returned, for the climb) and the part fed forward, :attr:`a_dist_T`."""

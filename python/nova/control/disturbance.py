@@ -53,6 +53,13 @@ class DisturbanceObserver:
         self.d_target = np.zeros(3)
         self.d_hat = np.zeros(3)
 
+    def set_mass(self, mass_kg: float) -> None:
+        """The mass (kg) that turns the commanded thrust into acceleration from now on (the hover-thrust estimate's
+        effective mass, docs/control.md "Thrust honesty")."""
+        if not (math.isfinite(mass_kg) and mass_kg > 0):
+            raise ValueError(f"mass_kg must be finite and > 0, got {mass_kg}")
+        self.mass_kg = float(mass_kg)
+
     def set_thrust(self, thrust_N: float) -> None:
         """The collective thrust (N) commanded from now until the next update."""
         self._thrust_N = float(thrust_N)

@@ -28,19 +28,22 @@ class Hold:
         self.mass_kg = vehicle.mass_kg
 
     def command(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str,
-                p_T_last_update: Optional[np.ndarray]) -> Command:
+                p_T_last_update: Optional[np.ndarray], hover_N: Optional[float] = None) -> Command:
         """The command at t (s) for the estimated vertical speed v_T[2] (m/s) and attitude q_TB. In "hold" the yaw
         turns toward the target's bearing at the last accepted measurement (ψ = atan2(−p_y, −p_x) of
         p_T_last_update), not the estimator's prediction, which drifts without vision (its velocity is unobserved
-        then); otherwise it keeps the current yaw."""
-        thrust = self._thrust(v_T[2], q_TB)
+        then); otherwise it keeps the current yaw. ``hover_N``: the estimated hover thrust (model newtons, the
+        controller's hover-thrust estimate; None: the model's m g)."""
+        thrust = self._thrust(v_T[2], q_TB, hover_N)
         rates = self._level_rates(q_TB, p_T_last_update if mode == "hold" else None)
         return Command(t, thrust, thrust / self.max_N, rates, armed=True, mode=mode)
 
-    def _thrust(self, v_z: float, q_TB: np.ndarray) -> float:
-        s, hover_N = self.settings, self.hover_N
+    def _thrust(self, v_z: float, q_TB: np.ndarray, hover_N: Optional[float]) -> float:
+        s = self.settings
+        mass_kg = self.mass_kg if hover_N is None else hover_N / GRAVITY_MPS2
+        hover_N = self.hover_N if hover_N is None else hover_N
         tilt_cos = max(0.5, rotation_matrix(q_TB)[2, 2])
-        thrust = self.mass_kg * (GRAVITY_MPS2 - s.hold_vz_gain * v_z) / tilt_cos
+        thrust = mass_kg * (GRAVITY_MPS2 - s.hold_vz_gain * v_z) / tilt_cos
         # Without vision the UKF's vertical velocity is unobserved and drifts (up to tens of m/s in long losses):
         # the damping may change the thrust by at most ±hold_thrust_band of hover, never drive a runaway climb.
         band = s.hold_thrust_band

@@ -227,7 +227,7 @@ class Pipeline:
         """The hold on the flight controller's attitude (the estimate's before the first attitude message)."""
         q = q_TB if self.attitude.q_TB_fc is None else self.attitude.q_TB_fc
         self._last_mode = mode
-        return self.hold.command(t, v_T, q, mode, self.track.p_T_last_update)
+        return self.hold.command(t, v_T, q, mode, self.track.p_T_last_update, self.controller.hover_thrust_N)
 
     # -- state -----------------------------------------------------------------------------------------------
 
