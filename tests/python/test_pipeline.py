@@ -271,6 +271,8 @@ class FakeController:
     def note_command(self, thrust_N):
         pass
 
+    hover_thrust_N = None
+
     def command(self, inp: ControlInput) -> ControlOutput:
         veh = CFG.control.vehicle
         p_T, v_T = inp.p_T, inp.v_T
@@ -288,7 +290,8 @@ class FakeController:
         xb = np.cross(yb, zb)
         Rd = np.column_stack([xb, yb, zb])
         R = _R(inp.q_TB)
-        thrust = float(veh.mass_kg * a @ R[:, 2])
+        # at most the model's full thrust, as a real controller's command (unclipped, issue 22 saw 55 N of 51 N)
+        thrust = min(float(veh.mass_kg * a @ R[:, 2]), veh.thrust_max_N)
         E = 0.5 * (Rd.T @ R - R.T @ Rd)
         e = np.array([E[2, 1], E[0, 2], E[1, 0]])
         return ControlOutput(thrust, thrust / (4 * veh.k_tau * veh.u_max ** 2), -6.0 * e, "success")

@@ -189,8 +189,9 @@ def test_motor_lag_profile_delays_the_thrust():
 
 
 def test_the_mission_runner_flies_the_plant_profile():
-    """The whole stack (fake world and detector, the real NMPC) on the 1 kg / 20 N quad-x with its own model: it
-    takes off, follows at d_safe and hovers on that airframe's weight (the seed's model would ask ≈ 13.6 N)."""
+    """The whole stack (fake world, detector and controller, test_pipeline.py) on the 1 kg / 20 N quad-x with its
+    own model: it takes off, follows at d_safe and hovers on that airframe's weight (the seed's model would ask
+    ≈ 13.6 N)."""
     from test_sim_runner import _run
 
     r = _run(duration=8.0, sim=SimConfig(plant="quadx-1kg"), config=NovaConfig.from_dict(
