@@ -41,11 +41,13 @@ from nova.control.factories import (
     reference_generator_from_config,
     reference_settings_from_config,
 )
+from nova.control.hover_thrust import HoverThrustEstimator
 
 __all__ = [
     "ControlInput",
     "ControlOutput",
     "DisturbanceObserver",
+    "HoverThrustEstimator",
     "Nmpc",
     "NmpcController",
     "NmpcResult",
