@@ -236,7 +236,7 @@ class NmpcController:
             self._warned.add(what)
             _log.warning(message + " (logged once per flight; control.saturation, docs/control.md)")
 
-    def _cap_thrust(self, thrust_N: float, thrust_normalized: float) -> tuple:
+    def _cap_thrust(self, thrust_N: float, thrust_normalized: float) -> tuple[float, float]:
         """Attitude before thrust: the collective sent is at most thrust_max_fraction of full thrust."""
         cap = self._saturation.thrust_max_fraction
         if cap >= 1.0 or thrust_normalized <= cap:

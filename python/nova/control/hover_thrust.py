@@ -1,20 +1,21 @@
 """Online hover-thrust estimate (PX4's mc_hover_thrust_estimator, a zero-order Kalman filter; docs/control.md,
 "Thrust honesty").
 
-The state is the hover thrust θ: the fraction of the model's full thrust (``4 k_τ u_max²``, the unit the flight
-controller takes the command in) that holds the real vehicle in hover. The model says ``θ₀ = m g / T_max``; a
-battery that lost 30 % or a heavier payload make the true θ larger. The measurement is the accelerometer's specific
-force along the body z axis, which is thrust / mass whatever the vehicle's acceleration:
+The estimate is the hover thrust θ: the fraction of the model's full thrust (``4 k_τ u_max²``, the unit the
+flight controller takes the command in) that holds the real vehicle in hover. The model says ``θ₀ = m g / T_max``;
+a battery that lost 30 % or a heavier payload make the true θ larger. The measurement is the accelerometer's
+specific force along the body z axis, which is thrust / mass whatever the vehicle's acceleration:
 
-    f_z = g · c / θ  (+ noise),   H = ∂f_z/∂θ = −g c / θ²,
+    f_z = g · c · φ  (+ noise),   φ = 1/θ,   H = g c,
 
-with c the normalised collective thrust commanded over the last control period. Predict ``P += σ_θ² Δt``
-(random walk); fuse only in the air, with the command off its limits and the vertical acceleration
-``|(R f_B)_z − g|`` under ``accel_gate_mps2`` (motor lag and the ground's reaction break the model), and only when
-the innovation passes a χ² gate. On the ground the measurement is wrong (the ground carries what the motors do
-not), so there the estimate only rises, at ``takeoff_ramp_per_s``·θ₀ per second, while the command asks for more
-than the estimate (the drone wants to climb and does not): a take-off ramp like PX4's, without which a weak
-battery never leaves the ground (the NMPC has no integral action).
+with c the normalised collective thrust commanded over the last control period. The filter runs on φ, for which
+the measurement is linear (PX4 runs on θ and linearises). Predict ``P += σ_φ² Δt`` (random walk); fuse only in
+the air, with the command off its limits and the vertical acceleration ``|(R f_B)_z − g|`` under
+``accel_gate_mps2`` (motor lag and the ground's reaction break the model), and only when the innovation passes a
+χ² gate; a run of rejected innovations raises the variance again (PX4's variance bump). On the ground the
+measurement is wrong (the ground carries what the motors do not), so there the estimate only rises, at
+``takeoff_ramp_per_s``·θ₀ per second, while the command asks for more than the estimate (the drone wants to climb
+and does not): a take-off ramp, since the NMPC has no integral action.
 
 Only what a drone has enters: the commanded thrust, the IMU's specific force, the attitude and whether it is
 airborne (the controller's height above the ground estimate).
@@ -33,10 +34,16 @@ from nova.rotations import rotation_matrix
 __all__ = ["HoverThrustEstimator"]
 
 GRAVITY_MPS2 = 9.81
+_REJECTIONS_BEFORE_BUMP = 5  # consecutive gated-out fuses (0.1 s at 50 Hz) before the variance is raised
 
 
 class HoverThrustEstimator:
-    """θ̂ (normalised hover thrust) and its variance; :meth:`update` once per control tick."""
+    """θ̂ (normalised hover thrust) and its uncertainty; :meth:`update` once per control tick.
+
+    The filter runs on φ = 1/θ (the model's full thrust over the real weight, in units of g per full command), for
+    which the measurement f_z = g c φ is linear: the Kalman update is exact, with no linearisation about a wrong
+    θ̂ (on θ, a first fuse far from the truth shrank the variance so much that every later innovation failed the
+    gate: the quad-x flown with the seed's model stuck at 0.30 against 0.49). The settings are in θ (at θ₀)."""
 
     def __init__(self, model_hover: float, settings: HoverThrustConfig = HoverThrustConfig()) -> None:
         if not (isinstance(model_hover, (int, float)) and math.isfinite(model_hover)
@@ -45,19 +52,29 @@ class HoverThrustEstimator:
                              f"within [{settings.hover_min}, {settings.hover_max}], got {model_hover!r}")
         self.settings = settings
         self.model_hover = float(model_hover)
+        to_phi = 1.0 / self.model_hover ** 2  # dφ/dθ at θ₀ (its magnitude)
+        self._init_var = (settings.init_std * to_phi) ** 2
+        self._process_var = (settings.process_std * to_phi) ** 2
         self.reset()
 
     def reset(self) -> None:
         """Back to the model's hover thrust with the initial uncertainty."""
-        self.hover = self.model_hover
-        self.var = self.settings.init_std ** 2
+        self._phi = 1.0 / self.model_hover
+        self._var = self._init_var
         self._t: Optional[float] = None
+        self._rejected_in_a_row = 0
         self.fused = 0
         self.rejected = 0
 
     @property
+    def hover(self) -> float:
+        """θ̂: the hover thrust as a fraction of the model's full thrust."""
+        return 1.0 / self._phi
+
+    @property
     def std(self) -> float:
-        return math.sqrt(self.var)
+        """Std of θ̂ (first order: σ_φ θ̂²)."""
+        return math.sqrt(self._var) * self.hover ** 2
 
     @property
     def ratio(self) -> float:
@@ -71,13 +88,14 @@ class HoverThrustEstimator:
         s = self.settings
         dt = 0.0 if self._t is None else max(0.0, float(t) - self._t)
         self._t = float(t)
-        self.var += s.process_std ** 2 * dt
+        self._var += self._process_var * dt
         c = float(thrust_normalized)
         if f_B is None or not math.isfinite(c):
             return self.hover
         if not airborne:
             if c > self.hover:  # asks to climb and stays on the ground: the hover thrust is higher than believed
-                self.hover = min(s.hover_max, self.hover + s.takeoff_ramp_per_s * self.model_hover * dt)
+                theta = self.hover + s.takeoff_ramp_per_s * self.model_hover * min(dt, 0.1)
+                self._set_hover(theta)
             return self.hover
         f = np.asarray(f_B, dtype=float)
         if not np.all(np.isfinite(f)) or not s.command_min <= c <= s.command_max:
@@ -89,16 +107,26 @@ class HoverThrustEstimator:
         self._fuse(float(f[2]), c)
         return self.hover
 
-    def _fuse(self, f_z: float, c: float) -> None:
+    def _set_hover(self, theta: float) -> None:
         s = self.settings
-        predicted = GRAVITY_MPS2 * c / self.hover
-        H = -GRAVITY_MPS2 * c / self.hover ** 2
-        S = H * self.var * H + s.accel_noise_mps2 ** 2
-        innovation = f_z - predicted
+        self._phi = 1.0 / min(s.hover_max, max(s.hover_min, theta))
+
+    def _fuse(self, f_z: float, c: float) -> None:
+        """f_z = H φ with H = g c; a run of rejections (the hover thrust changed faster than the random walk, or
+        the filter is off) raises the variance back by the initial one, as PX4 bumps its state variance."""
+        s = self.settings
+        H = GRAVITY_MPS2 * c
+        S = H * self._var * H + s.accel_noise_mps2 ** 2
+        innovation = f_z - H * self._phi
         if innovation * innovation > s.innovation_gate ** 2 * S:
             self.rejected += 1
+            self._rejected_in_a_row += 1
+            if self._rejected_in_a_row >= _REJECTIONS_BEFORE_BUMP:
+                self._var += self._init_var
+                self._rejected_in_a_row = 0
             return
-        K = self.var * H / S
-        self.hover = min(s.hover_max, max(s.hover_min, self.hover + K * innovation))
-        self.var = max((1.0 - K * H) * self.var, 1e-12)
+        self._rejected_in_a_row = 0
+        K = self._var * H / S
+        self._set_hover(1.0 / (self._phi + K * innovation) if self._phi + K * innovation > 0 else s.hover_max)
+        self._var = max((1.0 - K * H) * self._var, 1e-12)
         self.fused += 1
