@@ -31,10 +31,16 @@ ON = {"hover_thrust": {"enabled": True}, "nmpc": {"tilt_max_deg": 45.0},
 its braking end and the drone never pitches into the chase."""
 
 
-def _true_hover(profile: str) -> float:
-    """The plant's hover thrust as a fraction of the model's full thrust (truth: only the test knows it)."""
+def _airframe(profile: str) -> VehicleConfig:
     p = PlantConfig.profile(profile)
-    return SEED.mass_kg * (1 + p.mass_error) * G / (p.thrust_scale * SEED.thrust_max_N)
+    return SEED if p.vehicle is None else p.vehicle
+
+
+def _true_hover(profile: str) -> float:
+    """The plant's hover thrust as a fraction of full thrust, the flight controller's unit (truth: only the test
+    knows it)."""
+    p, air = PlantConfig.profile(profile), _airframe(profile)
+    return air.mass_kg * (1 + p.mass_error) * G / (p.thrust_scale * air.thrust_max_N)
 
 
 def _fly(profile: str, seconds: float, control: dict, *, start_height: float, target_speed: float = 0.0,
@@ -50,8 +56,9 @@ def _fly(profile: str, seconds: float, control: dict, *, start_height: float, ta
     plant, inner = flight_vehicle(cfg.control.vehicle, plant_cfg, InnerLoopConfig(), [-6.0, 0.0, start_height],
                                   0.0, rng, ground_z=0.0)
     if start_height > 0.2:
-        plant._u = [math.sqrt(_true_hover(profile) * SEED.thrust_max_N / (4 * plant_cfg.thrust_scale
-                                                                           * SEED.k_tau))] * 4
+        air = _airframe(profile)
+        plant._u = [math.sqrt(_true_hover(profile) * air.thrust_max_N / (4 * plant_cfg.thrust_scale
+                                                                          * air.k_tau))] * 4
     imu = SimulatedImu(ImuNoiseConfig(), 200.0, np.random.default_rng(seed + 1))
     thrust, rates = 0.0, np.zeros(3)
     log = {k: [] for k in ("t", "z", "tilt_deg", "up_z", "theta", "thrust_N", "distance")}
@@ -82,10 +89,11 @@ def _fly(profile: str, seconds: float, control: dict, *, start_height: float, ta
 # ------------------------------------------------------------------------------------------- the estimate
 
 
-@pytest.mark.parametrize("profile", ["weak-battery", "heavy"])
+@pytest.mark.parametrize("profile", ["weak-battery", "heavy", "quadx-1kg"])
 def test_the_hover_thrust_estimate_converges_within_5_percent_in_5_s(profile):
     """From the ground: the take-off ramp lifts the drone, then the filter converges; 5 s after the start the
-    estimate is within 5 % of the plant's hover thrust (measured: 0.1 %) and the drone holds its height."""
+    estimate is within 5 % of the plant's hover thrust (measured: 0.1 %; the quad-x flown with the seed's model,
+    0.49 against the model's 0.25: 0.3 %) and the drone holds its height."""
     r = _fly(profile, 5.0, {"hover_thrust": {"enabled": True}}, start_height=0.15)
     truth = _true_hover(profile)
     assert abs(r["theta"][-1] / truth - 1) < 0.05
@@ -122,7 +130,7 @@ def test_the_filter_fuses_only_in_the_air_inside_its_gates():
     ground = HoverThrustEstimator(MODEL_HOVER)
     ground.update(0.0, 0.2, [0.0, 0.0, G], level, airborne=False)
     ground.update(0.1, 0.2, [0.0, 0.0, G], level, airborne=False)  # asks for less than θ̂: unchanged
-    assert ground.hover == MODEL_HOVER and ground.fused == 0
+    assert ground.hover == pytest.approx(MODEL_HOVER, rel=1e-12) and ground.fused == 0
     ground.update(0.2, 0.3, [0.0, 0.0, G], level, airborne=False)  # asks to climb and stays: the ramp
     assert ground.hover == pytest.approx(MODEL_HOVER * (1 + 0.5 * 0.1)) and ground.fused == 0
 
@@ -147,10 +155,11 @@ def test_the_nmpc_never_commands_more_than_full_thrust():
 # ----------------------------------------------------------------------- tilt limit, attitude before thrust
 
 
-@pytest.mark.parametrize("profile", ["weak-battery", "nominal"])
+@pytest.mark.parametrize("profile", ["weak-battery", "nominal", "quadx-1kg"])
 def test_a_10_mps_chase_from_hover_keeps_the_tilt_limit(profile):
     """The issue's case on the seed's airframe with a battery that lost 30 % (thrust_scale 0.7: the model's
-    thrust is 1/0.7 = 1.43 × what is there, a 30 % loss of what it believes), and on the nominal plant: the target
+    thrust is 1/0.7 = 1.43 × what is there, a 30 % loss of what it believes), on the nominal plant, and on the
+    1 kg / 20 N quad-x flown with the seed's model (51 N believed: 2.5 × what is there): the target
     jumps to 10 m/s while the drone hovers with the model's hover thrust still in its estimate. The tilt rows are
     soft and linearised: the tilt reaches the limit (measured 45.0°), the guard acts above it."""
     r = _fly(profile, 6.0, ON, start_height=2.0, target_speed=10.0)
