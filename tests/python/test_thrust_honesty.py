@@ -71,7 +71,7 @@ def _fly(profile: str, seconds: float, control: dict, *, start_height: float, ta
             p_T = st.p_W - np.array([x_tgt, 0.0, TARGET_HEIGHT_M])
             v_T = st.v_W - np.array([target_speed, 0.0, 0.0])
             out = ctl.command(ControlInput(t, p_T, v_T, st.q_WB, st.w_B, f_B_imu=f_B, t_last_update=t,
-                                           ground_z_T=-TARGET_HEIGHT_M))
+                                           ground_z_T=-TARGET_HEIGHT_M, v_W=st.v_W))
             thrust, rates = out.thrust_N, out.body_rates
             w, x, y, _ = st.q_WB
             up_z = 1 - 2 * (x * x + y * y)
@@ -126,6 +126,7 @@ def test_the_filter_fuses_only_in_the_air_inside_its_gates():
     est.update(1.0, 0.35, [0.0, 0.0, G + 5.0], level, airborne=True)  # vertical acceleration over the gate
     est.update(1.02, 0.99, [0.0, 0.0, G], level, airborne=True)  # command at the mixer's limit
     est.update(1.04, 0.35, None, level, airborne=True)  # no IMU sample yet
+    est.update(1.06, 0.35, [0.0, 0.0, G], level, airborne=True, speed_mps=12.0)  # fast: rotor drag along z
     assert (est.hover, est.fused) == before
     ground = HoverThrustEstimator(MODEL_HOVER)
     ground.update(0.0, 0.2, [0.0, 0.0, G], level, airborne=False)

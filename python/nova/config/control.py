@@ -203,6 +203,10 @@ class HoverThrustConfig(Section):
     hover_min: float = Field(0.1, gt=0, lt=1, description="θ̂ is kept within [hover_min, hover_max]; PX4's "
                                                           "MPC_THR_HOVER range")
     hover_max: float = Field(0.9, gt=0, le=1, description="see hover_min")
+    max_speed_mps: float = Field(
+        10.0, gt=0, le=100, description="fuse only while the drone's estimated speed over the ground is below this "
+                                        "(m/s; PX4's HTE_VXY_THR): in fast forward flight the rotor drag along "
+                                        "body z lowers f_z (θ̂ read 8 % high at 60 km/h in forest-trail)")
     airborne_height_m: float = Field(
         0.5, gt=0, le=50, description="the drone counts as airborne above this height over the ground estimated "
                                       "under the target (m; the missions start at 0.15 m); without a ground "

@@ -69,6 +69,9 @@ class ControlInput:
     """Unit horizontal bearing of the goal from the target in T; None: the line of sight."""
     goal_angle_rad: float = 0.0
     """Angle of that bearing from the line of sight (rad); fades the orbit cost."""
+    v_W: Optional[np.ndarray] = None
+    """Estimated drone velocity over the ground (m/s, T axes); None: unknown. Only the hover-thrust estimate's
+    speed gate reads it."""
 
 
 @dataclass(frozen=True)
@@ -224,7 +227,8 @@ class NmpcController:
         else:
             airborne = z - self._z_lowest > self._airborne_height_m
         c = math.nan if self._last_thrust_normalized is None else self._last_thrust_normalized
-        theta = self._hover_thrust.update(inp.t, c, inp.f_B_imu, inp.q_TB, airborne)
+        speed = None if inp.v_W is None else float(np.linalg.norm(inp.v_W))
+        theta = self._hover_thrust.update(inp.t, c, inp.f_B_imu, inp.q_TB, airborne, speed)
         m_eff = theta * self._thrust_max_N / GRAVITY_MPS2
         self._nmpc.set_mass(m_eff)
         if self._observer is not None:

@@ -10,8 +10,9 @@ specific force along the body z axis, which is thrust / mass whatever the vehicl
 
 with c the normalised collective thrust commanded over the last control period. The filter runs on φ, for which
 the measurement is linear (PX4 runs on θ and linearises). Predict ``P += σ_φ² Δt`` (random walk); fuse only in
-the air, with the command off its limits and the vertical acceleration ``|(R f_B)_z − g|`` under
-``accel_gate_mps2`` (motor lag and the ground's reaction break the model), and only when the innovation passes a
+the air, below ``max_speed_mps`` (rotor drag along body z), with the command off its limits and the vertical
+acceleration ``|(R f_B)_z − g|`` under ``accel_gate_mps2`` (motor lag and the ground's reaction break the model), and
+only when the innovation passes a
 χ² gate; a run of rejected innovations raises the variance again (PX4's variance bump). On the ground the
 measurement is wrong (the ground carries what the motors do not), so there the estimate only rises, at
 ``takeoff_ramp_per_s``·θ₀ per second, while the command asks for more than the estimate (the drone wants to climb
@@ -82,9 +83,10 @@ class HoverThrustEstimator:
         return self.model_hover / self.hover
 
     def update(self, t: float, thrust_normalized: float, f_B: Optional[Sequence[float]],
-               q_TB: Sequence[float], airborne: bool) -> float:
+               q_TB: Sequence[float], airborne: bool, speed_mps: Optional[float] = None) -> float:
         """One step at t (s): c = the normalised thrust commanded since the previous tick, f_B the latest
-        specific force (m/s², B; None: none yet), q_TB the attitude [w, x, y, z]. Returns θ̂."""
+        specific force (m/s², B; None: none yet), q_TB the attitude [w, x, y, z], speed_mps the estimated speed
+        over the ground (None: unknown, not gated). Returns θ̂."""
         s = self.settings
         dt = 0.0 if self._t is None else max(0.0, float(t) - self._t)
         self._t = float(t)
@@ -98,6 +100,8 @@ class HoverThrustEstimator:
                 self._set_hover(theta)
             return self.hover
         f = np.asarray(f_B, dtype=float)
+        if speed_mps is not None and not speed_mps <= s.max_speed_mps:
+            return self.hover
         if not np.all(np.isfinite(f)) or not s.command_min <= c <= s.command_max:
             return self.hover
         q = np.asarray(q_TB, dtype=float)

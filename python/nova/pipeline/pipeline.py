@@ -212,7 +212,7 @@ class Pipeline:
             t, p_T, v_T, q_TB, w_B, pixel_x=float(box[0]) if box is not None else None, obstacles_T=obstacles,
             obstacle_velocities_T=np.tile(w, (len(obstacles), 1)), f_B_imu=self.f_B_imu,
             t_last_update=self.track.t_last_update, ground_z_T=self.ground.z_T, goal_bearing_T=goal.bearing_T,
-            goal_angle_rad=goal.angle_rad))
+            goal_angle_rad=goal.angle_rad, v_W=self.v_W_est))
         if not out.ok:
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
             # tilted vehicle is brought back rather than kept at its tilt.
