@@ -19,9 +19,9 @@ import numpy as np
 
 from nova import _core
 from nova.config import NovaConfig
-from nova.control.disturbance import DisturbanceObserver, fov_extra_height
+from nova.control.disturbance import GRAVITY_MPS2, DisturbanceObserver, fov_extra_height
 from nova.control.factories import nmpc_from_config, reference_generator_from_config
-from nova.control.hover_thrust import GRAVITY_MPS2, HoverThrustEstimator
+from nova.control.hover_thrust import HoverThrustEstimator
 from nova.rotations import rotation_matrix
 
 __all__ = ["ControlInput", "ControlOutput", "NmpcController"]

@@ -30,11 +30,11 @@ from typing import Optional, Sequence
 import numpy as np
 
 from nova.config.control import HoverThrustConfig
+from nova.control.disturbance import GRAVITY_MPS2
 from nova.rotations import rotation_matrix
 
 __all__ = ["HoverThrustEstimator"]
 
-GRAVITY_MPS2 = 9.81
 _REJECTIONS_BEFORE_BUMP = 5  # consecutive gated-out fuses (0.1 s at 50 Hz) before the variance is raised
 
 
