@@ -212,7 +212,7 @@ class Pipeline:
             t, p_T, v_T, q_TB, w_B, pixel_x=float(box[0]) if box is not None else None, obstacles_T=obstacles,
             obstacle_velocities_T=np.tile(w, (len(obstacles), 1)), f_B_imu=self.f_B_imu,
             t_last_update=self.track.t_last_update, ground_z_T=self.ground.z_T, goal_bearing_T=goal.bearing_T,
-            goal_angle_rad=goal.angle_rad))
+            goal_angle_rad=goal.angle_rad, v_W=self.v_W_est))
         if not out.ok:
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
             # tilted vehicle is brought back rather than kept at its tilt.
@@ -227,7 +227,7 @@ class Pipeline:
         """The hold on the flight controller's attitude (the estimate's before the first attitude message)."""
         q = q_TB if self.attitude.q_TB_fc is None else self.attitude.q_TB_fc
         self._last_mode = mode
-        return self.hold.command(t, v_T, q, mode, self.track.p_T_last_update)
+        return self.hold.command(t, v_T, q, mode, self.track.p_T_last_update, self.controller.hover_thrust_N)
 
     # -- state -----------------------------------------------------------------------------------------------
 
