@@ -41,3 +41,14 @@ def test_a_branch_over_the_trail_at_the_drones_height_is_avoided(seed):
     assert tr.speed_abreast_mps * 3.6 >= 45.0, f"passed the branch at {tr.speed_abreast_mps * 3.6:.1f} km/h"
     assert tr.result.metrics["collisions"] == 0
     assert tr.centre_distance_m >= CBF_RADIUS_M, f"centre {tr.centre_distance_m:.2f} m from the branch"
+
+
+@pytest.mark.parametrize("args", [["tree", "--seed", "-1"], ["branch", "--speed-kmh", "0"], ["tree", "--k", "-3"],
+                                  ["tree", "--q", "0"], ["rock"]])
+def test_the_trials_command_rejects_bad_arguments(args, capsys):
+    from nova.sim.trials import main
+
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    assert e.value.code == 2
+    assert "error:" in capsys.readouterr().err

@@ -110,6 +110,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--trace", action="store_true",
                    help="every 0.5 s: speed, the NMPC's points (count, nearest), its largest slack")
     a = p.parse_args(argv)
+    if a.seed < 0:
+        p.error(f"--seed must be ≥ 0, got {a.seed}")
+    if a.speed_kmh is not None and not a.speed_kmh > 0:
+        p.error(f"--speed-kmh must be > 0, got {a.speed_kmh}")
     tree = a.obstacle == "tree"
     speed = a.speed_kmh if a.speed_kmh is not None else (61.2 if tree else 54.0)
     offset = a.offset if a.offset is not None else (0.0 if tree else 2.5)
@@ -121,7 +125,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         ob["robot_qx_m"] = ob["robot_qy_m"] = a.q
     if a.k is not None:
         ob["k"] = a.k
-    config = NovaConfig(perception={"obstacles": ob})
+    try:
+        config = NovaConfig(perception={"obstacles": ob})
+    except ValueError as e:
+        p.error(" ".join(str(e).split()))
     recorder = None
     if a.out is not None or a.trace:
         from nova.sim.postmortem import FlightRecorder
