@@ -46,7 +46,8 @@ RobustLoss robust_arg(const std::string& s) {
 CorridorCentre corridor_arg(const std::string& s) {
   if (s == "optical_axis") return CorridorCentre::OpticalAxis;
   if (s == "velocity") return CorridorCentre::Velocity;
-  throw py::value_error("corridor must be 'optical_axis' or 'velocity', got '" + s + "'");
+  if (s == "plan") return CorridorCentre::Plan;
+  throw py::value_error("corridor must be 'optical_axis', 'velocity' or 'plan', got '" + s + "'");
 }
 
 template <typename T>
@@ -86,6 +87,44 @@ ObstaclePoints select_points(CollisionPointSelector& sel, const py::object& dept
   const Vec3 p = vec<3>(p_T, "p_T");
   py::gil_scoped_release nogil;
   return sel.select(view(d), v, q, p);
+}
+
+/// CollisionPointSelector.select with a SelectionScope from numpy arguments (path_T (N, 3) or None).
+ObstaclePoints select_points_in_scope(CollisionPointSelector& sel, const py::object& depth, const py::object& v_C,
+                                      const py::object& q_TB, const py::object& p_T, const py::object& path_T,
+                                      double path_radius_m, double exclude_radius_m, const py::object& min_z_T,
+                                      const py::object& exclude_box) {
+  ArrayF32 d = map_arg(depth, "depth");
+  const Vec3 v = vec<3>(v_C, "v_C");
+  const Quat q = geometry::from_wxyz(vec<4>(q_TB, "q_TB"));
+  const Vec3 p = vec<3>(p_T, "p_T");
+  SelectionScope scope;
+  if (!path_T.is_none()) {
+    const auto path = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(path_T);
+    if (!path || path.ndim() != 2 || path.shape(1) != 3) {
+      throw py::value_error("path_T must be an (N, 3) array of positions in T (m), got shape " +
+                            py::str(py::array(path_T).attr("shape")).cast<std::string>());
+    }
+    const double* pd = path.data();
+    for (py::ssize_t i = 0; i < path.shape(0); ++i) scope.path_T.emplace_back(pd[3 * i], pd[3 * i + 1], pd[3 * i + 2]);
+  }
+  scope.path_radius_m = path_radius_m;
+  scope.exclude_radius_m = exclude_radius_m;
+  if (!min_z_T.is_none()) scope.min_z_T = min_z_T.cast<double>();
+  if (!exclude_box.is_none()) {
+    const Vec4 r = vec<4>(exclude_box, "exclude_box");
+    scope.exclude_x0 = static_cast<int>(std::floor(r[0]));
+    scope.exclude_y0 = static_cast<int>(std::floor(r[1]));
+    scope.exclude_x1 = static_cast<int>(std::ceil(r[2]));
+    scope.exclude_y1 = static_cast<int>(std::ceil(r[3]));
+  }
+  try {
+    scope.validate();
+  } catch (const std::invalid_argument& e) {
+    throw py::value_error(e.what());
+  }
+  py::gil_scoped_release nogil;
+  return sel.select(view(d), v, q, p, scope);
 }
 
 void bind_histogram_settings(py::module_& m) {
@@ -416,7 +455,9 @@ void bind_obstacle_points(py::module_& m) {
       .def_property_readonly("corridor_centre_px",
                              [](const ObstaclePoints& o) { return py::make_tuple(o.corridor_cx, o.corridor_cy); })
       .def_readonly("n_cells", &ObstaclePoints::n_cells, "Cells with a threatening pixel.")
-      .def_readonly("n_in_corridor", &ObstaclePoints::n_in_corridor, "Of those, inside the corridor.");
+      .def_readonly("n_in_corridor", &ObstaclePoints::n_in_corridor, "Of those, inside the corridor.")
+      .def_readonly("n_excluded_px", &ObstaclePoints::n_excluded_px,
+                    "Pixels that would have been their cell's minimum, left out as the target or the ground.");
 }
 
 /// CollisionPointSelector and the one-shot collision_points.
@@ -430,7 +471,15 @@ void bind_collision_point_selector(py::module_& m) {
       .def_property_readonly("grid_rows", &CollisionPointSelector::grid_rows)
       .def("select", &select_points, py::arg("depth"), py::arg("v_C"), py::arg("q_TB"), py::arg("p_T"),
            "Select the points for one depth map (H, W) m, velocity v_C (3,) m/s, attitude q_TB [w, x, y, z], robot "
-           "position p_T (3,) m.");
+           "position p_T (3,) m.")
+      .def("select_in_scope", &select_points_in_scope, py::arg("depth"), py::arg("v_C"), py::arg("q_TB"),
+           py::arg("p_T"), py::arg("path_T") = py::none(), py::arg("path_radius_m") = 0.0,
+           py::arg("exclude_radius_m") = 0.0, py::arg("min_z_T") = py::none(), py::arg("exclude_box") = py::none(),
+           "select() with what is known beside the image (all in T at the frame's time): path_T (N, 3) m, the "
+           "planned path through the static world, whose path_radius_m tube is the corridor when the settings' "
+           "corridor is 'plan'; pixels within exclude_radius_m of T's origin (the target) and at or below min_z_T "
+           "(the ground; None: no ground) and inside exclude_box (x0, y0, x1, y1) px (the target's box) are left out "
+           "before the cell minima and the top-K.");
 
   m.def(
       "collision_points",

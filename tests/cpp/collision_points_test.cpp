@@ -1,6 +1,7 @@
 #include <doctest.h>
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
@@ -65,4 +66,106 @@ TEST_CASE("grid and settings validation") {
   std::vector<float> small(100, 1.0f);
   CHECK_THROWS_AS(ok.select(ImageView{small.data(), 10, 10}, Vec3(0, 0, 1), Quat::Identity(), Vec3::Zero()),
                   std::invalid_argument);
+}
+
+namespace {
+
+/// A depth map of `far` m with a square patch of `near` m centred on pixel (x, y), half size `half` px.
+std::vector<float> with_patch(const geometry::PinholeIntrinsics& K, float far, float near, int x, int y, int half) {
+  std::vector<float> d(static_cast<size_t>(K.width) * K.height, far);
+  for (int r = y - half; r <= y + half; ++r)
+    for (int c = x - half; c <= x + half; ++c) d[static_cast<size_t>(r) * K.width + c] = near;
+  return d;
+}
+
+}  // namespace
+
+TEST_CASE("plan corridor: a point near the planned path is kept wherever it lies in the image") {
+  geometry::PinholeIntrinsics K;
+  geometry::CameraExtrinsics E;
+  E.t_BC = Vec3::Zero();
+  CollisionSettings s;
+  s.corridor = CorridorCentre::Plan;
+  CollisionPointSelector sel(K, E, s);
+  // Level drone at the origin of T looking along +x (body forward): a patch 8 m ahead, 150 px left of the principal
+  // point, i.e. ≈ 3.7 m to the left: far outside the seed's 0.4 m optical-axis tube.
+  const int px = static_cast<int>(K.cx) - 150, py = static_cast<int>(K.cy);
+  std::vector<float> d = with_patch(K, 19.0f, 8.0f, px, py, 4);
+  const ImageView view{d.data(), K.height, K.width};
+  const Vec3 v_C(0, 0, 10);
+  const Vec3 seen = geometry::body_point_to_target(
+      Quat::Identity(), Vec3::Zero(), geometry::camera_to_body(E, geometry::back_project(K, px, py, 8.0)));
+  REQUIRE(seen.y() > 3.0);
+
+  CHECK(sel.select(view, v_C, Quat::Identity(), Vec3::Zero()).corridor_used == CorridorCentre::OpticalAxis);
+
+  SelectionScope toward;  // a path that swerves left through the patch
+  toward.path_T = {Vec3::Zero(), Vec3(4, seen.y() * 0.5, 0), Vec3(8, seen.y(), 0)};
+  toward.path_radius_m = 1.0;
+  const ObstaclePoints& hit = sel.select(view, v_C, Quat::Identity(), Vec3::Zero(), toward);
+  CHECK(hit.corridor_used == CorridorCentre::Plan);
+  REQUIRE(!hit.points.empty());
+  for (const ObstaclePoint& p : hit.points) CHECK(p.depth_m == doctest::Approx(8.0));
+  CHECK((hit.points.front().p_T - seen).norm() < 0.2);
+
+  SelectionScope straight;  // straight ahead: the patch is 3.7 m from it, the far wall lies beyond 1 m of it
+  straight.path_T = {Vec3::Zero(), Vec3(8, 0, 0)};
+  straight.path_radius_m = 1.0;
+  const ObstaclePoints& miss = sel.select(view, v_C, Quat::Identity(), Vec3::Zero(), straight);
+  for (const ObstaclePoint& p : miss.points) CHECK(p.depth_m != doctest::Approx(8.0));
+}
+
+TEST_CASE("scope exclusions act before the cell minima: the obstacle behind the target is found") {
+  geometry::PinholeIntrinsics K;
+  geometry::CameraExtrinsics E;
+  E.t_BC = Vec3::Zero();
+  CollisionSettings s;
+  s.robot_qx_m = 4.0;
+  s.robot_qy_m = 4.0;
+  s.k = 1;
+  CollisionPointSelector sel(K, E, s);
+  // The target's patch 5 m ahead on the axis in front of a wall at 9 m; the drone 5 m behind T's origin.
+  const int cx = static_cast<int>(K.cx), cy = static_cast<int>(K.cy);
+  std::vector<float> d = with_patch(K, 9.0f, 5.0f, cx, cy, 30);
+  const ImageView view{d.data(), K.height, K.width};
+  const Vec3 p_T(-5, 0, 0), v_C(0, 0, 5);
+  const ObstaclePoints& plain = sel.select(view, v_C, Quat::Identity(), p_T);
+  REQUIRE(plain.points.size() == 1);
+  CHECK(plain.points.front().depth_m == doctest::Approx(5.0));
+
+  SelectionScope sphere;
+  sphere.exclude_radius_m = 1.0;
+  const ObstaclePoints& out = sel.select(view, v_C, Quat::Identity(), p_T, sphere);
+  REQUIRE(out.points.size() == 1);
+  CHECK(out.points.front().depth_m == doctest::Approx(9.0));
+  CHECK(out.n_excluded_px > 0);
+  CHECK(out.corridor_used == CorridorCentre::OpticalAxis);
+
+  SelectionScope box;
+  box.exclude_x0 = cx - 31;
+  box.exclude_x1 = cx + 32;
+  box.exclude_y0 = cy - 31;
+  box.exclude_y1 = cy + 32;
+  CHECK(sel.select(view, v_C, Quat::Identity(), p_T, box).points.front().depth_m == doctest::Approx(9.0));
+
+  SelectionScope ground;  // everything at or below 10 m up is "ground": nothing is left
+  ground.min_z_T = 10.0;
+  CHECK(sel.select(view, v_C, Quat::Identity(), p_T, ground).points.empty());
+}
+
+TEST_CASE("scope validation") {
+  geometry::PinholeIntrinsics K;
+  geometry::CameraExtrinsics E;
+  CollisionPointSelector sel(K, E);
+  std::vector<float> d(static_cast<size_t>(K.width) * K.height, 4.0f);
+  const ImageView view{d.data(), K.height, K.width};
+  SelectionScope bad;
+  bad.path_radius_m = -1.0;
+  CHECK_THROWS_AS(sel.select(view, Vec3(0, 0, 1), Quat::Identity(), Vec3::Zero(), bad), std::invalid_argument);
+  bad = SelectionScope();
+  bad.path_T = {Vec3(0, std::nan(""), 0)};
+  CHECK_THROWS_AS(sel.select(view, Vec3(0, 0, 1), Quat::Identity(), Vec3::Zero(), bad), std::invalid_argument);
+  bad = SelectionScope();
+  bad.min_z_T = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_AS(sel.select(view, Vec3(0, 0, 1), Quat::Identity(), Vec3::Zero(), bad), std::invalid_argument);
 }

@@ -9,7 +9,13 @@
 namespace nova {
 namespace perception {
 
-const char* to_string(CorridorCentre c) { return c == CorridorCentre::Velocity ? "velocity" : "optical_axis"; }
+const char* to_string(CorridorCentre c) {
+  switch (c) {
+    case CorridorCentre::Velocity: return "velocity";
+    case CorridorCentre::Plan: return "plan";
+    default: return "optical_axis";
+  }
+}
 const char* to_string(RankingMode m) { return m == RankingMode::Depth ? "depth" : "ttc"; }
 
 void CollisionSettings::validate() const {
@@ -31,6 +37,37 @@ void CollisionSettings::validate() const {
                                 std::to_string(min_depth_m) + ", max=" + std::to_string(max_depth_m));
   }
 }
+
+void SelectionScope::validate() const {
+  if (!(std::isfinite(path_radius_m) && path_radius_m >= 0.0)) {
+    throw std::invalid_argument("path_radius_m must be finite and >= 0, got " + std::to_string(path_radius_m));
+  }
+  if (!(std::isfinite(exclude_radius_m) && exclude_radius_m >= 0.0)) {
+    throw std::invalid_argument("exclude_radius_m must be finite and >= 0, got " + std::to_string(exclude_radius_m));
+  }
+  if (std::isnan(min_z_T) || min_z_T == std::numeric_limits<double>::infinity()) {
+    throw std::invalid_argument("min_z_T must be finite or -inf (no ground), got " + std::to_string(min_z_T));
+  }
+  for (const Vec3& p : path_T) {
+    if (!p.allFinite()) throw std::invalid_argument("path_T must be finite");
+  }
+}
+
+namespace {
+
+/// Squared distance from p to the polyline through path (a single point when it has one).
+double squared_distance_to_path(const std::vector<Vec3>& path, const Vec3& p) {
+  double best = (p - path.front()).squaredNorm();
+  for (size_t i = 1; i < path.size(); ++i) {
+    const Vec3 a = path[i - 1], ab = path[i] - a;
+    const double L2 = ab.squaredNorm();
+    const double s = L2 > 0.0 ? std::clamp((p - a).dot(ab) / L2, 0.0, 1.0) : 0.0;
+    best = std::min(best, (p - (a + s * ab)).squaredNorm());
+  }
+  return best;
+}
+
+}  // namespace
 
 CollisionPointSelector::CollisionPointSelector(const geometry::PinholeIntrinsics& K,
                                                const geometry::CameraExtrinsics& E,
@@ -76,16 +113,30 @@ void CollisionPointSelector::set_corridor(const Vec3& v_C, bool by_depth) {
   out.corridor_used = CorridorCentre::OpticalAxis;
   out.corridor_cx = K_.cx;
   out.corridor_cy = K_.cy;
-  if (settings_.corridor == CorridorCentre::Velocity && !by_depth && v_C.z() > 0.0) {
+  if (settings_.corridor == CorridorCentre::Plan && has_path_) {
+    out.corridor_used = CorridorCentre::Plan;
+  } else if (settings_.corridor == CorridorCentre::Velocity && !by_depth && v_C.z() > 0.0) {
     out.corridor_used = CorridorCentre::Velocity;
     out.corridor_cx = K_.cx + K_.fx * v_C.x() / v_C.z();
     out.corridor_cy = K_.cy + K_.fy * v_C.y() / v_C.z();
   }
 }
 
-void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C, bool by_depth) {
+void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C, bool by_depth, const Quat& q_TB,
+                                         const Vec3& p_T, const SelectionScope* scope) {
   constexpr double inf = std::numeric_limits<double>::infinity();
   for (Cell& c : cells_) c = Cell{inf, -1, -1};
+  result_.n_excluded_px = 0;
+  // A pixel's point in T is c_T + D (R_TC r̃): R_TC r̃ = col0 x_n + (col1 y_n + col2), the bracket once per row.
+  const bool excluding = scope != nullptr && scope->excludes();
+  const Eigen::Matrix3d R_TC = (q_TB * E_.q_BC).toRotationMatrix();
+  const Vec3 c_T = p_T + q_TB * E_.t_BC;
+  const double ex2 = excluding ? scope->exclude_radius_m * scope->exclude_radius_m : 0.0;
+  const double z_min = excluding ? scope->min_z_T : -inf;
+  const bool box = excluding && scope->has_exclude_box();
+  const int bx0 = box ? scope->exclude_x0 : 0, bx1 = box ? scope->exclude_x1 : 0;
+  const int by0 = box ? scope->exclude_y0 : 0, by1 = box ? scope->exclude_y1 : 0;
+  int excluded = 0;
   const double lo = settings_.min_depth_m, hi = settings_.max_depth_m;
   const double vx = v_C.x(), vy = v_C.y(), vz = v_C.z();
   const double* xn = xn_.data();
@@ -100,6 +151,7 @@ void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C
       const double yn = (y - K_.cy) / K_.fy;
       const double n2y = yn * yn + 1.0;
       const double g0 = vy * yn + vz;
+      const Vec3 b_row = R_TC.col(1) * yn + R_TC.col(2);
       for (int gc = 0; gc < cols_; ++gc) {
         Cell& best = cell_row[gc];
         double bk = best.key;
@@ -117,6 +169,13 @@ void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C
             const double dd = d;
             key = (dd * dd * (xn2[x] + n2y)) / (g * g);
           }
+          if (key < bk && excluding) {
+            const Vec3 P = c_T + static_cast<double>(d) * (R_TC.col(0) * xn[x] + b_row);
+            if (P.z() <= z_min || P.squaredNorm() < ex2 || (x >= bx0 && x < bx1 && y >= by0 && y < by1)) {
+              ++excluded;
+              continue;
+            }
+          }
           if (key < bk) {
             bk = key;
             bx = x;
@@ -126,20 +185,30 @@ void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C
       }
     }
   }
+  result_.n_excluded_px = excluded;
 }
 
-int CollisionPointSelector::corridor_cells(const ImageView& depth) {
+int CollisionPointSelector::corridor_cells(const ImageView& depth, const Quat& q_TB, const Vec3& p_T,
+                                           const SelectionScope* scope) {
   ObstaclePoints& out = result_;
   int n_cells = 0, n_in = 0;
   const double half_qx = 0.5 * settings_.robot_qx_m * K_.fx, half_qy = 0.5 * settings_.robot_qy_m * K_.fy;
+  const bool plan = out.corridor_used == CorridorCentre::Plan;
+  const double r2 = plan ? scope->path_radius_m * scope->path_radius_m : 0.0;
   for (int i = 0; i < static_cast<int>(cells_.size()); ++i) {
     const Cell& c = cells_[i];
     if (c.x < 0) continue;
     ++n_cells;
     const double d = depth.row(c.y)[c.x];
-    if (std::fabs(c.x - out.corridor_cx) <= half_qx / d && std::fabs(c.y - out.corridor_cy) <= half_qy / d) {
-      order_[n_in++] = i;
+    bool in;
+    if (plan) {
+      const Vec3 s_T = geometry::body_point_to_target(
+          q_TB, p_T, geometry::camera_to_body(E_, geometry::back_project(K_, c.x, c.y, d)));
+      in = squared_distance_to_path(scope->path_T, s_T) <= r2;
+    } else {
+      in = std::fabs(c.x - out.corridor_cx) <= half_qx / d && std::fabs(c.y - out.corridor_cy) <= half_qy / d;
     }
+    if (in) order_[n_in++] = i;
   }
   out.n_cells = n_cells;
   out.n_in_corridor = n_in;
@@ -169,6 +238,17 @@ void CollisionPointSelector::keep_nearest(const ImageView& depth, const Quat& q_
 
 const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB,
                                                      const Vec3& p_T) {
+  return run(depth, v_C, q_TB, p_T, nullptr);
+}
+
+const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB,
+                                                     const Vec3& p_T, const SelectionScope& scope) {
+  scope.validate();
+  return run(depth, v_C, q_TB, p_T, &scope);
+}
+
+const ObstaclePoints& CollisionPointSelector::run(const ImageView& depth, const Vec3& v_C, const Quat& q_TB,
+                                                  const Vec3& p_T, const SelectionScope* scope) {
   if (depth.width != K_.width || depth.height != K_.height) {
     throw std::invalid_argument("depth map is " + std::to_string(depth.width) + "x" + std::to_string(depth.height) +
                                 " but the camera intrinsics describe " + std::to_string(K_.width) + "x" +
@@ -177,9 +257,10 @@ const ObstaclePoints& CollisionPointSelector::select(const ImageView& depth, con
   if (!v_C.allFinite() || !p_T.allFinite()) throw std::invalid_argument("v_C and p_T must be finite");
   result_.points.clear();
   const bool by_depth = v_C.norm() < settings_.min_speed_mps;
+  has_path_ = scope != nullptr && !scope->path_T.empty();
   set_corridor(v_C, by_depth);
-  cell_minima(depth, v_C, by_depth);
-  const int n_in = corridor_cells(depth);
+  cell_minima(depth, v_C, by_depth, q_TB, p_T, scope);
+  const int n_in = corridor_cells(depth, q_TB, p_T, scope);
   keep_nearest(depth, q_TB, p_T, by_depth, n_in);
   return result_;
 }

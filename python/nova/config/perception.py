@@ -71,9 +71,16 @@ class ObstacleConfig(Section):
     k: int = Field(10, ge=0, le=100, description="number of points kept (top-K smallest TTC)")
     robot_qx_m: float = Field(0.4, gt=0, le=10, description="robot width Q_x (m)")
     robot_qy_m: float = Field(0.2, gt=0, le=10, description="robot height Q_y (m)")
-    corridor: Literal["optical_axis", "velocity"] = Field(
-        "optical_axis", description="corridor centre: the seed's optical axis, or the focus of expansion"
+    corridor: Literal["optical_axis", "velocity", "plan"] = Field(
+        "optical_axis", description="corridor: the seed's tube around the optical axis, the same around the focus of "
+        "expansion, or 'plan': the points within cbf_radius + plan_margin_m of the NMPC's planned path through the "
+        "static world, anywhere in the image, with the target and the ground left out before the top-K "
+        "(docs/control.md, 'Which obstacle points')"
     )
+    plan_margin_m: float = Field(
+        1.0, ge=0, le=20,
+        description="plan corridor: the tube's radius beyond control.nmpc.cbf_radius_m (m): what the flown path may "
+        "deviate from the last plan before a point outside the tube could come within the CBF radius")
     min_speed_mps: float = Field(
         0.3, ge=0, le=10, description="below this speed |v_C|, rank points by depth (TTC is then reported as inf)"
     )

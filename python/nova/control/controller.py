@@ -86,6 +86,9 @@ class ControlOutput:
     """The NMPC's status: "success", or the reason its fallback (level hover thrust, zero rates) was returned."""
     solve_us: float = 0.0
     max_slack: float = 0.0
+    plan_p_T: Optional[np.ndarray] = None
+    """(N + 1, 3) the plan's positions in T (m), node k at t + k·plan_dt_s; None when the NMPC failed."""
+    plan_dt_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -125,6 +128,7 @@ class NmpcController:
         self._orbit_weight = float(config.control.nmpc.Q_orbit)
         self.takes_velocities = FEATURE_OBSTACLE_VELOCITIES in _core.features
         """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
+        self._dt = float(config.control.nmpc.dt)
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
         self._has_floor = rc.floor_clearance_m > 0
@@ -211,9 +215,10 @@ class NmpcController:
         if self._observer is not None:
             self._observer.set_thrust(thrust_N)
         self._last_thrust_normalized = thrust_normalized
+        plan = np.asarray(res.X, dtype=float)[:, 0:3].copy() if res.ok else None
         return ControlOutput(thrust_N=thrust_N, thrust_normalized=thrust_normalized, body_rates=rates,
                              status=str(res.status), solve_us=float(res.solve_time_us),
-                             max_slack=float(res.max_slack))
+                             max_slack=float(res.max_slack), plan_p_T=plan, plan_dt_s=self._dt)
 
     # -- the parts of a step -----------------------------------------------------------------------------------
 

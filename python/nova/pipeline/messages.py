@@ -11,7 +11,7 @@ from typing import Any, Optional, Protocol, Tuple
 
 import numpy as np
 
-__all__ = ["Box", "Candidate", "Command", "Crop", "Cut", "FrameReport", "TrackStatus"]
+__all__ = ["Box", "Candidate", "Command", "Crop", "Cut", "FrameReport", "ObstacleScope", "PlannedPath", "TrackStatus"]
 
 Box = Tuple[float, float, float, float]
 Crop = Tuple[int, int, int, int]
@@ -40,6 +40,35 @@ class Candidate:
     """Drone position in T from the (completed) box centre at depth_m (m)."""
     cut: Cut
     """Sides of the box cut by the crop's border (completed from the target's size before the back-projection)."""
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """The NMPC's plan of a control tick: node k is the drone's planned position at t + k·dt_s."""
+
+    t: float
+    """The tick's time (s)."""
+    p_T: np.ndarray
+    """(N + 1, 3) planned positions in T (m), node 0 = the state the tick started from."""
+    dt_s: float
+    """Node spacing (s)."""
+
+
+@dataclass(frozen=True)
+class ObstacleScope:
+    """What the TTC selector may know beside the image, at the frame's time (m, T): the plan corridor's path through
+    the static world and what is not an obstacle (:meth:`nova._core.perception.CollisionPointSelector.select_in_scope`)."""
+
+    path_T: Optional[np.ndarray]
+    """(N, 3) the planned positions moved into the static world at the frame's time; None: no plan yet."""
+    path_radius_m: float
+    """A cell's point within this of the path is in the corridor (m)."""
+    exclude_radius_m: float
+    """Pixels within this of T's origin are the target (m)."""
+    min_z_T: Optional[float]
+    """Pixels at or below this height are the ground (m); None: no ground estimate."""
+    exclude_box: Optional[Tuple[float, float, float, float]] = None
+    """(x0, y0, x1, y1) px: the target's box, grown; its pixels are the target. None: no box."""
 
 
 @dataclass(frozen=True)

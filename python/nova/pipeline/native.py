@@ -8,7 +8,7 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from nova.config import NovaConfig
-from nova.pipeline.messages import Box, Crop
+from nova.pipeline.messages import Box, Crop, ObstacleScope
 
 __all__ = ["NativeKernels", "NativeOdometry", "UkfEstimator", "default_odometry"]
 
@@ -54,6 +54,23 @@ class NativeKernels:
         out, self.last_fit = self._completion.complete(depth_m, rel, out=self._out)
         return out
 
+    def interpolated_depth(self, stereo_m: np.ndarray, completed_m: np.ndarray,
+                           rel: Optional[np.ndarray]) -> np.ndarray:
+        """The completed depth where it is a measurement or an interpolation: stereo pixels, and filled pixels whose
+        relative disparity lies inside the range the frame's fit saw. Outside it the polynomial extrapolates (the
+        sky, the far ground: in an empty trail world they came out at 12–20 m, at the drone's height, in the plan
+        corridor) — 0 there, for the obstacle points."""
+        fit = self.last_fit
+        if rel is None or completed_m is stereo_m or fit is None or not fit.has_coefficients:
+            return completed_m
+        filled = ~(stereo_m > 0)
+        outside = filled & ((rel < fit.rel_min) | (rel > fit.rel_max))
+        if not outside.any():
+            return completed_m
+        out = completed_m.copy()
+        out[outside] = 0.0
+        return out
+
     def target_depth(self, stereo_m: np.ndarray, completed_m: np.ndarray, box: Box) -> Optional[float]:
         """Histogram-mode depth in the box: on the stereo depth when ≥ 20 % of the box has valid stereo (metric,
         unbiased), else on the completed depth (holes, low texture, beyond the stereo range)."""
@@ -66,8 +83,15 @@ class NativeKernels:
         est = self._hist_completed.estimate(completed_m, box)
         return float(est.depth_m) if est.valid else None
 
-    def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray) -> np.ndarray:
-        pts = self._selector.select(depth_m, v_C, q_TB, p_T)
+    def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray,
+                        scope: Optional[ObstacleScope] = None) -> np.ndarray:
+        if scope is None:
+            pts = self._selector.select(depth_m, v_C, q_TB, p_T)
+        else:
+            pts = self._selector.select_in_scope(depth_m, v_C, q_TB, p_T, path_T=scope.path_T,
+                                                 path_radius_m=scope.path_radius_m,
+                                                 exclude_radius_m=scope.exclude_radius_m, min_z_T=scope.min_z_T,
+                                                 exclude_box=scope.exclude_box)
         return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
 

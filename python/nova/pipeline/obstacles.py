@@ -14,6 +14,7 @@ import numpy as np
 
 from nova.config import PipelineConfig
 from nova.pipeline.camera import CameraGeometry
+from nova.pipeline.messages import Box, ObstacleScope, PlannedPath
 
 __all__ = ["ObstacleMemory", "Obstacles"]
 
@@ -53,10 +54,15 @@ class Obstacles:
     ground_margin_m, target_exclusion_m, use_world_velocity, obstacle_memory_s, obstacle_memory_max_speed_mps)."""
 
     def __init__(self, settings: PipelineConfig, camera: CameraGeometry, min_speed_mps: float,
-                 max_points: int) -> None:
+                 max_points: int, plan_radius_m: Optional[float] = None,
+                 plan_max_age_s: float = 0.5) -> None:
         self.settings = settings
         self.camera = camera
         self.min_speed_mps = min_speed_mps
+        self.plan_radius_m = plan_radius_m
+        """The plan corridor's tube radius (m); None: the seed's image corridor, no scope."""
+        self.plan_max_age_s = plan_max_age_s
+        self._plan: Optional[PlannedPath] = None
         self.memory = ObstacleMemory(settings.obstacle_memory_s, settings.obstacle_memory_max_speed_mps,
                                      max_points or 10)
         self.points_T = np.zeros((0, 3))
@@ -71,6 +77,40 @@ class Obstacles:
         if float(np.linalg.norm(v_C)) < self.min_speed_mps:
             v_C = np.zeros(3)
         return v_C
+
+    def plan(self, path: Optional[PlannedPath]) -> None:
+        """The NMPC's latest plan (None: it has none, e.g. in the hold; the corridor falls back to the optical
+        axis)."""
+        self._plan = path
+
+    def scope(self, t_now: float, w_T: np.ndarray, v_W: np.ndarray, latency_s: float,
+              ground_z_T: Optional[float], target_box: Optional[Box] = None) -> Optional[ObstacleScope]:
+        """What the selector may know beside a frame in the plan corridor mode (None in the seed's modes): the last
+        plan's nodes moved into the static world at t_now (s), p_k − w·(t_plan + k·dt − t_now), so that a static
+        point s meets node k where |s − that| is small; the target and the ground to leave out.
+
+        The selector places the frame's points around the estimate at t_now, latency_s after the capture: a static
+        point lands v_W·latency_s beyond where it is at t_now (:meth:`frame_points` moves it back afterwards), so
+        the path is moved by as much here. The target's box (cx, cy, w, h) px, grown by odometry_exclude_margin
+        of its size per side, is the target's too."""
+        if self.plan_radius_m is None:
+            return None
+        s = self.settings
+        path = None
+        plan = self._plan
+        if plan is not None and t_now - plan.t <= self.plan_max_age_s:
+            tau = plan.t + plan.dt_s * np.arange(len(plan.p_T)) - t_now
+            path = plan.p_T - np.outer(tau, w_T) + v_W * latency_s if s.use_world_velocity else plan.p_T
+        min_z = None
+        if ground_z_T is not None and s.ground_margin_m is not None:
+            min_z = float(ground_z_T) + s.ground_margin_m
+        box = None
+        if target_box is not None:
+            cx, cy, w, h = (float(v) for v in target_box)
+            gw, gh = (0.5 + s.odometry_exclude_margin) * w, (0.5 + s.odometry_exclude_margin) * h
+            box = (cx - gw, cy - gh, cx + gw, cy + gh)
+        return ObstacleScope(path_T=path, path_radius_m=self.plan_radius_m,
+                             exclude_radius_m=s.target_exclusion_m, min_z_T=min_z, exclude_box=box)
 
     def frame_points(self, pts: np.ndarray, ground_z_T: Optional[float], v_W: np.ndarray,
                      latency_s: float) -> np.ndarray:

@@ -22,7 +22,7 @@ from nova.pipeline.attitude import AttitudeHistory
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.ground import GroundEstimate
 from nova.pipeline.hold import Hold
-from nova.pipeline.messages import Command, FrameReport
+from nova.pipeline.messages import Box, Command, FrameReport, PlannedPath
 from nova.pipeline.native import NativeKernels, UkfEstimator, default_odometry
 from nova.pipeline.obstacles import Obstacles
 from nova.pipeline.odometry_schedule import DepthOdometry, OdometrySchedule
@@ -72,8 +72,10 @@ class Pipeline:
         self.track = Track(config.estimation.ukf.stale_after_s)
         self.association = Association(settings, self.camera)
         self.ground = GroundEstimate(self.camera)
-        self.obstacles = Obstacles(settings, self.camera, config.perception.obstacles.min_speed_mps,
-                                   config.control.nmpc.max_obstacles)
+        oc = config.perception.obstacles
+        self.obstacles = Obstacles(settings, self.camera, oc.min_speed_mps, config.control.nmpc.max_obstacles,
+                                   plan_radius_m=config.control.nmpc.cbf_radius_m + oc.plan_margin_m
+                                   if oc.corridor == "plan" else None)
         self.goal = TrailGoal(ref, self.d_safe_m, settings.use_world_velocity)
         self.hold = Hold(settings, config.control.vehicle)
         self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
@@ -135,7 +137,10 @@ class Pipeline:
             # when no horizontal surface is in view).
             self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
         v_W = self.v_W_est
-        obstacles_T = self._obstacle_points(t, depth, v_W) if self.acquired else _NO_POINTS
+        if self.acquired and self.obstacles.plan_radius_m is not None:
+            depth = self.kernels.interpolated_depth(frame.depth_m, depth, rel)
+        target_box = c.detection.box if accepted else self.track.recent_box(t)
+        obstacles_T = self._obstacle_points(t, depth, v_W, target_box) if self.acquired else _NO_POINTS
         if c is None:
             return FrameReport(t=t, crop=crop, detections=dets, reason=reason, obstacles_T=obstacles_T,
                                v_W_est=v_W, odometry=odometry.status)
@@ -180,14 +185,18 @@ class Pipeline:
         if not any(cut):
             self.association.learn_size(box, depth_m)
 
-    def _obstacle_points(self, t_capture: float, depth: np.ndarray, v_W: np.ndarray) -> np.ndarray:
+    def _obstacle_points(self, t_capture: float, depth: np.ndarray, v_W: np.ndarray,
+                         target_box: Optional[Box] = None) -> np.ndarray:
         """The frame's TTC obstacle points (filtered, moved to the latest IMU time); the stage keeps them, with
         the remembered ones, for the control ticks."""
         p_T, v_T, q_TB, _ = self.estimator.state()
         v_C = self.obstacles.ttc_velocity_C(v_T, v_W, q_TB)
-        pts = self.kernels.obstacle_points(depth, v_C, p_T, q_TB)
         t_now = self.world_velocity.t if self.world_velocity.t is not None else t_capture
-        pts = self.obstacles.frame_points(pts, self.ground.z_T, v_W, max(0.0, t_now - t_capture))
+        latency_s = max(0.0, t_now - t_capture)
+        scope = self.obstacles.scope(t_now, v_T - self.world_velocity.v, v_W, latency_s, self.ground.z_T, target_box)
+        pts = self.kernels.obstacle_points(depth, v_C, p_T, q_TB, scope) if scope is not None \
+            else self.kernels.obstacle_points(depth, v_C, p_T, q_TB)
+        pts = self.obstacles.frame_points(pts, self.ground.z_T, v_W, latency_s)
         self.obstacles.update(pts, t_now, p_T, v_T - self.world_velocity.v, v_W)
         return pts
 
@@ -201,6 +210,7 @@ class Pipeline:
         box = self.track.recent_box(t)
         self.goal.observe(t, p_T, self.v_W_est, recent=box is not None)
         if self.track.is_stale(t):
+            self.obstacles.plan(None)
             return self._hold(t, v_T, q_TB, "hold")
         if self._last_mode != "track":
             self.controller.restart(t)
@@ -213,6 +223,7 @@ class Pipeline:
             obstacle_velocities_T=np.tile(w, (len(obstacles), 1)), f_B_imu=self.f_B_imu,
             t_last_update=self.track.t_last_update, ground_z_T=self.ground.z_T, goal_bearing_T=goal.bearing_T,
             goal_angle_rad=goal.angle_rad, v_W=self.v_W_est))
+        self.obstacles.plan(PlannedPath(t, out.plan_p_T, out.plan_dt_s) if out.plan_p_T is not None else None)
         if not out.ok:
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
             # tilted vehicle is brought back rather than kept at its tilt.

@@ -8,7 +8,7 @@ from typing import Any, List, Optional, Protocol, Tuple
 import numpy as np
 
 from nova.control import ControlInput, ControlOutput
-from nova.pipeline.messages import Box, Crop, Detection
+from nova.pipeline.messages import Box, Crop, Detection, ObstacleScope
 
 __all__ = ["Controller", "Detector", "Estimator", "Kernels", "RelativeDisparity"]
 
@@ -34,8 +34,11 @@ class Kernels(Protocol):
 
     def target_depth(self, stereo_m: np.ndarray, completed_m: np.ndarray, box: Box) -> Optional[float]: ...
 
+    def interpolated_depth(self, stereo_m: np.ndarray, completed_m: np.ndarray,
+                           rel: Optional[np.ndarray]) -> np.ndarray: ...
+
     def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray,
-                        q_TB: np.ndarray) -> np.ndarray: ...
+                        q_TB: np.ndarray, scope: Optional[ObstacleScope] = None) -> np.ndarray: ...
 
 
 class Estimator(Protocol):

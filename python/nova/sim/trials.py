@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
+import yaml
 
 from nova.config import CameraConfig, ExtrinsicsConfig, NovaConfig
 from nova.sim.config import SimConfig
@@ -103,9 +104,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--offset", type=float, default=None, help="vertical offset of the drone (tree 0, else 2.5 m)")
     p.add_argument("--z", type=float, default=4.5, help="branch height (m)")
     p.add_argument("--gap", type=float, default=1.5, help="trunk surface beside the trail's centre line (m)")
-    p.add_argument("--corridor", choices=("optical_axis", "velocity"), default=None)
+    p.add_argument("--corridor", choices=("optical_axis", "velocity", "plan"), default=None)
     p.add_argument("--q", type=float, default=None, help="corridor cross-section Q_x = Q_y (m)")
     p.add_argument("--k", type=int, default=None, help="points kept by the TTC selector")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="a configuration value, e.g. pipeline.obstacle_memory_s=0.5 (repeatable)")
     p.add_argument("--out", type=Path, default=None, help="write the post-mortem here when there are events")
     p.add_argument("--trace", action="store_true",
                    help="every 0.5 s: speed, the NMPC's points (count, nearest), its largest slack")
@@ -125,9 +128,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         ob["robot_qx_m"] = ob["robot_qy_m"] = a.q
     if a.k is not None:
         ob["k"] = a.k
+    tree_cfg: dict = {"perception": {"obstacles": ob}}
+    for item in a.overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            p.error(f"--set needs KEY=VALUE, got {item!r}")
+        *parents, leaf = key.split(".")
+        node = tree_cfg
+        for name in parents:
+            node = node.setdefault(name, {})
+            if not isinstance(node, dict):
+                p.error(f"--set {key}: {name} is a value, not a section")
+        node[leaf] = yaml.safe_load(value)
     try:
-        config = NovaConfig(perception={"obstacles": ob})
-    except ValueError as e:
+        config = NovaConfig(**tree_cfg)
+    except (ValueError, TypeError) as e:
         p.error(" ".join(str(e).split()))
     recorder = None
     if a.out is not None or a.trace:

@@ -10,7 +10,15 @@
 /// Corridor centre: the principal point (seed, default) or the focus of expansion `(c_x + f_x v_x / v_z,
 /// c_y + f_y v_y / v_z)` when `v_z > 0`. Below `min_speed_mps` every TTC is effectively infinite, so cells are
 /// ranked by depth instead (nearest first) and the optical-axis corridor is used; `ttc_s` is then +inf.
+///
+/// Plan corridor (`CorridorCentre::Plan`, NOVA's, not the seed's): a cell is in the corridor when its point lies
+/// within `SelectionScope::path_radius_m` of the NMPC's planned path through the static world (the plan's
+/// positions p_k moved by −w t_k into the frame's time), wherever it is in the image; without a path the optical
+/// axis is used. A scope also leaves out, pixel by pixel and *before* the cell minima and the top-K, what is not
+/// an obstacle: the target (within `exclude_radius_m` of T's origin) and the ground (at or below `min_z_T`).
 
+#include <cmath>
+#include <limits>
 #include <vector>
 
 #include "nova/geometry/camera.hpp"
@@ -20,7 +28,7 @@
 namespace nova {
 namespace perception {
 
-enum class CorridorCentre { OpticalAxis, Velocity };
+enum class CorridorCentre { OpticalAxis, Velocity, Plan };
 enum class RankingMode { Ttc, Depth };
 
 const char* to_string(CorridorCentre c);
@@ -41,6 +49,20 @@ struct CollisionSettings {
   void validate() const;
 };
 
+/// What the selector may know beside the image (all in T, at the frame's time). The defaults exclude nothing.
+struct SelectionScope {
+  std::vector<Vec3> path_T;     ///< the planned path through the static world (m, T); empty: no plan
+  double path_radius_m = 0.0;   ///< plan corridor: a cell's point within this of the path is kept (m)
+  double exclude_radius_m = 0.0;///< pixels whose point lies within this of T's origin are the target (m; 0: none)
+  double min_z_T = -std::numeric_limits<double>::infinity();  ///< pixels at or below this height are ground (m)
+  /// Pixels with x0 <= x < x1 and y0 <= y < y1 are the target (its box, grown); empty (x1 <= x0) by default.
+  int exclude_x0 = 0, exclude_y0 = 0, exclude_x1 = 0, exclude_y1 = 0;
+
+  void validate() const;
+  bool has_exclude_box() const { return exclude_x1 > exclude_x0 && exclude_y1 > exclude_y0; }
+  bool excludes() const { return exclude_radius_m > 0.0 || std::isfinite(min_z_T) || has_exclude_box(); }
+};
+
 struct ObstaclePoint {
   int x = 0, y = 0;       ///< pixel (column, row)
   double depth_m = 0.0;   ///< D at the pixel (m, along the optical axis)
@@ -55,6 +77,7 @@ struct ObstaclePoints {
   double corridor_cx = 0.0, corridor_cy = 0.0;  ///< corridor centre (px)
   int n_cells = 0;        ///< cells with at least one threatening pixel
   int n_in_corridor = 0;  ///< of those, inside the corridor
+  int n_excluded_px = 0;  ///< pixels left out by the scope (target, ground)
 };
 
 /// Grid, rays and result buffers are prepared once for the camera; `select` does not allocate.
@@ -65,6 +88,9 @@ class CollisionPointSelector {
 
   /// `depth` must be K.height × K.width. `q_TB` is the attitude, `p_T` the robot position in T.
   const ObstaclePoints& select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB, const Vec3& p_T);
+  /// The same with what is known beside the image: the plan corridor's path, the target and the ground.
+  const ObstaclePoints& select(const ImageView& depth, const Vec3& v_C, const Quat& q_TB, const Vec3& p_T,
+                               const SelectionScope& scope);
 
   const CollisionSettings& settings() const { return settings_; }
   int grid_cols() const { return cols_; }
@@ -77,10 +103,14 @@ class CollisionPointSelector {
   };
   /// The ranking mode and the corridor's centre (optical axis, or the focus of expansion) into result_.
   void set_corridor(const Vec3& v_C, bool by_depth);
-  /// Each cell's minimum-key pixel (TTC² or depth) over the valid, approaching pixels, into cells_.
-  void cell_minima(const ImageView& depth, const Vec3& v_C, bool by_depth);
+  /// Each cell's minimum-key pixel (TTC² or depth) over the valid, approaching pixels that the scope does not
+  /// exclude (none when `scope` is null), into cells_.
+  void cell_minima(const ImageView& depth, const Vec3& v_C, bool by_depth, const Quat& q_TB, const Vec3& p_T,
+                   const SelectionScope* scope);
   /// The cells whose pixel lies inside the corridor, into order_; returns their count (result_'s counts set).
-  int corridor_cells(const ImageView& depth);
+  int corridor_cells(const ImageView& depth, const Quat& q_TB, const Vec3& p_T, const SelectionScope* scope);
+  const ObstaclePoints& run(const ImageView& depth, const Vec3& v_C, const Quat& q_TB, const Vec3& p_T,
+                            const SelectionScope* scope);
   /// The K smallest keys of the n_in corridor cells, back-projected to C, B and T, into result_.points.
   void keep_nearest(const ImageView& depth, const Quat& q_TB, const Vec3& p_T, bool by_depth, int n_in);
 
@@ -93,6 +123,7 @@ class CollisionPointSelector {
   std::vector<Cell> cells_;
   std::vector<int> order_;
   ObstaclePoints result_;
+  bool has_path_ = false;  ///< this call's scope carries a plan path
 };
 
 }  // namespace perception
