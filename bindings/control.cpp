@@ -110,7 +110,7 @@ void bind_nmpc_settings(py::module_& m) {
                        double cbf_radius, double slack_weight, double state_bound_weight, const std::string& u_ref,
                        int max_iterations, double step_tol, int max_obstacles, double shift_s,
                        int qp_max_iterations, int line_search_steps, double tilt_max, bool multiple_shooting,
-                       double gap_weight) {
+                       double gap_weight, const std::string& cbf_form) {
              NmpcSettings s;
              s.model = model;
              s.horizon = horizon;
@@ -136,6 +136,9 @@ void bind_nmpc_settings(py::module_& m) {
              s.tilt_max = tilt_max;
              s.multiple_shooting = multiple_shooting;
              s.gap_weight = gap_weight;
+             if (cbf_form == "hocbf") s.cbf_form = CbfForm::Hocbf;
+             else if (cbf_form == "cone") s.cbf_form = CbfForm::Cone;
+             else throw py::value_error("cbf_form must be 'hocbf' or 'cone', got '" + cbf_form + "'");
              s.validate();
              return s;
            }),
@@ -147,7 +150,7 @@ void bind_nmpc_settings(py::module_& m) {
            py::arg("max_iterations") = 1, py::arg("step_tol") = 1e-8, py::arg("max_obstacles") = 10,
            py::arg("shift_s") = 0.02, py::arg("qp_max_iterations") = 2000,
            py::arg("line_search_steps") = 8, py::arg("tilt_max") = 3.141592653589793,
-           py::arg("multiple_shooting") = true, py::arg("gap_weight") = 1e3)
+           py::arg("multiple_shooting") = true, py::arg("gap_weight") = 1e3, py::arg("cbf_form") = "hocbf")
       .def_readonly("model", &NmpcSettings::model)
       .def_readonly("horizon", &NmpcSettings::horizon)
       .def_readonly("dt", &NmpcSettings::dt)
@@ -158,6 +161,7 @@ void bind_nmpc_settings(py::module_& m) {
       .def_readonly("omega_max", &NmpcSettings::omega_max)
       .def_readonly("cbf_lambda", &NmpcSettings::cbf_lambda)
       .def_readonly("cbf_radius", &NmpcSettings::cbf_radius)
+      .def_property_readonly("cbf_form", [](const NmpcSettings& s) { return to_string(s.cbf_form); })
       .def_readonly("slack_weight", &NmpcSettings::slack_weight)
       .def_readonly("state_bound_weight", &NmpcSettings::state_bound_weight)
       .def_property_readonly("u_ref",
@@ -384,28 +388,40 @@ void bind_dynamics(py::module_& m) {
       py::arg("x"), py::arg("u"), py::arg("dt"), py::arg("params"), "(x_next, A = ∂x⁺/∂x, B = ∂x⁺/∂u).");
 }
 
+/// A barrier's terms as a dict (h, h_dot, h_ddot, c, J_c_x, J_c_u).
+py::dict cbf_dict(CbfForm form, const py::object& x, const py::object& u, const py::object& s_T,
+                  const QuadrotorParams& P, double lambda, double radius, const py::object& w_T) {
+  StateVec cx;
+  InputVec cu;
+  const Eigen::Vector3d w = w_T.is_none() ? Eigen::Vector3d::Zero() : vec<3>(w_T, "w_T");
+  const CbfTerms t =
+      cbf_terms(form, vec<kNx>(x, "x"), vec<kNu>(u, "u"), vec<3>(s_T, "s_T"), P, lambda, radius, &cx, &cu, w);
+  py::dict d;
+  d["h"] = t.h;
+  d["h_dot"] = t.h_dot;
+  d["h_ddot"] = t.h_ddot;
+  d["c"] = t.c;
+  d["J_c_x"] = np1(cx);
+  d["J_c_u"] = np1(cu);
+  return d;
+}
+
 void bind_hocbf(py::module_& m) {
   m.def(
       "hocbf",
       [](const py::object& x, const py::object& u, const py::object& s_T, const QuadrotorParams& P, double lambda,
-         double radius, const py::object& w_T) {
-        StateVec cx;
-        InputVec cu;
-        const Eigen::Vector3d w = w_T.is_none() ? Eigen::Vector3d::Zero() : vec<3>(w_T, "w_T");
-        const CbfTerms t =
-            hocbf(vec<kNx>(x, "x"), vec<kNu>(u, "u"), vec<3>(s_T, "s_T"), P, lambda, radius, &cx, &cu, w);
-        py::dict d;
-        d["h"] = t.h;
-        d["h_dot"] = t.h_dot;
-        d["h_ddot"] = t.h_ddot;
-        d["c"] = t.c;
-        d["J_c_x"] = np1(cx);
-        d["J_c_u"] = np1(cu);
-        return d;
-      },
+         double radius, const py::object& w_T) { return cbf_dict(CbfForm::Hocbf, x, u, s_T, P, lambda, radius, w_T); },
       py::arg("x"), py::arg("u"), py::arg("s_T"), py::arg("params"), py::arg("cbf_lambda") = 2.0,
       py::arg("radius") = 1.0, py::arg("w_T") = py::none(),
       "HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u; w_T is the point's velocity in T (None: 0).");
+  m.def(
+      "cone_cbf",
+      [](const py::object& x, const py::object& u, const py::object& s_T, const QuadrotorParams& P, double lambda,
+         double radius, const py::object& w_T) { return cbf_dict(CbfForm::Cone, x, u, s_T, P, lambda, radius, w_T); },
+      py::arg("x"), py::arg("u"), py::arg("s_T"), py::arg("params"), py::arg("cbf_lambda") = 2.0,
+      py::arg("radius") = 1.0, py::arg("w_T") = py::none(),
+      "Collision-cone barrier terms h = d·v' + ν ρ, ḣ, c = ḣ + λh and ∂c/∂x, ∂c/∂u (cbf.hpp; h_ddot is 0); w_T is "
+      "the point's velocity in T (None: 0).");
 }
 
 /// solve_qp: the dense QP solver on numpy data.

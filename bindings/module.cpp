@@ -22,6 +22,7 @@ PYBIND11_MODULE(_core, m) {
   py::list features;
   features.append("nmpc.obstacle_velocities_T");
   features.append("nmpc.set_mass");
+  features.append("nmpc.cbf_cone");
 #ifdef NOVA_WITH_SIM
   features.append("sim");
 #endif

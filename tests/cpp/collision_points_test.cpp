@@ -141,12 +141,22 @@ TEST_CASE("scope exclusions act before the cell minima: the obstacle behind the 
   CHECK(out.n_excluded_px > 0);
   CHECK(out.corridor_used == CorridorCentre::OpticalAxis);
 
+  // The box widens the sphere to 2 exclude_radius_m on the target's pixels: a 0.3 m sphere leaves the patch's
+  // rim (up to 0.58 m from T's origin), the box around it takes the rim too.
   SelectionScope box;
+  box.exclude_radius_m = 0.3;
+  CHECK(sel.select(view, v_C, Quat::Identity(), p_T, box).points.front().depth_m == doctest::Approx(5.0));
   box.exclude_x0 = cx - 31;
   box.exclude_x1 = cx + 32;
   box.exclude_y0 = cy - 31;
   box.exclude_y1 = cy + 32;
   CHECK(sel.select(view, v_C, Quat::Identity(), p_T, box).points.front().depth_m == doctest::Approx(9.0));
+  // A pole 3 m in front of the drone, inside the target's box, is no part of the target: it is kept.
+  std::vector<float> pole = d;
+  for (int r = cy - 30; r <= cy + 30; ++r) pole[static_cast<size_t>(r) * K.width + cx] = 3.0f;
+  CHECK(sel.select(ImageView{pole.data(), K.height, K.width}, v_C, Quat::Identity(), p_T, box)
+            .points.front()
+            .depth_m == doctest::Approx(3.0));
 
   SelectionScope ground;  // everything at or below 10 m up is "ground": nothing is left
   ground.min_z_T = 10.0;

@@ -154,6 +154,59 @@ TEST_CASE("HOCBF: corrected derivatives are the time derivatives of h along the 
   }
 }
 
+TEST_CASE("collision-cone CBF: h is the miss-distance test, derivatives along the dynamics, Jacobians by FD") {
+  QuadrotorParams P;
+  const double lambda = 3.0, radius = 1.0;
+  // Flying at 15 m/s along +x: a point 10 m ahead and 1.5 m aside is missed (h > 0), 0.5 m aside is hit (h < 0),
+  // behind is moving away (h > 0).
+  StateVec x = StateVec::Zero();
+  x.segment<4>(kIq) << 1, 0, 0, 0;
+  x.segment<3>(kIv) << 15, 0, 0;
+  const InputVec hover_u = InputVec::Constant(P.hover_input());
+  CHECK(cone_cbf(x, hover_u, Eigen::Vector3d(10, 1.5, 0), P, lambda, radius).h > 0.0);
+  CHECK(cone_cbf(x, hover_u, Eigen::Vector3d(10, 0.5, 0), P, lambda, radius).h < 0.0);
+  CHECK(cone_cbf(x, hover_u, Eigen::Vector3d(-3, 0.0, 0), P, lambda, radius).h > 0.0);
+  // A point moving with the drone (w = v) is at rest relative to it: h = ε ρ > 0.
+  const Eigen::Vector3d w_same(15, 0, 0);
+  CHECK(cone_cbf(x, hover_u, Eigen::Vector3d(10, 0, 0), P, lambda, radius, nullptr, nullptr, w_same).h ==
+        doctest::Approx(kConeSpeedEps_mps * std::sqrt(99.0 + kConeRhoEps_m * kConeRhoEps_m)));
+
+  std::mt19937 rng(5);
+  for (int trial = 0; trial < 20; ++trial) {
+    const StateVec xr = random_state(rng, 1.0);
+    const InputVec u = random_input(rng);
+    Eigen::Vector3d s = xr.segment<3>(kIp) + Eigen::Vector3d::Random() * 4.0;
+    if ((s - xr.segment<3>(kIp)).norm() < radius + 0.2) s += Eigen::Vector3d(2.0, 0, 0);  // outside the radius
+    const Eigen::Vector3d w = Eigen::Vector3d::Random() * 4.0;
+    const CbfTerms t0 = cone_cbf(xr, u, s, P, lambda, radius, nullptr, nullptr, w);
+    const double dt = 1e-6;
+    const StateVec f = quadrotor_dynamics(xr, u, P);
+    const CbfTerms tp = cone_cbf(xr + dt * f, u, s + dt * w, P, lambda, radius, nullptr, nullptr, w);
+    const CbfTerms tm = cone_cbf(xr - dt * f, u, s - dt * w, P, lambda, radius, nullptr, nullptr, w);
+    CHECK((tp.h - tm.h) / (2 * dt) == doctest::Approx(t0.h_dot).epsilon(1e-5));
+    CHECK(t0.c == doctest::Approx(t0.h_dot + lambda * t0.h));
+    StateVec cx;
+    InputVec cu;
+    cone_cbf(xr, u, s, P, lambda, radius, &cx, &cu, w);
+    const Eigen::MatrixXd Nx = numeric_jacobian(
+        [&](const Eigen::VectorXd& xx) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, cone_cbf(xx, u, s, P, lambda, radius, nullptr, nullptr, w).c);
+        },
+        xr);
+    const Eigen::MatrixXd Nu = numeric_jacobian(
+        [&](const Eigen::VectorXd& uu) -> Eigen::VectorXd {
+          return Eigen::VectorXd::Constant(1, cone_cbf(xr, uu, s, P, lambda, radius, nullptr, nullptr, w).c);
+        },
+        u);
+    CHECK(relative_error(cx.transpose(), Nx) < 1e-6);
+    CHECK(relative_error(cu.transpose(), Nu) < 1e-6);
+    // cbf_terms dispatches on the form
+    CHECK(cbf_terms(CbfForm::Cone, xr, u, s, P, lambda, radius, nullptr, nullptr, w).c == t0.c);
+    CHECK(cbf_terms(CbfForm::Hocbf, xr, u, s, P, lambda, radius, nullptr, nullptr, w).c ==
+          hocbf(xr, u, s, P, lambda, radius, nullptr, nullptr, w).c);
+  }
+}
+
 TEST_CASE("HOCBF of a moving point: derivatives along the dynamics with s(t) = s + w t, Jacobians by FD") {
   QuadrotorParams P;
   std::mt19937 rng(11);

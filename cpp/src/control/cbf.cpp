@@ -1,5 +1,7 @@
 #include "nova/control/cbf.hpp"
 
+#include <cmath>
+
 namespace nova {
 namespace control {
 
@@ -28,6 +30,48 @@ CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T,
   if (J_c_u != nullptr) {
     const double er = e.dot(r);
     for (int i = 0; i < kNu; ++i) (*J_c_u)[i] = -2.0 * er * 2.0 * P.k_tau * u[i] / P.mass;
+  }
+  return t;
+}
+
+const char* to_string(CbfForm f) { return f == CbfForm::Cone ? "cone" : "hocbf"; }
+
+CbfTerms cone_cbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
+                  double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
+  const Eigen::Vector3d d = x.segment<3>(kIp) - s_T;
+  const Eigen::Vector3d v = x.segment<3>(kIv) - w_T;  // velocity relative to the point
+  const Eigen::Vector4d q = x.segment<4>(kIq);
+  const Eigen::Vector3d r = thrust_axis(q);
+  const double tau_m = collective_thrust(u, P) / P.mass;
+  Eigen::Vector3d a = r * tau_m;
+  a[2] -= P.gravity;
+
+  const double gap2 = d.squaredNorm() - radius * radius;
+  const bool outside = gap2 > 0.0;
+  const double rho = std::sqrt((outside ? gap2 : 0.0) + kConeRhoEps_m * kConeRhoEps_m);
+  const double nu = std::sqrt(v.squaredNorm() + kConeSpeedEps_mps * kConeSpeedEps_mps);
+  const double dv = d.dot(v), va = v.dot(a);
+
+  CbfTerms t;
+  t.h = dv + nu * rho;
+  t.h_dot = v.squaredNorm() + d.dot(a) + (va / nu) * rho + nu * dv / rho;
+  t.h_ddot = 0.0;
+  t.c = t.h_dot + lambda * t.h;
+
+  // ∂ρ/∂d = d/ρ outside the radius (0 inside), ∂ν/∂v = v/ν.
+  const Eigen::Vector3d drho = outside ? Eigen::Vector3d(d / rho) : Eigen::Vector3d::Zero();
+  const Eigen::Vector3d g_a = d + (rho / nu) * v;  // ∂c/∂a
+  if (J_c_x != nullptr) {
+    J_c_x->setZero();
+    J_c_x->segment<3>(kIp) = a + (va / nu) * drho + nu * (v / rho - (dv / (rho * rho)) * drho) +
+                             lambda * (v + nu * drho);
+    J_c_x->segment<3>(kIv) = 2.0 * v + rho * (a / nu - (va / (nu * nu * nu)) * v) + (dv / rho) * (v / nu) +
+                             (nu / rho) * d + lambda * (d + (rho / nu) * v);
+    J_c_x->segment<4>(kIq) = tau_m * (thrust_axis_jacobian(q).transpose() * g_a);
+  }
+  if (J_c_u != nullptr) {
+    const double gr = g_a.dot(r);
+    for (int i = 0; i < kNu; ++i) (*J_c_u)[i] = gr * 2.0 * P.k_tau * u[i] / P.mass;
   }
   return t;
 }

@@ -207,8 +207,8 @@ int Nmpc::cbf_rows(int r) {
     for (int i = 0; i < K_; ++i) {
       StateVec cx;
       InputVec cu;
-      const CbfTerms t = hocbf(xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius, &cx, &cu,
-                               vel_.row(i).transpose());
+      const CbfTerms t = cbf_terms(s_.cbf_form, xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius,
+                                   &cx, &cu, vel_.row(i).transpose());
       auto row = qp_.C.row(r);
       for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j).noalias() = cx.transpose() * G(k, j);
       row.segment<kNu>(kNu * k) = cu.transpose();
@@ -282,8 +282,8 @@ Nmpc::Merit Nmpc::merit(const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>&
     m.phi += s_.Qu.dot((uk - u_bar_).cwiseAbs2());
     for (int i = 0; i < K_; ++i) {
       const double c =
-          hocbf(xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius, nullptr, nullptr,
-                vel_.row(i).transpose()).c;
+          cbf_terms(s_.cbf_form, xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius, nullptr,
+                    nullptr, vel_.row(i).transpose()).c;
       if (c < 0.0) {
         m.phi -= s_.slack_weight * c;
         m.cbf_violation = std::max(m.cbf_violation, -c);

@@ -171,7 +171,9 @@ void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C
           }
           if (key < bk && excluding) {
             const Vec3 P = c_T + static_cast<double>(d) * (R_TC.col(0) * xn[x] + b_row);
-            if (P.z() <= z_min || P.squaredNorm() < ex2 || (x >= bx0 && x < bx1 && y >= by0 && y < by1)) {
+            const double r2 = P.squaredNorm();
+            const bool in_box = x >= bx0 && x < bx1 && y >= by0 && y < by1;
+            if (P.z() <= z_min || r2 < ex2 || (in_box && r2 < 4.0 * ex2)) {
               ++excluded;
               continue;
             }

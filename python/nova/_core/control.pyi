@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Nmpc', 'NmpcResult', 'NmpcSettings', 'QuadrotorParams', 'ReferenceGenerator', 'ReferenceSettings', 'hocbf', 'make_reference', 'quadrotor_dynamics', 'rk4_step', 'rk4_step_sensitivities', 'solve_qp']
+__all__: list[str] = ['Nmpc', 'NmpcResult', 'NmpcSettings', 'QuadrotorParams', 'ReferenceGenerator', 'ReferenceSettings', 'cone_cbf', 'hocbf', 'make_reference', 'quadrotor_dynamics', 'rk4_step', 'rk4_step_sensitivities', 'solve_qp']
 class QuadrotorParams:
     """
     Quadrotor constants (SI): thrust per motor k_tau·u², drag torque k_mu·u², X layout.
@@ -50,7 +50,7 @@ class NmpcSettings:
     """
     NMPC settings (seed weights by default); validated by Nmpc().
     """
-    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 100000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 2000, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8, tilt_max: typing.SupportsFloat | typing.SupportsIndex = 3.141592653589793, multiple_shooting: bool = True, gap_weight: typing.SupportsFloat | typing.SupportsIndex = 1000.0) -> None:
+    def __init__(self, model: QuadrotorParams = ..., horizon: typing.SupportsInt | typing.SupportsIndex = 10, dt: typing.SupportsFloat | typing.SupportsIndex = 0.2, Qx: typing.Any = (150, 100, 150, 15, 15, 15, 50, 15, 15, 50, 5, 5, 5), Qu: typing.Any = (1, 1, 1, 1), Q_orbit: typing.SupportsFloat | typing.SupportsIndex = 20.0, v_max: typing.SupportsFloat | typing.SupportsIndex = 25.0, omega_max: typing.SupportsFloat | typing.SupportsIndex = 40.0, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, cbf_radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, slack_weight: typing.SupportsFloat | typing.SupportsIndex = 100.0, state_bound_weight: typing.SupportsFloat | typing.SupportsIndex = 100000.0, u_ref: str = 'zero', max_iterations: typing.SupportsInt | typing.SupportsIndex = 1, step_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, max_obstacles: typing.SupportsInt | typing.SupportsIndex = 10, shift_s: typing.SupportsFloat | typing.SupportsIndex = 0.02, qp_max_iterations: typing.SupportsInt | typing.SupportsIndex = 2000, line_search_steps: typing.SupportsInt | typing.SupportsIndex = 8, tilt_max: typing.SupportsFloat | typing.SupportsIndex = 3.141592653589793, multiple_shooting: bool = True, gap_weight: typing.SupportsFloat | typing.SupportsIndex = 1000.0, cbf_form: str = 'hocbf') -> None:
         ...
     @property
     def Q_orbit(self) -> float:
@@ -60,6 +60,9 @@ class NmpcSettings:
         ...
     @property
     def Qx(self) -> numpy.typing.NDArray[numpy.float64]:
+        ...
+    @property
+    def cbf_form(self) -> str:
         ...
     @property
     def cbf_lambda(self) -> float:
@@ -309,6 +312,10 @@ class ReferenceGenerator:
     @property
     def settings(self) -> ReferenceSettings:
         ...
+def cone_cbf(x: typing.Any, u: typing.Any, s_T: typing.Any, params: QuadrotorParams, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, w_T: typing.Any = None) -> dict:
+    """
+    Collision-cone barrier terms h = d·v' + ν ρ, ḣ, c = ḣ + λh and ∂c/∂x, ∂c/∂u (cbf.hpp; h_ddot is 0); w_T is the point's velocity in T (None: 0).
+    """
 def hocbf(x: typing.Any, u: typing.Any, s_T: typing.Any, params: QuadrotorParams, cbf_lambda: typing.SupportsFloat | typing.SupportsIndex = 2.0, radius: typing.SupportsFloat | typing.SupportsIndex = 1.0, w_T: typing.Any = None) -> dict:
     """
     HOCBF terms h, ḣ, ḧ, c = ḧ + 2λḣ + λ²h and ∂c/∂x, ∂c/∂u; w_T is the point's velocity in T (None: 0).

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, Optional
 
 from pydantic import Field, model_validator
 
@@ -87,6 +87,16 @@ class NmpcConfig(Section):
     omega_max: float = Field(40.0, gt=0, le=200, description="angular velocity box (rad/s)")
     cbf_lambda: float = Field(2.0, gt=0, le=100, description="HOCBF λ in ḧ + 2λḣ + λ²h ≥ 0 (1/s)")
     cbf_radius_m: float = Field(1.0, ge=0, le=50, description="CBF radius Q_max kept from obstacle points (m); the seed uses max(Q_x, Q_y) = 0.4 m, the default adds a margin")
+    cbf_form: Literal["hocbf", "cone"] = Field(
+        "hocbf", description="the obstacle rows' barrier: the seed's squared-distance HOCBF, or 'cone', the "
+        "collision cone h = d·v' + ‖v'‖ √(‖d‖² − r²), which binds only on points the relative velocity heads into "
+        "(docs/control.md, 'Which barrier')")
+    plan_gate_m: Optional[float] = Field(
+        None, ge=0, le=50,
+        description="None: every obstacle point gets CBF rows (the seed's). A distance (m): only the points that the "
+        "last plan (straight-line relative motion before the first) passes closer than cbf_radius_m + this "
+        "do, each moved at its velocity in T: a point the plan already clears by that margin cannot bind a "
+        "barrier that is conservative at speed (docs/control.md, 'Which barrier')")
     slack_weight: float = Field(100.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
     state_bound_weight: float = Field(1e5, gt=0, le=1e8, description="L1 penalty on velocity/rate box and tilt violations")
     tilt_max_deg: float = Field(180.0, gt=0, le=180, description="largest body-z angle from vertical on the predicted nodes (deg); 180 = no limit (the seed's)")

@@ -129,6 +129,11 @@ class NmpcController:
         self.takes_velocities = FEATURE_OBSTACLE_VELOCITIES in _core.features
         """Whether this build's Nmpc.solve takes obstacle_velocities_T (the moving-point CBF)."""
         self._dt = float(config.control.nmpc.dt)
+        self._horizon = int(config.control.nmpc.horizon)
+        self._plan_gate_m = config.control.nmpc.plan_gate_m
+        self._gate_radius_m = config.control.nmpc.cbf_radius_m + (self._plan_gate_m or 0.0)
+        self.gated_points = 0
+        """Obstacle points the plan gate left out on the last tick (control.nmpc.plan_gate_m)."""
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
         self._has_floor = rc.floor_clearance_m > 0
@@ -342,11 +347,38 @@ class NmpcController:
     def _solve(self, inp: ControlInput, ref: np.ndarray) -> Any:
         x0 = np.concatenate([inp.p_T, inp.v_T, inp.q_TB, inp.w_B])
         pts = inp.obstacles_T
+        vel = None if inp.obstacle_velocities_T is None else np.asarray(inp.obstacle_velocities_T, dtype=float)
+        if self._plan_gate_m is not None and len(pts):
+            keep = self._gate(x0, ref, np.asarray(pts, dtype=float), vel)
+            pts = pts[keep]
+            vel = None if vel is None else vel[keep]
+        self.gated_points = len(inp.obstacles_T) - len(pts)
         obs = pts[: self.max_obstacles] if len(pts) and self.max_obstacles > 0 else None
-        if obs is not None and inp.obstacle_velocities_T is not None and self.takes_velocities:
-            vel = np.asarray(inp.obstacle_velocities_T, dtype=float)[: len(obs)]
-            return self._nmpc.solve(x0, ref, obs, obstacle_velocities_T=vel)
+        if obs is not None and vel is not None and self.takes_velocities:
+            return self._nmpc.solve(x0, ref, obs, obstacle_velocities_T=vel[: len(obs)])
         return self._nmpc.solve(x0, ref, obs)
+
+    def _gate(self, x0: np.ndarray, ref: np.ndarray, pts: np.ndarray, vel: Optional[np.ndarray]) -> np.ndarray:
+        """Which points come closer than cbf_radius + plan_gate_m (control.nmpc.plan_gate_m) to the reference's path
+        or to x0's straight-line motion over the horizon, each point moved at its velocity w in T. Neither path
+        depends on the avoidance itself (the last plan would: a point it clears is left out, the plan returns,
+        the point comes back, 50 times a second)."""
+        t = self._dt * np.arange(self._horizon + 1)
+        w = np.zeros_like(pts) if vel is None else vel
+        moved = pts[:, None, :] + w[:, None, :] * t[None, :, None]  # (K, N + 1, 3)
+        ref_p = np.asarray(ref, dtype=float)[:, 0:3]
+        if ref_p.shape[0] != t.size:
+            ref_p = np.broadcast_to(ref_p[-1], (t.size, 3))
+        closest = np.full(len(pts), np.inf)
+        for path in (ref_p, x0[0:3] + np.outer(t, x0[3:6])):
+            rel = path[None, :, :] - moved
+            # Closest approach on each segment between nodes (3 m apart at 15 m/s): the relative motion is linear
+            # there.
+            a, ab = rel[:, :-1], np.diff(rel, axis=1)
+            s = np.clip(-np.einsum("knj,knj->kn", a, ab) / np.maximum(np.einsum("knj,knj->kn", ab, ab), 1e-12),
+                        0.0, 1.0)
+            closest = np.minimum(closest, np.linalg.norm(a + s[:, :, None] * ab, axis=2).min(axis=1))
+        return closest < self._gate_radius_m
 
     def _rates_ahead(self, res: Any, w_B: np.ndarray) -> np.ndarray:
         """ω of the plan `rate_command_lead_s` ahead: node f = lead/dt of X (node 0 = the measured ω_B), linear

@@ -49,6 +49,7 @@ def nmpc_settings_from_config(cfg: Optional[NovaConfig] = None, **overrides) -> 
         omega_max=n.omega_max,
         cbf_lambda=n.cbf_lambda,
         cbf_radius=n.cbf_radius_m,
+        cbf_form=n.cbf_form,
         slack_weight=n.slack_weight,
         state_bound_weight=n.state_bound_weight,
         u_ref=n.u_ref,

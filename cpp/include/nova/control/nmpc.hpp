@@ -4,7 +4,8 @@
 ///   min  Σ_{k<N} ‖x_k − x̄_k‖²_Qx + ‖u_k − ū‖²_Qu + Q_o (v_y^B(x_k))²  +  ‖x_N − x̄_N‖²_Qx + Q_o (v_y^B(x_N))²
 ///        + ρ Σ_{k<N, i<K} max(0, −c_i(x_k, u_k)) + ρ_x Σ_{k≥1} dist(x_k; boxes, tilt, floor)
 ///   s.t. x_0 = x̂, x_{k+1} = RK4(x_k, u_k, dt), u_min ≤ u_k ≤ u_max,
-///        c_i = ḧ + 2λḣ + λ²h of point s_i + w_i t_k (cbf.hpp), |v| ≤ v_max, |ω| ≤ ω_max,
+///        c_i = ḧ + 2λḣ + λ²h of point s_i + w_i t_k (cbf.hpp; or the collision cone's ḣ + λh with
+///        cbf_form = Cone), |v| ≤ v_max, |ω| ≤ ω_max,
 ///        e_zᵀ R(q_k) e_z ≥ cos(tilt_max) and p_z,k ≥ z_floor (set_floor; off by default) on nodes 1..N.
 ///
 /// Multiple shooting (default): the nodes x_1..x_N are kept between iterations and steps; each SQP iteration
@@ -46,6 +47,7 @@ struct NmpcSettings {
   double omega_max = 40.0;   ///< rad/s, |ω_i| on nodes 1..N
   double cbf_lambda = 2.0;   ///< 1/s
   double cbf_radius = 1.0;   ///< m, Q_max = max(Q_x, Q_y)
+  CbfForm cbf_form = CbfForm::Hocbf;  ///< the obstacle rows' barrier (cbf.hpp)
   double slack_weight = 100.0;         ///< ρ, L1 weight of the CBF slacks
   double state_bound_weight = 1e5;     ///< ρ_x, L1 weight of the (soft) velocity / rate boxes and tilt
   double tilt_max = 3.141592653589793; ///< rad, largest angle of the body z-axis from vertical (π: no limit)

@@ -55,7 +55,9 @@ struct SelectionScope {
   double path_radius_m = 0.0;   ///< plan corridor: a cell's point within this of the path is kept (m)
   double exclude_radius_m = 0.0;///< pixels whose point lies within this of T's origin are the target (m; 0: none)
   double min_z_T = -std::numeric_limits<double>::infinity();  ///< pixels at or below this height are ground (m)
-  /// Pixels with x0 <= x < x1 and y0 <= y < y1 are the target (its box, grown); empty (x1 <= x0) by default.
+  /// The target's box (grown), x0 <= x < x1 and y0 <= y < y1: its pixels within 2 exclude_radius_m of T's origin
+  /// are the target too (a mannequin's head lies beyond the sphere; a pole in front of the target is no part of
+  /// it). Empty (x1 <= x0) by default.
   int exclude_x0 = 0, exclude_y0 = 0, exclude_x1 = 0, exclude_y1 = 0;
 
   void validate() const;
