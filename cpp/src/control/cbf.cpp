@@ -5,15 +5,32 @@
 namespace nova {
 namespace control {
 
+namespace {
+
+/// The drone's motion relative to one point: velocity v − w, attitude, thrust axis r, τ/m and acceleration a.
+struct RelativeMotion {
+  Eigen::Vector3d v, r, a;
+  Eigen::Vector4d q;
+  double tau_m;
+
+  RelativeMotion(const StateVec& x, const InputVec& u, const QuadrotorParams& P, const Eigen::Vector3d& w_T)
+      : v(x.segment<3>(kIv) - w_T), q(x.segment<4>(kIq)) {
+    r = thrust_axis(q);
+    tau_m = collective_thrust(u, P) / P.mass;
+    a = r * tau_m;
+    a[2] -= P.gravity;
+  }
+};
+
+}  // namespace
+
 CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
                double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d e = s_T - x.segment<3>(kIp);
-  const Eigen::Vector3d v = x.segment<3>(kIv) - w_T;  // velocity relative to the point
-  const Eigen::Vector4d q = x.segment<4>(kIq);
-  const Eigen::Vector3d r = thrust_axis(q);
-  const double tau_m = collective_thrust(u, P) / P.mass;
-  Eigen::Vector3d a = r * tau_m;
-  a[2] -= P.gravity;
+  const RelativeMotion m(x, u, P, w_T);
+  const Eigen::Vector3d &v = m.v, &r = m.r, &a = m.a;
+  const Eigen::Vector4d& q = m.q;
+  const double tau_m = m.tau_m;
 
   CbfTerms t;
   t.h = e.squaredNorm() - radius * radius;
@@ -39,12 +56,10 @@ const char* to_string(CbfForm f) { return f == CbfForm::Cone ? "cone" : "hocbf";
 CbfTerms cone_cbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
                   double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d d = x.segment<3>(kIp) - s_T;
-  const Eigen::Vector3d v = x.segment<3>(kIv) - w_T;  // velocity relative to the point
-  const Eigen::Vector4d q = x.segment<4>(kIq);
-  const Eigen::Vector3d r = thrust_axis(q);
-  const double tau_m = collective_thrust(u, P) / P.mass;
-  Eigen::Vector3d a = r * tau_m;
-  a[2] -= P.gravity;
+  const RelativeMotion m(x, u, P, w_T);
+  const Eigen::Vector3d &v = m.v, &r = m.r, &a = m.a;
+  const Eigen::Vector4d& q = m.q;
+  const double tau_m = m.tau_m;
 
   const double gap2 = d.squaredNorm() - radius * radius;
   const bool outside = gap2 > 0.0;

@@ -90,13 +90,13 @@ class NmpcConfig(Section):
     cbf_form: Literal["hocbf", "cone"] = Field(
         "hocbf", description="the obstacle rows' barrier: the seed's squared-distance HOCBF, or 'cone', the "
         "collision cone h = d·v' + ‖v'‖ √(‖d‖² − r²), which binds only on points the relative velocity heads into "
-        "(docs/control.md, 'Which barrier')")
+        "(docs/control.md, 'Which obstacle points, which barrier')")
     plan_gate_m: Optional[float] = Field(
         None, ge=0, le=50,
         description="None: every obstacle point gets CBF rows (the seed's). A distance (m): only the points that the "
         "last plan (straight-line relative motion before the first) passes closer than cbf_radius_m + this "
         "do, each moved at its velocity in T: a point the plan already clears by that margin cannot bind a "
-        "barrier that is conservative at speed (docs/control.md, 'Which barrier')")
+        "barrier that is conservative at speed (docs/control.md, 'Which obstacle points, which barrier')")
     slack_weight: float = Field(100.0, gt=0, le=1e6, description="L1 penalty on CBF slacks")
     state_bound_weight: float = Field(1e5, gt=0, le=1e8, description="L1 penalty on velocity/rate box and tilt violations")
     tilt_max_deg: float = Field(180.0, gt=0, le=180, description="largest body-z angle from vertical on the predicted nodes (deg); 180 = no limit (the seed's)")

@@ -75,7 +75,7 @@ class ObstacleConfig(Section):
         "optical_axis", description="corridor: the seed's tube around the optical axis, the same around the focus of "
         "expansion, or 'plan': the points within cbf_radius + plan_margin_m of the NMPC's planned path through the "
         "static world, anywhere in the image, with the target and the ground left out before the top-K "
-        "(docs/control.md, 'Which obstacle points')"
+        "(docs/control.md, 'Which obstacle points, which barrier')"
     )
     plan_margin_m: float = Field(
         1.0, ge=0, le=20,
