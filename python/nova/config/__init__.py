@@ -18,17 +18,20 @@ from nova.config.control import ControlConfig
 from nova.config.estimation import EstimationConfig
 from nova.config.perception import PerceptionConfig
 from nova.config.pipeline import PipelineConfig, WorldVelocityConfig
+from nova.config.runtime import FailsafeConfig, RuntimeConfig
 
 __all__ = [
     "CameraConfig",
     "ConfigError",
     "ControlConfig",
     "EstimationConfig",
+    "FailsafeConfig",
     "ExtrinsicsConfig",
     "ImuConfig",
     "NovaConfig",
     "PerceptionConfig",
     "PipelineConfig",
+    "RuntimeConfig",
     "WorldVelocityConfig",
     "load_config",
 ]
@@ -44,6 +47,7 @@ class NovaConfig(Section):
     estimation: EstimationConfig = EstimationConfig()
     control: ControlConfig = ControlConfig()
     pipeline: PipelineConfig = PipelineConfig()
+    runtime: RuntimeConfig = RuntimeConfig()
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None) -> "NovaConfig":

@@ -7,6 +7,7 @@
 ``px4_protocol``    the MAVLink vocabulary shared by the link and the stand-in (pymavlink, MAVLink 2)
 ``px4_offboard``    :class:`Px4Offboard`: heartbeats, the setpoint stream, arming, land, attitude, landed state
 ``px4_standin``     :class:`Px4StandIn`: a MAVLink endpoint with PX4's offboard rules, for tests and ``nova sitl``
+``failsafe``        :class:`FailsafeSupervisor`: which command reaches PX4 each tick (hold, land, hand back)
 ==================  ========================================================================================
 
 ``frames`` and ``thrust`` need only numpy; the MAVLink modules need the ``[flight]`` extra (pymavlink) and are
@@ -17,6 +18,7 @@ from nova.runtime.frames import q_NF_from_q_WB, q_WB_from_q_NF
 from nova.runtime.thrust import ThrustModel
 
 __all__ = [
+    "FailsafeSupervisor",
     "FlightControllerRefused",
     "OffboardSettings",
     "Px4Offboard",
@@ -29,6 +31,7 @@ __all__ = [
 ]
 
 _LAZY = {
+    "FailsafeSupervisor": "nova.runtime.failsafe",
     "FlightControllerRefused": "nova.runtime.px4_offboard",
     "OffboardSettings": "nova.runtime.px4_offboard",
     "Px4Offboard": "nova.runtime.px4_offboard",

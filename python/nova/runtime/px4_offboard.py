@@ -280,6 +280,15 @@ class Px4Offboard:
         nan = float("nan")
         self._command_accepted(mavlink.MAV_CMD_NAV_LAND, 0.0, 0.0, 0.0, nan, nan, nan, nan)
 
+    def set_mode(self, mode: str) -> None:
+        """MAV_CMD_DO_SET_MODE to a PX4 mode other than OFFBOARD (a hand-back, e.g. "LOITER" = Hold); raises unless
+        ACCEPTED. OFFBOARD is entered only through :meth:`arm`."""
+        if mode not in PX4_MODES or mode == "OFFBOARD":
+            raise ValueError(f"mode must be a PX4 mode other than OFFBOARD, one of "
+                             f"{sorted(set(PX4_MODES) - {'OFFBOARD'})}; got {mode!r}")
+        main, sub = PX4_MODES[mode]
+        self._command_accepted(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
     def disarm(self, force: bool = False) -> None:
         """Disarm (PX4 refuses in the air unless `force`); raises unless ACCEPTED."""
         self._command_accepted(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM if force else 0.0)

@@ -1,0 +1,62 @@
+"""Runtime section: what ``nova run`` adds around the pipeline on a drone — the failsafes (docs/runtime.md,
+"Failsafes") and the flight-controller link's rates."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from nova.config.base import Section
+
+
+class FailsafeConfig(Section):
+    """When the runtime stops following NOVA's own commands, and what it does instead
+    (:class:`nova.runtime.failsafe.FailsafeSupervisor`). Every time is measured on the onboard computer's monotonic
+    clock, from the moment the runtime saw the event."""
+
+    hold_s: float = Field(
+        1.0, gt=0, le=60,
+        description="target lost (no accepted measurement) this long → level hover: PX4 attitude setpoint, level at "
+                    "the current yaw, hover thrust (s)")
+    land_s: float = Field(
+        5.0, gt=0, le=600,
+        description="target lost this long → the lost action (s); longer than hold_s")
+    lost_action: Literal["land", "mode"] = Field(
+        "land", description="'land': MAV_CMD_NAV_LAND (PX4's Land mode); 'mode': hand back to handback_mode")
+    handback_mode: Literal["LOITER", "RTL", "POSCTL", "ALTCTL"] = Field(
+        "LOITER", description="the PX4 mode of lost_action 'mode' (LOITER is PX4's Hold)")
+    camera_timeout_s: float = Field(
+        0.5, gt=0, le=10, description="no camera frame this long: the camera is stalled (s)")
+    imu_timeout_s: float = Field(
+        0.1, gt=0, le=10, description="no IMU sample this long: the IMU is stalled (s); 20 samples at 200 Hz")
+    heartbeat_timeout_s: float = Field(
+        2.5, gt=0, le=60,
+        description="the flight controller's HEARTBEAT (1 Hz from PX4) counts as lost after this long (s)")
+    fault_clear_s: float = Field(
+        0.5, ge=0, le=60,
+        description="a fault (a stall, a lost heartbeat, a failed or non-finite NMPC result, an exception) keeps the "
+                    "hover this long after its last occurrence before NOVA's commands resume (s)")
+    fault_land_s: float = Field(
+        3.0, gt=0, le=600,
+        description="a fault that lasts this long (occurrences closer than fault_clear_s) → the lost action (s)")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "FailsafeConfig":
+        if not self.land_s > self.hold_s:
+            raise ValueError(f"land_s ({self.land_s} s) must be longer than hold_s ({self.hold_s} s): the hover "
+                             "comes first, then the lost action")
+        return self
+
+
+class RuntimeConfig(Section):
+    """The onboard runtime (``nova run``)."""
+
+    failsafe: FailsafeConfig = FailsafeConfig()
+    setpoint_stream_hz: float = Field(
+        20.0, gt=2, le=500,
+        description="least SET_ATTITUDE_TARGET rate of the link between control ticks (Hz; PX4 needs > 2 Hz)")
+    arm_wait_s: float = Field(
+        10.0, gt=0, le=600,
+        description="nova run --arm waits at most this long for the flight controller's heartbeat and the "
+                    "setpoint prestream before it asks for the confirmation (s)")
