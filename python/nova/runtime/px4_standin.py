@@ -183,6 +183,14 @@ class Px4StandIn:
         with self._lock:
             self._landed = codes[state]
 
+    def disarm(self, why: str) -> None:
+        """Disarm from the vehicle's side (e.g. PX4's auto-disarm COM_DISARM_LAND after a landing), recorded in
+        :attr:`events`."""
+        with self._lock:
+            if self._armed:
+                self.events.append(StandInEvent(time.monotonic(), f"disarmed ({why})"))
+            self._armed = False
+
     @property
     def latest_setpoint(self) -> Optional[ReceivedSetpoint]:
         return self._latest
