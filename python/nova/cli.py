@@ -95,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
         from nova.sim import cli as sim_cli
 
         sim_cli.add_parser(sub)
+        from nova.sitl import cli as sitl_cli  # `nova sitl` (issue 18)
+
+        sitl_cli.add_parser(sub)
+    from nova.runtime import cli as run_cli  # `nova run` (issue 18)
+
+    run_cli.add_parser(sub)
     return parser
 
 

@@ -29,7 +29,9 @@ class FailsafeConfig(Section):
     camera_timeout_s: float = Field(
         0.5, gt=0, le=10, description="no camera frame this long: the camera is stalled (s)")
     imu_timeout_s: float = Field(
-        0.1, gt=0, le=10, description="no IMU sample this long: the IMU is stalled (s); 20 samples at 200 Hz")
+        0.25, gt=0, le=10,
+        description="no IMU sample this long: the IMU is stalled (s); 50 samples at 200 Hz (gaps of 0.11-0.18 s "
+                    "were seen on the loaded 2-core machine, docs/runtime.md)")
     heartbeat_timeout_s: float = Field(
         2.5, gt=0, le=60,
         description="the flight controller's HEARTBEAT (1 Hz from PX4) counts as lost after this long (s)")

@@ -1,0 +1,161 @@
+"""`nova run`: the onboard runtime against a camera source and a PX4 flight controller."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+__all__ = ["add_parser", "open_camera", "run"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "run", help="the onboard runtime: camera → pipeline → PX4 offboard, with the failsafes",
+        description="Run NOVA's pipeline in real time on a camera source and fly a PX4 flight controller in "
+                    "OFFBOARD (body rates + thrust over MAVLink). Without --arm it never switches the mode or "
+                    "arms: it streams idle setpoints and reports. docs/runtime.md.")
+    p.add_argument("--camera", required=True, metavar="SOURCE",
+                   help="sitl[:HOST:PORT] (the camera server of `nova sitl`, default 127.0.0.1:14600), "
+                        "replay:LOG or realsense (not built yet)")
+    p.add_argument("--fc", required=True, metavar="ADDRESS",
+                   help="udp:HOST:PORT (listen, PX4 SITL sends to 14540), udpout:HOST:PORT or serial:DEVICE:BAUD")
+    p.add_argument("--config", default=None, help="YAML configuration of the stack (runtime.failsafe among it)")
+    p.add_argument("--arm", action="store_true", help="switch to OFFBOARD and arm, after a confirmation line")
+    p.add_argument("--yes", action="store_true", help="answer the arming confirmation (scripts, tests)")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="run this long (default: until the camera stream ends, or Ctrl-C)")
+    p.add_argument("--log", default=None, metavar="DIR", help="write DIR/run.json (the summary)")
+    p.set_defaults(func=run)
+    return p
+
+
+def open_camera(spec: str, timeout_s: float = 10.0):
+    """The camera source of ``--camera``; ValueError for what is not (yet) a source."""
+    from nova.runtime.camera_stream import CameraStreamClient
+
+    if spec == "sitl" or spec.startswith("sitl:"):
+        return CameraStreamClient(spec[5:] if spec.startswith("sitl:") else "127.0.0.1:14600", timeout_s).connect()
+    if spec.startswith("replay:"):
+        raise ValueError("--camera replay:LOG is not built yet (issue 18: MCAP logs and replay come next)")
+    if spec == "realsense":
+        raise ValueError("--camera realsense is not built yet (issue 18: RealSenseSource with pyrealsense2)")
+    raise ValueError(f"--camera {spec!r} must be sitl[:HOST:PORT], replay:LOG or realsense")
+
+
+def build_pipeline(config, hello: dict):
+    """The pipeline for a camera source: a SITL camera gets the simulated detector and mono-depth (they read the
+    frames' simulated truth, as in ``nova sim``), seeded from the SITL's seed."""
+    from nova.pipeline import Pipeline
+    from nova.sim.runner import default_sensors
+
+    if "seed" not in hello:
+        raise ValueError("a real camera needs a real detector: only the sitl source is wired (issue 18)")
+    detector, mono = default_sensors(None, config, int(hello["seed"]))
+    return Pipeline(config, detector, mono)
+
+
+def _confirm(yes: bool) -> Callable[[str], bool]:
+    if yes:
+        return lambda prompt: True
+
+    def ask(prompt: str) -> bool:
+        if not sys.stdin.isatty():
+            print("nova run: no terminal to confirm arming on; pass --yes to confirm from a script",
+                  file=sys.stderr)
+            return False
+        return input(prompt + "[type 'yes'] ").strip() == "yes"
+
+    return ask
+
+
+def run(args: argparse.Namespace) -> int:
+    from nova.config import load_config
+    from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel
+    from nova.runtime.runner import Runtime
+    from nova.runtime.transport import parse_fc_address
+
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    if args.yes and not args.arm:
+        raise ValueError("--yes answers the arming confirmation: it needs --arm")
+    parse_fc_address(args.fc)  # a bad address fails before anything opens
+    config = load_config(args.config)
+    camera = open_camera(args.camera)
+    try:
+        config = config.updated(camera.hello.get("config_updates", {}))
+        pipeline = build_pipeline(config, camera.hello)
+        fs = config.runtime.failsafe
+        link = Px4Offboard(args.fc, ThrustModel.from_vehicle(config.control.vehicle),
+                           OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s,
+                                            stream_rate_hz=config.runtime.setpoint_stream_hz)).start()
+    except Exception:
+        camera.close()
+        raise
+    runtime = Runtime(config, pipeline, camera, link).start()
+    code = 0
+    try:
+        if args.arm:
+            code = _arm(runtime, link, config, args.yes)
+        else:
+            print("nova run: not arming (no --arm): idle setpoints only; the flight controller keeps its mode",
+                  flush=True)
+        if code == 0:
+            _wait(runtime, link, camera, args.duration)
+    except KeyboardInterrupt:
+        print("nova run: interrupted", file=sys.stderr)
+    finally:
+        _finish(runtime, link, camera)
+    summary = runtime.summary()
+    if args.log:
+        out = Path(args.log)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=2))
+    return code
+
+
+def _arm(runtime, link, config, yes: bool) -> int:
+    from nova.runtime.px4_offboard import FlightControllerRefused
+
+    wait = config.runtime.arm_wait_s
+    end = time.monotonic() + wait
+    while time.monotonic() < end:
+        st = link.status()
+        if not st.heartbeat_lost and st.stream_s >= link.settings.prestream_s and st.landed_state != "undefined":
+            break
+        time.sleep(0.05)
+    try:
+        runtime.arm(_confirm(yes))
+    except FlightControllerRefused as exc:
+        print(f"nova run: {exc}", file=sys.stderr)
+        return 3
+    print("nova run: OFFBOARD and armed", flush=True)
+    return 0
+
+
+def _wait(runtime, link, camera, duration_s: Optional[float]) -> None:
+    end = math.inf if duration_s is None else time.monotonic() + duration_s
+    while time.monotonic() < end:
+        if camera.ended.is_set() and not link.status().armed:
+            break  # the stream is over and nothing is flying
+        time.sleep(0.05)
+
+
+def _finish(runtime: Any, link: Any, camera: Any) -> None:
+    """In the air at the end of the run: the lost action first (land), streaming the hold for up to 10 s."""
+    st = link.status()
+    if runtime.armed and st.armed and st.landed_state != "on_ground" and st.mode == "OFFBOARD":
+        print("nova run: ending in flight: landing", flush=True)
+        try:
+            link.hold()
+            link.land()
+        except Exception as exc:
+            print(f"nova run: land not accepted: {exc}", file=sys.stderr)
+    runtime.stop()
+    link.close()
+    camera.close()

@@ -1,0 +1,260 @@
+"""The onboard runtime's real-time loop (``nova run``): sensors in, :class:`nova.pipeline.Pipeline` in the middle,
+the failsafe-gated command out to the flight controller.
+
+Three activities, each driven by its own clock, sharing the pipeline under one lock:
+
+* **IMU** (the camera stream's reader thread): every sample as it arrives → ``pipeline.on_imu`` (UKF predict),
+  and the flight controller's newest attitude → ``pipeline.on_attitude``;
+* **perception** (a worker thread): the newest camera frame only (older unread ones are dropped and counted,
+  never queued) → ``pipeline.on_frame``;
+* **control** (a timer thread at ``control.rate_hz``, absolute deadlines): ``pipeline.control`` →
+  :class:`~nova.runtime.failsafe.FailsafeSupervisor` → :class:`~nova.runtime.failsafe.SetpointGate` → PX4.
+  It does not wait for a frame; it waits only while another activity holds the pipeline (measured: the lock wait
+  is in :meth:`Runtime.summary`; the pipeline's heavy native calls do not release the GIL yet).
+
+Time: the pipeline runs on the sensors' clock (the camera's timestamps). The runtime maps it to its monotonic
+clock with offset = min over the last 0.5 s of (arrival − timestamp) of the IMU samples (the transport's smallest
+delay; a short window, because a simulator that falls behind the wall clock drifts), and the flight controller's
+attitude (timestamped on arrival) back to the sensor clock with it. The control tick's time never goes back.
+
+Until :meth:`Runtime.arm` succeeded the link streams the idle setpoint whatever the pipeline says, so that PX4
+can be switched to OFFBOARD and armed on the ground (``Px4Offboard.arm``'s rules). After it, every tick sends
+what the supervisor decides; the link's own stream thread keeps a fresh setpoint going (a stale rate command
+becomes the hold setpoint after ``setpoint_max_age_s``) if a tick is late or its thread dies.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+
+from nova.config import NovaConfig
+from nova.runtime.failsafe import FailsafeSupervisor, SetpointGate
+
+__all__ = ["Runtime", "percentiles"]
+
+_log = logging.getLogger(__name__)
+_OFFSET_WINDOW_S = 0.5
+
+
+def percentiles(values, scale: float = 1000.0) -> Dict[str, float]:
+    """{n, median, p99, max} of values × scale (ms by default); NaN without values."""
+    a = np.asarray(values, dtype=float) * scale
+    if a.size == 0:
+        return {"n": 0, "median": float("nan"), "p99": float("nan"), "max": float("nan")}
+    return {"n": int(a.size), "median": round(float(np.median(a)), 3), "p99": round(float(np.percentile(a, 99)), 3),
+            "max": round(float(a.max()), 3)}
+
+
+class _ClockOffset:
+    """wall − sensor time: the sliding minimum of (arrival − timestamp) over the last window."""
+
+    def __init__(self) -> None:
+        self._q: deque = deque()  # (wall, offset), offsets increasing
+        self.value: Optional[float] = None
+
+    def add(self, wall: float, t_sensor: float) -> None:
+        off = wall - t_sensor
+        q = self._q
+        while q and q[-1][1] >= off:
+            q.pop()
+        q.append((wall, off))
+        while q[0][0] < wall - _OFFSET_WINDOW_S:
+            q.popleft()
+        self.value = q[0][1]
+
+
+class Runtime:
+    """See the module docstring. ``camera`` has ``on_imu``, ``start()``, ``latest_frame(timeout)``, ``ended`` and
+    ``send_telemetry(dict)`` (:class:`~nova.runtime.camera_stream.CameraStreamClient`); ``link`` is a started
+    :class:`~nova.runtime.px4_offboard.Px4Offboard`. ``clock``: monotonic seconds."""
+
+    def __init__(self, config: NovaConfig, pipeline: Any, camera: Any, link: Any,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.config = config
+        self.pipeline = pipeline
+        self.camera = camera
+        self.link = link
+        self.clock = clock
+        fs = config.runtime.failsafe
+        self.supervisor = FailsafeSupervisor(fs, clock=clock)
+        self.t0 = clock()
+        self.gate = SetpointGate(link, handback_mode=fs.handback_mode, clock=clock)
+        self.period_s = 1.0 / config.control.rate_hz
+        self._lock = threading.Lock()
+        self._offset = _ClockOffset()
+        self._att_seen: Optional[float] = None
+        self._t_control = -math.inf
+        self._stop = threading.Event()
+        self._threads: List[threading.Thread] = []
+        self._armed = False
+        self._done_frames: List[tuple] = []  # (capture wall, done wall) of frames processed since the last tick
+        self.latency_processed_s: List[float] = []
+        self.latency_command_s: List[float] = []
+        self.perception_s: List[float] = []
+        self.tick_jitter_s: List[float] = []
+        self.tick_lock_wait_s: List[float] = []
+        self.tick_compute_s: List[float] = []
+        self.frames_processed = 0
+        self.exceptions: List[str] = []
+        self.last_decision = None
+
+    # ---- lifetime -----------------------------------------------------------------------------------------------
+    def start(self) -> "Runtime":
+        self.camera.on_imu = self._on_imu
+        self.camera.start()
+        for target, name in ((self._perception_loop, "nova-perception"), (self._control_loop, "nova-control")):
+            t = threading.Thread(target=target, name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._threads.clear()
+
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    def arm(self, confirm: Callable[[str], bool]) -> None:
+        """``link.arm(confirm)`` (OFFBOARD + arm, its rules and the person's confirmation); from then on the
+        supervisor's decisions reach PX4. Raises FlightControllerRefused unchanged."""
+        self.link.arm(confirm)
+        self._armed = True
+
+    # ---- the three activities ---------------------------------------------------------------------------------
+    def _on_imu(self, sample) -> None:
+        wall = self.clock()
+        self.supervisor.note_imu()
+        self._offset.add(wall, float(sample.t))
+        try:
+            with self._lock:
+                self.pipeline.on_imu(sample)
+                att = self.link.attitude
+                if att is not None and att.t_s != self._att_seen:
+                    self._att_seen = att.t_s
+                    self.pipeline.on_attitude(att.t_s - self._offset.value, att.q_WB)
+        except Exception as exc:
+            self._fault(f"imu: {exc!r}")
+
+    def _perception_loop(self) -> None:
+        while not self._stop.is_set():
+            got = self.camera.latest_frame(0.05)
+            if got is None:
+                continue
+            frame, arrived = got
+            self.supervisor.note_frame()
+            t0 = self.clock()
+            try:
+                with self._lock:
+                    rep = self.pipeline.on_frame(frame)
+            except Exception as exc:
+                self._fault(f"perception: {exc!r}")
+                continue
+            done = self.clock()
+            self.frames_processed += 1
+            self.perception_s.append(done - t0)
+            if rep.accepted:
+                self.supervisor.note_target()
+            offset = self._offset.value
+            if offset is not None:
+                capture_wall = float(frame.t) + offset
+                self.latency_processed_s.append(done - capture_wall)
+                with self._lock:
+                    self._done_frames.append(capture_wall)
+            box = [float(c) for c in rep.chosen.box] if rep.chosen is not None and rep.accepted else None
+            self.camera.send_telemetry({"type": "report", "t": float(frame.t), "accepted": bool(rep.accepted),
+                                        "box": box})
+
+    def _control_loop(self) -> None:
+        t_next = self.clock() + self.period_s
+        while not self._stop.is_set():
+            now = self.clock()
+            if now < t_next:
+                self._stop.wait(t_next - now)
+                continue
+            start = self.clock()
+            self.tick_jitter_s.append(start - t_next)
+            t_next += self.period_s
+            if t_next < start:  # a tick was missed altogether: keep the phase, skip the missed deadlines
+                t_next += math.ceil((start - t_next) / self.period_s) * self.period_s
+            try:
+                self._tick(start)
+            except Exception as exc:  # the loop survives; the link's stream keeps a (hold) setpoint going
+                self._fault(f"control tick: {exc!r}")
+                try:
+                    self.link.hold()
+                except Exception:
+                    _log.exception("hold after a failed control tick")
+
+    def _tick(self, start: float) -> None:
+        offset = self._offset.value
+        cmd = None
+        with self._lock:
+            got = self.clock()
+            self.tick_lock_wait_s.append(got - start)
+            done_frames, self._done_frames = self._done_frames, []
+            if offset is not None:
+                self._t_control = max(self._t_control, got - offset)
+                try:
+                    cmd = self.pipeline.control(self._t_control)
+                except Exception as exc:
+                    self.supervisor.note_fault("exception", f"control: {exc!r}")
+                    self.exceptions.append(f"control: {exc!r}")
+            p = self.pipeline
+            acquired = bool(p.acquired)
+            t = None if offset is None else self._t_control
+            status = {"type": "status", "t": t, "acquired": acquired, "t_acquired": p.t_acquired,
+                      "stale": bool(acquired and t is not None and p.is_stale(t))}
+        decision = self.supervisor.decide(cmd, self.link.status().heartbeat_lost)
+        self.last_decision = decision
+        if self._armed:
+            self.gate.apply(decision, cmd)
+        else:
+            self.link.idle()
+        sent = self.clock()
+        self.tick_compute_s.append(sent - got)
+        for capture_wall in done_frames:
+            self.latency_command_s.append(sent - capture_wall)
+        status["action"] = decision.action if self._armed else "idle (not armed)"
+        self.camera.send_telemetry(status)
+
+    def _fault(self, text: str) -> None:
+        self.exceptions.append(text)
+        self.supervisor.note_fault("exception", text)
+        _log.error("%s", text)
+
+    # ---- results ----------------------------------------------------------------------------------------------
+    def summary(self) -> Dict[str, Any]:
+        """Latency (capture → processed, capture → the command sent after it), perception time, control-tick
+        jitter (start − deadline), lock wait and compute time (ms), frames, failsafe events (s since the
+        runtime's construction), exceptions."""
+        st = self.link.status()
+        return {
+            "latency_capture_to_processed_ms": percentiles(self.latency_processed_s),
+            "latency_capture_to_command_ms": percentiles(self.latency_command_s),
+            "perception_ms": percentiles(self.perception_s),
+            "control_tick_jitter_ms": percentiles(self.tick_jitter_s),
+            "control_tick_lock_wait_ms": percentiles(self.tick_lock_wait_s),
+            "control_tick_compute_ms": percentiles(self.tick_compute_s),
+            "control_rate_hz": self.config.control.rate_hz,
+            "frames_received": getattr(self.camera, "frames_received", None),
+            "frames_processed": self.frames_processed,
+            "frames_dropped_newest_only": getattr(self.camera, "frames_dropped", None),
+            "armed_by_nova": self._armed,
+            "fc": {"mode": st.mode, "armed": st.armed, "landed_state": st.landed_state,
+                   "heartbeat_lost": st.heartbeat_lost},
+            "failsafe_events": [(round(e.t_s - self.t0, 3), e.action, e.reason) for e in self.supervisor.events],
+            "failsafe_command_accepted": self.gate.command_accepted,
+            "failsafe_command_errors": list(self.gate.command_errors),
+            "exceptions": self.exceptions[:20],
+        }
