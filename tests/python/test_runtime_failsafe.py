@@ -259,3 +259,21 @@ def test_gate_sends_a_setpoint_on_every_tick_and_lands_once_with_retries():
     gate2.apply(Decision(0, "handback", "x"), None)
     gate2.join()
     assert gate2.link.calls == [("hold",), ("set_mode", "RTL")]
+
+
+def test_target_loss_alone_keeps_the_pipelines_own_hold_faults_do_not():
+    from nova.runtime.failsafe import Decision
+
+    h = Healthy()
+    h.run(1.0)
+    h.target = False
+    d = h.run(1.5, cmd=track_cmd(mode="hold"))
+    hold = first(d, "hold")
+    assert hold.pipeline_hold  # the pipeline's level hover with vertical-speed damping
+    assert not first(h.run(0.1, cmd=track_cmd(mode="track")), "hold").pipeline_hold  # not in its hold: the link's
+    h.sup.note_fault("exception", "perception: X")
+    assert not h.sup.decide(track_cmd(mode="hold"), False).pipeline_hold  # a fault: the link's open-loop hold
+    link = RecordingLink()
+    SetpointGate(link).apply(Decision(0, "hold", "target lost", pipeline_hold=True), track_cmd(mode="hold"))
+    SetpointGate(link).apply(Decision(0, "hold", "imu"), track_cmd(mode="hold"))
+    assert link.calls == [("rates", (0.1, 0.0, 0.0), 13.0), ("hold",)]

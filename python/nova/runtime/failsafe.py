@@ -10,8 +10,11 @@ The rules (``runtime.failsafe`` in the configuration, :class:`nova.config.Failsa
 
 * **track**: NOVA's command (body rates + thrust) is sent.
 * **idle**: the pipeline has not acquired the target (its command is the idle one: zero thrust on the ground).
-* **hold** (level hover: PX4 attitude setpoint level at the current yaw, hover thrust) when the target was lost
-  (no accepted measurement) for ``hold_s`` after its acquisition, or while a fault is active: the camera stalled
+* **hold** (level hover) when the target was lost (no accepted measurement) for ``hold_s`` after its
+  acquisition, or while a fault is active. For the target's loss alone the pipeline's own hold command is sent
+  (level at hover thrust with vertical-speed damping on its estimate; ``pipeline.hold_*``) when it is in hold and
+  finite; otherwise, and for every fault, the link's: a PX4 attitude setpoint level at the current yaw, at the
+  model's hover thrust (open loop in height). The faults: the camera stalled
   (no frame for ``camera_timeout_s``), the IMU stalled (``imu_timeout_s``), the flight controller's heartbeat lost,
   the NMPC's result failed (the pipeline's "fallback") or non-finite, an exception in the pipeline or the runtime.
   A fault stays active ``fault_clear_s`` after its last occurrence.
@@ -55,6 +58,9 @@ class Decision:
     """One of :data:`ACTIONS`."""
     reason: str
     """Why (empty for track and idle)."""
+    pipeline_hold: bool = False
+    """A hold for the target's loss alone while the pipeline's own hold command is finite: that command (level,
+    hover thrust with vertical-speed damping on the estimate) is sent instead of the link's open-loop one."""
 
 
 @dataclass(frozen=True)
@@ -194,14 +200,16 @@ class FailsafeSupervisor:
         if active:
             return Decision(now, "hold", "; ".join(f"{k}: {e.reason}" for k, e in active))
         if lost_s is not None and lost_s >= c.hold_s:
-            return Decision(now, "hold", f"target lost for {lost_s:.2f} s (hold_s {c.hold_s} s)")
+            own = cmd is not None and cmd.mode == "hold" and cmd.armed  # finite: checked above as an nmpc fault
+            return Decision(now, "hold", f"target lost for {lost_s:.2f} s (hold_s {c.hold_s} s)", pipeline_hold=own)
         if cmd is None or not cmd.armed or cmd.mode == "idle":
             return Decision(now, "idle", "")
         return Decision(now, "track", "")
 
 
 class SetpointGate:
-    """Applies each :class:`Decision` to the link: track → ``send_rates``; idle → ``idle()``; hold → ``hold()``;
+    """Applies each :class:`Decision` to the link: track (and a ``pipeline_hold``) → ``send_rates``; idle →
+    ``idle()``; hold → ``hold()``;
     land / handback → ``hold()`` on every tick and, once, ``land()`` or ``set_mode(mode)`` on a worker thread (a
     command waits for its COMMAND_ACK; the control tick must not), retried every ``retry_s`` until ACCEPTED.
     ``link`` has the methods of :class:`~nova.runtime.px4_offboard.Px4Offboard` named here."""
@@ -219,7 +227,7 @@ class SetpointGate:
 
     def apply(self, decision: Decision, command) -> None:
         a = decision.action
-        if a == "track":
+        if a == "track" or (a == "hold" and decision.pipeline_hold):
             self.link.send_rates(command.body_rates, command.thrust_N)
         elif a == "idle":
             self.link.idle()

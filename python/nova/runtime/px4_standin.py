@@ -136,6 +136,8 @@ class Px4StandIn:
         """False silences the HEARTBEAT (a test of the companion's heartbeat-loss detection)."""
         self.events: List[StandInEvent] = []
         """Mode changes, arming and failsafes, in order."""
+        self.first_setpoint_t: Optional[float] = None
+        """Receive time (time.monotonic) of the first SET_ATTITUDE_TARGET."""
         self.commands: List[Tuple[int, int]] = []
         """(MAV_CMD, MAV_RESULT) of each COMMAND_LONG received."""
 
@@ -224,6 +226,8 @@ class Px4StandIn:
             thrust=float(msg.thrust),
         )
         with self._lock:
+            if self.first_setpoint_t is None:
+                self.first_setpoint_t = now
             if self._stream_since is None or now - self._last_setpoint_t > STREAM_GAP_S:
                 self._stream_since = now
             self._last_setpoint_t = now

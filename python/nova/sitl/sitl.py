@@ -188,6 +188,8 @@ class Sitl:
                              f"({exc})") from exc
         self._stop = threading.Event()
         self.lag_s_max = 0.0
+        self.injected: List[Tuple[float, float, str]] = []
+        """(simulation time, time.monotonic(), what) of each injected fault, as it happened."""
 
     @property
     def fc_address(self) -> Tuple[str, int]:
@@ -235,9 +237,11 @@ class Sitl:
             if camera_on and f.camera_stop_s is not None and t >= f.camera_stop_s:
                 camera_on = False
                 self.camera_server.close()
+                self.injected.append((t, time.monotonic(), "camera-stop"))
                 _log.warning("sitl: camera server stopped at %.2f s (injected)", t)
             if heartbeat_on and f.heartbeat_stop_s is not None and t >= f.heartbeat_stop_s:
                 heartbeat_on = self.standin.heartbeats_enabled = False
+                self.injected.append((t, time.monotonic(), "heartbeat-stop"))
                 _log.warning("sitl: flight-controller heartbeat stopped at %.2f s (injected)", t)
             if i % clock.imu == 0:
                 sample = self.imu.sample(t, st)
@@ -256,6 +260,8 @@ class Sitl:
             if i == next_cam:
                 frame = world.observe(t, st.p_W, st.q_WB)
                 if f.hide_target is not None and f.hide_target[0] <= t < f.hide_target[1]:
+                    if not any(w == "hide-target" for _, _, w in self.injected):
+                        self.injected.append((t, time.monotonic(), "hide-target"))
                     frame = _without_target(frame)
                 captured.append(t)
                 seg_of[round(t, 6)] = frame.sim_truth.seg.astype(np.uint8)
@@ -328,6 +334,7 @@ class Sitl:
             "standin_events": [(round(e.t_s - t0, 3), e.text) for e in self.standin.events],
             "standin_commands": self.standin.commands,
             "faults": {k: v for k, v in vars(self.faults).items() if v is not None},
+            "injected": [(round(t, 3), w) for t, _, w in self.injected],
         }
         return SitlResult(metrics, extra)
 

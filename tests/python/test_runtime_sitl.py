@@ -1,0 +1,233 @@
+"""nova run against nova sitl on loopback (ephemeral ports, real MAVLink datagrams, the TCP camera stream, wall-clock
+time): the offboard handshake, no arming without --arm, each failsafe end to end (camera server killed, heartbeat
+stopped, target hidden, NaN state) ending in its documented safe command, and a short mission.
+
+The deadlines asserted are the configured ones plus a margin of a few control ticks and a camera frame (stated in
+each test); the numbers (latency, jitter) are measured by `nova run`'s summary and reported in docs/runtime.md,
+not asserted here."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+pytest.importorskip("mujoco")
+
+from nova.cli import main  # noqa: E402
+from nova.config import NovaConfig  # noqa: E402
+from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel  # noqa: E402
+from nova.runtime.camera_stream import CameraStreamClient  # noqa: E402
+from nova.runtime.cli import build_pipeline  # noqa: E402
+from nova.runtime.px4_protocol import TYPE_MASK_ATTITUDE, mavlink  # noqa: E402
+from nova.runtime.runner import Runtime  # noqa: E402
+from nova.sitl import Sitl, SitlFaults  # noqa: E402
+
+MARGIN_S = 0.35
+"""Detection margin over a configured deadline: a 20 ms control tick, a 33 ms camera frame, the perception time and
+the scheduling of a loaded 2-core machine (perception p99 ≈ 20 ms, tick jitter p99 ≈ 8 ms measured)."""
+
+
+class Flight:
+    """A SITL vehicle in a thread and the runtime wired as `nova run --camera sitl --fc udpout:` wires it."""
+
+    def __init__(self, duration_s, faults=SitlFaults(), changes=None, arm=True, on_pipeline=None):
+        self.sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=duration_s, faults=faults)
+        self.result = None
+        self.thread = threading.Thread(target=self._fly, daemon=True)
+        self.thread.start()
+        host, port = self.sitl.camera_address
+        self.camera = CameraStreamClient(f"{host}:{port}").connect()
+        config = NovaConfig().updated(self.camera.hello["config_updates"]).updated(changes or {})
+        self.config = config
+        pipeline = build_pipeline(config, self.camera.hello)
+        if on_pipeline is not None:
+            on_pipeline(pipeline)
+        fh, fp = self.sitl.fc_address
+        fs = config.runtime.failsafe
+        self.link = Px4Offboard(f"udpout:{fh}:{fp}", ThrustModel.from_vehicle(config.control.vehicle),
+                                OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s)).start()
+        self.runtime = Runtime(config, pipeline, self.camera, self.link).start()
+        self.arm_error = None
+        if arm:
+            end = time.monotonic() + 10
+            while time.monotonic() < end:
+                st = self.link.status()
+                if not st.heartbeat_lost and st.stream_s >= 1.25 and st.landed_state == "on_ground":
+                    break
+                time.sleep(0.02)
+            self.runtime.arm(lambda prompt: True)
+
+    def _fly(self):
+        self.result = self.sitl.run(realtime=True, wait_for_client_s=10.0)
+
+    def finish(self):
+        self.thread.join(timeout=120)
+        self.runtime.stop()
+        self.link.close()
+        self.camera.close()
+        return self.result
+
+    def injected_at(self, what):
+        return next(w for _, w, name in self.sitl.injected if name == what)
+
+    def decisions(self):
+        """(monotonic time, action, reason) of each change of the supervisor's action."""
+        return [(e.t_s, e.action, e.reason) for e in self.runtime.supervisor.events]
+
+    def standin_event(self, text):
+        return next((e.t_s for e in self.sitl.standin.events if text in e.text), None)
+
+
+def first_after(events, t0, action):
+    return next(((t, a, r) for t, a, r in events if t >= t0 and a == action), None)
+
+
+@pytest.fixture(scope="module")
+def mission():
+    """A short mission (8 s of simulation, fast mode), armed with the confirmation."""
+    f = Flight(8.0)
+    t_arm = time.monotonic()
+    while time.monotonic() - t_arm < 5.0:  # sample the stand-in's view of the stream while in OFFBOARD
+        time.sleep(0.1)
+    offboard_stream_ok = f.sitl.standin.mode == "OFFBOARD"
+    altitude_mid = float(f.sitl.plant.state.p_W[2])
+    res = f.finish()
+    return f, res, offboard_stream_ok, altitude_mid
+
+
+def test_offboard_handshake_streams_setpoints_before_the_switch(mission):
+    f, res, _, _ = mission
+    t_first = f.sitl.standin.first_setpoint_t
+    t_offboard = f.standin_event("-> OFFBOARD")
+    assert t_first is not None and t_offboard is not None
+    assert t_offboard - t_first >= 1.0  # PX4: more than a second of setpoints before OFFBOARD
+    cmds = f.sitl.standin.commands
+    assert cmds[:2] == [(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_ACCEPTED),
+                        (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED)]
+    assert f.standin_event("armed") >= t_offboard
+
+
+def test_short_mission_flies_end_to_end(mission):
+    f, res, offboard_stream_ok, altitude_mid = mission
+    m = res.metrics
+    assert offboard_stream_ok  # 5 s after arming PX4 is still in OFFBOARD: no setpoint gap > COM_OF_LOSS_T
+    assert altitude_mid > 1.0  # it took off
+    assert m["collisions"] == 0
+    assert res.extra["t_acquired"] is not None
+    assert m["detection_rate"] >= 0.7  # 0.94 measured on this seed; a broken frame path gives ≈ 0
+    assert m["distance_m_min"] >= m["d_safe_m"] - 1.0
+    s = f.runtime.summary()
+    assert s["frames_processed"] >= 0.6 * 30 * 6  # most of the ≈ 7 s of frames after connecting
+    assert [a for _, a, _ in f.decisions() if a in ("land", "handback")] == []
+
+
+def test_no_arming_without_arm():
+    f = Flight(3.0, arm=False)
+    time.sleep(2.5)
+    st = f.link.status()
+    sp = f.sitl.standin.latest_setpoint
+    res = f.finish()
+    assert f.sitl.standin.commands == []  # no DO_SET_MODE, no ARM: nothing but setpoints and heartbeats
+    assert not f.sitl.standin.armed and f.sitl.standin.mode == "LOITER"
+    assert st.setpoint == "idle" and sp is not None and sp.thrust == 0.0
+    assert res.metrics["speed_kmh_max"] < 1.0  # it never left the ground
+
+
+def test_nova_run_cli_refuses_yes_without_arm(capsys):
+    assert main(["run", "--camera", "sitl:127.0.0.1:1", "--fc", "udp:127.0.0.1:0", "--yes"]) == 2
+    assert "--yes answers the arming confirmation: it needs --arm" in capsys.readouterr().err
+    assert main(["run", "--camera", "realsense", "--fc", "udp:127.0.0.1:0"]) == 2
+    assert "not built yet" in capsys.readouterr().err
+    assert main(["run", "--camera", "sitl:127.0.0.1:1", "--fc", "tcp:1.2.3.4:5"]) == 2
+    assert "fc address" in capsys.readouterr().err
+
+
+def test_nova_run_cli_without_arm_against_sitl(capsys):
+    sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=3.0)
+    th = threading.Thread(target=lambda: sitl.run(realtime=True, wait_for_client_s=10.0), daemon=True)
+    th.start()
+    (ch, cp), (fh, fp) = sitl.camera_address, sitl.fc_address
+    assert main(["run", "--camera", f"sitl:{ch}:{cp}", "--fc", f"udpout:{fh}:{fp}", "--duration", "2"]) == 0
+    th.join(timeout=30)
+    out = capsys.readouterr().out
+    assert "not arming (no --arm)" in out and '"armed_by_nova": false' in out
+    assert sitl.standin.commands == [] and not sitl.standin.armed
+
+
+FAST = {"runtime": {"failsafe": {"fault_land_s": 1.5, "heartbeat_timeout_s": 1.0}}}
+
+
+def test_camera_server_killed_holds_then_lands():
+    f = Flight(7.5, SitlFaults(camera_stop_s=4.0), changes=FAST)
+    res = f.finish()
+    cfg = f.config.runtime.failsafe
+    t_kill = f.injected_at("camera-stop")
+    hold = first_after(f.decisions(), t_kill, "hold")
+    assert hold is not None and hold[0] - t_kill <= cfg.camera_timeout_s + MARGIN_S
+    assert "camera" in hold[2] or "imu" in hold[2]  # the stream carried both
+    land = first_after(f.decisions(), t_kill, "land")
+    assert land is not None and land[0] - t_kill <= cfg.camera_timeout_s + cfg.fault_land_s + MARGIN_S
+    t_land = f.standin_event("MAV_CMD_NAV_LAND")
+    assert t_land is not None and t_land - land[0] <= 0.5  # one command round trip
+    assert res.metrics["collisions"] == 0
+
+
+def test_heartbeat_lost_holds_then_lands():
+    f = Flight(7.5, SitlFaults(heartbeat_stop_s=3.0), changes=FAST)
+    f.finish()
+    t_stop = f.injected_at("heartbeat-stop")
+    hold = first_after(f.decisions(), t_stop, "hold")
+    # PX4's last heartbeat came up to 1 s (its period) before the stop
+    assert hold is not None and "heartbeat" in hold[2] and hold[0] - t_stop <= 1.0 + MARGIN_S
+    land = first_after(f.decisions(), t_stop, "land")
+    assert land is not None and land[0] - hold[0] <= 1.5 + MARGIN_S and land[0] - hold[0] >= 1.5 - 0.05
+    assert f.standin_event("MAV_CMD_NAV_LAND") is not None  # commands still get through without heartbeats
+
+
+def test_target_hidden_for_3_s_holds_within_hold_s():
+    f = Flight(9.0, SitlFaults(hide_target=(4.0, 7.0)))
+    res = f.finish()
+    cfg = f.config.runtime.failsafe
+    t_hide = f.injected_at("hide-target")
+    hold = first_after(f.decisions(), t_hide, "hold")
+    assert hold is not None and "target lost" in hold[2]
+    assert hold[0] - t_hide <= cfg.hold_s + MARGIN_S  # the last accepted frame was at most one frame before
+    sp_hold = [d for d in f.decisions() if d[0] >= hold[0]]
+    land = first_after(sp_hold, hold[0], "land")
+    # the lost action only after land_s without the target (3 s hidden < land_s = 5 s: re-acquired or not yet)
+    assert land is None or land[0] - t_hide >= cfg.land_s - 0.05
+    assert res.metrics["collisions"] == 0
+
+
+def test_nan_state_holds_at_once_then_lands():
+    injected = {}
+
+    def poison(pipeline):
+        est = pipeline.estimator
+        original = est.state
+
+        def state():
+            p, v, q, w = original()
+            if "t" not in injected and pipeline.world_velocity.t is not None and pipeline.world_velocity.t >= 4.0:
+                injected["t"] = time.monotonic()
+            if "t" in injected:
+                return np.full(3, np.nan), v, q, w
+            return p, v, q, w
+
+        est.state = state
+
+    f = Flight(7.5, changes=FAST, on_pipeline=poison)
+    res = f.finish()
+    t0 = injected["t"]
+    hold = first_after(f.decisions(), t0, "hold")
+    assert hold is not None and hold[0] - t0 <= 0.1  # the next control tick (20 ms) or frame
+    assert any(k in hold[2] for k in ("nmpc", "exception"))
+    land = first_after(f.decisions(), t0, "land")
+    assert land is not None and 1.5 - 0.05 <= land[0] - hold[0] <= 1.5 + MARGIN_S
+    assert f.standin_event("MAV_CMD_NAV_LAND") is not None
+    assert res.metrics["collisions"] == 0
