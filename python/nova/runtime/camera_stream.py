@@ -298,7 +298,7 @@ class CameraStreamClient:
         """(the newest unread frame, time.monotonic() of its arrival), waiting up to timeout_s for one; None on
         timeout or at the end."""
         with self._cv:
-            if self._frame is None and not self.ended.is_set():
+            if self._frame is None:
                 self._cv.wait(timeout_s)
             frame, self._frame = self._frame, None
             return frame

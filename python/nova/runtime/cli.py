@@ -28,7 +28,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--arm", action="store_true", help="switch to OFFBOARD and arm, after a confirmation line")
     p.add_argument("--yes", action="store_true", help="answer the arming confirmation (scripts, tests)")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
-                   help="run this long (default: until the camera stream ends, or Ctrl-C)")
+                   help="run this long (default: until the camera stream has ended and the flight controller is "
+                        "disarmed or silent, or Ctrl-C)")
     p.add_argument("--log", default=None, metavar="DIR", help="write DIR/run.json (the summary)")
     p.set_defaults(func=run)
     return p
@@ -75,8 +76,6 @@ def _confirm(yes: bool) -> Callable[[str], bool]:
 
 def run(args: argparse.Namespace) -> int:
     from nova.config import load_config
-    from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel
-    from nova.runtime.runner import Runtime
     from nova.runtime.transport import parse_fc_address
 
     if args.duration is not None and not args.duration > 0:
@@ -84,13 +83,27 @@ def run(args: argparse.Namespace) -> int:
     if args.yes and not args.arm:
         raise ValueError("--yes answers the arming confirmation: it needs --arm")
     parse_fc_address(args.fc)  # a bad address fails before anything opens
-    config = load_config(args.config)
-    camera = open_camera(args.camera)
+    code, summary = fly(args.camera, args.fc, load_config(args.config), args.arm, args.yes, args.duration)
+    if args.log:
+        out = Path(args.log)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=2))
+    return code
+
+
+def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Optional[float]):
+    """Open the camera and the link, run the runtime (arming only with ``arm``), end it; (exit code, summary).
+    Exit code 3: arming refused (nothing armed)."""
+    from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel
+    from nova.runtime.runner import Runtime
+
+    camera = open_camera(camera_spec)
     try:
         config = config.updated(camera.hello.get("config_updates", {}))
         pipeline = build_pipeline(config, camera.hello)
         fs = config.runtime.failsafe
-        link = Px4Offboard(args.fc, ThrustModel.from_vehicle(config.control.vehicle),
+        link = Px4Offboard(fc, ThrustModel.from_vehicle(config.control.vehicle),
                            OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s,
                                             stream_rate_hz=config.runtime.setpoint_stream_hz)).start()
     except Exception:
@@ -99,24 +112,18 @@ def run(args: argparse.Namespace) -> int:
     runtime = Runtime(config, pipeline, camera, link).start()
     code = 0
     try:
-        if args.arm:
-            code = _arm(runtime, link, config, args.yes)
+        if arm:
+            code = _arm(runtime, link, config, yes)
         else:
             print("nova run: not arming (no --arm): idle setpoints only; the flight controller keeps its mode",
                   flush=True)
         if code == 0:
-            _wait(runtime, link, camera, args.duration)
+            _wait(runtime, link, camera, duration_s)
     except KeyboardInterrupt:
         print("nova run: interrupted", file=sys.stderr)
     finally:
         _finish(runtime, link, camera)
-    summary = runtime.summary()
-    if args.log:
-        out = Path(args.log)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "run.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(json.dumps(summary, indent=2))
-    return code
+    return code, runtime.summary()
 
 
 def _arm(runtime, link, config, yes: bool) -> int:
@@ -141,8 +148,9 @@ def _arm(runtime, link, config, yes: bool) -> int:
 def _wait(runtime, link, camera, duration_s: Optional[float]) -> None:
     end = math.inf if duration_s is None else time.monotonic() + duration_s
     while time.monotonic() < end:
-        if camera.ended.is_set() and not link.status().armed:
-            break  # the stream is over and nothing is flying
+        st = link.status()
+        if camera.ended.is_set() and (not st.armed or st.heartbeat_lost):
+            break  # the stream is over and nothing is flying, or the flight controller is gone too
         time.sleep(0.05)
 
 

@@ -94,6 +94,7 @@ class Runtime:
         self._stop = threading.Event()
         self._threads: List[threading.Thread] = []
         self._armed = False
+        self.t_armed: Optional[float] = None
         self._done_frames: List[tuple] = []  # (capture wall, done wall) of frames processed since the last tick
         self.latency_processed_s: List[float] = []
         self.latency_command_s: List[float] = []
@@ -130,6 +131,7 @@ class Runtime:
         supervisor's decisions reach PX4. Raises FlightControllerRefused unchanged."""
         self.link.arm(confirm)
         self._armed = True
+        self.t_armed = self.clock()
 
     # ---- the three activities ---------------------------------------------------------------------------------
     def _on_imu(self, sample) -> None:
@@ -173,7 +175,7 @@ class Runtime:
                     self._done_frames.append(capture_wall)
             box = [float(c) for c in rep.chosen.box] if rep.chosen is not None and rep.accepted else None
             self.camera.send_telemetry({"type": "report", "t": float(frame.t), "accepted": bool(rep.accepted),
-                                        "box": box})
+                                        "box": box, "reason": rep.reason})
 
     def _control_loop(self) -> None:
         t_next = self.clock() + self.period_s
@@ -215,7 +217,9 @@ class Runtime:
             t = None if offset is None else self._t_control
             status = {"type": "status", "t": t, "acquired": acquired, "t_acquired": p.t_acquired,
                       "stale": bool(acquired and t is not None and p.is_stale(t))}
-        decision = self.supervisor.decide(cmd, self.link.status().heartbeat_lost)
+        st = self.link.status()
+        # a flight controller never heard is not connected yet (arming refuses it), not a lost one
+        decision = self.supervisor.decide(cmd, st.heartbeat_lost and math.isfinite(st.heartbeat_age_s))
         self.last_decision = decision
         if self._armed:
             self.gate.apply(decision, cmd)
@@ -251,6 +255,7 @@ class Runtime:
             "frames_processed": self.frames_processed,
             "frames_dropped_newest_only": getattr(self.camera, "frames_dropped", None),
             "armed_by_nova": self._armed,
+            "armed_at_s": None if self.t_armed is None else round(self.t_armed - self.t0, 3),
             "fc": {"mode": st.mode, "armed": st.armed, "landed_state": st.landed_state,
                    "heartbeat_lost": st.heartbeat_lost},
             "failsafe_events": [(round(e.t_s - self.t0, 3), e.action, e.reason) for e in self.supervisor.events],

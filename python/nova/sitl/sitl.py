@@ -95,10 +95,15 @@ class SitlFaults:
 class SitlResult:
     metrics: Dict[str, float]
     extra: Dict[str, Any] = field(default_factory=dict)
+    trace: Dict[str, np.ndarray] = field(default_factory=dict)
+    """The ground-truth log at the record rate (50 Hz) with the flight controller's command to the rate loop."""
 
     def write(self, out_dir: Path, name: str) -> None:
+        """DIR/metrics.json, DIR/table.md, DIR/sitl.json, DIR/trace.npz."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
+        if self.trace:
+            np.savez_compressed(out_dir / "trace.npz", **self.trace)
         (out_dir / "metrics.json").write_text(json.dumps(self.metrics, indent=2) + "\n")
         (out_dir / "table.md").write_text(markdown_table([(name, self.metrics)]))
         (out_dir / "sitl.json").write_text(json.dumps(self.extra, indent=2) + "\n")
@@ -222,7 +227,7 @@ class Sitl:
         n_steps = int(round(self.duration_s * clock.plant_hz))
         contacts = _Contacts(sim.plant)
         log: Dict[str, list] = {k: [] for k in ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W",
-                                                "stale")}
+                                                "stale", "clearance_m", "thrust_N", "rates_B", "armed")}
         captured: List[float] = []
         seg_of: Dict[float, np.ndarray] = {}
         frames_out: List[dict] = []
@@ -277,7 +282,8 @@ class Sitl:
                     stale = self.telemetry.stale
                 for k, v in (("t", t), ("p_W", st.p_W), ("v_W", st.v_W), ("a_W", st.a_W), ("q_WB", st.q_WB),
                              ("target_p_W", np.asarray(tg.p_W, float)), ("target_v_W", np.asarray(tg.v_W, float)),
-                             ("stale", stale)):
+                             ("stale", stale), ("clearance_m", contacts.last_clearance_m), ("thrust_N", cmd[0]),
+                             ("rates_B", np.asarray(cmd[1], float)), ("armed", cmd[2])):
                     log[k].append(v)
                 self._score_reports(t, seg_of, frames_out)
             if i >= n_steps:
@@ -308,7 +314,8 @@ class Sitl:
             identity = None
             if accepted and box is not None:
                 identity = frame_identity(_SegFrame(seg.astype(np.int32)), box)
-            out.append({"t": k, "accepted": accepted, "identity": identity, "reported": rep is not None})
+            out.append({"t": k, "accepted": accepted, "identity": identity, "reported": rep is not None,
+                        "reason": rep.get("reason", "") if rep else "not processed"})
 
     def _result(self, log, frames_out, contacts, sim_s: float, wall: float, captured: List[float]) -> SitlResult:
         arr = {k: np.asarray(v) for k, v in log.items()}
@@ -328,6 +335,7 @@ class Sitl:
         extra = {
             "scenario": self.scenario, "seed": self.seed, "frames_captured": len(captured),
             "frames_reported": sum(1 for r in frames_out if r["reported"]),
+            "frame_reasons_by_second": _reasons_by_second(frames_out),
             "frames_dropped_by_server": self.camera_server.frames_dropped,
             "t_acquired": tel.t_acquired, "lag_s_max": round(self.lag_s_max, 4),
             "companion_actions": tel.actions,
@@ -336,7 +344,17 @@ class Sitl:
             "faults": {k: v for k, v in vars(self.faults).items() if v is not None},
             "injected": [(round(t, 3), w) for t, _, w in self.injected],
         }
-        return SitlResult(metrics, extra)
+        return SitlResult(metrics, extra, trace=arr)
+
+
+def _reasons_by_second(records: List[dict]) -> Dict[str, Dict[str, int]]:
+    """{second: {the pipeline's reason for the frame: count}} (a frame the companion never processed: "not
+    processed")."""
+    out: Dict[str, Dict[str, int]] = {}
+    for r in records:
+        d = out.setdefault(str(int(r["t"])), {})
+        d[r["reason"]] = d.get(r["reason"], 0) + 1
+    return out
 
 
 class _SegFrame:

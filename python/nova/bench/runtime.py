@@ -1,0 +1,95 @@
+"""`nova bench runtime`: fly `nova run` against a `nova sitl` process on loopback and report the latency camera
+frame → command, the control tick's jitter and the mission's metrics (docs/runtime.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+NAME = "runtime"
+HELP = "nova run against a nova sitl process: latency frame → command, control-tick jitter, mission metrics"
+
+_ADDR = re.compile(r"MAVLink udp ([\d.]+):(\d+), camera server tcp ([\d.]+):(\d+)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="urban-maze",
+                        choices=("urban-maze", "forest-trail", "building-transition", "elevated-tracking"))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=float, default=20.0, metavar="SECONDS",
+                        help="simulated seconds of the SITL (the runtime runs until it ends)")
+    parser.add_argument("--rendered", action="store_true", help="the SITL renders with MuJoCo (default: fast mode)")
+    parser.add_argument("--out", default=None, metavar="DIR", help="keep the SITL's metrics.json / sitl.json here")
+
+
+def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Path) -> dict:
+    """Start `nova sitl` (ephemeral ports), fly `nova run --arm --yes` against it until it ends; the runtime's
+    summary, the SITL's metrics and its extras."""
+    from nova.config import NovaConfig
+    from nova.runtime.cli import fly
+
+    if not duration_s > 0:
+        raise ValueError(f"--duration must be > 0 s, got {duration_s}")
+    cmd = [sys.executable, "-m", "nova", "sitl", "--scenario", scenario, "--seed", str(seed), "--duration",
+           str(duration_s), "--out", str(out_dir), "--mavlink", "127.0.0.1:0", "--camera", "127.0.0.1:0",
+           "--companion", "none"] + (["--fast"] if fast else [])
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        line = ""
+        end = time.monotonic() + 120
+        while time.monotonic() < end:
+            line = proc.stdout.readline()
+            m = _ADDR.search(line)
+            if m or not line:
+                break
+        if not m:
+            raise RuntimeError(f"nova sitl did not start: {line.strip() or proc.poll()}")
+        fc = f"udpout:{m.group(1)}:{m.group(2)}"
+        code, summary = fly(f"sitl:{m.group(3)}:{m.group(4)}", fc, NovaConfig(), True, True, duration_s + 30.0)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10)
+    if code != 0:
+        raise RuntimeError(f"nova run exited with {code} (arming refused?)")
+    return {"runtime": summary, "metrics": json.loads((out_dir / "metrics.json").read_text()),
+            "sitl": json.loads((out_dir / "sitl.json").read_text())}
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.out:
+        out = Path(args.out)
+        res = measure(args.scenario, args.seed, args.duration, not args.rendered, out)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            res = measure(args.scenario, args.seed, args.duration, not args.rendered, Path(tmp))
+    r, m, s = res["runtime"], res["metrics"], res["sitl"]
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    lat, lc = r["latency_capture_to_command_ms"], r["latency_capture_to_processed_ms"]
+    jit, wait, comp = r["control_tick_jitter_ms"], r["control_tick_lock_wait_ms"], r["control_tick_compute_ms"]
+    per = r["perception_ms"]
+    print(f"{args.scenario} seed {args.seed}, {args.duration:g} s, {'rendered' if args.rendered else 'fast'}")
+    print("| quantity | median ms | p99 ms | max ms | n |")
+    print("|---|---:|---:|---:|---:|")
+    for name, q in (("capture → command sent", lat), ("capture → frame processed", lc), ("perception", per),
+                    ("control tick jitter (start − deadline)", jit), ("control tick lock wait", wait),
+                    ("control tick compute + send", comp)):
+        print(f"| {name} | {q['median']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | {q['n']} |")
+    print(f"frames: captured {s['frames_captured']}, processed {r['frames_processed']}, dropped by the newest-frame "
+          f"rule {r['frames_dropped_newest_only']}, by the server {s['frames_dropped_by_server']}; SITL lag max "
+          f"{s['lag_s_max'] * 1000:.0f} ms")
+    print(f"mission: collisions {m['collisions']}, detection {100 * m['detection_rate']:.1f} %, distance min "
+          f"{m['distance_m_min']:.2f} m (d_safe {m['d_safe_m']:.1f}), lost {m['lost_target_s']:.2f} s")
+    print("failsafe events:", [e[1] for e in r["failsafe_events"]])
+    return 0
