@@ -3,8 +3,9 @@ the failsafe-gated command out to the flight controller.
 
 Three activities, each driven by its own clock, sharing the pipeline under one lock:
 
-* **IMU** (the camera stream's reader thread): every sample as it arrives → ``pipeline.on_imu`` (UKF predict),
-  and the flight controller's newest attitude → ``pipeline.on_attitude``;
+* **IMU** (the camera stream's reader thread): every sample as it arrives is queued without waiting and fed to
+  ``pipeline.on_imu`` (UKF predict) at once when the pipeline is free, else by whichever activity holds it next,
+  before its own work (with the flight controller's newest attitude → ``pipeline.on_attitude``);
 * **perception** (a worker thread): the newest camera frame only (older unread ones are dropped and counted,
   never queued) → ``pipeline.on_frame``;
 * **control** (a timer thread at ``control.rate_hz``, absolute deadlines): ``pipeline.control`` →
@@ -88,6 +89,7 @@ class Runtime:
         self.gate = SetpointGate(link, handback_mode=fs.handback_mode, clock=clock)
         self.period_s = 1.0 / config.control.rate_hz
         self._lock = threading.Lock()
+        self._imu_queue: deque = deque()
         self._offset = _ClockOffset()
         self._att_seen: Optional[float] = None
         self._t_control = -math.inf
@@ -135,18 +137,34 @@ class Runtime:
 
     # ---- the three activities ---------------------------------------------------------------------------------
     def _on_imu(self, sample) -> None:
+        """The reader thread: the sample is queued, never waiting for the pipeline; whoever holds the pipeline
+        next (this thread when it is free, else the perception worker or the control tick) feeds the queue to it
+        first, so the control tick always runs on every sample that has arrived."""
         wall = self.clock()
         self.supervisor.note_imu()
         self._offset.add(wall, float(sample.t))
-        try:
-            with self._lock:
+        self._imu_queue.append(sample)
+        if self._lock.acquire(blocking=False):
+            try:
+                self._feed_sensors()
+            finally:
+                self._lock.release()
+
+    def _feed_sensors(self) -> None:
+        """With the pipeline lock held: the queued IMU samples (UKF predict) and the newest attitude."""
+        while self._imu_queue:
+            sample = self._imu_queue.popleft()
+            try:
                 self.pipeline.on_imu(sample)
-                att = self.link.attitude
-                if att is not None and att.t_s != self._att_seen:
-                    self._att_seen = att.t_s
-                    self.pipeline.on_attitude(att.t_s - self._offset.value, att.q_WB)
-        except Exception as exc:
-            self._fault(f"imu: {exc!r}")
+            except Exception as exc:
+                self._fault(f"imu: {exc!r}")
+        att = self.link.attitude
+        if att is not None and att.t_s != self._att_seen and self._offset.value is not None:
+            self._att_seen = att.t_s
+            try:
+                self.pipeline.on_attitude(att.t_s - self._offset.value, att.q_WB)
+            except Exception as exc:
+                self._fault(f"attitude: {exc!r}")
 
     def _perception_loop(self) -> None:
         while not self._stop.is_set():
@@ -158,6 +176,7 @@ class Runtime:
             t0 = self.clock()
             try:
                 with self._lock:
+                    self._feed_sensors()
                     rep = self.pipeline.on_frame(frame)
             except Exception as exc:
                 self._fault(f"perception: {exc!r}")
@@ -205,6 +224,7 @@ class Runtime:
             got = self.clock()
             self.tick_lock_wait_s.append(got - start)
             done_frames, self._done_frames = self._done_frames, []
+            self._feed_sensors()
             if offset is not None:
                 self._t_control = max(self._t_control, got - offset)
                 try:
