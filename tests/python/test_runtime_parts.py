@@ -1,0 +1,146 @@
+"""The parts of nova sitl / nova run that need no clock: the camera stream's wire format (a socket pair), the PX4
+flight modes on a plant state (hand-computed cases), fault-injection parsing, the runtime's clock offset."""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from nova.rotations import rotation_matrix
+from nova.runtime import frames
+from nova.runtime.camera_stream import parse_stream_address, recv_message, send_message
+from nova.runtime.px4_protocol import TYPE_MASK_ATTITUDE, TYPE_MASK_RATES
+from nova.runtime.px4_standin import ReceivedSetpoint
+from nova.runtime.runner import _ClockOffset, percentiles
+from nova.runtime.thrust import ThrustModel
+
+
+def test_stream_messages_round_trip_arrays_exactly():
+    a, b = socket.socketpair()
+    try:
+        depth = np.random.default_rng(0).random((48, 64), dtype=np.float32)
+        seg = np.arange(48 * 64, dtype=np.int32).reshape(48, 64) % 7
+        rgb = np.full((48, 64, 3), 200, np.uint8)
+        send_message(a, {"type": "frame", "t": 1.25}, (("depth_m", depth), ("sim_seg", seg), ("rgb", rgb)))
+        send_message(a, {"type": "imu", "t": 1.26, "accel_B": [0, 0, 9.81]})
+        header, arrays = recv_message(b)
+        assert header == {"type": "frame", "t": 1.25}
+        for name, x in (("depth_m", depth), ("sim_seg", seg), ("rgb", rgb)):
+            assert arrays[name].dtype == x.dtype and np.array_equal(arrays[name], x)
+        header, arrays = recv_message(b)
+        assert header["type"] == "imu" and arrays == {}
+        a.close()
+        assert recv_message(b) is None  # the peer closed: the end of the stream
+    finally:
+        a.close()
+        b.close()
+
+
+def test_stream_rejects_a_foreign_byte_stream():
+    a, b = socket.socketpair()
+    try:
+        a.sendall(struct.pack(">I", 1 << 30))  # e.g. an HTTP server or a MAVLink port by mistake
+        with pytest.raises(ValueError, match="not a NOVA camera stream"):
+            recv_message(b)
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize("bad", ["14600", "host:", ":14600", "127.0.0.1:99999", "127.0.0.1:x"])
+def test_stream_address_errors(bad):
+    with pytest.raises(ValueError, match="must be HOST:PORT"):
+        parse_stream_address(bad)
+    assert parse_stream_address("127.0.0.1:14600") == ("127.0.0.1", 14600)
+
+
+# ---- PX4 flight modes on the plant -----------------------------------------------------------------------------
+def state(v=(0, 0, 0), q=(1, 0, 0, 0), on_ground=False):
+    return SimpleNamespace(p_W=np.zeros(3), v_W=np.asarray(v, float), q_WB=np.asarray(q, float),
+                           on_ground=on_ground)
+
+
+def modes():
+    from nova.sitl.px4_modes import Px4FlightModes
+
+    return Px4FlightModes(ThrustModel(thrust_max_N=50.0, weight_N=1.3 * 9.81), mass_kg=1.3)
+
+
+def sp(rates_F=None, q_NF=None, thrust=0.5):
+    return ReceivedSetpoint(0.0, TYPE_MASK_RATES if rates_F is not None else TYPE_MASK_ATTITUDE,
+                            None if q_NF is None else np.asarray(q_NF, float),
+                            None if rates_F is None else np.asarray(rates_F, float), thrust)
+
+
+def test_disarmed_is_idle_and_offboard_rates_are_flu_newtons():
+    m = modes()
+    assert m.command(0, state(), "OFFBOARD", False, sp(rates_F=[1, 1, 1]))[2] is False
+    thrust, rates, armed = m.command(0, state(), "OFFBOARD", True, sp(rates_F=[0.1, 0.2, 0.3], thrust=0.5))
+    assert armed and thrust == pytest.approx(25.0)  # linear curve: half of 50 N
+    np.testing.assert_allclose(rates, [0.1, -0.2, -0.3])  # FRD → FLU
+
+
+def test_offboard_attitude_setpoint_goes_through_the_p_loop():
+    m = modes()
+    q_WB_sp = np.array([math.cos(0.05), math.sin(0.05), 0, 0])  # roll +0.1 rad (FLU)
+    _, rates, _ = m.command(0, state(), "OFFBOARD", True, sp(q_NF=frames.q_NF_from_q_WB(q_WB_sp)))
+    np.testing.assert_allclose(rates, [6.5 * 0.1, 0, 0], atol=1e-12)  # MC_ROLL_P × the error
+
+
+def test_hold_hovers_level_and_damps_speed():
+    m = modes()
+    thrust, rates, _ = m.command(0, state(), "LOITER", True, None)
+    assert thrust == pytest.approx(1.3 * 9.81) and np.allclose(rates, 0)
+    _, rates, _ = m.command(0, state(v=(2.0, 0, 0)), "LOITER", True, None)  # moving +x (ahead, yaw 0)
+    assert rates[1] < 0  # pitch up (FLU: negative pitch rate tips the nose up) to brake
+    thrust, rates, _ = m.command(0, state(on_ground=True), "LOITER", True, None)
+    assert thrust == 0.0  # Hold on the ground: no take-off
+
+
+def test_land_descends_and_disarms_after_com_disarm_land():
+    m = modes()
+    thrust, _, _ = m.command(0, state(), "LAND", True, None)
+    assert thrust == pytest.approx(1.3 * (9.81 - 2.0 * 0.7))  # at rest: accelerate down toward 0.7 m/s
+    assert not m.auto_disarm(10.0, state(on_ground=True), "LAND", True)
+    assert not m.auto_disarm(11.9, state(on_ground=True), "LAND", True)
+    assert m.auto_disarm(12.0, state(on_ground=True), "LAND", True)
+    assert not m.auto_disarm(13.0, state(on_ground=True), "LOITER", True)
+
+
+def test_quat_from_matrix_inverts_rotation_matrix():
+    from nova.sitl.px4_modes import quat_from_matrix
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        r = quat_from_matrix(rotation_matrix(q))
+        assert min(np.abs(r - q).max(), np.abs(r + q).max()) < 1e-12
+
+
+# ---- fault injection, clock offset -----------------------------------------------------------------------------
+def test_fault_specs_parse_and_bad_ones_are_named():
+    from nova.sitl import SitlFaults
+
+    f = SitlFaults.parse(["hide-target@4:7", "camera-stop@6", "heartbeat-stop@2.5"])
+    assert f == SitlFaults(hide_target=(4.0, 7.0), camera_stop_s=6.0, heartbeat_stop_s=2.5)
+    for bad in ("hide-target@7:4", "camera-stop@-1"):
+        with pytest.raises(ValueError):
+            SitlFaults.parse([bad])
+    with pytest.raises(ValueError, match="expected hide-target@START:END"):
+        SitlFaults.parse(["gps-off@3"])
+
+
+def test_clock_offset_is_the_sliding_minimum_delay():
+    off = _ClockOffset()
+    for k, delay in enumerate([0.004, 0.002, 0.009, 0.003]):  # samples 5 ms apart
+        off.add(100.0 + 0.005 * k + delay, 0.005 * k)
+    assert off.value == pytest.approx(100.002)
+    off.add(101.0 + 0.006, 1.0)  # 1 s later the old minimum has left the 0.5 s window
+    assert off.value == pytest.approx(100.006)
+    assert percentiles([]) ["n"] == 0 and percentiles([0.001, 0.003])["median"] == 2.0
