@@ -37,8 +37,15 @@ bounds are the supervisor's logic, not timing: they are exact up to the 50 ms al
 class Flight:
     """A SITL vehicle in a thread and the runtime wired as `nova run --camera sitl --fc udpout:` wires it."""
 
-    def __init__(self, duration_s, faults=SitlFaults(), changes=None, arm=True, on_pipeline=None):
-        self.sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=duration_s, faults=faults)
+    def __init__(self, duration_s, faults=SitlFaults(), changes=None, arm=True, on_pipeline=None, listen=False):
+        """``listen``: the link listens (``--fc udp:``) and the SITL sends to it, as PX4 SITL sends to the
+        companion's port 14540; otherwise the link sends to the SITL's port (``--fc udpout:``)."""
+        fs = NovaConfig().updated(changes or {}).runtime.failsafe
+        settings = OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s)
+        thrust = ThrustModel.from_vehicle(NovaConfig().control.vehicle)
+        self.link = Px4Offboard("udp:127.0.0.1:0", thrust, settings).start() if listen else None
+        companion = self.link.local_address if listen else None
+        self.sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=duration_s, faults=faults, companion=companion)
         self.result = None
         self.thread = threading.Thread(target=self._fly, daemon=True)
         self.thread.start()
@@ -49,10 +56,9 @@ class Flight:
         pipeline = build_pipeline(config, self.camera.hello)
         if on_pipeline is not None:
             on_pipeline(pipeline)
-        fh, fp = self.sitl.fc_address
-        fs = config.runtime.failsafe
-        self.link = Px4Offboard(f"udpout:{fh}:{fp}", ThrustModel.from_vehicle(config.control.vehicle),
-                                OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s)).start()
+        if self.link is None:
+            fh, fp = self.sitl.fc_address
+            self.link = Px4Offboard(f"udpout:{fh}:{fp}", thrust, settings).start()
         self.runtime = Runtime(config, pipeline, self.camera, self.link).start()
         self.arm_error = None
         if arm:
@@ -91,8 +97,9 @@ def first_after(events, t0, action):
 
 @pytest.fixture(scope="module")
 def mission():
-    """A short mission (8 s of simulation, fast mode), armed with the confirmation."""
-    f = Flight(8.0)
+    """A short mission (8 s of simulation, fast mode), armed with the confirmation; the link listens as for PX4
+    SITL (``--fc udp:``)."""
+    f = Flight(8.0, listen=True)
     t_arm = time.monotonic()
     while time.monotonic() - t_arm < 5.0:  # sample the stand-in's view of the stream while in OFFBOARD
         time.sleep(0.1)
@@ -108,6 +115,7 @@ def test_offboard_handshake_streams_setpoints_before_the_switch(mission):
     t_offboard = f.standin_event("-> OFFBOARD")
     assert t_first is not None and t_offboard is not None
     assert t_offboard - t_first >= 1.0  # PX4: more than a second of setpoints before OFFBOARD
+    assert f.link.address.kind == "udp"  # the listening link heard the flight controller first
     cmds = f.sitl.standin.commands
     assert cmds[:2] == [(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_ACCEPTED),
                         (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED)]
