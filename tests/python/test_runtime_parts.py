@@ -144,3 +144,16 @@ def test_clock_offset_is_the_sliding_minimum_delay():
     off.add(101.0 + 0.006, 1.0)  # 1 s later the old minimum has left the 0.5 s window
     assert off.value == pytest.approx(100.006)
     assert percentiles([]) ["n"] == 0 and percentiles([0.001, 0.003])["median"] == 2.0
+
+
+def test_nova_help_needs_neither_pymavlink_nor_the_simulator_runtime():
+    """`nova run --help` runs on the onboard image (the [flight] extra, no [sim]): building the parser imports no
+    MAVLink codec and no SITL (a fresh interpreter, so that other tests' imports do not count)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from nova.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in ('pymavlink', 'nova.sitl.sitl', 'nova.runtime.runner', 'mujoco') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
