@@ -79,10 +79,12 @@ def run(args: argparse.Namespace) -> int:
     lat, lc = r["latency_capture_to_command_ms"], r["latency_capture_to_processed_ms"]
     jit, wait, comp = r["control_tick_jitter_ms"], r["control_tick_lock_wait_ms"], r["control_tick_compute_ms"]
     per = r["perception_ms"]
+    ac, ap = r["latency_arrival_to_command_ms"], r["latency_arrival_to_processed_ms"]
     print(f"{args.scenario} seed {args.seed}, {args.duration:g} s, {'rendered' if args.rendered else 'fast'}")
     print("| quantity | median ms | p99 ms | max ms | n |")
     print("|---|---:|---:|---:|---:|")
-    for name, q in (("capture → command sent", lat), ("capture → frame processed", lc), ("perception", per),
+    for name, q in (("capture → command sent", lat), ("capture → frame processed", lc),
+                    ("arrival → command sent", ac), ("arrival → frame processed", ap), ("perception", per),
                     ("control tick jitter (start − deadline)", jit), ("control tick lock wait", wait),
                     ("control tick compute + send", comp)):
         print(f"| {name} | {q['median']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | {q['n']} |")

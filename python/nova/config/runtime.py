@@ -31,7 +31,7 @@ class FailsafeConfig(Section):
     imu_timeout_s: float = Field(
         0.25, gt=0, le=10,
         description="no IMU sample this long: the IMU is stalled (s); 50 samples at 200 Hz (gaps of 0.11-0.18 s "
-                    "were seen on the loaded 2-core machine, docs/runtime.md)")
+                    "were seen through nova sitl on the loaded 2-core machine, docs/runtime.md)")
     heartbeat_timeout_s: float = Field(
         2.5, gt=0, le=60,
         description="the flight controller's HEARTBEAT (1 Hz from PX4) counts as lost after this long (s)")

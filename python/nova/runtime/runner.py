@@ -97,9 +97,11 @@ class Runtime:
         self._threads: List[threading.Thread] = []
         self._armed = False
         self.t_armed: Optional[float] = None
-        self._done_frames: List[tuple] = []  # (capture wall, done wall) of frames processed since the last tick
+        self._done_frames: List[tuple] = []  # (capture wall, arrival wall) of frames processed since the last tick
         self.latency_processed_s: List[float] = []
         self.latency_command_s: List[float] = []
+        self.arrival_processed_s: List[float] = []
+        self.arrival_command_s: List[float] = []
         self.perception_s: List[float] = []
         self.tick_jitter_s: List[float] = []
         self.tick_lock_wait_s: List[float] = []
@@ -186,12 +188,13 @@ class Runtime:
             self.perception_s.append(done - t0)
             if rep.accepted:
                 self.supervisor.note_target()
+            self.arrival_processed_s.append(done - arrived)
             offset = self._offset.value
             if offset is not None:
                 capture_wall = float(frame.t) + offset
                 self.latency_processed_s.append(done - capture_wall)
                 with self._lock:
-                    self._done_frames.append(capture_wall)
+                    self._done_frames.append((capture_wall, arrived))
             box = [float(c) for c in rep.chosen.box] if rep.chosen is not None and rep.accepted else None
             self.camera.send_telemetry({"type": "report", "t": float(frame.t), "accepted": bool(rep.accepted),
                                         "box": box, "reason": rep.reason})
@@ -247,8 +250,9 @@ class Runtime:
             self.link.idle()
         sent = self.clock()
         self.tick_compute_s.append(sent - got)
-        for capture_wall in done_frames:
+        for capture_wall, arrived in done_frames:
             self.latency_command_s.append(sent - capture_wall)
+            self.arrival_command_s.append(sent - arrived)
         status["action"] = decision.action if self._armed else "idle (not armed)"
         self.camera.send_telemetry(status)
 
@@ -259,13 +263,16 @@ class Runtime:
 
     # ---- results ----------------------------------------------------------------------------------------------
     def summary(self) -> Dict[str, Any]:
-        """Latency (capture → processed, capture → the command sent after it), perception time, control-tick
+        """Latency (capture → processed, capture → the command sent after it; the same from the frame's arrival, which
+        leaves out the camera's own delivery), perception time, control-tick
         jitter (start − deadline), lock wait and compute time (ms), frames, failsafe events (s since the
         runtime's construction), exceptions."""
         st = self.link.status()
         return {
             "latency_capture_to_processed_ms": percentiles(self.latency_processed_s),
             "latency_capture_to_command_ms": percentiles(self.latency_command_s),
+            "latency_arrival_to_processed_ms": percentiles(self.arrival_processed_s),
+            "latency_arrival_to_command_ms": percentiles(self.arrival_command_s),
             "perception_ms": percentiles(self.perception_s),
             "control_tick_jitter_ms": percentiles(self.tick_jitter_s),
             "control_tick_lock_wait_ms": percentiles(self.tick_lock_wait_s),
