@@ -157,3 +157,21 @@ def test_nova_help_needs_neither_pymavlink_nor_the_simulator_runtime():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_standin_reports_the_attitude_samples_own_time():
+    """nova sitl stamps ATTITUDE_QUATERNION with the simulation time (as a lockstep PX4 SITL does), and the link
+    passes it on, so that the runtime can place the sample on the sensor clock instead of at its arrival."""
+    import time as _time
+
+    from nova.runtime.px4_offboard import Px4Offboard
+    from nova.runtime.px4_standin import Px4StandIn
+
+    with Px4StandIn() as fc:
+        h, p = fc.address
+        with Px4Offboard(f"udpout:{h}:{p}", ThrustModel(thrust_max_N=50.0, weight_N=12.0)) as link:
+            fc.set_attitude([1.0, 0.0, 0.0, 0.0], time_boot_ms=123_456)
+            end = _time.monotonic() + 3.0
+            while _time.monotonic() < end and (link.attitude is None or link.attitude.time_boot_ms != 123_456):
+                _time.sleep(0.01)
+            assert link.attitude is not None and link.attitude.time_boot_ms == 123_456

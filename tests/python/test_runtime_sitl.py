@@ -59,7 +59,8 @@ class Flight:
         if self.link is None:
             fh, fp = self.sitl.fc_address
             self.link = Px4Offboard(f"udpout:{fh}:{fp}", thrust, settings).start()
-        self.runtime = Runtime(config, pipeline, self.camera, self.link).start()
+        self.runtime = Runtime(config, pipeline, self.camera, self.link,
+                               fc_time_is_sensor_clock=self.camera.hello.get("fc_time") == "sensor_clock").start()
         self.arm_error = None
         if arm:
             end = time.monotonic() + 10

@@ -4,8 +4,9 @@ sitl`` reads, as a RealSense would over USB.
 Each message is a 4-byte big-endian header length, a JSON header, then the raw bytes of the header's arrays
 (``arrays``: name, dtype, shape, in order). Server → client:
 
-* ``hello``: the camera (``width``, ``height``, ``rate_hz``), the IMU rate, the scenario and the mission's
-  configuration changes (``config_updates``: d_safe, vertical offset, a tilted camera's extrinsics, as the mission
+* ``hello``: the camera (``width``, ``height``, ``rate_hz``), the IMU rate, the scenario, ``fc_time``
+  ("sensor_clock" when the flight controller's ``time_boot_ms`` is this stream's clock, as in a lockstep SITL) and
+  the mission's configuration changes (``config_updates``: d_safe, vertical offset, a tilted camera's extrinsics, as the mission
   file of a real flight would give them);
 * ``imu``: ``t`` (s, the camera's clock), ``accel_B``, ``gyro_B``;
 * ``frame``: ``t`` (capture time, s), ``depth_m`` (float32, 0 = invalid), ``rgb`` (uint8, rendered mode only)

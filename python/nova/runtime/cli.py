@@ -109,7 +109,8 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
     except Exception:
         camera.close()
         raise
-    runtime = Runtime(config, pipeline, camera, link).start()
+    runtime = Runtime(config, pipeline, camera, link,
+                      fc_time_is_sensor_clock=camera.hello.get("fc_time") == "sensor_clock").start()
     code = 0
     try:
         if arm:

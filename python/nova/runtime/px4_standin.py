@@ -129,6 +129,7 @@ class Px4StandIn:
         self._landed = mavlink.MAV_LANDED_STATE_ON_GROUND
         self._q_NF = np.array([1.0, 0.0, 0.0, 0.0])
         self._rates_F = np.zeros(3)
+        self._att_ms: Optional[int] = None
         self._stream_since: Optional[float] = None
         self._last_setpoint_t = -math.inf
         self._latest: Optional[ReceivedSetpoint] = None
@@ -166,8 +167,10 @@ class Px4StandIn:
         return self._sock.getsockname()
 
     # ---- the simulator's side -------------------------------------------------------------------------------
-    def set_attitude(self, q_NF, body_rates_F=(0.0, 0.0, 0.0)) -> None:
-        """The attitude (NED ← FRD, [w, x, y, z], unit) and body rates (FRD, rad/s) to report."""
+    def set_attitude(self, q_NF, body_rates_F=(0.0, 0.0, 0.0), time_boot_ms: Optional[int] = None) -> None:
+        """The attitude (NED ← FRD, [w, x, y, z], unit) and body rates (FRD, rad/s) to report, with the time of
+        their sample (ms; None: the stand-in's own clock when sent). ``nova sitl`` stamps the simulation time, as PX4
+        SITL in lockstep stamps ``time_boot_ms`` with the simulator's clock."""
         q = np.asarray(q_NF, dtype=float)
         w = np.asarray(body_rates_F, dtype=float)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
@@ -176,6 +179,7 @@ class Px4StandIn:
             raise ValueError(f"body_rates_F must be 3 finite rates (rad/s), got {w.tolist()}")
         with self._lock:
             self._q_NF, self._rates_F = q / np.linalg.norm(q), w
+            self._att_ms = None if time_boot_ms is None else int(time_boot_ms) & 0xFFFFFFFF
 
     def set_landed_state(self, state: str) -> None:
         """"on_ground", "in_air", "takeoff", "landing" or "undefined" (EXTENDED_SYS_STATE.landed_state)."""
@@ -309,8 +313,9 @@ class Px4StandIn:
 
     def _send_attitude(self, now: float) -> None:
         with self._lock:
-            q, w = self._q_NF, self._rates_F
-        self._mav.send(self._mav.attitude_quaternion_encode(self._time_boot_ms(now), *q.tolist(), *w.tolist()))
+            q, w, ms = self._q_NF, self._rates_F, self._att_ms
+        ms = self._time_boot_ms(now) if ms is None else ms
+        self._mav.send(self._mav.attitude_quaternion_encode(ms, *q.tolist(), *w.tolist()))
 
     def _send_ext_sys_state(self, now: float) -> None:
         with self._lock:

@@ -16,7 +16,9 @@ Three activities, each driven by its own clock, sharing the pipeline under one l
 Time: the pipeline runs on the sensors' clock (the camera's timestamps). The runtime maps it to its monotonic
 clock with offset = min over the last 0.5 s of (arrival − timestamp) of the IMU samples (the transport's smallest
 delay; a short window, because a simulator that falls behind the wall clock drifts), and the flight controller's
-attitude (timestamped on arrival) back to the sensor clock with it. The control tick's time never goes back.
+attitude (timestamped on arrival) back to the sensor clock with it, unless the flight controller's ``time_boot_ms``
+is the sensor clock (``fc_time_is_sensor_clock``: ``nova sitl``, as a lockstep PX4 SITL). The control tick's time
+never goes back.
 
 Until :meth:`Runtime.arm` succeeded the link streams the idle setpoint whatever the pipeline says, so that PX4
 can be switched to OFFBOARD and armed on the ground (``Px4Offboard.arm``'s rules). After it, every tick sends
@@ -77,12 +79,13 @@ class Runtime:
     :class:`~nova.runtime.px4_offboard.Px4Offboard`. ``clock``: monotonic seconds."""
 
     def __init__(self, config: NovaConfig, pipeline: Any, camera: Any, link: Any,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, fc_time_is_sensor_clock: bool = False) -> None:
         self.config = config
         self.pipeline = pipeline
         self.camera = camera
         self.link = link
         self.clock = clock
+        self.fc_time_is_sensor_clock = bool(fc_time_is_sensor_clock)
         fs = config.runtime.failsafe
         self.supervisor = FailsafeSupervisor(fs, clock=clock)
         self.t0 = clock()
@@ -161,10 +164,16 @@ class Runtime:
             except Exception as exc:
                 self._fault(f"imu: {exc!r}")
         att = self.link.attitude
-        if att is not None and att.t_s != self._att_seen and self._offset.value is not None:
-            self._att_seen = att.t_s
+        if att is None or self._offset.value is None:
+            return
+        if self.fc_time_is_sensor_clock:  # the sample's own time (a lockstep SITL)
+            key, t_att = att.time_boot_ms, att.time_boot_ms / 1000.0
+        else:  # stamped on arrival (time synchronisation with the flight controller is not built)
+            key, t_att = att.t_s, att.t_s - self._offset.value
+        if key != self._att_seen:
+            self._att_seen = key
             try:
-                self.pipeline.on_attitude(att.t_s - self._offset.value, att.q_WB)
+                self.pipeline.on_attitude(t_att, att.q_WB)
             except Exception as exc:
                 self._fault(f"attitude: {exc!r}")
 

@@ -182,6 +182,7 @@ class Sitl:
         hello = {"scenario": scenario, "seed": seed, "fast": fast, "duration_s": self.duration_s,
                  "width": self.config.camera.width, "height": self.config.camera.height,
                  "rate_hz": self.config.camera.rate_hz, "imu_rate_hz": self.config.imu.rate_hz,
+                 "fc_time": "sensor_clock",
                  "config_updates": mission_config_updates(base, mission, world.d_safe_m, world.vertical_offset_m,
                                                           self.sim.tuned_ukf_noise)}
         self.camera_server = CameraStreamServer(camera_bind, hello=hello, on_telemetry=self.telemetry)
@@ -260,7 +261,7 @@ class Sitl:
                 cmd = self.modes.command(t, st, mode, armed, sp)
             if i % clock.attitude == 0:
                 q = _noisy_attitude(st.q_WB, sim.imu.attitude_noise_rad, self._rng_att)
-                self.standin.set_attitude(fr.q_NF_from_q_WB(q), fr.frd_from_flu(st.w_B))
+                self.standin.set_attitude(fr.q_NF_from_q_WB(q), fr.frd_from_flu(st.w_B), time_boot_ms=round(t * 1000))
                 self.standin.set_landed_state("on_ground" if st.on_ground else "in_air")
             if i == next_cam:
                 frame = world.observe(t, st.p_W, st.q_WB)
