@@ -248,7 +248,8 @@ class Runtime:
             acquired = bool(p.acquired)
             t = None if offset is None else self._t_control
             status = {"type": "status", "t": t, "acquired": acquired, "t_acquired": p.t_acquired,
-                      "stale": bool(acquired and t is not None and p.is_stale(t))}
+                      "stale": bool(acquired and t is not None and p.is_stale(t)),
+                      "v_W_est": [float(c) for c in p.v_W_est]}
         st = self.link.status()
         # a flight controller never heard is not connected yet (arming refuses it), not a lost one
         decision = self.supervisor.decide(cmd, st.heartbeat_lost and math.isfinite(st.heartbeat_age_s))

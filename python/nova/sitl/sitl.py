@@ -40,7 +40,7 @@ from nova.sensors import SimTruth
 from nova.sim.config import SIM_UKF_NOISE, SimConfig, with_sim_ukf_noise
 from nova.sim.imu import SimulatedImu
 from nova.sim.metrics import compute_metrics, markdown_table
-from nova.sim.runner import Clock, _Contacts, _noisy_attitude, frame_identity, make_mission_world
+from nova.sim.runner import Clock, _Contacts, _diagnostics, _noisy_attitude, frame_identity, make_mission_world
 from nova.sim.vehicle import flight_vehicle
 from nova.sitl.px4_modes import Px4FlightModes
 
@@ -133,6 +133,7 @@ class _Telemetry:
         self.lock = threading.Lock()
         self.reports: Dict[float, dict] = {}
         self.stale = False
+        self.v_W_est: List[Tuple[float, List[float]]] = []
         self.t_acquired: Optional[float] = None
         self.actions: List[Tuple[float, str]] = []
 
@@ -143,6 +144,8 @@ class _Telemetry:
                 self.reports[round(float(msg["t"]), 6)] = msg
             elif kind == "status":
                 self.stale = bool(msg.get("stale", False))
+                if msg.get("v_W_est") is not None and msg.get("t") is not None:
+                    self.v_W_est.append((float(msg["t"]), msg["v_W_est"]))
                 if msg.get("t_acquired") is not None and self.t_acquired is None:
                     self.t_acquired = float(msg["t_acquired"])
                 action = msg.get("action")
@@ -339,6 +342,7 @@ class Sitl:
             "frame_reasons_by_second": _reasons_by_second(frames_out),
             "frames_dropped_by_server": self.camera_server.frames_dropped,
             "t_acquired": tel.t_acquired, "lag_s_max": round(self.lag_s_max, 4),
+            "diagnostics": _velocity_diagnostics(arr, tel.v_W_est, t_start),
             "companion_actions": tel.actions,
             "standin_events": [(round(e.t_s - t0, 3), e.text) for e in self.standin.events],
             "standin_commands": self.standin.commands,
@@ -346,6 +350,19 @@ class Sitl:
             "injected": [(round(t, 3), w) for t, _, w in self.injected],
         }
         return SitlResult(metrics, extra, trace=arr)
+
+
+def _velocity_diagnostics(log: Dict[str, np.ndarray], estimates: List[Tuple[float, List[float]]],
+                          t_start: float) -> Dict[str, Any]:
+    """``nova sim``'s ``v_W_rmse_mps`` (profile.json) for a SITL run: the companion's v_W estimate of each control
+    tick (its telemetry, on the sensor clock) against the true velocity interpolated at that time."""
+    if not estimates or len(log["t"]) < 2:
+        return {}
+    t = np.array([e[0] for e in estimates])
+    v = np.array([e[1] for e in estimates], dtype=float)
+    truth = np.column_stack([np.interp(t, log["t"], log["v_W"][:, k]) for k in range(3)])
+    rows = {"t": t, "v_W_est": v, "v_W": truth}
+    return _diagnostics(rows, t_start)
 
 
 def _reasons_by_second(records: List[dict]) -> Dict[str, Dict[str, int]]:
