@@ -5,6 +5,7 @@
     python scripts/loop_differences.py attitude-late      # attitude stamped 0-20 ms after the truth (on arrival)
     python scripts/loop_differences.py drop5              # 5 % of the frames never processed
     python scripts/loop_differences.py command-late       # each command one control tick (20 ms) late
+    python scripts/loop_differences.py detector-seed K    # no difference but another draw of the simulated detector
 """
 import sys
 import numpy as np
@@ -14,6 +15,11 @@ from nova.sim.runner import make_mission_world, run_mission
 
 kind = sys.argv[1]
 rng = np.random.default_rng(1)
+detector = None
+if kind == "detector-seed":
+    from nova.detection import SimulatedDetector
+
+    detector = SimulatedDetector(input_size=(320, 256), seed=int(sys.argv[2]))
 
 def factory(c, det, mono, s):
     p = Pipeline(c, det, mono, s)
@@ -40,8 +46,11 @@ def factory(c, det, mono, s):
     return p
 
 w, cfg = make_mission_world("urban-maze", seed=0, render=False, render_rgb=False)
-sim = SimConfig(render=False, perception_latency_s=float(sys.argv[2]) if len(sys.argv) > 2 else 0.04)
-r = run_mission(w, seed=0, duration_s=60, config=cfg, sim=sim, pipeline_factory=factory)
+latency = float(sys.argv[2]) if len(sys.argv) > 2 and kind == "none" else 0.04
+sim = SimConfig(render=False, perception_latency_s=latency)
+r = run_mission(w, seed=0, duration_s=60, config=cfg, sim=sim, pipeline_factory=factory, detector=detector)
 t, c = r.log["t"], r.log["clearance"]
+y = r.log["p_W"][np.argmin(abs(t - 58.4)), 1]
 sel = (t > 56) & (t < 60)
-print(kind, sys.argv[2:] , "min clearance 56-60 s: %.2f at %.2f; whole run %.2f; collisions %d" % (c[sel].min(), t[sel][c[sel].argmin()], r.metrics["min_clearance_m"], r.metrics["collisions"]))
+print(kind, sys.argv[2:], "min clearance 56-60 s: %.2f at %.2f; whole run %.2f; collisions %d; y at 58.4 s %.2f m"
+      % (c[sel].min(), t[sel][c[sel].argmin()], r.metrics["min_clearance_m"], r.metrics["collisions"], y))
