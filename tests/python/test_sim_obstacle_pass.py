@@ -46,7 +46,8 @@ def test_a_branch_over_the_trail_at_the_drones_height_is_avoided(seed):
 
 
 @pytest.mark.parametrize("args", [["tree", "--seed", "-1"], ["branch", "--speed-kmh", "0"], ["tree", "--k", "-3"],
-                                  ["tree", "--q", "0"], ["rock"]])
+                                  ["tree", "--q", "0"], ["rock"], ["corner", "--gap", "6"], ["corner", "--gap", "0"],
+                                  ["tree", "--set", "control.nmpc.cbf_form=square"], ["tree", "--set", "novalue"]])
 def test_the_trials_command_rejects_bad_arguments(args, capsys):
     from nova.sim.trials import main
 

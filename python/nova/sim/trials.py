@@ -74,6 +74,36 @@ def branch_across(z_m: float, trunk_y_m: float = 4.0, tip_y_m: float = -0.5) -> 
     return add
 
 
+CORNER_S_M = 30.0
+"""The corner trial's turn starts here (a left turn of radius CORNER_R_M, then 40 m north)."""
+CORNER_R_M = 5.0
+
+
+def corner_world(gap_m: float, v_max_mps: float = 6.0) -> World:
+    """The urban maze's corner, alone: 30 m east, a 90° left turn of radius 5 m, 40 m north, the target at
+    v_max_mps (the maze's 6 m/s) and the drone 6 m behind it; a two-high container (12.2 × 2.44 × 5.2 m) fills the
+    inside of the turn with its corner gap_m from the target's path at the turn's middle. The camera looks at the
+    target, which is round the corner: the container's corner leaves the view before the drone passes it."""
+    if not v_max_mps > 0:
+        raise ValueError(f"v_max_mps must be > 0, got {v_max_mps}")
+    if not 0 < gap_m < CORNER_R_M:
+        raise ValueError(f"gap_m must lie in (0, {CORNER_R_M}) m, got {gap_m}")
+    R = CORNER_R_M
+    xy, hd, kap = curvature_path((0.0, 0.0), 0.0, [(CORNER_S_M, 0.0), (0.5 * np.pi * R, 1.0 / R), (40.0, 0.0)],
+                                 smooth_m=4.0)
+    traj = Trajectory(xy, hd, kap, v_max=v_max_mps, a_lat=2.5, a_long=1.5, z_ref=TARGET_Z_REF)
+    # The path's point at the turn's middle, and the corner gap_m inside it towards the turn's centre.
+    centre = np.array([CORNER_S_M, R])
+    d = np.array([np.sqrt(0.5), -np.sqrt(0.5)])
+    corner = centre + (R - gap_m) * d
+    hx, hy, hz = 6.1, 1.22, 2.6
+    b = PrimitiveBuilder()
+    b.box((corner[0] - hx, corner[1] + hy, hz), (hx, hy, hz), 0.0, (0.5, 0.5, 0.5, 1.0), category="container",
+          low_texture=True)
+    mission = Mission("urban-maze", 6.0, 0.0, traj, b.build(), ground_rgba=(0.4, 0.4, 0.4, 1.0))
+    return World(mission, 0, False, CameraConfig(), ExtrinsicsConfig())
+
+
 @dataclass
 class TrialResult:
     result: MissionResult
@@ -84,26 +114,34 @@ class TrialResult:
 
 
 def fly_past(world: World, seed: int, config: Optional[NovaConfig] = None, recorder=None,
-             sim: SimConfig = SimConfig()) -> TrialResult:
-    """Fly until the drone is 15 m past the obstacle (or the mission's end)."""
-    res = run_mission(world, seed=seed, duration_s=world.default_duration_s, config=config, sim=sim,
-                      stop=lambda t, plant: float(plant.state.p_W[0]) > OBSTACLE_S_M + 15.0, recorder=recorder)
+             sim: SimConfig = SimConfig(), corner: bool = False) -> TrialResult:
+    """Fly until the drone is 15 m past the obstacle (or the mission's end); ``corner``: the corner world's turn
+    (15 m north of its end)."""
+    if corner:
+        stop = lambda t, plant: float(plant.state.p_W[1]) > CORNER_R_M + 15.0  # noqa: E731
+    else:
+        stop = lambda t, plant: float(plant.state.p_W[0]) > OBSTACLE_S_M + 15.0  # noqa: E731
+    res = run_mission(world, seed=seed, duration_s=world.default_duration_s, config=config, sim=sim, stop=stop,
+                      recorder=recorder)
     p = np.asarray(res.log["p_W"])
-    i = int(np.searchsorted(p[:, 0], OBSTACLE_S_M))
+    # Abreast: x = OBSTACLE_S_M on the trail; in the corner, halfway through the turn (y = R / 2, monotone there).
+    i = int(np.searchsorted(p[:, 1], CORNER_R_M / 2)) if corner else int(np.searchsorted(p[:, 0], OBSTACLE_S_M))
     if i >= p.shape[0]:
-        raise RuntimeError(f"the drone never reached x = {OBSTACLE_S_M} m (it stopped at {p[-1, 0]:.1f} m)")
+        raise RuntimeError(f"the drone never reached the obstacle (it stopped at {np.round(p[-1], 1).tolist()} m)")
     speed = float(np.linalg.norm(np.asarray(res.log["v_W"])[i]))
     return TrialResult(res, res.metrics["min_clearance_m"] + sim.plant.drone_radius_m, speed)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(prog="python -m nova.sim.trials", description=__doc__.split("\n\n")[0])
-    p.add_argument("obstacle", choices=("tree", "branch", "none"))
+    p.add_argument("obstacle", choices=("tree", "branch", "none", "corner"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--speed-kmh", type=float, default=None, help="target top speed (tree 61.2, else 54)")
     p.add_argument("--offset", type=float, default=None, help="vertical offset of the drone (tree 0, else 2.5 m)")
     p.add_argument("--z", type=float, default=4.5, help="branch height (m)")
-    p.add_argument("--gap", type=float, default=1.5, help="trunk surface beside the trail's centre line (m)")
+    p.add_argument("--gap", type=float, default=None,
+                   help="tree: trunk surface beside the trail's centre line (1.5 m); corner: the container's corner "
+                        "inside the target's path (2.0 m)")
     p.add_argument("--corridor", choices=("optical_axis", "velocity", "plan"), default=None)
     p.add_argument("--q", type=float, default=None, help="corridor cross-section Q_x = Q_y (m)")
     p.add_argument("--k", type=int, default=None, help="points kept by the TTC selector")
@@ -120,7 +158,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     tree = a.obstacle == "tree"
     speed = a.speed_kmh if a.speed_kmh is not None else (61.2 if tree else 54.0)
     offset = a.offset if a.offset is not None else (0.0 if tree else 2.5)
-    add = {"tree": tree_beside(a.gap), "branch": branch_across(a.z), "none": lambda b: None}[a.obstacle]
+    corner = a.obstacle == "corner"
+    gap = a.gap if a.gap is not None else (2.0 if corner else 1.5)
+    add = {"tree": tree_beside(gap), "branch": branch_across(a.z), "none": lambda b: None,
+           "corner": None}[a.obstacle]
     ob = {}
     if a.corridor is not None:
         ob["corridor"] = a.corridor
@@ -149,7 +190,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         from nova.sim.postmortem import FlightRecorder
 
         recorder = FlightRecorder()
-    tr = fly_past(trail_world(speed / 3.6, offset, add), a.seed, config, recorder)
+    try:
+        world = corner_world(gap) if corner else trail_world(speed / 3.6, offset, add)
+    except ValueError as e:
+        p.error(str(e))
+    tr = fly_past(world, a.seed, config, recorder, corner=corner)
     m = tr.result.metrics
     out: List[str] = [f"{k} {m[k]:.3f}" for k in ("collisions", "min_clearance_m", "distance_m_min",
                                                    "speed_kmh_max", "detection_rate")]
