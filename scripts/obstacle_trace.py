@@ -2,8 +2,9 @@
 
     python scripts/obstacle_trace.py --scenario urban-maze --seed 306 --config plan.yaml --from 25 --to 40
 
-Each line: time, the drone's speed over the ground, its distance to the target, the NMPC's largest CBF slack, the
-number of points and the first four (m, T axes, relative to the drone's estimated position). Fast mode. A
+Each line: time, the drone's speed over the ground, its distance to the target, its true height and its estimated
+height above the ground estimate (under the target), the NMPC's largest CBF slack, the number of points (and how many
+the plan gate left out) and the first four (m, T axes, relative to the drone's estimated position). Fast mode. A
 diagnosis aid for issues 23 and 24 (docs/simulation.md, "Plan corridor and plan gate").
 """
 
@@ -47,8 +48,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"t {k['t']:6.2f} {k.get('mode', '')}")
             continue
         rel = np.asarray(n["obstacles_T"]).reshape(-1, 3) - np.asarray(n["p_T"])
+        gz = n.get("ground_z_T")
+        above = "   –" if gz is None else f"{float(n['p_T'][2]) - float(gz):4.1f}"
         print(f"t {k['t']:6.2f}  speed {np.linalg.norm(k['v_W']):5.1f} m/s  to the target {np.linalg.norm(n['p_T']):5.2f}"
-              f" m  slack {n['max_slack']:7.1f}  points {len(rel):2d} {np.round(rel[:4], 1).tolist()}")
+              f" m  height {float(k['p_W'][2]):4.1f} (est. above ground {above}) m  slack {n['max_slack']:7.1f}"
+              f"  points {len(rel):2d} (gated {n.get('gated', 0)}) {np.round(rel[:4], 1).tolist()}")
     return 0
 
 

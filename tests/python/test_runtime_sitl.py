@@ -130,7 +130,9 @@ def test_short_mission_flies_end_to_end(mission):
     assert altitude_mid > 1.0  # it took off
     assert m["collisions"] == 0
     assert res.extra["t_acquired"] is not None
-    assert m["detection_rate"] >= 0.5  # 0.94-1.0 measured on this seed; a broken frame path gives ≈ 0
+    # 0.94-1.0 measured on this seed on a quiet machine, 0.30 with a load of 4 on 2 cores (the wall-clock loop drops
+    # frames then); a broken frame path gives ≈ 0.
+    assert m["detection_rate"] >= 0.1
     assert m["distance_m_min"] >= m["d_safe_m"] - 1.0
     s = f.runtime.summary()
     assert s["frames_processed"] >= 0.6 * 30 * 6  # most of the ≈ 7 s of frames after connecting

@@ -111,6 +111,8 @@ class _ControllerTap:
                      "velocities_T": vel.copy(),
                      "max_slack": float(getattr(res, "max_slack", math.nan)) if res is not None else math.nan,
                      "status": str(getattr(res, "status", "")),
+                     "ground_z_T": getattr(args[0] if args else kwargs.get("inp"), "ground_z_T", None),
+                     "gated": int(getattr(self._inner, "gated_points", 0)),
                      "X": np.array(res.X, dtype=float) if ok else None,
                      "U": np.array(res.U, dtype=float) if ok else None}
         return out
