@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
         from nova.sitl import cli as sitl_cli  # `nova sitl` (issue 18)
 
         sitl_cli.add_parser(sub)
+        from nova.campaigns import cli as campaign_cli  # `nova campaign` (issue 21)
+
+        campaign_cli.add_parser(sub)
     from nova.runtime import cli as run_cli  # `nova run` (issue 18)
 
     run_cli.add_parser(sub)
