@@ -239,8 +239,8 @@ def test_local_backend_writes_the_run_folders_and_the_table(local_campaign, caps
         d = out / f"s{s}" / "urban-maze"
         assert {"metrics.json", "table.md", "profile.json", "campaign_run.json"} <= {p.name for p in d.iterdir()}
         run = json.loads((d / "campaign_run.json").read_text())
-        assert run["command"] == (f"nova campaign run --scenario urban-maze --seeds {s} --fast --duration 1.5 "
-                                  f"--out {out}")
+        assert run["command"] == (f"nova sim --scenario urban-maze --seed {s} --fast --duration 1.5 --no-plots "
+                                  f"--out {out}-rerun/s{s}")
         assert _metrics(out, s)["sim_seconds"] == pytest.approx(DURATION)
     assert not (out / ".partial").exists()
     text = write_outputs(out, "nova campaign run …")
@@ -283,6 +283,8 @@ def test_a_detector_blackout_changes_the_flown_run(tmp_path, local_campaign):
     assert seen["accepted"] > 0 and blind["accepted"] == 0 and blind["frames"] == seen["frames"]
     fault, = json.loads((tmp_path / "s0" / "urban-maze" / "campaign_run.json").read_text())["faults"]
     assert fault["name"] == "detector-blackout" and fault["onset_s"] == 0.0
+    assert json.loads((tmp_path / "s0" / "urban-maze" / "campaign_run.json").read_text())["command"].startswith(
+        "nova campaign run --scenario urban-maze --seeds 0 --fast --duration 1.5 --faults detector-blackout")
 
 
 def test_ray_backend_gives_the_local_backends_metrics(tmp_path, local_campaign):

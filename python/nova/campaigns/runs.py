@@ -2,7 +2,7 @@
 
 Each run writes the folder ``nova sim`` writes (``OUT/s<seed>/<scenario>/metrics.json``, table.md, profile.json,
 the post-mortem of a collision) plus ``campaign_run.json`` (the run's parameters, the faults' drawn onsets and the
-command that reruns it alone). A run is written in ``OUT/.partial/`` and moved into place when complete, so a
+command that flies it again alone). A run is written in ``OUT/.partial/`` and moved into place when complete, so a
 folder with ``metrics.json`` is a finished run: a campaign started again skips it (resume).
 """
 
@@ -44,8 +44,13 @@ class RunSpec:
         return Path(self.out) / f"s{self.seed}" / self.scenario
 
     def command(self) -> str:
-        """The command that reruns this run alone (into the same campaign directory)."""
-        parts = ["nova campaign run", f"--scenario {self.scenario}", f"--seeds {self.seed}"]
+        """The command that flies this run again alone, into ``<out>-rerun/s<seed>``: ``nova sim`` when it has
+        no faults (the same metrics), else ``nova campaign run`` with this one seed."""
+        rerun = f"{self.out}-rerun/s{self.seed}"
+        if self.faults:
+            parts = ["nova campaign run", f"--scenario {self.scenario}", f"--seeds {self.seed}"]
+        else:
+            parts = ["nova sim", f"--scenario {self.scenario}", f"--seed {self.seed}"]
         if self.fast:
             parts.append("--fast")
         if self.duration_s is not None:
@@ -56,7 +61,9 @@ class RunSpec:
             parts.append(f"--plant {self.plant}")
         if self.faults:
             parts.append(f"--faults {self.faults}")
-        parts.append(f"--out {self.out}")
+        else:
+            parts.append("--no-plots")
+        parts.append(f"--out {rerun}")
         return " ".join(parts)
 
 
@@ -190,8 +197,9 @@ def _ray(pending: Sequence[RunSpec], workers: int, address: Optional[str], repor
             ready, refs = ray.wait(refs, num_returns=1)
             report(ray.get(ready[0]))
     except BaseException:
-        for r in refs:
-            ray.cancel(r, force=True)
+        if not started:  # on a cluster: stop this campaign's tasks (a Ray started here goes with its shutdown)
+            for r in refs:
+                ray.cancel(r, force=True)
         raise
     finally:
         if started:
