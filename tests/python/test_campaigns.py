@@ -78,6 +78,12 @@ def test_a_wrong_fault_list_is_rejected_with_what_was_wrong(spec, message):
         parse_faults(spec)
 
 
+def test_every_fault_is_in_the_documentation(repo_root):
+    text = (repo_root / "docs" / "simulation.md").read_text()
+    section = text[text.index("### Faults (`--faults"):text.index("### First measurements")]
+    assert all(f"| `{name}` |" in section for name in FAULTS)
+
+
 def test_onsets_are_drawn_per_seed_inside_their_range():
     faults = parse_faults("frame-drop:onset_frac=0.2/0.6,yaw-jump,thrust-scale")
     a, b = activate(faults, 3, 10.0), activate(faults, 3, 10.0)
