@@ -313,3 +313,45 @@ def test_the_ray_backend_without_ray_says_how_to_get_it(tmp_path, monkeypatch):
         run_campaign(_specs(tmp_path), backend="slurm")
     with pytest.raises(ValueError, match="unknown fault"):
         run_campaign(_specs(tmp_path, faults="nope"), backend="local")
+
+
+def test_a_worker_killed_mid_campaign_still_gives_every_run(tmp_path, local_campaign):
+    """The Ray task of a killed worker is retried (max_retries): the campaign ends with every run, same metrics."""
+    pytest.importorskip("ray")
+    import os
+    import signal
+    import subprocess
+    import threading
+    import time
+
+    out, _ = local_campaign
+    done = {}
+    thread = threading.Thread(target=lambda: done.update(run_campaign(_specs(tmp_path), backend="ray", workers=2)))
+    thread.start()
+    killed = None
+    deadline = time.monotonic() + 120
+    while killed is None and thread.is_alive() and time.monotonic() < deadline:
+        pids = subprocess.run(["pgrep", "-f", "ray::run_one"], capture_output=True, text=True).stdout.split()
+        if pids:
+            killed = int(pids[0])
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.2)
+    thread.join(timeout=300)
+    assert killed is not None, "no Ray worker ran a task while the campaign was running"
+    assert sorted(r["seed"] for r in done["results"]) == [0, 1] and not any("error" in r for r in done["results"])
+    for s in (0, 1):
+        assert _metrics(tmp_path, s) == _metrics(out, s)
+
+
+def test_the_command_line_rejects_bad_seeds_faults_and_a_directory_of_another_campaign(tmp_path, capsys):
+    from nova.cli import main
+
+    base = ["campaign", "run", "--scenario", "urban-maze", "--fast", "--duration", "1", "--backend", "local"]
+    assert main(base + ["--seeds", "3-1", "--out", str(tmp_path)]) == 2
+    assert main(base + ["--seeds", "0", "--faults", "thrust-scale:scale=9", "--out", str(tmp_path)]) == 2
+    assert "fault 'thrust-scale': scale" in capsys.readouterr().err
+    (tmp_path / "campaign.json").write_text(json.dumps({"fast": True, "duration_s": 1.0, "config": None,
+                                                        "plant": None, "faults": ""}))
+    assert main(base + ["--seeds", "0", "--faults", "mass", "--out", str(tmp_path)]) == 2  # nothing flown
+    assert "faults: '' there, 'mass' now" in capsys.readouterr().err
+    assert not (tmp_path / "s0").exists()
