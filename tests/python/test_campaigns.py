@@ -51,6 +51,19 @@ def test_goal_rates_count_the_runs_that_miss_each_goal():
     assert "| urban-maze | no identity switch | 0 / 3 | 0.0 | 0.0–56.1 |" in table
 
 
+def test_the_campaign_table_adds_the_rates_on_request(tmp_path, capsys):
+    from nova.sim.campaign import main
+    from nova.sim.metrics import METRIC_FIELDS
+
+    m = {**{k: 1.0 for k in METRIC_FIELDS}, "collisions": 1, "identity_switches": 0, "detection_rate": 0.99,
+         "d_safe_m": 6.0, "distance_m_min": 6.0}
+    (tmp_path / "s0" / "forest-trail").mkdir(parents=True)
+    (tmp_path / "s0" / "forest-trail" / "metrics.json").write_text(json.dumps(m))
+    assert main([str(tmp_path)]) == 0 and "Wilson" not in capsys.readouterr().out
+    assert main([str(tmp_path), "--rates"]) == 0
+    assert "| forest-trail | collision-free | 1 / 1 | 100.0 | 20.7–100.0 |" in capsys.readouterr().out
+
+
 # ------------------------------------------------------------------------------------ the fault list
 
 def test_every_fault_parses_with_its_documented_defaults():
