@@ -183,10 +183,8 @@ def _ray(pending: Sequence[RunSpec], workers: int, address: Optional[str], repor
     except ImportError:
         raise ValueError("the ray backend needs ray: pip install 'nova-autonomy[campaign]' (or use --backend local)")
     started = not ray.is_initialized()
-    if started:
-        env = {k: os.environ[k] for k in ("PYTHONPATH", "MUJOCO_GL") if k in os.environ}
-        kwargs = dict(address=address, include_dashboard=False, logging_level="WARNING", log_to_driver=False,
-                      runtime_env={"env_vars": env} if env else None)
+    if started:  # a local Ray's workers inherit this environment; the task sets MUJOCO_GL itself (_fly)
+        kwargs = dict(address=address, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
         if address is None:
             kwargs["num_cpus"] = workers
         ray.init(**kwargs)
