@@ -15,7 +15,7 @@ from nova.campaigns.faults import FAULTS, FaultyPipeline, activate, apply_plant_
 from nova.campaigns.runs import RunSpec, parse_seeds, pending_runs, run_campaign
 from nova.sensors import CameraFrame, ImuSample
 from nova.sim.campaign import goal_rates_table, wilson_interval
-from nova.sim.config import SimConfig
+from nova.sim.config import PlantConfig, SimConfig
 
 TIMING = ("wall_seconds", "realtime_factor")
 needs_core = pytest.mark.skipif(importlib.util.find_spec("nova._core") is None, reason="nova._core is not built")
@@ -71,6 +71,8 @@ def test_every_fault_parses_with_its_documented_defaults():
     assert [f.NAME for f in faults] == list(FAULTS)
     assert all(type(f).__doc__ for f in faults)
     assert parse_faults("") == [] and parse_faults(None) == []
+    with pytest.raises(TypeError, match="a fault list is a string, got int"):
+        parse_faults(3)
     f, = parse_faults("imu-bias:gyro_bias_rps=0/0/0.1:onset_frac=0.1/0.2")
     assert f.gyro_bias_rps == [0.0, 0.0, 0.1] and f.onset_frac == [0.1, 0.2]
 
@@ -222,6 +224,8 @@ def test_thrust_and_mass_faults_change_the_hover_command():
     assert _settled(faulty.plant) == pytest.approx(1.2 / 0.8 * _settled(sim.plant), rel=2e-3)
     storm = apply_plant_faults(sim, parse_faults("gust-storm"))
     assert storm.plant.gust_std_mps == 3.0 and storm.plant.thrust_scale == 1.0
+    other = apply_plant_faults(SimConfig(plant=PlantConfig.profile("quadx-1kg")), parse_faults("thrust-scale"))
+    assert other.plant.vehicle.mass_kg == 1.0 and other.plant.thrust_scale == 0.8  # the airframe is kept
 
 
 # ------------------------------------------------------------------------------------ real campaigns

@@ -152,10 +152,12 @@ def _value(text: str) -> Any:
 
 def parse_faults(spec: Optional[str]) -> List[Fault]:
     """The faults of a list ``NAME[:key=value…],…`` (None or "" = none); ValueError naming the wrong part."""
-    if spec is None or not spec.strip():
+    if spec is None:
         return []
     if not isinstance(spec, str):
         raise TypeError(f"a fault list is a string, got {type(spec).__name__}")
+    if not spec.strip():
+        return []
     faults = []
     for item in spec.split(","):
         name, *pairs = item.strip().split(":")
