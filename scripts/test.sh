@@ -16,8 +16,8 @@ fi
 VENV=$(cd "$VENV" && pwd)
 PY="$VENV/bin/python"
 "$PY" -m pip install -q --upgrade pip
-echo "== installing NOVA with the test and simulator extras"
-"$PY" -m pip install -q ".[test,sim]"
+echo "== installing NOVA with the test, simulator and campaign (Ray) extras"
+"$PY" -m pip install -q ".[test,sim,campaign]"
 
 # The onboard core first, configured without the simulator (it must build and pass alone), then the same tree with
 # the simulator's kernels added: the core's objects are reused, only nova_sim and its tests are compiled.
