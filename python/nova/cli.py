@@ -95,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
         from nova.sim import cli as sim_cli
 
         sim_cli.add_parser(sub)
+    from nova.detection import cli as detector_cli  # `nova detector dataset | train | eval`
+
+    detector_cli.add_parser(sub)
     return parser
 
 
