@@ -19,7 +19,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from nova.detection.train import TrainSettings, train
 
     s = TrainSettings(epochs=args.epochs, batch=args.batch, lr=args.lr, seed=args.seed, threads=args.threads,
-                      width=args.width, max_iters=args.max_iters, max_images=args.max_images)
+                      width=args.width, max_iters=args.max_iters, max_images=args.max_images,
+                      max_minutes=args.max_minutes)
     result = train(args.data, args.out, s, checkpoint=args.checkpoint, resume=not args.no_resume,
                    progress=not args.quiet)
     print(json.dumps(result))
@@ -57,6 +58,7 @@ def add_parser(sub) -> None:
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     t.add_argument("--width", type=int, default=24, help="channels of the first stage (model size)")
     t.add_argument("--max-iters", type=int, default=0, help="stop after this many iterations (0: all epochs)")
+    t.add_argument("--max-minutes", type=float, default=0.0, help="stop and export after this much training time")
     t.add_argument("--max-images", type=int, default=0, help="use at most this many training images (0: all)")
     t.add_argument("--checkpoint", default=None, help="checkpoint file (default: MODEL.onnx.ckpt)")
     t.add_argument("--no-resume", action="store_true", help="start afresh even if the checkpoint exists")
