@@ -245,21 +245,23 @@ def _rotate(v: np.ndarray, axis: np.ndarray, ang: float) -> np.ndarray:
 
 # ------------------------------------------------------------------ samples
 def zoom_crop(box: Sequence[float], rng: np.random.Generator, image_size=(640, 480), input_size=INPUT_SIZE,
-              alpha: float = 2.0, jitter: bool = True) -> Tuple[int, int, int, int]:
+              alpha: float = 2.0, jitter: bool = True, shift_frac: float = 0.25, zoom: Tuple[float, float] = (0.6, 1.4),
+              miss_prob: float = 0.2) -> Tuple[int, int, int, int]:
     """The crop AdaptiveZoom cuts after a hit on `box` (cx, cy, w, h): with jitter, the previous box is off by up
-    to ±25 % of its size, α is scaled by a random zoom 0.6–1.4 and 20 % of crops have grown by 1–3 misses."""
+    to ±shift_frac of its size (and ×0.8–1.25 in size), α is scaled by a random zoom in `zoom` (the seed's
+    0.6–1.4) and a share miss_prob of crops have grown by 1–3 misses."""
     from nova.perception.zoom import AdaptiveZoom
 
     cx, cy, w, h = box
     misses = 0
     a = alpha
     if jitter:
-        cx += rng.uniform(-0.25, 0.25) * w
-        cy += rng.uniform(-0.25, 0.25) * h
+        cx += rng.uniform(-shift_frac, shift_frac) * w
+        cy += rng.uniform(-shift_frac, shift_frac) * h
         s = rng.uniform(0.8, 1.25)
         w, h = w * s, h * s
-        a = alpha * rng.uniform(0.6, 1.4)
-        misses = int(rng.integers(1, 4)) if rng.random() < 0.2 else 0
+        a = alpha * rng.uniform(*zoom)
+        misses = int(rng.integers(1, 4)) if rng.random() < miss_prob else 0
     z = AdaptiveZoom(image_size[0], image_size[1], input_size[0], input_size[1], alpha=max(a, 1.05))
     z.update((cx, cy, max(w, 1.0), max(h, 1.0)))
     for _ in range(misses):

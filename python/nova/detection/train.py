@@ -477,12 +477,56 @@ def train(data_dir: str, out_path: str, settings: TrainSettings = TrainSettings(
                                       "params": params, "stopped_early": stopped_early,
                                       "planned_iters": total, "settings": asdict(settings)})}
     export_onnx(ema, str(out_path), INPUT_SIZE, meta)
+    calib = calibrate_threshold(str(out_path), data_dir)
+    if calib is not None:
+        meta["conf_threshold"] = str(calib["threshold"])
+        meta["nova_calibration"] = json.dumps(calib)
+        export_onnx(ema, str(out_path), INPUT_SIZE, meta)
     twin = full_frame_twin(str(out_path))
     export_onnx(ema, twin, (640, 480), meta)
     return {"model": str(out_path), "model_640x480": twin, "checkpoint": ckpt, "iters": it,
             "epochs": round(it / iters_per_epoch, 2), "train_images": n, "params": params,
             "seconds": round(seconds, 1), "stopped_early": stopped_early, "planned_iters": total,
+            "calibration": calib,
             "final_loss": history[-1]["loss"] if history else None, "history": history}
+
+
+def calibrate_threshold(model_path: str, data_dir: str, fp_per_100: float = 0.5,
+                        grid=tuple(np.round(np.arange(0.2, 0.91, 0.05), 2))) -> Optional[Dict[str, object]]:
+    """The operating threshold, chosen on the data set's validation split (never the test scenes): the lowest
+    grid value with at most `fp_per_100` false positives per 100 images (IoU 0.5, same class); None without a
+    val split."""
+    from nova.detection.evaluate import match
+    from nova.detection.yolo_onnx import OnnxDetector
+
+    try:
+        imgs, labels = load_split(data_dir, "val")
+    except ValueError:
+        return None
+    det = OnnxDetector(model_path, conf_threshold=min(grid), threads=2)
+    per_image = []
+    for img, lab in zip(imgs, labels):
+        d = det.detect_image(img)
+        gt = np.stack([0.5 * (lab[:, 1] + lab[:, 3]), 0.5 * (lab[:, 2] + lab[:, 4]), lab[:, 3] - lab[:, 1],
+                       lab[:, 4] - lab[:, 2]], 1) if len(lab) else np.zeros((0, 4))
+        per_image.append((d, gt, lab[:, 0].astype(int) if len(lab) else np.zeros(0, int)))
+    table = []
+    for thr in grid:
+        fp = tp = n_gt = 0
+        for d, gt, gc in per_image:
+            for c in range(len(CLASSES)):
+                dd = [x for x in d if x.confidence >= thr and x.label == CLASSES[c]]
+                t, _, _ = match(np.array([x.box for x in dd]).reshape(-1, 4), np.array([x.confidence for x in dd]),
+                                gt[gc == c], np.zeros(int((gc == c).sum()), bool), 0.5)
+                tp += int(t.sum())
+                fp += int((~t).sum())
+                n_gt += int((gc == c).sum())
+        table.append({"threshold": float(thr), "fp_per_100": round(100.0 * fp / len(per_image), 2),
+                      "recall": round(tp / max(n_gt, 1), 3)})
+    ok = [r for r in table if r["fp_per_100"] <= fp_per_100]
+    chosen = ok[0] if ok else table[-1]
+    return {"threshold": chosen["threshold"], "val_images": len(per_image), "rule": f"lowest threshold with ≤ "
+            f"{fp_per_100} FP per 100 val images", "table": table}
 
 
 def full_frame_twin(path: str) -> str:
