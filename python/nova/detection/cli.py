@@ -56,9 +56,10 @@ def add_parser(sub) -> None:
     t.add_argument("--lr", type=float, default=2e-3)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    t.add_argument("--width", type=int, default=24, help="channels of the first stage (model size)")
+    t.add_argument("--width", type=int, default=16, help="channels of the stem's second stage (model size)")
     t.add_argument("--max-iters", type=int, default=0, help="stop after this many iterations (0: all epochs)")
-    t.add_argument("--max-minutes", type=float, default=0.0, help="stop and export after this much training time")
+    t.add_argument("--max-minutes", type=float, default=0.0, help="a training-time budget: the learning-rate schedule follows it and training ends (and exports) "
+                   "when it is spent (0: none)")
     t.add_argument("--max-images", type=int, default=0, help="use at most this many training images (0: all)")
     t.add_argument("--checkpoint", default=None, help="checkpoint file (default: MODEL.onnx.ckpt)")
     t.add_argument("--no-resume", action="store_true", help="start afresh even if the checkpoint exists")

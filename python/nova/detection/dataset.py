@@ -20,12 +20,12 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["CLASSES", "TARGET_CLASS", "Labelled", "SceneSampler", "View", "label_boxes", "write_dataset",
-           "scene_split", "EVAL_SEED_BASE"]
+__all__ = ["CLASSES", "TARGET_CLASS", "Labelled", "SceneSampler", "View", "iter_views", "label_boxes",
+           "write_dataset", "scene_split", "EVAL_SEED_BASE"]
 
 CLASSES = ("person", "vehicle")
 TARGET_CLASS = "vehicle"
@@ -243,6 +243,25 @@ def _rotate(v: np.ndarray, axis: np.ndarray, ang: float) -> np.ndarray:
     return (v * math.cos(ang) + np.cross(axis, v) * math.sin(ang) + axis * np.dot(axis, v) * (1 - math.cos(ang)))
 
 
+def iter_views(scene_seed_of: Callable[[int], int], distance_of: Callable[[int], float],
+               views_per_scene: int = VIEWS_PER_SCENE) -> Iterator[Tuple[int, int, View]]:
+    """Endless (scene index j, view index i, View) over the scenes scene_seed_of(0), scene_seed_of(1), …; the k-th
+    view yielded is rendered distance_of(k) m from the target. Close the generator to release the renderers."""
+    scene_index, k = 0, 0
+    while True:
+        sampler = SceneSampler(scene_seed_of(scene_index), views=views_per_scene)
+        try:
+            for i in range(len(sampler.times)):
+                v = sampler.view(i, distance_of(k))
+                if v is None:
+                    continue
+                yield scene_index, i, v
+                k += 1
+        finally:
+            sampler.close()
+        scene_index += 1
+
+
 # ------------------------------------------------------------------ samples
 def zoom_crop(box: Sequence[float], rng: np.random.Generator, image_size=(640, 480), input_size=INPUT_SIZE,
               alpha: float = 2.0, jitter: bool = True, shift_frac: float = 0.25, zoom: Tuple[float, float] = (0.6, 1.4),
@@ -328,42 +347,32 @@ def write_dataset(out_dir: str, images: int = 3000, seed: int = 0, progress: boo
     counts = {s: 0 for s in SPLITS}
     rng = np.random.default_rng([seed, 2024])
     bar = _progress(images, "render", progress)
-    n, scene_index, meta = 0, 0, []
-    while n < images:
-        scene_seed = seed * 1000 + scene_index
+    n, meta = 0, []
+    distance = lambda k: float(rng.uniform(2.0, 40.0)) if rng.random() < 0.6 else float(rng.uniform(2.0, 25.0))  # noqa: E731
+    views = iter_views(lambda j: seed * 1000 + j, distance)
+    for scene_index, i, v in views:
         split = scene_split(scene_index)
-        sampler = SceneSampler(scene_seed)
-        try:
-            for i in range(len(sampler.times)):
-                if n >= images:
-                    break
-                d = float(rng.uniform(2.0, 40.0)) if rng.random() < 0.6 else float(rng.uniform(2.0, 25.0))
-                v = sampler.view(i, d)
-                if v is None:
-                    continue
-                for kind, img, labs, crop in samples_of_view(v, rng):
-                    if n >= images:
-                        break
-                    if augment_images:
-                        img = augment(img, rng)
-                    stem = f"s{scene_seed:07d}_v{i:02d}_{kind}"
-                    q = int(rng.integers(55, 96)) if augment_images else 95
-                    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR),
-                                           [cv2.IMWRITE_JPEG_QUALITY, q])
-                    assert ok
-                    with open(os.path.join(out_dir, "images", split, stem + ".jpg"), "wb") as f:
-                        f.write(buf.tobytes())
-                    with open(os.path.join(out_dir, "labels", split, stem + ".txt"), "w") as f:
-                        f.write(_yolo_lines(labs, img.shape[1], img.shape[0]))
-                    meta.append({"image": f"images/{split}/{stem}.jpg", "scene_seed": scene_seed,
-                                 "scene": v.scene_kind, "kind": kind, "distance_m": round(v.distance_m, 3),
-                                 "crop": list(crop)})
-                    counts[split] += 1
-                    n += 1
-                    bar.update(1)
-        finally:
-            sampler.close()
-        scene_index += 1
+        for kind, img, labs, crop in samples_of_view(v, rng):
+            if augment_images:
+                img = augment(img, rng)
+            stem = f"s{v.scene_seed:07d}_v{i:02d}_{kind}"
+            q = int(rng.integers(55, 96)) if augment_images else 95
+            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, q])
+            assert ok
+            with open(os.path.join(out_dir, "images", split, stem + ".jpg"), "wb") as f:
+                f.write(buf.tobytes())
+            with open(os.path.join(out_dir, "labels", split, stem + ".txt"), "w") as f:
+                f.write(_yolo_lines(labs, img.shape[1], img.shape[0]))
+            meta.append({"image": f"images/{split}/{stem}.jpg", "scene_seed": v.scene_seed, "scene": v.scene_kind,
+                         "kind": kind, "distance_m": round(v.distance_m, 3), "crop": list(crop)})
+            counts[split] += 1
+            n += 1
+            bar.update(1)
+            if n >= images:
+                break
+        if n >= images:
+            break
+    views.close()
     bar.close()
     with open(os.path.join(out_dir, "data.yaml"), "w") as f:
         f.write(f"# NOVA detector data set: nova detector dataset --out {out_dir} --images {images} --seed {seed}\n"

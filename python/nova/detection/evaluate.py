@@ -17,10 +17,10 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from nova.detection.dataset import (CLASSES, EVAL_SEED_BASE, INPUT_SIZE, TARGET_CLASS, TARGET_LABEL, VIEWS_PER_SCENE,
-                                    SceneSampler, label_boxes, zoom_crop, _progress)
+from nova.detection.dataset import (CLASSES, EVAL_SEED_BASE, TARGET_CLASS, TARGET_LABEL, _progress, iter_views,
+                                    label_boxes, zoom_crop)
 
-__all__ = ["evaluate", "format_report", "average_precision", "match", "iou_cxcywh"]
+__all__ = ["evaluate", "format_report", "format_markdown", "average_precision", "match", "iou_cxcywh"]
 
 DIST_BINS = (2, 5, 10, 12, 15, 20, 25, 30, 35, 40)
 IOU_THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)
@@ -133,7 +133,6 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
     names = det.class_names
     if list(names) != list(CLASSES):
         raise ValueError(f"the evaluation's labels are {list(CLASSES)}; the model's classes are {names}")
-    tgt_cls = CLASSES.index(TARGET_CLASS)
     rng = np.random.default_rng([seed_base, 77])
     # Per run: per IoU threshold per class lists (scores, tp), GT counts; operating-point counts; range table.
     runs = [r for r in RUNS if r != "full640" or det_full is not None]
@@ -143,51 +142,41 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
     rows: List[Dict[str, float]] = []
     bar = _progress(frames, "eval", progress)
     n_views, scene = 0, 0
-    while n_views < frames:
-        sampler = SceneSampler(seed_base + scene, views=VIEWS_PER_SCENE)
-        try:
-            for i in range(len(sampler.times)):
-                if n_views >= frames:
-                    break
-                # Stratified distances: the views sweep 2–40 m evenly.
-                d = 2.0 + 38.0 * (n_views + rng.random()) / frames
-                v = sampler.view(i, float(d))
-                if v is None:
+    # Stratified distances: the views sweep 2–40 m evenly.
+    views = iter_views(lambda j: seed_base + j, lambda k: 2.0 + 38.0 * (k + rng.random()) / frames)
+    for scene, _, v in views:
+        full_gt = label_boxes(v.seg, v.seg_alone, v.label_class)
+        tgt = [lb for lb in full_gt if lb.seg_label == TARGET_LABEL]
+        row = {"distance_m": v.distance_m, "scene": v.scene_kind, "target_visible": bool(tgt)}
+        for r in runs:
+            if r == "zoom":
+                if not tgt:
                     continue
-                full_gt = label_boxes(v.seg, v.seg_alone, v.label_class)
-                tgt = [lb for lb in full_gt if lb.seg_label == TARGET_LABEL]
-                row = {"distance_m": v.distance_m, "scene": v.scene_kind, "target_visible": bool(tgt)}
-                for r in runs:
-                    if r == "zoom":
-                        if not tgt:
-                            continue
-                        crop = zoom_crop(tgt[0].box, rng, (v.seg.shape[1], v.seg.shape[0]), shift_frac=0.1,
-                                         zoom=(1.0, 1.0), miss_prob=0.0)
-                        dets = det.detect_image(v.rgb, crop)
-                        size = det.input_size
-                    elif r == "full320":
-                        crop, size = None, det.input_size
-                        dets = det.detect_image(v.rgb, None)
-                    else:
-                        crop, size = None, det_full.input_size
-                        dets = det_full.detect_image(v.rgb, None)
-                    _score_run(acc[r], dets, _gt(v, crop, size), names, threshold)
-                    # The range figure: the target's full-resolution visible box, whatever the input scale.
-                    if tgt:
-                        tb = np.array([tgt[0].box])
-                        best = 0.0
-                        for dd in dets:
-                            if dd.label == TARGET_CLASS and iou_cxcywh([dd.box], tb)[0, 0] >= 0.5:
-                                best = max(best, dd.confidence)
-                        row[f"{r}_conf"] = best
-                        row[f"{r}_hit"] = best >= threshold
-                rows.append(row)
-                n_views += 1
-                bar.update(1)
-        finally:
-            sampler.close()
-        scene += 1
+                crop = zoom_crop(tgt[0].box, rng, (v.seg.shape[1], v.seg.shape[0]), shift_frac=0.1, zoom=(1.0, 1.0),
+                                 miss_prob=0.0)
+                dets, size = det.detect_image(v.rgb, crop), det.input_size
+            elif r == "full320":
+                crop, size = None, det.input_size
+                dets = det.detect_image(v.rgb, None)
+            else:
+                crop, size = None, det_full.input_size
+                dets = det_full.detect_image(v.rgb, None)
+            _score_run(acc[r], dets, _gt(v, crop, size), names, threshold)
+            # The range figure: the target's full-resolution visible box, whatever the input scale.
+            if tgt:
+                tb = np.array([tgt[0].box])
+                best = max((dd.confidence for dd in dets
+                            if dd.label == TARGET_CLASS and iou_cxcywh([dd.box], tb)[0, 0] >= 0.5), default=0.0)
+                row[f"{r}_conf"] = best
+                row[f"{r}_hit"] = best >= threshold
+        rows.append(row)
+        n_views += 1
+        bar.update(1)
+        if n_views >= frames:
+            break
+    views.close()
     bar.close()
+    scene += 1
     report: Dict[str, object] = {"model": os.path.abspath(model), "model_640x480": (os.path.abspath(model_full)
                                  if det_full is not None else None), "frames": n_views,
                                  "scene_seeds": [seed_base, seed_base + scene - 1], "threshold": threshold}
@@ -223,6 +212,8 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
         with open(os.path.join(out_dir, "views.jsonl"), "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in rows)
         _plot_range(report["range"], runs, os.path.join(out_dir, "range.png"), threshold)
+        with open(os.path.join(out_dir, "report.md"), "w") as f:
+            f.write(format_markdown(report))
     return report
 
 
@@ -331,3 +322,24 @@ def format_report(rep: Dict[str, object]) -> str:
         lines.append(f"params {t.get('params')}, trained {t.get('epochs')} epochs on {t.get('images')} images "
                      f"in {t.get('seconds')} s")
     return "\n".join(lines)
+
+
+def format_markdown(rep: Dict[str, object]) -> str:
+    """The report's tables in Markdown (for the README and the model card)."""
+    runs = [r for r in RUNS if r in rep]
+    head = {"zoom": "zoom crop 320×256", "full320": "whole frame → 320×256", "full640": "whole frame 640×480"}
+    out = ["| input | target mAP50 | target mAP50-95 | vehicle mAP50 | person mAP50 | person mAP50-95 | "
+           "P @ thr | R @ thr | FP / 100 frames |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in runs:
+        t, v, p, a = rep[r]["target"], rep[r]["vehicle"], rep[r]["person"], rep[r]["all@threshold"]
+        out.append(f"| {head[r]} | {t['mAP50']} | {t['mAP50-95']} | {v['mAP50']} | {p['mAP50']} | "
+                   f"{p['mAP50-95']} | {a['precision']} | {a['recall']} | {a['fp_per_100_frames']} |")
+    out += ["", "| distance m | views | " + " | ".join(f"recall {head[r]}" for r in runs) + " |",
+            "|---|---:|" + "---:|" * len(runs)]
+    for e in rep["range"]:
+        out.append(f"| {e['bin_m'][0]}–{e['bin_m'][1]} | {e['views']} | "
+                   + " | ".join(f"{e[r + '_recall']} (conf {e[r + '_conf']})" for r in runs) + " |")
+    lat = rep["latency_320x256"]
+    out += ["", f"Latency per 320×256 crop (onnxruntime, 2 threads, {lat['runs']} runs): median {lat['median_ms']} ms, "
+            f"p99 {lat['p99_ms']} ms."]
+    return "\n".join(out) + "\n"

@@ -47,11 +47,11 @@ class TrainSettings:
     weight_decay: float = 5e-4
     seed: int = 0
     threads: int = 2
-    width: int = 24
+    width: int = 16
     max_iters: int = 0  # 0: all epochs
     max_images: int = 0  # 0: all training images
-    max_minutes: float = 0.0  # 0: no limit; else stop (and export) after this much training time
-    warmup_iters: int = 300
+    max_minutes: float = 0.0  # 0: no limit; else the schedule also runs on time and ends (exports) at this budget
+    warmup_iters: int = 150
     ema_decay: float = 0.999
 
     def validate(self) -> None:
@@ -429,8 +429,13 @@ def train(data_dir: str, out_path: str, settings: TrainSettings = TrainSettings(
     epoch_perm, perm_epoch = None, -1
     stopped_early = False
     while it < total:
-        if settings.max_minutes and t_spent + time.perf_counter() - t0 > 60.0 * settings.max_minutes:
-            stopped_early = True
+        # Schedule progress: iterations done, or training time spent when a time budget is set, whichever is
+        # further (so the cosine decay completes inside the budget on a busy machine).
+        frac = it / max(total, 1)
+        if settings.max_minutes:
+            frac = max(frac, (t_spent + time.perf_counter() - t0) / (60.0 * settings.max_minutes))
+        if frac >= 1.0:
+            stopped_early = it < total
             break
         epoch = it // iters_per_epoch
         if perm_epoch != epoch:
@@ -439,7 +444,7 @@ def train(data_dir: str, out_path: str, settings: TrainSettings = TrainSettings(
         k = it % iters_per_epoch
         idx = epoch_perm[k * settings.batch:(k + 1) * settings.batch]
         lr = settings.lr * (min(1.0, (it + 1) / settings.warmup_iters) *
-                            (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * it / max(total, 1)))))
+                            (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac))))
         for g in opt.param_groups:
             g["lr"] = lr
         x, gb, gc, gm = _batch(torch, imgs, labels, idx, rng)
