@@ -18,7 +18,8 @@ NAMES = ["person", "vehicle", "dog"]
 IN_W, IN_H = 64, 48
 
 
-def _model(path, table: np.ndarray, in_w: int = IN_W, in_h: int = IN_H, names=NAMES, out_shape=None) -> str:
+def _model(path, table: np.ndarray, in_w: int = IN_W, in_h: int = IN_H, names=NAMES, out_shape=None,
+           meta=None) -> str:
     """An ONNX model whose output is `table` (plus 0 × the input's sum, so the input is really consumed)."""
     table = np.asarray(table, np.float32)
     const = helper.make_tensor("table", TensorProto.FLOAT, table.shape, table.ravel().tolist())
@@ -34,8 +35,11 @@ def _model(path, table: np.ndarray, in_w: int = IN_W, in_h: int = IN_H, names=NA
         [helper.make_tensor_value_info("output0", TensorProto.FLOAT, out_shape or list(table.shape))])
     m = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     m.ir_version = 8
+    props = dict(meta or {})
     if names is not None:
-        helper.set_model_props(m, {"names": repr({i: n for i, n in enumerate(names)})})
+        props["names"] = repr({i: n for i, n in enumerate(names)})
+    if props:
+        helper.set_model_props(m, props)
     onnx.checker.check_model(m)
     onnx.save(m, str(path))
     return str(path)
@@ -57,8 +61,9 @@ def test_decode_class_filter_and_nms(tmp_path):
         (50, 30, 8, 8, 0.05, 0.10, 0.0),  # below the threshold
         (45, 10, 6, 6, 0.0, 0.0, 0.60),  # dog
     ]
-    det = OnnxDetector(_model(tmp_path / "m.onnx", _table(rows)), conf_threshold=0.25, iou_threshold=0.5)
+    det = OnnxDetector(_model(tmp_path / "m.onnx", _table(rows)), iou_threshold=0.5)
     assert det.input_size == (IN_W, IN_H) and det.class_names == NAMES
+    assert det.conf_threshold == 0.25  # no threshold in the metadata
     assert isinstance(det, Detector)
     img = np.zeros((IN_H, IN_W, 3), np.uint8)  # input-sized image: input px = image px
     out = det.detect_image(img)
@@ -72,6 +77,15 @@ def test_decode_class_filter_and_nms(tmp_path):
     veh = OnnxDetector(_model(tmp_path / "m2.onnx", _table(rows2)), classes=["vehicle"])
     [d] = veh.detect_image(img)
     assert d.label == "vehicle" and d.confidence == pytest.approx(0.3)
+
+
+def test_threshold_from_metadata(tmp_path):
+    rows = [(20, 20, 10, 10, 0.5, 0, 0), (40, 30, 10, 10, 0.3, 0, 0)]
+    path = _model(tmp_path / "m.onnx", _table(rows), meta={"conf_threshold": "0.4"})
+    det = OnnxDetector(path)
+    assert det.conf_threshold == 0.4
+    assert [d.confidence for d in det.detect_image(np.zeros((IN_H, IN_W, 3), np.uint8))] == [0.5]
+    assert len(OnnxDetector(path, conf_threshold=0.2).detect_image(np.zeros((IN_H, IN_W, 3), np.uint8))) == 2
 
 
 def test_nms_keeps_highest_and_separate_boxes():

@@ -198,6 +198,8 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
                                 "frames": a["frames"]}
         report[r] = per
     report["range"] = _range_table(rows, runs)
+    report["load_average_before_latency"] = [round(x, 2) for x in os.getloadavg()]
+    report["cpu_count"] = os.cpu_count()
     report["latency_320x256"] = _latency(det)
     if det_full is not None:
         report["latency_640x480"] = _latency(det_full, 100)
@@ -311,7 +313,8 @@ def format_report(rep: Dict[str, object]) -> str:
         cells = "  ".join(f"{str(e[r + '_recall']):>8s}/{str(e[r + '_conf']):<8s}" for r in runs)
         lines.append(f"  {e['bin_m'][0]:>2}-{e['bin_m'][1]:<4}  {e['views']:5d}  {cells}")
     lat = rep["latency_320x256"]
-    lines.append(f"\nlatency 320×256 (onnxruntime, 2 threads): median {lat['median_ms']} ms, p99 {lat['p99_ms']} ms")
+    lines.append(f"\nlatency 320×256 (onnxruntime, 2 threads): median {lat['median_ms']} ms, p99 {lat['p99_ms']} ms "
+                 f"(load average {rep.get('load_average_before_latency')} on {rep.get('cpu_count')} CPUs)")
     if "latency_640x480" in rep:
         lat = rep["latency_640x480"]
         lines.append(f"latency 640×480: median {lat['median_ms']} ms, p99 {lat['p99_ms']} ms")
@@ -341,5 +344,6 @@ def format_markdown(rep: Dict[str, object]) -> str:
                    + " | ".join(f"{e[r + '_recall']} (conf {e[r + '_conf']})" for r in runs) + " |")
     lat = rep["latency_320x256"]
     out += ["", f"Latency per 320×256 crop (onnxruntime, 2 threads, {lat['runs']} runs): median {lat['median_ms']} ms, "
-            f"p99 {lat['p99_ms']} ms."]
+            f"p99 {lat['p99_ms']} ms (load average {rep.get('load_average_before_latency')} on "
+            f"{rep.get('cpu_count')} CPUs)."]
     return "\n".join(out) + "\n"

@@ -22,6 +22,7 @@ from nova.sensors import CameraFrame
 __all__ = ["OnnxDetector", "Preprocessed", "decode_yolo", "nms", "preprocess"]
 
 LETTERBOX_FILL = 114  # grey of the letterbox bars, as ultralytics pads
+DEFAULT_CONF = 0.25  # operating threshold of a model whose metadata names none
 
 
 class Preprocessed:
@@ -164,11 +165,12 @@ def _parse_names(meta: Dict[str, str]) -> Optional[List[str]]:
 class OnnxDetector:
     """A YOLO-layout ONNX detector implementing :class:`nova.detection.Detector`.
 
-    `classes` keeps only those class names (or indices); `conf_threshold` is the operating threshold. Class names
+    `classes` keeps only those class names (or indices); `conf_threshold` is the operating threshold (default: the
+    model's `conf_threshold` metadata, which `nova detector train` chooses on validation data, else 0.25). Class names
     come from the model's metadata (`names`, as ultralytics and NOVA write it) or from `class_names`.
     """
 
-    def __init__(self, model_path: Union[str, os.PathLike], *, conf_threshold: float = 0.25,
+    def __init__(self, model_path: Union[str, os.PathLike], *, conf_threshold: Optional[float] = None,
                  iou_threshold: float = 0.5, classes: Optional[Sequence[Union[str, int]]] = None,
                  class_names: Optional[Sequence[str]] = None, resize: str = "stretch", threads: int = 2,
                  max_detections: int = 100) -> None:
@@ -181,6 +183,8 @@ class OnnxDetector:
         if resize not in ("stretch", "letterbox"):
             raise ValueError(f"resize must be 'stretch' or 'letterbox', got {resize!r}")
         for name, v in (("conf_threshold", conf_threshold), ("iou_threshold", iou_threshold)):
+            if name == "conf_threshold" and v is None:
+                continue
             if not (isinstance(v, (int, float)) and 0.0 <= float(v) <= 1.0):
                 raise ValueError(f"{name} must be a number in [0, 1], got {v!r}")
         if not (isinstance(threads, int) and threads >= 1):
@@ -245,6 +249,11 @@ class OnnxDetector:
                 else:
                     raise ValueError(f"class {c!r} must be a name in {names} or an index in [0, {len(names)})")
             self.class_ids = ids
+        if conf_threshold is None:  # the model's own operating threshold (NOVA writes it), else 0.25
+            try:
+                conf_threshold = float(meta.get("conf_threshold", DEFAULT_CONF))
+            except ValueError:
+                conf_threshold = DEFAULT_CONF
         self.conf_threshold = float(conf_threshold)
         self.iou_threshold = float(iou_threshold)
         self.resize = resize
