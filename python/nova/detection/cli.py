@@ -31,7 +31,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from nova.detection.evaluate import evaluate, format_report
 
     report = evaluate(model=args.model, model_full=args.model_full, frames=args.frames, out_dir=args.out,
-                      threshold=args.threshold, progress=not args.quiet and not args.json)
+                      threshold=args.threshold, progress=not args.quiet and not args.json, decoys=args.decoys)
     print(json.dumps(report, indent=1) if args.json else format_report(report))
     return 0
 
@@ -70,6 +70,7 @@ def add_parser(sub) -> None:
     e.add_argument("--model", default=None, help="320×256 ONNX model (default: the shipped one)")
     e.add_argument("--model-full", default=None, help="640×480 ONNX model (default: the shipped twin)")
     e.add_argument("--frames", type=int, default=400, help="held-out views to render")
+    e.add_argument("--decoys", type=int, default=12, help="decoy trials (three mannequins; 0: none)")
     e.add_argument("--threshold", type=float, default=None, help="operating confidence (default: the model's)")
     e.add_argument("--out", default=None, help="folder for the PNG plots and report.json")
     e.add_argument("--json", action="store_true", help="print one JSON object")

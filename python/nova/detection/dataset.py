@@ -123,7 +123,8 @@ class SceneSampler:
     """Builds scenes from a scene seed and renders views of them (MuJoCo, offscreen)."""
 
     def __init__(self, scene_seed: int, views: int = VIEWS_PER_SCENE, randomise: Optional[bool] = None,
-                 n_pool: int = 160) -> None:
+                 n_pool: int = 160, people_xy: Optional[Callable] = None) -> None:
+        """people_xy(trajectory, rng) → [(x, y), …]: mannequins placed there instead of the random decoys."""
         os.environ.setdefault("MUJOCO_GL", "egl")
         from nova.config import CameraConfig, ExtrinsicsConfig
         from nova.sim.world import SCENARIOS
@@ -166,7 +167,16 @@ class SceneSampler:
             classes[len(decoys) + 2] = vehicle
             decoys.append(b.build())
         n_people, n_veh = int(rng.integers(0, 5)), int(rng.integers(0, 3))
+        fixed = None if people_xy is None else list(people_xy(traj, rng))
+        if fixed is not None:
+            n_people, n_veh = len(fixed), 0
         for k in range(n_people + n_veh):
+            if fixed is not None:
+                b = PrimitiveBuilder()
+                mannequin_primitives(b, fixed[k][0], fixed[k][1], 0.0, "decoy")
+                classes[len(decoys) + 2] = person
+                decoys.append(b.build())
+                continue
             for _ in range(20):
                 i = int(rng.integers(0, len(tgt_xy)))
                 r, a = rng.uniform(2.5, 14.0), rng.uniform(-np.pi, np.pi)
@@ -202,24 +212,12 @@ class SceneSampler:
         dh = distance_m * math.cos(elev)
         p = np.array([p_T[0] - dh * math.cos(az), p_T[1] - dh * math.sin(az),
                       max(0.4, p_T[2] + distance_m * math.sin(elev))])
-        f = p_T - p
-        f /= np.linalg.norm(f)
         # Aim off the target so it lands anywhere in the image, then roll and pitch ±15° (drone attitude).
         hfov, vfov = 2 * math.atan(0.5 * cam.width / cam.fx), 2 * math.atan(0.5 * cam.height / cam.fy)
         yaw_off = rng.uniform(-0.4, 0.4) * hfov
         pitch_off = rng.uniform(-0.35, 0.35) * vfov + math.radians(rng.uniform(-15, 15)) * 0.3
-        up = np.array([0.0, 0.0, 1.0])
-        right = np.cross(f, up)
-        right /= np.linalg.norm(right)
-        f = _rotate(f, up, yaw_off)
-        right = _rotate(right, up, yaw_off)
-        f = _rotate(f, right, pitch_off)
-        down = np.cross(f, right)
-        R = np.stack([right, down, f], axis=1)
         roll = math.radians(rng.uniform(-15.0, 15.0))
-        c, s = math.cos(roll), math.sin(roll)
-        R = R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return p, R
+        return p, look_at(p, p_T, yaw_off, pitch_off, roll)
 
     def view(self, i: int, distance_m: float) -> Optional[View]:
         """View i (its time) with the camera distance_m from the target's reference point; None if the camera
@@ -236,6 +234,24 @@ class SceneSampler:
         alone = self.alone.observe(t, p, R)
         return View(fr.rgb, fr.sim_truth.seg, alone.sim_truth.seg, float(np.linalg.norm(st.p_W - p)),
                     self.scene_seed, self.kind, self.label_class, fr.sim_truth.illumination)
+
+
+def look_at(p_WC: np.ndarray, p_W: np.ndarray, yaw_off: float = 0.0, pitch_off: float = 0.0,
+            roll: float = 0.0) -> np.ndarray:
+    """R_WC (optical frame) of a camera at p_WC looking at p_W, then turned by yaw_off (about the world's up),
+    pitch_off (about its right axis) and rolled about its optical axis (rad)."""
+    f = np.asarray(p_W, float) - np.asarray(p_WC, float)
+    f /= np.linalg.norm(f)
+    up = np.array([0.0, 0.0, 1.0])
+    right = np.cross(f, up)
+    right /= np.linalg.norm(right)
+    f = _rotate(f, up, yaw_off)
+    right = _rotate(right, up, yaw_off)
+    f = _rotate(f, right, pitch_off)
+    down = np.cross(f, right)
+    R = np.stack([right, down, f], axis=1)
+    c, s = math.cos(roll), math.sin(roll)
+    return R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, ang: float) -> np.ndarray:

@@ -20,7 +20,8 @@ import numpy as np
 from nova.detection.dataset import (CLASSES, EVAL_SEED_BASE, TARGET_CLASS, TARGET_LABEL, _progress, iter_views,
                                     label_boxes, zoom_crop)
 
-__all__ = ["evaluate", "format_report", "format_markdown", "average_precision", "match", "iou_cxcywh"]
+__all__ = ["evaluate", "format_report", "format_markdown", "average_precision", "decoy_trials", "match",
+           "iou_cxcywh"]
 
 DIST_BINS = (2, 5, 10, 12, 15, 20, 25, 30, 35, 40)
 IOU_THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)
@@ -113,7 +114,7 @@ def _gt(view, crop, input_size) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.
 
 def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, frames: int = 400,
              out_dir: Optional[str] = None, threshold: Optional[float] = None, progress: bool = True,
-             seed_base: int = EVAL_SEED_BASE) -> Dict[str, object]:
+             seed_base: int = EVAL_SEED_BASE, decoys: int = 12) -> Dict[str, object]:
     """Render `frames` held-out views and score the detector; writes plots + report.json into out_dir if given."""
     from nova.detection.train import full_frame_twin
     from nova.detection.yolo_onnx import OnnxDetector
@@ -198,6 +199,8 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
                                 "frames": a["frames"]}
         report[r] = per
     report["range"] = _range_table(rows, runs)
+    if decoys:
+        report["decoys"] = decoy_trials(det, threshold, trials=decoys, progress=progress)
     report["load_average_before_latency"] = [round(x, 2) for x in os.getloadavg()]
     report["cpu_count"] = os.cpu_count()
     report["latency_320x256"] = _latency(det)
@@ -312,6 +315,12 @@ def format_report(rep: Dict[str, object]) -> str:
     for e in rep["range"]:
         cells = "  ".join(f"{str(e[r + '_recall']):>8s}/{str(e[r + '_conf']):<8s}" for r in runs)
         lines.append(f"  {e['bin_m'][0]:>2}-{e['bin_m'][1]:<4}  {e['views']:5d}  {cells}")
+    if "decoys" in rep:
+        dc = rep["decoys"]
+        lines.append(f"\ndecoys ({dc['trials']} trials × {dc['frames_per_trial']} frames): share of frames on the "
+                     f"prompted mannequin: zoom {dc['zoom']['share_on_prompted']} (switches "
+                     f"{dc['zoom']['switches_off_prompted']}), whole frame {dc['full']['share_on_prompted']} "
+                     f"(switches {dc['full']['switches_off_prompted']})")
     lat = rep["latency_320x256"]
     lines.append(f"\nlatency 320×256 (onnxruntime, 2 threads): median {lat['median_ms']} ms, p99 {lat['p99_ms']} ms "
                  f"(load average {rep.get('load_average_before_latency')} on {rep.get('cpu_count')} CPUs)")
@@ -342,8 +351,107 @@ def format_markdown(rep: Dict[str, object]) -> str:
     for e in rep["range"]:
         out.append(f"| {e['bin_m'][0]}–{e['bin_m'][1]} | {e['views']} | "
                    + " | ".join(f"{e[r + '_recall']} (conf {e[r + '_conf']})" for r in runs) + " |")
+    if "decoys" in rep:
+        dc = rep["decoys"]
+        out += ["", f"Decoys ({dc['trials']} trials × {dc['frames_per_trial']} frames, three identical mannequins "
+                f"1.2 m apart): share of frames with the box on the prompted one — zoom "
+                f"{dc['zoom']['share_on_prompted']} ({dc['zoom']['switches_off_prompted']} switches), whole frame "
+                f"{dc['full']['share_on_prompted']} ({dc['full']['switches_off_prompted']} switches)."]
     lat = rep["latency_320x256"]
     out += ["", f"Latency per 320×256 crop (onnxruntime, 2 threads, {lat['runs']} runs): median {lat['median_ms']} ms, "
             f"p99 {lat['p99_ms']} ms (load average {rep.get('load_average_before_latency')} on "
             f"{rep.get('cpu_count')} CPUs)."]
     return "\n".join(out) + "\n"
+
+
+DECOY_SEED_BASE = EVAL_SEED_BASE + 100_000
+
+
+def decoy_trials(det, threshold: float, trials: int = 12, frames: int = 20, seed_base: int = DECOY_SEED_BASE,
+                 progress: bool = False) -> Dict[str, object]:
+    """The seed's decoy figure: three identical mannequins 1.2 m apart across the target's path, the camera 8–20 m
+    in front, 2.5 m up, drifting 3 m sideways over `frames` frames with ±3° attitude jitter; trial k prompts the
+    mannequin k mod 3 with its true box. Each later frame the association takes the `person` box at or above the
+    threshold that overlaps the last chosen box most (else the nearest centre within 3 box heights; else a miss).
+    Zoom on: the detector sees AdaptiveZoom's crop around the last box; off: the whole frame at its input size.
+    Returns the share of frames whose chosen box is on the prompted mannequin (IoU ≥ 0.5) per mode."""
+    from nova.detection.dataset import CLASSES as _C
+    from nova.detection.dataset import SceneSampler, look_at
+    from nova.perception.zoom import AdaptiveZoom
+
+    person = _C.index("person")
+    res = {m: {"correct": 0, "frames": 0, "switches": 0} for m in ("zoom", "full")}
+    bar = _progress(trials * frames, "decoys", progress)
+    for trial in range(trials):
+        spot = {}
+
+        def place(traj, rng, spot=spot):
+            n = traj.xy.shape[0]
+            i0 = int(rng.integers(n // 5, 4 * n // 5))
+            h = float(traj.heading[i0])
+            spot.update(P=traj.xy[i0].copy(), h=h)
+            nrm = np.array([-np.sin(h), np.cos(h)])
+            return [tuple(traj.xy[i0] + o * nrm) for o in (-1.2, 0.0, 1.2)]
+
+        s = SceneSampler(seed_base + trial, views=1, people_xy=place)
+        try:
+            rng = np.random.default_rng([seed_base, trial])
+            P, h = spot["P"], spot["h"]
+            fwd, nrm = np.array([np.cos(h), np.sin(h)]), np.array([-np.sin(h), np.cos(h)])
+            traj = s.world.mission.trajectory
+            ts = np.linspace(0.0, traj.duration_s, 200)
+            far = [np.linalg.norm(traj.state(t).p_W[:2] - P) for t in ts]
+            t = float(ts[int(np.argmax(far))])  # the target as far from the mannequins as its path allows
+            people = sorted(lab for lab, c in s.label_class.items() if c == person)[-3:]
+            prompted = people[trial % 3]
+            d = float(rng.uniform(8.0, 20.0))
+            state = {m: {"zoom": AdaptiveZoom(640, 480, *det.input_size), "last": None, "on": True} for m in res}
+            for f in range(frames):
+                xy = P - d * fwd + nrm * (-1.5 + 3.0 * f / max(frames - 1, 1))
+                p = np.array([xy[0], xy[1], 2.5])
+                jit = np.radians(rng.uniform(-3.0, 3.0, 3))
+                R = look_at(p, np.array([P[0], P[1], 0.9]), jit[0], jit[1], jit[2])
+                fr = s.renderer.observe(t, p, R)
+                ys, xs = np.nonzero(fr.sim_truth.seg == prompted)
+                true = None if xs.size == 0 else (0.5 * (xs.min() + xs.max() + 1), 0.5 * (ys.min() + ys.max() + 1),
+                                                  float(xs.max() + 1 - xs.min()), float(ys.max() + 1 - ys.min()))
+                for m, st in state.items():
+                    if f == 0:
+                        st["last"] = true
+                        st["zoom"].update(true)
+                        continue
+                    crop = st["zoom"].window() if m == "zoom" else None
+                    dets = [x for x in det.detect_image(fr.rgb, crop)
+                            if x.label == "person" and x.confidence >= threshold]
+                    chosen = _associate(dets, st["last"])
+                    st["zoom"].update(None if chosen is None else chosen.box)
+                    if chosen is not None:
+                        st["last"] = chosen.box
+                    ok = chosen is not None and true is not None and iou_cxcywh([chosen.box], [true])[0, 0] >= 0.5
+                    if st["on"] and not ok and chosen is not None:
+                        res[m]["switches"] += 1
+                    st["on"] = ok or (chosen is None and st["on"])
+                    res[m]["correct"] += int(ok)
+                    res[m]["frames"] += 1
+                bar.update(1)
+        finally:
+            s.close()
+    bar.close()
+    out: Dict[str, object] = {"trials": trials, "frames_per_trial": frames, "scene_seeds": [seed_base,
+                              seed_base + trials - 1]}
+    for m, r in res.items():
+        out[m] = {"share_on_prompted": _r(r["correct"] / max(r["frames"], 1)), "frames": r["frames"],
+                  "switches_off_prompted": r["switches"]}
+    return out
+
+
+def _associate(dets, last):
+    """The detection overlapping `last` most; else the nearest centre within 3 box heights; else None."""
+    if not dets or last is None:
+        return None
+    ious = iou_cxcywh([d.box for d in dets], [last])[:, 0]
+    if ious.max() > 0:
+        return dets[int(np.argmax(ious))]
+    dist = [np.hypot(d.box[0] - last[0], d.box[1] - last[1]) for d in dets]
+    k = int(np.argmin(dist))
+    return dets[k] if dist[k] <= 3.0 * max(last[3], 1.0) else None
