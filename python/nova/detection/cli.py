@@ -16,6 +16,12 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        print("nova: error: nova detector train needs torch, a training-only extra: pip install "
+              "'nova-autonomy[train]' (inference needs only onnxruntime)", file=sys.stderr)
+        return 2
     from nova.detection.train import TrainSettings, train
 
     s = TrainSettings(epochs=args.epochs, batch=args.batch, lr=args.lr, seed=args.seed, threads=args.threads,
