@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     from nova.runtime import cli as run_cli  # `nova run` (issue 18)
 
     run_cli.add_parser(sub)
+    from nova.detection import cli as detector_cli  # `nova detector dataset | train | eval`
+
+    detector_cli.add_parser(sub)
     return parser
 
 
