@@ -31,8 +31,8 @@ def test_a_tree_beside_the_trail_at_60_kmh_keeps_the_cbf_radius(seed):
 # around the optical axis, and the camera looks down at the target 8 m ahead, so at 2–9 m a branch at the drone's
 # height lies outside it (docs/simulation.md, "One obstacle at a time"). Until the selection follows the drone's
 # path, this test records the failure (strict: it must fail; `python -m nova.sim.trials branch --out DIR` explains).
-# The opt-in plan corridor + plan gate (docs/simulation.md, "Plan corridor and plan gate") avoids it on seeds 0 and 1
-# (2.36, 1.08 m) but not on seed 2 (0.39 m), so the default stays the seed's and this test stays an xfail.
+# The opt-in plan corridor + plan gate (docs/simulation.md, "Plan corridor and plan gate") avoids it on 3 of seeds
+# 0-4 (not on 2: 0.39 m; 3: a collision), so the default stays the seed's and this test stays an xfail.
 @pytest.mark.xfail(strict=True, reason="issue 24: the optical-axis corridor misses a branch at the drone's height")
 @pytest.mark.parametrize("seed", [0, 1])
 def test_a_branch_over_the_trail_at_the_drones_height_is_avoided(seed):
