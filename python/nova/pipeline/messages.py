@@ -21,6 +21,12 @@ Cut = Tuple[bool, bool, bool, bool]
 NOT_CUT: Cut = (False, False, False, False)
 
 
+def grown_box(box: Box, margin: float) -> Box:
+    """The box (cx, cy, w, h) px grown by margin × its size on every side (the same centre)."""
+    g = 1.0 + 2.0 * margin
+    return (float(box[0]), float(box[1]), float(box[2]) * g, float(box[3]) * g)
+
+
 class Detection(Protocol):
     box: Box
     confidence: float

@@ -14,7 +14,7 @@ import numpy as np
 
 from nova.config import PipelineConfig
 from nova.pipeline.camera import CameraGeometry
-from nova.pipeline.messages import Box, ObstacleScope, PlannedPath
+from nova.pipeline.messages import Box, ObstacleScope, PlannedPath, grown_box
 
 __all__ = ["ObstacleMemory", "Obstacles"]
 
@@ -106,9 +106,8 @@ class Obstacles:
             min_z = float(ground_z_T) + s.ground_margin_m
         box = None
         if target_box is not None:
-            cx, cy, w, h = (float(v) for v in target_box)
-            gw, gh = (0.5 + s.odometry_exclude_margin) * w, (0.5 + s.odometry_exclude_margin) * h
-            box = (cx - gw, cy - gh, cx + gw, cy + gh)
+            cx, cy, w, h = grown_box(target_box, s.odometry_exclude_margin)
+            box = (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
         return ObstacleScope(path_T=path, path_radius_m=self.plan_radius_m,
                              exclude_radius_m=s.target_exclusion_m, min_z_T=min_z, exclude_box=box)
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from nova.config import PipelineConfig
 from nova.estimation.world_velocity import WorldVelocityFilter
-from nova.pipeline.messages import Box
+from nova.pipeline.messages import Box, grown_box
 
 __all__ = ["DepthOdometry", "OdometrySchedule", "OdometryStep"]
 
@@ -92,5 +92,4 @@ class OdometrySchedule:
 
     def _grown(self, box: Box) -> Box:
         """The target's box grown by odometry_exclude_margin per side (the target moves: not odometry)."""
-        g = 1.0 + 2.0 * self.settings.odometry_exclude_margin
-        return (float(box[0]), float(box[1]), float(box[2]) * g, float(box[3]) * g)
+        return grown_box(box, self.settings.odometry_exclude_margin)
