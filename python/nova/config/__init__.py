@@ -6,6 +6,7 @@ values. Add a section by writing its model in its own file here and adding one f
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any, Mapping, Union
 
@@ -34,6 +35,7 @@ __all__ = [
     "RuntimeConfig",
     "WorldVelocityConfig",
     "load_config",
+    "parse_overrides",
 ]
 
 
@@ -96,3 +98,29 @@ def _merged(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict:
 def load_config(path: Union[str, Path, None] = None) -> NovaConfig:
     """The defaults, or the defaults overridden by the YAML file at `path`."""
     return NovaConfig() if path is None else NovaConfig.from_yaml(path)
+
+
+def parse_overrides(items, into: Mapping[str, Any] | None = None) -> dict:
+    """KEY=VALUE strings (``control.rate_command_lead_s=0.2``; the value is read as YAML) as a nested mapping of
+    changes, merged into a copy of `into`: for :meth:`NovaConfig.updated` or :meth:`NovaConfig.from_dict`."""
+    tree = copy.deepcopy(dict(into or {}))
+    for item in items:
+        if not isinstance(item, str):
+            raise TypeError(f"an override must be a KEY=VALUE string, got {type(item).__name__}")
+        key, sep, value = item.partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ConfigError(f"an override needs KEY=VALUE with a dotted key, got {item!r}")
+        *parents, leaf = key.split(".")
+        node = tree
+        for name in parents:
+            child = node.get(name)
+            if child is None:
+                child = node[name] = {}
+            elif not isinstance(child, dict):
+                raise ConfigError(f"override {key}: {name} is a value, not a section")
+            node = child
+        try:
+            node[leaf] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"override {key}: {value!r} is not valid YAML ({exc})") from None
+    return tree

@@ -159,10 +159,11 @@ class ReferenceConfig(Section):
                                          "to 0 without a trail) at most this fast (deg/s): no goal jumps")
     trail_spacing_m: float = Field(
         0.25, gt=0, le=10, description="a trail point is kept each time the target has moved this far (m)")
-    disturbance_feedforward: Literal["off", "closing", "drone", "all"] = Field(
+    disturbance_feedforward: Literal["off", "closing", "target", "drone", "all"] = Field(
         "closing", description="what of the estimated relative acceleration is fed forward over the horizon: "
                                "'closing' = the target's part that pushes the drone toward it, along the line of "
-                               "sight (braking, turns); 'drone' = the drone's own from the IMU (drag, wind, mass "
+                               "sight (braking, turns); 'target' = the target's whole estimated acceleration; "
+                               "'drone' = the drone's own from the IMU (drag, wind, mass "
                                "error); 'all'; 'off'. The estimate always drives the field-of-view climb. "
                                "Measured in docs/control.md: only 'closing' helped")
     disturbance_bandwidth_rad_s: float = Field(

@@ -294,6 +294,8 @@ class NmpcController:
             mode = "off"
         if mode == "all":
             self.a_dist_T = d_hat
+        elif mode == "target":
+            self.a_dist_T = self._observer.d_target_clipped()
         elif mode == "drone":
             self.a_dist_T = self._observer.d_drone_clipped()
         elif mode == "closing":

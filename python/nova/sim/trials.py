@@ -20,9 +20,8 @@ from pathlib import Path
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
-import yaml
 
-from nova.config import CameraConfig, ExtrinsicsConfig, NovaConfig
+from nova.config import CameraConfig, ExtrinsicsConfig, NovaConfig, parse_overrides
 from nova.sim.config import SimConfig
 from nova.sim.runner import MissionResult, run_mission
 from nova.sim.world import World
@@ -170,19 +169,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if a.k is not None:
         ob["k"] = a.k
     tree_cfg: dict = {"perception": {"obstacles": ob}}
-    for item in a.overrides:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            p.error(f"--set needs KEY=VALUE, got {item!r}")
-        *parents, leaf = key.split(".")
-        node = tree_cfg
-        for name in parents:
-            node = node.setdefault(name, {})
-            if not isinstance(node, dict):
-                p.error(f"--set {key}: {name} is a value, not a section")
-        node[leaf] = yaml.safe_load(value)
     try:
-        config = NovaConfig(**tree_cfg)
+        config = NovaConfig(**parse_overrides(a.overrides, tree_cfg))
     except (ValueError, TypeError) as e:
         p.error(" ".join(str(e).split()))
     recorder = None

@@ -295,6 +295,17 @@ class Plant:
         inner._integral = xl[23:26]
         self._on_ground = xl[26] != 0.0
 
+    def hover(self) -> None:
+        """Start in hover, airborne: the motors at the command that holds the true mass against gravity (the true
+        airframe and thrust scale), at rest."""
+        per_motor = self.mass_kg * GRAVITY_MPS2 / (4.0 * self.vehicle.k_tau * self.cfg.thrust_scale)
+        u = min(max(math.sqrt(per_motor), self.vehicle.u_min), self.vehicle.u_max)
+        self._u = [u] * 4
+        self._v = [0.0, 0.0, 0.0]
+        self._w = [0.0, 0.0, 0.0]
+        self._a = [0.0, 0.0, 0.0]
+        self._on_ground = self._p[2] <= self.ground_z + 1e-9
+
     def _level(self) -> None:
         psi = yaw_of(self._q)
         self._q = (math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2))
