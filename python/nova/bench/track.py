@@ -285,6 +285,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant", default="quadx-1kg", help="the plant profile (nova.sim.config.PlantConfig)")
     parser.add_argument("--thrust-scale", type=float, default=None,
                         help="the plant's true thrust over its airframe's (0.77: the model 30 %% over)")
+    parser.add_argument("--rate-scale", type=float, default=None,
+                        help="the plant's rate-loop time constant ×this (0.25–4; 1 = 50 ms before the motors)")
     parser.add_argument("--vehicle", default=None,
                         help="the controller's vehicle model (a profile name); default: the plant's airframe")
     parser.add_argument("--duration", type=float, default=30.0, help="seconds per flight")
@@ -308,8 +310,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         plant = PlantConfig.profile(args.plant)
-        if args.thrust_scale is not None:
-            plant = PlantConfig(**{**plant.model_dump(), "thrust_scale": args.thrust_scale})
+        changes = {k: v for k, v in (("thrust_scale", args.thrust_scale),
+                                      ("rate_time_constant_scale", args.rate_scale)) if v is not None}
+        plant = PlantConfig(**{**plant.model_dump(), **changes})
         config = load_config(args.config)
         vehicle = args.vehicle if args.vehicle is not None else (plant.vehicle or config.control.vehicle)
         config = config.updated(parse_overrides(args.overrides, {"control": {"vehicle": _vehicle_value(vehicle)}}))
@@ -319,9 +322,10 @@ def run(args: argparse.Namespace) -> int:
     results = [fly(p, c, config, plant, args.duration, args.settle, args.seed)
                for p in paths for c in controllers]
     if args.json:
-        print(json.dumps({"plant": args.plant, "thrust_scale": plant.thrust_scale, "results": [asdict(r) for r in results]}, indent=1))
+        print(json.dumps({"plant": args.plant, "thrust_scale": plant.thrust_scale,
+                          "rate_time_constant_scale": plant.rate_time_constant_scale, "results": [asdict(r) for r in results]}, indent=1))
         return 0
-    print(f"plant {args.plant}, thrust ×{plant.thrust_scale:g}; RMS after {args.settle:g} s of {args.duration:g} s")
+    print(f"plant {args.plant}, thrust ×{plant.thrust_scale:g}, rate loop ×{plant.rate_time_constant_scale:g}; RMS after {args.settle:g} s of {args.duration:g} s")
     print("| path | controller | RMS d − d_safe (m) | RMS height (m) | climb max (m) | d min (m) | tilt max (°) "
           "| saturated | lost |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---|")

@@ -159,7 +159,7 @@ class ReferenceConfig(Section):
                                          "to 0 without a trail) at most this fast (deg/s): no goal jumps")
     trail_spacing_m: float = Field(
         0.25, gt=0, le=10, description="a trail point is kept each time the target has moved this far (m)")
-    disturbance_feedforward: Literal["off", "closing", "target", "drone", "all"] = Field(
+    disturbance_feedforward: Literal["off", "closing", "target", "drone", "drone+closing", "all"] = Field(
         "closing", description="what of the estimated relative acceleration is fed forward over the horizon: "
                                "'closing' = the target's part that pushes the drone toward it, along the line of "
                                "sight (braking, turns); 'target' = the target's whole estimated acceleration; "

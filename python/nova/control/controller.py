@@ -300,6 +300,8 @@ class NmpcController:
             self.a_dist_T = self._observer.d_drone_clipped()
         elif mode == "closing":
             self.a_dist_T = self._closing_part(inp.p_T)
+        elif mode == "drone+closing":
+            self.a_dist_T = self._observer._clipped(self._observer.d_drone + self._closing_part(inp.p_T))
         return d_hat
 
     def _closing_part(self, p_T: np.ndarray) -> np.ndarray:
