@@ -18,7 +18,7 @@ from nova.config.control import ControlConfig
 from nova.config.estimation import EstimationConfig
 from nova.config.perception import PerceptionConfig
 from nova.config.pipeline import PipelineConfig, WorldVelocityConfig
-from nova.config.runtime import FailsafeConfig, RuntimeConfig
+from nova.config.runtime import FailsafeConfig, LogConfig, RuntimeConfig
 
 __all__ = [
     "CameraConfig",
@@ -28,6 +28,7 @@ __all__ = [
     "FailsafeConfig",
     "ExtrinsicsConfig",
     "ImuConfig",
+    "LogConfig",
     "NovaConfig",
     "PerceptionConfig",
     "PipelineConfig",

@@ -51,10 +51,34 @@ class FailsafeConfig(Section):
         return self
 
 
+class LogConfig(Section):
+    """What ``nova run --log DIR`` writes to ``DIR/run.mcap`` (:class:`nova.runtime.mcap_log.RunLog`, docs/runtime.md,
+    "Logs"). The writer is a thread behind a bounded queue: the control tick only enqueues, and what does not fit is
+    dropped and counted."""
+
+    depth: bool = Field(
+        True, description="log every processed frame's depth (foxglove.RawImage 32FC1, lossless; zstd chunks); "
+                          "nova replay needs it")
+    rgb: Literal["jpeg", "raw", "off"] = Field(
+        "jpeg", description="the colour image: 'jpeg' (foxglove.CompressedImage, lossy: a replayed RGB detector "
+                            "sees the JPEG), 'raw' (foxglove.RawImage rgb8, lossless, ~3x larger), 'off'")
+    jpeg_quality: int = Field(85, ge=10, le=100, description="JPEG quality of rgb 'jpeg'")
+    sim_truth: bool = Field(
+        True, description="a simulator's frames: log their ground truth (depth 32FC1, segmentation 16UC1), the "
+                          "input of the simulated detector and mono-depth, which nova replay needs for a sitl log")
+    covariance: bool = Field(True, description="log the UKF's full 18x18 covariance each control tick")
+    queue_mb: float = Field(
+        256.0, gt=1, le=8192,
+        description="bound of the writer's queue (MB of images); a frame that does not fit is dropped and counted")
+    compression: Literal["zstd", "lz4", "none"] = Field("zstd", description="MCAP chunk compression")
+    compression_level: int = Field(1, ge=0, le=19, description="zstd level (0: the library's default)")
+
+
 class RuntimeConfig(Section):
     """The onboard runtime (``nova run``)."""
 
     failsafe: FailsafeConfig = FailsafeConfig()
+    log: LogConfig = LogConfig()
     setpoint_stream_hz: float = Field(
         20.0, gt=2, le=500,
         description="least SET_ATTITUDE_TARGET rate of the link between control ticks (Hz; PX4 needs > 2 Hz)")

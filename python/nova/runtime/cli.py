@@ -30,7 +30,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="run this long (default: until the camera stream has ended and the flight controller is "
                         "disarmed or silent, or Ctrl-C)")
-    p.add_argument("--log", default=None, metavar="DIR", help="write DIR/run.json (the summary)")
+    p.add_argument("--log", default=None, metavar="DIR",
+                   help="write DIR/run.mcap (sensors, detections, estimate, plan, commands, failsafe events: "
+                        "Foxglove opens it, `nova replay` re-runs it; runtime.log in the configuration) and "
+                        "DIR/run.json (the summary)")
     p.set_defaults(func=run)
     return p
 
@@ -48,16 +51,33 @@ def open_camera(spec: str, timeout_s: float = 10.0):
     raise ValueError(f"--camera {spec!r} must be sitl[:HOST:PORT], replay:LOG or realsense")
 
 
-def build_pipeline(config, hello: dict):
+def build_pipeline(config, hello: dict, tap: bool = False):
     """The pipeline for a camera source: a SITL camera gets the simulated detector and mono-depth (they read the
-    frames' simulated truth, as in ``nova sim``), seeded from the SITL's seed."""
+    frames' simulated truth, as in ``nova sim``), seeded from the SITL's seed. ``tap``: the controller wrapped in a
+    :class:`~nova.runtime.mcap_log.ControllerTap` (the log's NMPC plan; the commands are the same)."""
     from nova.pipeline import Pipeline
     from nova.sim.runner import default_sensors
 
     if "seed" not in hello:
         raise ValueError("a real camera needs a real detector: only the sitl source is wired (issue 18)")
     detector, mono = default_sensors(None, config, int(hello["seed"]))
-    return Pipeline(config, detector, mono)
+    pipeline = Pipeline(config, detector, mono)
+    if tap:
+        from nova.runtime.mcap_log import ControllerTap
+
+        pipeline.controller = ControllerTap(pipeline.controller)
+    return pipeline
+
+
+def open_log(log_dir, config, hello: dict, camera_spec: str):
+    """A started :class:`~nova.runtime.mcap_log.RunLog` at ``log_dir/run.mcap`` with what replay needs to rebuild
+    the pipeline: the resolved configuration and the camera source's hello."""
+    from nova import __version__
+    from nova.runtime.mcap_log import RunLog
+
+    meta = {"version": __version__, "config": config.model_dump(mode="json"), "source": hello,
+            "camera": camera_spec, "created_unix_s": time.time()}
+    return RunLog(Path(log_dir) / "run.mcap", config.runtime.log, meta, camera=config.camera).start()
 
 
 def _confirm(yes: bool) -> Callable[[str], bool]:
@@ -83,7 +103,10 @@ def run(args: argparse.Namespace) -> int:
     if args.yes and not args.arm:
         raise ValueError("--yes answers the arming confirmation: it needs --arm")
     parse_fc_address(args.fc)  # a bad address fails before anything opens
-    code, summary = fly(args.camera, args.fc, load_config(args.config), args.arm, args.yes, args.duration)
+    if args.log and (Path(args.log) / "run.mcap").exists():
+        raise ValueError(f"--log {args.log}: {Path(args.log) / 'run.mcap'} exists; a run log is never overwritten")
+    code, summary = fly(args.camera, args.fc, load_config(args.config), args.arm, args.yes, args.duration,
+                        log_dir=args.log)
     if args.log:
         out = Path(args.log)
         out.mkdir(parents=True, exist_ok=True)
@@ -92,25 +115,32 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Optional[float]):
+def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Optional[float],
+        log_dir: Optional[str] = None):
     """Open the camera and the link, run the runtime (arming only with ``arm``), end it; (exit code, summary).
-    Exit code 3: arming refused (nothing armed)."""
+    Exit code 3: arming refused (nothing armed). ``log_dir``: write ``log_dir/run.mcap`` (:func:`open_log`)."""
     from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel
     from nova.runtime.runner import Runtime
 
     camera = open_camera(camera_spec)
+    log = None
     try:
         config = config.updated(camera.hello.get("config_updates", {}))
-        pipeline = build_pipeline(config, camera.hello)
+        pipeline = build_pipeline(config, camera.hello, tap=log_dir is not None)
         fs = config.runtime.failsafe
         link = Px4Offboard(fc, ThrustModel.from_vehicle(config.control.vehicle),
                            OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s,
                                             stream_rate_hz=config.runtime.setpoint_stream_hz)).start()
+        try:
+            log = open_log(log_dir, config, camera.hello, camera_spec) if log_dir is not None else None
+        except Exception:
+            link.close()
+            raise
     except Exception:
         camera.close()
         raise
     runtime = Runtime(config, pipeline, camera, link,
-                      fc_time_is_sensor_clock=camera.hello.get("fc_time") == "sensor_clock").start()
+                      fc_time_is_sensor_clock=camera.hello.get("fc_time") == "sensor_clock", log=log).start()
     code = 0
     try:
         if arm:
@@ -124,6 +154,8 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
         print("nova run: interrupted", file=sys.stderr)
     finally:
         _finish(runtime, link, camera)
+        if log is not None:
+            log.close()
     return code, runtime.summary()
 
 

@@ -79,8 +79,12 @@ class Runtime:
     :class:`~nova.runtime.px4_offboard.Px4Offboard`. ``clock``: monotonic seconds."""
 
     def __init__(self, config: NovaConfig, pipeline: Any, camera: Any, link: Any,
-                 clock: Callable[[], float] = time.monotonic, fc_time_is_sensor_clock: bool = False) -> None:
+                 clock: Callable[[], float] = time.monotonic, fc_time_is_sensor_clock: bool = False,
+                 log: Any = None) -> None:
         self.config = config
+        self.log = log
+        """A started :class:`~nova.runtime.mcap_log.RunLog` or None: each pipeline call is recorded at its call
+        site, in the order the pipeline takes them (enqueued only; the log's writer thread writes)."""
         self.pipeline = pipeline
         self.camera = camera
         self.link = link
@@ -159,6 +163,8 @@ class Runtime:
         """With the pipeline lock held: the queued IMU samples (UKF predict) and the newest attitude."""
         while self._imu_queue:
             sample = self._imu_queue.popleft()
+            if self.log is not None:
+                self.log.imu(sample)
             try:
                 self.pipeline.on_imu(sample)
             except Exception as exc:
@@ -172,6 +178,8 @@ class Runtime:
             key, t_att = att.t_s, att.t_s - self._offset.value
         if key != self._att_seen:
             self._att_seen = key
+            if self.log is not None:
+                self.log.attitude(t_att, att.q_WB)
             try:
                 self.pipeline.on_attitude(t_att, att.q_WB)
             except Exception as exc:
@@ -188,6 +196,8 @@ class Runtime:
             try:
                 with self._lock:
                     self._feed_sensors()
+                    if self.log is not None:
+                        self.log.frame(frame)
                     rep = self.pipeline.on_frame(frame)
             except Exception as exc:
                 self._fault(f"perception: {exc!r}")
@@ -197,6 +207,8 @@ class Runtime:
             self.perception_s.append(done - t0)
             if rep.accepted:
                 self.supervisor.note_target()
+            if self.log is not None:
+                self.log.report(rep)
             self.arrival_processed_s.append(done - arrived)
             offset = self._offset.value
             if offset is not None:
@@ -232,6 +244,8 @@ class Runtime:
     def _tick(self, start: float) -> None:
         offset = self._offset.value
         cmd = None
+        error = ""
+        record = None
         with self._lock:
             got = self.clock()
             self.tick_lock_wait_s.append(got - start)
@@ -239,11 +253,15 @@ class Runtime:
             self._feed_sensors()
             if offset is not None:
                 self._t_control = max(self._t_control, got - offset)
+                seq = self.log.reserve_seq() if self.log is not None else 0
                 try:
                     cmd = self.pipeline.control(self._t_control)
                 except Exception as exc:
-                    self.supervisor.note_fault("exception", f"control: {exc!r}")
-                    self.exceptions.append(f"control: {exc!r}")
+                    error = f"control: {exc!r}"
+                    self.supervisor.note_fault("exception", error)
+                    self.exceptions.append(error)
+                if self.log is not None:
+                    record = (seq, self._t_control, self.log.snapshot(self.pipeline))
             p = self.pipeline
             acquired = bool(p.acquired)
             t = None if offset is None else self._t_control
@@ -252,8 +270,15 @@ class Runtime:
                       "v_W_est": [float(c) for c in p.v_W_est]}
         st = self.link.status()
         # a flight controller never heard is not connected yet (arming refuses it), not a lost one
+        n_events = len(self.supervisor.events)
         decision = self.supervisor.decide(cmd, st.heartbeat_lost and math.isfinite(st.heartbeat_age_s))
         self.last_decision = decision
+        if self.log is not None:
+            t_log = self._t_control if math.isfinite(self._t_control) else 0.0
+            if record is not None:
+                self.log.control(record[1], cmd, decision, error, seq=record[0], snapshot=record[2])
+            for e in self.supervisor.events[n_events:]:
+                self.log.failsafe(t_log, e.action, e.reason)
         if self._armed:
             self.gate.apply(decision, cmd)
         else:
@@ -299,4 +324,5 @@ class Runtime:
             "failsafe_command_accepted": self.gate.command_accepted,
             "failsafe_command_errors": list(self.gate.command_errors),
             "exceptions": self.exceptions[:20],
+            "log": None if self.log is None else self.log.stats(),
         }
