@@ -104,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     from nova.runtime import cli as run_cli  # `nova run` (issue 18)
 
     run_cli.add_parser(sub)
+    run_cli.add_replay_parser(sub)  # `nova replay LOG`
     from nova.detection import cli as detector_cli  # `nova detector dataset | train | eval`
 
     detector_cli.add_parser(sub)

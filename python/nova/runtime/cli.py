@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Optional
 
-__all__ = ["add_parser", "open_camera", "run"]
+__all__ = ["add_parser", "add_replay_parser", "open_camera", "replay_log", "run"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -21,9 +21,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "arms: it streams idle setpoints and reports. docs/runtime.md.")
     p.add_argument("--camera", required=True, metavar="SOURCE",
                    help="sitl[:HOST:PORT] (the camera server of `nova sitl`, default 127.0.0.1:14600), "
-                        "replay:LOG or realsense (not built yet)")
+                        "replay:LOG (a run log in real time) or realsense")
     p.add_argument("--fc", required=True, metavar="ADDRESS",
-                   help="udp:HOST:PORT (listen, PX4 SITL sends to 14540), udpout:HOST:PORT or serial:DEVICE:BAUD")
+                   help="udp:HOST:PORT (listen, PX4 SITL sends to 14540), udpout:HOST:PORT, serial:DEVICE:BAUD, or "
+                        "'replay' with --camera replay:LOG (the log's attitude; nothing is sent to a vehicle)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack (runtime.failsafe among it)")
     p.add_argument("--arm", action="store_true", help="switch to OFFBOARD and arm, after a confirmation line")
     p.add_argument("--yes", action="store_true", help="answer the arming confirmation (scripts, tests)")
@@ -45,7 +46,10 @@ def open_camera(spec: str, timeout_s: float = 10.0):
     if spec == "sitl" or spec.startswith("sitl:"):
         return CameraStreamClient(spec[5:] if spec.startswith("sitl:") else "127.0.0.1:14600", timeout_s).connect()
     if spec.startswith("replay:"):
-        raise ValueError("--camera replay:LOG is not built yet (issue 18: MCAP logs and replay come next)")
+        from nova.runtime.replay_source import ReplaySource
+
+        path = Path(spec[7:])
+        return ReplaySource(path / "run.mcap" if path.is_dir() else path)
     if spec == "realsense":
         raise ValueError("--camera realsense is not built yet (issue 18: RealSenseSource with pyrealsense2)")
     raise ValueError(f"--camera {spec!r} must be sitl[:HOST:PORT], replay:LOG or realsense")
@@ -102,7 +106,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if args.yes and not args.arm:
         raise ValueError("--yes answers the arming confirmation: it needs --arm")
-    parse_fc_address(args.fc)  # a bad address fails before anything opens
+    if args.fc == "replay":
+        if not args.camera.startswith("replay:"):
+            raise ValueError("--fc replay plays a log's attitude: it needs --camera replay:LOG")
+    else:
+        parse_fc_address(args.fc)  # a bad address fails before anything opens
     if args.log and (Path(args.log) / "run.mcap").exists():
         raise ValueError(f"--log {args.log}: {Path(args.log) / 'run.mcap'} exists; a run log is never overwritten")
     code, summary = fly(args.camera, args.fc, load_config(args.config), args.arm, args.yes, args.duration,
@@ -128,9 +136,14 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
         config = config.updated(camera.hello.get("config_updates", {}))
         pipeline = build_pipeline(config, camera.hello, tap=log_dir is not None)
         fs = config.runtime.failsafe
-        link = Px4Offboard(fc, ThrustModel.from_vehicle(config.control.vehicle),
-                           OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s,
-                                            stream_rate_hz=config.runtime.setpoint_stream_hz)).start()
+        if fc == "replay":
+            from nova.runtime.replay_source import ReplayLink
+
+            link = ReplayLink(camera).start()
+        else:
+            link = Px4Offboard(fc, ThrustModel.from_vehicle(config.control.vehicle),
+                               OffboardSettings(heartbeat_timeout_s=fs.heartbeat_timeout_s,
+                                                stream_rate_hz=config.runtime.setpoint_stream_hz)).start()
         try:
             log = open_log(log_dir, config, camera.hello, camera_spec) if log_dir is not None else None
         except Exception:
@@ -139,8 +152,8 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
     except Exception:
         camera.close()
         raise
-    runtime = Runtime(config, pipeline, camera, link,
-                      fc_time_is_sensor_clock=camera.hello.get("fc_time") == "sensor_clock", log=log).start()
+    sensor_clock = camera.hello.get("fc_time") == "sensor_clock" or fc == "replay"
+    runtime = Runtime(config, pipeline, camera, link, fc_time_is_sensor_clock=sensor_clock, log=log).start()
     code = 0
     try:
         if arm:
@@ -200,3 +213,46 @@ def _finish(runtime: Any, link: Any, camera: Any) -> None:
     runtime.stop()
     link.close()
     camera.close()
+
+
+def add_replay_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "replay", help="re-run the pipeline on a run log (nova run --log) and compare its commands",
+        description="Rebuild the pipeline from LOG's configuration and camera source, feed it the logged IMU "
+                    "samples, attitudes and frames in the order the run took them, and compare each control "
+                    "tick's command with the logged one (identical for a deterministic configuration). Exit "
+                    "code 1 when the largest difference exceeds --tolerance. docs/runtime.md, \"Replay\".")
+    p.add_argument("log", metavar="LOG", help="a run log: DIR/run.mcap or DIR")
+    p.add_argument("--tolerance", type=float, default=0.0,
+                   help="largest thrust (N) or body-rate (rad/s) difference accepted (default 0: identical)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=replay_log)
+    return p
+
+
+def replay_log(args: argparse.Namespace) -> int:
+    from nova.runtime.replay import replay
+
+    if not args.tolerance >= 0:
+        raise ValueError(f"--tolerance must be ≥ 0, got {args.tolerance}")
+    path = Path(args.log)
+    if path.is_dir():
+        path = path / "run.mcap"
+    res = replay(path)
+    d = res.as_dict()
+    worst = max(res.max_thrust_diff_N, res.max_rate_diff_radps)
+    ok = worst <= args.tolerance and res.mode_mismatches == 0 and (args.tolerance > 0 or
+                                                                    res.identical == res.commands)
+    if args.json:
+        print(json.dumps(dict(d, ok=ok), indent=2))
+    else:
+        print(f"nova replay {path}: {res.commands} control ticks, {res.identical} identical; largest difference "
+              f"thrust {res.max_thrust_diff_N:.3g} N, body rates {res.max_rate_diff_radps:.3g} rad/s; mode "
+              f"mismatches {res.mode_mismatches}")
+        print(f"inputs: {res.imu} IMU samples, {res.attitudes} attitudes, {res.frames} frames "
+              f"({res.frames_missing} without their images); log drops: {res.log_dropped or 'none'}")
+        if res.first_difference is not None:
+            print("first difference:", json.dumps(res.first_difference))
+        for e in res.errors[:5]:
+            print("error:", e)
+    return 0 if ok else 1
