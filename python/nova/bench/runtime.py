@@ -12,6 +12,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Optional
 
 NAME = "runtime"
 HELP = "nova run against a nova sitl process: latency frame → command, control-tick jitter, mission metrics"
@@ -27,9 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds of the SITL (the runtime runs until it ends)")
     parser.add_argument("--rendered", action="store_true", help="the SITL renders with MuJoCo (default: fast mode)")
     parser.add_argument("--out", default=None, metavar="DIR", help="keep the SITL's metrics.json / sitl.json here")
+    parser.add_argument("--log", default=None, metavar="DIR",
+                        help="nova run writes its run log to DIR/run.mcap (the logging's cost: compare with a run "
+                             "without)")
 
 
-def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Path) -> dict:
+def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Path,
+            log_dir: Optional[str] = None) -> dict:
     """Start `nova sitl` (ephemeral ports), fly `nova run --arm --yes` against it until it ends; the runtime's
     summary, the SITL's metrics and its extras."""
     from nova.config import NovaConfig
@@ -53,7 +58,8 @@ def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Pa
         if not m:
             raise RuntimeError(f"nova sitl did not start: {line.strip() or proc.poll()}")
         fc = f"udpout:{m.group(1)}:{m.group(2)}"
-        code, summary = fly(f"sitl:{m.group(3)}:{m.group(4)}", fc, NovaConfig(), True, True, duration_s + 30.0)
+        code, summary = fly(f"sitl:{m.group(3)}:{m.group(4)}", fc, NovaConfig(), True, True, duration_s + 30.0,
+                            log_dir=log_dir)
         proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
@@ -68,10 +74,10 @@ def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Pa
 def run(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
-        res = measure(args.scenario, args.seed, args.duration, not args.rendered, out)
+        res = measure(args.scenario, args.seed, args.duration, not args.rendered, out, args.log)
     else:
         with tempfile.TemporaryDirectory() as tmp:
-            res = measure(args.scenario, args.seed, args.duration, not args.rendered, Path(tmp))
+            res = measure(args.scenario, args.seed, args.duration, not args.rendered, Path(tmp), args.log)
     r, m, s = res["runtime"], res["metrics"], res["sitl"]
     if args.json:
         print(json.dumps(res, indent=2))
@@ -94,4 +100,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"mission: collisions {m['collisions']}, detection {100 * m['detection_rate']:.1f} %, distance min "
           f"{m['distance_m_min']:.2f} m (d_safe {m['d_safe_m']:.1f}), lost {m['lost_target_s']:.2f} s")
     print("failsafe events:", [e[1] for e in r["failsafe_events"]])
+    if r.get("log"):
+        lg = r["log"]
+        size = Path(lg["path"]).stat().st_size / 1e6 if Path(lg["path"]).exists() else float("nan")
+        print(f"log: {lg['path']} {size:.0f} MB, written {sum(lg['written'].values())} messages, dropped "
+              f"{lg['dropped_total']}, queue max {lg['queue_mb_max']} MB, writer busy {lg['writer_busy_s']} s")
     return 0
