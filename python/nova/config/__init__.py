@@ -18,7 +18,7 @@ from nova.config.control import ControlConfig
 from nova.config.estimation import EstimationConfig
 from nova.config.perception import PerceptionConfig
 from nova.config.pipeline import PipelineConfig, WorldVelocityConfig
-from nova.config.runtime import FailsafeConfig, LogConfig, RuntimeConfig
+from nova.config.runtime import FailsafeConfig, LogConfig, RealSenseConfig, RuntimeConfig
 
 __all__ = [
     "CameraConfig",
@@ -32,6 +32,7 @@ __all__ = [
     "NovaConfig",
     "PerceptionConfig",
     "PipelineConfig",
+    "RealSenseConfig",
     "RuntimeConfig",
     "WorldVelocityConfig",
     "load_config",

@@ -74,11 +74,33 @@ class LogConfig(Section):
     compression_level: int = Field(1, ge=0, le=19, description="zstd level (0: the library's default)")
 
 
+class RealSenseConfig(Section):
+    """``nova run --camera realsense`` (:class:`nova.runtime.realsense.RealSenseSource`, docs/runtime.md,
+    "RealSense"). Image size and frame rate are ``camera.width`` / ``height`` / ``rate_hz`` (640×480 at 30 or 60 Hz);
+    the IMU rate is ``imu.rate_hz``."""
+
+    serial: str = Field("", description="the device's serial number; '' takes the only one connected")
+    preset: Literal["high_accuracy", "default", "keep"] = Field(
+        "high_accuracy", description="the depth sensor's visual preset on a live device ('keep': as it is)")
+    intrinsics_tolerance_px: float = Field(
+        0.5, gt=0, le=100,
+        description="the device's colour intrinsics replace camera.fx/fy/cx/cy; a warning when they differ from the "
+                    "configured ones by more than this (px)")
+    extrinsics_tolerance_deg: float = Field(
+        2.0, gt=0, le=45,
+        description="the device's rotations depth → colour and IMU → colour must be the identity within this (deg): "
+                    "NOVA takes the IMU's axes to be the camera's optical axes (D435i / D455); else an error")
+    pair_tolerance_s: float = Field(
+        0.005, gt=0, le=0.1, description="a depth and a colour frame are one capture when their timestamps differ "
+                                         "by less than this (s)")
+
+
 class RuntimeConfig(Section):
     """The onboard runtime (``nova run``)."""
 
     failsafe: FailsafeConfig = FailsafeConfig()
     log: LogConfig = LogConfig()
+    realsense: RealSenseConfig = RealSenseConfig()
     setpoint_stream_hz: float = Field(
         20.0, gt=2, le=500,
         description="least SET_ATTITUDE_TARGET rate of the link between control ticks (Hz; PX4 needs > 2 Hz)")

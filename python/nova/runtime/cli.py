@@ -21,7 +21,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "arms: it streams idle setpoints and reports. docs/runtime.md.")
     p.add_argument("--camera", required=True, metavar="SOURCE",
                    help="sitl[:HOST:PORT] (the camera server of `nova sitl`, default 127.0.0.1:14600), "
-                        "replay:LOG (a run log in real time) or realsense")
+                        "replay:LOG (a run log in real time), realsense (the only D455 connected), "
+                        "realsense:SERIAL or realsense:FILE.db3 (a librealsense recording in real time)")
     p.add_argument("--fc", required=True, metavar="ADDRESS",
                    help="udp:HOST:PORT (listen, PX4 SITL sends to 14540), udpout:HOST:PORT, serial:DEVICE:BAUD, or "
                         "'replay' with --camera replay:LOG (the log's attitude; nothing is sent to a vehicle)")
@@ -39,8 +40,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def open_camera(spec: str, timeout_s: float = 10.0):
-    """The camera source of ``--camera``; ValueError for what is not (yet) a source."""
+def open_camera(spec: str, timeout_s: float = 10.0, config=None):
+    """The camera source of ``--camera``; ValueError for what is not a source (or a source that fails its checks,
+    before anything arms)."""
     from nova.runtime.camera_stream import CameraStreamClient
 
     if spec == "sitl" or spec.startswith("sitl:"):
@@ -50,9 +52,12 @@ def open_camera(spec: str, timeout_s: float = 10.0):
 
         path = Path(spec[7:])
         return ReplaySource(path / "run.mcap" if path.is_dir() else path)
-    if spec == "realsense":
-        raise ValueError("--camera realsense is not built yet (issue 18: RealSenseSource with pyrealsense2)")
-    raise ValueError(f"--camera {spec!r} must be sitl[:HOST:PORT], replay:LOG or realsense")
+    if spec == "realsense" or spec.startswith("realsense:"):
+        from nova.config import NovaConfig
+        from nova.runtime.realsense import open_realsense
+
+        return open_realsense(spec, config if config is not None else NovaConfig())
+    raise ValueError(f"--camera {spec!r} must be sitl[:HOST:PORT], replay:LOG or realsense[:SERIAL|:FILE]")
 
 
 def build_pipeline(config, hello: dict, tap: bool = False):
@@ -130,7 +135,7 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
     from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel
     from nova.runtime.runner import Runtime
 
-    camera = open_camera(camera_spec)
+    camera = open_camera(camera_spec, config=config)
     log = None
     try:
         config = config.updated(camera.hello.get("config_updates", {}))
