@@ -84,13 +84,32 @@ class RunLogReader:
 
         return NovaConfig.from_dict(self.metadata["config"])
 
+    def _messages(self, topics) -> Iterator[Tuple[Any, Any, Any]]:
+        """(schema, channel, message) of the topics, in file order, one chunk in memory at a time (mcap's
+        StreamReader: its indexed reader held every image of a run log in memory, 2.6 GB for a 30 s log)."""
+        from mcap.records import Channel, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        wanted = set(topics)
+        schemas: Dict[int, Any] = {}
+        channels: Dict[int, Any] = {}
+        with open(self.path, "rb") as f:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, Message):
+                    ch = channels.get(rec.channel_id)
+                    if ch is not None and ch.topic in wanted:
+                        yield schemas.get(ch.schema_id), ch, rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+
     def inputs(self) -> List[Tuple[int, str, Dict[str, Any]]]:
         """(seq, topic, record) of every pipeline input and control tick, in the order the pipeline took them."""
         out = []
-        with open(self.path, "rb") as f:
-            for _, channel, message in self._make_reader(f).iter_messages(topics=list(_INPUTS), log_time_order=False):
-                rec = json.loads(message.data)
-                out.append((int(rec["seq"]), channel.topic, rec))
+        for _, channel, message in self._messages(_INPUTS):
+            rec = json.loads(message.data)
+            out.append((int(rec["seq"]), channel.topic, rec))
         out.sort(key=lambda r: r[0])
         return out
 
@@ -102,35 +121,35 @@ class RunLogReader:
         factory = DecoderFactory()
         decoders: Dict[int, Any] = {}
         pending: Dict[int, Dict[str, Any]] = {}
-        with open(self.path, "rb") as f:
-            for schema, channel, message in self._make_reader(f).iter_messages(
-                    topics=list(_IMAGES) + ["/camera/frame"], log_time_order=False):
-                if channel.topic != "/camera/frame":
-                    if schema.id not in decoders:
-                        decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
-                    pending.setdefault(message.log_time, {})[channel.topic] = decoders[schema.id](message.data)
-                    continue
-                rec = json.loads(message.data)
-                imgs = pending.pop(message.log_time, {})
-                if "/camera/depth" not in imgs:
-                    continue
-                truth = None
-                if "/sim/truth/seg" in imgs and "/sim/truth/depth" in imgs:
-                    truth = SimTruth(depth_m=_raw_image(imgs["/sim/truth/depth"]),
-                                     seg=_raw_image(imgs["/sim/truth/seg"]).astype(np.int32),
-                                     illumination=float(rec.get("illumination", 1.0)))
-                rgb = None
-                if "/camera/rgb" in imgs:
-                    m = imgs["/camera/rgb"]
-                    if hasattr(m, "encoding"):
-                        rgb = _raw_image(m)
-                    else:
-                        import cv2
+        for schema, channel, message in self._messages(list(_IMAGES) + ["/camera/frame"]):
+            if channel.topic != "/camera/frame":
+                if schema.id not in decoders:
+                    decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
+                pending.setdefault(message.log_time, {})[channel.topic] = decoders[schema.id](message.data)
+                continue
+            rec = json.loads(message.data)
+            imgs = pending.pop(message.log_time, {})
+            for old in [k for k in pending if k < message.log_time]:  # images of a frame whose record was dropped
+                del pending[old]
+            if "/camera/depth" not in imgs:
+                continue
+            truth = None
+            if "/sim/truth/seg" in imgs and "/sim/truth/depth" in imgs:
+                truth = SimTruth(depth_m=_raw_image(imgs["/sim/truth/depth"]),
+                                 seg=_raw_image(imgs["/sim/truth/seg"]).astype(np.int32),
+                                 illumination=float(rec.get("illumination", 1.0)))
+            rgb = None
+            if "/camera/rgb" in imgs:
+                m = imgs["/camera/rgb"]
+                if hasattr(m, "encoding"):
+                    rgb = _raw_image(m)
+                else:
+                    import cv2
 
-                        bgr = cv2.imdecode(np.frombuffer(m.data, np.uint8), cv2.IMREAD_COLOR)
-                        rgb = np.ascontiguousarray(bgr[:, :, ::-1])
-                t = float(rec["t"])
-                yield t, CameraFrame(t=t, rgb=rgb, depth_m=_raw_image(imgs["/camera/depth"]), sim_truth=truth)
+                    bgr = cv2.imdecode(np.frombuffer(m.data, np.uint8), cv2.IMREAD_COLOR)
+                    rgb = np.ascontiguousarray(bgr[:, :, ::-1])
+            t = float(rec["t"])
+            yield t, CameraFrame(t=t, rgb=rgb, depth_m=_raw_image(imgs["/camera/depth"]), sim_truth=truth)
 
 
 @dataclass
