@@ -215,3 +215,27 @@ def test_nova_run_and_replay_refuse_bad_logs_before_anything_opens(tmp_path, cap
     log.close()
     assert main(["run", "--camera", f"replay:{tmp_path}", "--fc", "replay"]) == 2
     assert "no depth frames or no IMU samples" in capsys.readouterr().err
+
+
+def test_sitl_trace_log_holds_the_ground_truth(tmp_path):
+    """`nova sitl --log DIR` → DIR/sitl.mcap: one FrameTransforms and one nova.SitlTruth per trace row, one
+    foxglove.Log per injected fault."""
+    from mcap.reader import make_reader
+
+    from nova.runtime.mcap_log import write_trace_log
+
+    n = 5
+    trace = {"t": np.arange(n) * 0.02, "p_W": np.ones((n, 3)), "v_W": np.zeros((n, 3)),
+             "q_WB": np.tile([1.0, 0, 0, 0], (n, 1)), "target_p_W": np.zeros((n, 3)), "target_v_W": np.zeros((n, 3)),
+             "clearance_m": np.full(n, 2.5), "thrust_N": np.full(n, 9.8), "rates_B": np.zeros((n, 3)),
+             "armed": np.ones(n, bool), "stale": np.zeros(n, bool)}
+    assert write_trace_log(tmp_path / "sitl.mcap", trace, {"scenario": "x"}, ((0.04, "hide-target"),)) == 2 * n + 1
+    with open(tmp_path / "sitl.mcap", "rb") as f:
+        s = make_reader(f).get_summary()
+    counts = {s.channels[c].topic: k for c, k in s.statistics.channel_message_counts.items()}
+    names = {c.topic: s.schemas[c.schema_id].name for c in s.channels.values()}
+    assert counts == {"/truth/tf": n, "/truth/state": n, "/sitl/events": 1}
+    assert names == {"/truth/tf": "foxglove.FrameTransforms", "/truth/state": "nova.SitlTruth",
+                     "/sitl/events": "foxglove.Log"}
+    with pytest.raises(ValueError, match="never overwritten"):
+        write_trace_log(tmp_path / "sitl.mcap", trace, {})

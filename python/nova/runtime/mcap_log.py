@@ -49,7 +49,7 @@ from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
-__all__ = ["ControllerTap", "MAX_SMALL_ITEMS", "RunLog", "TOPICS", "ns"]
+__all__ = ["ControllerTap", "MAX_SMALL_ITEMS", "RunLog", "TOPICS", "ns", "write_trace_log"]
 
 _log = logging.getLogger(__name__)
 
@@ -496,3 +496,61 @@ def _annotations(rep, ts):
                                       text_color=M.Color(r=1.0, g=1.0, b=1.0, a=1.0),
                                       background_color=M.Color(r=0.0, g=0.0, b=0.0, a=0.6)))
     return M.ImageAnnotations(points=points, texts=texts)
+
+
+def write_trace_log(path, trace: Dict[str, np.ndarray], metadata: Dict[str, Any],
+                    events: Tuple[Tuple[float, str], ...] = ()) -> int:
+    """A simulator's ground-truth trace (``nova sitl --log DIR`` → ``DIR/sitl.mcap``, written after the run, off
+    the real-time path): ``/truth/tf`` (foxglove.FrameTransform W → B and W → target), ``/truth/state``
+    (nova.SitlTruth JSON: positions, velocities, clearance, the rate loop's command) and ``/sitl/events``
+    (foxglove.Log: the injected faults), at the trace's times (simulation clock = the sensor clock of the run log).
+    The number of messages written."""
+    import foxglove
+    from foxglove import channels as fc
+    from foxglove import messages as M
+
+    path = Path(path)
+    if path.exists():
+        raise ValueError(f"log {path} exists already: a log is never overwritten")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ctx = foxglove.Context()
+    w = foxglove.open_mcap(str(path), context=ctx, writer_options=foxglove.mcap.MCAPWriteOptions(profile="nova"))
+    w.write_metadata("nova", {k: json.dumps(v) for k, v in metadata.items()})
+    tf = fc.FrameTransformsChannel("/truth/tf", context=ctx)
+    schema = _schema("nova.SitlTruth", {k: {"type": "array"} for k in ("p_W", "v_W", "target_p_W", "target_v_W",
+                                                                       "rates_B")})
+    state = foxglove.Channel("/truth/state", schema=foxglove.Schema(name="nova.SitlTruth", encoding="jsonschema",
+                                                                     data=json.dumps(schema).encode()),
+                             message_encoding="json", context=ctx)
+    log = fc.LogChannel("/sitl/events", context=ctx)
+    n = 0
+    for i, t in enumerate(np.asarray(trace["t"], dtype=float)):
+        lt = ns(t)
+        ts = M.Timestamp(lt // 1_000_000_000, lt % 1_000_000_000)
+        p, q, pt = trace["p_W"][i], trace["q_WB"][i], trace["target_p_W"][i]
+        tf.log(M.FrameTransforms(transforms=[
+            M.FrameTransform(timestamp=ts, parent_frame_id="W", child_frame_id="B",
+                             translation=M.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                             rotation=M.Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]), z=float(q[3]))),
+            M.FrameTransform(timestamp=ts, parent_frame_id="W", child_frame_id="target",
+                             translation=M.Vector3(x=float(pt[0]), y=float(pt[1]), z=float(pt[2])),
+                             rotation=M.Quaternion(w=1.0, x=0.0, y=0.0, z=0.0))]), log_time=lt)
+        rec = {"t": float(t), "timestamp": {"sec": lt // 1_000_000_000, "nsec": lt % 1_000_000_000}}
+        for k in ("p_W", "v_W", "target_p_W", "target_v_W", "rates_B"):
+            if k in trace:
+                rec[k] = _floats(trace[k][i])
+        for k in ("clearance_m", "thrust_N"):
+            if k in trace:
+                rec[k] = float(trace[k][i])
+        for k in ("armed", "stale"):
+            if k in trace:
+                rec[k] = bool(trace[k][i])
+        state.log(rec, log_time=lt)
+        n += 2
+    for t, what in events:
+        lt = ns(t)
+        log.log(M.Log(timestamp=M.Timestamp(lt // 1_000_000_000, lt % 1_000_000_000), level=M.LogLevel.Warning,
+                      message=str(what), name="nova.sitl"), log_time=lt)
+        n += 1
+    w.close()
+    return n

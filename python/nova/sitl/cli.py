@@ -43,6 +43,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--inject", action="append", default=[], metavar="FAULT",
                    help="hide-target@START:END, camera-stop@T or heartbeat-stop@T (simulation seconds; repeatable)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack (rates, vehicle)")
+    p.add_argument("--log", default=None, metavar="DIR",
+                   help="also write DIR/sitl.mcap: the ground truth (poses, velocities, clearance, the rate loop's "
+                        "command) and the injected faults, for Foxglove beside nova run's DIR/run.mcap")
     p.set_defaults(func=run)
     return p
 
@@ -67,5 +70,13 @@ def run(args: argparse.Namespace) -> int:
           f"camera server tcp {ch}:{cp}; connect with `nova run --camera sitl:{ch}:{cp} --fc {fc}`", flush=True)
     result = sitl.run(realtime=True, wait_for_client_s=args.wait)
     result.write(args.out, args.scenario + (" (sitl, fast)" if args.fast else " (sitl)"))
+    if args.log:
+        from pathlib import Path
+
+        from nova.runtime.mcap_log import write_trace_log
+
+        write_trace_log(Path(args.log) / "sitl.mcap", result.trace,
+                        {"scenario": args.scenario, "seed": args.seed, "fast": bool(args.fast),
+                         "metrics": result.metrics}, tuple(result.extra.get("injected", ())))
     print(json.dumps(result.metrics, indent=2))
     return 0
