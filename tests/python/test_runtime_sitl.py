@@ -154,8 +154,9 @@ def test_no_arming_without_arm():
 def test_nova_run_cli_refuses_yes_without_arm(capsys):
     assert main(["run", "--camera", "sitl:127.0.0.1:1", "--fc", "udp:127.0.0.1:0", "--yes"]) == 2
     assert "--yes answers the arming confirmation: it needs --arm" in capsys.readouterr().err
-    assert main(["run", "--camera", "realsense", "--fc", "udp:127.0.0.1:0"]) == 2
-    assert "not built yet" in capsys.readouterr().err
+    assert main(["run", "--camera", "realsense", "--fc", "udp:127.0.0.1:0"]) == 2  # no device here, or no pyrealsense2
+    err = capsys.readouterr().err
+    assert "RealSense: 0 devices connected" in err or "needs pyrealsense2" in err
     assert main(["run", "--camera", "sitl:127.0.0.1:1", "--fc", "tcp:1.2.3.4:5"]) == 2
     assert "fc address" in capsys.readouterr().err
 

@@ -55,8 +55,8 @@ _STREAMS = ("depth", "color", "gyro", "accel")
 def _rs():
     try:
         import pyrealsense2 as rs
-    except ImportError as exc:
-        raise ImportError("the RealSense source needs pyrealsense2 (pip install 'nova-autonomy[realsense]'; on a "
+    except ImportError as exc:  # a ValueError: `nova run` names it and exits 2 before anything opens
+        raise ValueError("the RealSense source needs pyrealsense2 (pip install 'nova-autonomy[realsense]'; on a "
                           f"Jetson, librealsense built with its Python bindings): {exc}") from exc
     return rs
 
