@@ -19,7 +19,7 @@ from nova.config.control import ControlConfig
 from nova.config.estimation import EstimationConfig
 from nova.config.perception import PerceptionConfig
 from nova.config.pipeline import PipelineConfig, WorldVelocityConfig
-from nova.config.runtime import FailsafeConfig, RuntimeConfig
+from nova.config.runtime import FailsafeConfig, LogConfig, RealSenseConfig, RuntimeConfig
 
 __all__ = [
     "CameraConfig",
@@ -29,9 +29,11 @@ __all__ = [
     "FailsafeConfig",
     "ExtrinsicsConfig",
     "ImuConfig",
+    "LogConfig",
     "NovaConfig",
     "PerceptionConfig",
     "PipelineConfig",
+    "RealSenseConfig",
     "RuntimeConfig",
     "WorldVelocityConfig",
     "load_config",
