@@ -110,3 +110,27 @@ def test_overrides_parse_to_a_nested_mapping_and_bad_ones_are_refused():
         parse_overrides(["a=1", "a.b=2"])
     with pytest.raises(TypeError, match="KEY=VALUE string"):
         parse_overrides([3])
+
+
+def _post_pass(lam: float, offset_m: float = 0.3):
+    config = NovaConfig().updated({"control": {"vehicle": "quadx-1kg", "nmpc": {"cbf_lambda": lam},
+                                               "reference": {"d_safe_m": 8.0}}})
+    return track.fly("line", "nmpc", config, "quadx-1kg", duration_s=16.0, post_offset_m=offset_m)
+
+
+def test_the_cbf_passes_a_post_beside_the_path_within_two_radii_with_lambda_6_and_far_wider_with_2():
+    """The issue's case: five points on a post 0.3 m off the 10 m/s line, CBF radius 1 m. The squared-distance
+    HOCBF binds on a point within √(r² + 2v²/λ²) of the path: 7.1 m at λ = 2, 2.0 m at λ = 6."""
+    wide, tight = _post_pass(2.0), _post_pass(6.0)
+    assert not (wide.lost or tight.lost)
+    assert wide.post_clearance_m > 4.0 and wide.post_swerve_m > 4.0
+    assert 1.0 <= tight.post_clearance_m <= 2.0
+    assert tight.post_swerve_m < wide.post_swerve_m / 2
+    assert tight.height_min_m > 0.5  # the soft floor (1 m above the ground) holds within its softness
+
+
+def test_a_post_is_refused_beside_any_path_but_the_line():
+    with pytest.raises(ValueError, match="line path only"):
+        track.fly("circle", post_offset_m=0.3)
+    with pytest.raises(ValueError, match="speed_mps"):
+        track.fly("line", speed_mps=0.0)

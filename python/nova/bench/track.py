@@ -25,6 +25,9 @@ import numpy as np
 NAME = "track"
 HELP = "controller alone on a differing plant: NMPC vs a PD on four target paths (RMS to d_safe, tilt, loss)"
 
+POST_X_M = 80.0  # the post beside the line path (``fly(post_offset_m=…)``), reached after ≈ 9 s
+POST_Z_M = (0.5, 1.5, 2.5, 3.5, 4.5)  # its five points' heights (m): the drone flies 1–4 m high
+
 RATE_HZ = 50.0
 PLANT_HZ = 1000.0
 TARGET_Z_M = 1.0  # the target's centre above the ground (m)
@@ -199,12 +202,28 @@ class TrackResult:
     """"tilt" (past 90°) or "ground" (touched it), None when not lost."""
     thrust_saturated_fraction: float
     """Control ticks whose commanded thrust reached the model's full thrust."""
+    post_clearance_m: Optional[float] = None
+    """With a post: the smallest horizontal distance from the drone to the post's axis (m)."""
+    post_swerve_m: Optional[float] = None
+    """With a post: the largest sideways deviation from the same flight without the post (m; the wind's drift
+    taken out)."""
+    post_reaction_m: Optional[float] = None
+    """With a post: how far before the post (along x, m) the drone first deviated 0.5 m from the flight without it;
+    None if never."""
+    height_min_m: Optional[float] = None
+    """With a post: the lowest height above the ground after the settle time (m)."""
 
 
 def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", duration_s: float = 30.0,
-        settle_s: float = 5.0, seed: int = 0, d_safe_m: Optional[float] = None) -> TrackResult:
+        settle_s: float = 5.0, seed: int = 0, d_safe_m: Optional[float] = None,
+        post_offset_m: Optional[float] = None, trace: Optional[list] = None,
+        speed_mps: Optional[float] = None) -> TrackResult:
     """One flight of `controller` ("nmpc" or "pd") after the target on `path` (a key of :data:`PATHS`) with the
-    plant `plant` (a :class:`nova.sim.config.PlantConfig` or a profile name)."""
+    plant `plant` (a :class:`nova.sim.config.PlantConfig` or a profile name). With `post_offset_m` (line path
+    only) a vertical post of five points stands at x = POST_X_M, that far beside the path: the controller is given
+    its points (nearest first, each moving at −v_target in T) and the passing clearance is scored against the same
+    flight without the post (flown first). `trace`, a list, receives (t, p_W) per control tick. `speed_mps`
+    replaces the path's cruise speed."""
     from nova.config import NovaConfig
     from nova.control import ControlInput, NmpcController
     from nova.rotations import rotation_matrix
@@ -217,10 +236,20 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
         raise ValueError(f"unknown controller {controller!r}; expected 'nmpc' or 'pd'")
     if not duration_s > settle_s >= 0:
         raise ValueError(f"need duration_s > settle_s ≥ 0, got {duration_s} and {settle_s}")
+    if post_offset_m is not None and path != "line":
+        raise ValueError(f"a post stands beside the line path only, not {path!r}")
     config = NovaConfig() if config is None else config
+    post_W = None if post_offset_m is None else np.array([[POST_X_M, float(post_offset_m), z] for z in POST_Z_M])
+    post = {"clear": math.inf, "swerve": 0.0, "react": None, "h_min": math.inf}
+    reference: list = []
+    if post_W is not None:
+        fly(path, controller, config, plant, duration_s, settle_s, seed, d_safe_m, trace=reference,
+            speed_mps=speed_mps)
     rc = config.control.reference
     d_safe = rc.d_safe_m if d_safe_m is None else float(d_safe_m)
-    target = PATHS[path]()
+    if speed_mps is not None and not 0 < speed_mps <= 40:
+        raise ValueError(f"speed_mps must be in (0, 40], got {speed_mps}")
+    target = PATHS[path]() if speed_mps is None else PATHS[path](speed_mps=float(speed_mps))
     veh = config.control.vehicle
     p0_T, _, _ = target(0.0)
     p_start = p0_T + np.array([-d_safe, 0.0, rc.vertical_offset_m])
@@ -254,13 +283,29 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
         if tilt > 90.0 or st.on_ground:
             t_lost, why = t, "tilt" if tilt > 90.0 else "ground"
             break
+        if trace is not None:
+            trace.append((t, np.array(st.p_W, dtype=float)))
+        if post_W is not None:
+            post["clear"] = min(post["clear"], math.hypot(st.p_W[0] - POST_X_M, st.p_W[1] - post_offset_m))
+            dev = abs(float(st.p_W[1]) - float(reference[k][1][1])) if k < len(reference) else 0.0
+            post["swerve"] = max(post["swerve"], dev)
+            if post["react"] is None and dev > 0.5 and st.p_W[0] < POST_X_M:
+                post["react"] = POST_X_M - float(st.p_W[0])
+            if t >= settle_s:
+                post["h_min"] = min(post["h_min"], float(st.p_W[2]))
         if t >= settle_s:
             err_d.append(math.hypot(p_T[0], p_T[1]) - d_safe)
             err_h.append(p_T[2] - rc.vertical_offset_m - climb)
         if controller == "nmpc":
             f_B = R.T @ (st.a_W - g)
+            obstacles = {}
+            if post_W is not None:
+                pts = post_W - p_tgt
+                pts = pts[np.argsort(np.linalg.norm(pts - p_T, axis=1))]
+                obstacles = {"obstacles_T": pts, "obstacle_velocities_T": np.tile(-v_tgt, (len(pts), 1))}
             out = nmpc.command(ControlInput(t=t, p_T=p_T, v_T=v_T, q_TB=np.asarray(st.q_WB), w_B=st.w_B,
-                                            f_B_imu=f_B, t_last_update=t, ground_z_T=-TARGET_Z_M, v_W=st.v_W))
+                                            f_B_imu=f_B, t_last_update=t, ground_z_T=-TARGET_Z_M, v_W=st.v_W,
+                                            **obstacles))
             thrust, rates = out.thrust_N, out.body_rates
             climb = nmpc.extra_height_m
             climb_max = max(climb_max, climb)
@@ -276,7 +321,9 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
     return TrackResult(path=path, controller=controller, rms_distance_error_m=rms(err_d),
                        rms_height_error_m=rms(err_h), climb_max_m=climb_max, distance_min_m=d_min, tilt_max_deg=tilt_max,
                        lost=t_lost is not None, t_lost_s=t_lost, lost_reason=why,
-                       thrust_saturated_fraction=saturated / ticks)
+                       thrust_saturated_fraction=saturated / ticks,
+                       **({} if post_W is None else {"post_clearance_m": post["clear"], "post_swerve_m": post["swerve"],
+                                                     "post_reaction_m": post["react"], "height_min_m": post["h_min"]}))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -287,6 +334,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the plant's true thrust over its airframe's (0.77: the model 30 %% over)")
     parser.add_argument("--rate-scale", type=float, default=None,
                         help="the plant's rate-loop time constant ×this (0.25–4; 1 = 50 ms before the motors)")
+    parser.add_argument("--speed", type=float, default=None, help="the paths' cruise speed (m/s) instead of theirs")
+    parser.add_argument("--post", type=float, default=None, metavar="OFFSET_M",
+                        help=f"a post of {len(POST_Z_M)} points this far beside the line path at x = {POST_X_M:g} m "
+                             "(line only): the passing clearance of the CBF")
     parser.add_argument("--vehicle", default=None,
                         help="the controller's vehicle model (a profile name); default: the plant's airframe")
     parser.add_argument("--duration", type=float, default=30.0, help="seconds per flight")
@@ -319,8 +370,15 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, TypeError) as e:
         print(f"nova bench track: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-    results = [fly(p, c, config, plant, args.duration, args.settle, args.seed)
-               for p in paths for c in controllers]
+    if args.post is not None and paths != ["line"]:
+        print("nova bench track: --post needs --paths line", file=sys.stderr)
+        return 2
+    try:
+        results = [fly(p, c, config, plant, args.duration, args.settle, args.seed, post_offset_m=args.post,
+                       speed_mps=args.speed) for p in paths for c in controllers]
+    except ValueError as e:
+        print(f"nova bench track: {e}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps({"plant": args.plant, "thrust_scale": plant.thrust_scale,
                           "rate_time_constant_scale": plant.rate_time_constant_scale, "results": [asdict(r) for r in results]}, indent=1))
@@ -329,6 +387,13 @@ def run(args: argparse.Namespace) -> int:
     print("| path | controller | RMS d − d_safe (m) | RMS height (m) | climb max (m) | d min (m) | tilt max (°) "
           "| saturated | lost |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---|")
+    if args.post is not None:
+        print(f"post {args.post:g} m beside the path, CBF radius {config.control.nmpc.cbf_radius_m:g} m, "
+              f"λ {config.control.nmpc.cbf_lambda:g} 1/s, {config.control.nmpc.cbf_form}:")
+        for r in results:
+            react = "never" if r.post_reaction_m is None else f"{r.post_reaction_m:.1f} m before"
+            print(f"  {r.controller}: clearance {r.post_clearance_m:.2f} m, swerve {r.post_swerve_m:.2f} m, left the "
+                  f"path {react}, height min {r.height_min_m:.2f} m")
     for r in results:
         lost = f"{r.lost_reason} at {r.t_lost_s:.1f} s" if r.lost else "no"
         print(f"| {r.path} | {r.controller} | {r.rms_distance_error_m:.3f} | {r.rms_height_error_m:.3f} | "
