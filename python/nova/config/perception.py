@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import List, Literal, Optional
 
 from pydantic import Field, model_validator
 
@@ -10,11 +10,29 @@ from nova.config.base import Section
 
 
 class DetectorConfig(Section):
-    """The light detector that runs on the zoom crop."""
+    """The light detector that runs on the zoom crop (docs/detector.md, "In the loop")."""
 
+    backend: Literal["simulated", "onnx"] = Field(
+        "simulated", description="'simulated': the simulator's stand-in (reads the renderer's labels; simulation "
+                                 "only); 'onnx': a YOLO-layout ONNX model on the RGB image (nova.detection."
+                                 "OnnxDetector), NOVA's shipped model unless model_path says otherwise")
+    model_path: Optional[str] = Field(
+        None, description="the ONNX model for backend 'onnx' (None: NOVA's shipped nova_det_320x256.onnx)")
+    classes: Optional[List[str]] = Field(
+        None, description="the model's class names that can be the target (None: 'vehicle' for the shipped model, "
+                          "every class for another)")
+    threads: int = Field(2, ge=1, le=64, description="onnxruntime intra-op threads for backend 'onnx'")
     input_width: int = Field(320, ge=32, le=4096, description="detector input width (px)")
     input_height: int = Field(256, ge=32, le=4096, description="detector input height (px)")
     min_confidence: float = Field(0.25, ge=0, le=1, description="detections below are ignored")
+
+    @model_validator(mode="after")
+    def _model_for_onnx(self) -> "DetectorConfig":
+        if self.model_path is not None and self.backend != "onnx":
+            raise ValueError(f"model_path is for backend 'onnx'; backend is {self.backend!r}")
+        if self.classes is not None and not self.classes:
+            raise ValueError("classes must name at least one class (or be None)")
+        return self
 
 
 class ZoomConfig(Section):

@@ -49,6 +49,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--vehicle", choices=tuple(VehicleConfig.PROFILES), default=None, metavar="PROFILE",
                    help="the controller's vehicle model, a vehicle profile: " + ", ".join(VehicleConfig.PROFILES)
                         + " (sets control.vehicle; default: the configuration's)")
+    p.add_argument("--detector", default=None, metavar="simulated|onnx|onnx:PATH",
+                   help="the target detector: the simulator's stand-in (default), NOVA's shipped ONNX model, or an "
+                        "ONNX model file (YOLOv8/11 layout); a network needs rendered mode and turns --rgb on "
+                        "(sets perception.detector; docs/detector.md, \"In the loop\")")
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
@@ -73,7 +77,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if (args.control_hz is not None and not args.control_hz > 0) or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
-    config = _stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle)
+    config = _with_detector(_stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle),
+                            args.detector)
+    neural = config.perception.detector.backend != "simulated"
+    if neural and args.fast:
+        raise ValueError("--fast renders no RGB image, which a neural detector needs: fly rendered (drop --fast) or "
+                         "with --detector simulated")
     sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
                     tuned_ukf_noise=not args.seed_ukf_noise,
                     plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant))
@@ -88,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         # RGB only where something reads it: the simulated sensors read the segmentation and depth.
         world, mission_config = make_mission_world(name, seed=args.seed, render=not args.fast, config=config,
-                                                   render_rgb=args.rgb or args.video,
+                                                   render_rgb=args.rgb or args.video or neural,
                                                    render_scale=args.render_scale)
         target = out / name if args.all else out
         video = None
@@ -112,6 +121,18 @@ def run(args: argparse.Namespace) -> int:
         (out / "table.md").write_text(table)
     print(table, end="")
     return 0
+
+
+def _with_detector(config, spec):
+    """The configuration with the detector of ``--detector`` (None: keep the configuration's)."""
+    if spec is None:
+        return config
+    backend, _, path = str(spec).partition(":")
+    if backend not in ("simulated", "onnx") or (backend == "simulated" and path):
+        raise ValueError(f"--detector must be simulated, onnx or onnx:PATH, got {spec!r}")
+    if backend == "onnx" and _ and not path:
+        raise ValueError(f"--detector onnx:PATH needs a path after the colon, got {spec!r}")
+    return config.updated({"perception": {"detector": {"backend": backend, "model_path": path or None}}})
 
 
 def _stack_config(config, camera_hz, control_hz, vehicle=None):

@@ -158,14 +158,20 @@ def _noisy_attitude(q: np.ndarray, sigma: float, rng: np.random.Generator) -> np
 
 
 def default_sensors(world: Any, config: NovaConfig, seed: int):
-    """The simulated detector and relative-disparity backend of :mod:`nova.detection` / :mod:`nova.depth`."""
+    """The detector (the simulated one, or the configured network: ``perception.detector.backend``) and the
+    simulated relative-disparity backend of :mod:`nova.detection` / :mod:`nova.depth`."""
     from nova.depth import SimulatedRelativeDisparity
     from nova.detection import SimulatedDetector
 
     ss = np.random.SeedSequence([seed, 7])
     det_seed, mono_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
     pc = config.perception.detector
-    detector = SimulatedDetector(input_size=(pc.input_width, pc.input_height), seed=det_seed)
+    if pc.backend == "onnx":  # a real network on the rendered RGB (needs render_rgb)
+        from nova.detection import neural_detector
+
+        detector = neural_detector(pc)
+    else:
+        detector = SimulatedDetector(input_size=(pc.input_width, pc.input_height), seed=det_seed)
     mono = SimulatedRelativeDisparity(seed=mono_seed)
     return detector, mono
 
