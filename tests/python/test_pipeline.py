@@ -719,3 +719,36 @@ def test_horizontal_velocity_std_of_the_world_velocity_filter():
     wv.P[0, 1] = wv.P[1, 0] = 0.2
     wv.P[1, 1] = 2.0 ** 2
     assert wv.horizontal_std() == pytest.approx(math.sqrt(0.5 * 4.25 + math.hypot(0.5 * 3.75, 0.2)))
+
+
+class RaisingDetector(FakeDetector):
+    """A detector that fails on some frames (an onnxruntime error, a driver fault)."""
+
+    def __init__(self, fail_on):
+        super().__init__()
+        self.fail_on = set(fail_on)
+
+    def detect(self, frame, crop):
+        if len(self.calls) in self.fail_on:
+            self.calls.append(tuple(crop))
+            raise RuntimeError("the execution provider failed")
+        return super().detect(frame, crop)
+
+
+def test_a_detector_that_raises_is_a_missed_frame_counted_and_logged_once(caplog):
+    world = FakeWorld()
+    det = RaisingDetector(fail_on={5, 6, 7})
+    pl = fake_pipeline(CFG, det, FakeMono(), PipelineSettings(seed_frames=3))
+    q = np.array([1.0, 0, 0, 0])
+    p_W = np.array([-8.0, 0.0, 1.0])
+    reports = []
+    with caplog.at_level("WARNING", logger="nova.pipeline.pipeline"):
+        for k in range(12):
+            pl.on_attitude(k / 30, q)
+            reports.append(pl.on_frame(world.observe(k / 30, p_W, q)))
+    assert pl.counters["detector_errors"] == 3
+    assert [r.reason for r in reports[5:8]] == ["detector failed: RuntimeError: the execution provider failed"] * 3
+    assert all(not r.accepted and not r.detections for r in reports[5:8])
+    assert reports[8].accepted and reports[11].accepted  # the track resumes on the next good frame
+    assert sum("detector failed" in r.message for r in caplog.records) == 1
+    assert pl.control(12 / 30).mode == "track"

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 from typing import Any, Optional, Sequence, Tuple
 
@@ -29,6 +30,8 @@ from nova.pipeline.odometry_schedule import DepthOdometry, OdometrySchedule
 from nova.pipeline.ports import Controller, Detector, Estimator, Kernels, RelativeDisparity
 from nova.pipeline.track import Track
 from nova.pipeline.trail_goal import TrailGoal
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["Pipeline", "PipelineSettings"]
 
@@ -81,7 +84,7 @@ class Pipeline:
         self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
         self._last_mode = "idle"
         self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
-                         "misses": 0}
+                         "misses": 0, "detector_errors": 0}
 
     # -- sources ---------------------------------------------------------------------------------------------
 
@@ -116,7 +119,8 @@ class Pipeline:
         t = frame.t
         crop = self.kernels.crop() if self.acquired else self.camera.full_frame()
         min_confidence = self.config.perception.detector.min_confidence
-        dets = [d for d in self.detector.detect(frame, crop) if d.confidence >= min_confidence]
+        dets, failed = self._detect(frame, crop)
+        dets = [d for d in dets if d.confidence >= min_confidence]
         rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
         depth = self.kernels.complete_depth(frame.depth_m, rel)
         q_TB = self._attitude_at(t)
@@ -126,6 +130,8 @@ class Pipeline:
         p_pred = self.estimator.state()[0] if self.acquired else None
         found = self.association.associate(ranged, crop, q_TB, self.track.status(t, p_pred))
         accepted, reason = self._estimate(t, found, q_TB)
+        if failed is not None:
+            reason = failed
         c = found.chosen
         if accepted:
             self._learn_the_target(c.detection.box, c.depth_m, c.cut, q_TB, c.p_T)
@@ -147,6 +153,19 @@ class Pipeline:
         return FrameReport(t=t, crop=crop, detections=dets, chosen=c.detection, depth_m=c.depth_m,
                            p_T_measured=c.p_T, accepted=accepted, reason=reason, obstacles_T=obstacles_T,
                            v_W_est=v_W, odometry=odometry.status, cut=c.cut)
+
+    def _detect(self, frame: Any, crop) -> Tuple[list, Optional[str]]:
+        """The detector's boxes in the crop, and None; or, when it raises, no boxes and why: in flight a detector
+        failure is a missed frame (the track coasts, then the hold: docs/runtime.md), counted in
+        ``counters["detector_errors"]`` and logged once, never a crash."""
+        try:
+            return list(self.detector.detect(frame, crop)), None
+        except Exception as exc:  # noqa: BLE001 - any detector failure (onnxruntime's own types included)
+            self.counters["detector_errors"] += 1
+            why = f"detector failed: {type(exc).__name__}: {exc}"
+            if self.counters["detector_errors"] == 1:
+                _log.warning("%s (counted as a missed frame; later failures are counted, not logged)", why)
+            return [], why
 
     def _estimate(self, t: float, found: AssociationResult, q_TB: np.ndarray) -> Tuple[bool, str]:
         """The chosen candidate → seeding / acquisition, or the UKF's position update; the zoom follows.
