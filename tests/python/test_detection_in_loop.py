@@ -71,3 +71,18 @@ def test_the_shipped_network_acquires_and_tracks_the_target_in_a_rendered_missio
     assert calls[0] == (0, 0, 640, 480) and calls[-1] != calls[0]  # seeded on the whole frame, then the zoom
     assert m["collisions"] == 0 and m["identity_switches"] == 0
     assert m["detection_rate"] > 0.8
+
+
+def test_a_real_camera_gets_the_configured_network_and_no_simulated_detector():
+    """`nova run`'s pipeline for a source without a simulator seed (a RealSense, a replayed real log)."""
+    pytest.importorskip("pymavlink")
+    from nova.detection import OnnxDetector
+    from nova.detection.factory import with_detector
+    from nova.runtime.cli import build_pipeline
+
+    with pytest.raises(ValueError, match="a real camera needs a real detector: --detector onnx"):
+        build_pipeline(NovaConfig(), {})
+    pipeline = build_pipeline(with_detector(NovaConfig(), "onnx"), {})
+    assert isinstance(pipeline.detector, OnnxDetector) and pipeline.relative_disparity is None
+    assert with_detector(NovaConfig(), None) == NovaConfig()
+    assert with_detector(NovaConfig(), "onnx:/m.onnx").perception.detector.model_path == "/m.onnx"

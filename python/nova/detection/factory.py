@@ -7,7 +7,7 @@ from typing import Any
 
 from nova.config.perception import DetectorConfig
 
-__all__ = ["neural_detector", "SHIPPED_TARGET_CLASSES"]
+__all__ = ["neural_detector", "SHIPPED_TARGET_CLASSES", "with_detector"]
 
 SHIPPED_TARGET_CLASSES = ("vehicle",)
 """The shipped model's classes that can be NOVA's target (an ATV with its rider is a 'vehicle'; MODEL_CARD.md)."""
@@ -32,3 +32,16 @@ def neural_detector(cfg: DetectorConfig) -> Any:
     if classes is None and cfg.model_path is None:
         classes = list(SHIPPED_TARGET_CLASSES)
     return OnnxDetector(path, classes=classes, threads=cfg.threads)
+
+
+def with_detector(config, spec):
+    """The configuration with the detector of a ``--detector`` argument, ``simulated``, ``onnx`` (the shipped
+    model) or ``onnx:PATH`` (None: keep the configuration's); ValueError naming the forms otherwise."""
+    if spec is None:
+        return config
+    backend, colon, path = str(spec).partition(":")
+    if backend not in ("simulated", "onnx") or (backend == "simulated" and path):
+        raise ValueError(f"--detector must be simulated, onnx or onnx:PATH, got {spec!r}")
+    if backend == "onnx" and colon and not path:
+        raise ValueError(f"--detector onnx:PATH needs a path after the colon, got {spec!r}")
+    return config.updated({"perception": {"detector": {"backend": backend, "model_path": path or None}}})

@@ -32,6 +32,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="run this long (default: until the camera stream has ended and the flight controller is "
                         "disarmed or silent, or Ctrl-C)")
+    p.add_argument("--detector", default=None, metavar="simulated|onnx|onnx:PATH",
+                   help="the target detector (sets perception.detector): a real camera needs a network, NOVA's "
+                        "shipped ONNX model (onnx) or a YOLOv8/11 ONNX file")
     p.add_argument("--log", default=None, metavar="DIR",
                    help="write DIR/run.mcap (sensors, detections, estimate, plan, commands, failsafe events: "
                         "Foxglove opens it, `nova replay` re-runs it; runtime.log in the configuration) and "
@@ -61,15 +64,23 @@ def open_camera(spec: str, timeout_s: float = 10.0, config=None):
 
 
 def build_pipeline(config, hello: dict, tap: bool = False):
-    """The pipeline for a camera source: a SITL camera gets the simulated detector and mono-depth (they read the
-    frames' simulated truth, as in ``nova sim``), seeded from the SITL's seed. ``tap``: the controller wrapped in a
+    """The pipeline for a camera source: a SITL camera gets the simulator's sensors (the simulated detector and
+    mono-depth, which read the frames' simulated truth, or the configured network), seeded from the SITL's seed;
+    a real camera the configured network (``perception.detector.backend: onnx``) and no mono-depth. ``tap``: the controller wrapped in a
     :class:`~nova.runtime.mcap_log.ControllerTap` (the log's NMPC plan; the commands are the same)."""
     from nova.pipeline import Pipeline
     from nova.sim.runner import default_sensors
 
-    if "seed" not in hello:
-        raise ValueError("a real camera needs a real detector: only the sitl source is wired (issue 18)")
-    detector, mono = default_sensors(None, config, int(hello["seed"]))
+    if "seed" in hello:
+        detector, mono = default_sensors(None, config, int(hello["seed"]))
+    elif config.perception.detector.backend == "onnx":
+        from nova.detection import neural_detector
+
+        # No monocular depth network yet (issue 17): the stereo depth alone, without completion.
+        detector, mono = neural_detector(config.perception.detector), None
+    else:
+        raise ValueError("a real camera needs a real detector: --detector onnx[:PATH] (perception.detector."
+                         "backend: onnx); the simulated one reads the simulator's labels")
     pipeline = Pipeline(config, detector, mono)
     if tap:
         from nova.runtime.mcap_log import ControllerTap
@@ -118,8 +129,10 @@ def run(args: argparse.Namespace) -> int:
         parse_fc_address(args.fc)  # a bad address fails before anything opens
     if args.log and (Path(args.log) / "run.mcap").exists():
         raise ValueError(f"--log {args.log}: {Path(args.log) / 'run.mcap'} exists; a run log is never overwritten")
-    code, summary = fly(args.camera, args.fc, load_config(args.config), args.arm, args.yes, args.duration,
-                        log_dir=args.log)
+    from nova.detection.factory import with_detector
+
+    config = with_detector(load_config(args.config), args.detector)
+    code, summary = fly(args.camera, args.fc, config, args.arm, args.yes, args.duration, log_dir=args.log)
     if args.log:
         out = Path(args.log)
         out.mkdir(parents=True, exist_ok=True)

@@ -67,6 +67,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from nova.config import load_config
+    from nova.detection.factory import with_detector
     from nova.sim.config import PlantConfig, SimConfig
     from nova.sim.metrics import markdown_table
     from nova.sim.postmortem import FlightRecorder, write_postmortem
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if (args.control_hz is not None and not args.control_hz > 0) or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
-    config = _with_detector(_stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle),
+    config = with_detector(_stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle),
                             args.detector)
     neural = config.perception.detector.backend != "simulated"
     if neural and args.fast:
@@ -121,18 +122,6 @@ def run(args: argparse.Namespace) -> int:
         (out / "table.md").write_text(table)
     print(table, end="")
     return 0
-
-
-def _with_detector(config, spec):
-    """The configuration with the detector of ``--detector`` (None: keep the configuration's)."""
-    if spec is None:
-        return config
-    backend, _, path = str(spec).partition(":")
-    if backend not in ("simulated", "onnx") or (backend == "simulated" and path):
-        raise ValueError(f"--detector must be simulated, onnx or onnx:PATH, got {spec!r}")
-    if backend == "onnx" and _ and not path:
-        raise ValueError(f"--detector onnx:PATH needs a path after the colon, got {spec!r}")
-    return config.updated({"perception": {"detector": {"backend": backend, "model_path": path or None}}})
 
 
 def _stack_config(config, camera_hz, control_hz, vehicle=None):
