@@ -7,12 +7,13 @@ import json
 import os
 from pathlib import Path
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "sensing_config"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     from nova.config.control import VehicleConfig
     from nova.sim.config import PlantConfig
+    from nova.sim.sensing import SensingConfig
 
     try:
         from nova.sim.world import SCENARIOS
@@ -49,6 +50,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--vehicle", choices=tuple(VehicleConfig.PROFILES), default=None, metavar="PROFILE",
                    help="the controller's vehicle model, a vehicle profile: " + ", ".join(VehicleConfig.PROFILES)
                         + " (sets control.vehicle; default: the configuration's)")
+    p.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
+                   help="the simulated sensors (issue 15): a sensing profile, " + ", ".join(SensingConfig.PROFILES)
+                        + ", or a YAML file of the sensing section (default: ideal, the sensors of every result so "
+                          "far; docs/simulation.md, \"Sensing profiles (issue 15)\")")
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
@@ -76,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     config = _stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle)
     sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
                     tuned_ukf_noise=not args.seed_ukf_noise,
-                    plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant))
+                    plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant),
+                    sensing=sensing_config(args.sensing))
     for module in ("nova.perception", "nova.estimation", "nova.control", "nova.detection", "nova.depth"):
         try:
             __import__(module)
@@ -112,6 +118,26 @@ def run(args: argparse.Namespace) -> int:
         (out / "table.md").write_text(table)
     print(table, end="")
     return 0
+
+
+def sensing_config(spec: str):
+    """``--sensing``: a profile name, or a YAML file holding the sensing section (a mapping or a profile name)."""
+    import yaml
+    from pydantic import ValidationError
+
+    from nova.config.base import ConfigError
+    from nova.sim.sensing import SensingConfig
+
+    if spec in SensingConfig.PROFILES:
+        return SensingConfig.profile(spec)
+    path = Path(spec)
+    if not path.is_file():
+        raise ValueError(f"--sensing {spec!r} is neither a sensing profile ({', '.join(SensingConfig.PROFILES)}) "
+                         "nor a YAML file")
+    try:
+        return SensingConfig.model_validate(yaml.safe_load(path.read_text()) or {})
+    except ValidationError as exc:
+        raise ConfigError.from_validation(exc) from None
 
 
 def _stack_config(config, camera_hz, control_hz, vehicle=None):

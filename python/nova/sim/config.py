@@ -12,6 +12,7 @@ from pydantic import Field
 
 from nova.config.base import ProfiledSection, Section, vector
 from nova.config.control import VehicleConfig
+from nova.sim.sensing import SensingConfig
 
 
 class RatesConfig(Section):
@@ -122,3 +123,6 @@ class SimConfig(Section):
     tuned_ukf_noise: bool = Field(
         True, description="fly with SIM_UKF_NOISE (range model, measured noise) instead of the seed's constants")
     settle_s: float = Field(0.0, ge=0, le=600, description="distance metrics start this long after acquisition (s)")
+    sensing: SensingConfig = Field(
+        SensingConfig(), description="the sensing profile (nova.sim.sensing): a SensingConfig or a profile name, "
+                                     "'ideal' (default, today's sensors) or 'realistic' (issue 15)")

@@ -5,9 +5,11 @@ seed; the camera, IMU and control rates are the stack's configuration (``camera.
 ``control.rate_hz``):
 
     every plant tick      inner rate loop → motor commands → plant step
-    every IMU tick        IMU sample (true state + noise + bias) → pipeline.on_imu
-    every attitude tick   flight-controller attitude (true + noise) → pipeline.on_attitude
+    every IMU tick        IMU sample (true state + noise + bias) → pipeline.on_imu (unless lost: sensing.timing)
+    every attitude tick   flight-controller attitude (true + noise; sensing.attitude: PX4-like drift, tilt
+                          errors, delivered after its latency) → pipeline.on_attitude
     every camera tick     world.observe(pose) → frame queued; delivered to pipeline.on_frame after the latency
+                          (sensing.timing: per-frame latency, jittered and offset stamps, frames lost in bursts)
     every control tick    pipeline.control(t) → (thrust, body rates) held until the next tick
     every record tick     ground-truth log for the metrics
 
@@ -21,7 +23,7 @@ import json
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
@@ -31,8 +33,10 @@ from nova.config import NovaConfig
 from nova.pipeline import Command, Pipeline, PipelineSettings
 from nova.rotations import quat_mul
 from nova.sim.config import PlantConfig, SimConfig, with_sim_ukf_noise
+from nova.sim.fc_attitude import FlightControllerAttitude
 from nova.sim.imu import SimulatedImu
 from nova.sim.metrics import compute_metrics, markdown_table
+from nova.sim.timing import SensorTiming
 from nova.sim.vehicle import InnerLoop, Plant, flight_vehicle
 
 __all__ = ["Clock", "MissionResult", "frame_identity", "make_mission_world", "run_mission"]
@@ -157,15 +161,17 @@ def _noisy_attitude(q: np.ndarray, sigma: float, rng: np.random.Generator) -> np
     return out / np.linalg.norm(out)
 
 
-def default_sensors(world: Any, config: NovaConfig, seed: int):
-    """The simulated detector and relative-disparity backend of :mod:`nova.detection` / :mod:`nova.depth`."""
+def default_sensors(world: Any, config: NovaConfig, seed: int, detector_failures: Any = None):
+    """The simulated detector and relative-disparity backend of :mod:`nova.detection` / :mod:`nova.depth`;
+    ``detector_failures``: the detector's failure model (:class:`nova.sim.sensing.DetectorFailureConfig`) or None."""
     from nova.depth import SimulatedRelativeDisparity
     from nova.detection import SimulatedDetector
 
     ss = np.random.SeedSequence([seed, 7])
     det_seed, mono_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
     pc = config.perception.detector
-    detector = SimulatedDetector(input_size=(pc.input_width, pc.input_height), seed=det_seed)
+    detector = SimulatedDetector(input_size=(pc.input_width, pc.input_height), seed=det_seed,
+                                 failures=detector_failures)
     mono = SimulatedRelativeDisparity(seed=mono_seed)
     return detector, mono
 
@@ -174,11 +180,11 @@ PipelineFactory = Callable[[NovaConfig, Any, Any, PipelineSettings], Pipeline]
 
 
 def _mission_pipeline(world: Any, config: NovaConfig, seed: int, factory: Optional[PipelineFactory],
-                      detector: Any, relative_disparity: Any) -> Pipeline:
+                      detector: Any, relative_disparity: Any, detector_failures: Any = None) -> Pipeline:
     """The onboard stack for the mission: d_safe and the vertical offset are the world's; sensors default to the
     simulated ones."""
     if detector is None or relative_disparity is None:
-        d, m = default_sensors(world, config, seed)
+        d, m = default_sensors(world, config, seed, detector_failures)
         detector = detector or d
         relative_disparity = relative_disparity or m
     settings = config.pipeline.model_copy(update={"d_safe_m": float(world.d_safe_m),
@@ -210,8 +216,10 @@ class Clock:
     def of(config: NovaConfig, sim: SimConfig) -> "Clock":
         plant_hz = sim.rates.plant_hz
         imu = _every(config.imu.rate_hz, plant_hz)
+        fc = sim.sensing.attitude
+        attitude_hz = sim.rates.attitude_hz if fc is None else fc.rate_hz
         return Clock(plant_hz=plant_hz, camera_hz=config.camera.rate_hz, imu=imu,
-                     attitude=_every(sim.rates.attitude_hz, plant_hz), control=_every(config.control.rate_hz, plant_hz),
+                     attitude=_every(attitude_hz, plant_hz), control=_every(config.control.rate_hz, plant_hz),
                      clearance=imu, record=_every(sim.rates.record_hz, plant_hz),
                      latency=int(round(sim.perception_latency_s * plant_hz)))
 
@@ -223,13 +231,37 @@ class Clock:
         """The tick of the k-th camera frame."""
         return int(round(k * self.plant_hz / self.camera_hz))
 
+    def ticks(self, seconds: float) -> int:
+        """A delay (s) in plant ticks, rounded."""
+        return int(round(seconds * self.plant_hz))
+
     def next_periodic(self, i: int) -> int:
         """The first tick after i on which a periodic loop runs."""
         return min((i // e + 1) * e for e in (self.imu, self.attitude, self.control, self.clearance, self.record))
 
 
+class _Delayed:
+    """Messages delivered in order at their arrival tick (a message never overtakes the one before it)."""
+
+    def __init__(self) -> None:
+        self.pending: deque = deque()
+
+    def push(self, tick: int, item: Any) -> None:
+        if self.pending:
+            tick = max(tick, self.pending[-1][0])
+        self.pending.append((tick, item))
+
+    def arrivals(self, i: int):
+        while self.pending and self.pending[0][0] <= i:
+            yield self.pending.popleft()[1]
+
+    def next_event(self, i: int) -> Optional[int]:
+        return max(self.pending[0][0], i + 1) if self.pending else None
+
+
 class _Camera:
-    """Frames captured at the camera rate, delivered to the pipeline after the perception latency."""
+    """Frames captured at the camera rate, delivered to the pipeline after the perception latency (the clock's,
+    or one per frame with ``sensing.timing``), in order."""
 
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
@@ -237,16 +269,24 @@ class _Camera:
         self.next_tick = 0
         self.pending: deque = deque()
 
-    def capture(self, i: int, frame: Any, truth_p_T: np.ndarray) -> None:
-        self.pending.append((i + self.clock.latency, frame, truth_p_T))
+    def capture(self, i: int, frame: Any, truth_p_T: np.ndarray, latency_ticks: Optional[int] = None,
+                t_capture: Optional[float] = None) -> None:
+        arrival = i + (self.clock.latency if latency_ticks is None else latency_ticks)
+        if self.pending:
+            arrival = max(arrival, self.pending[-1][0])
+        self.pending.append((arrival, frame, truth_p_T, frame.t if t_capture is None else t_capture))
+        self.skip()
+
+    def skip(self) -> None:
+        """The frame of this camera tick was lost (or is queued): schedule the next one."""
         self.k += 1
         self.next_tick = self.clock.camera_tick(self.k)
 
     def arrivals(self, i: int):
-        """(frame, true p_T at its capture) of the frames that have arrived by tick i."""
+        """(frame, true p_T at its capture, true capture time) of the frames that have arrived by tick i."""
         while self.pending and self.pending[0][0] <= i:
-            _, frame, truth_p_T = self.pending.popleft()
-            yield frame, truth_p_T
+            _, frame, truth_p_T, t_capture = self.pending.popleft()
+            yield frame, truth_p_T, t_capture
 
     def next_event(self, i: int) -> Optional[int]:
         """The next tick after i with a capture or an arrival (None: none scheduled)."""
@@ -305,15 +345,24 @@ def _record(log: Dict[str, list], t: float, st: Any, target: Any, cmd: Command, 
         log[k].append(row[k])
 
 
-def _frame_record(frame: Any, rep: Any, t_arrival: float, truth_p_T: np.ndarray) -> dict:
-    """One processed frame for the metrics (detection rate, identity switches) and the plots."""
+def _frame_record(frame: Any, rep: Any, t_arrival: float, truth_p_T: np.ndarray,
+                  t_capture: Optional[float] = None) -> dict:
+    """One processed frame for the metrics (detection rate, identity switches) and the plots; ``t`` is the true
+    capture time (the frame's own stamp may carry the timing model's errors)."""
     chosen = rep.chosen
-    return {"t": frame.t, "t_arrival": t_arrival, "accepted": bool(rep.accepted),
+    return {"t": frame.t if t_capture is None else t_capture, "t_arrival": t_arrival, "accepted": bool(rep.accepted),
             "identity": frame_identity(frame, chosen.box) if chosen is not None else None,
             "crop": tuple(int(c) for c in rep.crop), "n_detections": len(rep.detections),
             "box": tuple(float(c) for c in chosen.box) if chosen is not None else None,
             "reason": rep.reason, "n_obstacles": int(len(rep.obstacles_T)), "depth_m": rep.depth_m,
             "p_T_measured": rep.p_T_measured, "p_T_true": truth_p_T, "odometry": rep.odometry}
+
+
+def _dropped_frame_record(t_capture: float, truth_p_T: np.ndarray) -> dict:
+    """A camera frame lost before the pipeline (sensing.timing): a frame without a detection for the metrics."""
+    return {"t": t_capture, "t_arrival": None, "accepted": False, "identity": None, "crop": None,
+            "n_detections": 0, "box": None, "reason": "dropped (sensing.timing)", "n_obstacles": 0,
+            "depth_m": None, "p_T_measured": None, "p_T_true": truth_p_T, "odometry": None}
 
 
 class _Flight:
@@ -322,12 +371,23 @@ class _Flight:
 
     def __init__(self, world: Any, pipeline: Pipeline, plant: Plant, inner: InnerLoop, imu: SimulatedImu,
                  clock: Clock, sim: SimConfig, rng_attitude: np.random.Generator,
-                 frame_callback: Optional[Callable[[Any, Any], None]], recorder: Any = None) -> None:
+                 frame_callback: Optional[Callable[[Any, Any], None]], recorder: Any = None,
+                 sensing_rngs: Optional[List[np.random.Generator]] = None) -> None:
         self.world, self.pipeline, self.plant, self.inner, self.imu = world, pipeline, plant, inner, imu
         self.clock, self.sim, self.rng_attitude = clock, sim, rng_attitude
         self.frame_callback = frame_callback
         self.recorder = recorder
         self.camera = _Camera(clock)
+        self.fc_attitude: Optional[FlightControllerAttitude] = None
+        self.timing: Optional[SensorTiming] = None
+        self.attitude_msgs = _Delayed()
+        if sensing_rngs is not None:
+            if sim.sensing.attitude is not None:
+                self.fc_attitude = FlightControllerAttitude(sim.sensing.attitude, sensing_rngs[0])
+            if sim.sensing.timing is not None:
+                self.timing = SensorTiming(sim.sensing.timing, sensing_rngs[1], sensing_rngs[2])
+        self.dropped_frames = 0
+        self.lost_imu_samples = 0
         self.contacts = _Contacts(sim.plant)
         self.cmd = Command.idle(0.0)
         self.log: Dict[str, list] = {k: [] for k in _LOG_FIELDS}
@@ -372,30 +432,51 @@ class _Flight:
         clock, pc, pipeline = self.clock, time.perf_counter, self.pipeline
         if i % clock.imu == 0:
             t0 = pc()
-            pipeline.on_imu(self.imu.sample(t, st))
+            sample = self.imu.sample(t, st)
+            if self.timing is not None and self.timing.imu_lost():
+                self.lost_imu_samples += 1
+            else:
+                pipeline.on_imu(sample)
             self.prof["pipeline_imu"] += pc() - t0
         if i % clock.attitude == 0:
-            pipeline.on_attitude(t, _noisy_attitude(st.q_WB, self.sim.imu.attitude_noise_rad, self.rng_attitude))
+            if self.fc_attitude is None:
+                pipeline.on_attitude(t, _noisy_attitude(st.q_WB, self.sim.imu.attitude_noise_rad,
+                                                        self.rng_attitude))
+            else:
+                q, latency_s = self.fc_attitude.publish(t, st.q_WB)
+                self.attitude_msgs.push(i + clock.ticks(latency_s), (t, q))
+        for stamp, q in self.attitude_msgs.arrivals(i):
+            pipeline.on_attitude(stamp, q)
         if i == self.camera.next_tick:
-            t0 = pc()
-            frame = self.world.observe(t, st.p_W, st.q_WB)
-            self.prof["world_observe"] += pc() - t0
             truth_p_T = st.p_W - np.asarray(self.world.target_state(t).p_W, dtype=float)  # metrics only
-            self.camera.capture(i, frame, truth_p_T)
-        for frame, truth_p_T in self.camera.arrivals(i):
+            timing = self.timing.frame(t) if self.timing is not None else None
+            if timing is not None and timing.dropped:
+                self.dropped_frames += 1
+                self.camera.skip()
+                self.frames.append(_dropped_frame_record(t, truth_p_T))
+            else:
+                t0 = pc()
+                frame = self.world.observe(t, st.p_W, st.q_WB)
+                self.prof["world_observe"] += pc() - t0
+                if timing is None:
+                    self.camera.capture(i, frame, truth_p_T)
+                else:
+                    self.camera.capture(i, replace(frame, t=timing.stamp_s), truth_p_T,
+                                        clock.ticks(timing.latency_s), t_capture=t)
+        for frame, truth_p_T, t_capture in self.camera.arrivals(i):
             t0 = pc()
             rep = pipeline.on_frame(frame)
             self.prof["pipeline_frame"] += pc() - t0
             if self.frame_callback is not None:
                 self.frame_callback(frame, rep)
-            self.frames.append(_frame_record(frame, rep, t, truth_p_T))
+            self.frames.append(_frame_record(frame, rep, t, truth_p_T, t_capture))
 
     def _advance(self, i: int, n_steps: int) -> int:
         """Nothing happens before the next scheduled tick: advance the plant (and its inner loop) to it."""
         nxt = min(self.clock.next_periodic(i), n_steps)
-        camera = self.camera.next_event(i)
-        if camera is not None:
-            nxt = min(nxt, camera)
+        for event in (self.camera.next_event(i), self.attitude_msgs.next_event(i)):
+            if event is not None:
+                nxt = min(nxt, event)
         t0 = time.perf_counter()
         cmd = self.cmd
         self.plant.advance(nxt - i, self.clock.dt, self.inner, cmd.thrust_N, cmd.body_rates, armed=cmd.armed)
@@ -440,15 +521,18 @@ def run_mission(
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
     rng_plant, rng_imu, rng_att = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
-    pipeline = _mission_pipeline(world, config, seed, pipeline_factory, detector, relative_disparity)
+    pipeline = _mission_pipeline(world, config, seed, pipeline_factory, detector, relative_disparity,
+                                 sim.sensing.detector)
     if recorder is not None:
         recorder.attach(pipeline, world, config, sim)
     clock = Clock.of(config, sim)
     p0, yaw0 = world.drone_start()
     plant, inner = flight_vehicle(config.control.vehicle, sim.plant, sim.inner_loop, p0, yaw0, rng_plant)
+    # The sensing models draw from their own streams, so the ideal profile's draws are those of before them.
+    sensing_rngs = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, 15]).spawn(3)]
     flight = _Flight(world, pipeline, plant, inner,
                      SimulatedImu(sim.imu, config.imu.rate_hz, rng_imu), clock, sim, rng_att, frame_callback,
-                     recorder)
+                     recorder, sensing_rngs)
     bar = _progress_bar(world, duration_s) if progress else None
     wall0 = time.perf_counter()
     n_steps = flight.fly(int(round(duration_s * clock.plant_hz)), stop, bar)
@@ -478,16 +562,25 @@ def _result(world: Any, seed: int, sim: SimConfig, flight: _Flight, n_steps: int
                      if isinstance(v, (int, float))})
     return MissionResult(name=getattr(world, "name", "mission"), seed=seed, metrics=metrics, log=arr,
                          frames=flight.frames, profile=prof, d_safe_m=world.d_safe_m, world=world,
-                         counters=dict(pipeline.counters), diagnostics=_diagnostics(arr, t_start),
+                         counters=dict(pipeline.counters), diagnostics=_diagnostics(arr, t_start, flight),
                          recording=flight.recorder)
 
 
-def _diagnostics(log: Dict[str, np.ndarray], t_start: float) -> Dict[str, Any]:
+def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_Flight] = None) -> Dict[str, Any]:
     """RMSE per axis (T = W axes) of the drone's estimated velocity over the ground, v_W, from the first lock on
-    (docs/estimation.md, "Degenerate corridors")."""
+    (docs/estimation.md, "Degenerate corridors"); with the sensing models, what they did (frames and IMU samples
+    lost, the flight controller's final yaw error)."""
+    out: Dict[str, Any] = {}
+    if flight is not None:
+        if flight.timing is not None:
+            out["sensing_dropped_frames"] = flight.dropped_frames
+            out["sensing_lost_imu_samples"] = flight.lost_imu_samples
+        if flight.fc_attitude is not None:
+            out["sensing_fc_yaw_error_deg"] = round(math.degrees(flight.fc_attitude.yaw_error_rad), 3)
     sel = log["t"] >= t_start
     err = log["v_W_est"][sel] - log["v_W"][sel]
     err = err[np.all(np.isfinite(err), axis=1)]
     if not len(err):
-        return {}
-    return {"v_W_rmse_mps": [round(float(v), 3) for v in np.sqrt(np.mean(err ** 2, axis=0))]}
+        return out
+    out["v_W_rmse_mps"] = [round(float(v), 3) for v in np.sqrt(np.mean(err ** 2, axis=0))]
+    return out
