@@ -1,0 +1,207 @@
+"""The simulator's sensing profiles (issue 15): configuration, and the statistics each model generates against the
+configuration it was given (fixed seeds, bounds several standard errors wide)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from nova.config.base import ConfigError
+from nova.sim.config import SimConfig
+from nova.sim.fc_attitude import FlightControllerAttitude, yaw_error_rad
+from nova.sim.processes import BurstChain, EpisodeChain, GaussMarkov
+from nova.sim.sensing import DetectorFailureConfig, FcAttitudeConfig, SensingConfig, TimingConfig
+from nova.sim.timing import SensorTiming
+
+
+def _runs(flags):
+    """Lengths of the runs of True in a boolean sequence."""
+    out, n = [], 0
+    for f in flags:
+        if f:
+            n += 1
+        elif n:
+            out.append(n)
+            n = 0
+    if n:
+        out.append(n)
+    return np.array(out)
+
+
+# -- configuration ---------------------------------------------------------------------------------------------------
+
+
+def test_the_default_profile_is_ideal_and_realistic_turns_every_model_on():
+    assert SimConfig().sensing.is_ideal and SimConfig().sensing == SensingConfig.profile("ideal")
+    real = SimConfig(sensing="realistic").sensing
+    assert real.attitude == FcAttitudeConfig() and real.timing == TimingConfig()
+    assert real.detector == DetectorFailureConfig()
+    alone = SensingConfig.profile("realistic-timing")
+    assert alone.timing == TimingConfig() and alone.attitude is None and alone.detector is None
+    assert SimConfig(sensing={"attitude": {"yaw_drift_deg_per_min": 3.0}}).sensing.attitude.yaw_drift_deg_per_min == 3
+
+
+@pytest.mark.parametrize("sensing, words", [
+    ("bogus", "unknown sensing profile 'bogus'; valid names: ideal, realistic"),
+    ({"timing": {"latency_s": [0.07, 0.03]}}, "timing.latency_s must be [low, high]"),
+    ({"timing": {"latency_mode_s": 0.1}}, "latency_mode_s (0.1) must lie in latency_s"),
+    ({"timing": {"frame_drop_rate": 0.9, "frame_drop_burst_frames": 1.0}}, "cannot be reached with bursts"),
+    ({"timing": {"frame_drop_rate": 1.5}}, "less than 1"),
+    ({"attitude": {"latency_s": [0.02, 0.005]}}, "attitude.latency_s must be [low, high]"),
+    ({"attitude": {"rate_hz": 2.0}}, "greater than or equal to 10"),
+    ({"detector": {"fp_height_frac": [0.0, 0.5]}}, "fp_height_frac must be [min, max] with 0 < min"),
+    ({"detector": {"true_confidence": [1.2, 0.1]}}, "true_confidence must be [mean, std]"),
+    ({"detector": {"miss_episode_fraction": 1.0}}, "less than 1"),
+    ({"attitude": {"yaw_drift": 2.0}}, "Extra inputs are not permitted"),
+])
+def test_bad_values_are_rejected_with_a_message_naming_them(sensing, words):
+    with pytest.raises(ValidationError) as err:
+        SimConfig(sensing=sensing)
+    assert words in str(err.value)
+
+
+def test_cli_selects_a_profile_or_reads_a_yaml_section(tmp_path):
+    from nova.sim.cli import sensing_config
+
+    assert sensing_config("realistic") == SensingConfig.profile("realistic")
+    f = tmp_path / "s.yaml"
+    f.write_text("attitude: {yaw_drift_deg_per_min: 10.0}\ntiming: {}\n")
+    s = sensing_config(str(f))
+    assert s.attitude.yaw_drift_deg_per_min == 10.0 and s.timing == TimingConfig() and s.detector is None
+    f.write_text("timing: {frame_drop_rate: 2}\n")
+    with pytest.raises(ConfigError, match="timing.frame_drop_rate"):
+        sensing_config(str(f))
+    with pytest.raises(ValueError, match="neither a sensing profile"):
+        sensing_config(str(tmp_path / "missing.yaml"))
+
+
+# -- random processes ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("rate, burst", [(0.02, 1.0), (0.02, 3.0), (0.2, 5.0)])
+def test_burst_chain_has_its_rate_and_mean_burst(rate, burst):
+    chain = BurstChain(rate, burst, np.random.default_rng(1))
+    bad = np.array([chain.step() for _ in range(200_000)])
+    runs = _runs(bad)
+    assert bad.mean() == pytest.approx(rate, rel=0.1)
+    assert runs.mean() == pytest.approx(burst, rel=0.1)
+
+
+def test_episode_chain_has_its_fraction_and_mean_length_at_any_sampling_rate():
+    for dt in (1 / 30, 1 / 60):
+        chain = EpisodeChain(0.1, 0.5, np.random.default_rng(2))
+        bad = np.array([chain.at(k * dt) for k in range(int(4000 / dt * 0.05))])  # 200 s of samples
+        bad = np.array([chain.at(k * dt) for k in range(len(bad), len(bad) + int(3000 / dt))])  # 3000 s more
+        assert bad.mean() == pytest.approx(0.1, rel=0.12)
+        assert (_runs(bad).mean() * dt) == pytest.approx(0.5, rel=0.12)  # episodes of 0.5 s
+
+
+def test_gauss_markov_has_its_std_and_correlation_time():
+    gm = GaussMarkov(2, 0.3, 2.0, np.random.default_rng(3))
+    dt = 0.1
+    x = np.array([gm.at(k * dt).copy() for k in range(100_000)])
+    assert np.std(x, axis=0) == pytest.approx([0.3, 0.3], rel=0.1)
+    lag = int(2.0 / dt)  # one correlation time: ρ = e^{-1}
+    rho = np.mean([np.corrcoef(x[:-lag, i], x[lag:, i])[0, 1] for i in range(2)])
+    assert rho == pytest.approx(math.exp(-1), abs=0.05)
+
+
+# -- flight-controller attitude -----------------------------------------------------------------------------------------
+
+
+def _fc_errors(cfg, seed, duration_s=60.0):
+    """(t, yaw error (rad), tilt angle (rad), latencies) of the FC messages for a level, slowly yawing vehicle."""
+    fc = FlightControllerAttitude(cfg, np.random.default_rng(seed))
+    ts = np.arange(0.0, duration_s, 1.0 / cfg.rate_hz)
+    yaw_err, tilt, lat = [], [], []
+    for t in ts:
+        psi = 0.3 * math.sin(0.2 * t)
+        q_true = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
+        q, latency = fc.publish(float(t), q_true)
+        yaw_err.append(yaw_error_rad(q, q_true))
+        z_B = np.array([2 * (q[1] * q[3] + q[0] * q[2]), 2 * (q[2] * q[3] - q[0] * q[1]),
+                        1 - 2 * (q[1] ** 2 + q[2] ** 2)])  # body z in W: the estimated tilt (true one is 0)
+        tilt.append(math.acos(min(1.0, z_B[2])))
+        lat.append(latency)
+    return ts, np.array(yaw_err), np.array(tilt), np.array(lat), fc
+
+
+def test_fc_yaw_drifts_at_its_configured_rate_with_a_random_sign():
+    cfg = FcAttitudeConfig(white_noise_rad=0.0)
+    rates, signs = [], []
+    for seed in range(8):
+        ts, yaw_err, _, _, _ = _fc_errors(cfg, seed)
+        slope = np.polyfit(ts, yaw_err, 1)[0]  # rad/s
+        rates.append(abs(math.degrees(slope)) * 60.0)
+        signs.append(np.sign(slope))
+    # The bias walk (1e-5 rad/s/√s) moves a minute's mean drift by ≈ 0.15 °/min (1σ): 2 ± 0.6 °/min.
+    assert np.all(np.abs(np.array(rates) - 2.0) < 0.6), rates
+    assert 0 < sum(s > 0 for s in signs) < 8  # both signs occur
+
+
+def test_fc_drift_scales_with_the_configuration_and_ideal_has_none():
+    ts, yaw_err, _, _, _ = _fc_errors(FcAttitudeConfig(yaw_drift_deg_per_min=20.0, white_noise_rad=0.0), 4, 30.0)
+    assert abs(math.degrees(yaw_err[-1])) == pytest.approx(10.0, abs=1.0)  # 20 °/min × 0.5 min
+    ts, yaw_err, tilt, _, _ = _fc_errors(FcAttitudeConfig(yaw_drift_deg_per_min=0.0, yaw_bias_walk_rps_per_sqrt_s=0.0,
+                                                          tilt_error_deg=0.0, white_noise_rad=0.0), 4, 5.0)
+    assert np.max(np.abs(yaw_err)) < 1e-9 and np.max(tilt) < 1e-6
+
+
+def test_fc_roll_pitch_errors_have_their_std_and_vary_slowly():
+    cfg = FcAttitudeConfig(white_noise_rad=0.0, yaw_drift_deg_per_min=0.0)
+    tilts = np.concatenate([_fc_errors(cfg, seed, 120.0)[2] for seed in range(4)])
+    # tilt = |(e_x, e_y)|, a Rayleigh variable of σ = tilt_error_deg: its rms is √2 σ.
+    assert math.degrees(np.sqrt(np.mean(tilts ** 2))) == pytest.approx(math.sqrt(2) * 0.7, rel=0.2)
+    one = _fc_errors(cfg, 9, 20.0)[2]
+    # Gauss–Markov: the rms change over one 10 ms message is σ √(2 (1 − e^{−dt/τ})) ≈ 0.03 σ, not a fresh draw.
+    assert np.sqrt(np.mean(np.diff(one) ** 2)) < 0.1 * math.radians(0.7)
+
+
+def test_fc_latency_is_uniform_on_its_range():
+    lat = _fc_errors(FcAttitudeConfig(), 5, 60.0)[3]
+    assert lat.min() >= 0.005 and lat.max() <= 0.020
+    assert lat.mean() == pytest.approx(0.0125, abs=3e-4)
+    assert np.std(lat) == pytest.approx(0.015 / math.sqrt(12), rel=0.05)
+
+
+# -- camera and IMU timing ---------------------------------------------------------------------------------------------
+
+
+def _frames(cfg, n=60_000, seed=6):
+    st = SensorTiming(cfg, np.random.default_rng(seed), np.random.default_rng(seed + 100))
+    ts = np.arange(n) / 30.0
+    return ts, [st.frame(float(t)) for t in ts], st
+
+
+def test_frames_drop_at_their_rate_in_bursts_of_their_mean_length():
+    _, fr, _ = _frames(TimingConfig())
+    dropped = np.array([f.dropped for f in fr])
+    assert dropped.mean() == pytest.approx(0.02, rel=0.15)
+    assert _runs(dropped).mean() == pytest.approx(2.0, rel=0.15)
+
+
+def test_stamps_carry_jitter_and_the_clock_offset():
+    ts, fr, _ = _frames(TimingConfig(), 20_000)
+    err = np.array([f.stamp_s for f in fr]) - ts
+    assert np.all(np.abs(err - 0.003) <= 0.002 + 1e-12)
+    assert err.mean() == pytest.approx(0.003, abs=1e-4)
+    assert np.std(err) == pytest.approx(0.004 / math.sqrt(12), rel=0.05)
+
+
+def test_latency_follows_its_triangular_distribution():
+    _, fr, _ = _frames(TimingConfig(), 20_000)
+    lat = np.array([f.latency_s for f in fr])
+    assert lat.min() >= 0.030 and lat.max() <= 0.070
+    assert lat.mean() == pytest.approx((0.030 + 0.040 + 0.070) / 3, abs=5e-4)
+    hist, edges = np.histogram(lat, bins=8, range=(0.03, 0.07))
+    assert np.argmax(hist) == 2  # the 40–45 ms bin (mode 40 ms); the tail to 70 ms is long
+    assert np.mean(lat > 0.06) == pytest.approx(0.01 ** 2 / (0.04 * 0.03), rel=0.15)  # (b − x)² / ((b − a)(b − c))
+
+
+def test_imu_samples_are_lost_at_their_rate():
+    st = SensorTiming(TimingConfig(imu_loss_rate=0.01), np.random.default_rng(7), np.random.default_rng(8))
+    lost = np.array([st.imu_lost() for _ in range(100_000)])
+    assert lost.mean() == pytest.approx(0.01, rel=0.1)
