@@ -205,3 +205,133 @@ def test_imu_samples_are_lost_at_their_rate():
     st = SensorTiming(TimingConfig(imu_loss_rate=0.01), np.random.default_rng(7), np.random.default_rng(8))
     lost = np.array([st.imu_lost() for _ in range(100_000)])
     assert lost.mean() == pytest.approx(0.01, rel=0.1)
+
+
+# -- detector failure model ------------------------------------------------------------------------------------------
+
+H, W = 480, 640
+FX, FY = 325.2, 430.9  # the D455 model's focal lengths (nova.config.CameraConfig)
+TARGET_H_M, TARGET_W_M = 2.75, 1.1  # the ATV with its rider, from behind
+
+
+def _scene(distance_m):
+    """A frame with the target (label 1) centred, a wall (finite depth, unlabelled) on the left half of the image
+    and open sky (inf) on the right; the crop 2.5× the target's box at the detector's 320×256 aspect."""
+    from nova.sensors import CameraFrame, SimTruth
+
+    h, w = FY * TARGET_H_M / distance_m, FX * TARGET_W_M / distance_m
+    x0, x1 = int(round(W / 2 - w / 2)), int(round(W / 2 + w / 2))
+    y0, y1 = int(round(H / 2 - h / 2)), int(round(H / 2 + h / 2))
+    seg = np.zeros((H, W), np.int32)
+    seg[y0:y1, x0:x1] = 1
+    depth = np.full((H, W), np.inf, np.float32)
+    depth[:, : W // 2] = 20.0
+    depth[y0:y1, x0:x1] = distance_m
+    ch = min(H, 2.5 * h)
+    cw = min(W, ch * 320 / 256)
+    crop = (int(W / 2 - cw / 2), int(H / 2 - ch / 2), int(cw), int(ch))
+    truth_box = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0)
+    return (lambda t: CameraFrame(t, None, depth, SimTruth(depth, seg, 1.0))), crop, truth_box
+
+
+def _iou(a, b):
+    ax0, ax1, ay0, ay1 = a[0] - a[2] / 2, a[0] + a[2] / 2, a[1] - a[3] / 2, a[1] + a[3] / 2
+    bx0, bx1, by0, by1 = b[0] - b[2] / 2, b[0] + b[2] / 2, b[1] - b[3] / 2, b[1] + b[3] / 2
+    iw, ih = max(0.0, min(ax1, bx1) - max(ax0, bx0)), max(0.0, min(ay1, by1) - max(ay0, by0))
+    inter = iw * ih
+    return inter / (a[2] * a[3] + b[2] * b[3] - inter)
+
+
+def _stand_alone(distance_m, n=6000, seed=11, cfg=DetectorFailureConfig(), min_confidence=0.25):
+    """The detector on n frames at 30 Hz of a static scene: per frame the best-IoU box (a hit at IoU ≥ 0.5), every
+    other box above min_confidence (false), and each hit's centre error."""
+    from nova.detection import SimulatedDetector
+
+    det = SimulatedDetector(seed=seed, failures=cfg)
+    make, crop, truth = _scene(distance_m)
+    hits, false_boxes, conf_true, conf_false, err_x = [], [], [], [], []
+    for k in range(n):
+        dets = [d for d in det.detect(make(k / 30.0), crop) if d.confidence >= min_confidence]
+        ious = [_iou(d.box, truth) for d in dets]
+        best = int(np.argmax(ious)) if dets else -1
+        hit = best >= 0 and ious[best] >= 0.5
+        hits.append(hit)
+        err_x.append((dets[best].box[0] - truth[0]) / truth[2] if hit else np.nan)
+        for j, d in enumerate(dets):
+            if hit and j == best:
+                conf_true.append(d.confidence)
+            else:
+                false_boxes.append(d.box)
+                conf_false.append(d.confidence)
+    return (np.array(hits), false_boxes, np.array(conf_true), np.array(conf_false), np.array(err_x), det, truth)
+
+
+@pytest.fixture(scope="module")
+def at10():
+    return _stand_alone(10.0)
+
+
+def test_stand_alone_recall_is_a_small_networks_and_falls_with_distance(at10):
+    recall10 = at10[0].mean()
+    recall25 = _stand_alone(25.0, n=4000, seed=12)[0].mean()
+    assert 0.90 <= recall10 <= 0.95, recall10
+    assert recall25 < recall10 - 0.02, (recall10, recall25)
+    hits, false_boxes = at10[0], at10[1]
+    precision = hits.sum() / (hits.sum() + len(false_boxes))
+    assert precision < 0.97, precision  # duplicates, split parts and false boxes
+
+
+def test_misses_come_in_episodes(at10):
+    miss = ~at10[0]
+    runs = _runs(miss)
+    # Independent misses at this rate (≈ 7 %) would have no lag-1 correlation and put ≈ p⁴ ≈ 2e-5 of the missed
+    # frames in runs of 5 or more; the floor's and the box errors' single misses dilute the episodes' long runs.
+    assert np.corrcoef(miss[:-1], miss[1:])[0, 1] > 0.3
+    assert runs[runs >= 5].sum() / runs.sum() > 0.3
+    ep = at10[5].stats["episode_misses"]
+    assert ep > 0.5 * miss.sum()
+
+
+def test_false_boxes_sit_off_the_target_at_their_rate_mostly_on_structures(at10):
+    hits, false_boxes, truth = at10[0], at10[1], at10[6]
+    centres = np.array([b[:2] for b in false_boxes])
+    off = [c for c in centres
+           if not (abs(c[0] - truth[0]) <= truth[2] / 2 and abs(c[1] - truth[1]) <= truth[3] / 2)]
+    per_100 = 100.0 * len(off) / len(hits)
+    cfg = DetectorFailureConfig()
+    expected = 100.0 * cfg.false_positives_per_frame / (1.0 - cfg.fp_persist_prob)  # 4 per 100 frames emitted
+    assert 0.6 * expected <= per_100 <= 1.1 * expected, per_100  # most pass the 0.25 threshold
+    on_wall = np.mean([c[0] < W / 2 for c in off])  # the wall (finite depth) is the left half
+    assert 0.55 <= on_wall <= 0.85, on_wall
+
+
+def test_true_and_false_confidences_overlap(at10):
+    conf_true, conf_false = at10[2], at10[3]
+    assert np.percentile(conf_false, 90) > np.percentile(conf_true, 10)
+    assert np.median(conf_true) > np.median(conf_false)
+
+
+def test_box_errors_are_correlated_from_frame_to_frame(at10):
+    e = at10[4]
+    ok = np.isfinite(e[:-1]) & np.isfinite(e[1:])
+    rho = np.corrcoef(e[:-1][ok], e[1:][ok])[0, 1]
+    assert rho > 0.7, rho  # e^{−(1/30)/0.3} ≈ 0.89 for the Gauss–Markov error
+    assert 0.02 < np.nanstd(e) < 0.12
+
+
+def test_duplicate_and_split_boxes_occur_at_their_rates(at10):
+    stats, n_hits = at10[5].stats, at10[0].sum()
+    assert stats["duplicates"] / n_hits == pytest.approx(0.03, abs=0.012)
+    assert stats["splits"] / n_hits == pytest.approx(0.02, abs=0.01)
+    quiet = _stand_alone(10.0, n=1500, seed=13, cfg=DetectorFailureConfig(
+        false_positives_per_frame=0.0, duplicate_prob=0.0, split_prob=0.0))
+    assert len(quiet[1]) == 0  # without them every box is the target's
+
+
+def test_without_a_failure_model_the_detector_draws_as_before():
+    from nova.detection import SimulatedDetector
+
+    make, crop, _ = _scene(10.0)
+    a, b = SimulatedDetector(seed=3), SimulatedDetector(seed=3, failures=None)
+    for k in range(50):
+        assert a.detect(make(k / 30), crop) == b.detect(make(k / 30), crop)
