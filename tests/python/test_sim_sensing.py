@@ -335,3 +335,87 @@ def test_without_a_failure_model_the_detector_draws_as_before():
     a, b = SimulatedDetector(seed=3), SimulatedDetector(seed=3, failures=None)
     for k in range(50):
         assert a.detect(make(k / 30), crop) == b.detect(make(k / 30), crop)
+
+
+# -- in the runner (the analytic fake world and stack of test_pipeline.py) ------------------------------------------------
+
+
+def _recording_run(sensing, duration=6.0, seed=0):
+    """A fake-stack mission that records what reaches the pipeline: (result, attitude calls (t_call, stamp), IMU
+    sample times, frame stamps)."""
+    from test_pipeline import FakeDetector, FakeMono, FakeWorld, fake_pipeline
+
+    from nova.sim.runner import run_mission
+
+    seen = {"attitude": [], "imu": [], "frames": []}
+    clock = {"t": 0.0}
+
+    def recording(config, detector, mono, settings):
+        pl = fake_pipeline(config, detector, mono, settings)
+        on_att, on_imu, on_frame, control = pl.on_attitude, pl.on_imu, pl.on_frame, pl.control
+        pl.control = lambda t: clock.__setitem__("t", t) or control(t)
+        pl.on_attitude = lambda t, q: seen["attitude"].append((t,)) or on_att(t, q)
+        pl.on_imu = lambda s: seen["imu"].append(s.t) or on_imu(s)
+        pl.on_frame = lambda f: seen["frames"].append(f.t) or on_frame(f)
+        return pl
+
+    r = run_mission(FakeWorld(speed=3.0), seed=seed, duration_s=duration, sim=SimConfig(sensing=sensing),
+                    pipeline_factory=recording, detector=FakeDetector(), relative_disparity=FakeMono())
+    return r, seen
+
+
+def test_runner_delivers_frames_late_out_of_a_jittered_clock_and_drops_some():
+    r, seen = _recording_run({"timing": {"frame_drop_rate": 0.1, "frame_drop_burst_frames": 2.0}}, duration=20.0)
+    fr = r.frames
+    dropped = [f for f in fr if f["reason"] == "dropped (sensing.timing)"]
+    assert len(fr) == pytest.approx(20 * 30, abs=2)  # every camera tick is a frame record, lost or not
+    assert len(dropped) / len(fr) == pytest.approx(0.1, abs=0.04)
+    assert r.diagnostics["sensing_dropped_frames"] == len(dropped)
+    arrived = [f for f in fr if f["t_arrival"] is not None]
+    lat = np.array([f["t_arrival"] - f["t"] for f in arrived])
+    assert lat.min() >= 0.030 - 5e-4 and lat.max() <= 0.070 + 0.034  # in order: at most a frame period more
+    assert np.all(np.diff([f["t_arrival"] for f in arrived]) >= 0)
+    # The pipeline sees stamps = true capture + jitter + offset, not the true capture times.
+    stamp_err = np.array(seen["frames"]) - np.array([f["t"] for f in arrived])
+    assert np.all(np.abs(stamp_err - 0.003) <= 0.002 + 1e-9) and np.std(stamp_err) > 5e-4
+    lost = r.diagnostics["sensing_lost_imu_samples"]
+    assert len(seen["imu"]) + lost == 20 * 200 + 1
+
+
+def test_runner_sends_the_flight_controllers_attitude_at_its_rate_after_its_latency():
+    r, seen = _recording_run({"attitude": {"rate_hz": 100.0}}, duration=3.0)
+    stamps = np.array([a[0] for a in seen["attitude"]])
+    assert np.allclose(np.diff(stamps), 0.01, atol=1e-9)  # published at 100 Hz, stamped with publication time
+    assert len(stamps) == pytest.approx(3.0 * 100 - 2, abs=2)  # the last ≤ 20 ms are still in flight
+    r0, seen0 = _recording_run({}, duration=3.0)
+    assert np.allclose(np.diff([a[0] for a in seen0["attitude"]]), 0.02)  # ideal: rates.attitude_hz, no latency
+
+
+def test_ideal_profile_runs_are_those_without_the_sensing_models():
+    a, _ = _recording_run("ideal", duration=4.0, seed=3)
+    b, _ = _recording_run({}, duration=4.0, seed=3)
+    for k in a.metrics:
+        if k not in ("wall_seconds", "realtime_factor"):
+            assert a.metrics[k] == b.metrics[k], k
+    assert np.array_equal(a.log["p_W"], b.log["p_W"]) and not np.any(a.log["fc_yaw_error"])
+
+
+# -- the whole stack under a fast heading drift -----------------------------------------------------------------------
+
+
+def test_the_drone_follows_while_its_heading_drifts_by_20_degrees():
+    """60 °/min for 20 s: the flight controller's yaw ends ≈ 20° off. The target frame T turns with it; the
+    object-centric stack should not care."""
+    for mod in ("nova.control", "nova.estimation", "nova.perception", "nova.detection", "nova.depth",
+                "nova.sim.world"):
+        pytest.importorskip(mod)
+    from nova.sim.runner import make_mission_world, run_mission
+
+    world, config = make_mission_world("urban-maze", seed=0, render=False)
+    sim = SimConfig(render=False, sensing={"attitude": {"yaw_drift_deg_per_min": 60.0}})
+    r = run_mission(world, seed=0, duration_s=20.0, config=config, sim=sim)
+    m = r.metrics
+    assert abs(r.diagnostics["sensing_fc_yaw_error_deg"]) == pytest.approx(20.0, abs=2.0)
+    assert m["collisions"] == 0 and m["identity_switches"] == 0
+    assert m["distance_m_min"] > world.d_safe_m - 0.5
+    assert m["detection_rate"] > 0.95 and m["lost_target_s"] == 0.0

@@ -328,19 +328,20 @@ class _Contacts:
 
 
 _LOG_FIELDS = ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W", "mode", "stale", "locked", "p_T_est",
-               "thrust_N", "clearance", "nmpc_status", "rates_cmd", "v_W_est")
+               "thrust_N", "clearance", "nmpc_status", "rates_cmd", "v_W_est", "fc_yaw_error")
 
 
 def _record(log: Dict[str, list], t: float, st: Any, target: Any, cmd: Command, pipeline: Pipeline,
-            clearance_m: float) -> None:
-    """One ground-truth log row (metrics, plots)."""
+            clearance_m: float, fc_yaw_error_rad: float = 0.0) -> None:
+    """One ground-truth log row (metrics, plots); ``fc_yaw_error``: the flight controller's heading error (rad,
+    sensing.attitude; 0 without it): T is W turned by it about z."""
     row = {"t": t, "p_W": st.p_W, "v_W": st.v_W, "a_W": st.a_W, "q_WB": st.q_WB,
            "target_p_W": np.asarray(target.p_W, dtype=float), "target_v_W": np.asarray(target.v_W, dtype=float),
            "mode": cmd.mode, "stale": pipeline.acquired and pipeline.is_stale(t), "locked": pipeline.locked(t),
            "p_T_est": pipeline.estimator.state()[0] if pipeline.acquired else np.full(3, np.nan),
            "thrust_N": cmd.thrust_N, "nmpc_status": cmd.nmpc_status,
            "rates_cmd": np.asarray(cmd.body_rates, dtype=float), "clearance": clearance_m,
-           "v_W_est": np.asarray(pipeline.v_W_est, dtype=float)}
+           "v_W_est": np.asarray(pipeline.v_W_est, dtype=float), "fc_yaw_error": fc_yaw_error_rad}
     for k in _LOG_FIELDS:
         log[k].append(row[k])
 
@@ -418,7 +419,8 @@ class _Flight:
                     self.recorder.on_clearance(t, self.contacts.last_clearance_m, st)
             if i % clock.record == 0:
                 _record(self.log, t, st, self.world.target_state(t), self.cmd, self.pipeline,
-                        self.contacts.last_clearance_m)
+                        self.contacts.last_clearance_m,
+                        self.fc_attitude.yaw_error_rad if self.fc_attitude is not None else 0.0)
                 if bar is not None and len(self.log["t"]) % 25 == 0:
                     bar.update(round(t - bar.n, 2))
                 if stop is not None and stop(t, self.plant):
@@ -567,8 +569,8 @@ def _result(world: Any, seed: int, sim: SimConfig, flight: _Flight, n_steps: int
 
 
 def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_Flight] = None) -> Dict[str, Any]:
-    """RMSE per axis (T = W axes) of the drone's estimated velocity over the ground, v_W, from the first lock on
-    (docs/estimation.md, "Degenerate corridors"); with the sensing models, what they did (frames and IMU samples
+    """RMSE per axis (T axes: W turned by the flight controller's heading error, if any) of the drone's estimated
+    velocity over the ground, v_W, from the first lock on (docs/estimation.md, "Degenerate corridors"); with the sensing models, what they did (frames and IMU samples
     lost, the flight controller's final yaw error)."""
     out: Dict[str, Any] = {}
     if flight is not None:
@@ -578,7 +580,12 @@ def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_F
         if flight.fc_attitude is not None:
             out["sensing_fc_yaw_error_deg"] = round(math.degrees(flight.fc_attitude.yaw_error_rad), 3)
     sel = log["t"] >= t_start
-    err = log["v_W_est"][sel] - log["v_W"][sel]
+    v_true = log["v_W"][sel]
+    if "fc_yaw_error" in log:  # the estimate is in T, W turned by the flight controller's heading error
+        psi = np.asarray(log["fc_yaw_error"], dtype=float)[sel]
+        c, s = np.cos(psi), np.sin(psi)
+        v_true = np.stack([c * v_true[:, 0] - s * v_true[:, 1], s * v_true[:, 0] + c * v_true[:, 1], v_true[:, 2]], 1)
+    err = log["v_W_est"][sel] - v_true
     err = err[np.all(np.isfinite(err), axis=1)]
     if not len(err):
         return out
