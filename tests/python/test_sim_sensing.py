@@ -272,10 +272,14 @@ def at10():
 
 
 def test_stand_alone_recall_is_a_small_networks_and_falls_with_distance(at10):
-    recall10 = at10[0].mean()
-    recall25 = _stand_alone(25.0, n=4000, seed=12)[0].mean()
+    # 20 000 frames (11 min at 30 Hz): the episodes (≈ 0.4 s every ≈ 8 s) make the recall of a short run vary by
+    # ± 0.02; over this many its standard deviation is ≈ 0.007 around ≈ 0.93.
+    recall10 = _stand_alone(10.0, n=20_000, seed=12)[0].mean()
     assert 0.90 <= recall10 <= 0.95, recall10
-    assert recall25 < recall10 - 0.02, (recall10, recall25)
+    # The fall with distance, without the episodes' variance: binomial, std ≈ 0.004.
+    steady = DetectorFailureConfig(miss_episode_fraction=0.0)
+    near, far = (_stand_alone(d, n=6000, seed=14, cfg=steady)[0].mean() for d in (10.0, 25.0))
+    assert far < near - 0.02, (near, far)
     hits, false_boxes = at10[0], at10[1]
     precision = hits.sum() / (hits.sum() + len(false_boxes))
     assert precision < 0.97, precision  # duplicates, split parts and false boxes

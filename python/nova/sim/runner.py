@@ -570,10 +570,16 @@ def _result(world: Any, seed: int, sim: SimConfig, flight: _Flight, n_steps: int
 
 def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_Flight] = None) -> Dict[str, Any]:
     """RMSE per axis (T axes: W turned by the flight controller's heading error, if any) of the drone's estimated
-    velocity over the ground, v_W, from the first lock on (docs/estimation.md, "Degenerate corridors"); with the sensing models, what they did (frames and IMU samples
-    lost, the flight controller's final yaw error)."""
+    velocity over the ground, v_W, from the first lock on (docs/estimation.md, "Degenerate corridors"); the
+    accepted detections after the first lock that were not the target; with the sensing models, what they did
+    (frames and IMU samples lost, the flight controller's final yaw error)."""
     out: Dict[str, Any] = {}
     if flight is not None:
+        after = [f for f in flight.frames if f["t"] >= t_start and f["accepted"]]
+        # Accepted boxes that are not the target: on no labelled pixel (a false box on a structure or the
+        # background; the identity metrics do not count them) or on a decoy.
+        out["accepted_unlabelled_frames"] = sum(1 for f in after if f["identity"] == 0)
+        out["accepted_decoy_frames"] = sum(1 for f in after if (f["identity"] or 0) >= 2)
         if flight.timing is not None:
             out["sensing_dropped_frames"] = flight.dropped_frames
             out["sensing_lost_imu_samples"] = flight.lost_imu_samples

@@ -100,7 +100,7 @@ class DetectorFailureConfig(Section):
     boxes, confidences that overlap between true and false boxes, and box errors correlated frame to frame."""
 
     miss_episode_fraction: float = Field(
-        0.06, ge=0, lt=1, description="long-run fraction of time an object spends in a miss episode")
+        0.05, ge=0, lt=1, description="long-run fraction of time an object spends in a miss episode")
     miss_episode_mean_s: float = Field(0.4, gt=0, le=60, description="mean length of a miss episode (s)")
     episode_detect_prob: float = Field(
         0.1, ge=0, le=1, description="probability of still detecting an object during a miss episode")
