@@ -70,7 +70,8 @@ def main() -> None:
                 other += inside
                 off += not inside
         n = args.frames
-        print(f"| {d:.0f} | {truth[3]} | {hits / n:.3f} | {hits / max(1, hits + off + other):.3f} | {100 * off / n:.1f} "
+        precision = hits / max(1, hits + off + other)
+        print(f"| {d:.0f} | {truth[3]} | {hits / n:.3f} | {precision:.3f} | {100 * off / n:.1f} "
               f"| {100 * other / n:.1f} | {np.median(ct):.2f} / {np.median(cf) if cf else float('nan'):.2f} |")
 
 

@@ -372,3 +372,20 @@ def test_the_command_line_rejects_bad_seeds_faults_and_a_directory_of_another_ca
     assert main(base + ["--seeds", "0", "--faults", "mass", "--out", str(tmp_path)]) == 2  # nothing flown
     assert "faults: '' there, 'mass' now" in capsys.readouterr().err
     assert not (tmp_path / "s0").exists()
+
+
+def test_a_campaign_flies_a_sensing_profile_and_keeps_it_apart(tmp_path, capsys):
+    from nova.campaigns.runs import RunSpec
+    from nova.cli import main
+
+    spec = RunSpec(scenario="urban-maze", seed=4, out="camp", sensing="realistic")
+    assert "--sensing realistic" in spec.command() and "--sensing" not in RunSpec("urban-maze", 4, "c").command()
+    base = ["campaign", "run", "--scenario", "urban-maze", "--fast", "--duration", "1", "--backend", "local",
+            "--seeds", "0", "--out", str(tmp_path)]
+    assert main(base + ["--sensing", "bogus"]) == 2
+    assert "neither a sensing profile" in capsys.readouterr().err
+    (tmp_path / "campaign.json").write_text(json.dumps({"fast": True, "duration_s": 1.0, "config": None,
+                                                        "plant": None, "faults": ""}))
+    assert main(base + ["--sensing", "realistic"]) == 2  # an ideal campaign's directory: nothing flown
+    assert "sensing: None there, 'realistic' now" in capsys.readouterr().err
+    assert not (tmp_path / "s0").exists()

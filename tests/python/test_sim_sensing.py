@@ -109,7 +109,7 @@ def test_gauss_markov_has_its_std_and_correlation_time():
     assert rho == pytest.approx(math.exp(-1), abs=0.05)
 
 
-# -- flight-controller attitude -----------------------------------------------------------------------------------------
+# -- flight-controller attitude --------------------------------------------------------------------------------------
 
 
 def _fc_errors(cfg, seed, duration_s=60.0):
@@ -341,7 +341,7 @@ def test_without_a_failure_model_the_detector_draws_as_before():
         assert a.detect(make(k / 30), crop) == b.detect(make(k / 30), crop)
 
 
-# -- in the runner (the analytic fake world and stack of test_pipeline.py) ------------------------------------------------
+# -- in the runner (the analytic fake world and stack of test_pipeline.py) --------------------------------------------
 
 
 def _recording_run(sensing, duration=6.0, seed=0):

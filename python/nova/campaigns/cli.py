@@ -32,6 +32,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     r.add_argument("--config", default=None, help="YAML configuration of the stack")
     r.add_argument("--plant", choices=tuple(PlantConfig.PROFILES), default=None, metavar="PROFILE",
                    help="plant profile: " + ", ".join(PlantConfig.PROFILES) + " (default: nominal)")
+    r.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
+                   help="the simulated sensors, as nova sim --sensing (default: ideal)")
     r.add_argument("--faults", default="", metavar="SPEC",
                    help="faults NAME[:key=value…],… (docs/simulation.md, \"Campaigns and faults\"): "
                         + ", ".join(FAULTS))
@@ -88,6 +90,7 @@ def _command(args: argparse.Namespace) -> str:
     parts += [f"--duration {args.duration:g}"] if args.duration is not None else []
     parts += [f"--config {args.config}"] if args.config else []
     parts += [f"--plant {args.plant}"] if args.plant else []
+    parts += [f"--sensing {args.sensing}"] if args.sensing != "ideal" else []
     parts += [f"--faults {args.faults}"] if args.faults else []
     return " ".join(parts + [f"--out {args.out}"])
 
@@ -103,10 +106,17 @@ def run(args: argparse.Namespace) -> int:
     parse_faults(args.faults)
     scenarios = SCENARIOS if args.scenario == "all" else (args.scenario,)
     out = Path(args.out)
-    _check_campaign_file(out, {"fast": args.fast, "duration_s": args.duration, "config": args.config,
-                               "plant": args.plant, "faults": args.faults})
+    params = {"fast": args.fast, "duration_s": args.duration, "config": args.config, "plant": args.plant,
+              "faults": args.faults}
+    if args.sensing != "ideal":  # (campaign.json files from before the sensing profiles stay resumable)
+        params["sensing"] = args.sensing
+    from nova.sim.cli import sensing_config
+
+    sensing_config(args.sensing)  # a bad profile or file fails here, not in every run
+    _check_campaign_file(out, params)
     specs = [RunSpec(scenario=name, seed=s, out=str(out), fast=args.fast, duration_s=args.duration,
-                     config=args.config, plant=args.plant, faults=args.faults) for s in seeds for name in scenarios]
+                     config=args.config, plant=args.plant, faults=args.faults, sensing=args.sensing)
+             for s in seeds for name in scenarios]
     try:
         done = run_campaign(specs, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
     except KeyboardInterrupt:

@@ -38,6 +38,8 @@ class RunSpec:
     """Plant profile (None: nominal)."""
     faults: str = ""
     """Fault list (:func:`nova.campaigns.faults.parse_faults`)."""
+    sensing: str = "ideal"
+    """The simulated sensors: a sensing profile or a YAML file (``nova sim --sensing``, issue 15)."""
 
     @property
     def folder(self) -> Path:
@@ -59,6 +61,8 @@ class RunSpec:
             parts.append(f"--config {self.config}")
         if self.plant is not None:
             parts.append(f"--plant {self.plant}")
+        if self.sensing != "ideal":
+            parts.append(f"--sensing {self.sensing}")
         if self.faults:
             parts.append(f"--faults {self.faults}")
         else:
@@ -106,13 +110,15 @@ def _fly(spec: RunSpec) -> dict:
     from nova.campaigns.faults import FaultyPipeline, activate, apply_plant_faults, parse_faults
     from nova.config import load_config
     from nova.pipeline import Pipeline
+    from nova.sim.cli import sensing_config
     from nova.sim.config import PlantConfig, SimConfig
     from nova.sim.postmortem import FlightRecorder, write_postmortem
     from nova.sim.runner import make_mission_world, run_mission
 
     faults = parse_faults(spec.faults)
     sim = SimConfig(render=not spec.fast,
-                    plant=PlantConfig() if spec.plant is None else PlantConfig.profile(spec.plant))
+                    plant=PlantConfig() if spec.plant is None else PlantConfig.profile(spec.plant),
+                    sensing=sensing_config(spec.sensing))
     sim = apply_plant_faults(sim, faults)
     world, config = make_mission_world(spec.scenario, seed=spec.seed, render=not spec.fast,
                                        config=load_config(spec.config), render_rgb=False)
