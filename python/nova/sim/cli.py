@@ -7,12 +7,13 @@ import json
 import os
 from pathlib import Path
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "sensing_config"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     from nova.config.control import VehicleConfig
     from nova.sim.config import PlantConfig
+    from nova.sim.sensing import SensingConfig
 
     try:
         from nova.sim.world import SCENARIOS
@@ -53,6 +54,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the target detector: the simulator's stand-in (default), NOVA's shipped ONNX model, or an "
                         "ONNX model file (YOLOv8/11 layout); a network needs rendered mode and turns --rgb on "
                         "(sets perception.detector; docs/detector.md, \"In the loop\")")
+    p.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
+                   help="the simulated sensors (issue 15): a sensing profile, " + ", ".join(SensingConfig.PROFILES)
+                        + ", or a YAML file of the sensing section (default: ideal, the sensors of every result so "
+                          "far; docs/simulation.md, \"Sensing profiles (issue 15)\")")
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
@@ -86,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
                          "with --detector simulated")
     sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
                     tuned_ukf_noise=not args.seed_ukf_noise,
-                    plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant))
+                    plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant),
+                    sensing=sensing_config(args.sensing))
     for module in ("nova.perception", "nova.estimation", "nova.control", "nova.detection", "nova.depth"):
         try:
             __import__(module)
@@ -122,6 +128,26 @@ def run(args: argparse.Namespace) -> int:
         (out / "table.md").write_text(table)
     print(table, end="")
     return 0
+
+
+def sensing_config(spec: str):
+    """``--sensing``: a profile name, or a YAML file holding the sensing section (a mapping or a profile name)."""
+    import yaml
+    from pydantic import ValidationError
+
+    from nova.config.base import ConfigError
+    from nova.sim.sensing import SensingConfig
+
+    if spec in SensingConfig.PROFILES:
+        return SensingConfig.profile(spec)
+    path = Path(spec)
+    if not path.is_file():
+        raise ValueError(f"--sensing {spec!r} is neither a sensing profile ({', '.join(SensingConfig.PROFILES)}) "
+                         "nor a YAML file")
+    try:
+        return SensingConfig.model_validate(yaml.safe_load(path.read_text()) or {})
+    except ValidationError as exc:
+        raise ConfigError.from_validation(exc) from None
 
 
 def _stack_config(config, camera_hz, control_hz, vehicle=None):
