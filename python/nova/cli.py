@@ -101,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
         from nova.campaigns import cli as campaign_cli  # `nova campaign` (issue 21)
 
         campaign_cli.add_parser(sub)
+        from nova.paper import cli as paper_cli  # `nova paper table1 | table2` (issue 20)
+
+        paper_cli.add_parser(sub)
     from nova.runtime import cli as run_cli  # `nova run` (issue 18)
 
     run_cli.add_parser(sub)

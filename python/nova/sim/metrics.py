@@ -2,11 +2,17 @@
 
 Ground truth is used here only; the autonomy stack never sees it. Definitions (docs/simulation.md):
 
-* speed: ‖v_W‖ of the drone (km/h); target speed likewise; effort: ‖a_W‖ of the drone's true acceleration (m/s²);
-  pitch: |pitch| (ZYX) of q_WB (deg); distance: horizontal drone–target distance (m, the quantity d_safe bounds).
-  Speed, effort, pitch and distance are taken from the first target lock on (``metrics_start="acquisition"``).
+* speed: ‖v_W‖ of the drone (km/h); target speed likewise; effort (the seed paper's "control effort", Table I):
+  ‖a_W − g_W‖, the magnitude of the drone's true specific force, gravity included (thrust and rotor drag over the
+  mass: ≈ 9.81 m/s² in hover; what a noise-free accelerometer reads); accel: ‖a_W‖, the acceleration over the
+  ground without gravity (the figure called effort before issue 20); pitch: |pitch| (ZYX) of q_WB (deg); distance:
+  horizontal drone–target distance (m, the quantity d_safe bounds), distance_3d the full one; rel_speed: ‖v_W −
+  v_W,target‖, the drone's speed relative to the target (m/s, the paper's Table II "relative velocity").
+  All of them are taken from the first target lock on (``metrics_start="acquisition"``).
 * detection_rate: camera frames after the first lock whose accepted detection is the true target, over all those
-  frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2: the labelled object whose
+  frames. target_detection_rate (the paper's "detections"): camera frames after the first lock in which the
+  detection the pipeline associated with the track (chosen, whether the UKF then accepted it or not) is the true
+  target, over all those frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2: the labelled object whose
   segmentation box overlaps the detection best; 0 = no labelled pixel in the box, not counted) of the accepted detection.
 * collisions: entries into contact (clearance − drone radius < 0) plus ground strikes (touch-downs after take-off
   faster than ``PlantConfig.ground_strike_mps``, also reported alone as ``ground_strikes``); min_clearance_m: the
@@ -22,7 +28,9 @@ from typing import Dict, Iterable, List, Mapping
 
 import numpy as np
 
-__all__ = ["METRIC_FIELDS", "compute_metrics", "markdown_table"]
+from nova.sim.vehicle import GRAVITY_MPS2
+
+__all__ = ["GRAVITY_W_MPS2", "METRIC_FIELDS", "compute_metrics", "markdown_table"]
 
 METRIC_FIELDS = (
     "speed_kmh_mean",
@@ -44,7 +52,18 @@ METRIC_FIELDS = (
     "sim_seconds",
     "wall_seconds",
     "realtime_factor",
+    # issue 20 (the paper's definitions); appended so every earlier field keeps its place and meaning
+    "accel_mps2_mean",
+    "accel_mps2_max",
+    "distance_3d_m_mean",
+    "distance_3d_m_min",
+    "rel_speed_mps_mean",
+    "rel_speed_mps_max",
+    "target_detection_rate",
 )
+
+GRAVITY_W_MPS2 = np.array([0.0, 0.0, -GRAVITY_MPS2])
+"""g in W (z up, m/s²), the simulated plant's."""
 
 
 def _pitch_deg(q: np.ndarray) -> np.ndarray:
@@ -68,10 +87,14 @@ def compute_metrics(log: Mapping[str, np.ndarray], frames: List[dict], d_safe_m:
     v = log["v_W"][sel]
     speed = np.linalg.norm(v, axis=1) * 3.6
     tgt_speed = np.linalg.norm(log["target_v_W"], axis=1) * 3.6
-    effort = np.linalg.norm(log["a_W"][sel], axis=1)
+    a_W = log["a_W"][sel]
+    accel = np.linalg.norm(a_W, axis=1)
+    effort = np.linalg.norm(a_W - GRAVITY_W_MPS2, axis=1)
     pitch = np.abs(_pitch_deg(log["q_WB"][sel]))
     rel = log["p_W"][sel] - log["target_p_W"][sel]
     dist = np.linalg.norm(rel[:, :2], axis=1)
+    dist_3d = np.linalg.norm(rel, axis=1)
+    rel_speed = np.linalg.norm(log["v_W"][sel] - log["target_v_W"][sel], axis=1)
     s_mean, s_max = _stats(speed)
     e_mean, e_max = _stats(effort)
     p_mean, p_max = _stats(pitch)
@@ -80,6 +103,8 @@ def compute_metrics(log: Mapping[str, np.ndarray], frames: List[dict], d_safe_m:
     after = [f for f in frames if f["t"] >= t_start]
     hits = sum(1 for f in after if f["accepted"] and f["identity"] == 1)
     det_rate = hits / len(after) if after else 0.0
+    seen = sum(1 for f in after if f["identity"] == 1)  # identity is None without a chosen detection
+    target_det_rate = seen / len(after) if after else 0.0
     switches = 0
     last = None
     for f in frames:
@@ -110,6 +135,13 @@ def compute_metrics(log: Mapping[str, np.ndarray], frames: List[dict], d_safe_m:
         "sim_seconds": float(sim_seconds),
         "wall_seconds": float(wall_seconds),
         "realtime_factor": float(sim_seconds / wall_seconds) if wall_seconds > 0 else float("inf"),
+        "accel_mps2_mean": _stats(accel)[0],
+        "accel_mps2_max": _stats(accel)[1],
+        "distance_3d_m_mean": float(np.mean(dist_3d)) if dist_3d.size else float("nan"),
+        "distance_3d_m_min": float(np.min(dist_3d)) if dist_3d.size else float("nan"),
+        "rel_speed_mps_mean": _stats(rel_speed)[0],
+        "rel_speed_mps_max": _stats(rel_speed)[1],
+        "target_detection_rate": float(target_det_rate),
     }
 
 
