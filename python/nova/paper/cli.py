@@ -40,6 +40,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     t1.add_argument("--missions", default=",".join(MISSIONS), metavar="LIST",
                     help="a subset of the missions, comma-separated (default: all four)")
     t1.set_defaults(func=run)
+    t2 = sub.add_parser("table2", help="Table II: the indoor–outdoor course, forward and in reverse per seed",
+                        description="Fly NOVA's indoor–outdoor course (docs/paper.md, \"Table II\"; d_safe 8 m) "
+                                    "forward on every seed, then in reverse on every seed, and print each trial's "
+                                    "distance mean/min and relative velocity mean/max beside the paper's trial of "
+                                    "the same number.")
+    _common(t2, "0,1")
+    t2.set_defaults(func=run)
     return p
 
 
@@ -80,6 +87,13 @@ def run(args: argparse.Namespace) -> int:
         data = table1_json(run_table1(seeds, opts, missions), _command(args))
         text = table1_markdown(data)
         write_outputs(out, data, text, "table1")
+    elif args.paper_table == "table2":
+        from nova.paper.table1 import write_outputs
+        from nova.paper.table2 import run_table2, table2_json, table2_markdown
+
+        data = table2_json(run_table2(seeds, opts), _command(args))
+        text = table2_markdown(data)
+        write_outputs(out, data, text, "table2")
     else:  # pragma: no cover (argparse allows only the tables above)
         raise AssertionError(args.paper_table)
     print(json.dumps(data, indent=2) if args.json else text, end="\n" if args.json else "")

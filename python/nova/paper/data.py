@@ -31,7 +31,9 @@ class Column:
     scale: float = 1.0
     """metrics.json value × scale = the paper's unit (detection rate 0…1 → %)."""
     digits: int = 1
-    """Decimals printed (the paper's)."""
+    """Decimals of the paper's value (as printed in the paper)."""
+    nova_digits: int = 1
+    """Decimals of NOVA's value (more where a goal compares it at that precision, e.g. distance min vs d_safe)."""
 
 
 TABLE_I_COLUMNS: Tuple[Column, ...] = (
@@ -42,7 +44,7 @@ TABLE_I_COLUMNS: Tuple[Column, ...] = (
     Column("pitch_deg_mean", "pitch mean °", "pitch_deg_mean"),
     Column("pitch_deg_max", "pitch max °", "pitch_deg_max"),
     Column("distance_m_mean", "distance mean m", "distance_m_mean"),
-    Column("distance_m_min", "distance min m", "distance_m_min"),
+    Column("distance_m_min", "distance min m", "distance_m_min", nova_digits=2),
     Column("d_safe_m", "d_safe m", "d_safe_m"),
     Column("detection_pct", "detections %", "target_detection_rate", scale=100.0),
 )
@@ -69,9 +71,9 @@ Transition, Elevated Tracking)."""
 
 TABLE_II_COLUMNS: Tuple[Column, ...] = (
     Column("distance_m_mean", "distance mean m", "distance_m_mean"),
-    Column("distance_m_min", "distance min m", "distance_m_min"),
-    Column("rel_speed_mps_mean", "relative velocity mean m/s", "rel_speed_mps_mean"),
-    Column("rel_speed_mps_max", "relative velocity max m/s", "rel_speed_mps_max"),
+    Column("distance_m_min", "distance min m", "distance_m_min", nova_digits=2),
+    Column("rel_speed_mps_mean", "relative velocity mean m/s", "rel_speed_mps_mean", nova_digits=2),
+    Column("rel_speed_mps_max", "relative velocity max m/s", "rel_speed_mps_max", nova_digits=2),
 )
 """Table II's measured columns (trial and direction are the row's)."""
 

@@ -108,17 +108,18 @@ def cell(stat: Mapping[str, Any], digits: int) -> str:
 
 
 def markdown_table(summary: Mapping[str, Any], columns: Sequence[Column], first: Sequence[str],
-                   first_cells: Mapping[str, Sequence[str]], paper_label: str) -> str:
+                   first_cells: Mapping[str, Sequence[str]], paper_label: str, nova_label: str = "") -> str:
     """Two rows per table row: NOVA (median (range) over the seeds) and the paper's, under the paper's columns.
-    ``first``: headers of the leading columns, ``first_cells[row]`` their cells."""
+    ``first``: headers of the leading columns, ``first_cells[row]`` their cells; ``nova_label``: the NOVA row's
+    source cell (default: how many seeds it summarises)."""
     head = "| " + " | ".join(list(first) + ["source"] + [c.header for c in columns]) + " |"
     sep = "|" + "---|" * (len(first) + 1) + "---:|" * len(columns)
     lines = [head, sep]
     for row, s in summary.items():
         n = len(s["seeds"])
-        who = f"NOVA, median (range) of {n} seeds" if n > 1 else "NOVA, 1 seed"
+        who = nova_label or (f"NOVA, median (range) of {n} seeds" if n > 1 else "NOVA, 1 seed")
         lines.append("| " + " | ".join(list(first_cells[row]) + [who]
-                                       + [cell(s["nova"][c.key], c.digits) for c in columns]) + " |")
+                                       + [cell(s["nova"][c.key], c.nova_digits) for c in columns]) + " |")
         ref = s["paper"]
         lines.append("| " + " | ".join([""] * len(first) + [paper_label]
                                        + [f"{ref[c.key]:.{c.digits}f}" if c.key in ref else "—" for c in columns])
