@@ -7,15 +7,15 @@ import pytest
 
 from nova.cli import main
 from nova.config import NovaConfig
-from nova.paper.course import course_world
+from nova.paper.course import LAYOUTS, course_name, course_world
 from nova.paper.data import TABLE_II, TABLE_II_COLUMNS
 from nova.paper.table2 import table2_json, table2_markdown
 from nova.sim.metrics import METRIC_FIELDS
 
 
-@pytest.fixture(scope="module")
-def worlds():
-    return {d: course_world(d, 0, False, NovaConfig()) for d in ("forward", "reverse")}
+@pytest.fixture(scope="module", params=LAYOUTS)
+def worlds(request):
+    return {d: course_world(d, 0, False, NovaConfig(), layout=request.param) for d in ("forward", "reverse")}
 
 
 def test_reverse_is_the_forward_path_the_other_way(worlds):
@@ -23,6 +23,13 @@ def test_reverse_is_the_forward_path_the_other_way(worlds):
     assert np.allclose(r.xy, f.xy[::-1])
     assert np.allclose(np.cos(r.heading), -np.cos(f.heading[::-1]), atol=1e-9)
     assert worlds["forward"].d_safe_m == worlds["reverse"].d_safe_m == 8.0
+
+
+def test_course_names():
+    assert course_name("through", "forward") == "indoor-outdoor-forward"
+    assert course_name("corner", "reverse") == "indoor-outdoor-corner-reverse"
+    with pytest.raises(ValueError, match="layout must be one of through, corner"):
+        course_world("forward", 0, False, NovaConfig(), layout="spiral")
 
 
 def test_the_course_goes_indoors_and_out(worlds):

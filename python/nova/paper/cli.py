@@ -46,6 +46,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                                     "distance mean/min and relative velocity mean/max beside the paper's trial of "
                                     "the same number.")
     _common(t2, "0,1")
+    t2.add_argument("--layout", choices=("through", "corner"), default="through",
+                    help="the course: straight through the hall (default) or a 90° turn inside it (docs/paper.md)")
     t2.set_defaults(func=run)
     return p
 
@@ -62,6 +64,8 @@ def _command(args: argparse.Namespace) -> str:
 
         if tuple(args.missions.split(",")) != MISSIONS:
             parts += ["--missions", args.missions]
+    if getattr(args, "layout", "through") != "through":
+        parts += ["--layout", args.layout]
     if args.config is not None:
         parts += ["--config", args.config]
     return " ".join(parts)
@@ -91,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         from nova.paper.table1 import write_outputs
         from nova.paper.table2 import run_table2, table2_json, table2_markdown
 
-        data = table2_json(run_table2(seeds, opts), _command(args))
+        data = table2_json(run_table2(seeds, opts, args.layout), _command(args), args.layout)
         text = table2_markdown(data)
         write_outputs(out, data, text, "table2")
     else:  # pragma: no cover (argparse allows only the tables above)

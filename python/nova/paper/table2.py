@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Sequence
 
-from nova.paper.course import COURSE, DIRECTIONS, course_world
+from nova.paper.course import DIRECTIONS, LAYOUTS, course_name, course_world
 from nova.paper.data import TABLE_II, TABLE_II_COLUMNS, TABLE_II_SOURCE
 from nova.paper.tables import Run, fly, markdown_table
 
@@ -24,24 +24,26 @@ GOALS = (
 """Issue 20's Table II goals (the paper's worst trial): name, metrics field, test (NaN fails)."""
 
 
-def run_table2(seeds: Sequence[int], run: Run) -> List[Dict[str, Any]]:
+def run_table2(seeds: Sequence[int], run: Run, layout: str = LAYOUTS[0]) -> List[Dict[str, Any]]:
     """The trials in the paper's order (every seed forward, then every seed in reverse): [{"trial", "direction",
-    "seed", "metrics"}]; ``run.out``: DIR/s<seed>/indoor-outdoor-<direction>/."""
+    "seed", "metrics"}]; ``run.out``: DIR/s<seed>/<course_name(layout, direction)>/."""
     from nova.config import load_config
 
+    if layout not in LAYOUTS:
+        raise ValueError(f"--layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
     config = run.config if run.config is not None else load_config(None)
     trials = []
     for direction in DIRECTIONS:
         for seed in seeds:
-            name = f"{COURSE}-{direction}"
-            world = course_world(direction, seed, render=not run.fast, config=config)
+            name = course_name(layout, direction)
+            world = course_world(direction, seed, render=not run.fast, config=config, layout=layout)
             out_dir = None if run.out is None else Path(run.out) / f"s{seed}" / name
             m = fly(world, config, seed, run, f"{name} seed {seed}", out_dir)
             trials.append({"trial": len(trials) + 1, "direction": direction, "seed": seed, "metrics": m})
     return trials
 
 
-def table2_json(trials: Sequence[Mapping[str, Any]], command: str) -> Dict[str, Any]:
+def table2_json(trials: Sequence[Mapping[str, Any]], command: str, layout: str = LAYOUTS[0]) -> Dict[str, Any]:
     """Per trial: the Table II columns measured on NOVA, the paper's trial beside it (the k-th trial of a direction
     beside the paper's k-th trial of that direction; none past the paper's two per direction), the goals; the
     collisions and detections too, since a trial is only comparable when it tracked."""
@@ -59,7 +61,7 @@ def table2_json(trials: Sequence[Mapping[str, Any]], command: str) -> Dict[str, 
                      "paper": dict(ref[1]), "paper_trial": ref[0],
                      "collisions": int(m["collisions"]), "target_detection_rate": float(m["target_detection_rate"]),
                      "goals": {name: bool(ok(float(m[field]))) for name, field, ok in GOALS}})
-    return {"table": "II", "command": command, "source": TABLE_II_SOURCE, "course": COURSE,
+    return {"table": "II", "command": command, "source": TABLE_II_SOURCE, "course": course_name(layout, "forward").rsplit("-", 1)[0], "layout": layout,
             "columns": [{"key": c.key, "header": c.header, "metrics_field": c.field} for c in TABLE_II_COLUMNS],
             "trials": rows}
 
