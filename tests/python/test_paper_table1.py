@@ -94,7 +94,7 @@ def test_bad_arguments_exit_2_with_a_message(argv, message, capsys):
 def short_table(tmp_path_factory):
     """The four missions, seed 0, 2 s each, fast mode, written to --out (table1.json, table1.md, the runs)."""
     out = tmp_path_factory.mktemp("table1")
-    assert main(["paper", "table1", "--seeds", "0", "--fast", "--duration", "2", "--out", str(out),
+    assert main(["paper", "table1", "--seeds", "0", "--fast", "--duration", "2", "--out", str(out), "--plots",
                  "--no-progress"]) == 0
     return out
 
@@ -112,6 +112,8 @@ def test_the_short_table_has_the_papers_columns_and_numbers(short_table):
         assert paper_row == "|  | paper, one real flight | " + " | ".join(
             f"{TABLE_I[mission][c.key]:.1f}" for c in TABLE_I_COLUMNS) + " |"
         assert data["missions"][mission]["paper"] == TABLE_I[mission]
+    assert (short_table / "table1.png").stat().st_size > 10_000
+    assert (short_table / "s0" / "urban-maze" / "paths.png").is_file()
 
 
 def test_the_short_table_is_the_runs_metrics(short_table):

@@ -81,7 +81,7 @@ def test_bad_seeds_exit_2(capsys):
 def test_the_short_course_table(tmp_path, capsys):
     """One seed, 3 simulated seconds per trial, fast mode: forward then reverse, beside the paper's trials 1 and 3."""
     assert main(["paper", "table2", "--seeds", "0", "--fast", "--duration", "3", "--json", "--out", str(tmp_path),
-                 "--no-progress"]) == 0
+                 "--plots", "--no-progress"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert [c["key"] for c in data["columns"]] == [c.key for c in TABLE_II_COLUMNS]
     assert [(r["trial"], r["direction"], r["paper_trial"]) for r in data["trials"]] == [(1, "forward", 1),
@@ -94,3 +94,4 @@ def test_the_short_course_table(tmp_path, capsys):
     assert text.splitlines()[0] == "| trial | direction | source | " + " | ".join(
         c.header for c in TABLE_II_COLUMNS) + " |"
     assert "|  |  | paper, trial 3 | 9.1 | 8.9 | 0.1 | 0.5 |" in text
+    assert (tmp_path / "table2.png").stat().st_size > 10_000

@@ -20,7 +20,9 @@ def _common(p: argparse.ArgumentParser, seeds: str) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the Markdown table")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write DIR/<table>.{md,json} and each run's outputs (DIR/s<seed>/<run>/metrics.json, …)")
-    p.add_argument("--plots", action="store_true", help="with --out: each run's PNG plots as `nova sim` writes them")
+    p.add_argument("--plots", action="store_true",
+                   help="with --out: DIR/<table>.png (NOVA beside the paper, per column) and each run's PNG plots "
+                        "as `nova sim` writes them")
     p.add_argument("--config", default=None, metavar="FILE", help="YAML configuration of the stack")
     p.add_argument("--no-progress", action="store_true", help="no per-run line on stderr")
 
@@ -91,13 +93,25 @@ def run(args: argparse.Namespace) -> int:
         data = table1_json(run_table1(seeds, opts, missions), _command(args))
         text = table1_markdown(data)
         write_outputs(out, data, text, "table1")
+        if args.plots:
+            from nova.paper.data import TABLE_I_COLUMNS
+            from nova.paper.tables import plot_beside
+
+            plot_beside(data["missions"], TABLE_I_COLUMNS, out / "table1.png", data["command"])
     elif args.paper_table == "table2":
         from nova.paper.table1 import write_outputs
-        from nova.paper.table2 import run_table2, table2_json, table2_markdown
+        from nova.paper.table2 import run_table2, table2_json, table2_markdown, table2_summary
 
         data = table2_json(run_table2(seeds, opts, args.layout), _command(args), args.layout)
         text = table2_markdown(data)
         write_outputs(out, data, text, "table2")
+        if args.plots:
+            from nova.paper.data import TABLE_II_COLUMNS
+            from nova.paper.tables import plot_beside
+
+            rows = zip(table2_summary(data).items(), data["trials"])
+            summary = {f"{k} {r['direction']}": v for (k, v), r in rows}
+            plot_beside(summary, TABLE_II_COLUMNS, out / "table2.png", data["command"], nova_label="NOVA (one seed)")
     else:  # pragma: no cover (argparse allows only the tables above)
         raise AssertionError(args.paper_table)
     print(json.dumps(data, indent=2) if args.json else text, end="\n" if args.json else "")

@@ -14,7 +14,7 @@ from nova.paper.course import DIRECTIONS, LAYOUTS, course_name, course_world
 from nova.paper.data import TABLE_II, TABLE_II_COLUMNS, TABLE_II_SOURCE
 from nova.paper.tables import Run, fly, markdown_table
 
-__all__ = ["GOALS", "run_table2", "table2_json", "table2_markdown"]
+__all__ = ["GOALS", "run_table2", "table2_json", "table2_markdown", "table2_summary"]
 
 GOALS = (
     ("relative velocity mean ≤ 0.2 m/s", "rel_speed_mps_mean", lambda v: v <= 0.2),
@@ -61,22 +61,27 @@ def table2_json(trials: Sequence[Mapping[str, Any]], command: str, layout: str =
                      "paper": dict(ref[1]), "paper_trial": ref[0],
                      "collisions": int(m["collisions"]), "target_detection_rate": float(m["target_detection_rate"]),
                      "goals": {name: bool(ok(float(m[field]))) for name, field, ok in GOALS}})
-    return {"table": "II", "command": command, "source": TABLE_II_SOURCE, "course": course_name(layout, "forward").rsplit("-", 1)[0], "layout": layout,
+    return {"table": "II", "command": command, "source": TABLE_II_SOURCE, "layout": layout,
+            "course": course_name(layout, "forward").rsplit("-", 1)[0],
             "columns": [{"key": c.key, "header": c.header, "metrics_field": c.field} for c in TABLE_II_COLUMNS],
             "trials": rows}
 
 
+def table2_summary(data: Mapping[str, Any]) -> Dict[str, Any]:
+    """The trials as :func:`nova.paper.tables.summarise` rows (one seed each), keyed by trial number."""
+    def stat(v: float) -> Dict[str, Any]:
+        v = v if v == v else None
+        return {"median": v, "min": v, "max": v, "values": [v]}
+
+    return {str(r["trial"]): {"seeds": [r["seed"]], "paper": r["paper"],
+                              "nova": {k: stat(v) for k, v in r["nova"].items()}} for r in data["trials"]}
+
+
 def table2_markdown(data: Mapping[str, Any]) -> str:
-    """Two rows per trial (NOVA's, the paper's trial of the same number) and the goals below."""
-    summary, first = {}, {}
+    """Two rows per trial (NOVA's, the paper's trial beside it) and the goals below."""
     trials = data["trials"]
-    for r in trials:
-        key = str(r["trial"])
-        summary[key] = {"seeds": [r["seed"]], "paper": r["paper"],
-                        "nova": {k: {"median": v if v == v else None, "min": v if v == v else None,
-                                     "max": v if v == v else None, "values": [v if v == v else None]}
-                                 for k, v in r["nova"].items()}}
-        first[key] = [key, r["direction"]]
+    summary = table2_summary(data)
+    first = {str(r["trial"]): [str(r["trial"]), r["direction"]] for r in trials}
     text = markdown_table(summary, TABLE_II_COLUMNS, ["trial", "direction"], first, "paper")
     lines = text.rstrip("\n").splitlines()[:2]
     body = text.rstrip("\n").splitlines()[2:]

@@ -125,3 +125,39 @@ def markdown_table(summary: Mapping[str, Any], columns: Sequence[Column], first:
                                        + [f"{ref[c.key]:.{c.digits}f}" if c.key in ref else "—" for c in columns])
                      + " |")
     return "\n".join(lines) + "\n"
+
+
+def plot_beside(summary: Mapping[str, Any], columns: Sequence[Column], path: Path, title: str,
+                nova_label: str = "NOVA (median, range)") -> None:
+    """One panel per column: NOVA's median (dot) and range (bar) per row, the paper's value (cross) beside."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(columns)
+    ncols = min(5, n)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.9 * nrows), squeeze=False)
+    rows = list(summary)
+    x = list(range(len(rows)))
+    for ax, c in zip(axes.ravel(), columns):
+        for i, row in enumerate(rows):
+            st = summary[row]["nova"][c.key]
+            if st["median"] is not None:
+                ax.errorbar([i - 0.1], [st["median"]], yerr=[[st["median"] - st["min"]], [st["max"] - st["median"]]],
+                            fmt="o", color="tab:blue", capsize=3, label=nova_label if i == 0 else None)
+            if c.key in summary[row]["paper"]:
+                ax.plot([i + 0.1], [summary[row]["paper"][c.key]], "x", color="tab:red", markersize=8,
+                        label="paper" if i == 0 else None)
+        ax.set_title(c.header, fontsize=9)
+        ax.set_xticks(x)
+        ax.set_xticklabels(rows, rotation=30, ha="right", fontsize=7)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -12,8 +12,9 @@ Ground truth is used here only; the autonomy stack never sees it. Definitions (d
 * detection_rate: camera frames after the first lock whose accepted detection is the true target, over all those
   frames. target_detection_rate (the paper's "detections"): camera frames after the first lock in which the
   detection the pipeline associated with the track (chosen, whether the UKF then accepted it or not) is the true
-  target, over all those frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2: the labelled object whose
-  segmentation box overlaps the detection best; 0 = no labelled pixel in the box, not counted) of the accepted detection.
+  target, over all those frames. identity_switches: changes of the identity (true target 1 / decoy k ≥ 2: the
+  labelled object whose segmentation box overlaps the detection best; 0 = no labelled pixel in the box, not
+  counted) of the accepted detection.
 * collisions: entries into contact (clearance − drone radius < 0) plus ground strikes (touch-downs after take-off
   faster than ``PlantConfig.ground_strike_mps``, also reported alone as ``ground_strikes``); min_clearance_m: the
   smallest clearance − radius (obstacles and decoys; the ground is not in it).
