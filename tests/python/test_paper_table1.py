@@ -135,3 +135,11 @@ def test_the_table_is_deterministic_per_seed(short_table, capsys):
     first = json.loads((short_table / "table1.json").read_text())
     assert again["missions"]["urban-maze"] == first["missions"]["urban-maze"]
     assert again["command"] == "nova paper table1 --seeds 0 --fast --duration 2 --missions urban-maze"
+
+
+def test_a_goal_a_run_did_not_measure_is_not_met_and_has_no_worst():
+    runs = {"urban-maze": {0: _metrics(distance_m_min=float("nan")), 1: _metrics()}}
+    data = table1_json(runs, "cmd")
+    assert data["goals"]["urban-maze"]["distance min ≥ d_safe 6 m"] == {"met": 1, "runs": 2, "worst": None}
+    assert "distance min ≥ d_safe 6 m: 1/2 (worst n/a)" in table1_markdown(data)
+    json.dumps(data, allow_nan=False)  # strict JSON: no NaN anywhere

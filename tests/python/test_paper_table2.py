@@ -95,3 +95,11 @@ def test_the_short_course_table(tmp_path, capsys):
         c.header for c in TABLE_II_COLUMNS) + " |"
     assert "|  |  | paper, trial 3 | 9.1 | 8.9 | 0.1 | 0.5 |" in text
     assert (tmp_path / "table2.png").stat().st_size > 10_000
+
+
+def test_an_unmeasured_trial_value_is_null_and_printed_as_a_dash():
+    trials = [{"trial": 1, "direction": "forward", "seed": 0, "metrics": _metrics(rel_speed_mps_max=float("nan"))}]
+    data = table2_json(trials, "cmd")
+    assert data["trials"][0]["nova"]["rel_speed_mps_max"] is None
+    json.dumps(data, allow_nan=False)
+    assert table2_markdown(data).splitlines()[2] == "| 1 | forward | NOVA, seed 0 | 1.0 | 8.70 | 0.15 | – |"

@@ -10,6 +10,7 @@ docs/paper.md defines each column and says where it differs from the paper's.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
@@ -68,7 +69,9 @@ def goals(runs: Mapping[str, Mapping[int, Mapping[str, float]]]) -> Dict[str, Di
         out[mission] = {}
         for name, value, ok, worst in checks:
             vals = [float(value(m)) for m in ms]
-            out[mission][name] = {"met": sum(1 for v in vals if ok(v)), "runs": len(vals), "worst": worst(vals)}
+            fin = [v for v in vals if math.isfinite(v)]
+            out[mission][name] = {"met": sum(1 for v in vals if ok(v)), "runs": len(vals),
+                                  "worst": worst(fin) if len(fin) == len(vals) else None}  # None: a run without it
     return out
 
 
@@ -87,8 +90,9 @@ def table1_markdown(data: Mapping[str, Any]) -> str:
                           "paper, one real flight")
     lines: List[str] = ["", f"Paper: {data['source']}. Goals (issue 20), runs meeting each:"]
     for mission, g in data["goals"].items():
-        lines.append(f"- {mission}: " + "; ".join(f"{name}: {v['met']}/{v['runs']} (worst {v['worst']:.2f})"
-                                                  for name, v in g.items()))
+        lines.append(f"- {mission}: " + "; ".join(
+            f"{name}: {v['met']}/{v['runs']} (worst " + ("n/a" if v["worst"] is None else f"{v['worst']:.2f}") + ")"
+            for name, v in g.items()))
     return text + "\n".join(lines) + "\n"
 
 

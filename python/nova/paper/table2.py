@@ -7,8 +7,9 @@ paper's Table II row of the same number.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 from nova.paper.course import DIRECTIONS, LAYOUTS, course_name, course_world
 from nova.paper.data import TABLE_II, TABLE_II_COLUMNS, TABLE_II_SOURCE
@@ -57,7 +58,7 @@ def table2_json(trials: Sequence[Mapping[str, Any]], command: str, layout: str =
         seen[t["direction"]] += 1
         ref = paper_by_dir[t["direction"]][k] if k < len(paper_by_dir[t["direction"]]) else (None, {})
         rows.append({"trial": t["trial"], "direction": t["direction"], "seed": t["seed"],
-                     "nova": {c.key: float(m[c.field]) * c.scale for c in TABLE_II_COLUMNS},
+                     "nova": {c.key: _finite_or_none(float(m[c.field]) * c.scale) for c in TABLE_II_COLUMNS},
                      "paper": dict(ref[1]), "paper_trial": ref[0],
                      "collisions": int(m["collisions"]), "target_detection_rate": float(m["target_detection_rate"]),
                      "goals": {name: bool(ok(float(m[field]))) for name, field, ok in GOALS}})
@@ -67,10 +68,13 @@ def table2_json(trials: Sequence[Mapping[str, Any]], command: str, layout: str =
             "trials": rows}
 
 
+def _finite_or_none(v: float) -> Optional[float]:
+    return v if math.isfinite(v) else None
+
+
 def table2_summary(data: Mapping[str, Any]) -> Dict[str, Any]:
     """The trials as :func:`nova.paper.tables.summarise` rows (one seed each), keyed by trial number."""
-    def stat(v: float) -> Dict[str, Any]:
-        v = v if v == v else None
+    def stat(v: Optional[float]) -> Dict[str, Any]:
         return {"median": v, "min": v, "max": v, "values": [v]}
 
     return {str(r["trial"]): {"seeds": [r["seed"]], "paper": r["paper"],
