@@ -116,8 +116,11 @@ def course_mission(direction: str, layout: str = LAYOUTS[0]):
                             "target_speed_max_kmh": 3.6 * traj.v_max_reached})
 
 
-def course_world(direction: str, seed: int, render: bool, config: Any, layout: str = LAYOUTS[0]):
-    """The course's :class:`nova.sim.world.World` with the stack's camera and extrinsics."""
+def course_world(direction: str, seed: int, render: bool, config: Any, layout: str = LAYOUTS[0],
+                 render_rgb: bool = False):
+    """The course's :class:`nova.sim.world.World` with the stack's camera and extrinsics (rendered mode: RGB only
+    with ``render_rgb``)."""
     from nova.sim.world import World
 
-    return World(course_mission(direction, layout), seed, render, config.camera, config.extrinsics, render_rgb=False)
+    return World(course_mission(direction, layout), seed, render, config.camera, config.extrinsics,
+                 render_rgb=render_rgb)

@@ -40,7 +40,7 @@ def run_table1(seeds: Sequence[int], run: Run, missions: Sequence[str] = MISSION
     for seed in seeds:
         for name in missions:
             world, mission_config = make_mission_world(name, seed=seed, render=not run.fast, config=config,
-                                                       render_rgb=False)
+                                                       render_rgb=run.render_rgb)
             out_dir = None if run.out is None else Path(run.out) / f"s{seed}" / name
             runs[name][seed] = fly(world, mission_config, seed, run, f"{name} seed {seed}", out_dir)
     return runs

@@ -37,7 +37,8 @@ def run_table2(seeds: Sequence[int], run: Run, layout: str = LAYOUTS[0]) -> List
     for direction in DIRECTIONS:
         for seed in seeds:
             name = course_name(layout, direction)
-            world = course_world(direction, seed, render=not run.fast, config=config, layout=layout)
+            world = course_world(direction, seed, render=not run.fast, config=config, layout=layout,
+                                 render_rgb=run.render_rgb)
             out_dir = None if run.out is None else Path(run.out) / f"s{seed}" / name
             m = fly(world, config, seed, run, f"{name} seed {seed}", out_dir)
             trials.append({"trial": len(trials) + 1, "direction": direction, "seed": seed, "metrics": m})

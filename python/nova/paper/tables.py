@@ -49,6 +49,16 @@ class Run:
             raise ValueError("--plots writes PNG files into --out DIR: give --out")
         self.fast, self.duration_s, self.config, self.out, self.plots, self.progress = (
             bool(fast), duration_s, config, out, bool(plots), bool(progress))
+        if self.render_rgb and self.fast:
+            raise ValueError("--fast renders no RGB image, which a neural detector needs: fly rendered (drop --fast) "
+                             "or configure perception.detector.backend: simulated")
+
+    @property
+    def render_rgb(self) -> bool:
+        """Whether the world must draw RGB: only for a configured network detector (``perception.detector.backend``,
+        where the configuration has it), as ``nova sim`` does; the simulated detector reads the segmentation."""
+        backend = getattr(getattr(getattr(self.config, "perception", None), "detector", None), "backend", "simulated")
+        return backend != "simulated"
 
 
 def fly(world: Any, config: Any, seed: int, run: Run, label: str, out_dir: Optional[Path]) -> Dict[str, Any]:
