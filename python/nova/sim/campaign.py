@@ -29,8 +29,9 @@ __all__ = ["GOALS", "PAPER_TABLE_I", "goal_misses", "goal_rates_table", "load_ca
            "summary_table", "wilson_interval"]
 
 # The seed paper's Table I (NOVA, Saviolo & Loianno, arXiv 2506.18689; ../shared/PAPER.md): one real flight per
-# mission. Only the quantities NOVA measures the same way: the paper's "control effort" includes gravity (its mean
-# is ≈ g), NOVA's effort excludes it, so effort is not compared.
+# mission. Only the quantities NOVA measures the same way; this table's acceleration column is the gravity-free
+# ‖a_W‖ (accel_mps2_max; runs before issue 20 stored it as effort_mps2_max), not the paper's control effort (the
+# specific force, gravity included: nova paper table1 compares that one).
 PAPER_TABLE_I = {
     "urban-maze": {"d_safe_m": 6.0, "detection_pct": 98.6, "distance_m_min": 6.2, "speed_kmh_max": 14.0},
     "forest-trail": {"d_safe_m": 8.0, "detection_pct": 94.5, "distance_m_min": 8.4, "speed_kmh_max": 53.3},
@@ -100,13 +101,14 @@ def summary_table(runs: Dict[str, Dict[str, dict]], paper: bool = False) -> str:
     """One row per mission over its seeds, the goal misses below; ``paper``: the seed paper's Table I row (one
     real flight) under each mission it reports, in the columns measured alike."""
     lines = ["| mission | d_safe | detection % (min / median) | collisions (sum) | min clearance m | distance min m "
-             "| lost s (max) | ID switches | effort max m/s² | top speed km/h | RTF |",
+             "| lost s (max) | ID switches | accel max m/s² (no g) | top speed km/h | RTF |",
              "|---|---:|---|---:|---:|---:|---:|---:|---|---|---:|"]
     misses = []
     for mission, by_seed in runs.items():
         ms = list(by_seed.values())
         det = [100 * m["detection_rate"] for m in ms]
-        eff = [m["effort_mps2_max"] for m in ms]
+        # the gravity-free figure: accel_mps2_max, or effort_mps2_max in runs before issue 20 (which had no accel)
+        eff = [m["accel_mps2_max"] if "accel_mps2_max" in m else m["effort_mps2_max"] for m in ms]
         rtf = [m["realtime_factor"] for m in ms]
         top = [m.get("speed_kmh_max", float("nan")) for m in ms]
         lines.append(
