@@ -200,6 +200,26 @@ def test_closing_feedforward_keeps_only_the_push_toward_the_target():
     np.testing.assert_array_equal(c2.a_dist_T, np.zeros(3))
 
 
+def test_target_and_drone_closing_feedforward_take_their_parts():
+    """'target': the target's whole estimated acceleration (away and sideways too); 'drone+closing': the drone's own
+    disturbance from the IMU (here a 1 m/s² push along +y that the thrust does not explain) plus the closing part."""
+    p = np.array([6.0, 0.0, 0.0])
+    q = g.yaw_quat(math.pi)
+    a_rel = np.array([1.5, -2.0, 0.0])  # the target accelerates away (along +x in T) and turns
+    target = _controller(disturbance_feedforward="target", fov_max_extra_height_m=0.0)
+    for i in range(100):
+        _tick(target, 0.02 * i, p, a_rel * 0.02 * i, q, f_B_imu=np.array([0.0, 0.0, G]))
+    np.testing.assert_allclose(target.a_dist_T, a_rel, atol=0.1)
+    both = _controller(disturbance_feedforward="drone+closing", fov_max_extra_height_m=0.0)
+    R = _R(q)
+    f_B = R.T @ np.array([0.0, 1.0, G])  # specific force with an unexplained 1 m/s² along +y of T
+    for i in range(100):
+        _tick(both, 0.02 * i, p, -a_rel * 0.02 * i, q, f_B_imu=f_B)
+    # The drone's own part (≈ +1 m/s² along y), and the target's braking toward the drone (−1.5 along x): the
+    # target's sideways part is not fed forward.
+    np.testing.assert_allclose(both.a_dist_T[:2], [-1.5, 1.0], atol=0.15)
+
+
 def test_closing_feedforward_is_bounded_and_off_while_the_estimate_coasts():
     c = _controller(disturbance_feedforward="closing", fov_max_extra_height_m=0.0)
     p = np.array([6.0, 0.0, 0.0])
