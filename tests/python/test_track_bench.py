@@ -44,7 +44,7 @@ def test_the_pd_baseline_follows_the_circle_on_its_own_model():
     r = track.fly("circle", "pd", _quadx(), "quadx-1kg", duration_s=15.0)
     assert not r.lost
     assert r.rms_distance_error_m < 1.0 and r.rms_height_error_m < 0.3
-    assert r.tilt_max_deg < 45.0 + 1e-6  # its tilt limit (the attitude loop may overshoot it a little)
+    assert r.tilt_max_deg < 45.0  # well inside its 60° limit on this gentle path
     assert r.climb_max_m == 0.0
 
 

@@ -125,7 +125,8 @@ PATHS: Dict[str, Callable[[], Callable[[float], Kinematics]]] = {
 
 class PdController:
     """The baseline: a_cmd = a_target + K_p (p_goal − p) − K_d v_rel in the target frame (the goal d_safe behind the
-    target on the horizontal line of sight, at the vertical offset), tilt-limited; thrust = m_model |a_cmd − g|
+    target on the horizontal line of sight, at the vertical offset), tilt-limited (``fly`` sets 60°, or the NMPC's
+    limit when lower); thrust = m_model |a_cmd − g|
     along the body z the attitude loop is steered to; body rates = K_att · the attitude error, facing the target.
 
     Gains: a critically damped ω = 1.5 rad/s position loop, K_att = 6 1/s (the rate loop's 50–100 ms fits under)."""
@@ -187,7 +188,7 @@ class TrackResult:
     path: str
     controller: str
     rms_distance_error_m: float
-    """RMS of (horizontal distance − d_safe) after the settle time (m)."""
+    """RMS of (horizontal distance − d_safe) after the settle time (m); NaN when the flight was lost before it."""
     rms_height_error_m: float
     """RMS of the height error to the controller's goal height (the target's + the vertical offset + the NMPC's
     field-of-view climb), after the settle time (m)."""
@@ -238,25 +239,25 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
         raise ValueError(f"need duration_s > settle_s ≥ 0, got {duration_s} and {settle_s}")
     if post_offset_m is not None and path != "line":
         raise ValueError(f"a post stands beside the line path only, not {path!r}")
+    if speed_mps is not None and not 0 < speed_mps <= 40:
+        raise ValueError(f"speed_mps must be in (0, 40], got {speed_mps}")
+    plant_cfg = PlantConfig.profile(plant) if isinstance(plant, str) else plant
+    if not isinstance(plant_cfg, PlantConfig):
+        raise TypeError(f"plant must be a PlantConfig or a profile name, got {type(plant).__name__}")
     config = NovaConfig() if config is None else config
     post_W = None if post_offset_m is None else np.array([[POST_X_M, float(post_offset_m), z] for z in POST_Z_M])
     post = {"clear": math.inf, "swerve": 0.0, "react": None, "h_min": math.inf}
     reference: list = []
     if post_W is not None:
-        fly(path, controller, config, plant, duration_s, settle_s, seed, d_safe_m, trace=reference,
+        fly(path, controller, config, plant_cfg, duration_s, settle_s, seed, d_safe_m, trace=reference,
             speed_mps=speed_mps)
     rc = config.control.reference
     d_safe = rc.d_safe_m if d_safe_m is None else float(d_safe_m)
-    if speed_mps is not None and not 0 < speed_mps <= 40:
-        raise ValueError(f"speed_mps must be in (0, 40], got {speed_mps}")
     target = PATHS[path]() if speed_mps is None else PATHS[path](speed_mps=float(speed_mps))
     veh = config.control.vehicle
     p0_T, _, _ = target(0.0)
     p_start = p0_T + np.array([-d_safe, 0.0, rc.vertical_offset_m])
     rng = np.random.default_rng(seed)
-    plant_cfg = PlantConfig.profile(plant) if isinstance(plant, str) else plant
-    if not isinstance(plant_cfg, PlantConfig):
-        raise TypeError(f"plant must be a PlantConfig or a profile name, got {type(plant).__name__}")
     vehicle, inner = flight_vehicle(veh, plant_cfg, InnerLoopConfig(), p_start, 0.0, rng, ground_z=0.0)
     vehicle.hover()
     if controller == "nmpc":
@@ -271,7 +272,9 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
     err_d: List[float] = []
     err_h: List[float] = []
     d_min, tilt_max, saturated, t_lost, why, climb, climb_max = math.inf, 0.0, 0, None, None, 0.0, 0.0
+    ticks = 0
     for k in range(n_ticks):
+        ticks += 1
         t = k / RATE_HZ
         st = vehicle.state
         p_tgt, v_tgt, a_tgt = target(t)
@@ -313,7 +316,6 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
             thrust, rates = pd.command(p_T, v_T, np.asarray(st.q_WB), a_tgt)
         saturated += thrust >= 0.999 * veh.thrust_max_N
         vehicle.advance(n_sub, dt, inner, thrust, rates)
-    ticks = max(1, k + 1)
 
     def rms(xs: Sequence[float]) -> float:
         return float(math.sqrt(np.mean(np.square(xs)))) if len(xs) else math.nan
@@ -321,7 +323,7 @@ def fly(path: str, controller: str = "nmpc", config=None, plant="nominal", durat
     return TrackResult(path=path, controller=controller, rms_distance_error_m=rms(err_d),
                        rms_height_error_m=rms(err_h), climb_max_m=climb_max, distance_min_m=d_min, tilt_max_deg=tilt_max,
                        lost=t_lost is not None, t_lost_s=t_lost, lost_reason=why,
-                       thrust_saturated_fraction=saturated / ticks,
+                       thrust_saturated_fraction=saturated / max(ticks, 1),
                        **({} if post_W is None else {"post_clearance_m": post["clear"], "post_swerve_m": post["swerve"],
                                                      "post_reaction_m": post["react"], "height_min_m": post["h_min"]}))
 
