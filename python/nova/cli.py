@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
         from nova.paper import cli as paper_cli  # `nova paper table1 | table2` (issue 20)
 
         paper_cli.add_parser(sub)
+        from nova.paper import ablate_cli  # `nova ablate depth` (issue 20)
+
+        ablate_cli.add_parser(sub)
     from nova.runtime import cli as run_cli  # `nova run` (issue 18)
 
     run_cli.add_parser(sub)
