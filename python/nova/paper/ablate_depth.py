@@ -192,7 +192,7 @@ def summarise(sweeps: Sequence[Dict[str, Any]], estimator: str) -> Dict[str, Any
             "frames_off": int((a > OFF_M).sum()), "frames_off_vs_clear": vs_clear_off, "occluded_max": occl}
 
 
-COLUMNS = ("occluder", "estimator", "frames", "|error| mean m", "|error| max m", f"off > {OFF_M:g} m",
+COLUMNS = ("occluder", "estimator", "frames", "abs error mean m", "abs error max m", f"off > {OFF_M:g} m",
            f"off > {OFF_M:g} m vs clear", "no depth", "occluded max %")
 
 
