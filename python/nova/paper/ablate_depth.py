@@ -22,8 +22,11 @@ The truth on each frame is the median true depth of the target's pixels seen fro
 causes. The worlds are built with the public API (``Mission``, ``Trajectory``, ``PrimitiveBuilder``, ``World``),
 as nova.sim.trials and nova.paper.course build theirs; no world code is changed.
 
-Only the open loop is here: a closed-loop run with each estimator plugged into the pipeline is not (docs/paper.md
-says why).
+``--closed-loop`` adds the closed loop (:func:`closed_loop`): the whole stack flies a straight 150 m trail behind the
+target (3 m/s) under eight gantries, 15 m apart, whose 0.3 m crossbar at 3.2 m crosses the drone's line of sight
+(the drone flies 4 m above the target's reference, :data:`GANTRY_OFFSET_M`), once with each estimator plugged in
+(:class:`EstimatorKernels`: NOVA's kernels with only ``target_depth`` replaced, through ``run_mission``'s
+``pipeline_factory``; no pipeline code is changed).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["ESTIMATORS", "OCCLUDERS", "OFF_M", "SWEEP_Y_M", "Occluder", "add_parser", "markdown", "run",
+__all__ = ["ESTIMATORS", "EstimatorKernels", "closed_loop", "OCCLUDERS", "OFF_M", "SWEEP_Y_M", "Occluder", "add_parser", "markdown", "run",
            "sweep", "summarise"]
 
 ESTIMATORS = ("centre", "mean", "histogram")
@@ -257,6 +260,117 @@ def run_ablation(seeds: Sequence[int], occluders: Sequence[str], frames: int, bo
             "off_m": OFF_M, "rows": rows, "series": series}
 
 
+GANTRY_OFFSET_M = 4.0
+"""The closed loop's vertical offset (the drone above the target's reference point, m)."""
+TRAIL_M, TRAIL_SPEED_MPS = 150.0, 3.0
+
+
+class EstimatorKernels:
+    """NOVA's native kernels (:class:`nova.pipeline.native.NativeKernels`) with the target depth replaced by
+    ``estimator``: ``histogram`` is NOVA's own; ``centre`` / ``mean`` read the stereo depth in the box and, where it
+    gives none, the completed depth (the fallback NOVA's histogram has)."""
+
+    def __init__(self, config: Any, estimator: str) -> None:
+        from nova.pipeline.native import NativeKernels
+
+        if estimator not in ESTIMATORS:
+            raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+        self._native = NativeKernels(config)
+        self.estimator = estimator
+        self._hist_cfg = config.perception.histogram
+
+    def __getattr__(self, name: str) -> Any:  # every other kernel is NOVA's
+        return getattr(self._native, name)
+
+    def target_depth(self, stereo_m: np.ndarray, completed_m: np.ndarray, box) -> Optional[float]:
+        if self.estimator == "histogram":
+            return self._native.target_depth(stereo_m, completed_m, box)
+        from nova.perception import center_pixel_depth, mean_depth
+
+        f = center_pixel_depth if self.estimator == "centre" else mean_depth
+        h = self._hist_cfg
+        r = f(stereo_m, box, h.min_depth_m, h.max_depth_m)
+        if not r.valid and completed_m is not stereo_m:
+            r = f(completed_m, box, h.min_depth_m, h.max_depth_m)
+        return float(r.depth_m) if r.valid else None
+
+
+def _gantry_world(seed: int, config: Any):
+    from nova.sim.world import World
+    from nova.sim.world.missions import TARGET_Z_REF, Mission
+    from nova.sim.world.path import Trajectory, curvature_path
+    from nova.sim.world.primitives import PrimitiveBuilder
+
+    xy, hd, kap = curvature_path((0.0, 0.0), 0.0, [(TRAIL_M, 0.0)], smooth_m=10.0)
+    traj = Trajectory(xy, hd, kap, v_max=TRAIL_SPEED_MPS, a_lat=1.0, a_long=1.0, z_ref=TARGET_Z_REF)
+    b = PrimitiveBuilder()
+    for x in np.arange(25.0, 141.0, 15.0):
+        b.box((float(x), 0.0, 3.2), (0.15, 4.5, 0.15), 0.0, GREY, category="gantry")
+        for y in (-4.5, 4.5):
+            b.cylinder(float(x), y, 0.15, 0.0, 3.35, GREY, category="pole")
+    mission = Mission("ablate-depth-gantries", DISTANCE_M, GANTRY_OFFSET_M, traj, b.build())
+    return World(mission, seed, False, config.camera, config.extrinsics)
+
+
+def closed_loop(estimator: str, seed: int, duration_s: Optional[float] = None, config: Any = None) -> Dict[str, Any]:
+    """Fly the gantry trail with ``estimator``: the UKF's distance error (‖p_T,est‖ − the true drone–target distance,
+    over the log's rows after the first lock), frames whose chosen box is > 5 % covered by a nearer obstacle, and the
+    run's own metrics."""
+    from nova.config import NovaConfig
+    from nova.pipeline.pipeline import Pipeline
+    from nova.sim.runner import run_mission
+
+    config = config if config is not None else NovaConfig()
+    world = _gantry_world(seed, config)
+    covered: List[float] = []
+
+    def on_frame(frame: Any, rep: Any) -> None:
+        if rep.chosen is None:
+            return
+        cx, cy, bw, bh = rep.chosen.box
+        H, W = frame.sim_truth.seg.shape
+        x0, x1 = max(0, int(cx - bw / 2)), min(W, int(np.ceil(cx + bw / 2)))
+        y0, y1 = max(0, int(cy - bh / 2)), min(H, int(np.ceil(cy + bh / 2)))
+        seg, d = frame.sim_truth.seg[y0:y1, x0:x1], frame.sim_truth.depth_m[y0:y1, x0:x1]
+        if seg.size and (seg == 1).any():
+            covered.append(float(((seg == 0) & (d < np.median(d[seg == 1]) - 1.0)).mean()))
+
+    factory = lambda c, det, mono, s: Pipeline(c, det, mono, s, kernels=EstimatorKernels(c, estimator))  # noqa: E731
+    res = run_mission(world, seed=seed, duration_s=duration_s, config=config, pipeline_factory=factory,
+                      frame_callback=on_frame)
+    log = res.log
+    est = np.asarray(log["p_T_est"], float)
+    true = np.asarray(log["p_W"], float) - np.asarray(log["target_p_W"], float)
+    ok = np.isfinite(est[:, 0])
+    err = np.abs(np.linalg.norm(est[ok], axis=1) - np.linalg.norm(true[ok], axis=1))
+    m = res.metrics
+    rate = m.get("target_detection_rate")
+    return {"estimator": estimator, "seed": seed, "duration_s": float(log["t"][-1]) if len(log["t"]) else 0.0,
+            "occluded_frames": int(sum(c > 0.05 for c in covered)),
+            "distance_error_m_mean": float(err.mean()) if err.size else None,
+            "distance_error_m_max": float(err.max()) if err.size else None,
+            "frames_distance_off": None if not err.size else int((err > 1.0).sum()),
+            "distance_m_mean": m.get("distance_m_mean"), "distance_m_min": m.get("distance_m_min"),
+            "detections_pct": None if rate is None else 100.0 * float(rate), "collisions": int(m["collisions"])}
+
+
+CLOSED_COLUMNS = ("estimator", "seed", "occluded frames", "distance error mean m", "distance error max m",
+                  "log rows off > 1 m", "distance mean m", "distance min m", "detections %", "collisions")
+
+
+def closed_markdown(rows: Sequence[Dict[str, Any]]) -> str:
+    def num(v, fmt):
+        return "n/a" if v is None else format(v, fmt)
+
+    lines = ["| " + " | ".join(CLOSED_COLUMNS) + " |", "|---|" + "---:|" * (len(CLOSED_COLUMNS) - 1)]
+    for r in rows:
+        lines.append(f"| {r['estimator']} | {r['seed']} | {r['occluded_frames']} | "
+                     f"{num(r['distance_error_m_mean'], '.2f')} | {num(r['distance_error_m_max'], '.2f')} | "
+                     f"{num(r['frames_distance_off'], 'd')} | {num(r['distance_m_mean'], '.1f')} | "
+                     f"{num(r['distance_m_min'], '.2f')} | {num(r['detections_pct'], '.1f')} | {r['collisions']} |")
+    return "\n".join(lines) + "\n"
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("depth", help="target depth under partial occlusion: centre pixel, box mean, "
                                             "histogram mode (docs/paper.md)",
@@ -270,6 +384,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=81, help="camera poses along the sweep (default 81: 5 cm apart)")
     p.add_argument("--box", choices=("detector", "truth"), default="detector",
                    help="the simulated detector's box (default) or the true visible mask's bounds")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="also fly the gantry trail with each estimator in the pipeline (whole stack, fast mode)")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="with --closed-loop: simulated seconds per run (default: the whole trail)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the Markdown table")
     p.add_argument("--out", default=None, metavar="DIR", help="write DIR/ablate_depth.{md,json,png}")
     p.add_argument("--config", default=None, metavar="FILE", help="YAML configuration of the stack")
@@ -285,6 +403,10 @@ def _command(args: argparse.Namespace) -> str:
         parts += ["--frames", str(args.frames)]
     if args.box != "detector":
         parts += ["--box", args.box]
+    if args.closed_loop:
+        parts.append("--closed-loop")
+    if args.duration is not None:
+        parts += ["--duration", f"{args.duration:g}"]
     if args.config is not None:
         parts += ["--config", args.config]
     return " ".join(parts)
@@ -304,8 +426,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--occluders takes a comma-separated list of {', '.join(OCCLUDERS)}, got {args.occluders!r}")
     if args.frames < 3:
         raise ValueError(f"--frames must be ≥ 3, got {args.frames}")
-    data = run_ablation(seeds, occluders, args.frames, args.box, _command(args), load_config(args.config))
+    if args.duration is not None and not (args.closed_loop and args.duration > 0):
+        raise ValueError(f"--duration takes seconds > 0 and goes with --closed-loop, got {args.duration}")
+    config = load_config(args.config)
+    data = run_ablation(seeds, occluders, args.frames, args.box, _command(args), config)
     text = markdown(data)
+    if args.closed_loop:
+        data["closed_loop"] = [closed_loop(e, s, args.duration, config) for s in seeds for e in ESTIMATORS]
+        text += ("\nClosed loop: the gantry trail (docs/paper.md), each estimator in the pipeline.\n\n"
+                 + closed_markdown(data["closed_loop"]))
     if args.out is not None:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
