@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nova.cli import main
-from nova.paper.ablate_depth import COLUMNS, ESTIMATORS, OFF_M, sweep, summarise
+from nova.paper.ablate_depth import CLOSED_COLUMNS, COLUMNS, ESTIMATORS, OFF_M, sweep, summarise
 
 FRAMES = 41
 
@@ -39,6 +39,17 @@ def test_json_on_stdout(capsys):
     data = json.loads(capsys.readouterr().out)
     assert [r["estimator"] for r in data["rows"]] == list(ESTIMATORS)
     assert len(data["series"]["pole"]["0"]["t_s"]) == 5
+
+
+def test_closed_loop_table_on_a_short_flight(capsys):
+    """Each estimator in the pipeline for 3 simulated seconds (before the first gantry): the second table's columns."""
+    assert main(["ablate", "depth", "--seeds", "0", "--frames", "3", "--occluders", "none", "--closed-loop",
+                 "--duration", "3"]) == 0
+    text = capsys.readouterr().out
+    header = [ln for ln in text.splitlines() if ln.startswith("| estimator | seed")]
+    assert len(header) == 1 and [c.strip() for c in header[0].strip("|").split("|")] == list(CLOSED_COLUMNS)
+    rows = [ln.split("|")[1].strip() for ln in text.split(header[0])[1].splitlines() if ln.startswith("| ")]
+    assert rows == list(ESTIMATORS)
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +89,8 @@ def test_under_the_pole_the_histogram_flips_to_the_occluder_for_longer_than_the_
 
 
 @pytest.mark.parametrize("argv", [["--seeds", "3-1"], ["--seeds", "x"], ["--occluders", "wall"], ["--occluders", ""],
-                                  ["--frames", "2"], ["--box", "amodal"], ["--frames", "many"]])
+                                  ["--frames", "2"], ["--box", "amodal"], ["--frames", "many"],
+                                  ["--duration", "5"], ["--closed-loop", "--duration", "0"]])
 def test_bad_arguments_exit_2(argv, capsys):
     with pytest.raises(SystemExit) as e:
         raise SystemExit(main(["ablate", "depth"] + argv))

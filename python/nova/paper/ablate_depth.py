@@ -313,11 +313,12 @@ def _gantry_world(seed: int, config: Any):
 
 
 def closed_loop(estimator: str, seed: int, duration_s: Optional[float] = None, config: Any = None) -> Dict[str, Any]:
-    """Fly the gantry trail with ``estimator``: the UKF's distance error (‖p_T,est‖ − the true drone–target distance,
-    over the log's rows after the first lock), frames whose chosen box is > 5 % covered by a nearer obstacle, and the
+    """Fly the gantry trail with ``estimator``: the UKF's distance error (|‖p_T,est‖ − the true drone–target
+    distance| over the ground-truth log's rows after the first lock; the time it exceeds 1 m), frames whose chosen box is > 5 % covered by a nearer obstacle, and the
     run's own metrics."""
     from nova.config import NovaConfig
     from nova.pipeline.pipeline import Pipeline
+    from nova.sim.config import SimConfig
     from nova.sim.runner import run_mission
 
     config = config if config is not None else NovaConfig()
@@ -349,13 +350,13 @@ def closed_loop(estimator: str, seed: int, duration_s: Optional[float] = None, c
             "occluded_frames": int(sum(c > 0.05 for c in covered)),
             "distance_error_m_mean": float(err.mean()) if err.size else None,
             "distance_error_m_max": float(err.max()) if err.size else None,
-            "frames_distance_off": None if not err.size else int((err > 1.0).sum()),
+            "distance_off_s": None if not err.size else float((err > 1.0).sum()) / SimConfig().rates.record_hz,
             "distance_m_mean": m.get("distance_m_mean"), "distance_m_min": m.get("distance_m_min"),
             "detections_pct": None if rate is None else 100.0 * float(rate), "collisions": int(m["collisions"])}
 
 
 CLOSED_COLUMNS = ("estimator", "seed", "occluded frames", "distance error mean m", "distance error max m",
-                  "log rows off > 1 m", "distance mean m", "distance min m", "detections %", "collisions")
+                  "time off > 1 m s", "distance mean m", "distance min m", "detections %", "collisions")
 
 
 def closed_markdown(rows: Sequence[Dict[str, Any]]) -> str:
@@ -366,7 +367,7 @@ def closed_markdown(rows: Sequence[Dict[str, Any]]) -> str:
     for r in rows:
         lines.append(f"| {r['estimator']} | {r['seed']} | {r['occluded_frames']} | "
                      f"{num(r['distance_error_m_mean'], '.2f')} | {num(r['distance_error_m_max'], '.2f')} | "
-                     f"{num(r['frames_distance_off'], 'd')} | {num(r['distance_m_mean'], '.1f')} | "
+                     f"{num(r['distance_off_s'], '.1f')} | {num(r['distance_m_mean'], '.1f')} | "
                      f"{num(r['distance_m_min'], '.2f')} | {num(r['detections_pct'], '.1f')} | {r['collisions']} |")
     return "\n".join(lines) + "\n"
 
