@@ -40,8 +40,9 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["ESTIMATORS", "EstimatorKernels", "closed_loop", "OCCLUDERS", "OFF_M", "SWEEP_Y_M", "Occluder", "add_parser", "markdown", "run",
-           "sweep", "summarise"]
+__all__ = ["CLOSED_COLUMNS", "COLUMNS", "ESTIMATORS", "EstimatorKernels", "OCCLUDERS", "OFF_M", "SWEEP_Y_M",
+           "Occluder", "add_parser", "closed_loop", "closed_markdown", "markdown", "run", "run_ablation", "summarise",
+           "sweep"]
 
 ESTIMATORS = ("centre", "mean", "histogram")
 """The three estimators compared, in the table's order."""
@@ -314,8 +315,8 @@ def _gantry_world(seed: int, config: Any):
 
 def closed_loop(estimator: str, seed: int, duration_s: Optional[float] = None, config: Any = None) -> Dict[str, Any]:
     """Fly the gantry trail with ``estimator``: the UKF's distance error (|‖p_T,est‖ − the true drone–target
-    distance| over the ground-truth log's rows after the first lock; the time it exceeds 1 m), frames whose chosen box is > 5 % covered by a nearer obstacle, and the
-    run's own metrics."""
+    distance| over the ground-truth log's rows after the first lock; the time it exceeds 1 m), the frames whose
+    chosen box is > 5 % covered by a nearer obstacle, and the run's own metrics."""
     from nova.config import NovaConfig
     from nova.pipeline.pipeline import Pipeline
     from nova.sim.config import SimConfig
