@@ -301,7 +301,7 @@ class NmpcController:
         elif mode == "closing":
             self.a_dist_T = self._closing_part(inp.p_T)
         elif mode == "drone+closing":
-            self.a_dist_T = self._observer._clipped(self._observer.d_drone + self._closing_part(inp.p_T))
+            self.a_dist_T = self._observer.clipped(self._observer.d_drone + self._closing_part(inp.p_T))
         return d_hat
 
     def _closing_part(self, p_T: np.ndarray) -> np.ndarray:

@@ -94,18 +94,18 @@ class DisturbanceObserver:
         err = v - self._v_hat
         self._v_hat = self._v_hat + 2.0 * self.omega * dt * err
         self.d_target = self.d_target + self.omega ** 2 * dt * err
-        self.d_hat = self._clipped(self.d_drone + self.d_target)
+        self.d_hat = self.clipped(self.d_drone + self.d_target)
         return self.d_hat
 
     def d_drone_clipped(self) -> np.ndarray:
         """The drone's own part d̂_D alone, clipped like d̂ (the "drone" feed-forward)."""
-        return self._clipped(self.d_drone)
+        return self.clipped(self.d_drone)
 
     def d_target_clipped(self) -> np.ndarray:
         """The target's part d̂_T alone, clipped like d̂ (the "target" feed-forward)."""
-        return self._clipped(self.d_target)
+        return self.clipped(self.d_target)
 
-    def _clipped(self, d: np.ndarray) -> np.ndarray:
+    def clipped(self, d: np.ndarray) -> np.ndarray:
         """d bounded to max_mps2 in horizontal norm and in |d_z| (a copy)."""
         d = np.array(d, dtype=float)
         h = math.hypot(d[0], d[1])
