@@ -74,7 +74,10 @@ def test_odometry_corrects_a_biased_imu():
     # The filter started at rest while the truth moves at 2 m/s: the IMU-only estimate never finds out.
     assert np.linalg.norm(imu_only.v - v_true) > 1.0
     assert np.linalg.norm(f.v - v_true) < 0.1, f.v
-    assert np.linalg.norm(f.accel_bias - bias) < 0.1, f.accel_bias  # the bias is estimated too
+    # The bias is estimated too: at a constant heading the body-frame bias and the horizontal tilt bias in T act
+    # alike (R_TB = I), so only their sum is observable.
+    total = f.accel_bias + np.array([*f.tilt_bias, 0.0])
+    assert np.linalg.norm(total - bias) < 0.1, (f.accel_bias, f.tilt_bias)
 
 
 def test_weak_directions_are_not_used():
@@ -105,7 +108,7 @@ def test_delayed_pair_is_carried_to_the_filter_time():
     _fly(f, lambda t: a, 1.0)  # truth from rest: v(t) = a t, filter exact so far
     t0, t1 = 0.9, 0.93
     dp = 0.5 * a * (t1 ** 2 - t0 ** 2)  # exact displacement over the pair
-    f.P = np.diag([1.0] * 3 + [1e-12] * 3)  # pretend v is uncertain (the bias known) so the pair counts fully
+    f.P = np.diag([1.0] * 3 + [1e-12] * (len(f.x) - 3))  # pretend v is uncertain (the bias known) so the pair counts fully
     f.v = f.v + np.array([0.5, 0.0, 0.0])  # and wrong by 0.5 m/s
     assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
     assert np.allclose(f.v, a * 1.0, atol=2e-3), f.v
@@ -125,7 +128,7 @@ def test_gate_rejects_an_outlier_then_recovers():
     s = WorldVelocitySettings(max_rejections=3)
     f = WorldVelocityFilter(s)
     _fly(f, lambda t: np.zeros(3), 0.5)
-    f.P = np.diag([1e-4] * 3 + [1e-8] * 3)
+    f.P = np.diag([1e-4] * 3 + [1e-8] * (len(f.x) - 3))
     info = np.eye(3) * 1e6
     wild = np.array([10.0, 0.0, 0.0]) * 0.033
     results = [f.update_odometry(0.3, 0.333, wild, info) for _ in range(4)]
@@ -224,7 +227,7 @@ def test_long_pair_is_carried_exactly_under_varying_acceleration():
     dp = np.array([p_x(t1) - p_x(t0), 0.0, 0.0])
     mid_point_error = abs(dp[0] / (t1 - t0) - v_x(0.5 * (t0 + t1)))
     assert mid_point_error > 0.1  # the mid-point reading would be off by this much
-    f.P = np.diag([1.0] * 3 + [1e-12] * 3)
+    f.P = np.diag([1.0] * 3 + [1e-12] * (len(f.x) - 3))
     f.v = f.v + np.array([0.5, 0.0, 0.0])
     assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
     # The IMU samples are zero-order holds of a(t) at 5 ms: a few mm/s of integration error remain.

@@ -18,12 +18,13 @@ from nova.rotations import quat_mul, rotation_matrix
 
 
 class _PlainPredict:
-    """WorldVelocityFilter.predict as first written: numpy arrays throughout."""
+    """WorldVelocityFilter.predict as first written (with the tilt-bias state, issue 15): numpy arrays
+    throughout."""
 
     def __init__(self, s: WorldVelocitySettings) -> None:
         self.s = s
-        self.x = np.zeros(6)
-        self.P = np.diag([s.init_velocity_std ** 2] * 3 + [s.init_bias_std ** 2] * 3)
+        self.x = np.zeros(8)
+        self.P = np.diag([s.init_velocity_std ** 2] * 3 + [s.init_bias_std ** 2] * 3 + [s.tilt_bias_std ** 2] * 2)
         self.t = None
         self.V = np.zeros(3)
         self.q_g = np.array([1.0, 0.0, 0.0, 0.0])
@@ -38,7 +39,7 @@ class _PlainPredict:
         if b_g is not None and np.all(np.isfinite(b_g)):
             w = w - np.asarray(b_g, dtype=float)
         R = rotation_matrix(q / np.linalg.norm(q))
-        a_T = R @ (f - self.x[3:]) + np.array([0.0, 0.0, -9.81])
+        a_T = R @ (f - self.x[3:6]) + np.array([0.0, 0.0, -9.81]) - np.array([self.x[6], self.x[7], 0.0])
         if self.t is None:
             self.t = t
             self.hist.append((t, self.V.copy(), a_T, self.q_g.copy(), w))
@@ -53,14 +54,18 @@ class _PlainPredict:
             return
         self.x[:3] += a_T * dt
         P = self.P
-        B = -R * dt
+        B = np.hstack([-R * dt, np.array([[-dt, 0.0], [0.0, -dt], [0.0, 0.0]])])
         Pvv, Pvb, Pbb = P[:3, :3], P[:3, 3:], P[3:, 3:]
         Pvb_new = Pvb + B @ Pbb
         Pvv_new = Pvv + B @ Pvb.T + Pvb @ B.T + B @ Pbb @ B.T
+        phi = math.exp(-dt / self.s.tilt_bias_tau_s)
+        Phi = np.diag([1.0, 1.0, 1.0, phi, phi])
+        Q_b = np.diag([self.s.bias_walk ** 2 * dt] * 3 + [self.s.tilt_bias_std ** 2 * (1.0 - phi * phi)] * 2)
         P[:3, :3] = Pvv_new + np.eye(3) * (self.s.accel_noise ** 2 * dt)
-        P[:3, 3:] = Pvb_new
-        P[3:, :3] = Pvb_new.T
-        P[3:, 3:] = Pbb + np.eye(3) * (self.s.bias_walk ** 2 * dt)
+        P[:3, 3:] = Pvb_new @ Phi
+        P[3:, :3] = (Pvb_new @ Phi).T
+        P[3:, 3:] = Phi @ (Pbb + np.diag([self.s.bias_walk ** 2 * dt] * 3 + [0.0] * 2)) @ Phi + Q_b * np.diag([0.0] * 3 + [1.0] * 2)
+        self.x[6:] *= phi
         self.V = self.V + a_T * dt
         r = w * dt
         a = float(np.linalg.norm(r))
@@ -117,15 +122,18 @@ def test_predict_propagates_the_covariance_as_F_P_Ft_plus_Q():
     rng = np.random.default_rng(7)
     q = rng.normal(size=4)
     f.predict(0.0, [0.1, 0.2, 9.8], [0.0, 0.0, 0.0], q)
-    A = rng.normal(size=(6, 6))
-    f.P = A @ A.T + np.eye(6)  # a full covariance
+    A = rng.normal(size=(8, 8))
+    f.P = A @ A.T + np.eye(8)  # a full covariance
     P0 = f.P.copy()
     dt = 0.005
     f.predict(dt, [0.1, 0.2, 9.8], [0.0, 0.0, 0.0], q)
     R = rotation_matrix(q / np.linalg.norm(q))
-    F = np.eye(6)
-    F[:3, 3:] = -R * dt
-    Q = np.diag([s.accel_noise ** 2 * dt] * 3 + [s.bias_walk ** 2 * dt] * 3)
+    phi = math.exp(-dt / s.tilt_bias_tau_s)
+    F = np.eye(8)
+    F[:3, 3:6] = -R * dt
+    F[0, 6] = F[1, 7] = -dt
+    F[6, 6] = F[7, 7] = phi
+    Q = np.diag([s.accel_noise ** 2 * dt] * 3 + [s.bias_walk ** 2 * dt] * 3 + [s.tilt_bias_std ** 2 * (1 - phi ** 2)] * 2)
     assert np.allclose(f.P, F @ P0 @ F.T + Q, rtol=1e-12, atol=1e-15)
 
 

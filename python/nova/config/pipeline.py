@@ -55,6 +55,48 @@ class WorldVelocityConfig(Section):
     history_s: float = Field(
         1.0, gt=0, le=10,
         description="IMU history kept for the delayed updates and the attitude interpolation (s).")
+    tilt_bias_std: Optional[float] = Field(
+        0.17, gt=0, le=10,
+        description="Std of the horizontal acceleration bias in T (m/s², per axis) that an attitude source's roll/"
+        "pitch error δ makes, g·δ (0.17 for 1°): a Gauss–Markov state of the filter; None leaves it out"
+        " (the body-frame accelerometer bias alone cannot hold it: it turns with the heading).")
+    tilt_bias_tau_s: float = Field(
+        10.0, gt=0, le=1e4,
+        description="Correlation time of that bias (s): a flight controller's tilt error changes as the vehicle "
+        "accelerates, over seconds.")
+    ground_plane: bool = Field(
+        True,
+        description="Measure that bias from the ground seen in the stereo depth: a level ground's normal, expressed in"
+        " T with the attitude source's tilt error δ, is tilted by δ (nova.pipeline.ground_plane). Needs"
+        " tilt_bias_std.")
+    ground_plane_stride_px: int = Field(8, ge=1, le=64, description="Depth pixels sampled every this many (px).")
+    ground_plane_gate_m: float = Field(
+        0.15, gt=0, le=5,
+        description="Inliers of the ground plane lie this close to it (m); the first pass takes 0.5 m around the "
+        "ground height the target's box gave.")
+    ground_plane_min_points: int = Field(200, ge=10, le=100000, description="Fewer inliers: no measurement.")
+    ground_plane_min_extent_m: float = Field(
+        1.0, gt=0, le=100,
+        description="The inliers' horizontal spread (std along their narrower axis, m) must reach this: a strip "
+        "of ground leaves the slope across it unobserved.")
+    ground_plane_max_tilt_deg: float = Field(
+        3.0, gt=0, le=30,
+        description="A fitted plane steeper than this is a slope or a ramp, not a tilt error: no measurement.")
+    ground_plane_inflation: float = Field(
+        25.0, ge=1, le=1e6,
+        description="The slope's least-squares covariance is multiplied by this (neighbouring stereo pixels' errors "
+        "are correlated), as odometry_inflation.")
+    ground_plane_floor_mps2: float = Field(
+        0.02, gt=0, le=10,
+        description="Per-axis std floor of a ground-plane bias measurement (m/s²; 0.02 ≈ g · 0.12°): the ground is "
+        "level only so far.")
+
+    @model_validator(mode="after")
+    def _tilt(self) -> "WorldVelocityConfig":
+        if self.ground_plane and self.tilt_bias_std is None:
+            raise ValueError("ground_plane measures the tilt bias: it needs tilt_bias_std (set ground_plane: false to "
+                             "leave the state out)")
+        return self
 
 
 class PipelineConfig(Section):

@@ -4,10 +4,14 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
 ``w = v_T − v_W``, which the UKF cannot observe. This small linear Kalman filter estimates v_W (docs/estimation.md,
 "World velocity from depth odometry"):
 
-* state ``x = (v_W, b_a)``: the velocity (T axes) and the accelerometer bias (body axes; the simulator's IMU has
-  biases up to 0.18 m/s², which integrate to metres per second within seconds);
-* **predict** with every IMU sample: ``v ← v + (R_TB (f_B − b_a) + g) dt`` (specific force rotated into T plus
-  gravity), ``b_a`` a random walk;
+* state ``x = (v_W, b_a, b_t)``: the velocity (T axes), the accelerometer bias (body axes; the simulator's IMU has
+  biases up to 0.18 m/s², which integrate to metres per second within seconds) and, unless
+  ``tilt_bias_std`` is None, the horizontal acceleration bias in T that a roll/pitch error δ of the attitude
+  source makes (b_t ≈ g · (δ_y, −δ_x), 0.12 m/s² for 0.7°): the specific force rotated with a tilted attitude
+  leaves a part of gravity in the horizontal plane. ``b_a`` cannot hold it, because it turns with the heading;
+* **predict** with every IMU sample: ``v ← v + (R_TB (f_B − b_a) + g − E b_t) dt`` (specific force rotated into T
+  plus gravity; E = the horizontal axes), ``b_a`` a random walk, ``b_t`` first-order Gauss–Markov
+  (``tilt_bias_std``, ``tilt_bias_tau_s``);
 * **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (the pipeline's pairs span 0.7 s):
   the mean velocity Δp / (t1 − t0) is carried to the filter's time with the IMU's own velocity increments
   (``v(t) = Δp/dt + V(t) − mean of V over the pair``, exact for any acceleration the IMU saw), in
@@ -46,8 +50,11 @@ class WorldVelocityFilter:
 
     def __init__(self, settings: WorldVelocitySettings = WorldVelocitySettings()) -> None:
         self.settings = settings
-        self.x = np.zeros(6)  # (v_W, b_a)
-        self.P = np.diag([settings.init_velocity_std ** 2] * 3 + [settings.init_bias_std ** 2] * 3)
+        self._tilt = settings.tilt_bias_std is not None
+        n_tilt = 2 if self._tilt else 0
+        self.x = np.zeros(6 + n_tilt)  # (v_W, b_a[, b_t])
+        self.P = np.diag([settings.init_velocity_std ** 2] * 3 + [settings.init_bias_std ** 2] * 3
+                         + [(settings.tilt_bias_std or 0.0) ** 2] * n_tilt)
         self.t: Optional[float] = None
         self._V = np.zeros(3)  # ∫ a_T dt of the IMU alone since start (m/s), for delayed updates
         self._q_g = np.array([1.0, 0.0, 0.0, 0.0])  # gyro-integrated attitude (arbitrary origin)
@@ -81,7 +88,9 @@ class WorldVelocityFilter:
             if _finite(b_g):
                 w = w - b_g
         R = rotation_matrix(q / math.sqrt(float(q.dot(q))))
-        a_T = R @ (f - self.x[3:]) + _GRAVITY_T
+        a_T = R @ (f - self.x[3:6]) + _GRAVITY_T
+        if self._tilt:
+            a_T = a_T - np.array([self.x[6], self.x[7], 0.0])
         # _V and _q_g are rebound, never written in place: the history holds them without copies.
         if self.t is None:
             self.t = t
@@ -96,16 +105,28 @@ class WorldVelocityFilter:
                 self._hist.append((t, self._V, a_T, self._q_g, w))
             return
         self.x[:3] += a_T * dt
-        # F = [[I, −R dt], [0, I]]
+        # F = [[I, −R dt, −E dt], [0, I, 0], [0, 0, φ I]]; B = the first row's right part
         P = self.P
         B = -R * dt
+        if self._tilt:
+            B = np.hstack([B, np.array([[-dt, 0.0], [0.0, -dt], [0.0, 0.0]])])
         Pvb, Pbb = P[:3, 3:], P[3:, 3:]
         BPbb = B @ Pbb
         Pvb_new = Pvb + BPbb
         Pvv_new = P[:3, :3] + B @ Pvb.T + Pvb @ B.T + BPbb @ B.T
         _add_diagonal(Pvv_new, self.settings.accel_noise ** 2 * dt)
         Pbb_new = Pbb.copy()
-        _add_diagonal(Pbb_new, self.settings.bias_walk ** 2 * dt)
+        if self._tilt:
+            for i in range(3):
+                Pbb_new[i, i] += self.settings.bias_walk ** 2 * dt
+            phi = math.exp(-dt / self.settings.tilt_bias_tau_s)
+            Pvb_new[:, 3:] *= phi
+            Pbb_new[3:, :] *= phi
+            Pbb_new[:, 3:] *= phi
+            _add_diagonal(Pbb_new[3:, 3:], self.settings.tilt_bias_std ** 2 * (1.0 - phi * phi))
+            self.x[6:] *= phi
+        else:
+            _add_diagonal(Pbb_new, self.settings.bias_walk ** 2 * dt)
         P[:3, :3] = Pvv_new
         P[:3, 3:] = Pvb_new
         P[3:, :3] = Pvb_new.T
@@ -198,7 +219,7 @@ class WorldVelocityFilter:
         # mid-point value V(t_mid) for a constant one.
         z = dp / dt + (self._V - V_mean)
         r = z - self.x[:3]
-        Hl = np.zeros((6, 6))
+        Hl = np.zeros((len(self.x), len(self.x)))
         Hl[:3, :3] = Lv  # Hᵀ Λ H with H = [I 0]
         P_post = np.linalg.inv(np.linalg.inv(self.P) + Hl)
         S_inv = Lv - Lv @ P_post[:3, :3] @ Lv  # (H P Hᵀ + Lv⁻¹)⁻¹ by Woodbury, valid for a singular Lv
@@ -215,6 +236,31 @@ class WorldVelocityFilter:
         self.x = self.x + P_post[:, :3] @ (Lv @ r)
         self.P = 0.5 * (P_post + P_post.T)
         self.counters["updates"] += 1
+        return "applied"
+
+    def update_tilt_bias(self, bias_T: np.ndarray, covariance_T: np.ndarray) -> str:
+        """A measurement of the horizontal tilt bias b_t (m/s², T's x and y) with its 2 × 2 covariance, e.g. from the
+        ground plane (nova.pipeline.ground_plane). Returns "applied", "gated" (χ² above ``gate_chi2``) or
+        "skipped" (no tilt state, non-finite input)."""
+        z = np.asarray(bias_T, dtype=float).reshape(2)
+        Rm = np.asarray(covariance_T, dtype=float).reshape(2, 2)
+        if not self._tilt or not (np.all(np.isfinite(z)) and np.all(np.isfinite(Rm))):
+            return "skipped"
+        H = np.zeros((2, len(self.x)))
+        H[0, 6] = H[1, 7] = 1.0
+        r = z - self.x[6:8]
+        S = H @ self.P @ H.T + Rm
+        try:
+            S_inv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            return "skipped"
+        if float(r @ S_inv @ r) > self.settings.gate_chi2:
+            return "gated"
+        K = self.P @ H.T @ S_inv
+        self.x = self.x + K @ r
+        IKH = np.eye(len(self.x)) - K @ H
+        self.P = IKH @ self.P @ IKH.T + K @ Rm @ K.T  # Joseph form
+        self.P = 0.5 * (self.P + self.P.T)
         return "applied"
 
     def update_vertical(self, v_z: float, std: Optional[float] = None) -> bool:
@@ -242,7 +288,13 @@ class WorldVelocityFilter:
     @property
     def accel_bias(self) -> np.ndarray:
         """Accelerometer bias estimate (m/s², body)."""
-        return self.x[3:]
+        return self.x[3:6]
+
+    @property
+    def tilt_bias(self) -> np.ndarray:
+        """Horizontal acceleration bias in T from the attitude's roll/pitch error (m/s², x and y); zeros without
+        the state (``tilt_bias_std`` None)."""
+        return self.x[6:8] if self._tilt else np.zeros(2)
 
     @property
     def std(self) -> np.ndarray:

@@ -18,6 +18,7 @@ import numpy as np
 from nova.config import NovaConfig, PipelineConfig
 from nova.control import ControlInput, NmpcController
 from nova.estimation.world_velocity import WorldVelocityFilter
+from nova.pipeline.ground_plane import GroundPlaneTilt
 from nova.pipeline.association import Association, AssociationResult
 from nova.pipeline.attitude import AttitudeHistory
 from nova.pipeline.camera import CameraGeometry
@@ -71,6 +72,8 @@ class Pipeline:
         self.odometry = odometry if odometry is not None else default_odometry(config)
         self.odometry_schedule = OdometrySchedule(settings, self.odometry)
         self.world_velocity = WorldVelocityFilter(settings.world_velocity)
+        self.ground_plane = GroundPlaneTilt(self.camera, settings.world_velocity) \
+            if settings.world_velocity.ground_plane else None
         self.attitude = AttitudeHistory()
         self.track = Track(config.estimation.ukf.stale_after_s)
         self.association = Association(settings, self.camera)
@@ -135,6 +138,11 @@ class Pipeline:
         c = found.chosen
         if accepted:
             self._learn_the_target(c.detection.box, c.depth_m, c.cut, q_TB, c.p_T)
+        if self.ground_plane is not None and accepted and self.ground.z_T is not None:
+            tilt = self.ground_plane.measure(frame.depth_m, q_TB, self.ground.z_T - float(c.p_T[2]),
+                                             c.detection.box)
+            if tilt is not None:
+                self.world_velocity.update_tilt_bias(tilt.bias_T_mps2, tilt.covariance_T)
         odometry = self.odometry_schedule.step(frame.depth_m, t, q_TB, c.detection.box if c is not None else None,
                                                self.world_velocity)
         if accepted:
