@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from nova.config import NovaConfig
-from nova.pipeline.association import Association
+from nova.pipeline.association import Association, resolve_parts
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.hold import Hold
 from nova.pipeline.messages import TrackStatus
@@ -118,3 +118,60 @@ def test_hold_levels_the_vehicle_within_the_thrust_band():
     assert hold.command(3.0, np.zeros(3), LEVEL, "hold", behind_left).body_rates[2] == pytest.approx(
         CFG.pipeline.hold_max_yaw_rate)
     assert abs(hold.command(3.0, np.zeros(3), LEVEL, "fallback", behind_left).body_rates[2]) < 1e-12
+
+
+def _tracking_association(size=(0.6, 1.8)):
+    a = Association(CFG.pipeline, CAM)
+    box, z = _box_at([-8.0, 0.0, 0.0], size=size)
+    a.learn_size(box, z)
+    return a, TrackStatus(acquired=True, stale=False, age_s=0.0, p_T_predicted=np.array([-8.0, 0.0, -0.3]))
+
+
+def test_a_split_part_over_the_whole_target_is_not_the_measurement():
+    """Two boxes of the target, the whole one and its upper half (a split left over by the non-maximum
+    suppression, more confident and nearer the prediction): the measurement is the whole target's."""
+    a, tracking = _tracking_association()
+    p_true = np.array([-8.0, 0.0, 0.0])
+    (x, y, w, h), z = _box_at(p_true)
+    half = (x, y - h / 4, w, h / 2)
+    ranged = [(Det(half, 0.9), z), (Det((x, y, w, h), 0.7), z)]
+    # Without the merging the half box is taken: its centre a quarter of the height off (0.45 m here).
+    plain = Association(CFG.pipeline.model_copy(update={"merge_overlap": None}), CAM)
+    plain.target_size_m = a.target_size_m
+    off = plain.associate(ranged, CAM.full_frame(), LEVEL, tracking).chosen
+    assert off.detection.box == half and np.linalg.norm(off.p_T - p_true) > 0.4
+    c = a.associate(ranged, CAM.full_frame(), LEVEL, tracking).chosen
+    assert c.detection.box == (x, y, w, h)
+    np.testing.assert_allclose(c.p_T, p_true, atol=1e-9)
+
+
+def test_two_stacked_parts_are_measured_as_their_union_and_a_duplicate_as_the_confident_box():
+    a, tracking = _tracking_association()
+    p_true = np.array([-8.0, 0.0, 0.0])
+    (x, y, w, h), z = _box_at(p_true)
+    top, bottom = (x, y - h * 0.3, w, h * 0.4), (x, y + h * 0.2, w, h * 0.6)  # the cut at 40 % of the height
+    c = a.associate([(Det(bottom, 0.6), z), (Det(top, 0.8), z + 0.2)], CAM.full_frame(), LEVEL, tracking).chosen
+    assert c.detection.parts == 2 and c.detection.confidence == 0.8
+    np.testing.assert_allclose(c.detection.box, (x, y, w, h), atol=1e-9)
+    np.testing.assert_allclose(c.p_T, p_true, atol=1e-9)  # at the larger part's depth
+    dup = (x + 0.1 * w, y - 0.1 * h, 0.95 * w, 0.95 * h)
+    c = a.associate([(Det(dup, 0.5), z), (Det((x, y, w, h), 0.75), z)], CAM.full_frame(), LEVEL, tracking).chosen
+    assert c.detection.box == (x, y, w, h)
+
+
+def test_overlapping_boxes_of_other_objects_are_not_merged():
+    """A box far in front of the target (another object at another depth) and a target-sized box beside it stay
+    candidates of their own; nothing is merged before the size is learnt."""
+    a, tracking = _tracking_association()
+    (x, y, w, h), z = _box_at([-8.0, 0.0, 0.0])
+    front = (x + 0.3 * w, y, w, h)
+    out = resolve_parts([(Det((x, y, w, h), 0.7), z), (Det(front, 0.9), z - 3.0), (Det(front, 0.2), None)],
+                        a.target_size_m, CAM.fx, CAM.fy, 0.5, 1.0, 0.15)
+    assert [d.confidence for d, _ in out] == [0.7, 0.9, 0.2]
+    seeding = Association(CFG.pipeline, CAM)
+    half = (x, y - h / 4, w, h / 2)
+    c = seeding.associate([(Det(half, 0.9), z), (Det((x, y, w, h), 0.7), z)], CAM.full_frame(), LEVEL,
+                          TrackStatus(acquired=False, stale=True, age_s=0.0)).chosen
+    assert c.detection.box == half  # seeding: the most confident, no size to compare with
+    with pytest.raises(ValueError, match="target_size_m"):
+        resolve_parts([], np.array([0.0, 1.8]), CAM.fx, CAM.fy, 0.5, 1.0, 0.15)

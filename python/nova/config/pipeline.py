@@ -149,6 +149,22 @@ class PipelineConfig(Section):
         "target's tracked metric size is not the target (None: no check). A decoy's sliver seen beside the "
         "target takes its depth from the target's pixels and lands inside the 3-D gate "
         "(building-transition: 6 × 20 px boxes against the target's 60 × 130 px).")
+    merge_overlap: Optional[float] = Field(
+        0.5, gt=0, le=1,
+        description="While tracking with a learnt target size, boxes of one object are resolved before the "
+        "association (nova.pipeline.association, \"Split and duplicate boxes\"): two boxes belong together when "
+        "their intersection covers this fraction of the smaller one (a duplicate, a part inside the whole), or "
+        "when they are stacked parts (columns overlapping by this fraction of the narrower, rows touching); "
+        "None: no merging.")
+    merge_depth_m: float = Field(
+        1.0, gt=0, le=50,
+        description="…and their histogram depths differ by less than this (m): a box in front of or behind the "
+        "target is another object.")
+    merge_size_tolerance: float = Field(
+        0.15, ge=0, le=5,
+        description="Among a group's boxes and their union, the one whose metric size matches the target's best "
+        "(|log w/W| + |log h/H|) is kept; those within this much of the best match are equally good and "
+        "the most confident of them wins.")
     target_exclusion_m: float = Field(
         2.5, ge=0, le=50,
         description="Obstacle points within this distance of the target (T's origin) are the target itself (the "

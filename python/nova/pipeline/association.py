@@ -5,6 +5,13 @@ completed from the target's metric size, back-projected into T); seeding takes t
 ``seed_frames`` consistent ones acquire the target; tracking takes the nearest to the prediction inside a 3-D gate
 that grows with the time since the last accepted measurement, so a decoy (same label, same look) elsewhere in the
 image never takes over the identity.
+
+**Split and duplicate boxes** (issue 15): a detector's non-maximum suppression sometimes leaves two boxes on one
+object — a second, offset one (a duplicate) or two parts (the rider and the vehicle, cut across the height) — and
+the part nearest the prediction used to be taken, its centre a quarter of the height off. While tracking with a
+learnt metric size, boxes that belong together (one covers ``merge_overlap`` of the other, or stacked parts that
+touch, at depths within ``merge_depth_m``) form a group; the group is replaced by the one of its boxes or their
+union whose metric size matches the target's best (the most confident among the near-equal ones).
 """
 
 from __future__ import annotations
@@ -19,7 +26,92 @@ from nova.config import PipelineConfig
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.messages import Box, Candidate, Crop, Cut, TrackStatus
 
-__all__ = ["Association", "AssociationResult", "complete_box"]
+__all__ = ["Association", "AssociationResult", "MergedDetection", "complete_box", "resolve_parts"]
+
+
+@dataclass(frozen=True)
+class MergedDetection:
+    """The union of the boxes of one object (:func:`resolve_parts`)."""
+
+    box: Box
+    """(cx, cy, w, h), full-image pixels."""
+    confidence: float
+    """The most confident part's."""
+    label: str
+    parts: int
+
+
+def _overlap_fraction(a: Box, b: Box) -> float:
+    """Intersection area / the smaller box's area."""
+    iw = min(a[0] + a[2] / 2, b[0] + b[2] / 2) - max(a[0] - a[2] / 2, b[0] - b[2] / 2)
+    ih = min(a[1] + a[3] / 2, b[1] + b[3] / 2) - max(a[1] - a[3] / 2, b[1] - b[3] / 2)
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    return iw * ih / max(min(a[2] * a[3], b[2] * b[3]), 1e-12)
+
+
+def _stacked(a: Box, b: Box, column_overlap: float) -> bool:
+    """Parts one above the other: their columns overlap by column_overlap of the narrower, their rows touch (a gap
+    of at most 5 % of the taller's height)."""
+    iw = min(a[0] + a[2] / 2, b[0] + b[2] / 2) - max(a[0] - a[2] / 2, b[0] - b[2] / 2)
+    gap = max(a[1] - a[3] / 2, b[1] - b[3] / 2) - min(a[1] + a[3] / 2, b[1] + b[3] / 2)
+    return iw >= column_overlap * min(a[2], b[2]) and gap <= 0.05 * max(a[3], b[3])
+
+
+def _union(boxes: Sequence[Box]) -> Box:
+    x0 = min(b[0] - b[2] / 2 for b in boxes)
+    x1 = max(b[0] + b[2] / 2 for b in boxes)
+    y0 = min(b[1] - b[3] / 2 for b in boxes)
+    y1 = max(b[1] + b[3] / 2 for b in boxes)
+    return (0.5 * (x0 + x1), 0.5 * (y0 + y1), x1 - x0, y1 - y0)
+
+
+def resolve_parts(ranged: Sequence[Tuple[object, Optional[float]]], target_size_m: np.ndarray, fx: float, fy: float,
+                  overlap: float, depth_tol_m: float, size_tolerance: float) -> List[Tuple[object, Optional[float]]]:
+    """(detection, depth) of one frame with each group of boxes of one object replaced by its best match to the
+    target's metric size (w, h) (m): a member or the group's union (a :class:`MergedDetection`, at the depth of
+    the group's largest box). Detections without a depth and single boxes pass unchanged, in their order."""
+    W, H = (float(c) for c in target_size_m)
+    if not (W > 0 and H > 0):
+        raise ValueError(f"target_size_m must be positive (w, h) in m, got {tuple(target_size_m)}")
+    idx = [i for i, (_, z) in enumerate(ranged) if z is not None and z > 0]
+    parent = {i: i for i in idx}
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for m, i in enumerate(idx):
+        for j in idx[m + 1:]:
+            (di, zi), (dj, zj) = ranged[i], ranged[j]
+            if abs(zi - zj) < depth_tol_m and (_overlap_fraction(di.box, dj.box) >= overlap
+                                               or _stacked(di.box, dj.box, overlap)):
+                parent[root(j)] = root(i)
+    groups = {}
+    for i in idx:
+        groups.setdefault(root(i), []).append(i)
+
+    def mismatch(box: Box, z: float) -> float:
+        return abs(math.log(box[2] * z / fx / W)) + abs(math.log(box[3] * z / fy / H))
+
+    keep = {}
+    for g in groups.values():
+        if len(g) == 1:
+            keep[g[0]] = ranged[g[0]]
+            continue
+        z_big = ranged[max(g, key=lambda i: ranged[i][0].box[2] * ranged[i][0].box[3])][1]
+        best_conf = max(ranged[i][0].confidence for i in g)
+        union = MergedDetection(_union([ranged[i][0].box for i in g]), best_conf,
+                                str(getattr(ranged[g[0]][0], "label", "")), len(g))
+        options = [ranged[i] for i in g] + [(union, z_big)]
+        score = [mismatch(d.box, z) for d, z in options]
+        good = [o for o, sc in zip(options, score) if sc <= min(score) + size_tolerance]
+        # the most confident of the near-equal matches; the union only when no single box is as good
+        keep[g[0]] = max(good, key=lambda o: (not isinstance(o[0], MergedDetection), o[0].confidence))
+    return [keep[i] if i in keep else ranged[i] for i in range(len(ranged))
+            if i in keep or i not in parent]
 
 
 def complete_box(box: Box, depth_m: float, crop: Crop, target_size_m: Optional[np.ndarray], fx: float, fy: float,
@@ -78,6 +170,10 @@ class Association:
                   track: TrackStatus) -> AssociationResult:
         """``ranged``: (detection, its histogram depth or None) of one frame; ``q_TB`` the attitude at its capture
         time."""
+        s = self.settings
+        if track.acquired and s.merge_overlap is not None and self.target_size_m is not None:
+            ranged = resolve_parts(ranged, self.target_size_m, self.camera.fx, self.camera.fy, s.merge_overlap,
+                                   s.merge_depth_m, s.merge_size_tolerance)
         candidates, too_small = self._candidates(ranged, crop, q_TB, track.acquired)
         chosen = self._choose(candidates, track)
         if chosen is not None:
