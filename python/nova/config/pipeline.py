@@ -41,6 +41,11 @@ class WorldVelocityConfig(Section):
         0.05, gt=0, le=10,
         description="Per-axis std floor of an odometry velocity (m/s), added to the covariance of the observed "
         "directions.")
+    odometry_stamp_std_s: float = Field(
+        0.0012, ge=0, le=0.1,
+        description="Std of a camera frame's timestamp error (s): a pair's mean velocity Δp/dt is off by its "
+        "relative dt error, ≈ 2 % of 15 m/s on an 83 ms pair for the RealSense's ± 2 ms host-clock "
+        "mapping (uniform: std 1.2 ms).")
     gate_chi2: float = Field(
         25.0, gt=0, le=1e6,
         description="Innovation gate (χ², up to 3 dof); a rejected pair is skipped.")

@@ -207,8 +207,12 @@ class WorldVelocityFilter:
         # observed directions (eigen-decomposition keeps the unobserved ones at 0 information).
         lam_raw, U = np.linalg.eigh(0.5 * (L + L.T))
         lam = np.where(lam_raw >= s.min_direction_information, lam_raw * dt * dt / s.odometry_inflation, 0.0)
+        # The two frame stamps' errors (σ_t each) scale the mean velocity Δp/dt by (1 − δdt/dt): a variance
+        # 2 σ_t² (u·Δp/dt)² / dt² along each eigen-direction u, large on short pairs at speed.
+        stamp_var = 2.0 * s.odometry_stamp_std_s ** 2 * (U.T @ (dp / dt)) ** 2 / (dt * dt)
         with np.errstate(divide="ignore"):
-            var = np.where(lam > 1e-9, 1.0 / np.maximum(lam, 1e-300) + s.odometry_floor_mps ** 2, np.inf)
+            var = np.where(lam > 1e-9, 1.0 / np.maximum(lam, 1e-300) + s.odometry_floor_mps ** 2 + stamp_var,
+                           np.inf)
         info = np.where(np.isfinite(var), 1.0 / var, 0.0)
         Lv = (U * info) @ U.T
         if not np.any(info > 0):
