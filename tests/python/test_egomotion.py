@@ -103,7 +103,7 @@ def test_target_on_the_ground_pseudo_measurement_estimates_the_vertical_bias():
 
 def test_delayed_pair_is_carried_to_the_filter_time():
     """A pair measured 40 ms ago while accelerating: the IMU increments since its middle are added."""
-    f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0))
+    f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0, odometry_stamp_std_s=0.0))
     a = np.array([2.0, 0.0, 0.0])
     _fly(f, lambda t: a, 1.0)  # truth from rest: v(t) = a t, filter exact so far
     t0, t1 = 0.9, 0.93
@@ -241,3 +241,21 @@ def test_horizontal_std_is_the_larger_eigenvalue_of_the_horizontal_block():
     lam = np.linalg.eigvalsh(f.P[:2, :2])[-1]
     assert f.horizontal_std() == pytest.approx(math.sqrt(lam), rel=1e-12)
     assert f.horizontal_std() > max(math.sqrt(f.P[0, 0]), math.sqrt(f.P[1, 1]))  # the correlation counts
+
+
+def test_a_short_pair_at_speed_counts_less_for_its_stamp_error():
+    """An 83 ms pair at 15 m/s (1.25 m of motion): the two stamps' 1.2 ms errors make its mean velocity uncertain by
+    ≈ 0.3 m/s along the motion, so it pulls a wrong estimate less than a pair at rest does, and only along the
+    motion."""
+    def pulled(speed, stamp_std):
+        f = WorldVelocityFilter(WorldVelocitySettings(odometry_stamp_std_s=stamp_std))
+        _fly(f, lambda t: np.zeros(3), 0.2)
+        v_true = np.array([speed, 0.0, 0.0])
+        f.v = v_true + np.array([1.0, 1.0, 0.0])
+        dt = 0.083
+        assert f.update_odometry(0.2 - dt, 0.2, v_true * dt, np.eye(3) * 1e9) == "applied"
+        return 1.0 - (f.v - v_true)  # the part of the 1 m/s error removed, per axis
+
+    fast, fast_no_stamp, slow = pulled(15.0, 0.0012), pulled(15.0, 0.0), pulled(0.0, 0.0012)
+    assert fast[0] < 0.8 * fast_no_stamp[0]
+    assert fast[1] == pytest.approx(fast_no_stamp[1]) and slow[0] == pytest.approx(fast_no_stamp[0])
