@@ -74,7 +74,10 @@ def test_odometry_corrects_a_biased_imu():
     # The filter started at rest while the truth moves at 2 m/s: the IMU-only estimate never finds out.
     assert np.linalg.norm(imu_only.v - v_true) > 1.0
     assert np.linalg.norm(f.v - v_true) < 0.1, f.v
-    assert np.linalg.norm(f.accel_bias - bias) < 0.1, f.accel_bias  # the bias is estimated too
+    # The bias is estimated too: at a constant heading the body-frame bias and the horizontal tilt bias in T act
+    # alike (R_TB = I), so only their sum is observable.
+    total = f.accel_bias + np.array([*f.tilt_bias, 0.0])
+    assert np.linalg.norm(total - bias) < 0.1, (f.accel_bias, f.tilt_bias)
 
 
 def test_weak_directions_are_not_used():
@@ -100,12 +103,12 @@ def test_target_on_the_ground_pseudo_measurement_estimates_the_vertical_bias():
 
 def test_delayed_pair_is_carried_to_the_filter_time():
     """A pair measured 40 ms ago while accelerating: the IMU increments since its middle are added."""
-    f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0))
+    f = WorldVelocityFilter(WorldVelocitySettings(odometry_floor_mps=1e-4, odometry_inflation=1.0, odometry_stamp_std_s=0.0))
     a = np.array([2.0, 0.0, 0.0])
     _fly(f, lambda t: a, 1.0)  # truth from rest: v(t) = a t, filter exact so far
     t0, t1 = 0.9, 0.93
     dp = 0.5 * a * (t1 ** 2 - t0 ** 2)  # exact displacement over the pair
-    f.P = np.diag([1.0] * 3 + [1e-12] * 3)  # pretend v is uncertain (the bias known) so the pair counts fully
+    f.P = np.diag([1.0] * 3 + [1e-12] * (len(f.x) - 3))  # pretend v is uncertain (the bias known) so the pair counts fully
     f.v = f.v + np.array([0.5, 0.0, 0.0])  # and wrong by 0.5 m/s
     assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
     assert np.allclose(f.v, a * 1.0, atol=2e-3), f.v
@@ -125,7 +128,7 @@ def test_gate_rejects_an_outlier_then_recovers():
     s = WorldVelocitySettings(max_rejections=3)
     f = WorldVelocityFilter(s)
     _fly(f, lambda t: np.zeros(3), 0.5)
-    f.P = np.diag([1e-4] * 3 + [1e-8] * 3)
+    f.P = np.diag([1e-4] * 3 + [1e-8] * (len(f.x) - 3))
     info = np.eye(3) * 1e6
     wild = np.array([10.0, 0.0, 0.0]) * 0.033
     results = [f.update_odometry(0.3, 0.333, wild, info) for _ in range(4)]
@@ -224,7 +227,7 @@ def test_long_pair_is_carried_exactly_under_varying_acceleration():
     dp = np.array([p_x(t1) - p_x(t0), 0.0, 0.0])
     mid_point_error = abs(dp[0] / (t1 - t0) - v_x(0.5 * (t0 + t1)))
     assert mid_point_error > 0.1  # the mid-point reading would be off by this much
-    f.P = np.diag([1.0] * 3 + [1e-12] * 3)
+    f.P = np.diag([1.0] * 3 + [1e-12] * (len(f.x) - 3))
     f.v = f.v + np.array([0.5, 0.0, 0.0])
     assert f.update_odometry(t0, t1, dp, np.eye(3) * 1e9) == "applied"
     # The IMU samples are zero-order holds of a(t) at 5 ms: a few mm/s of integration error remain.
@@ -238,3 +241,21 @@ def test_horizontal_std_is_the_larger_eigenvalue_of_the_horizontal_block():
     lam = np.linalg.eigvalsh(f.P[:2, :2])[-1]
     assert f.horizontal_std() == pytest.approx(math.sqrt(lam), rel=1e-12)
     assert f.horizontal_std() > max(math.sqrt(f.P[0, 0]), math.sqrt(f.P[1, 1]))  # the correlation counts
+
+
+def test_a_short_pair_at_speed_counts_less_for_its_stamp_error():
+    """An 83 ms pair at 15 m/s (1.25 m of motion): the two stamps' 1.2 ms errors make its mean velocity uncertain by
+    ≈ 0.3 m/s along the motion, so it pulls a wrong estimate less than a pair at rest does, and only along the
+    motion."""
+    def pulled(speed, stamp_std):
+        f = WorldVelocityFilter(WorldVelocitySettings(odometry_stamp_std_s=stamp_std))
+        _fly(f, lambda t: np.zeros(3), 0.2)
+        v_true = np.array([speed, 0.0, 0.0])
+        f.v = v_true + np.array([1.0, 1.0, 0.0])
+        dt = 0.083
+        assert f.update_odometry(0.2 - dt, 0.2, v_true * dt, np.eye(3) * 1e9) == "applied"
+        return 1.0 - (f.v - v_true)  # the part of the 1 m/s error removed, per axis
+
+    fast, fast_no_stamp, slow = pulled(15.0, 0.0012), pulled(15.0, 0.0), pulled(0.0, 0.0012)
+    assert fast[0] < 0.8 * fast_no_stamp[0]
+    assert fast[1] == pytest.approx(fast_no_stamp[1]) and slow[0] == pytest.approx(fast_no_stamp[0])
