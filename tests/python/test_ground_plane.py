@@ -19,7 +19,8 @@ G = 9.81
 DT = 0.005
 CONFIG = NovaConfig()
 CAMERA = CameraGeometry(CONFIG)
-SETTINGS = WorldVelocitySettings()
+# the step-2 settings (off by default until an untouched-seed campaign: docs/simulation.md, "Step 2")
+SETTINGS = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True, odometry_stamp_std_s=0.0012)
 
 
 def _rotvec(r) -> np.ndarray:
@@ -136,13 +137,13 @@ def test_a_constant_tilt_error_no_longer_drifts_v_W():
 
 
 def test_tilt_bias_update_gates_and_rejects_bad_input():
-    f = WorldVelocityFilter()
+    f = WorldVelocityFilter(SETTINGS)
     assert f.update_tilt_bias([0.1, 0.0], np.eye(2) * 1e-4) == "applied"
     assert abs(f.tilt_bias[0] - 0.1) < 0.01
     assert f.update_tilt_bias([5.0, 0.0], np.eye(2) * 1e-4) == "gated"
     assert f.update_tilt_bias([np.nan, 0.0], np.eye(2)) == "skipped"
-    old = WorldVelocityFilter(WorldVelocitySettings(tilt_bias_std=None, ground_plane=False))
+    old = WorldVelocityFilter(WorldVelocitySettings())  # the default: no tilt-bias state
     assert len(old.x) == 6 and old.update_tilt_bias([0.1, 0.0], np.eye(2)) == "skipped"
     assert np.all(old.tilt_bias == 0.0)
     with pytest.raises(ValueError, match="tilt_bias_std"):
-        WorldVelocitySettings(tilt_bias_std=None)
+        WorldVelocitySettings(tilt_bias_std=None, ground_plane=True)

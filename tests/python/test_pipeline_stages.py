@@ -120,8 +120,13 @@ def test_hold_levels_the_vehicle_within_the_thrust_band():
     assert abs(hold.command(3.0, np.zeros(3), LEVEL, "fallback", behind_left).body_rates[2]) < 1e-12
 
 
+MERGING = CFG.pipeline.model_copy(update={"merge_overlap": 0.5})
+"""The association with boxes of one object resolved (pipeline.merge_overlap; off by default until an untouched-seed
+campaign, docs/simulation.md "Step 2")."""
+
+
 def _tracking_association(size=(0.6, 1.8)):
-    a = Association(CFG.pipeline, CAM)
+    a = Association(MERGING, CAM)
     box, z = _box_at([-8.0, 0.0, 0.0], size=size)
     a.learn_size(box, z)
     return a, TrackStatus(acquired=True, stale=False, age_s=0.0, p_T_predicted=np.array([-8.0, 0.0, -0.3]))
@@ -136,7 +141,7 @@ def test_a_split_part_over_the_whole_target_is_not_the_measurement():
     half = (x, y - h / 4, w, h / 2)
     ranged = [(Det(half, 0.9), z), (Det((x, y, w, h), 0.7), z)]
     # Without the merging the half box is taken: its centre a quarter of the height off (0.45 m here).
-    plain = Association(CFG.pipeline.model_copy(update={"merge_overlap": None}), CAM)
+    plain = Association(CFG.pipeline, CAM)  # the default: no merging
     plain.target_size_m = a.target_size_m
     off = plain.associate(ranged, CAM.full_frame(), LEVEL, tracking).chosen
     assert off.detection.box == half and np.linalg.norm(off.p_T - p_true) > 0.4

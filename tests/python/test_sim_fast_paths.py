@@ -97,7 +97,7 @@ def _imu_stream(seed: int, n: int = 600):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_predict_matches_the_plain_numpy_formulation_bit_for_bit(seed):
-    s = WorldVelocitySettings()
+    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True)  # the step-2 state included
     f, ref = WorldVelocityFilter(s), _PlainPredict(s)
     for t, acc, gyr, q, b_a, b_g in _imu_stream(seed):
         f.predict(t, acc, gyr, q, b_a, b_g)
@@ -117,7 +117,7 @@ def test_predict_matches_the_plain_numpy_formulation_bit_for_bit(seed):
 
 
 def test_predict_propagates_the_covariance_as_F_P_Ft_plus_Q():
-    s = WorldVelocitySettings()
+    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True)  # the step-2 state included
     f = WorldVelocityFilter(s)
     rng = np.random.default_rng(7)
     q = rng.normal(size=4)
