@@ -420,8 +420,6 @@ def run(args: argparse.Namespace) -> int:
     from nova.paper.tables import parse_seeds
 
     seeds = parse_seeds(args.seeds)
-    if any(s < 0 for s in seeds):
-        raise ValueError(f"--seeds must be ≥ 0, got {args.seeds!r}")
     occluders = [o.strip() for o in args.occluders.split(",") if o.strip()]
     bad = [o for o in occluders if o not in OCCLUDERS]
     if not occluders or bad:

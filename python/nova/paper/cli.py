@@ -79,8 +79,6 @@ def run(args: argparse.Namespace) -> int:
     from nova.paper.tables import Run, parse_seeds
 
     seeds = parse_seeds(args.seeds)
-    if any(s < 0 for s in seeds):
-        raise ValueError(f"--seeds must be ≥ 0, got {args.seeds!r}")
     out = None if args.out is None else Path(args.out)
     opts = Run(fast=args.fast, duration_s=args.duration, config=load_config(args.config), out=out, plots=args.plots,
                progress=not args.no_progress)

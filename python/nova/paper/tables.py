@@ -32,6 +32,8 @@ def parse_seeds(text: str) -> List[int]:
         if sep and int(hi) < int(lo):
             raise ValueError(f"--seeds range {part!r} is empty: write A-B with A ≤ B")
         seeds += [s for s in values if s not in seeds]
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"--seeds must be ≥ 0, got {text!r}")
     if not seeds:
         raise ValueError(f"--seeds names no seed: {text!r}")
     return seeds
