@@ -136,7 +136,14 @@ def test_short_mission_flies_end_to_end(mission):
     assert m["distance_m_min"] >= m["d_safe_m"] - 1.0
     s = f.runtime.summary()
     assert s["frames_processed"] >= 0.6 * 30 * 6  # most of the ≈ 7 s of frames after connecting
-    assert [a for _, a, _ in f.decisions() if a in ("land", "handback")] == []
+    # No land or hand-back while the mission streamed. Once the SITL's 8 s end, its camera stream stops, and landing
+    # on that stall is the failsafe doing its job (under load the SITL's wrap-up can outlast fault_land_s before
+    # finish() stops the runtime).
+    t_stream_end = f.camera.last_frame_wall_s
+    assert t_stream_end is not None
+    ended = [(round(t - t_stream_end, 2), a, why) for t, a, why in f.decisions()
+             if a in ("land", "handback") and t <= t_stream_end]
+    assert ended == [], ended
 
 
 def test_no_arming_without_arm():
