@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -96,11 +97,45 @@ def first_after(events, t0, action):
     return next(((t, a, r) for t, a, r in events if t >= t0 and a == action), None)
 
 
+class FrameReasons:
+    """Each frame's (arrival wall time, capture time, accepted, reason) as the pipeline reported it: what a failing
+    mission test prints, so that a rejection is told from a frame that never came."""
+
+    def __init__(self) -> None:
+        self.rows = []
+        self.pipeline = None
+
+    def __call__(self, pipeline) -> None:
+        self.pipeline = pipeline
+        on_frame = pipeline.on_frame
+
+        def recorded(frame):
+            rep = on_frame(frame)
+            self.rows.append((time.monotonic(), float(frame.t), bool(rep.accepted), rep.reason))
+            return rep
+
+        pipeline.on_frame = recorded
+
+    def summary(self, t_ref: float, bin_s: float = 0.5) -> str:
+        """Counts of the reasons per ``bin_s`` of wall time (s relative to ``t_ref``), and the pipeline's and the UKF's
+        counters."""
+        bins = {}
+        for wall, _, _, why in self.rows:
+            bins.setdefault(math.floor((wall - t_ref) / bin_s) * bin_s, Counter())[why] += 1
+        lines = [f"{b:+6.1f} s: {dict(c)}" for b, c in sorted(bins.items())]
+        p = self.pipeline
+        if p is not None:
+            lines.append(f"pipeline counters {p.counters}; UKF counters {dict(p.estimator.ukf.counters)}")
+        return "\n".join(lines)
+
+
 @pytest.fixture(scope="module")
 def mission():
     """A short mission (8 s of simulation, fast mode), armed with the confirmation; the link listens as for PX4
     SITL (``--fc udp:``)."""
-    f = Flight(8.0, listen=True)
+    reasons = FrameReasons()
+    f = Flight(8.0, listen=True, on_pipeline=reasons)
+    f.reasons = reasons
     t_arm = time.monotonic()
     while time.monotonic() - t_arm < 5.0:  # sample the stand-in's view of the stream while in OFFBOARD
         time.sleep(0.1)
@@ -143,7 +178,7 @@ def test_short_mission_flies_end_to_end(mission):
     assert t_stream_end is not None
     ended = [(round(t - t_stream_end, 2), a, why) for t, a, why in f.decisions()
              if a in ("land", "handback") and t <= t_stream_end]
-    assert ended == [], ended
+    assert ended == [], f"{ended}\n{f.reasons.summary(t_stream_end)}"
 
 
 def test_no_arming_without_arm():
