@@ -239,6 +239,10 @@ void bind_nmpc(py::module_& m) {
             }
             const double qn = x.segment<4>(kIq).norm();
             if (!(qn > 1e-6)) throw py::value_error("x0[6:10] (q_TB, [w, x, y, z]) must be a non-zero quaternion");
+            // The arguments are Eigen copies: the solve runs without the GIL, so that the runtime's other threads
+            // (perception's Python parts, the links) run beside it. The solver itself is not thread-safe: one
+            // Nmpc is solved by one thread at a time (the pipeline's lock).
+            py::gil_scoped_release nogil;
             return self.solve(x, ref, obs, vel);
           },
           py::arg("x0"), py::arg("reference"), py::arg("obstacles_T") = py::none(),

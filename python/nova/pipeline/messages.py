@@ -11,7 +11,8 @@ from typing import Any, Optional, Protocol, Tuple
 
 import numpy as np
 
-__all__ = ["Box", "Candidate", "Command", "Crop", "Cut", "FrameReport", "ObstacleScope", "PlannedPath", "TrackStatus"]
+__all__ = ["Box", "Candidate", "Command", "Crop", "Cut", "FramePerception", "FrameReport", "ObstacleScope", "PlannedPath",
+           "TrackStatus"]
 
 Box = Tuple[float, float, float, float]
 Crop = Tuple[int, int, int, int]
@@ -90,6 +91,32 @@ class TrackStatus:
     """The estimator's position in T (m), None before acquisition."""
     p_T_last_update: Optional[np.ndarray] = None
     """The position in T after the last accepted measurement (m)."""
+
+
+@dataclass(frozen=True)
+class FramePerception:
+    """The frame part of one camera frame (:meth:`nova.pipeline.Pipeline.perceive`): what the detector, the depth
+    network and the depth kernels made of the frame alone, before any of the pipeline's state is touched. The arrays
+    may be the kernels' reused buffers: valid until the next :meth:`~nova.pipeline.Pipeline.perceive`."""
+
+    frame: Any
+    crop: Crop
+    """The window the detector ran on (the zoom crop, the full frame before acquisition)."""
+    acquired: bool
+    """Whether the pipeline had acquired the target when the crop was chosen."""
+    detections: list
+    """The detector's boxes at or above ``min_confidence``."""
+    detector_error: Optional[str]
+    """None, or why the detector raised (the frame is then a missed frame)."""
+    relative_disparity: Optional[np.ndarray]
+    completed_depth_m: np.ndarray
+    """The stereo depth completed with the relative disparity (the stereo depth itself without a network)."""
+    interpolated_depth_m: Optional[np.ndarray]
+    """The completed depth without the extrapolated pixels (only with ``perception.obstacles.corridor: plan``)."""
+    ranged: list
+    """(detection, histogram-mode depth m or None) for each detection."""
+    epoch: int = 0
+    """The pipeline's count of integrated frames when the crop was chosen (integrate checks it is still that)."""
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from nova.pipeline.attitude import AttitudeHistory
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.ground import GroundEstimate
 from nova.pipeline.hold import Hold
-from nova.pipeline.messages import Box, Command, FrameReport, PlannedPath
+from nova.pipeline.messages import Box, Command, FramePerception, FrameReport, PlannedPath
 from nova.pipeline.native import NativeKernels, UkfEstimator, default_odometry
 from nova.pipeline.obstacles import Obstacles
 from nova.pipeline.odometry_schedule import DepthOdometry, OdometrySchedule
@@ -117,21 +117,54 @@ class Pipeline:
             self.attitude.add(t, q)
 
     def on_frame(self, frame: Any) -> FrameReport:
-        """Process one camera frame (called when it arrives; ``frame.t`` is its capture time)."""
-        self.counters["frames"] += 1
-        t = frame.t
-        crop = self.kernels.crop() if self.acquired else self.camera.full_frame()
+        """Process one camera frame (called when it arrives; ``frame.t`` is its capture time): :meth:`perceive`
+        then :meth:`integrate`."""
+        return self.integrate(self.perceive(frame))
+
+    def perceive(self, frame: Any) -> FramePerception:
+        """The frame part of :meth:`on_frame`: zoom crop → detector → relative disparity → depth completion →
+        histogram depth in each box. It reads the zoom window and whether the target is acquired, which only
+        :meth:`integrate` changes, and touches no other state of the pipeline: a runtime may run it without the
+        pipeline's lock while IMU samples, attitudes and control ticks go on (``nova.runtime.runner``), provided
+        one thread calls perceive and integrate in turn (the kernels' buffers and the zoom are that thread's)."""
+        acquired = self.acquired
+        crop = self.kernels.crop() if acquired else self.camera.full_frame()
         min_confidence = self.config.perception.detector.min_confidence
         dets, failed = self._detect(frame, crop)
         dets = [d for d in dets if d.confidence >= min_confidence]
         rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
         depth = self.kernels.complete_depth(frame.depth_m, rel)
+        interpolated = self.kernels.interpolated_depth(frame.depth_m, depth, rel) \
+            if self.obstacles.plan_radius_m is not None else None
+        ranged = [(d, self.kernels.target_depth(frame.depth_m, depth, d.box)) for d in dets]
+        return FramePerception(frame=frame, crop=crop, acquired=acquired, detections=dets, detector_error=failed,
+                               relative_disparity=rel, completed_depth_m=depth, interpolated_depth_m=interpolated,
+                               ranged=ranged, epoch=self.counters["frames"])
+
+    def integrate(self, seen: FramePerception) -> FrameReport:
+        """The state part of :meth:`on_frame`: association at the frame's capture time → seeding / acquisition or
+        the UKF's position update → the zoom → the ground and the target's size → depth odometry → obstacle points.
+        ``seen`` is this pipeline's own :meth:`perceive` of the frame, with no other perceive or integrate between
+        the two (the zoom it read is the one integrate moves)."""
+        if not isinstance(seen, FramePerception):
+            raise TypeError(f"integrate takes perceive's FramePerception, got {type(seen).__name__}")
+        if seen.epoch != self.counters["frames"]:
+            raise ValueError(f"integrate: this perception was made before frame {seen.epoch + 1}'s integrate and "
+                             f"{self.counters['frames'] - seen.epoch} frame(s) were integrated since (its zoom window "
+                             "is stale): perceive and integrate each frame in turn")
+        frame, crop, dets, depth = seen.frame, seen.crop, seen.detections, seen.completed_depth_m
+        self.counters["frames"] += 1
+        failed = seen.detector_error
+        if failed is not None:
+            self.counters["detector_errors"] += 1
+            if self.counters["detector_errors"] == 1:
+                _log.warning("%s (counted as a missed frame; later failures are counted, not logged)", failed)
+        t = frame.t
         q_TB = self._attitude_at(t)
         if q_TB is None:
             return FrameReport(t=t, crop=crop, detections=dets, reason="no attitude yet")
-        ranged = [(d, self.kernels.target_depth(frame.depth_m, depth, d.box)) for d in dets]
         p_pred = self.estimator.state()[0] if self.acquired else None
-        found = self.association.associate(ranged, crop, q_TB, self.track.status(t, p_pred))
+        found = self.association.associate(seen.ranged, crop, q_TB, self.track.status(t, p_pred))
         accepted, reason = self._estimate(t, found, q_TB)
         if failed is not None:
             reason = failed
@@ -151,8 +184,8 @@ class Pipeline:
             # when no horizontal surface is in view).
             self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
         v_W = self.v_W_est
-        if self.acquired and self.obstacles.plan_radius_m is not None:
-            depth = self.kernels.interpolated_depth(frame.depth_m, depth, rel)
+        if self.acquired and seen.interpolated_depth_m is not None:
+            depth = seen.interpolated_depth_m
         target_box = c.detection.box if accepted else self.track.recent_box(t)
         obstacles_T = self._obstacle_points(t, depth, v_W, target_box) if self.acquired else _NO_POINTS
         if c is None:
@@ -165,15 +198,11 @@ class Pipeline:
     def _detect(self, frame: Any, crop) -> Tuple[list, Optional[str]]:
         """The detector's boxes in the crop, and None; or, when it raises, no boxes and why: in flight a detector
         failure is a missed frame (the track coasts, then the hold: docs/runtime.md), counted in
-        ``counters["detector_errors"]`` and logged once, never a crash."""
+        ``counters["detector_errors"]`` and logged once (by :meth:`integrate`), never a crash."""
         try:
             return list(self.detector.detect(frame, crop)), None
         except Exception as exc:  # noqa: BLE001 - any detector failure (onnxruntime's own types included)
-            self.counters["detector_errors"] += 1
-            why = f"detector failed: {type(exc).__name__}: {exc}"
-            if self.counters["detector_errors"] == 1:
-                _log.warning("%s (counted as a missed frame; later failures are counted, not logged)", why)
-            return [], why
+            return [], f"detector failed: {type(exc).__name__}: {exc}"
 
     def _estimate(self, t: float, found: AssociationResult, q_TB: np.ndarray) -> Tuple[bool, str]:
         """The chosen candidate → seeding / acquisition, or the UKF's position update; the zoom follows.

@@ -7,11 +7,14 @@ Three activities, each driven by its own clock, sharing the pipeline under one l
   ``pipeline.on_imu`` (UKF predict) at once when the pipeline is free, else by whichever activity holds it next,
   before its own work (with the flight controller's newest attitude → ``pipeline.on_attitude``);
 * **perception** (a worker thread): the newest camera frame only (older unread ones are dropped and counted,
-  never queued) → ``pipeline.on_frame``;
+  never queued) → ``pipeline.perceive`` (detector, depth network, depth kernels: without the lock) →
+  ``pipeline.integrate`` (association, UKF update, odometry, obstacle points: under the lock);
 * **control** (a timer thread at ``control.rate_hz``, absolute deadlines): ``pipeline.control`` →
   :class:`~nova.runtime.failsafe.FailsafeSupervisor` → :class:`~nova.runtime.failsafe.SetpointGate` → PX4.
   It does not wait for a frame; it waits only while another activity holds the pipeline (measured: the lock wait
-  is in :meth:`Runtime.summary`; the pipeline's heavy native calls do not release the GIL yet).
+  is in :meth:`Runtime.summary`, beside the perception time spent under the lock). The heavy native calls (depth
+  completion, histogram, obstacle selection, depth odometry, the NMPC solve) release the GIL, so the threads
+  overlap on a multi-core CPU.
 
 Time: the pipeline runs on the sensors' clock (the camera's timestamps). The runtime maps it to its monotonic
 clock with offset = min over the last 0.5 s of (arrival − timestamp) of the IMU samples (the transport's smallest
@@ -110,6 +113,7 @@ class Runtime:
         self.arrival_processed_s: List[float] = []
         self.arrival_command_s: List[float] = []
         self.perception_s: List[float] = []
+        self.perception_locked_s: List[float] = []  # the part of perception_s that held the pipeline's lock
         self.tick_jitter_s: List[float] = []
         self.tick_lock_wait_s: List[float] = []
         self.tick_compute_s: List[float] = []
@@ -194,17 +198,24 @@ class Runtime:
             self.supervisor.note_frame()
             t0 = self.clock()
             try:
+                # The frame part (detector, depth network, depth kernels) without the pipeline's lock: IMU samples
+                # and control ticks go on meanwhile (the native kernels release the GIL). Then the state part
+                # under the lock, after the IMU samples that arrived meanwhile.
+                seen = self.pipeline.perceive(frame)
                 with self._lock:
+                    t_locked = self.clock()
                     self._feed_sensors()
                     if self.log is not None:
                         self.log.frame(frame)
-                    rep = self.pipeline.on_frame(frame)
+                    rep = self.pipeline.integrate(seen)
+                    held = self.clock() - t_locked
             except Exception as exc:
                 self._fault(f"perception: {exc!r}")
                 continue
             done = self.clock()
             self.frames_processed += 1
             self.perception_s.append(done - t0)
+            self.perception_locked_s.append(held)
             if rep.accepted:
                 self.supervisor.note_target()
             if self.log is not None:
@@ -299,7 +310,7 @@ class Runtime:
     # ---- results ----------------------------------------------------------------------------------------------
     def summary(self) -> Dict[str, Any]:
         """Latency (capture → processed, capture → the command sent after it; the same from the frame's arrival, which
-        leaves out the camera's own delivery), perception time, control-tick
+        leaves out the camera's own delivery), perception time (and its part under the pipeline's lock), control-tick
         jitter (start − deadline), lock wait and compute time (ms), frames, failsafe events (s since the
         runtime's construction), exceptions."""
         st = self.link.status()
@@ -309,6 +320,7 @@ class Runtime:
             "latency_arrival_to_processed_ms": percentiles(self.arrival_processed_s),
             "latency_arrival_to_command_ms": percentiles(self.arrival_command_s),
             "perception_ms": percentiles(self.perception_s),
+            "perception_locked_ms": percentiles(self.perception_locked_s),
             "control_tick_jitter_ms": percentiles(self.tick_jitter_s),
             "control_tick_lock_wait_ms": percentiles(self.tick_lock_wait_s),
             "control_tick_compute_ms": percentiles(self.tick_compute_s),

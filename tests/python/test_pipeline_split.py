@@ -1,0 +1,141 @@
+"""The pipeline's frame / state split (``Pipeline.perceive`` then ``Pipeline.integrate``), which lets the onboard
+runtime run the frame part without the pipeline's lock while IMU samples, attitudes and control ticks go on.
+
+The property the runtime relies on: moving a frame's perceive before the IMU samples, attitudes and control ticks
+that arrive while it runs changes nothing. A shadow pipeline (the same configuration and identically seeded
+sensors) is fed a whole native mission's calls with every perceive moved as early as the runtime can run it (right
+after the previous frame's integrate); its reports and commands must equal the mission pipeline's bit for bit."""
+
+from __future__ import annotations
+
+import copy
+from collections import deque
+
+import numpy as np
+import pytest
+
+from nova.config import NovaConfig
+from nova.pipeline import Pipeline, PipelineSettings
+from nova.sim.runner import make_mission_world, run_mission
+from test_pipeline import FakeDetector, FakeMono, FakeWorld, fake_pipeline
+
+CFG = NovaConfig()
+
+
+def _same(a, b) -> bool:
+    """Exact equality of two reports' or commands' fields (arrays elementwise, NaN equal to NaN) but the solve's
+    wall time."""
+    for name in a.__dataclass_fields__:
+        if name == "solve_us":
+            continue
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if x is None or y is None or not np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True):
+                return False
+        elif name == "detections":
+            if [(d.box, d.confidence) for d in x] != [(d.box, d.confidence) for d in y]:
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+class EarlyPerceiveTwin(Pipeline):
+    """The mission's pipeline, and beside it a shadow whose calls are held back until the next frame arrives; then
+    the shadow perceives that frame first and gets the held calls after it, as the runtime's perception worker may
+    see them."""
+
+    def __init__(self, config, detector, mono, settings):
+        shadow_sensors = copy.deepcopy(detector), copy.deepcopy(mono)  # the same seeded draws, frame by frame
+        super().__init__(config, detector, mono, settings)
+        self.shadow = Pipeline(config, *shadow_sensors, settings)
+        self.held = deque()
+        self.compared = {"frames": 0, "commands": 0, "moved_calls": 0}
+        self.mismatches = []
+
+    def on_imu(self, sample):
+        super().on_imu(sample)
+        self.held.append(("imu", sample))
+
+    def on_attitude(self, t, q):
+        super().on_attitude(t, q)
+        self.held.append(("attitude", (t, np.array(q, dtype=float))))
+
+    def control(self, t):
+        cmd = super().control(t)
+        self.held.append(("control", (t, cmd)))
+        return cmd
+
+    def on_frame(self, frame):
+        rep = super().on_frame(frame)
+        seen = self.shadow.perceive(frame)  # before the calls that came in since the last frame
+        while self.held:
+            kind, arg = self.held.popleft()
+            self.compared["moved_calls"] += 1
+            if kind == "imu":
+                self.shadow.on_imu(arg)
+            elif kind == "attitude":
+                self.shadow.on_attitude(*arg)
+            else:
+                t, cmd = arg
+                self.compared["commands"] += 1
+                if not _same(self.shadow.control(t), cmd):
+                    self.mismatches.append(("command", t))
+        self.compared["frames"] += 1
+        if not _same(self.shadow.integrate(seen), rep):
+            self.mismatches.append(("frame", frame.t))
+        return rep
+
+
+@pytest.mark.parametrize("name", ["urban-maze", "forest-trail"])
+def test_perceive_moved_before_the_imu_and_control_calls_changes_nothing(name):
+    pytest.importorskip("nova.sim.world")
+    world, config = make_mission_world(name, seed=3, render=False)
+    twins = []
+
+    def factory(c, det, mono, s):
+        twins.append(EarlyPerceiveTwin(c, det, mono, s))
+        return twins[0]
+
+    r = run_mission(world, seed=3, duration_s=4.0, config=config, pipeline_factory=factory)
+    twin = twins[0]
+    assert twin.acquired and r.metrics["detection_rate"] > 0.8  # it followed: the states compared are real ones
+    assert twin.compared["frames"] >= 100 and twin.compared["commands"] >= 150
+    assert twin.compared["moved_calls"] >= 5 * twin.compared["frames"]  # IMU samples between frames, every frame
+    assert twin.mismatches == []
+
+
+def test_integrate_refuses_a_perception_that_another_frame_made_stale():
+    world = FakeWorld()
+    pl = fake_pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(seed_frames=1))
+    q = np.array([1.0, 0, 0, 0])
+    p_W = np.array([-8.0, 0.0, 1.0])
+    pl.on_attitude(0.0, q)
+    first = pl.perceive(world.observe(0.0, p_W, q))
+    second = pl.perceive(world.observe(1 / 30, p_W, q))
+    assert pl.integrate(first).reason == "acquired"
+    # second was made with the full frame, before the acquisition moved the zoom window
+    with pytest.raises(ValueError, match="perceive and integrate each frame in turn"):
+        pl.integrate(second)
+    with pytest.raises(TypeError, match="FramePerception"):
+        pl.integrate(world.observe(2 / 30, p_W, q))
+    assert pl.integrate(pl.perceive(world.observe(2 / 30, p_W, q))).accepted  # the pipeline goes on
+
+
+def test_a_detector_failure_is_counted_when_the_frame_is_integrated():
+    """perceive touches no counter (it may run beside the control tick); the failure is counted by integrate."""
+
+    class Raising(FakeDetector):
+        def detect(self, frame, crop):
+            raise RuntimeError("the execution provider failed")
+
+    world = FakeWorld()
+    pl = fake_pipeline(CFG, Raising(), FakeMono(), PipelineSettings())
+    q = np.array([1.0, 0, 0, 0])
+    pl.on_attitude(0.0, q)
+    seen = pl.perceive(world.observe(0.0, np.array([-8.0, 0.0, 1.0]), q))
+    assert seen.detector_error == "detector failed: RuntimeError: the execution provider failed"
+    assert pl.counters["detector_errors"] == 0 and pl.counters["frames"] == 0
+    rep = pl.integrate(seen)
+    assert pl.counters["detector_errors"] == 1 and pl.counters["frames"] == 1
+    assert rep.reason == seen.detector_error and not rep.accepted
