@@ -85,12 +85,15 @@ def run(args: argparse.Namespace) -> int:
     lat, lc = r["latency_capture_to_command_ms"], r["latency_capture_to_processed_ms"]
     jit, wait, comp = r["control_tick_jitter_ms"], r["control_tick_lock_wait_ms"], r["control_tick_compute_ms"]
     per = r["perception_ms"]
+    nan = {"median": float("nan"), "p99": float("nan"), "max": float("nan"), "n": 0}
+    per_locked = r.get("perception_locked_ms", nan)
     ac, ap = r["latency_arrival_to_command_ms"], r["latency_arrival_to_processed_ms"]
     print(f"{args.scenario} seed {args.seed}, {args.duration:g} s, {'rendered' if args.rendered else 'fast'}")
     print("| quantity | median ms | p99 ms | max ms | n |")
     print("|---|---:|---:|---:|---:|")
     for name, q in (("capture → command sent", lat), ("capture → frame processed", lc),
                     ("arrival → command sent", ac), ("arrival → frame processed", ap), ("perception", per),
+                    ("perception under the pipeline's lock", per_locked),
                     ("control tick jitter (start − deadline)", jit), ("control tick lock wait", wait),
                     ("control tick compute + send", comp)):
         print(f"| {name} | {q['median']:.2f} | {q['p99']:.2f} | {q['max']:.2f} | {q['n']} |")

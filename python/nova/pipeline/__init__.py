@@ -1,4 +1,4 @@
-"""The onboard orchestration of NOVA, shared verbatim by the simulator and the (future) onboard runner.
+"""The onboard orchestration of NOVA, shared verbatim by the simulator (``nova sim``) and the onboard runtime (``nova run``).
 
 Only the sources (camera, IMU, flight-controller attitude) and the sink (the thrust + body-rate command) differ
 between the two; :class:`Pipeline` wires the stages between them, one module per concept:

@@ -1,4 +1,5 @@
-"""The onboard loop, wired from its stages; shared verbatim by the simulator and the (future) onboard runner.
+"""The onboard loop, wired from its stages; shared verbatim by the simulator (``nova sim``) and the onboard runtime
+(``nova run``).
 
 * camera frame → zoom crop → detector (on the crop) → depth completion → histogram depth in each box →
   association (back-projection C → B → T at the frame's *capture* time) → estimate (UKF position update; the UKF
@@ -44,7 +45,8 @@ _NO_POINTS = np.zeros((0, 3))
 
 
 class Pipeline:
-    """The onboard loop. Feed it :meth:`on_imu`, :meth:`on_attitude`, :meth:`on_frame`; ask :meth:`control`.
+    """The onboard loop. Feed it :meth:`on_imu`, :meth:`on_attitude`, :meth:`on_frame` (or its two parts,
+    :meth:`perceive` without the runtime's lock and :meth:`integrate` with it); ask :meth:`control`.
 
     ``kernels``, ``estimator``, ``controller`` and ``odometry`` default to NOVA's native implementations
     (:class:`~nova.pipeline.native.NativeKernels`, :class:`~nova.pipeline.native.UkfEstimator`,
