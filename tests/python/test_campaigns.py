@@ -11,7 +11,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from nova.campaigns.faults import FAULTS, FaultyPipeline, activate, apply_plant_faults, parse_faults
+from nova.campaigns.faults import (FAULTS, FaultyPipeline, activate, apply_plant_faults, parse_faults,
+                                   plant_disturbance)
 from nova.campaigns.runs import RunSpec, parse_seeds, pending_runs, run_campaign
 from nova.sensors import CameraFrame, ImuSample
 from nova.sim.campaign import goal_rates_table, wilson_interval
@@ -226,6 +227,65 @@ def test_thrust_and_mass_faults_change_the_hover_command():
     assert storm.plant.gust_std_mps == 3.0 and storm.plant.thrust_scale == 1.0
     other = apply_plant_faults(SimConfig(plant=PlantConfig.profile("quadx-1kg")), parse_faults("thrust-scale"))
     assert other.plant.vehicle.mass_kg == 1.0 and other.plant.thrust_scale == 0.8  # the airframe is kept
+
+
+def test_a_degraded_motor_is_drawn_per_seed_and_applied_once_at_its_onset():
+    faults = parse_faults("motor-degraded:onset_frac=0.5/0.5")
+    motors = set()
+    for seed in range(12):
+        active = activate(faults, seed, 10.0)
+        disturb = plant_disturbance(active)
+        plant = SimpleNamespace(motor_scales=(1.0, 1.0, 1.0, 1.0), calls=[])
+        plant.set_motor_scales = lambda s, p=plant: (p.calls.append(tuple(s)), setattr(p, "motor_scales", tuple(s)))
+        for t in np.arange(0.0, 10.0, 0.02):
+            disturb(float(t), plant)
+        k = active[0].detail["motor"]
+        motors.add(k)
+        expected = tuple(0.8 if i == k else 1.0 for i in range(4))
+        assert plant.calls == [expected]  # once, at the onset (5 s)
+        assert active[0].onset_s == 5.0 and math.isinf(active[0].end_s)
+        assert activate(faults, seed, 10.0)[0].rng.integers(4) == activate(faults, seed, 10.0)[0].rng.integers(4)
+    assert len(motors) >= 3  # the motor is drawn, not fixed
+    chosen, = activate(parse_faults("motor-degraded:motor=2:scale=0.5"), 0, 10.0)
+    plant_disturbance([chosen])
+    assert chosen.detail == {"motor": 2}
+    assert plant_disturbance(activate(parse_faults("frame-drop"), 0, 10.0)) is None
+
+
+@needs_core
+def test_a_degraded_motor_is_taken_up_by_the_rate_loop_and_the_other_motors():
+    """Hovering (height hold, attitude hold), motor 0 falls to 80 % at 1 s: the tilt it causes (4° here) is taken
+    back by the rate loop's integrators (a time constant of ≈ 5 s with this test's attitude hold; the yaw torque the
+    weak motor's drag leaves is taken up with it), and motor 0 then runs faster to give its share of the torque."""
+    from nova.config import NovaConfig
+    from nova.sim.config import InnerLoopConfig
+    from nova.sim.vehicle import flight_vehicle, mixer_matrix
+    from test_sim_plant_profiles import _attitude_hold_rates, _calm
+
+    model = NovaConfig().control.vehicle
+    plant, inner = flight_vehicle(model, _calm("nominal"), InnerLoopConfig(), [0.0, 0.0, 2.0], 0.0,
+                                  np.random.default_rng(0), ground_z=-50.0)
+    with pytest.raises(ValueError, match="4 numbers"):
+        plant.set_motor_scales([1.0, 1.0])
+    with pytest.raises(ValueError, match="finite and in"):
+        plant.set_motor_scales([1.0, float("nan"), 1.0, 1.0])
+    tilt, integral = [], 0.0
+    for k in range(12 * 200):
+        if k == 200:
+            plant.set_motor_scales([0.8, 1.0, 1.0, 1.0])
+        st = plant.state
+        e = 2.0 - st.p_W[2]
+        integral += e / 200
+        thrust = model.mass_kg * (9.81 + 48.0 * e - 12.0 * st.v_W[2] + 64.0 * integral)
+        plant.advance(5, 1e-3, inner, thrust, _attitude_hold_rates(st.q_WB))
+        q = plant.state.q_WB
+        tilt.append(math.degrees(2 * math.asin(min(1.0, math.hypot(q[1], q[2])))))
+    st = plant.state
+    assert np.allclose(plant._A[:, 0], 0.8 * mixer_matrix(model)[:, 0]) and plant.motor_scales[0] == 0.8
+    assert max(tilt[200:]) > 10 * max(tilt[:200]) + 0.1  # the fault is felt
+    assert max(tilt[-200:]) < min(1.0, 0.2 * max(tilt)) and abs(st.p_W[2] - 2.0) < 0.05  # taken up: level, at 2 m
+    u = st.u
+    assert u[0] ** 2 == pytest.approx(u[1] ** 2 / 0.8, rel=0.05)  # motor 0 gives its share: u0² · 0.8 ≈ u1²
 
 
 # ------------------------------------------------------------------------------------ real campaigns

@@ -5,7 +5,8 @@ A fault list is written ``NAME[:key=value[:key=value…]]`` joined by commas, e.
 a :class:`Fault` subclass with documented defaults (:data:`FAULTS`). Two kinds:
 
 * plant faults (``thrust-scale``, ``mass``, ``gust-storm``) change the simulated vehicle for the whole run
-  (:func:`apply_plant_faults`);
+  (:func:`apply_plant_faults`); ``motor-degraded`` changes it from an onset on (:func:`plant_disturbance`, through
+  ``run_mission``'s ``disturb`` hook);
 * sensor faults act from an onset drawn per seed uniformly in ``onset_frac`` × the run's duration, through
   :class:`FaultyPipeline`, a proxy around the onboard pipeline that alters what reaches it (frames, IMU samples,
   the flight controller's attitude, the detector's output). The stack itself is not changed.
@@ -26,7 +27,8 @@ from pydantic import Field, ValidationError, model_validator
 
 from nova.config.base import Section, vector
 
-__all__ = ["FAULTS", "ActiveFault", "Fault", "FaultyPipeline", "activate", "apply_plant_faults", "parse_faults"]
+__all__ = ["FAULTS", "ActiveFault", "Fault", "FaultyPipeline", "activate", "apply_plant_faults", "parse_faults",
+           "plant_disturbance"]
 
 
 class Fault(Section):
@@ -127,6 +129,18 @@ class Mass(Fault):
     scale: float = Field(1.2, ge=0.5, le=1.45, description="true mass factor")
 
 
+class MotorDegraded(_Timed):
+    """One motor degraded: its thrust (and drag torque) × ``scale`` from the onset to the end of the run. The flight
+    controller is not told: its rate integrators take up the roll, pitch and yaw torque the weak motor leaves, the
+    thrust margin falls by (1 − scale)/4 of the total."""
+
+    NAME: ClassVar[str] = "motor-degraded"
+    motor: int = Field(-1, ge=-1, le=3,
+                       description="which motor (0–3 in nova.sim.vehicle.mixer_matrix's order: front-right, "
+                                   "rear-left, front-left, rear-right); -1: drawn per seed")
+    scale: float = Field(0.8, ge=0.0, le=1.0, description="the motor's thrust factor (the issue: 80 %)")
+
+
 class GustStorm(Fault):
     """Gust storm: the plant's Ornstein-Uhlenbeck gust std and mean wind set for the whole run."""
 
@@ -137,14 +151,15 @@ class GustStorm(Fault):
 
 
 FAULTS: Dict[str, type] = {c.NAME: c for c in (FrameDrop, LatencySpike, DetectorBlackout, DepthLoss, StereoHoles,
-                                               ImuBias, GyroSaturation, YawJump, ThrustScale, Mass, GustStorm)}
+                                               ImuBias, GyroSaturation, YawJump, MotorDegraded, ThrustScale, Mass,
+                                               GustStorm)}
 """Every fault by name."""
 
 
 def _value(text: str) -> Any:
     parts = text.split("/")
     try:
-        vals = [float(p) for p in parts]
+        vals = [int(p) if p.strip().lstrip("+-").isdigit() else float(p) for p in parts]
     except ValueError:
         raise ValueError(f"{text!r} is not a number (vectors: a/b/c)") from None
     return vals if len(parts) > 1 else vals[0]
@@ -207,6 +222,8 @@ class ActiveFault:
     fault: Fault
     onset_s: float
     rng: np.random.Generator
+    detail: Dict[str, Any] = dataclasses.field(default_factory=dict)
+    """What the fault drew besides its onset (e.g. the degraded motor), for campaign_run.json."""
 
     @property
     def end_s(self) -> float:
@@ -226,6 +243,28 @@ def activate(faults: Sequence[Fault], seed: int, duration_s: float) -> List[Acti
         a, b = f.onset_frac
         out.append(ActiveFault(f, float(rng.uniform(a, b)) * float(duration_s), rng))
     return out
+
+
+def plant_disturbance(active: Sequence[ActiveFault]) -> Optional[Any]:
+    """``run_mission``'s ``disturb(t, plant)`` for the mid-run plant faults among ``active`` (None without any):
+    at its onset a ``motor-degraded`` fault scales its motor (drawn from the fault's own generator when
+    ``motor`` is −1; the drawn motor is kept in ``ActiveFault.detail``)."""
+    motors = [a for a in active if isinstance(a.fault, MotorDegraded)]
+    if not motors:
+        return None
+    for a in motors:
+        a.detail["motor"] = int(a.rng.integers(4)) if a.fault.motor < 0 else int(a.fault.motor)
+    applied = set()
+
+    def disturb(t: float, plant: Any) -> None:
+        for k, a in enumerate(motors):
+            if k not in applied and t >= a.onset_s:
+                applied.add(k)
+                scales = list(plant.motor_scales)
+                scales[a.detail["motor"]] *= a.fault.scale
+                plant.set_motor_scales(scales)
+
+    return disturb
 
 
 def _yaw_quat(yaw_rad: float) -> np.ndarray:

@@ -107,7 +107,7 @@ def run_one(spec: RunSpec) -> dict:
 
 def _fly(spec: RunSpec) -> dict:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from nova.campaigns.faults import FaultyPipeline, activate, apply_plant_faults, parse_faults
+    from nova.campaigns.faults import FaultyPipeline, activate, apply_plant_faults, parse_faults, plant_disturbance
     from nova.config import load_config
     from nova.pipeline import Pipeline
     from nova.sim.cli import sensing_config
@@ -124,12 +124,13 @@ def _fly(spec: RunSpec) -> dict:
                                        config=load_config(spec.config), render_rgb=False)
     duration = float(world.default_duration_s if spec.duration_s is None else spec.duration_s)
     active = activate(faults, spec.seed, duration)
+    disturb = plant_disturbance(active)
     factory = None
     if active:
         def factory(c, det, mono, s):
             return FaultyPipeline(Pipeline(c, det, mono, s), active)
     result = run_mission(world, seed=spec.seed, duration_s=duration, config=config, sim=sim,
-                         pipeline_factory=factory, recorder=FlightRecorder())
+                         pipeline_factory=factory, recorder=FlightRecorder(), disturb=disturb)
     partial = Path(spec.out) / ".partial" / f"s{spec.seed}" / spec.scenario / "run"
     if partial.exists():
         shutil.rmtree(partial)
@@ -137,7 +138,8 @@ def _fly(spec: RunSpec) -> dict:
     write_postmortem(result.recording, partial, plots=False)
     (partial / "campaign_run.json").write_text(json.dumps({
         "spec": dataclasses.asdict(spec), "command": spec.command(),
-        "faults": [{"name": a.fault.NAME, "onset_s": round(a.onset_s, 4), **a.fault.model_dump()} for a in active]
+        "faults": [{"name": a.fault.NAME, "onset_s": round(a.onset_s, 4), **a.fault.model_dump(), **a.detail}
+                   for a in active]
         + [{"name": f.NAME, **f.model_dump()} for f in faults if f.PLANT]}, indent=2) + "\n")
     target = spec.folder
     target.parent.mkdir(parents=True, exist_ok=True)

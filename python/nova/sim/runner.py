@@ -402,6 +402,7 @@ class _Flight:
         self.frames: List[dict] = []
         self.prof = {"world_observe": 0.0, "pipeline_frame": 0.0, "pipeline_control": 0.0, "pipeline_imu": 0.0,
                      "plant": 0.0, "clearance": 0.0}
+        self.disturb: Optional[Callable[[float, Plant], None]] = None
 
     def fly(self, n_steps: int, stop: Optional[Callable[[float, Plant], bool]], bar: Any) -> int:
         """Ticks 0 … n_steps (or until ``stop(t, plant)`` on a record tick); returns the last tick."""
@@ -430,6 +431,8 @@ class _Flight:
                         self.fc_attitude.yaw_error_rad if self.fc_attitude is not None else 0.0)
                 if bar is not None and len(self.log["t"]) % 25 == 0:
                     bar.update(round(t - bar.n, 2))
+                if self.disturb is not None:
+                    self.disturb(t, self.plant)
                 if stop is not None and stop(t, self.plant):
                     return i
             if i == n_steps:
@@ -514,6 +517,7 @@ def run_mission(
     stop: Optional[Callable[[float, "Plant"], bool]] = None,
     frame_callback: Optional[Callable[[Any, Any], None]] = None,
     recorder: Any = None,
+    disturb: Optional[Callable[[float, "Plant"], None]] = None,
 ) -> MissionResult:
     """Fly one mission in ``world`` (a :class:`nova.sim.world.World` or anything with its interface).
 
@@ -522,6 +526,8 @@ def run_mission(
     ``pipeline_factory`` lets tests inject fakes; by default the native stack is used.
     ``frame_callback(frame, report)`` sees every processed camera frame (e.g. :class:`nova.sim.video.OnboardVideo`).
     ``recorder`` (a :class:`nova.sim.postmortem.FlightRecorder`) records what a collision post-mortem needs.
+    ``disturb(t, plant)`` is called on every record tick (``sim.record_hz``) before the plant moves on: a change
+    of the simulated vehicle mid-run (a fault campaign's degraded motor, :mod:`nova.campaigns.faults`).
     """
     config = config or NovaConfig()
     if sim.tuned_ukf_noise:
@@ -542,6 +548,7 @@ def run_mission(
     flight = _Flight(world, pipeline, plant, inner,
                      SimulatedImu(sim.imu, config.imu.rate_hz, rng_imu), clock, sim, rng_att, frame_callback,
                      recorder, sensing_rngs)
+    flight.disturb = disturb
     bar = _progress_bar(world, duration_s) if progress else None
     wall0 = time.perf_counter()
     n_steps = flight.fly(int(round(duration_s * clock.plant_hz)), stop, bar)

@@ -118,6 +118,7 @@ class Plant:
         self._J = tuple(float(j) for j in vehicle.inertia)
         self._A = mixer_matrix(vehicle) * plant.thrust_scale
         self._A_rows = tuple(tuple(float(c) for c in row) for row in self._A)
+        self.motor_scales = (1.0, 1.0, 1.0, 1.0)
         self._drag = tuple(float(d) for d in plant.rotor_drag)
         self._rng = rng
         self._gust = [0.0, 0.0, 0.0]
@@ -248,6 +249,20 @@ class Plant:
             self._noise_i = take
             need -= take
         return np.concatenate(parts)
+
+    def set_motor_scales(self, scales: Sequence[float]) -> None:
+        """Each motor's thrust and drag torque × its scale (over ``thrust_scale``) from the next step on, e.g. one
+        motor degraded to 0.8 mid-flight; the flight controller is not told (its rate integrators take up the
+        torque the weak motor leaves). Motors in :func:`mixer_matrix`'s order."""
+        if isinstance(scales, (str, bytes)) or not hasattr(scales, "__len__") or len(scales) != 4:
+            raise ValueError(f"motor scales must be 4 numbers (mixer order), got {scales!r}")
+        vals = tuple(float(c) for c in scales)
+        if not all(math.isfinite(c) and 0.0 <= c <= 2.0 for c in vals):
+            raise ValueError(f"each motor scale must be finite and in [0, 2], got {vals}")
+        self.motor_scales = vals
+        self._A = mixer_matrix(self.vehicle) * self.cfg.thrust_scale * np.asarray(vals)[None, :]
+        self._A_rows = tuple(tuple(float(c) for c in row) for row in self._A)
+        self._kernel = None  # the native kernel holds the mixer: rebuilt on the next advance
 
     def _kernel_for(self, inner: "InnerLoop"):
         """The native plant + rate loop for this plant and `inner` (None: use the Python reference)."""
