@@ -87,7 +87,7 @@ class FakeWorld:
     def drone_start(self):
         return np.array([-self.start_gap, 0.0, 0.0]), 0.0
 
-    def clearance(self, p_W):
+    def clearance(self, p_W, t=None):
         if not self.cylinders:
             return 100.0
         out = []

@@ -42,10 +42,10 @@ class PoleWorld(FakeWorld):
         self.decoy_parts = []
         self.camera = self.cam
 
-    def clearance(self, p_W):
+    def clearance(self, p_W, t=None):
         drawn, self.cylinders = self.cylinders, self.cylinders + self.hidden
         try:
-            return super().clearance(p_W)
+            return super().clearance(p_W, t)
         finally:
             self.cylinders = drawn
 

@@ -7,6 +7,7 @@ a :class:`Fault` subclass with documented defaults (:data:`FAULTS`). Two kinds:
 * plant faults (``thrust-scale``, ``mass``, ``gust-storm``) change the simulated vehicle for the whole run
   (:func:`apply_plant_faults`); ``motor-degraded`` changes it from an onset on (:func:`plant_disturbance`, through
   ``run_mission``'s ``disturb`` hook);
+* world faults (``decoy-crossing``) add to the simulated world (:func:`crossing_walks`, a walking decoy);
 * sensor faults act from an onset drawn per seed uniformly in ``onset_frac`` × the run's duration, through
   :class:`FaultyPipeline`, a proxy around the onboard pipeline that alters what reaches it (frames, IMU samples,
   the flight controller's attitude, the detector's output). The stack itself is not changed.
@@ -27,8 +28,8 @@ from pydantic import Field, ValidationError, model_validator
 
 from nova.config.base import Section, vector
 
-__all__ = ["FAULTS", "ActiveFault", "Fault", "FaultyPipeline", "activate", "apply_plant_faults", "parse_faults",
-           "plant_disturbance"]
+__all__ = ["FAULTS", "ActiveFault", "Fault", "FaultyPipeline", "activate", "apply_plant_faults", "crossing_walks",
+           "parse_faults", "plant_disturbance"]
 
 
 class Fault(Section):
@@ -129,6 +130,20 @@ class Mass(Fault):
     scale: float = Field(1.2, ge=0.5, le=1.45, description="true mass factor")
 
 
+class DecoyCrossing(_Timed):
+    """A decoy crossing between drone and target: a mannequin (the target's class, as the missions' decoys) stands
+    ``lateral_m`` beside the target's path and walks across it at ``speed_mps``, passing the path at the onset, at
+    ``lead`` × d_safe behind the target, where the line of sight of a drone following at d_safe runs. It is in the
+    world: the camera sees it, the detector boxes it, the clearance counts it."""
+
+    NAME: ClassVar[str] = "decoy-crossing"
+    speed_mps: float = Field(1.5, gt=0, le=15, description="walking speed (m/s)")
+    lateral_m: float = Field(4.0, ge=0.5, le=30, description="where it starts (and stops), beside the path (m)")
+    lead: float = Field(0.5, ge=0, le=1.5, description="where it crosses, × d_safe behind the target")
+    side: int = Field(0, ge=-1, le=1, description="the side it starts on: 1 left of the target's heading, -1 "
+                                                  "right, 0 drawn per seed")
+
+
 class MotorDegraded(_Timed):
     """One motor degraded: its thrust (and drag torque) × ``scale`` from the onset to the end of the run. The flight
     controller is not told: its rate integrators take up the roll, pitch and yaw torque the weak motor leaves, the
@@ -151,8 +166,8 @@ class GustStorm(Fault):
 
 
 FAULTS: Dict[str, type] = {c.NAME: c for c in (FrameDrop, LatencySpike, DetectorBlackout, DepthLoss, StereoHoles,
-                                               ImuBias, GyroSaturation, YawJump, MotorDegraded, ThrustScale, Mass,
-                                               GustStorm)}
+                                               ImuBias, GyroSaturation, YawJump, DecoyCrossing, MotorDegraded,
+                                               ThrustScale, Mass, GustStorm)}
 """Every fault by name."""
 
 
@@ -265,6 +280,30 @@ def plant_disturbance(active: Sequence[ActiveFault]) -> Optional[Any]:
                 plant.set_motor_scales(scales)
 
     return disturb
+
+
+def crossing_walks(active: Sequence[ActiveFault], mission: Any) -> List[Any]:
+    """The walking decoys (:class:`nova.sim.world.DecoyWalk`) of the ``decoy-crossing`` faults among ``active``, placed
+    on ``mission``'s target path; each fault's drawn side and crossing point go to its ``detail``."""
+    from nova.sim.world import DecoyWalk
+
+    walks = []
+    for a in active:
+        f = a.fault
+        if not isinstance(f, DecoyCrossing):
+            continue
+        st = mission.trajectory.state(a.onset_s)
+        heading = np.array([math.cos(st.yaw), math.sin(st.yaw)])
+        left = np.array([-heading[1], heading[0]])
+        side = f.side if f.side != 0 else (1 if a.rng.random() < 0.5 else -1)
+        cross = np.asarray(st.p_W[:2], dtype=float) - f.lead * float(mission.d_safe_m) * heading
+        half_s = f.lateral_m / f.speed_mps
+        start = cross + side * f.lateral_m * left
+        a.detail.update(side=int(side), crossing_xy=[round(float(c), 3) for c in cross])
+        walks.append(DecoyWalk(start_xy=(float(start[0]), float(start[1])),
+                               v_xy=tuple(float(c) for c in -side * f.speed_mps * left),
+                               t_start=a.onset_s - half_s, t_end=a.onset_s + half_s))
+    return walks
 
 
 def _yaw_quat(yaw_rad: float) -> np.ndarray:

@@ -107,23 +107,33 @@ def run_one(spec: RunSpec) -> dict:
 
 def _fly(spec: RunSpec) -> dict:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from nova.campaigns.faults import FaultyPipeline, activate, apply_plant_faults, parse_faults, plant_disturbance
+    from nova.campaigns.faults import (FaultyPipeline, activate, apply_plant_faults, crossing_walks, parse_faults,
+                                       plant_disturbance)
     from nova.config import load_config
     from nova.pipeline import Pipeline
     from nova.sim.cli import sensing_config
     from nova.sim.config import PlantConfig, SimConfig
     from nova.sim.postmortem import FlightRecorder, write_postmortem
     from nova.sim.runner import make_mission_world, run_mission
+    from nova.sim.world import mission_duration_s
 
     faults = parse_faults(spec.faults)
     sim = SimConfig(render=not spec.fast,
                     plant=PlantConfig() if spec.plant is None else PlantConfig.profile(spec.plant),
                     sensing=sensing_config(spec.sensing))
     sim = apply_plant_faults(sim, faults)
+
+    def run_length(mission) -> float:
+        return float(spec.duration_s) if spec.duration_s is not None else mission_duration_s(mission)
+
+    def walks(mission) -> list:  # a crossing decoy, placed on the mission's path at its onset (the draws below)
+        return crossing_walks(activate(faults, spec.seed, run_length(mission)), mission)
+
     world, config = make_mission_world(spec.scenario, seed=spec.seed, render=not spec.fast,
-                                       config=load_config(spec.config), render_rgb=False)
-    duration = float(world.default_duration_s if spec.duration_s is None else spec.duration_s)
+                                       config=load_config(spec.config), render_rgb=False, walking_decoys=walks)
+    duration = run_length(world.mission)
     active = activate(faults, spec.seed, duration)
+    crossing_walks(active, world.mission)  # the drawn side and crossing point, for campaign_run.json
     disturb = plant_disturbance(active)
     factory = None
     if active:

@@ -120,17 +120,17 @@ def camera_tilt_deg(vertical_offset_m: float, d_safe_m: float) -> float:
 
 
 def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Optional[NovaConfig] = None,
-                       render_rgb: bool = True, render_scale: float = 1.0):
+                       render_rgb: bool = True, render_scale: float = 1.0, walking_decoys: Any = None):
     """(world, config) for a mission. The elevated mission (6 m above the target at d_safe 8 m) puts the target
     37° below the horizon, outside the forward camera's ±29° vertical field of view, so it flies with the camera
     tilted down by :func:`camera_tilt_deg` (18.4°) about the body y axis; the tilt goes into both the world's camera
     and the stack's extrinsics. Its reference ramp is stretched to offset / (2 m/s) = 3 s. Other missions keep the
-    configured extrinsics and ramp."""
+    configured extrinsics and ramp. ``walking_decoys``: as :func:`nova.sim.world.make_world`'s."""
     from nova.sim.world import make_world
 
     config = config or NovaConfig()
     world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
-                       render_rgb=render_rgb, render_scale=render_scale)
+                       render_rgb=render_rgb, render_scale=render_scale, walking_decoys=walking_decoys)
     tilt = camera_tilt_deg(world.vertical_offset_m, world.d_safe_m)
     if tilt == 0.0:
         return world, config
@@ -145,7 +145,7 @@ def make_mission_world(name: str, seed: int = 0, render: bool = True, config: Op
                                                  world.vertical_offset_m / 2.0)
     config = NovaConfig.from_dict(data)
     world = make_world(name, seed=seed, render=render, camera=config.camera, extrinsics=config.extrinsics,
-                       render_rgb=render_rgb, render_scale=render_scale)
+                       render_rgb=render_rgb, render_scale=render_scale, walking_decoys=walking_decoys)
     return world, config
 
 
@@ -420,7 +420,7 @@ class _Flight:
                     self.recorder.on_control(t, st, self.cmd)
             if i % clock.clearance == 0:
                 t0 = pc()
-                clearance = float(self.world.clearance(st.p_W))
+                clearance = float(self.world.clearance(st.p_W, t))
                 self.prof["clearance"] += pc() - t0
                 self.contacts.check(clearance, st)
                 if self.recorder is not None:

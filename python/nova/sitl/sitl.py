@@ -279,7 +279,7 @@ class Sitl:
                 k_cam += 1
                 next_cam = clock.camera_tick(k_cam)
             if i % clock.clearance == 0:
-                contacts.check(float(world.clearance(st.p_W)), st)
+                contacts.check(float(world.clearance(st.p_W, t)), st)
             if i % clock.record == 0:
                 tg = world.target_state(t)
                 with self.telemetry.lock:

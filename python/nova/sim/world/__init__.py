@@ -8,12 +8,12 @@ model. See docs/simulation-world.md.
 from __future__ import annotations
 
 from nova.config import CameraConfig, ExtrinsicsConfig
-from nova.sim.world.missions import MISSIONS
+from nova.sim.world.missions import MISSIONS, DecoyWalk
 from nova.sim.world.path import TargetState
 from nova.sim.world.render import egl_available
-from nova.sim.world.world import World, make_mission
+from nova.sim.world.world import World, make_mission, mission_duration_s
 
-__all__ = ["SCENARIOS", "TargetState", "World", "egl_available", "make_world"]
+__all__ = ["SCENARIOS", "DecoyWalk", "TargetState", "World", "egl_available", "make_world", "mission_duration_s"]
 
 SCENARIOS = ("urban-maze", "forest-trail", "building-transition", "elevated-tracking")
 assert tuple(MISSIONS) == SCENARIOS
@@ -22,7 +22,7 @@ assert tuple(MISSIONS) == SCENARIOS
 def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConfig = CameraConfig(),
                extrinsics: ExtrinsicsConfig = ExtrinsicsConfig(), *, fast_stride: int = 8,
                pool_cylinders: int = 160, pool_boxes: int = 160, render_scale: float = 1.0,
-               render_rgb: bool = True, fast_window_px: int = 128) -> World:
+               render_rgb: bool = True, fast_window_px: int = 128, walking_decoys=None) -> World:
     """Build mission `name` from `seed` (same seed ⇒ same world).
 
     render=True draws with MuJoCo offscreen (needs EGL or OSMesa, MUJOCO_GL defaults to egl); render=False is the
@@ -32,6 +32,9 @@ def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConf
     pool_cylinders / pool_boxes: MuJoCo bodies re-placed around the camera each frame. render_scale ∈ {1, 0.5,
     0.25}: MuJoCo draws at that fraction of the resolution (intrinsics scaled) and the images are upsampled back to
     full size (4× / 16× less fill cost). render_rgb=False skips the RGB pass (frame.rgb is then None).
+    walking_decoys: decoys that move (:class:`~nova.sim.world.missions.DecoyWalk`), a list or a function of the
+    generated :class:`~nova.sim.world.missions.Mission` giving one (a campaign's crossing decoy is placed on the
+    target's path).
     """
     if not isinstance(name, str):
         raise TypeError(f"scenario name must be a str, got {type(name).__name__}")
@@ -41,6 +44,11 @@ def make_world(name: str, seed: int = 0, render: bool = True, camera: CameraConf
     if seed < 0:
         raise ValueError(f"seed must be ≥ 0, got {seed}")
     mission = make_mission(name, seed)
+    if walking_decoys is not None:
+        walks = list(walking_decoys(mission) if callable(walking_decoys) else walking_decoys)
+        if not all(isinstance(w, DecoyWalk) for w in walks):
+            raise TypeError(f"walking_decoys must be DecoyWalk objects, got {[type(w).__name__ for w in walks]}")
+        mission.walking_decoys = list(mission.walking_decoys) + walks
     return World(mission, seed, render, camera, extrinsics, fast_stride=fast_stride,
                  pool_cylinders=pool_cylinders, pool_boxes=pool_boxes, render_scale=render_scale,
                  render_rgb=render_rgb, fast_window_px=fast_window_px)

@@ -6,6 +6,7 @@ and the lighting. Sizes are scaled to run on a laptop; docs/simulation-world.md 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Tuple
 
@@ -69,6 +70,29 @@ def target_primitives() -> Primitives:
     return b.build()
 
 
+@dataclass(frozen=True)
+class DecoyWalk:
+    """A decoy mannequin that stands at ``start_xy`` (m, W) until ``t_start``, walks at ``v_xy`` (m/s) until
+    ``t_end`` (s), then stands where it got to (a bystander crossing the street)."""
+
+    start_xy: Tuple[float, float]
+    v_xy: Tuple[float, float]
+    t_start: float
+    t_end: float
+
+    def __post_init__(self) -> None:
+        vals = [*self.start_xy, *self.v_xy, self.t_start, self.t_end]
+        if len(self.start_xy) != 2 or len(self.v_xy) != 2 or not all(math.isfinite(float(v)) for v in vals):
+            raise ValueError(f"a decoy walk needs finite start_xy (2), v_xy (2), t_start, t_end; got {self}")
+        if self.t_end < self.t_start:
+            raise ValueError(f"a decoy walk ends before it starts: t_start {self.t_start}, t_end {self.t_end}")
+
+    def offset(self, t: float) -> Tuple[float, float]:
+        """Displacement (m, W) from ``start_xy`` at time t."""
+        tau = min(max(float(t) - self.t_start, 0.0), self.t_end - self.t_start)
+        return self.v_xy[0] * tau, self.v_xy[1] * tau
+
+
 @dataclass
 class Mission:
     name: str
@@ -77,6 +101,8 @@ class Mission:
     trajectory: Trajectory
     obstacles: Primitives
     decoys_xy: List[Tuple[float, float]] = field(default_factory=list)
+    walking_decoys: List[DecoyWalk] = field(default_factory=list)
+    """Decoys that move (after the static ones in the segmentation labels); none in the generated missions."""
     illumination: Callable[[np.ndarray], float] = lambda p: 1.0
     ground_rgba: Tuple[float, float, float, float] = (0.35, 0.33, 0.3, 1.0)
     summary: Dict[str, float] = field(default_factory=dict)

@@ -118,7 +118,9 @@ def _scene_xml(world: "World", n_cyl: int, n_box: int, size: Tuple[int, int],
         parts.append(_geom_xml(tgt.kind[i], tgt.centre[i], tgt.half[i], tgt.yaw[i], tgt.rgba[i], f"target{i}"))
     parts.append("</body>")
     for k, dec in enumerate(world.decoy_parts):
-        parts.append(f'<body name="decoy{k}">')
+        # a walking decoy is a mocap body moved by its offset each frame (its geoms placed at its start)
+        mocap = ' mocap="true"' if world.decoy_walks[k] is not None else ""
+        parts.append(f'<body name="decoy{k}"{mocap}>')
         for i in range(len(dec)):
             parts.append(_geom_xml(dec.kind[i], dec.centre[i], dec.half[i], dec.yaw[i], dec.rgba[i],
                                    f"decoy{k}_{i}"))
@@ -168,6 +170,8 @@ class PoolRenderer:
             for i in range(len(dec)):
                 self.geom_label[gid(f"decoy{k}_{i}")] = k + 2
         self.geom_prim = np.full(m.ngeom + 1, -1, np.int64)
+        self.walker_mocap = [(m.body_mocapid[bid(f"decoy{k}")], walk) for k, walk in enumerate(world.decoy_walks)
+                             if walk is not None]
         self.renderer = mujoco.Renderer(m, H, W)
         r = self.renderer
         # The native decode reads the renderer's scene, context and rectangle (private in mujoco 3.1-4.1, the range
@@ -232,6 +236,8 @@ class PoolRenderer:
         st = w.target_state(t)
         d.mocap_pos[self.target_mocap] = (st.p_W[0], st.p_W[1], 0.0)
         d.mocap_quat[self.target_mocap] = _yaw_quat(np.array(st.yaw))
+        for mocap, walk in self.walker_mocap:
+            d.mocap_pos[mocap] = (*walk.offset(t), 0.0)
         d.mocap_pos[self.cam_mocap] = p_WC
         # MuJoCo cameras look along −z with y up: R_W,mj = R_WC · diag(1, −1, −1).
         d.mocap_quat[self.cam_mocap] = _mat_to_quat(R_WC * np.array([1.0, -1.0, -1.0]))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -70,7 +70,7 @@ class World:
         self.seed = int(seed)
         self.d_safe_m = float(mission.d_safe_m)
         self.vertical_offset_m = float(mission.vertical_offset_m)
-        self.default_duration_s = float(np.ceil(mission.trajectory.duration_s + 5.0))
+        self.default_duration_s = mission_duration_s(mission)
         self.render = bool(render)
         self.camera = camera
         self.extrinsics = extrinsics
@@ -85,13 +85,18 @@ class World:
         self._obs_rxy = self.obstacles.radius_xy
         self.target_parts = target_primitives()
         """The target's primitives in its own frame (the renderer draws them; ``target_primitives`` moves them)."""
-        self.decoy_parts = decoys = _decoy_primitives(mission.decoys_xy)
-        """Per decoy, its primitives in W (static); segmentation labels 2, 3, … in this order."""
+        walks = list(mission.walking_decoys)
+        self.decoy_parts = decoys = _decoy_primitives(list(mission.decoys_xy) + [w.start_xy for w in walks])
+        """Per decoy, its primitives in W (a walking one's at its start); segmentation labels 2, 3, … in this order
+        (the static decoys first, then the walking ones)."""
+        self.decoy_walks = [None] * len(mission.decoys_xy) + walks
+        """Per decoy, its :class:`~nova.sim.world.missions.DecoyWalk`, None for a static one."""
         self._index_agents([self.target_parts] + decoys)
         # Surface attributes by obstacle hit index + 1 (0: ground or nothing).
         self._lt_of_hit = np.concatenate([[False], self.obstacles.low_texture]).astype(bool)
         self._thin_of_hit = np.concatenate([[0.0], self.obstacles.thin_m]).astype(np.float32)
-        self._clear_prims = Primitives.concat([self.obstacles] + decoys)
+        self._clear_prims = Primitives.concat([self.obstacles] + decoys[:len(mission.decoys_xy)])
+        self._walkers = [(decoys[k], w) for k, w in enumerate(self.decoy_walks) if w is not None]
         # Native (C++) ray caster and clearance grid; `_native = False` selects the numpy reference implementation
         # (same sampling, kept for the equivalence tests).
         self._native = True
@@ -160,15 +165,24 @@ class World:
         return self.target_parts.transformed(np.array([st.p_W[0], st.p_W[1], 0.0]), st.yaw)
 
     # ------------------------------------------------------------------ geometry
-    def clearance(self, p_W: np.ndarray) -> float:
+    def clearance(self, p_W: np.ndarray, t: Optional[float] = None) -> float:
         """Distance (m) from the point to the nearest obstacle or decoy surface (ground and target excluded);
-        negative inside an obstacle."""
+        negative inside an obstacle. ``t`` (s): where the walking decoys are (needed when the mission has any)."""
         p = _vec("p_W", p_W, 3)
         if self._native:
-            return self._clear_scene.clearance(p)
-        if self._clearance_ref is None:
-            self._clearance_ref = ClearanceIndex(self._clear_prims)
-        return self._clearance_ref(p)
+            d = self._clear_scene.clearance(p)
+        else:
+            if self._clearance_ref is None:
+                self._clearance_ref = ClearanceIndex(self._clear_prims)
+            d = self._clearance_ref(p)
+        if not self._walkers:
+            return d
+        if t is None:
+            raise ValueError("this world has walking decoys: clearance needs the time t")
+        for prims, walk in self._walkers:
+            dx, dy = walk.offset(t)
+            d = min(d, float(prims.distance(p - np.array([dx, dy, 0.0])).min()))
+        return d
 
     def camera_pose(self, p_WB: np.ndarray, q_WB: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Camera position p_WC (3,) and rotation R_WC (3, 3) (optical frame) of the drone pose."""
@@ -201,6 +215,9 @@ class World:
         yaw = tab.yaw.copy()
         centre[rows] = tab.centre[rows] @ R.T + np.array([st.p_W[0], st.p_W[1], 0.0])  # as Primitives.transformed
         yaw[rows] += st.yaw
+        for k, walk in enumerate(self.decoy_walks):
+            if walk is not None:
+                centre[self._agent_groups[k + 1], :2] += walk.offset(t)
         agents = Primitives(tab.kind, centre, tab.half, yaw, tab.rgba, tab.low_texture, tab.thin_m, [])
         return agents, self._agent_labels, self._agent_groups
 
@@ -430,6 +447,11 @@ def _upsample(a: np.ndarray, s: int, H: int, W: int, native: bool = False) -> np
     ny, nx = a.shape
     out = np.repeat(np.repeat(a, s, axis=1), s, axis=0)  # columns first: the row repeat is then a block copy
     return out[:H, :W] if (ny * s != H or nx * s != W) else out
+
+
+def mission_duration_s(mission: Mission) -> float:
+    """A mission's default length (s): the target's trajectory and 5 s after it (``World.default_duration_s``)."""
+    return float(np.ceil(mission.trajectory.duration_s + 5.0))
 
 
 def make_mission(name: str, seed: int) -> Mission:
