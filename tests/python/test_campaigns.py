@@ -329,6 +329,9 @@ def test_local_backend_writes_the_run_folders_and_the_table(local_campaign, caps
     text = write_outputs(out, "nova campaign run …")
     assert "| urban-maze | 6 |" in text and "| urban-maze | collision-free |" in text and " / 2 |" in text
     assert (out / "runs.csv").read_text().count("\n") == 3
+    if importlib.util.find_spec("matplotlib") is not None:
+        png = (out / "distributions.png").read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000  # an image, not an empty canvas
 
 
 def test_a_campaign_run_is_the_run_nova_sim_flies(local_campaign, tmp_path, capsys):

@@ -61,8 +61,50 @@ def _check_campaign_file(out: Path, params: dict) -> None:
     path.write_text(json.dumps(params, indent=2) + "\n")
 
 
+DISTRIBUTIONS = (("distance_m_min", "distance min (m)"), ("min_clearance_m", "clearance min (m)"),
+                 ("lost_target_s", "target lost (s)"))
+"""The metrics whose distributions OUT/distributions.png shows, one panel each."""
+
+
+def write_distributions(out: Path, runs: dict, title: str) -> Path:
+    """OUT/distributions.png: per metric of :data:`DISTRIBUTIONS`, every run as a dot per mission (seeds jittered
+    vertically), with d_safe and the zero clearance (below it: a collision) marked. Needs matplotlib (the sim
+    extra)."""
+    import matplotlib
+    import numpy as np
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    missions = sorted(runs)
+    fig, axes = plt.subplots(1, len(DISTRIBUTIONS), figsize=(4.2 * len(DISTRIBUTIONS), 0.6 + 0.55 * len(missions)),
+                             squeeze=False)
+    rng = np.random.default_rng(0)  # the vertical jitter only
+    for ax, (key, label) in zip(axes[0], DISTRIBUTIONS):
+        for row, mission in enumerate(missions):
+            vals = np.array([float(m[key]) for m in runs[mission].values() if m.get(key) is not None], dtype=float)
+            ax.plot(vals, row + rng.uniform(-0.18, 0.18, vals.size), "o", ms=4, alpha=0.7)
+            if key == "distance_m_min":
+                d_safe = [float(m["d_safe_m"]) for m in runs[mission].values() if "d_safe_m" in m]
+                if d_safe:
+                    ax.plot([d_safe[0]] * 2, [row - 0.35, row + 0.35], "k--", lw=1)
+        if key == "min_clearance_m":
+            ax.axvline(0.0, color="tab:red", lw=1)  # below: a collision
+        ax.set_yticks(range(len(missions)), missions if ax is axes[0][0] else [""] * len(missions))
+        ax.set_ylim(-0.6, len(missions) - 0.4)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path = out / "distributions.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_outputs(out: Path, command: str) -> str:
-    """OUT/summary.md (table + goal rates) and OUT/runs.csv (every run's metrics); returns the summary."""
+    """OUT/summary.md (table + goal rates), OUT/runs.csv (every run's metrics) and OUT/distributions.png (when
+    matplotlib is installed); returns the summary."""
     from nova.sim.campaign import goal_misses, goal_rates_table, load_campaign, summary_table
 
     runs = load_campaign(out)
@@ -80,6 +122,10 @@ def write_outputs(out: Path, command: str) -> str:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    try:
+        write_distributions(out, runs, command)
+    except ImportError:  # matplotlib is the sim extra's; the table and the summary do not need it
+        pass
     return text
 
 
