@@ -17,7 +17,7 @@ import pytest
 from nova.config import NovaConfig
 from nova.pipeline import Pipeline, PipelineSettings
 from nova.sim.runner import make_mission_world, run_mission
-from test_pipeline import FakeDetector, FakeMono, FakeWorld, fake_pipeline
+from test_pipeline import Det, FakeDetector, FakeMono, FakeWorld, fake_pipeline
 
 CFG = NovaConfig()
 
@@ -139,3 +139,30 @@ def test_a_detector_failure_is_counted_when_the_frame_is_integrated():
     rep = pl.integrate(seen)
     assert pl.counters["detector_errors"] == 1 and pl.counters["frames"] == 1
     assert rep.reason == seen.detector_error and not rep.accepted
+
+
+# ------------------------------------------------------------------------------ occlusion-aware ranging (perceive)
+
+def test_a_decoy_in_front_of_the_target_box_does_not_lend_it_its_depth():
+    """The target's box (8 m) half covered by a nearer decoy's box (3 m): the histogram mode of the target's box is
+    the decoy's depth; ranged again on its own pixels it is the target's. A duplicate box keeps its depth, a box
+    all but covered by a nearer one has none."""
+    from nova.pipeline.association import occlusion_aware_ranges
+    from nova.pipeline.native import NativeKernels
+
+    k = NativeKernels(CFG)
+    depth = np.full((480, 640), 30.0, np.float32)
+    depth[100:300, 300:360] = 8.0  # the target
+    depth[60:400, 270:345] = 3.0  # the decoy in front, covering 3/4 of the target's columns
+    target, decoy = Det((330.0, 200.0, 60.0, 200.0), 0.9), Det((307.5, 230.0, 75.0, 340.0), 0.8)
+    ranged = [(target, k.target_depth(depth, depth, target.box)), (decoy, k.target_depth(depth, depth, decoy.box))]
+    assert ranged[0][1] == pytest.approx(3.0, abs=0.15)  # the mode is the decoy's
+    fixed = occlusion_aware_ranges(ranged, depth, depth, k.target_depth, 0.5)
+    assert fixed[0][1] == pytest.approx(8.0, abs=0.15) and fixed[1] == ranged[1]
+    duplicate = Det((331.0, 201.0, 58.0, 196.0), 0.7)
+    ranged_dup = [(target, 8.0), (duplicate, 8.0)]
+    assert occlusion_aware_ranges(ranged_dup, depth, depth, k.target_depth, 0.5) == ranged_dup
+    depth[100:300, 300:360] = 3.0  # the decoy now covers the target's box entirely
+    hidden = [(Det((330.0, 200.0, 60.0, 200.0), 0.6), 3.0), (Det((330.0, 230.0, 90.0, 340.0), 0.8), 3.0)]
+    assert occlusion_aware_ranges(hidden, depth, depth, k.target_depth, 0.5)[0][1] is None
+    assert occlusion_aware_ranges(ranged, depth, depth, k.target_depth, 0.5)[1] == ranged[1]

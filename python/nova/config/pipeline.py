@@ -166,6 +166,13 @@ class PipelineConfig(Section):
         1.0, gt=0, le=50,
         description="…and their histogram depths differ by less than this (m): a box in front of or behind the "
         "target is another object.")
+    occlusion_depth_m: Optional[float] = Field(
+        0.5, gt=0, le=50,
+        description="A detection whose box overlaps another detection at its depth or nearer is ranged again "
+        "without that detection's pixels; when the box's own pixels then lie farther by more than this (m), its "
+        "first depth was the occluder's (a decoy crossing in front of the target) and the farther one is used; "
+        "with too few of its own pixels left it has no depth (nova.pipeline.association.occlusion_aware_ranges). "
+        "None: the box's histogram mode as it is.")
     merge_size_tolerance: float = Field(
         0.15, ge=0, le=5,
         description="Among a group's boxes and their union, the one whose metric size matches the target's best "

@@ -26,7 +26,8 @@ from nova.config import PipelineConfig
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.messages import Box, Candidate, Crop, Cut, TrackStatus
 
-__all__ = ["Association", "AssociationResult", "MergedDetection", "complete_box", "resolve_parts"]
+__all__ = ["Association", "AssociationResult", "MergedDetection", "complete_box", "occlusion_aware_ranges",
+           "resolve_parts"]
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,65 @@ def resolve_parts(ranged: Sequence[Tuple[object, Optional[float]]], target_size_
         keep[g[0]] = max(good, key=lambda o: (not isinstance(o[0], MergedDetection), o[0].confidence))
     return [keep[i] if i in keep else ranged[i] for i in range(len(ranged))
             if i in keep or i not in parent]
+
+
+_DUPLICATE_IOU = 0.6
+
+
+def _iou(a: Box, b: Box) -> float:
+    iw = min(a[0] + a[2] / 2, b[0] + b[2] / 2) - max(a[0] - a[2] / 2, b[0] - b[2] / 2)
+    ih = min(a[1] + a[3] / 2, b[1] + b[3] / 2) - max(a[1] - a[3] / 2, b[1] - b[3] / 2)
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    inter = iw * ih
+    return inter / max(a[2] * a[3] + b[2] * b[3] - inter, 1e-12)
+
+
+def _box_slices(box: Box, shape: Tuple[int, int]) -> Tuple[slice, slice]:
+    h, w = shape
+    x0, x1 = int(math.floor(box[0] - box[2] / 2)), int(math.ceil(box[0] + box[2] / 2))
+    y0, y1 = int(math.floor(box[1] - box[3] / 2)), int(math.ceil(box[1] + box[3] / 2))
+    return slice(min(max(y0, 0), h), min(max(y1, 0), h)), slice(min(max(x0, 0), w), min(max(x1, 0), w))
+
+
+def occlusion_aware_ranges(ranged: Sequence[Tuple[object, Optional[float]]], stereo_m: np.ndarray,
+                           completed_m: np.ndarray, target_depth, tol_m: float
+                           ) -> List[Tuple[object, Optional[float]]]:
+    """(detection, depth) with the depth of a box that another detection at its depth or nearer overlaps measured
+    again on the box's own pixels: the other boxes' pixels invalid (0), ``target_depth(stereo, completed, box)`` as
+    the first time. A decoy crossing in front of the target fills part of the target's box, and the box's histogram
+    mode becomes the decoy's depth: the target's pixels left show the target farther away. The new depth is used when
+    it is farther by more than ``tol_m``; with too few pixels of its own left, the box has no depth (its depth is
+    unknown, not the occluder's). A box whose own pixels lie at its depth (a part of the same object) keeps its
+    depth; two boxes overlapping by IoU ≥ 0.6 are one object boxed twice (a duplicate), not an occlusion."""
+    out = list(ranged)
+    for i, (d, z) in enumerate(ranged):
+        if z is None:
+            continue
+        near = [dj.box for j, (dj, zj) in enumerate(ranged)
+                if j != i and zj is not None and zj <= z + tol_m and _overlap_fraction(d.box, dj.box) > 0
+                and _iou(d.box, dj.box) < _DUPLICATE_IOU]
+        if not near:
+            continue
+        stereo, completed = stereo_m.copy(), (stereo_m if completed_m is stereo_m else completed_m.copy())
+        for box in near:
+            rows, cols = _box_slices(box, stereo.shape)
+            stereo[rows, cols] = 0.0
+            if completed is not stereo:
+                completed[rows, cols] = 0.0
+        z_own = target_depth(stereo, completed, d.box)
+        if z_own is None:
+            own = np.ones(stereo.shape[:2], bool)
+            rows, cols = _box_slices(d.box, own.shape)
+            left = own[rows, cols]
+            for box in near:
+                r2, c2 = _box_slices(box, own.shape)
+                own[r2, c2] = False
+            if own[rows, cols].sum() < 0.5 * left.size:  # mostly covered by the nearer box: its depth is unknown
+                out[i] = (d, None)
+        elif z_own > z + tol_m:
+            out[i] = (d, z_own)
+    return out
 
 
 def complete_box(box: Box, depth_m: float, crop: Crop, target_size_m: Optional[np.ndarray], fx: float, fy: float,

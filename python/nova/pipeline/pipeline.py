@@ -20,7 +20,7 @@ from nova.config import NovaConfig, PipelineConfig
 from nova.control import ControlInput, NmpcController
 from nova.estimation.world_velocity import WorldVelocityFilter
 from nova.pipeline.ground_plane import GroundPlaneTilt
-from nova.pipeline.association import Association, AssociationResult
+from nova.pipeline.association import Association, AssociationResult, occlusion_aware_ranges
 from nova.pipeline.attitude import AttitudeHistory
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.ground import GroundEstimate
@@ -139,6 +139,9 @@ class Pipeline:
         interpolated = self.kernels.interpolated_depth(frame.depth_m, depth, rel) \
             if self.obstacles.plan_radius_m is not None else None
         ranged = [(d, self.kernels.target_depth(frame.depth_m, depth, d.box)) for d in dets]
+        tol = self.settings.occlusion_depth_m
+        if tol is not None and len(ranged) > 1:
+            ranged = occlusion_aware_ranges(ranged, frame.depth_m, depth, self.kernels.target_depth, tol)
         return FramePerception(frame=frame, crop=crop, acquired=acquired, detections=dets, detector_error=failed,
                                relative_disparity=rel, completed_depth_m=depth, interpolated_depth_m=interpolated,
                                ranged=ranged, epoch=self.counters["frames"])
