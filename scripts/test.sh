@@ -44,3 +44,18 @@ fi
 echo "== Python tests (pytest)"
 # Run from tests/ so that `import nova` resolves to the installed wheel, not the source tree.
 (cd tests && MUJOCO_GL=${MUJOCO_GL:-egl} "$PY" -m pytest -q -c ../pyproject.toml --rootdir .. python "$@")
+
+# Nothing of Ray's may outlive the tests (issue 21: the campaign tests start a local Ray and must shut it down). A
+# leaked local cluster's raylet and GCS run from this environment's site-packages.
+# (A shut-down cluster's processes take a few seconds to exit: allowed 10 s.)
+for _ in 1 2 3 4 5 6 7 8 9 10; do
+  left=$(pgrep -f "$VENV/lib/python[0-9.]*/site-packages/ray/" || true)
+  [ -z "$left" ] && break
+  sleep 1
+done
+if [ -n "$left" ]; then
+  echo "Ray processes left running after the tests (issue 21):"
+  ps -o pid,args -p "$(echo $left | tr ' ' ',')" || true
+  exit 1
+fi
+echo "== no Ray process left running"
