@@ -166,3 +166,67 @@ def test_a_decoy_in_front_of_the_target_box_does_not_lend_it_its_depth():
     hidden = [(Det((330.0, 200.0, 60.0, 200.0), 0.6), 3.0), (Det((330.0, 230.0, 90.0, 340.0), 0.8), 3.0)]
     assert occlusion_aware_ranges(hidden, depth, depth, k.target_depth, 0.5)[0][1] is None
     assert occlusion_aware_ranges(ranged, depth, depth, k.target_depth, 0.5)[1] == ranged[1]
+
+
+# ------------------------------------------------------------------------------ other objects beside the target
+
+class _MissesTheTarget(FakeDetector):
+    """Boxes of every labelled segment, but none of the target (label 1) on the frames in ``miss``."""
+
+    def __init__(self, miss):
+        super().__init__()
+        self.miss = set(miss)
+
+    def detect(self, frame, crop):
+        k = len(self.calls)
+        self.calls.append(tuple(crop))
+        seg = frame.sim_truth.seg
+        out = []
+        for label in np.unique(seg[seg > 0]):
+            if label == 1 and k in self.miss:
+                continue
+            ys, xs = np.nonzero(seg == label)
+            out.append(Det(((xs.min() + xs.max() + 1) / 2, (ys.min() + ys.max() + 1) / 2, xs.max() + 1 - xs.min(),
+                            ys.max() + 1 - ys.min()), 0.9))
+        return out
+
+
+@pytest.mark.parametrize("other_objects_s", [None, 0.5])
+def test_a_bystander_beside_a_missed_target_is_another_object(other_objects_s):
+    """A mannequin 1.2 m beside the parked target, both in view: on the frames where the detector misses the
+    target, the bystander is inside the 2 m gate. Without the other objects' tracks it is taken (the identity
+    switches); with them it is the other object it was on the frames before, and the target is kept."""
+    from nova.sim.runner import frame_identity
+
+    world = FakeWorld(speed=0.0, decoys=[(0.0, 1.2, 0.9)])
+    settings = PipelineSettings(seed_frames=2, other_objects_s=other_objects_s)
+    pl = fake_pipeline(CFG, _MissesTheTarget(miss={20, 21, 22}), FakeMono(), settings)
+    q = np.array([1.0, 0, 0, 0])
+    p_W = np.array([-9.0, 0.0, 1.0])
+    ids, reasons = [], []
+    for k in range(30):
+        pl.on_attitude(k / 30, q)
+        frame = world.observe(k / 30, p_W, q)
+        rep = pl.on_frame(frame)
+        reasons.append(rep.reason)
+        ids.append(frame_identity(frame, rep.chosen.box) if rep.accepted else None)
+    assert set(ids[2:20]) == {1}  # tracking the target, the bystander beside it
+    if other_objects_s is None:
+        assert 2 in ids[20:23]  # the bystander taken while the target is missed
+    else:
+        assert reasons[20:23] == ["another object"] * 3 and ids[20:23] == [None] * 3
+        assert set(ids[23:]) == {1}  # the target again once it is detected
+
+
+def test_other_object_tracks_continue_move_with_the_world_and_expire():
+    from nova.pipeline.association import OtherObjects
+
+    o = OtherObjects(max_age_s=0.5)
+    w = np.array([-2.0, 0.0, 0.0])  # the static world moves at −2 m/s in T (the target drives at 2 m/s)
+    o.update(0.0, w, [np.array([1.0, 1.0, 0.0])])
+    assert np.allclose(o.predicted(0.25, w)[0], [0.5, 1.0, 0.0])
+    o.update(0.25, w, [np.array([0.55, 1.0, 0.0]), np.array([5.0, 0.0, 0.0])])  # continued, and a new one
+    assert len(o.tracks) == 2 and np.allclose(o.tracks[0][0], [0.55, 1.0, 0.0]) and o.tracks[0][1] == 0.25
+    assert len(o.predicted(0.7, w)) == 2 and o.predicted(0.8, w) == []  # 0.5 s after their last sighting
+    o.update(0.9, w, [])
+    assert o.tracks == []

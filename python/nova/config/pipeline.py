@@ -173,6 +173,17 @@ class PipelineConfig(Section):
         "first depth was the occluder's (a decoy crossing in front of the target) and the farther one is used; "
         "with too few of its own pixels left it has no depth (nova.pipeline.association.occlusion_aware_ranges). "
         "None: the box's histogram mode as it is.")
+    other_objects_s: Optional[float] = Field(
+        None, gt=0, le=10,
+        description="While tracking, the detections beside the target (decoys, bystanders) are kept as short tracks "
+        "in T for this long after their last sighting (s), moved between sightings with the static world's "
+        "velocity in T; a candidate nearer to such a track's prediction than to the target's, and farther than "
+        "other_objects_min_m from the target's, is that other object, not the target (a bystander beside a target "
+        "the detector missed on one frame). None: off (nova.pipeline.association.OtherObjects).")
+    other_objects_min_m: float = Field(
+        0.5, ge=0, le=20,
+        description="A candidate this close to the target's prediction (m) is always the target's; a detection this "
+        "close to the chosen one is not another object (a duplicate or part of the target's box).")
     merge_size_tolerance: float = Field(
         0.15, ge=0, le=5,
         description="Among a group's boxes and their union, the one whose metric size matches the target's best "

@@ -26,8 +26,8 @@ from nova.config import PipelineConfig
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.messages import Box, Candidate, Crop, Cut, TrackStatus
 
-__all__ = ["Association", "AssociationResult", "MergedDetection", "complete_box", "occlusion_aware_ranges",
-           "resolve_parts"]
+__all__ = ["Association", "AssociationResult", "MergedDetection", "OtherObjects", "complete_box",
+           "occlusion_aware_ranges", "resolve_parts"]
 
 
 @dataclass(frozen=True)
@@ -203,6 +203,44 @@ def complete_box(box: Box, depth_m: float, crop: Crop, target_size_m: Optional[n
     return (cx, cy, w, h), cut
 
 
+class OtherObjects:
+    """Short tracks of the detections beside the target (decoys, bystanders) in T: position and time of the last
+    sighting; between sightings a track moves with ``w_T``, the static world's velocity in T (a standing bystander
+    moves in T as the world does; a walking one adds its own 1–2 m/s, which the match radius absorbs)."""
+
+    MATCH_M = 1.0
+    """A sighting within this of a track's prediction continues it (m)."""
+
+    def __init__(self, max_age_s: float) -> None:
+        self.max_age_s = float(max_age_s)
+        self.tracks: List[Tuple[np.ndarray, float]] = []
+
+    def predicted(self, t: float, w_T: np.ndarray) -> List[np.ndarray]:
+        return [p + w_T * (t - t0) for p, t0 in self.tracks if 0.0 <= t - t0 <= self.max_age_s]
+
+    def update(self, t: float, w_T: np.ndarray, sightings: Sequence[np.ndarray]) -> None:
+        """This frame's other detections (positions in T) continue the nearest track within MATCH_M, or start one;
+        tracks older than max_age_s are dropped."""
+        tracks = [(p, t0) for p, t0 in self.tracks if t - t0 <= self.max_age_s]
+        pred = [p + w_T * (t - t0) for p, t0 in tracks]
+        taken = set()
+        for q in sightings:
+            best, best_d = None, self.MATCH_M
+            for k, pk in enumerate(pred):
+                d = float(np.linalg.norm(q - pk))
+                if k not in taken and d < best_d:
+                    best, best_d = k, d
+            if best is None:
+                tracks.append((np.array(q, dtype=float), t))
+            else:
+                taken.add(best)
+                tracks[best] = (np.array(q, dtype=float), t)
+        self.tracks = tracks
+
+    def clear(self) -> None:
+        self.tracks = []
+
+
 @dataclass(frozen=True)
 class AssociationResult:
     """The chosen candidate, or why there is none."""
@@ -210,7 +248,8 @@ class AssociationResult:
     chosen: Optional[Candidate]
     miss: str = ""
     """"" when a candidate was chosen; else "no detection", "too small for the target", "no depth" (no detection
-    with a usable depth and size) or "gated out"."""
+    with a usable depth and size), "another object" (every candidate in the gate was another tracked object) or
+    "gated out"."""
 
 
 class Association:
@@ -223,21 +262,36 @@ class Association:
         self.target_size_m: Optional[np.ndarray] = None
         """(w, h) of the target's box at its depth (m), smoothed over accepted, uncut boxes."""
         self._seed: List[np.ndarray] = []
+        self.others = OtherObjects(settings.other_objects_s) if settings.other_objects_s is not None else None
+        """The other detections' short tracks (``other_objects_s``), or None."""
 
     # -- per frame -------------------------------------------------------------------------------------------
 
     def associate(self, ranged: Sequence[Tuple[object, Optional[float]]], crop: Crop, q_TB: np.ndarray,
-                  track: TrackStatus) -> AssociationResult:
+                  track: TrackStatus, t: Optional[float] = None, w_T: Optional[np.ndarray] = None
+                  ) -> AssociationResult:
         """``ranged``: (detection, its histogram depth or None) of one frame; ``q_TB`` the attitude at its capture
-        time."""
+        time ``t``; ``w_T`` the static world's velocity in T (m/s; for the other objects' tracks)."""
         s = self.settings
         if track.acquired and s.merge_overlap is not None and self.target_size_m is not None:
             ranged = resolve_parts(ranged, self.target_size_m, self.camera.fx, self.camera.fy, s.merge_overlap,
                                    s.merge_depth_m, s.merge_size_tolerance)
         candidates, too_small = self._candidates(ranged, crop, q_TB, track.acquired)
-        chosen = self._choose(candidates, track)
+        others = self.others if (self.others is not None and track.acquired and t is not None) else None
+        w = np.zeros(3) if w_T is None else np.asarray(w_T, dtype=float)
+        pool, explained = candidates, 0
+        if others is not None and candidates:
+            pool = [c for c in candidates if not self._another_object(c, track, others.predicted(t, w))]
+            explained = len(candidates) - len(pool)
+        chosen = self._choose(pool, track)
+        if others is not None:
+            near = s.other_objects_min_m
+            others.update(t, w, [c.p_T for c in candidates if c is not chosen
+                                 and (chosen is None or float(np.linalg.norm(c.p_T - chosen.p_T)) > near)])
         if chosen is not None:
             return AssociationResult(chosen)
+        if explained and not pool:
+            return AssociationResult(None, "another object")
         if not ranged:
             return AssociationResult(None, "no detection")
         if not candidates:
@@ -262,6 +316,17 @@ class Association:
                                     self.settings.truncation_tol)
             out.append(Candidate(d, z, self.camera.drone_in_T(box, z, q_TB), cut))
         return out, too_small
+
+    def _another_object(self, c: Candidate, track: TrackStatus, other_predictions: List[np.ndarray]) -> bool:
+        """The candidate is nearer to another object's track than to the target's prediction, and not within
+        other_objects_min_m of the latter."""
+        p_ref = track.p_T_last_update if (track.stale and track.p_T_last_update is not None) else track.p_T_predicted
+        if p_ref is None or not other_predictions:
+            return False
+        d_t = float(np.linalg.norm(c.p_T - p_ref))
+        if d_t <= self.settings.other_objects_min_m:
+            return False
+        return min(float(np.linalg.norm(c.p_T - q)) for q in other_predictions) < d_t
 
     def _too_small_for_the_target(self, w_m: float, h_m: float) -> bool:
         """Both the box's metric width and height are below size_consistency_ratio × the target's tracked size (a

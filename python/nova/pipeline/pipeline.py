@@ -148,7 +148,8 @@ class Pipeline:
 
     def integrate(self, seen: FramePerception) -> FrameReport:
         """The state part of :meth:`on_frame`: association at the frame's capture time → seeding / acquisition or
-        the UKF's position update → the zoom → the ground and the target's size → depth odometry → obstacle points.
+        the UKF's position update → the zoom → the ground and the target's size → depth odometry → obstacle
+        points.
         ``seen`` is this pipeline's own :meth:`perceive` of the frame, with no other perceive or integrate between
         the two (the zoom it read is the one integrate moves)."""
         if not isinstance(seen, FramePerception):
@@ -169,7 +170,10 @@ class Pipeline:
         if q_TB is None:
             return FrameReport(t=t, crop=crop, detections=dets, reason="no attitude yet")
         p_pred = self.estimator.state()[0] if self.acquired else None
-        found = self.association.associate(seen.ranged, crop, q_TB, self.track.status(t, p_pred))
+        # the static world's velocity in T (the other objects' tracks move with it between sightings)
+        moving = self.acquired and self.settings.use_world_velocity
+        w_T = self.estimator.state()[1] - self.world_velocity.v if moving else np.zeros(3)
+        found = self.association.associate(seen.ranged, crop, q_TB, self.track.status(t, p_pred), t=t, w_T=w_T)
         accepted, reason = self._estimate(t, found, q_TB)
         if failed is not None:
             reason = failed
