@@ -4,7 +4,7 @@ Only the sources (camera, IMU, flight-controller attitude) and the sink (the thr
 between the two; :class:`Pipeline` wires the stages between them, one module per concept:
 
 =====================  ==============================================================================
-``messages``           the typed messages: FrameReport, Command, Candidate, TrackStatus
+``messages``           the typed messages: FramePerception, FrameReport, Command, Candidate, TrackStatus
 ``camera``             pixels + depth ↔ the drone's position in T
 ``attitude``           the attitude at a frame's capture time
 ``association``        candidates, seeding, gates, size consistency, box completion
@@ -26,12 +26,13 @@ Frames: W world ENU; T the target frame (gravity aligned, at the target); B body
 Quaternions [w, x, y, z].
 """
 
-from nova.pipeline.messages import Command, FrameReport
+from nova.pipeline.messages import Command, FramePerception, FrameReport
 from nova.pipeline.native import NativeKernels, NativeOdometry, UkfEstimator
 from nova.pipeline.pipeline import Pipeline, PipelineSettings
 
 __all__ = [
     "Command",
+    "FramePerception",
     "FrameReport",
     "NativeKernels",
     "NativeOdometry",
