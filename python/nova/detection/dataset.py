@@ -198,6 +198,7 @@ class SceneSampler:
         self.camera = cam
         self.world = World(mission, self.scene_seed, False, cam, ext)
         self.world.decoy_parts = decoys
+        self.world.decoy_walks = [None] * len(decoys)  # all standing
         self.renderer = PoolRenderer(self.world, n_pool, n_pool, 1.0, True)
         self.alone = PoolRenderer(self.world, 0, 0, 1.0, False)  # the agents alone: unoccluded pixel counts
 

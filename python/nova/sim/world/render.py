@@ -87,6 +87,13 @@ def _geom_xml(kind: int, centre, half, yaw: float, rgba, name: str) -> str:
             'conaffinity="0"/>')
 
 
+def _decoy_walks(world: "World") -> list:
+    """Per decoy of ``world.decoy_parts``, its walk or None (static): a world whose decoys were set after its
+    construction (the detector dataset's scenes) has static ones only."""
+    walks = list(getattr(world, "decoy_walks", []))[:len(world.decoy_parts)]
+    return walks + [None] * (len(world.decoy_parts) - len(walks))
+
+
 def _scene_xml(world: "World", n_cyl: int, n_box: int, size: Tuple[int, int],
                intrinsics: Tuple[float, float, float, float]) -> str:
     """The MJCF of the world's fixed scene: ground, lights, the camera with the (reduced) image's intrinsics, the
@@ -117,9 +124,10 @@ def _scene_xml(world: "World", n_cyl: int, n_box: int, size: Tuple[int, int],
     for i in range(len(tgt)):
         parts.append(_geom_xml(tgt.kind[i], tgt.centre[i], tgt.half[i], tgt.yaw[i], tgt.rgba[i], f"target{i}"))
     parts.append("</body>")
+    walks = _decoy_walks(world)
     for k, dec in enumerate(world.decoy_parts):
         # a walking decoy is a mocap body moved by its offset each frame (its geoms placed at its start)
-        mocap = ' mocap="true"' if world.decoy_walks[k] is not None else ""
+        mocap = ' mocap="true"' if walks[k] is not None else ""
         parts.append(f'<body name="decoy{k}"{mocap}>')
         for i in range(len(dec)):
             parts.append(_geom_xml(dec.kind[i], dec.centre[i], dec.half[i], dec.yaw[i], dec.rgba[i],
@@ -170,7 +178,7 @@ class PoolRenderer:
             for i in range(len(dec)):
                 self.geom_label[gid(f"decoy{k}_{i}")] = k + 2
         self.geom_prim = np.full(m.ngeom + 1, -1, np.int64)
-        self.walker_mocap = [(m.body_mocapid[bid(f"decoy{k}")], walk) for k, walk in enumerate(world.decoy_walks)
+        self.walker_mocap = [(m.body_mocapid[bid(f"decoy{k}")], walk) for k, walk in enumerate(_decoy_walks(world))
                              if walk is not None]
         self.renderer = mujoco.Renderer(m, H, W)
         r = self.renderer
