@@ -179,7 +179,9 @@ class PipelineConfig(Section):
         "in T for this long after their last sighting (s), moved between sightings with the static world's "
         "velocity in T; a candidate nearer to such a track's prediction than to the target's, and farther than "
         "other_objects_min_m from the target's, is that other object, not the target (a bystander beside a target "
-        "the detector missed on one frame). None: off (nova.pipeline.association.OtherObjects).")
+        "the detector missed on one frame). None: off (nova.pipeline.association.OtherObjects). Off by default: "
+        "with the realistic detector's false boxes and split parts it loses the target (forest-trail detection 91 % "
+        "→ 6 %; docs/simulation.md, \"Whole missions with a degraded motor, a crossing decoy\").")
     other_objects_min_m: float = Field(
         0.5, ge=0, le=20,
         description="A candidate this close to the target's prediction (m) is always the target's; a detection this "
