@@ -237,9 +237,6 @@ class OtherObjects:
                 tracks[best] = (np.array(q, dtype=float), t)
         self.tracks = tracks
 
-    def clear(self) -> None:
-        self.tracks = []
-
 
 @dataclass(frozen=True)
 class AssociationResult:
