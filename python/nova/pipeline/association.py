@@ -42,13 +42,16 @@ class MergedDetection:
     parts: int
 
 
-def _overlap_fraction(a: Box, b: Box) -> float:
-    """Intersection area / the smaller box's area."""
+def _intersection(a: Box, b: Box) -> float:
+    """The two boxes' intersection area (px²)."""
     iw = min(a[0] + a[2] / 2, b[0] + b[2] / 2) - max(a[0] - a[2] / 2, b[0] - b[2] / 2)
     ih = min(a[1] + a[3] / 2, b[1] + b[3] / 2) - max(a[1] - a[3] / 2, b[1] - b[3] / 2)
-    if iw <= 0 or ih <= 0:
-        return 0.0
-    return iw * ih / max(min(a[2] * a[3], b[2] * b[3]), 1e-12)
+    return iw * ih if iw > 0 and ih > 0 else 0.0
+
+
+def _overlap_fraction(a: Box, b: Box) -> float:
+    """Intersection area / the smaller box's area."""
+    return _intersection(a, b) / max(min(a[2] * a[3], b[2] * b[3]), 1e-12)
 
 
 def _stacked(a: Box, b: Box, column_overlap: float) -> bool:
@@ -119,11 +122,7 @@ _DUPLICATE_IOU = 0.6
 
 
 def _iou(a: Box, b: Box) -> float:
-    iw = min(a[0] + a[2] / 2, b[0] + b[2] / 2) - max(a[0] - a[2] / 2, b[0] - b[2] / 2)
-    ih = min(a[1] + a[3] / 2, b[1] + b[3] / 2) - max(a[1] - a[3] / 2, b[1] - b[3] / 2)
-    if iw <= 0 or ih <= 0:
-        return 0.0
-    inter = iw * ih
+    inter = _intersection(a, b)
     return inter / max(a[2] * a[3] + b[2] * b[3] - inter, 1e-12)
 
 
@@ -153,21 +152,23 @@ def occlusion_aware_ranges(ranged: Sequence[Tuple[object, Optional[float]]], ste
                 and _iou(d.box, dj.box) < _DUPLICATE_IOU]
         if not near:
             continue
-        stereo, completed = stereo_m.copy(), (stereo_m if completed_m is stereo_m else completed_m.copy())
+        # The histogram reads only the box's pixels: copy those into invalid (0) images, then invalidate the nearer
+        # boxes' pixels there (no whole-image copy on the frame path).
+        rows, cols = _box_slices(d.box, stereo_m.shape)
+        own = np.ones((rows.stop - rows.start, cols.stop - cols.start), bool)
         for box in near:
-            rows, cols = _box_slices(box, stereo.shape)
-            stereo[rows, cols] = 0.0
-            if completed is not stereo:
-                completed[rows, cols] = 0.0
+            r2, c2 = _box_slices(box, stereo_m.shape)
+            own[max(r2.start - rows.start, 0):max(r2.stop - rows.start, 0),
+                max(c2.start - cols.start, 0):max(c2.stop - cols.start, 0)] = False
+        stereo = np.zeros_like(stereo_m)
+        stereo[rows, cols] = np.where(own, stereo_m[rows, cols], 0.0)
+        completed = stereo
+        if completed_m is not stereo_m:
+            completed = np.zeros_like(completed_m)
+            completed[rows, cols] = np.where(own, completed_m[rows, cols], 0.0)
         z_own = target_depth(stereo, completed, d.box)
         if z_own is None:
-            own = np.ones(stereo.shape[:2], bool)
-            rows, cols = _box_slices(d.box, own.shape)
-            left = own[rows, cols]
-            for box in near:
-                r2, c2 = _box_slices(box, own.shape)
-                own[r2, c2] = False
-            if own[rows, cols].sum() < 0.5 * left.size:  # mostly covered by the nearer box: its depth is unknown
+            if own.sum() < 0.5 * own.size:  # mostly covered by the nearer boxes: its depth is unknown
                 out[i] = (d, None)
         elif z_own > z + tol_m:
             out[i] = (d, z_own)

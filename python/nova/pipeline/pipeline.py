@@ -169,10 +169,11 @@ class Pipeline:
         q_TB = self._attitude_at(t)
         if q_TB is None:
             return FrameReport(t=t, crop=crop, detections=dets, reason="no attitude yet")
-        p_pred = self.estimator.state()[0] if self.acquired else None
-        # the static world's velocity in T (the other objects' tracks move with it between sightings)
-        moving = self.acquired and self.settings.use_world_velocity
-        w_T = self.estimator.state()[1] - self.world_velocity.v if moving else np.zeros(3)
+        state = self.estimator.state() if self.acquired else None
+        p_pred = None if state is None else state[0]
+        w_T = None  # the static world's velocity in T: the other objects' tracks (when on) move with it
+        if self.association.others is not None and state is not None and self.settings.use_world_velocity:
+            w_T = state[1] - self.world_velocity.v
         found = self.association.associate(seen.ranged, crop, q_TB, self.track.status(t, p_pred), t=t, w_T=w_T)
         accepted, reason = self._estimate(t, found, q_TB)
         if failed is not None:
