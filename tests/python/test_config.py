@@ -42,6 +42,18 @@ def test_yaml_round_trip_and_partial_override(tmp_path):
     assert c.camera.fx == 325.2  # untouched keys keep their defaults
 
 
+def test_exponent_floats_without_a_dot_are_numbers_in_files_and_overrides(tmp_path):
+    """YAML 1.1 (PyYAML's default) reads ``1e4`` as a string, which the strict sections refused."""
+    from nova.config import parse_overrides
+
+    f = tmp_path / "cfg.yaml"
+    f.write_text("pipeline:\n  world_velocity: {min_direction_information: 1e4, odometry_stamp_std_s: 1.2E-3}\n")
+    wv = load_config(f).pipeline.world_velocity
+    assert wv.min_direction_information == 1e4 and wv.odometry_stamp_std_s == 1.2e-3
+    tree = parse_overrides(["a.b=-2e-3", "a.c=1e", "a.d=7"])
+    assert tree == {"a": {"b": -0.002, "c": "1e", "d": 7}}
+
+
 @pytest.mark.parametrize(
     "doc, needle",
     [

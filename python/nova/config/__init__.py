@@ -13,7 +13,7 @@ from typing import Any, Mapping, Union
 import yaml
 from pydantic import ValidationError
 
-from nova.config.base import ConfigError, Section
+from nova.config.base import ConfigError, Section, load_yaml
 from nova.config.camera import CameraConfig, ExtrinsicsConfig, ImuConfig
 from nova.config.control import ControlConfig
 from nova.config.estimation import EstimationConfig
@@ -72,7 +72,7 @@ class NovaConfig(Section):
         if not path.is_file():
             raise ConfigError(f"configuration file {path} does not exist")
         try:
-            data = yaml.safe_load(path.read_text())
+            data = load_yaml(path.read_text())
         except yaml.YAMLError as exc:
             raise ConfigError(f"{path} is not valid YAML: {exc}") from None
         return cls.from_dict(data)
@@ -122,7 +122,7 @@ def parse_overrides(items, into: Mapping[str, Any] | None = None) -> dict:
                 raise ConfigError(f"override {key}: {name} is a value, not a section")
             node = child
         try:
-            node[leaf] = yaml.safe_load(value)
+            node[leaf] = load_yaml(value)
         except yaml.YAMLError as exc:
             raise ConfigError(f"override {key}: {value!r} is not valid YAML ({exc})") from None
     return tree

@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any, ClassVar, Dict, Mapping
 
+import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+
+
+class _YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2's float rule: ``1e5`` and ``-2E-3`` are numbers (YAML 1.1, PyYAML's
+    default, reads a float only with a dot, so ``1e5`` became the string '1e5' and a strict section refused it)."""
+
+
+_YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def load_yaml(text: str) -> Any:
+    """YAML text → Python data (safe: plain data only); exponent floats without a dot are floats."""
+    return yaml.load(text, Loader=_YamlLoader)
 
 
 class Section(BaseModel):

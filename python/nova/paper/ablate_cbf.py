@@ -52,12 +52,13 @@ def _merge(base: Dict[str, Any], changes: Dict[str, Any]) -> Dict[str, Any]:
 def variant_config(name: str, base_file: Optional[str], out: Path) -> Path:
     """OUT/<name>/config.yaml: ``base_file``'s YAML (or nothing) with the variant's changes; validated."""
     from nova.config import NovaConfig
+    from nova.config.base import load_yaml
 
     if name not in VARIANTS:
         raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(VARIANTS)}")
     base = {}
     if base_file is not None:
-        base = yaml.safe_load(Path(base_file).read_text()) or {}
+        base = load_yaml(Path(base_file).read_text()) or {}
         if not isinstance(base, dict):
             raise ValueError(f"{base_file}: a configuration file holds a mapping, got {type(base).__name__}")
     data = _merge(base, VARIANTS[name])

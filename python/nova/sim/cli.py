@@ -132,10 +132,9 @@ def run(args: argparse.Namespace) -> int:
 
 def sensing_config(spec: str):
     """``--sensing``: a profile name, or a YAML file holding the sensing section (a mapping or a profile name)."""
-    import yaml
     from pydantic import ValidationError
 
-    from nova.config.base import ConfigError
+    from nova.config.base import ConfigError, load_yaml
     from nova.sim.sensing import SensingConfig
 
     if spec in SensingConfig.PROFILES:
@@ -145,7 +144,7 @@ def sensing_config(spec: str):
         raise ValueError(f"--sensing {spec!r} is neither a sensing profile ({', '.join(SensingConfig.PROFILES)}) "
                          "nor a YAML file")
     try:
-        return SensingConfig.model_validate(yaml.safe_load(path.read_text()) or {})
+        return SensingConfig.model_validate(load_yaml(path.read_text()) or {})
     except ValidationError as exc:
         raise ConfigError.from_validation(exc) from None
 
