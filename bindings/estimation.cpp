@@ -283,7 +283,7 @@ void bind_depth_odometry_settings(py::module_& m) {
                        double max_depth_jump, double min_incidence, double noise_floor_m, double noise_coeff,
                        double huber_k, double gate_sigma, double initial_gate_m, int max_iterations,
                        double convergence_m, int min_inliers, double prior_std_m, double min_information,
-                       double normal_consistency) {
+                       double normal_consistency, double probe_m, double max_guess_retained) {
              DepthOdometrySettings s;
              s.stride_px = stride_px;
              s.normal_step_px = normal_step_px;
@@ -303,6 +303,8 @@ void bind_depth_odometry_settings(py::module_& m) {
              s.prior_std_m = prior_std_m;
              s.min_information = min_information;
              s.normal_consistency = normal_consistency;
+             s.probe_m = probe_m;
+             s.max_guess_retained = max_guess_retained;
              s.validate();
              return s;
            }),
@@ -311,7 +313,8 @@ void bind_depth_odometry_settings(py::module_& m) {
            py::arg("min_incidence") = 0.15, py::arg("noise_floor_m") = 0.005, py::arg("noise_coeff") = 0.003,
            py::arg("huber_k") = 2.0, py::arg("gate_sigma") = 6.0, py::arg("initial_gate_m") = 0.6,
            py::arg("max_iterations") = 8, py::arg("convergence_m") = 1e-4, py::arg("min_inliers") = 40,
-           py::arg("prior_std_m") = 0.1, py::arg("min_information") = 1e3, py::arg("normal_consistency") = 0.0)
+           py::arg("prior_std_m") = 0.1, py::arg("min_information") = 1e3, py::arg("normal_consistency") = 0.0,
+           py::arg("probe_m") = 0.15, py::arg("max_guess_retained") = 0.25)
       .def_readonly("stride_px", &DepthOdometrySettings::stride_px,
                     "block size: both frames averaged over stride × stride px")
       .def_readonly("normal_step_px", &DepthOdometrySettings::normal_step_px,
@@ -333,7 +336,12 @@ void bind_depth_odometry_settings(py::module_& m) {
       .def_readonly("min_information", &DepthOdometrySettings::min_information,
                     "smallest eigenvalue of Λ for status 'ok' (1/m²)")
       .def_readonly("normal_consistency", &DepthOdometrySettings::normal_consistency,
-                    "min |cos| between the ±normal_step and ±1-block normals; 0: no check");
+                    "min |cos| between the ±normal_step and ±1-block normals; 0: no check")
+      .def_readonly("probe_m", &DepthOdometrySettings::probe_m,
+                    "guess-independence probe: offset of a second solve along the two weakest directions (m); 0: off")
+      .def_readonly("max_guess_retained", &DepthOdometrySettings::max_guess_retained,
+                    "a probed direction keeping more of the offset than this follows its guess: its information "
+                    "is removed");
 }
 
 void bind_depth_odometry_result(py::module_& m) {
@@ -353,6 +361,11 @@ void bind_depth_odometry_result(py::module_& m) {
       .def_property_readonly("information_eigenvalues",
                              [](const DepthOdometryResult& r) { return v3(r.information_eigenvalues); },
                              "eigenvalues of information_T, ascending (1/m²)")
+      .def_property_readonly("guess_retained", [](const DepthOdometryResult& r) { return v3(r.guess_retained); },
+                             "per eigen-direction of the data's information (ascending), the fraction of the "
+                             "probe's offset its result kept: ~0 observed, ~1 the guess; 0 where not probed")
+      .def_readonly("probe_removed", &DepthOdometryResult::probe_removed,
+                    "directions whose information the guess-independence probe removed (0-2)")
       .def_readonly("n_samples", &DepthOdometryResult::n_samples, "usable frame-0 samples")
       .def_readonly("n_inliers", &DepthOdometryResult::n_inliers, "associated samples inside the gate")
       .def_readonly("iterations", &DepthOdometryResult::iterations)

@@ -93,6 +93,31 @@ def test_lone_ground_plane_is_degenerate(odo):
     assert np.allclose(r.delta_p_T[:2], guess[:2], atol=0.03)  # the others stay near the guess (truth 0.1 m off)
 
 
+def test_probe_removes_the_information_a_noisy_ground_plane_does_not_have():
+    """Translating along a lone ground plane leaves its depth unchanged, but stereo-like noise (1 % of z) gives the
+    solve 1e5 /m² of apparent horizontal "information" while the result lies between the guess and the truth.
+    The guess-independence probe (a second solve 0.15 m away along the two weakest directions) finds that the
+    result follows its guess and removes that information; on the yard, whose walls observe every direction, it
+    removes nothing and the estimate is the same."""
+    q = _yaw_pitch(0.0, 0.35)
+    p0, dp, guess = np.array([0.0, 0.0, 1.5]), np.array([0.2, 0.1, -0.05]), np.array([0.1, 0.0, 0.0])
+    ground = [((0, 0, 1), 0.0)]
+    rng = np.random.default_rng(0)
+    d0, d1 = (d * (1 + 0.01 * rng.standard_normal(d.shape)).astype(np.float32)
+              for d in (render(p0, q, ground), render(p0 + dp, q, ground)))
+    off = E.DepthOdometry(K, X, E.DepthOdometrySettings(probe_m=0.0)).estimate(d0, q, d1, q, guess)
+    assert off.status == "ok" and off.information_eigenvalues[0] > 1e4  # it claims every direction
+    assert abs(off.delta_p_T[0] - dp[0]) > 0.05  # ... but is far from the truth along the ground
+    r = E.DepthOdometry(K, X).estimate(d0, q, d1, q, guess)
+    assert r.probe_removed == 2 and np.all(r.guess_retained[:2] > 0.5) and r.status == "degenerate"
+    lam = r.information_eigenvalues  # of the information left: the vertical only
+    assert abs(lam[0]) + abs(lam[1]) < 1e-6 * lam[2] and abs(r.delta_p_T[2] - dp[2]) < 5e-3
+    np.testing.assert_array_equal(r.delta_p_T, off.delta_p_T)  # the probe changes what is claimed, not the estimate
+    yard = E.DepthOdometry(K, X).estimate(render(p0, q), q, render(p0 + dp, q), q, guess)
+    assert yard.status == "ok" and yard.probe_removed == 0 and np.all(np.abs(yard.guess_retained) < 0.05)
+    assert np.linalg.norm(yard.delta_p_T - dp) < 3e-3
+
+
 def test_exclusion_box_removes_a_moving_object(odo):
     q = np.array([1.0, 0, 0, 0])
     p0, dp = np.array([0.0, 0.0, 1.0]), np.array([0.15, 0.0, 0.0])
@@ -126,6 +151,10 @@ def test_settings_validate():
         E.DepthOdometrySettings(stride_px=0)
     with pytest.raises(ValueError, match="max_depth_m"):
         E.DepthOdometrySettings(min_depth_m=5.0, max_depth_m=1.0)
+    with pytest.raises(ValueError, match="probe_m"):
+        E.DepthOdometrySettings(probe_m=-0.1)
+    with pytest.raises(ValueError, match="max_guess_retained"):
+        E.DepthOdometrySettings(max_guess_retained=1.5)
     s = E.DepthOdometrySettings(stride_px=8, max_depth_m=10.0)
     assert s.stride_px == 8 and s.max_depth_m == 10.0
     assert E.DepthOdometry(K, X, s).settings.stride_px == 8
@@ -185,6 +214,7 @@ def test_bench_odometry_reports_time_and_accuracy():
     assert "odometry" in discover()
     out = measure(repeats=3)
     assert out["native_us"] > 0 and out["native_next_us"] > 0 and out["status"] == "ok"
+    assert out["native_no_probe_us"] > 0 and out["probe_removed"] == 0  # the yard observes every direction
     assert out["error_mm_median"] < 10.0  # 0.2 m over the pair, stereo-like noise
 
 

@@ -471,12 +471,39 @@ def test_hold_thrust_is_bounded_when_the_velocity_estimate_diverges():
     hover = CFG.control.vehicle.mass_kg * 9.81
     band = pl.settings.hold_thrust_band
     for vz in (-40.0, 40.0):
-        pl.estimator.v = np.array([0.0, 0.0, vz])
+        pl.world_velocity.v = np.array([0.0, 0.0, vz])
         cmd = pl.control(t_stale)
         assert cmd.mode == "hold"
         assert (1 - band) * hover - 1e-6 <= cmd.thrust_N <= (1 + band) * hover + 1e-6
-    pl.estimator.v = np.array([0.0, 0.0, 0.2])
+    pl.world_velocity.v = np.array([0.0, 0.0, 0.2])
     assert pl.control(t_stale).thrust_N < hover  # damping still acts inside the band
+
+
+def test_hold_damps_the_drones_own_velocity_not_the_target_relative_one():
+    """Without vision the UKF's target-relative velocity is unobserved and drifts (forest-trail seed 44 under
+    realistic sensing: it read a 4.5 m/s descent while the drone climbed at 4.3 m/s, and the hold damped on it
+    climbed to 184 m). The hold damps the world-velocity filter's v_W,z, the drone's own motion over the ground."""
+    _, pl, q, t_stale = _acquired_then_stale(np.array([-8.0, 0.0, 1.0]))
+    hover = CFG.control.vehicle.mass_kg * 9.81
+    pl.world_velocity.v = np.array([0.0, 0.0, 2.0])  # climbing
+    pl.estimator.v = np.array([0.0, 0.0, -5.0])       # a drifted UKF: "descending"
+    assert pl.control(t_stale).thrust_N < hover
+
+
+def test_hold_brakes_on_the_velocity_over_the_ground_late_and_only_while_it_is_known():
+    _, pl, q, t_stale = _acquired_then_stale(np.array([-8.0, 0.0, 1.0]))
+    pl.world_velocity.v = np.array([10.0, 0.0, 0.0])  # flying forward (+x) when the target was lost
+    pl.world_velocity.P[:3, :3] = np.eye(3) * 0.1 ** 2
+    # Early in the hold: level, the drone keeps its way (a short loss is re-acquired ahead).
+    assert np.allclose(pl.control(t_stale).body_rates[:2], 0.0, atol=1e-3)
+    t_brake = t_stale + pl.settings.hold_brake_after_s
+    cmd = pl.control(t_brake)
+    assert cmd.mode == "hold"
+    # Level now: the brake pitches the nose up (negative pitch rate about body y), thrust axis toward −x.
+    assert cmd.body_rates[1] < -0.1 and abs(cmd.body_rates[0]) < 1e-3
+    # Not known well enough (the filter's horizontal std above hold_brake_std_max_mps): level, no brake.
+    pl.world_velocity.P[:3, :3] = np.eye(3) * (2 * pl.settings.hold_brake_std_max_mps) ** 2
+    assert np.allclose(pl.control(t_brake).body_rates[:2], 0.0, atol=1e-9)
 
 
 def test_stale_track_reacquires_around_the_last_accepted_position():

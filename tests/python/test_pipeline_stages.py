@@ -120,6 +120,24 @@ def test_hold_levels_the_vehicle_within_the_thrust_band():
     assert abs(hold.command(3.0, np.zeros(3), LEVEL, "fallback", behind_left).body_rates[2]) < 1e-12
 
 
+@pytest.mark.parametrize("v", [[0.5, 0.0, 0.0], [30.0, -20.0, 0.0], [0.0, -3.0, 0.0]])
+def test_hold_brake_is_opposite_the_velocity_and_bounded(v):
+    """The brake's attitude: the thrust axis tilted against the velocity over the ground, by atan(a/g) with
+    a = min(k |v|, hold_brake_accel_mps2); the command is k_att times the rotation to it."""
+    s = CFG.pipeline
+    hold = Hold(s, CFG.control.vehicle)
+    v = np.array(v)
+    rates = hold.command(3.0, v, LEVEL, "fallback", None, v_W_horizontal_std=0.1).body_rates
+    tilt = np.linalg.norm(rates[:2]) / s.hold_attitude_gain
+    a = min(s.hold_brake_gain * np.linalg.norm(v[:2]), s.hold_brake_accel_mps2)
+    assert tilt == pytest.approx(math.atan2(a, 9.81), rel=1e-9)
+    # The body-rate vector ω (B = T when level) turns e_z by ω × e_z = (ω_y, −ω_x, 0): against v.
+    turn = np.array([rates[1], -rates[0]])
+    assert turn @ v[:2] < 0 and abs(turn[0] * v[1] - turn[1] * v[0]) < 1e-9 * np.linalg.norm(v)
+    off = Hold(s.model_copy(update={"hold_brake_accel_mps2": 0.0}), CFG.control.vehicle)
+    assert np.allclose(off.command(3.0, v, LEVEL, "fallback", None, v_W_horizontal_std=0.1).body_rates, 0.0)
+
+
 MERGING = CFG.pipeline.model_copy(update={"merge_overlap": 0.5})
 """The association with boxes of one object resolved (pipeline.merge_overlap; off by default until an untouched-seed
 campaign, docs/simulation.md "Step 2")."""

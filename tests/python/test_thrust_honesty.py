@@ -171,9 +171,27 @@ def test_a_10_mps_chase_from_hover_keeps_the_tilt_limit(profile):
 
 
 def test_without_the_tilt_limit_the_same_chase_tilts_past_60_degrees():
-    """Today's defaults on the same chase: the NMPC believes it has thrust to spare and pitches far over."""
-    r = _fly("weak-battery", 3.0, {}, start_height=2.0, target_speed=10.0)
+    """The NMPC alone (no tilt rows, no guard) on the same chase: it believes it has thrust to spare and pitches
+    far over."""
+    r = _fly("weak-battery", 3.0, {"saturation": {"flip_guard_deg": None}}, start_height=2.0, target_speed=10.0)
     assert r["tilt_deg"].max() > 60.0
+
+
+def test_the_default_flip_guard_turns_a_tilt_past_60_degrees_back():
+    """On by default whatever the tilt rows (control.saturation.flip_guard_deg 60): the rate command pushing a
+    70° tilt further is turned around along the tilt's own axis; None leaves it to the NMPC."""
+    a = math.radians(70.0)
+    q = np.array([math.cos(a / 2), 0.0, math.sin(a / 2), 0.0])
+    push = np.array([0.0, 3.0, 0.0])
+    n = np.cross([0.0, 0.0, 1.0], [-math.sin(a), 0.0, math.cos(a)])
+    fixed = NmpcController(NovaConfig(), d_safe_m=6.0)._guard_tilt(q, push)
+    assert fixed @ n == pytest.approx(5.0 * (math.cos(math.radians(60.0)) - math.cos(a))) and fixed @ n > 0
+    off = NovaConfig.from_dict({"control": {"saturation": {"flip_guard_deg": None}}})
+    assert np.array_equal(NmpcController(off, d_safe_m=6.0)._guard_tilt(q, push), push)
+    # Below 60° the NMPC's command passes untouched.
+    b = math.radians(55.0)
+    q55 = np.array([math.cos(b / 2), 0.0, math.sin(b / 2), 0.0])
+    assert np.array_equal(NmpcController(NovaConfig(), d_safe_m=6.0)._guard_tilt(q55, push), push)
 
 
 def test_the_tilt_guard_brings_the_rate_command_back_under_the_limit():
@@ -210,6 +228,7 @@ def test_defaults_are_todays_behaviour():
     c = NovaConfig().control
     assert not c.hover_thrust.enabled and c.nmpc.tilt_max_deg == 180.0
     assert c.saturation.thrust_max_fraction == 1.0 and not c.saturation.tilt_guard
+    assert c.saturation.flip_guard_deg == 60.0  # the one saturation action on by default
     ctl = NmpcController(NovaConfig(), d_safe_m=6.0)
     assert ctl.hover_thrust is None and ctl.hover_thrust_N is None
     assert ctl.nmpc.mass == SEED.mass_kg
@@ -220,7 +239,8 @@ def test_defaults_are_todays_behaviour():
     {"hover_thrust": {"command_min": 0.9, "command_max": 0.5}}, {"hover_thrust": {"hover_min": 0.6, "hover_max": 0.4}},
     {"hover_thrust": {"enabled": "maybe"}}, {"saturation": {"thrust_max_fraction": 0.2}},
     {"saturation": {"thrust_max_fraction": 1.5}}, {"saturation": {"tilt_guard": True}},
-    {"saturation": {"tilt_return_rate": 0.0}},
+    {"saturation": {"tilt_return_rate": 0.0}}, {"saturation": {"flip_guard_deg": 180.0}},
+    {"saturation": {"flip_guard_deg": 0.0}},
 ])
 def test_bad_settings_are_rejected(bad):
     with pytest.raises(ValueError):

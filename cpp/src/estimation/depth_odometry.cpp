@@ -52,6 +52,9 @@ void DepthOdometrySettings::validate() const {
   require(std::isfinite(min_information) && min_information >= 0.0, "min_information", "must be finite and >= 0");
   require(std::isfinite(normal_consistency) && normal_consistency >= 0.0 && normal_consistency <= 1.0,
           "normal_consistency", "must be in [0, 1]");
+  require(std::isfinite(probe_m) && probe_m >= 0.0 && probe_m <= 10.0, "probe_m", "must be in [0, 10] m");
+  require(std::isfinite(max_guess_retained) && max_guess_retained >= 0.0 && max_guess_retained <= 1.0,
+          "max_guess_retained", "must be in [0, 1]");
 }
 
 const char* to_string(DepthOdometryStatus s) {
@@ -365,8 +368,36 @@ const DepthOdometryResult& DepthOdometry::run(const ImageView* depth0_or_last, c
     res.covariance_T = (s.prior_std_m * s.prior_std_m) * Mat3::Identity();
     return finish();
   }
-  report_estimate(R_TC1, lever, t, H, lp, sq, n_in);
+  const Mat3 H_used = s.probe_m > 0.0 ? probed_information(exclude1, t_guess, t, H, lp) : H;
+  report_estimate(R_TC1, lever, t, H_used, lp, sq, n_in);
   return finish();
+}
+
+Mat3 DepthOdometry::probed_information(const PixelRect& exclude1, const Vec3& t_guess, const Vec3& t, const Mat3& H,
+                                       double lp) {
+  const DepthOdometrySettings& s = settings_;
+  DepthOdometryResult& res = result_;
+  Eigen::SelfAdjointEigenSolver<Mat3> es(0.5 * (H + H.transpose()));
+  const Mat3 U = es.eigenvectors();  // columns, ascending eigenvalues
+  const Vec3 lam = es.eigenvalues();
+  // Both weakest directions at once: the eigen-directions of H decouple to first order.
+  const Vec3 offset = s.probe_m * (U.col(0) + U.col(1));
+  Mat3 H_p;
+  Vec3 g_p;
+  double sq_p = 0.0, gate_p = 0.0;
+  int it_p = 0;
+  const Vec3 t_p = gauss_newton(exclude1, t_guess + offset, lp, H_p, g_p, sq_p, it_p, gate_p);
+  Mat3 out = H;
+  if (!t_p.allFinite()) return out;
+  for (int k = 0; k < 2; ++k) {
+    const double kept = U.col(k).dot(t_p - t) / s.probe_m;
+    res.guess_retained(k) = kept;
+    if (kept > s.max_guess_retained) {
+      out -= std::max(0.0, lam(k)) * U.col(k) * U.col(k).transpose();
+      ++res.probe_removed;
+    }
+  }
+  return out;
 }
 
 }  // namespace estimation

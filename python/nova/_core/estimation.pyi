@@ -466,7 +466,7 @@ class DepthOdometrySettings:
     """
     Translation-only depth odometry settings (docs/estimation.md). Checked on construction (ValueError naming the field).
     """
-    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 5000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0, normal_consistency: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> None:
+    def __init__(self, stride_px: typing.SupportsInt | typing.SupportsIndex = 4, normal_step_px: typing.SupportsInt | typing.SupportsIndex = 2, max_points: typing.SupportsInt | typing.SupportsIndex = 5000, min_depth_m: typing.SupportsFloat | typing.SupportsIndex = 0.3, max_depth_m: typing.SupportsFloat | typing.SupportsIndex = 12.0, max_depth_jump: typing.SupportsFloat | typing.SupportsIndex = 0.05, min_incidence: typing.SupportsFloat | typing.SupportsIndex = 0.15, noise_floor_m: typing.SupportsFloat | typing.SupportsIndex = 0.005, noise_coeff: typing.SupportsFloat | typing.SupportsIndex = 0.003, huber_k: typing.SupportsFloat | typing.SupportsIndex = 2.0, gate_sigma: typing.SupportsFloat | typing.SupportsIndex = 6.0, initial_gate_m: typing.SupportsFloat | typing.SupportsIndex = 0.6, max_iterations: typing.SupportsInt | typing.SupportsIndex = 8, convergence_m: typing.SupportsFloat | typing.SupportsIndex = 0.0001, min_inliers: typing.SupportsInt | typing.SupportsIndex = 40, prior_std_m: typing.SupportsFloat | typing.SupportsIndex = 0.1, min_information: typing.SupportsFloat | typing.SupportsIndex = 1000.0, normal_consistency: typing.SupportsFloat | typing.SupportsIndex = 0.0, probe_m: typing.SupportsFloat | typing.SupportsIndex = 0.15, max_guess_retained: typing.SupportsFloat | typing.SupportsIndex = 0.25) -> None:
         ...
     @property
     def convergence_m(self) -> float:
@@ -494,6 +494,11 @@ class DepthOdometrySettings:
     @property
     def max_depth_m(self) -> float:
         ...
+    @property
+    def max_guess_retained(self) -> float:
+        """
+        a probed direction keeping more of the offset than this follows its guess: its information is removed
+        """
     @property
     def max_iterations(self) -> int:
         ...
@@ -542,6 +547,11 @@ class DepthOdometrySettings:
         prior std around the guess (m)
         """
     @property
+    def probe_m(self) -> float:
+        """
+        guess-independence probe: offset of a second solve along the two weakest directions (m); 0: off
+        """
+    @property
     def stride_px(self) -> int:
         """
         block size: both frames averaged over stride × stride px
@@ -566,6 +576,11 @@ class DepthOdometryResult:
         body-origin displacement p_1 − p_0, T axes (m)
         """
     @property
+    def guess_retained(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        per eigen-direction of the data's information (ascending), the fraction of the probe's offset its result kept: ~0 observed, ~1 the guess; 0 where not probed
+        """
+    @property
     def information_T(self) -> numpy.typing.NDArray[numpy.float64]:
         """
         (3, 3) information of the data on delta_p_T (1/m²), T axes
@@ -587,6 +602,11 @@ class DepthOdometryResult:
     def n_samples(self) -> int:
         """
         usable frame-0 samples
+        """
+    @property
+    def probe_removed(self) -> int:
+        """
+        directions whose information the guess-independence probe removed (0-2)
         """
     @property
     def rms_residual_m(self) -> float:

@@ -83,11 +83,16 @@ def measure(repeats: int = 200, stride: int = 8, seed: int = 0) -> dict:
         stream.append(odo.estimate_next(d1, q0, q1).time_us)
 
     timeit_us(call_next, repeats=repeats)
+    bare = depth_odometry_from_config(cfg, E.DepthOdometrySettings(stride_px=stride, probe_m=0.0))
+    no_probe = []
+    timeit_us(lambda: no_probe.append(bare.estimate(d0, q0, d1, q1).time_us), repeats=repeats)
     r = odo.estimate(d0, q0, d1, q1)
     return {
         "native_us": round(float(np.median(native)), 1),
         "python_call_us": round(float(np.median(py_us)), 1),
         "native_next_us": round(float(np.median(stream)), 1),
+        "native_no_probe_us": round(float(np.median(no_probe)), 1),
+        "probe_removed": int(r.probe_removed),
         "error_mm_median": round(1e3 * float(np.median(errs)), 2),
         "error_mm_max": round(1e3 * float(np.max(errs)), 2),
         "velocity_error_mps_median": round(float(np.median(errs)) * 30.0, 3),
@@ -153,6 +158,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  native_us            {out['native_us']:>10.1f}   goal <= {GOALS['native_us']:g}  {ok}")
     print(f"  python_call_us       {out['python_call_us']:>10.1f}")
     print(f"  native_next_us       {out['native_next_us']:>10.1f}   (estimate_next; set_last not timed)")
+    print(f"  native_no_probe_us   {out['native_no_probe_us']:>10.1f}   (without the guess-independence probe; "
+          f"it removed {out['probe_removed']} directions here)")
     print(f"  error_mm median/max  {out['error_mm_median']:>6.2f} / {out['error_mm_max']:.2f}  "
           f"(≈ {out['velocity_error_mps_median']:.3f} m/s at 30 Hz)")
     return 0

@@ -238,7 +238,7 @@ class HoverThrustConfig(Section):
 
 class SaturationConfig(Section):
     """What the controller does when its command saturates: attitude before thrust (docs/control.md, "Thrust
-    honesty"). The defaults change nothing (today's behaviour); each action logs one warning per controller."""
+    honesty"). Of these only the flip guard is on by default; each action logs one warning per controller."""
 
     thrust_max_fraction: float = Field(
         1.0, ge=0.5, le=1, description="the collective thrust sent is at most this fraction of the model's full "
@@ -249,6 +249,12 @@ class SaturationConfig(Section):
                            "soft and linearised), the roll/pitch rate command is corrected so that the tilt "
                            "returns to the limit at tilt_return_rate; needs a tilt limit below 180°")
     tilt_return_rate: float = Field(5.0, gt=0, le=100, description="rate of that return (1/s)")
+    flip_guard_deg: Optional[float] = Field(
+        60.0, gt=0, lt=180,
+        description="the same guard at this tilt (deg) whatever tilt_guard says: a flip guard, not a tracking "
+                    "limit (the ideal missions never pitch past 40°; under realistic sensing the NMPC, chasing a "
+                    "target 21 m ahead in forest-trail seed 44, pitched through 90° to 158°, docs/control.md "
+                    "'Flip guard'); the NMPC's own tilt rows stay off (control.nmpc.tilt_max_deg). None: no guard")
 
 
 class ControlConfig(Section):

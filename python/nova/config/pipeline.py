@@ -46,6 +46,16 @@ class WorldVelocityConfig(Section):
         description="Std of a camera frame's timestamp error (s): a pair's mean velocity Δp/dt is off by its "
         "relative dt error, ≈ 2 % of 15 m/s on an 83 ms pair for the RealSense's ± 2 ms host-clock "
         "mapping (uniform: std 1.2 ms).")
+    odometry_probe_m: float = Field(
+        0.15, ge=0, le=10,
+        description="The depth odometry's guess-independence probe (m; 0: off): a second solve starts this far from "
+        "the guess along the two least-informed directions, and a direction whose result keeps more than "
+        "odometry_max_guess_retained of that offset follows its guess, not the data: its information is "
+        "removed before the filter sees it (docs/estimation.md, 'Which directions a pair observes').")
+    odometry_max_guess_retained: float = Field(
+        0.25, ge=0, le=1,
+        description="See odometry_probe_m: the largest fraction of the probe's offset an observed direction may "
+        "keep (a measurement that is a quarter its own guess would count the filter's estimate twice).")
     gate_chi2: float = Field(
         25.0, gt=0, le=1e6,
         description="Innovation gate (χ², up to 3 dof); a rejected pair is skipped.")
@@ -132,7 +142,9 @@ class PipelineConfig(Section):
     seed_consistency_m: float = Field(
         1.5, gt=0, le=100,
         description="Two seed detections are consistent when their positions in T differ by less than this (m).")
-    hold_vz_gain: float = Field(1.0, ge=0, le=20, description="Vertical-speed damping in the hold behaviour (1/s).")
+    hold_vz_gain: float = Field(
+        1.0, ge=0, le=20,
+        description="Vertical-speed damping in the hold behaviour (1/s), on the world-velocity filter's v_W,z.")
     hold_attitude_gain: float = Field(
         4.0, gt=0, le=50,
         description="Level-attitude gain in the hold behaviour (rad/s per rad).")
@@ -146,6 +158,24 @@ class PipelineConfig(Section):
     hold_max_yaw_rate: float = Field(
         1.5, gt=0, le=20,
         description="Largest yaw rate commanded by the hold behaviour (rad/s).")
+    hold_brake_accel_mps2: float = Field(
+        3.0, ge=0, le=20,
+        description="In the hold behaviour, brake the drone's velocity over the ground (the world-velocity filter's"
+        " v_W) at most this hard (m/s²; 3 is PX4's MPC_ACC_HOR, a tilt of 17°); 0: hold level and coast (the "
+        "earlier behaviour).")
+    hold_brake_after_s: float = Field(
+        2.0, ge=0, le=60,
+        description="The brake starts this long into a hold (s; the hold itself starts stale_after_s after the last "
+        "accepted measurement): before it the hold is level and the drone keeps its way, so a target lost for a "
+        "moment is re-acquired ahead of it (the realistic detector's misses come in episodes of seconds); after it "
+        "a long loss is stopped rather than flown on.")
+    hold_brake_gain: float = Field(
+        1.0, gt=0, le=20,
+        description="Braking acceleration per unit velocity over the ground (1/s), below hold_brake_accel_mps2.")
+    hold_brake_std_max_mps: float = Field(
+        1.0, gt=0, le=100,
+        description="Brake only while the world-velocity filter's horizontal std is at most this (m/s): braking on a "
+        "velocity that is not known would drive the drone; level attitude otherwise.")
     min_box_size_m: vector(2,
         "Boxes narrower / shorter than this at their depth (w·z/fx, h·z/fy) are slivers, not a target "
         "(m).") = [0.15, 0.3]

@@ -148,7 +148,12 @@ class NmpcController:
         self._airborne_height_m = ht.airborne_height_m
         self._z_lowest = math.inf  # lowest estimated height since the start (take-off without a ground estimate)
         self._saturation = config.control.saturation
-        self._tilt_cos_max = math.cos(math.radians(config.control.nmpc.tilt_max_deg))
+        sat = config.control.saturation
+        limits = ([config.control.nmpc.tilt_max_deg] if sat.tilt_guard else []) + \
+            ([sat.flip_guard_deg] if sat.flip_guard_deg is not None else [])
+        self._tilt_cos_max = math.cos(math.radians(min(limits))) if limits else None
+        """cos of the guard's tilt limit (control.saturation): the NMPC's tilt limit with tilt_guard, the flip
+        guard's, the smaller of both; None: no guard."""
         self.saturation_ticks = {"thrust_capped": 0, "tilt_guard": 0}
         """Control ticks on which the saturation rule acted (control.saturation)."""
         self._warned: set = set()
@@ -261,8 +266,9 @@ class NmpcController:
 
     def _guard_tilt(self, q_TB: np.ndarray, rates: np.ndarray) -> np.ndarray:
         """Attitude before the plan: above the tilt limit, the roll/pitch rate command is corrected so that the
-        tilt returns to the limit, d(R₂₂)/dt ≥ k (cos tilt_max − R₂₂), with d(R₂₂)/dt = ω · (e_z × Rᵀe_z)."""
-        if not self._saturation.tilt_guard:
+        tilt returns to the limit, d(R₂₂)/dt ≥ k (cos tilt_max − R₂₂), with d(R₂₂)/dt = ω · (e_z × Rᵀe_z).
+        The limit: control.nmpc.tilt_max_deg with tilt_guard, control.saturation.flip_guard_deg, the smaller."""
+        if self._tilt_cos_max is None:
             return rates
         q = np.asarray(q_TB, dtype=float)
         up_B = rotation_matrix(q / np.linalg.norm(q))[2]  # world up in B

@@ -100,9 +100,11 @@ def depth_odometry_settings_from_config(cfg: Optional[NovaConfig] = None) -> Dep
     also coincide with the simulator's fast-mode ray grid, one ray per 8 × 8 block, nearest-upsampled, whose
     image-fixed staircase biased 4-px blocks toward "no lateral motion", docs/estimation.md), depths inside the
     camera's valid range, at least 0.3 m and at most 12 m."""
-    cam = (cfg or NovaConfig()).camera
+    cfg = cfg or NovaConfig()
+    cam, wv = cfg.camera, cfg.pipeline.world_velocity
     return DepthOdometrySettings(stride_px=8, min_depth_m=max(cam.depth_min_m, 0.3),
-                                 max_depth_m=min(12.0, cam.depth_max_m))
+                                 max_depth_m=min(12.0, cam.depth_max_m), probe_m=wv.odometry_probe_m,
+                                 max_guess_retained=wv.odometry_max_guess_retained)
 
 
 def depth_odometry_from_config(cfg: Optional[NovaConfig] = None,

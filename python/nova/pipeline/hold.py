@@ -1,5 +1,11 @@
-"""The hold behaviour: level attitude and hover thrust with vertical-speed damping, while the estimate is stale
-(mode "hold") or the NMPC returned its fallback (mode "fallback")."""
+"""The hold behaviour, while the estimate is stale (mode "hold") or the NMPC returned its fallback (mode
+"fallback"): hover thrust with vertical-speed damping and, where the drone's own velocity over the ground is known,
+a bounded brake to rest; level attitude otherwise.
+
+The velocities are the world-velocity filter's (IMU + depth odometry: the drone's own motion, observed without the
+target), not the target-relative UKF's, whose velocity is unobserved without vision and drifted by metres per
+second within seconds of a loss (a hold damped on it climbed away at 4 m/s: docs/simulation.md, "Safe
+behaviour")."""
 
 from __future__ import annotations
 
@@ -11,7 +17,7 @@ import numpy as np
 from nova.config import PipelineConfig
 from nova.config.control import VehicleConfig
 from nova.pipeline.messages import Command
-from nova.rotations import rotation_matrix, rotvec_between, yaw
+from nova.rotations import quat_mul, rotation_matrix, rotvec_between, yaw
 
 __all__ = ["GRAVITY_MPS2", "Hold"]
 
@@ -27,16 +33,35 @@ class Hold:
         self.max_N = 4 * vehicle.k_tau * vehicle.u_max ** 2
         self.mass_kg = vehicle.mass_kg
 
-    def command(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str,
-                p_T_last_update: Optional[np.ndarray], hover_N: Optional[float] = None) -> Command:
-        """The command at t (s) for the estimated vertical speed v_T[2] (m/s) and attitude q_TB. In "hold" the yaw
-        turns toward the target's bearing at the last accepted measurement (ψ = atan2(−p_y, −p_x) of
-        p_T_last_update), not the estimator's prediction, which drifts without vision (its velocity is unobserved
-        then); otherwise it keeps the current yaw. ``hover_N``: the estimated hover thrust (model newtons, the
-        controller's hover-thrust estimate; None: the model's m g)."""
-        thrust = self._thrust(v_T[2], q_TB, hover_N)
-        rates = self._level_rates(q_TB, p_T_last_update if mode == "hold" else None)
+    def command(self, t: float, v_W: np.ndarray, q_TB: np.ndarray, mode: str,
+                p_T_last_update: Optional[np.ndarray], hover_N: Optional[float] = None,
+                v_W_horizontal_std: float = math.inf, brake: bool = True) -> Command:
+        """The command at t (s) for the drone's velocity over the ground v_W (m/s, T axes: the world-velocity
+        filter's) and attitude q_TB. v_W[2] damps the vertical speed; with ``brake`` the horizontal part is braked
+        (``hold_brake_accel_mps2``) while ``v_W_horizontal_std`` (m/s, the filter's) is at most
+        ``hold_brake_std_max_mps``, else the attitude is held level. In "hold" the yaw turns toward the
+        target's bearing at the last accepted measurement (ψ = atan2(−p_y, −p_x) of p_T_last_update), not the
+        estimator's prediction, which drifts without vision; otherwise it keeps the current yaw. ``hover_N``: the
+        estimated hover thrust (model newtons, the controller's hover-thrust estimate; None: the model's m g)."""
+        a_xy = self._brake(v_W, v_W_horizontal_std) if brake else np.zeros(2)
+        thrust = self._thrust(float(v_W[2]), q_TB, hover_N)
+        rates = self._attitude_rates(q_TB, p_T_last_update if mode == "hold" else None, a_xy)
         return Command(t, thrust, thrust / self.max_N, rates, armed=True, mode=mode)
+
+    def _brake(self, v_W: np.ndarray, std: float) -> np.ndarray:
+        """The horizontal acceleration (m/s², T) that brings v_W to rest: −k v, at most hold_brake_accel_mps2;
+        zero when braking is off or v_W is not known well enough."""
+        s = self.settings
+        if s.hold_brake_accel_mps2 <= 0 or not std <= s.hold_brake_std_max_mps:
+            return np.zeros(2)
+        v = np.asarray(v_W[:2], dtype=float)
+        if not np.all(np.isfinite(v)):
+            return np.zeros(2)
+        a = -s.hold_brake_gain * v
+        n = math.hypot(a[0], a[1])
+        if n > s.hold_brake_accel_mps2:
+            a *= s.hold_brake_accel_mps2 / n
+        return a
 
     def _thrust(self, v_z: float, q_TB: np.ndarray, hover_N: Optional[float]) -> float:
         s = self.settings
@@ -50,9 +75,10 @@ class Hold:
         thrust = float(np.clip(thrust, (1 - band) * hover_N / tilt_cos, (1 + band) * hover_N / tilt_cos))
         return float(np.clip(thrust, 0.2 * hover_N, self.max_N))
 
-    def _level_rates(self, q_TB: np.ndarray, p_bearing: Optional[np.ndarray]) -> np.ndarray:
-        """rates = k · rotation vector (in B) from q to the yaw-only q_des (yaw toward the bearing of p_bearing,
-        rate-limited through the clipped yaw error, when given and enabled; the current yaw otherwise)."""
+    def _attitude_rates(self, q_TB: np.ndarray, p_bearing: Optional[np.ndarray], a_xy: np.ndarray) -> np.ndarray:
+        """rates = k · rotation vector (in B) from q to q_des: the yaw toward the bearing of p_bearing
+        (rate-limited through the clipped yaw error, when given and enabled; the current yaw otherwise), tilted
+        so that the thrust axis is along (a_x, a_y, g) (level for a = 0)."""
         s = self.settings
         psi = yaw(q_TB)
         p = p_bearing
@@ -61,4 +87,12 @@ class Hold:
             err = math.remainder(math.atan2(-p[1], -p[0]) - psi, 2 * math.pi)
             psi += float(np.clip(err, -s.hold_max_yaw_rate / k, s.hold_max_yaw_rate / k))
         q_des = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
+        if a_xy[0] != 0.0 or a_xy[1] != 0.0:
+            # The tilt about the horizontal axis e_z × (a, g) that turns the thrust axis e_z onto (a, g), applied
+            # after the yaw: q_des = q_tilt ⊗ q_yaw (T axes).
+            axis = np.array([-a_xy[1], a_xy[0], 0.0])
+            angle = math.atan2(math.hypot(a_xy[0], a_xy[1]), GRAVITY_MPS2)
+            axis /= np.linalg.norm(axis)
+            q_tilt = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+            q_des = quat_mul(q_tilt, q_des)
         return s.hold_attitude_gain * rotvec_between(q_TB, q_des)

@@ -277,7 +277,7 @@ class Pipeline:
         self.goal.observe(t, p_T, self.v_W_est, recent=box is not None)
         if self.track.is_stale(t):
             self.obstacles.plan(None)
-            return self._hold(t, v_T, q_TB, "hold")
+            return self._hold(t, q_TB, "hold")
         if self._last_mode != "track":
             self.controller.restart(t)
         self._last_mode = "track"
@@ -293,18 +293,24 @@ class Pipeline:
         if not out.ok:
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
             # tilted vehicle is brought back rather than kept at its tilt.
-            cmd = replace(self._hold(t, v_T, q_TB, "fallback"), nmpc_status=out.status)
+            cmd = replace(self._hold(t, q_TB, "fallback"), nmpc_status=out.status)
             self.controller.note_command(cmd.thrust_N)
             self._last_mode = "track"
             return cmd
         return Command(t, out.thrust_N, out.thrust_normalized, np.asarray(out.body_rates, dtype=float),
                        armed=True, mode="track", nmpc_status=out.status, solve_us=out.solve_us)
 
-    def _hold(self, t: float, v_T: np.ndarray, q_TB: np.ndarray, mode: str) -> Command:
+    def _hold(self, t: float, q_TB: np.ndarray, mode: str) -> Command:
         """The hold on the flight controller's attitude (the estimate's before the first attitude message)."""
         q = q_TB if self.attitude.q_TB_fc is None else self.attitude.q_TB_fc
         self._last_mode = mode
-        return self.hold.command(t, v_T, q, mode, self.track.p_T_last_update, self.controller.hover_thrust_N)
+        # The brake waits hold_brake_after_s into a hold: a short loss is re-acquired ahead (level, the drone
+        # keeps its way), a long one is stopped. The NMPC's fallback holds level.
+        t_last = self.track.t_last_update
+        brake = mode == "hold" and t_last is not None and \
+            t - t_last - self.track.stale_after_s >= self.settings.hold_brake_after_s
+        return self.hold.command(t, self.world_velocity.v, q, mode, self.track.p_T_last_update,
+                                 self.controller.hover_thrust_N, self.world_velocity.horizontal_std(), brake)
 
     # -- state -----------------------------------------------------------------------------------------------
 

@@ -59,8 +59,9 @@ class Decision:
     reason: str
     """Why (empty for track and idle)."""
     pipeline_hold: bool = False
-    """A hold for the target's loss alone while the pipeline's own hold command is finite: that command (level,
-    hover thrust with vertical-speed damping on the estimate) is sent instead of the link's open-loop one."""
+    """A hold for the target's loss alone while the pipeline's own hold command is finite: that command (a
+    bounded brake to rest on the drone's velocity over the ground, or level where that is not known; hover thrust
+    with vertical-speed damping) is sent instead of the link's open-loop one."""
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,13 @@ struct DepthOdometrySettings {
   double prior_std_m = 0.1;       ///< std of the prior around the guess (m per frame pair; 3 m/s at 30 Hz)
   double min_information = 1e3;   ///< smallest eigenvalue of Λ (1/m²) for kOk, else kDegenerate
   double normal_consistency = 0.0;  ///< min |cos| between the ±normal_step and ±1-block normals (0: no check)
+  /// Guess-independence probe (0: off): a second Gauss–Newton starts `probe_m` away from the guess along the two
+  /// least-informed directions of Λ; a direction whose result keeps more than `max_guess_retained` of that offset
+  /// follows its guess, not the data (translation along a ground plane seen from above, a corridor's walls), and
+  /// its information is removed from `information_T`. Without it such a direction reported 1e3–1e4 /m² of
+  /// "information" while returning half the true motion from half the motion as its guess (docs/estimation.md).
+  double probe_m = 0.15;
+  double max_guess_retained = 0.25;  ///< in [0, 1]
 
   /// Throws std::invalid_argument naming the first bad field.
   void validate() const;
@@ -70,6 +77,10 @@ struct DepthOdometryResult {
   Mat3 information_T = Mat3::Zero(); ///< Λ of the data alone on Δp_T (1/m²), T axes
   Mat3 covariance_T = Mat3::Zero();  ///< (Λ + prior)⁻¹ (m²)
   Vec3 information_eigenvalues = Vec3::Zero();  ///< of Λ, ascending (1/m²)
+  /// Per eigen-direction of the data's Λ (ascending, as information_eigenvalues before the probe), the fraction
+  /// of the probe's offset that the probe's result kept: ≈ 0 observed, ≈ 1 the guess; 0 where not probed.
+  Vec3 guess_retained = Vec3::Zero();
+  int probe_removed = 0;  ///< directions whose information the probe removed (0–2)
   int n_samples = 0;      ///< valid, continuous, non-grazing frame-0 samples
   int n_inliers = 0;      ///< of those, associated and inside the gate at the solution
   int iterations = 0;
@@ -133,6 +144,10 @@ class DepthOdometry {
   /// information and covariance (prior weight lp) rotated into T, and the observability status.
   void report_estimate(const Mat3& R_TC1, const Vec3& lever, const Vec3& t, const Mat3& H, double lp, double sq,
                        int n_in);
+  /// The probe (settings.probe_m): H with the information of the directions that follow their guess removed;
+  /// fills guess_retained / probe_removed.
+  Mat3 probed_information(const perception::PixelRect& exclude1, const Vec3& t_guess, const Vec3& t, const Mat3& H,
+                          double lp);
   /// Mean of the valid depths of each stride × stride block (0 when fewer than 3/4 are valid).
   void downsample(const perception::ImageView& depth, std::vector<float>& out);
 
