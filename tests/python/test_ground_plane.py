@@ -142,7 +142,7 @@ def test_tilt_bias_update_gates_and_rejects_bad_input():
     assert abs(f.tilt_bias[0] - 0.1) < 0.01
     assert f.update_tilt_bias([5.0, 0.0], np.eye(2) * 1e-4) == "gated"
     assert f.update_tilt_bias([np.nan, 0.0], np.eye(2)) == "skipped"
-    old = WorldVelocityFilter(WorldVelocitySettings())  # the default: no tilt-bias state
+    old = WorldVelocityFilter(WorldVelocitySettings(tilt_bias_std=None, ground_plane=False))  # no tilt-bias state
     assert len(old.x) == 6 and old.update_tilt_bias([0.1, 0.0], np.eye(2)) == "skipped"
     assert np.all(old.tilt_bias == 0.0)
     with pytest.raises(ValueError, match="tilt_bias_std"):

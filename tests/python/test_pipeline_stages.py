@@ -139,8 +139,8 @@ def test_hold_brake_is_opposite_the_velocity_and_bounded(v):
 
 
 MERGING = CFG.pipeline.model_copy(update={"merge_overlap": 0.5})
-"""The association with boxes of one object resolved (pipeline.merge_overlap; off by default until an untouched-seed
-campaign, docs/simulation.md "Step 2")."""
+"""The association with boxes of one object resolved (pipeline.merge_overlap, 0.5 by default since the untouched-seed
+campaigns of docs/simulation.md "Step 2")."""
 
 
 def _tracking_association(size=(0.6, 1.8)):
@@ -159,7 +159,7 @@ def test_a_split_part_over_the_whole_target_is_not_the_measurement():
     half = (x, y - h / 4, w, h / 2)
     ranged = [(Det(half, 0.9), z), (Det((x, y, w, h), 0.7), z)]
     # Without the merging the half box is taken: its centre a quarter of the height off (0.45 m here).
-    plain = Association(CFG.pipeline, CAM)  # the default: no merging
+    plain = Association(CFG.pipeline.model_copy(update={"merge_overlap": None}), CAM)  # no merging
     plain.target_size_m = a.target_size_m
     off = plain.associate(ranged, CAM.full_frame(), LEVEL, tracking).chosen
     assert off.detection.box == half and np.linalg.norm(off.p_T - p_true) > 0.4

@@ -88,7 +88,8 @@ def _q(yaw: float, pitch: float) -> np.ndarray:
 def test_fast_mode_odometry_sees_the_forest_motion_only_with_per_pixel_noise(pixel_noise, recovered):
     """Pitched 25° forward over the forest trail, 1.25 m forward between two fast-mode frames, the odometry
     started from half the motion: per-pixel noise recovers it, one draw per ray block leaves it near the guess.
-    The world is deterministic for its seed, so are these numbers."""
+    A result left near its guess claims no information along the motion: the guess-independence probe removes it
+    (status degenerate). The world is deterministic for its seed, so are these numbers."""
     cfg = NovaConfig()
     world = make_world("forest-trail", seed=2, render=False, camera=cfg.camera, extrinsics=cfg.extrinsics)
     world.pixel_noise = pixel_noise
@@ -97,17 +98,20 @@ def test_fast_mode_odometry_sees_the_forest_motion_only_with_per_pixel_noise(pix
     u = np.array([math.cos(heading), math.sin(heading), 0.0])
     p0 = np.asarray(ts.p_W, dtype=float) - 9.0 * u + np.array([0.0, 0.0, 3.0])
     q = _q(heading, math.radians(25.0))
-    along = []
+    along, removed = [], []
     for k in range(6):  # six pairs along the trail (fresh noise each frame)
         a = p0 + 2.0 * k * u
         d = 1.25 * u
         f0, f1 = world.observe(30.0, a, q), world.observe(30.0, a + d, q)
         odo = NativeOdometry(cfg)
         r = odo._odo.estimate(f0.depth_m, q, f1.depth_m, q, 0.5 * d)
-        assert str(r.status) == "ok"
+        assert r.usable
         along.append(float(np.asarray(r.delta_p_T) @ d / (d @ d)))
-    along = np.array(along)
+        removed.append(r.probe_removed)
+    along, removed = np.array(along), np.array(removed)
     if recovered:  # measured 0.49 0.99 1.00 0.98 0.89 0.41: two spots see too few trunks either way
         assert np.sum(along > 0.85) >= 4, along
     else:  # measured 0.41 0.56 0.68 0.56 0.53 0.43
         assert np.all(along < 0.75), along
+    # Near the guess (half the motion): never reported as observed (measured: 2 directions removed on each).
+    assert np.all(removed[along < 0.6] == 2), (along, removed)

@@ -42,7 +42,7 @@ class WorldVelocityConfig(Section):
         description="Per-axis std floor of an odometry velocity (m/s), added to the covariance of the observed "
         "directions.")
     odometry_stamp_std_s: float = Field(
-        0.0, ge=0, le=0.1,
+        0.0012, ge=0, le=0.1,
         description="Std of a camera frame's timestamp error (s): a pair's mean velocity Δp/dt is off by its "
         "relative dt error, ≈ 2 % of 15 m/s on an 83 ms pair for the RealSense's ± 2 ms host-clock "
         "mapping (uniform: std 1.2 ms).")
@@ -51,7 +51,7 @@ class WorldVelocityConfig(Section):
         description="The depth odometry's guess-independence probe (m; 0: off): a second solve starts this far from "
         "the guess along the two least-informed directions, and a direction whose result keeps more than "
         "odometry_max_guess_retained of that offset follows its guess, not the data: its information is "
-        "removed before the filter sees it (docs/estimation.md, 'Which directions a pair observes').")
+        "removed before the filter sees it (docs/estimation.md, 'Depth odometry', the guess-independence probe).")
     odometry_max_guess_retained: float = Field(
         0.25, ge=0, le=1,
         description="See odometry_probe_m: the largest fraction of the probe's offset an observed direction may "
@@ -71,17 +71,17 @@ class WorldVelocityConfig(Section):
         1.0, gt=0, le=10,
         description="IMU history kept for the delayed updates and the attitude interpolation (s).")
     tilt_bias_std: Optional[float] = Field(
-        None, gt=0, le=10,
+        0.17, gt=0, le=10,
         description="Std of the horizontal acceleration bias in T (m/s², per axis) that an attitude source's roll/"
-        "pitch error δ makes, g·δ (0.17 for 1°): a Gauss–Markov state of the filter; None (the default until an "
-        "untouched-seed campaign, docs/simulation.md 'Step 2') leaves it out"
+        "pitch error δ makes, g·δ (0.17 for 1°): a Gauss–Markov state of the filter (on by default since the "
+        "untouched-seed campaigns of docs/simulation.md 'Step 2 by default'); None leaves it out"
         " (the body-frame accelerometer bias alone cannot hold it: it turns with the heading).")
     tilt_bias_tau_s: float = Field(
         10.0, gt=0, le=1e4,
         description="Correlation time of that bias (s): a flight controller's tilt error changes as the vehicle "
         "accelerates, over seconds.")
     ground_plane: bool = Field(
-        False,
+        True,
         description="Measure that bias from the ground seen in the stereo depth: a level ground's normal, expressed in"
         " T with the attitude source's tilt error δ, is tilted by δ (nova.pipeline.ground_plane). Needs"
         " tilt_bias_std.")
@@ -186,7 +186,7 @@ class PipelineConfig(Section):
         "target takes its depth from the target's pixels and lands inside the 3-D gate "
         "(building-transition: 6 × 20 px boxes against the target's 60 × 130 px).")
     merge_overlap: Optional[float] = Field(
-        None, gt=0, le=1,
+        0.5, gt=0, le=1,
         description="While tracking with a learnt target size, boxes of one object are resolved before the "
         "association (nova.pipeline.association, \"Split and duplicate boxes\"): two boxes belong together when "
         "their intersection covers this fraction of the smaller one (a duplicate, a part inside the whole), or "
