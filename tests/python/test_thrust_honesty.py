@@ -177,6 +177,14 @@ def test_without_the_tilt_limit_the_same_chase_tilts_past_60_degrees():
     assert r["tilt_deg"].max() > 60.0
 
 
+@pytest.mark.parametrize("profile", ["weak-battery", "heavy", "nominal", "quadx-1kg"])
+def test_with_the_defaults_a_10_mps_chase_from_hover_does_not_flip(profile):
+    """The issue's chase with nothing turned on but the default flip guard: the tilt, 63–84° without it on the
+    seed's airframe (nominal 83.9°), stays below 70° (measured 51–64°) and the drone keeps its height."""
+    r = _fly(profile, 6.0, {}, start_height=2.0, target_speed=10.0)
+    assert r["tilt_deg"].max() < 70.0 and r["z"].min() > 1.0
+
+
 def test_the_default_flip_guard_turns_a_tilt_past_60_degrees_back():
     """On by default whatever the tilt rows (control.saturation.flip_guard_deg 60): the rate command pushing a
     70° tilt further is turned around along the tilt's own axis; None leaves it to the NMPC."""

@@ -147,8 +147,7 @@ class NmpcController:
             if ht.enabled else None
         self._airborne_height_m = ht.airborne_height_m
         self._z_lowest = math.inf  # lowest estimated height since the start (take-off without a ground estimate)
-        self._saturation = config.control.saturation
-        sat = config.control.saturation
+        self._saturation = sat = config.control.saturation
         limits = ([config.control.nmpc.tilt_max_deg] if sat.tilt_guard else []) + \
             ([sat.flip_guard_deg] if sat.flip_guard_deg is not None else [])
         self._tilt_cos_max = math.cos(math.radians(min(limits))) if limits else None
