@@ -19,8 +19,9 @@ between the two; :class:`Pipeline` wires the stages between them, one module per
 =====================  ==============================================================================
 
 Safe behaviour (see docs/simulation.md): before the first acquisition the vehicle stays disarmed on the ground
-(``mode="idle"``); with an estimate older than ``stale_after_s`` it holds level attitude and damps its vertical
-speed (``mode="hold"``) while the zoom window grows back to the full frame to re-acquire.
+(``mode="idle"``); with an estimate older than ``stale_after_s`` it holds level attitude, damps its vertical
+speed and, from ``hold_brake_after_s`` into the hold, brakes its velocity over the ground (``mode="hold"``) while the
+zoom window grows back to the full frame to re-acquire.
 
 Frames: W world ENU; T the target frame (gravity aligned, at the target); B body FLU; C camera optical.
 Quaternions [w, x, y, z].

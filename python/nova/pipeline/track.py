@@ -1,8 +1,8 @@
 """The track's life cycle: never acquired → acquired (seeded) → fresh or stale, from the accepted measurements.
 
 Safe behaviour keys on it (docs/simulation.md): before the first acquisition the vehicle stays disarmed on the
-ground; with an estimate older than ``stale_after_s`` it holds level attitude while the zoom window grows back to
-the full frame to re-acquire.
+ground; with an estimate older than ``stale_after_s`` it holds (level, then braking) while the zoom window grows
+back to the full frame to re-acquire.
 """
 
 from __future__ import annotations
