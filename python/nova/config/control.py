@@ -252,7 +252,7 @@ class SaturationConfig(Section):
     flip_guard_deg: Optional[float] = Field(
         60.0, gt=0, lt=180,
         description="the same guard at this tilt (deg) whatever tilt_guard says: a flip guard, not a tracking "
-                    "limit (the ideal missions never pitch past 40°; under realistic sensing the NMPC, chasing a "
+                    "limit (the ideal whole missions pitch at most 42°; under realistic sensing the NMPC, chasing a "
                     "target 21 m ahead in forest-trail seed 44, pitched through 90° to 158°, docs/control.md "
                     "'Flip guard'); the NMPC's own tilt rows stay off (control.nmpc.tilt_max_deg). None: no guard")
 
