@@ -98,7 +98,8 @@ def test_probe_removes_the_information_a_noisy_ground_plane_does_not_have():
     solve 1e5 /m² of apparent horizontal "information" while the result lies between the guess and the truth.
     The guess-independence probe (a second solve 0.15 m away along the two weakest directions) finds that the
     result follows its guess and removes that information; on the yard, whose walls observe every direction, it
-    removes nothing and the estimate is the same."""
+    removes nothing and the estimate is the same. Measured (the values docs/estimation.md quotes): without the
+    probe eigenvalues ≈ 1.8e5 /m² and Δx 0.117 m; with it both directions keep 0.65 of the offset; the yard ≤ 0.001."""
     q = _yaw_pitch(0.0, 0.35)
     p0, dp, guess = np.array([0.0, 0.0, 1.5]), np.array([0.2, 0.1, -0.05]), np.array([0.1, 0.0, 0.0])
     ground = [((0, 0, 1), 0.0)]

@@ -113,5 +113,7 @@ def test_fast_mode_odometry_sees_the_forest_motion_only_with_per_pixel_noise(pix
         assert np.sum(along > 0.85) >= 4, along
     else:  # measured 0.41 0.56 0.68 0.56 0.53 0.43
         assert np.all(along < 0.75), along
-    # Near the guess (half the motion): never reported as observed (measured: 2 directions removed on each).
+    # Near the guess (half the motion): never reported as observed (measured: 2 directions removed on each). The
+    # probe also removes 1-2 directions of three recovered pairs (guess_retained 0.27, 0.66 / 0.59, 0.53 of 0.15 m:
+    # their two starts ended 4-10 cm apart; docs/estimation.md).
     assert np.all(removed[along < 0.6] == 2), (along, removed)
