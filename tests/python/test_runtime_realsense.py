@@ -154,7 +154,14 @@ def test_frames_have_the_right_shapes_depth_aligned_in_metres_and_hardware_times
     with caplog.at_level(logging.WARNING, logger="nova.runtime.realsense"):
         src = RealSenseSource(NovaConfig(), file=recording, realtime=False)
     assert "intrinsics differ from the configured camera" in caplog.text
-    assert "carries no gyro → color extrinsics" in caplog.text
+    # librealsense 2.59.0's rosbag2 recorder wrote the video streams' extrinsics only; later 2.59 builds also write
+    # the IMU's. The source warns exactly when the recording lacks them (and checks them when it has them).
+    try:
+        src.profiles["gyro"].get_extrinsics_to(src.profiles["color"])
+        has_imu_extrinsics = True
+    except RuntimeError:
+        has_imu_extrinsics = False
+    assert ("carries no gyro → color extrinsics" in caplog.text) is not has_imu_extrinsics
     fx, fy, cx, cy = COLOR_K
     assert src.hello["config_updates"] == {"camera": {"fx": fx, "fy": fy, "cx": cx, "cy": cy}}
     assert src.depth_scale_m == pytest.approx(0.001)
