@@ -220,6 +220,12 @@ class FakeKernels:
     def obstacle_points(self, depth, v_C, p_T, q_TB):
         return np.zeros((0, 3))
 
+    def interpolated_depth(self, stereo, completed, rel):
+        return completed
+
+    def geometry_points(self, depth, p_T, q_TB, scope):
+        return np.zeros((0, 3))
+
 
 class FakeEstimator:
     """Alpha-beta filter on p_T measurements at their capture time; attitude and rates from the sources."""

@@ -1,4 +1,4 @@
-"""`nova bench nmpc`: closed-loop SQP-RTI timing (K = 0 and K = 10 obstacle points) and a CasADi + IPOPT reference.
+"""`nova bench nmpc`: closed-loop SQP-RTI timing (K = 0, 10 and 16 obstacle points) and a CasADi + IPOPT reference.
 
 The plant is the NMPC's own model (RK4 over the 50 Hz control period, quaternion renormalised) flying in a world
 frame W; the target moves on a circle, so the controller sees the robot and the obstacle points in the translating
@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 NAME = "nmpc"
-HELP = "closed-loop NMPC step timing (K = 0 / 10) and the IPOPT reference (time and solution gap)"
+HELP = "closed-loop NMPC step timing (K = 0 / 10 / 16) and the IPOPT reference (time and solution gap)"
 
 RATE_HZ = 50.0
 RADIUS_W = 3.0     # target circle radius (m)
@@ -39,9 +39,12 @@ def _target(t: float):
     return c, cd
 
 
-def _obstacles_W() -> np.ndarray:
-    """Ten points of a thin vertical post next to the goal region: the CBFs stay active during the approach."""
-    return np.array([[9.6, 1.6 + 0.1 * (i % 2), 0.3 + 0.3 * i] for i in range(10)])
+def _obstacles_W(n: int = 10) -> np.ndarray:
+    """Ten points of a thin vertical post next to the goal region: the CBFs stay active during the approach; beyond
+    ten (the TTC points), those of a second post 1.5 m further (the geometry memory's points along the plan)."""
+    post = [[9.6, 1.6 + 0.1 * (i % 2), 0.3 + 0.3 * i] for i in range(10)]
+    second = [[9.6, 3.1 + 0.1 * (i % 2), 0.3 + 0.5 * i] for i in range(max(0, n - 10))]
+    return np.array(post + second)[:n]
 
 
 def _start_state() -> np.ndarray:
@@ -53,12 +56,12 @@ def _start_state() -> np.ndarray:
     return x
 
 
-def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: bool = False):
+def closed_loop(mpc, refgen, params, steps: int, with_obstacles: bool, record: bool = False, n_obstacles: int = 10):
     """Run the loop; returns per-step C++ times (µs), Python wall times (µs), the records and the min clearance."""
     from nova.control import rk4_step
 
     x_W = _start_state()
-    obs_W = _obstacles_W()
+    obs_W = _obstacles_W(n_obstacles)
     dt = 1.0 / RATE_HZ
     cpp_us, wall_us, records, cpu_us, qp_its = [], [], [], [], []
     min_clear = math.inf
@@ -149,6 +152,11 @@ def run(args: argparse.Namespace) -> int:
     k10_cpp, k10_wall, records, clear = closed_loop(mpc, refgen, params, args.steps, with_obstacles=True,
                                                     record=args.ipopt_samples > 0)
     k10_cpu, k10_its = closed_loop.last_cpu_us[warm:], closed_loop.last_qp_iterations[warm:]
+    k16_cpp, _, _, clear16 = closed_loop(mpc, refgen, params, args.steps, with_obstacles=True, n_obstacles=16)
+    k16 = k16_cpp[warm:]
+    # The same K = 10 loop on a solver sized for 10 points (the capacity before the geometry memory's 6 were added).
+    k10_cap10 = closed_loop(nmpc_from_config(cfg.updated({"control": {"nmpc": {"max_obstacles": 10}}})), refgen,
+                            params, args.steps, with_obstacles=True)[0][warm:]
     k0, k10 = k0_cpp[warm:], k10_cpp[warm:]
     overhead = float(np.median(np.concatenate([k0_wall[warm:] - k0, k10_wall[warm:] - k10])))
     log(f"NMPC SQP-RTI, N = {cfg.control.nmpc.horizon}, dt = {cfg.control.nmpc.dt} s, {args.steps} steps at "
@@ -156,6 +164,11 @@ def run(args: argparse.Namespace) -> int:
     log(f"  K = 0 : median {np.median(k0):7.1f} µs, p99 {np.percentile(k0, 99):7.1f} µs, max {k0.max():7.1f} µs")
     log(f"  K = 10: median {np.median(k10):7.1f} µs, p99 {np.percentile(k10, 99):7.1f} µs, max {k10.max():7.1f} µs"
         f" (closest approach to an obstacle point {clear:.2f} m, Q_max = {cfg.control.nmpc.cbf_radius_m} m)")
+    log(f"  K = 16: median {np.median(k16):7.1f} µs, p99 {np.percentile(k16, 99):7.1f} µs, max {k16.max():7.1f} µs"
+        f" (closest approach {clear16:.2f} m; the TTC points and the geometry memory's, control.nmpc.max_obstacles = "
+        f"{cfg.control.nmpc.max_obstacles})")
+    log(f"  K = 10 on a solver sized for 10 points: median {np.median(k10_cap10):7.1f} µs, p99 "
+        f"{np.percentile(k10_cap10, 99):7.1f} µs")
     log(f"  process CPU time of the same steps (excludes preemption on a shared machine): K = 0 median "
         f"{np.median(k0_cpu):.1f} µs, p99 {np.percentile(k0_cpu, 99):.1f} µs; K = 10 median {np.median(k10_cpu):.1f} µs,"
         f" p99 {np.percentile(k10_cpu, 99):.1f} µs")
@@ -177,6 +190,9 @@ def run(args: argparse.Namespace) -> int:
         "rti_k0_median_us": float(np.median(k0)),
         "rti_k10_median_us": float(np.median(k10)),
         "rti_k10_p99_us": float(np.percentile(k10, 99)),
+        "rti_k16_median_us": float(np.median(k16)),
+        "rti_k16_p99_us": float(np.percentile(k16, 99)),
+        "rti_k10_capacity10_median_us": float(np.median(k10_cap10)),
         "ipopt_median_us": ipopt_us,
         "solution_gap": gap,
         "python_overhead_us": overhead,

@@ -18,7 +18,7 @@ from nova.config.camera import CameraConfig, ExtrinsicsConfig, ImuConfig
 from nova.config.control import ControlConfig
 from nova.config.estimation import EstimationConfig
 from nova.config.perception import PerceptionConfig
-from nova.config.pipeline import PipelineConfig, WorldVelocityConfig
+from nova.config.pipeline import GeometryMemoryConfig, PipelineConfig, WorldVelocityConfig
 from nova.config.runtime import FailsafeConfig, LogConfig, RealSenseConfig, RuntimeConfig
 
 __all__ = [
@@ -27,6 +27,7 @@ __all__ = [
     "ControlConfig",
     "EstimationConfig",
     "FailsafeConfig",
+    "GeometryMemoryConfig",
     "ExtrinsicsConfig",
     "ImuConfig",
     "LogConfig",

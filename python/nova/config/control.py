@@ -104,7 +104,10 @@ class NmpcConfig(Section):
     gap_weight: float = Field(1e3, gt=0, le=1e8, description="L1 weight of the dynamics gaps in the multiple-shooting line-search merit")
     u_ref: Literal["hover", "zero"] = Field("zero", description="ū: the seed's 0 (default) or the hover input")
     max_iterations: int = Field(1, ge=1, le=100, description="SQP iterations per control step (1 = RTI)")
-    max_obstacles: int = Field(10, ge=0, le=100, description="obstacle points K handled per step")
+    max_obstacles: int = Field(
+        10, ge=0, le=100,
+        description="obstacle points K handled per step: the frame's TTC points (perception.obstacles.k = 10); with "
+        "the geometry memory on (pipeline.geometry_memory), 16 holds its 6 points as well")
     qp_max_iterations: int = Field(2000, ge=1, le=100000, description="active-set iteration cap of the QP")
 
     @model_validator(mode="after")

@@ -115,6 +115,62 @@ class WorldVelocityConfig(Section):
         return self
 
 
+class GeometryMemoryConfig(Section):
+    """What the drone has seen near its plan, kept after it left the view (issue 23, docs/control.md, "Geometry
+    memory"): every frame the nearest point of each cell of the obstacle grid (not only the corridor's top-K, and
+    only where the depth is a measurement or an interpolation) goes into a voxel memory in T, moved at w = v_T − v_W
+    like any static point; each control tick's NMPC gets, beside the frame's TTC points, the remembered points nearest
+    to its planned path. A point's position relative to the drone drifts by the error of v_W integrated over its age,
+    so its std grows as σ(v_W)·age; it is dropped when that std passes max_position_std_m, when the camera sees
+    through it, when it is older than max_age_s or farther than max_range_m."""
+
+    enabled: bool = Field(
+        False,
+        description="Remember the seen geometry and hand the NMPC the points along its plan (opt-in: on 30 untouched "
+        "urban-maze seeds it changed nothing measurable beside the IMU prior and cost 30 % of the fast mode's "
+        "speed, docs/control.md, 'Geometry memory'). With it on, set control.nmpc.max_obstacles to 16.")
+    points: int = Field(
+        6, ge=0, le=50,
+        description="Remembered points handed to the NMPC beside the frame's TTC points (control.nmpc.max_obstacles "
+        "must hold both: perception.obstacles.k + points).")
+    voxel_m: float = Field(
+        0.25, gt=0, le=5,
+        description="The memory keeps the newest point per voxel of this size (m): about the drone's radius, so a "
+        "thin pole keeps a point.")
+    max_range_m: float = Field(
+        15.0, gt=0, le=100,
+        description="Points farther than this from the drone are neither stored nor kept (m): the 2 s horizon at "
+        "6 m/s plus the CBF radius is 13 m.")
+    max_age_s: float = Field(
+        4.0, gt=0, le=60,
+        description="A point older than this is dropped (s): twice the NMPC's 2 s horizon; the std bound below "
+        "usually drops it first.")
+    max_position_std_m: float = Field(
+        1.0, gt=0, le=10,
+        description="A point whose position std σ passes this is dropped (m): beyond the CBF radius (1 m) it is no "
+        "longer known where it constrains. σ grows by the world-velocity filter's largest std (m/s) every second "
+        "(the error of v_W integrated over the point's age); a handed-over point is moved σ toward the drone, so "
+        "that the barrier holds the CBF radius from where it may be.")
+    select_margin_m: float = Field(
+        1.0, ge=0, le=20,
+        description="Only points within control.nmpc.cbf_radius_m + this of the planned path (or of the drone, "
+        "without a plan) are candidates (m), as perception.obstacles.plan_margin_m.")
+    spacing_m: float = Field(
+        0.75, ge=0, le=10,
+        description="Handed-over points are at least this far from each other and from the frame's TTC points (m): "
+        "six points on one wall would leave its other end unconstrained.")
+    carve_margin_m: float = Field(
+        0.5, ge=0, le=10,
+        description="A remembered point in view is dropped where the depth around its pixel (±2 px) lies beyond it by "
+        "more than this plus twice its std (m): the camera sees through it (it moved, or it was placed wrong).")
+    min_hits: int = Field(
+        2, ge=1, le=100,
+        description="Only a voxel seen in at least this many frames is handed over: a cell's nearest pixel is the "
+        "low tail of its depth noise, which lands somewhere else in every frame (far ground came out 0.5–0.9 m "
+        "above the ground estimate in the corner trial); a wall or a pole is seen where it was.")
+    max_stored: int = Field(4000, ge=1, le=100000, description="Stored points at most; the oldest go first.")
+
+
 class PipelineConfig(Section):
     """Orchestration of the onboard loop (docs/simulation.md, "The onboard pipeline")."""
 
@@ -243,6 +299,9 @@ class PipelineConfig(Section):
         description="Keep obstacle points this long (s), moved at w in T, nearest max_obstacles first (0: only the "
         "last frame's points). The corridor drops a post once the drone sidesteps it; remembered, it "
         "still constrains the NMPC.")
+    geometry_memory: GeometryMemoryConfig = Field(
+        GeometryMemoryConfig(),
+        description="The seen geometry along the NMPC's plan, kept after it left the view (issue 23; off by default).")
     obstacle_memory_max_speed_mps: float = Field(
         5.0, ge=0, le=200,
         description="Remember points only while the world-velocity estimate is below this speed (m/s): the depth "

@@ -43,6 +43,7 @@ __all__ = [
     "HistogramSettings",
     "ObstaclePoints",
     "camera_models",
+    "cell_selector_from_config",
     "center_pixel_depth",
     "collision_points",
     "collision_selector_from_config",
@@ -103,6 +104,19 @@ def collision_settings_from_config(perception, camera) -> CollisionSettings:
         robot_qy_m=o.robot_qy_m, corridor=o.corridor, min_speed_mps=o.min_speed_mps,
         min_depth_m=camera.depth_min_m, max_depth_m=camera.depth_max_m,
     )
+
+
+def cell_selector_from_config(cfg) -> CollisionPointSelector:
+    """The geometry memory's selector (``pipeline.geometry_memory``): the obstacle grid's every cell, its nearest
+    pixel (ranked by depth: no speed reaches min_speed_mps), within the memory's range; with a scope whose plan
+    tube holds everything, no corridor."""
+    K, E = camera_models(cfg)
+    o, cam, g = cfg.perception.obstacles, cfg.camera, cfg.pipeline.geometry_memory
+    cells = CollisionPointSelector(K, E, collision_settings_from_config(cfg.perception, cam))
+    return CollisionPointSelector(K, E, CollisionSettings(
+        grid_cols=o.grid_cols, grid_rows=o.grid_rows, cell_px=o.cell_px, k=cells.grid_cols * cells.grid_rows,
+        robot_qx_m=o.robot_qx_m, robot_qy_m=o.robot_qy_m, corridor="plan", min_speed_mps=1e9,
+        min_depth_m=cam.depth_min_m, max_depth_m=max(cam.depth_min_m + 1e-3, min(cam.depth_max_m, g.max_range_m))))
 
 
 def collision_selector_from_config(cfg) -> CollisionPointSelector:

@@ -20,8 +20,8 @@ class NativeKernels:
     """The box's histogram uses the stereo depth when at least this fraction of it (and 30 px) is valid stereo."""
 
     def __init__(self, config: NovaConfig) -> None:
-        from nova.perception import (AdaptiveZoom, collision_selector_from_config, depth_completion_from_config,
-                                     histogram_estimator_from_config)
+        from nova.perception import (AdaptiveZoom, cell_selector_from_config, collision_selector_from_config,
+                                     depth_completion_from_config, histogram_estimator_from_config)
 
         pc, cam = config.perception, config.camera
         self._hist = histogram_estimator_from_config(pc)
@@ -31,6 +31,7 @@ class NativeKernels:
             pc, max_depth_m=min(pc.histogram.max_depth_m, cam.depth_max_m) - 1e-3)
         self._completion = depth_completion_from_config(pc, cam)
         self._selector = collision_selector_from_config(config)
+        self._cells = cell_selector_from_config(config)
         self._zoom = AdaptiveZoom.from_config(pc, cam)
         self._out: Optional[np.ndarray] = None
         self.last_fit: Any = None
@@ -92,6 +93,15 @@ class NativeKernels:
                                                  path_radius_m=scope.path_radius_m,
                                                  exclude_radius_m=scope.exclude_radius_m, min_z_T=scope.min_z_T,
                                                  exclude_box=scope.exclude_box)
+        return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
+
+    def geometry_points(self, depth_m: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray,
+                        scope: ObstacleScope) -> np.ndarray:
+        """Every cell's nearest point in T (the same grid and exclusions as the TTC points, ranked by depth, no
+        corridor): the selector in the plan corridor mode with a tube that holds everything."""
+        pts = self._cells.select_in_scope(depth_m, np.zeros(3), q_TB, p_T, path_T=np.asarray(p_T, dtype=float)[None],
+                                          path_radius_m=1e9, exclude_radius_m=scope.exclude_radius_m,
+                                          min_z_T=scope.min_z_T, exclude_box=scope.exclude_box)
         return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
 

@@ -83,7 +83,8 @@ class Pipeline:
         oc = config.perception.obstacles
         self.obstacles = Obstacles(settings, self.camera, oc.min_speed_mps, config.control.nmpc.max_obstacles,
                                    plan_radius_m=config.control.nmpc.cbf_radius_m + oc.plan_margin_m
-                                   if oc.corridor == "plan" else None)
+                                   if oc.corridor == "plan" else None, ttc_points=oc.k,
+                                   cbf_radius_m=config.control.nmpc.cbf_radius_m)
         self.goal = TrailGoal(ref, self.d_safe_m, settings.use_world_velocity)
         self.hold = Hold(settings, config.control.vehicle)
         self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
@@ -137,7 +138,7 @@ class Pipeline:
         rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
         depth = self.kernels.complete_depth(frame.depth_m, rel)
         interpolated = self.kernels.interpolated_depth(frame.depth_m, depth, rel) \
-            if self.obstacles.plan_radius_m is not None else None
+            if self.obstacles.plan_radius_m is not None or self.obstacles.geometry is not None else None
         ranged = [(d, self.kernels.target_depth(frame.depth_m, depth, d.box)) for d in dets]
         tol = self.settings.occlusion_depth_m
         if tol is not None and len(ranged) > 1:
@@ -194,10 +195,11 @@ class Pipeline:
             # when no horizontal surface is in view).
             self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
         v_W = self.v_W_est
-        if self.acquired and seen.interpolated_depth_m is not None:
-            depth = seen.interpolated_depth_m
+        measured = depth if seen.interpolated_depth_m is None else seen.interpolated_depth_m
+        if self.acquired and self.obstacles.plan_radius_m is not None:
+            depth = measured
         target_box = c.detection.box if accepted else self.track.recent_box(t)
-        obstacles_T = self._obstacle_points(t, depth, v_W, target_box) if self.acquired else _NO_POINTS
+        obstacles_T = self._obstacle_points(t, depth, v_W, target_box, measured) if self.acquired else _NO_POINTS
         if c is None:
             return FrameReport(t=t, crop=crop, detections=dets, reason=reason, obstacles_T=obstacles_T,
                                v_W_est=v_W, odometry=odometry.status)
@@ -252,18 +254,27 @@ class Pipeline:
             self.association.learn_size(box, depth_m)
 
     def _obstacle_points(self, t_capture: float, depth: np.ndarray, v_W: np.ndarray,
-                         target_box: Optional[Box] = None) -> np.ndarray:
+                         target_box: Optional[Box] = None, measured: Optional[np.ndarray] = None) -> np.ndarray:
         """The frame's TTC obstacle points (filtered, moved to the latest IMU time); the stage keeps them, with
-        the remembered ones, for the control ticks."""
+        the remembered ones and the remembered geometry along the plan (from ``measured``: the depth where it is a
+        measurement or an interpolation), for the control ticks."""
         p_T, v_T, q_TB, _ = self.estimator.state()
         v_C = self.obstacles.ttc_velocity_C(v_T, v_W, q_TB)
         t_now = self.world_velocity.t if self.world_velocity.t is not None else t_capture
         latency_s = max(0.0, t_now - t_capture)
-        scope = self.obstacles.scope(t_now, v_T - self.world_velocity.v, v_W, latency_s, self.ground.z_T, target_box)
+        w_T = v_T - self.world_velocity.v
+        scope = self.obstacles.scope(t_now, w_T, v_W, latency_s, self.ground.z_T, target_box)
         pts = self.kernels.obstacle_points(depth, v_C, p_T, q_TB, scope) if scope is not None \
             else self.kernels.obstacle_points(depth, v_C, p_T, q_TB)
         pts = self.obstacles.frame_points(pts, self.ground.z_T, v_W, latency_s)
-        self.obstacles.update(pts, t_now, p_T, v_T - self.world_velocity.v, v_W)
+        if self.obstacles.geometry is not None:
+            seen = depth if measured is None else measured
+            cells = self.kernels.geometry_points(seen, p_T, q_TB,
+                                                 self.obstacles.exclusion_scope(self.ground.z_T, target_box))
+            v_std = max(self.world_velocity.horizontal_std(), float(self.world_velocity.std[2]))
+            self.obstacles.remember_geometry(cells, seen, t_now, p_T, q_TB, w_T, v_W, v_std, latency_s,
+                                             self.ground.z_T)
+        self.obstacles.update(pts, t_now, p_T, w_T, v_W, self.ground.z_T)
         return pts
 
     # -- sink ------------------------------------------------------------------------------------------------

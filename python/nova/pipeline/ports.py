@@ -40,6 +40,12 @@ class Kernels(Protocol):
     def obstacle_points(self, depth_m: np.ndarray, v_C: np.ndarray, p_T: np.ndarray,
                         q_TB: np.ndarray, scope: Optional[ObstacleScope] = None) -> np.ndarray: ...
 
+    def geometry_points(self, depth_m: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray,
+                        scope: ObstacleScope) -> np.ndarray:
+        """The nearest point of each grid cell (n, 3) in T, outside what the scope excludes (the geometry memory's
+        input, ``pipeline.geometry_memory``)."""
+        ...
+
 
 class Estimator(Protocol):
     """The target-relative state estimator (the UKF)."""

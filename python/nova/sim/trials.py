@@ -78,11 +78,13 @@ CORNER_S_M = 30.0
 CORNER_R_M = 5.0
 
 
-def corner_world(gap_m: float, v_max_mps: float = 6.0) -> World:
+def corner_world(gap_m: float, v_max_mps: float = 6.0, low_texture: bool = True) -> World:
     """The urban maze's corner, alone: 30 m east, a 90° left turn of radius 5 m, 40 m north, the target at
     v_max_mps (the maze's 6 m/s) and the drone 6 m behind it; a two-high container (12.2 × 2.44 × 5.2 m) fills the
     inside of the turn with its corner gap_m from the target's path at the turn's middle. The camera looks at the
-    target, which is round the corner: the container's corner leaves the view before the drone passes it."""
+    target, which is round the corner: the container's corner leaves the view before the drone passes it.
+    low_texture: the container is grey and plain (stereo matches little on it, as the maze's grey containers); False
+    paints it like the maze's coloured ones."""
     if not v_max_mps > 0:
         raise ValueError(f"v_max_mps must be > 0, got {v_max_mps}")
     if not 0 < gap_m < CORNER_R_M:
@@ -98,7 +100,7 @@ def corner_world(gap_m: float, v_max_mps: float = 6.0) -> World:
     hx, hy, hz = 6.1, 1.22, 2.6
     b = PrimitiveBuilder()
     b.box((corner[0] - hx, corner[1] + hy, hz), (hx, hy, hz), 0.0, (0.5, 0.5, 0.5, 1.0), category="container",
-          low_texture=True)
+          low_texture=low_texture)
     mission = Mission("urban-maze", 6.0, 0.0, traj, b.build(), ground_rgba=(0.4, 0.4, 0.4, 1.0))
     return World(mission, 0, False, CameraConfig(), ExtrinsicsConfig())
 
