@@ -735,6 +735,12 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     assert at(wide, 5.5).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)  # the trail is still there
     assert deg(at(wide, 6.5, v_std=2.0)) == pytest.approx(225.0)  # 90° off the LOS → 45° in 1 s at 45°/s
     assert deg(at(wide, 7.5, v_std=2.0)) == pytest.approx(180.0)
+    # Pairs that corrected only the vertical (a ground plane seen from above) for longer than
+    # trail_max_horizontal_age_s (5 s): back to the line of sight, although a pair was just applied.
+    assert deg(wide.bearing(8.5, p_T, 8.0, std, 7.0)) == pytest.approx(225.0)  # placed 1.5 s ago: toward the trail
+    assert deg(wide.bearing(9.5, p_T, 9.0, std, 7.0)) == pytest.approx(270.0)  # 2.5 s ago: on it
+    assert deg(wide.bearing(10.5, p_T, 10.0, std, 4.0)) == pytest.approx(225.0)  # 6.5 s ago: turning back
+    assert deg(wide.bearing(11.5, p_T, 11.0, std, None)) == pytest.approx(180.0)  # never placed
     seed = _trail_goal(goal="line_of_sight")
     seed.trail = wide.trail
     assert at(seed, 0.0).bearing_T is None

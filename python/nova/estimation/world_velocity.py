@@ -63,6 +63,10 @@ class WorldVelocityFilter:
         self.rejections = 0
         self.counters = {"predictions": 0, "updates": 0, "gated": 0, "skipped": 0}
         self.last_nis = 0.0
+        self.last_horizontal_information = 0.0
+        """The last applied odometry pair's velocity information in the horizontal plane (1/(m/s)², the larger
+        eigenvalue of its 2 × 2 horizontal block; 0 for a pair that observed only the vertical, e.g. a ground plane
+        seen from above)."""
 
     # -- IMU -------------------------------------------------------------------------------------------------
 
@@ -237,6 +241,7 @@ class WorldVelocityFilter:
             self.counters["gated"] += 1
             return "gated"
         self.rejections = 0
+        self.last_horizontal_information = float(np.linalg.eigvalsh(0.5 * (Lv[:2, :2] + Lv[:2, :2].T))[-1])
         self.x = self.x + P_post[:, :3] @ (Lv @ r)
         self.P = 0.5 * (P_post + P_post.T)
         self.counters["updates"] += 1

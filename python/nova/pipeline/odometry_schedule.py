@@ -43,6 +43,9 @@ class OdometryStep:
 class OdometrySchedule:
     """Frame pairs for ``odometry`` (None: none, the world velocity is IMU-only)."""
 
+    HORIZONTAL_MIN_INFORMATION = 1.0
+    """A pair places the velocity horizontally when its information there reaches 1/(1 m/s)²."""
+
     def __init__(self, settings: PipelineConfig, odometry: Optional[DepthOdometry]) -> None:
         self.settings = settings
         self.odometry = odometry
@@ -51,6 +54,10 @@ class OdometrySchedule:
         self._prev_exclude: Optional[Box] = None
         self.t_applied: Optional[float] = None
         """The last frame time whose pair the world-velocity filter took (s)."""
+        self.t_applied_horizontal: Optional[float] = None
+        """The last frame time whose pair placed the drone's velocity horizontally, in at least one direction to
+        1 m/s or better (s): what the trail goal needs (a ground plane seen from above observes only the
+        vertical)."""
 
     def step(self, depth_m: np.ndarray, t: float, q_TB1: np.ndarray, target_box: Optional[Box],
              world_velocity: WorldVelocityFilter) -> OdometryStep:
@@ -78,6 +85,8 @@ class OdometrySchedule:
             out = OdometryStep(status, status.endswith("/applied"))
             if out.applied:
                 self.t_applied = t1
+                if world_velocity.last_horizontal_information >= self.HORIZONTAL_MIN_INFORMATION:
+                    self.t_applied_horizontal = t1
         else:
             self.odometry.set_last(depth)
         self._prev_t, self._prev_shape, self._prev_exclude = t1, depth.shape, exclude

@@ -292,7 +292,8 @@ class Pipeline:
         if self._last_mode != "track":
             self.controller.restart(t)
         self._last_mode = "track"
-        goal = self.goal.bearing(t, p_T, self.odometry_schedule.t_applied, self.world_velocity.horizontal_std())
+        goal = self.goal.bearing(t, p_T, self.odometry_schedule.t_applied, self.world_velocity.horizontal_std(),
+                                 self.odometry_schedule.t_applied_horizontal)
         w = v_T - self.world_velocity.v if self.settings.use_world_velocity else np.zeros(3)
         obstacles = self.obstacles.at(t, w)
         out = self.controller.command(ControlInput(

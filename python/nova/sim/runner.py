@@ -335,7 +335,14 @@ class _Contacts:
 
 
 _LOG_FIELDS = ("t", "p_W", "v_W", "a_W", "q_WB", "target_p_W", "target_v_W", "mode", "stale", "locked", "p_T_est",
-               "thrust_N", "clearance", "nmpc_status", "rates_cmd", "v_W_est", "fc_yaw_error")
+               "thrust_N", "clearance", "nmpc_status", "rates_cmd", "v_W_est", "v_W_std_est", "fc_yaw_error")
+
+
+def _horizontal_std(pipeline: Any) -> float:
+    """The world-velocity filter's horizontal std (m/s; what the trail goal and the hold's brake are gated on), NaN
+    for a pipeline without one (test stand-ins)."""
+    wv = getattr(pipeline, "world_velocity", None)
+    return float(wv.horizontal_std()) if wv is not None else float("nan")
 
 
 def _record(log: Dict[str, list], t: float, st: Any, target: Any, cmd: Command, pipeline: Pipeline,
@@ -348,7 +355,8 @@ def _record(log: Dict[str, list], t: float, st: Any, target: Any, cmd: Command, 
            "p_T_est": pipeline.estimator.state()[0] if pipeline.acquired else np.full(3, np.nan),
            "thrust_N": cmd.thrust_N, "nmpc_status": cmd.nmpc_status,
            "rates_cmd": np.asarray(cmd.body_rates, dtype=float), "clearance": clearance_m,
-           "v_W_est": np.asarray(pipeline.v_W_est, dtype=float), "fc_yaw_error": fc_yaw_error_rad}
+           "v_W_est": np.asarray(pipeline.v_W_est, dtype=float), "v_W_std_est": _horizontal_std(pipeline),
+           "fc_yaw_error": fc_yaw_error_rad}
     for k in _LOG_FIELDS:
         log[k].append(row[k])
 

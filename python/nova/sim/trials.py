@@ -143,6 +143,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--gap", type=float, default=None,
                    help="tree: trunk surface beside the trail's centre line (1.5 m); corner: the container's corner "
                         "inside the target's path (2.0 m)")
+    p.add_argument("--textured", action="store_true",
+                   help="corner: paint the container like the maze's coloured ones (stereo matches on it; the "
+                        "default is the grey, low-texture one)")
     p.add_argument("--corridor", choices=("optical_axis", "velocity", "plan"), default=None)
     p.add_argument("--q", type=float, default=None, help="corridor cross-section Q_x = Q_y (m)")
     p.add_argument("--k", type=int, default=None, help="points kept by the TTC selector")
@@ -181,7 +184,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
         recorder = FlightRecorder()
     try:
-        world = corner_world(gap) if corner else trail_world(speed / 3.6, offset, add)
+        world = corner_world(gap, low_texture=not a.textured) if corner else trail_world(speed / 3.6, offset, add)
     except ValueError as e:
         p.error(str(e))
     tr = fly_past(world, a.seed, config, recorder, corner=corner)
