@@ -9,6 +9,7 @@ points held static in T, no memory.
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -297,15 +298,7 @@ class Obstacles:
         if plan is not None and t_now - plan.t <= self.plan_max_age_s:
             tau = plan.t + plan.dt_s * np.arange(len(plan.p_T)) - t_now
             path = plan.p_T - np.outer(tau, w_T) + v_W * latency_s if s.use_world_velocity else plan.p_T
-        min_z = None
-        if ground_z_T is not None and s.ground_margin_m is not None:
-            min_z = float(ground_z_T) + s.ground_margin_m
-        box = None
-        if target_box is not None:
-            cx, cy, w, h = grown_box(target_box, s.odometry_exclude_margin)
-            box = (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
-        return ObstacleScope(path_T=path, path_radius_m=self.plan_radius_m,
-                             exclude_radius_m=s.target_exclusion_m, min_z_T=min_z, exclude_box=box)
+        return replace(self.exclusion_scope(ground_z_T, target_box), path_T=path, path_radius_m=self.plan_radius_m)
 
     def frame_points(self, pts: np.ndarray, ground_z_T: Optional[float], v_W: np.ndarray,
                      latency_s: float) -> np.ndarray:
@@ -326,15 +319,19 @@ class Obstacles:
         """What the geometry memory leaves out pixel by pixel: the target (its sphere and its grown box) and the
         ground; no corridor (:meth:`nova.pipeline.native.NativeKernels.geometry_points`)."""
         s = self.settings
-        min_z = None
-        if ground_z_T is not None and s.ground_margin_m is not None:
-            min_z = float(ground_z_T) + s.ground_margin_m
         box = None
         if target_box is not None:
             cx, cy, w, h = grown_box(target_box, s.odometry_exclude_margin)
             box = (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
-        return ObstacleScope(path_T=None, path_radius_m=0.0, exclude_radius_m=s.target_exclusion_m, min_z_T=min_z,
-                             exclude_box=box)
+        return ObstacleScope(path_T=None, path_radius_m=0.0, exclude_radius_m=s.target_exclusion_m,
+                             min_z_T=self._min_z(ground_z_T), exclude_box=box)
+
+    def _min_z(self, ground_z_T: Optional[float]) -> Optional[float]:
+        """The height at or below which a point is ground (m, T); None without a ground estimate."""
+        s = self.settings
+        if ground_z_T is None or s.ground_margin_m is None:
+            return None
+        return float(ground_z_T) + s.ground_margin_m
 
     def remember_geometry(self, cells_T: np.ndarray, depth_m: np.ndarray, t_now: float, p_T: np.ndarray,
                           q_TB: np.ndarray, w_T: np.ndarray, v_W: np.ndarray, v_W_std_mps: float,
@@ -369,11 +366,9 @@ class Obstacles:
         pts = pts[: self.max_points]
         self.geometry_T = np.zeros((0, 3))
         if self.geometry is not None and self.max_points > len(pts):
-            s = self.settings
-            min_z = None if ground_z_T is None or s.ground_margin_m is None else float(ground_z_T) + s.ground_margin_m
             self.geometry_T = self.geometry.select(
                 self.path_T(t_now, p_T, w_T), min(self.geometry.settings.points, self.max_points - len(pts)), pts,
-                min_z_T=min_z, exclude_radius_m=s.target_exclusion_m)
+                min_z_T=self._min_z(ground_z_T), exclude_radius_m=self.settings.target_exclusion_m)
             if len(self.geometry_T):
                 pts = np.vstack([pts, self.geometry_T])
         self.points_T = pts
