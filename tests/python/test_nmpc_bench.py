@@ -13,8 +13,8 @@ def test_bench_json_has_exactly_the_issue_keys(capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"rti_k0_median_us", "rti_k10_median_us", "rti_k10_p99_us", "ipopt_median_us",
                         "solution_gap", "python_overhead_us",
-                        "rti_k16_median_us", "rti_k16_p99_us", "rti_k10_capacity10_median_us"}
-    assert min(out["rti_k16_median_us"], out["rti_k10_capacity10_median_us"]) > 0
+                        "rti_k16_median_us", "rti_k16_p99_us", "rti_k10_capacity16_median_us"}
+    assert min(out["rti_k16_median_us"], out["rti_k10_capacity16_median_us"]) > 0
     assert out["rti_k10_median_us"] > 0 and out["ipopt_median_us"] > out["rti_k10_median_us"]
     assert out["solution_gap"] < 1e-3
 

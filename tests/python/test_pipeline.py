@@ -735,12 +735,16 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     assert at(wide, 5.5).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)  # the trail is still there
     assert deg(at(wide, 6.5, v_std=2.0)) == pytest.approx(225.0)  # 90° off the LOS → 45° in 1 s at 45°/s
     assert deg(at(wide, 7.5, v_std=2.0)) == pytest.approx(180.0)
-    # Pairs that corrected only the vertical (a ground plane seen from above) for longer than
-    # trail_max_horizontal_age_s (5 s): back to the line of sight, although a pair was just applied.
-    assert deg(wide.bearing(8.5, p_T, 8.0, std, 7.0)) == pytest.approx(225.0)  # placed 1.5 s ago: toward the trail
-    assert deg(wide.bearing(9.5, p_T, 9.0, std, 7.0)) == pytest.approx(270.0)  # 2.5 s ago: on it
-    assert deg(wide.bearing(10.5, p_T, 10.0, std, 4.0)) == pytest.approx(225.0)  # 6.5 s ago: turning back
-    assert deg(wide.bearing(11.5, p_T, 11.0, std, None)) == pytest.approx(180.0)  # never placed
+    # With trail_max_horizontal_age_s set (opt-in, 5 s): pairs that corrected only the vertical (a ground plane seen
+    # from above) for longer than that put the goal back on the line of sight, although a pair was just applied.
+    h = _trail_goal(trail_max_angle_deg=120.0, trail_max_horizontal_age_s=5.0)
+    h.trail = copy.deepcopy(wide.trail)
+    assert deg(h.bearing(8.5, p_T, 8.0, std, 7.0)) == pytest.approx(180.0)  # first tick
+    assert deg(h.bearing(9.5, p_T, 9.0, std, 7.0)) == pytest.approx(225.0)  # placed 2.5 s ago: toward the trail
+    assert deg(h.bearing(10.5, p_T, 10.0, std, 7.0)) == pytest.approx(270.0)  # 3.5 s ago: on it
+    assert deg(h.bearing(11.5, p_T, 11.0, std, 4.0)) == pytest.approx(225.0)  # 7.5 s ago: turning back
+    assert deg(h.bearing(12.5, p_T, 12.0, std, None)) == pytest.approx(180.0)  # never placed
+    assert deg(wide.bearing(8.5, p_T, 8.0, std, None)) == pytest.approx(225.0)  # the default does not check it: toward the trail
     seed = _trail_goal(goal="line_of_sight")
     seed.trail = wide.trail
     assert at(seed, 0.0).bearing_T is None

@@ -152,11 +152,12 @@ def run(args: argparse.Namespace) -> int:
     k10_cpp, k10_wall, records, clear = closed_loop(mpc, refgen, params, args.steps, with_obstacles=True,
                                                     record=args.ipopt_samples > 0)
     k10_cpu, k10_its = closed_loop.last_cpu_us[warm:], closed_loop.last_qp_iterations[warm:]
-    k16_cpp, _, _, clear16 = closed_loop(mpc, refgen, params, args.steps, with_obstacles=True, n_obstacles=16)
+    # The geometry memory's 6 points beside the TTC points' 10 (pipeline.geometry_memory, opt-in) need a solver
+    # sized for 16; the K = 10 loop on that solver tells what the size alone costs.
+    mpc16 = nmpc_from_config(cfg.updated({"control": {"nmpc": {"max_obstacles": 16}}}))
+    k16_cpp, _, _, clear16 = closed_loop(mpc16, refgen, params, args.steps, with_obstacles=True, n_obstacles=16)
     k16 = k16_cpp[warm:]
-    # The same K = 10 loop on a solver sized for 10 points (the capacity before the geometry memory's 6 were added).
-    k10_cap10 = closed_loop(nmpc_from_config(cfg.updated({"control": {"nmpc": {"max_obstacles": 10}}})), refgen,
-                            params, args.steps, with_obstacles=True)[0][warm:]
+    k10_cap16 = closed_loop(mpc16, refgen, params, args.steps, with_obstacles=True)[0][warm:]
     k0, k10 = k0_cpp[warm:], k10_cpp[warm:]
     overhead = float(np.median(np.concatenate([k0_wall[warm:] - k0, k10_wall[warm:] - k10])))
     log(f"NMPC SQP-RTI, N = {cfg.control.nmpc.horizon}, dt = {cfg.control.nmpc.dt} s, {args.steps} steps at "
@@ -165,10 +166,9 @@ def run(args: argparse.Namespace) -> int:
     log(f"  K = 10: median {np.median(k10):7.1f} µs, p99 {np.percentile(k10, 99):7.1f} µs, max {k10.max():7.1f} µs"
         f" (closest approach to an obstacle point {clear:.2f} m, Q_max = {cfg.control.nmpc.cbf_radius_m} m)")
     log(f"  K = 16: median {np.median(k16):7.1f} µs, p99 {np.percentile(k16, 99):7.1f} µs, max {k16.max():7.1f} µs"
-        f" (closest approach {clear16:.2f} m; the TTC points and the geometry memory's, control.nmpc.max_obstacles = "
-        f"{cfg.control.nmpc.max_obstacles})")
-    log(f"  K = 10 on a solver sized for 10 points: median {np.median(k10_cap10):7.1f} µs, p99 "
-        f"{np.percentile(k10_cap10, 99):7.1f} µs")
+        f" (closest approach {clear16:.2f} m; the TTC points and the geometry memory's, on a solver sized for 16)")
+    log(f"  K = 10 on that solver sized for 16 points: median {np.median(k10_cap16):7.1f} µs, p99 "
+        f"{np.percentile(k10_cap16, 99):7.1f} µs")
     log(f"  process CPU time of the same steps (excludes preemption on a shared machine): K = 0 median "
         f"{np.median(k0_cpu):.1f} µs, p99 {np.percentile(k0_cpu, 99):.1f} µs; K = 10 median {np.median(k10_cpu):.1f} µs,"
         f" p99 {np.percentile(k10_cpu, 99):.1f} µs")
@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
         "rti_k10_p99_us": float(np.percentile(k10, 99)),
         "rti_k16_median_us": float(np.median(k16)),
         "rti_k16_p99_us": float(np.percentile(k16, 99)),
-        "rti_k10_capacity10_median_us": float(np.median(k10_cap10)),
+        "rti_k10_capacity16_median_us": float(np.median(k10_cap16)),
         "ipopt_median_us": ipopt_us,
         "solution_gap": gap,
         "python_overhead_us": overhead,

@@ -152,13 +152,14 @@ class ReferenceConfig(Section):
         1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
                                       "most this long ago (s; pairs are 0.1–0.7 s apart); without it the trail is "
                                       "IMU dead reckoning and the goal goes back to the line of sight")
-    trail_max_horizontal_age_s: float = Field(
-        5.0, gt=0, le=600, description="the trail goal also needs a pair that placed v_W horizontally (at least one "
-                                       "horizontal direction to 1 m/s) at most this long ago (s): a ground plane "
-                                       "seen from above corrects only the vertical, and dead reckoning with a "
-                                       "flight controller's 0.7° tilt error (0.12 m/s²) drifts 0.6 m/s in 5 s, a "
-                                       "tenth of the urban target's speed (docs/control.md, 'Goal on the target's "
-                                       "trail')")
+    trail_max_horizontal_age_s: Optional[float] = Field(
+        None, gt=0, le=600, description="None (the default): not checked. A time (s): the trail goal also needs a pair "
+                                        "that placed v_W horizontally (at least one horizontal direction to 1 m/s) "
+                                        "at most this long ago: a ground plane seen from above corrects only the "
+                                        "vertical. 5 s was measured with the IMU's own bias prior (docs/estimation.md,"
+                                        " 'The IMU's own bias prior'): it keeps elevated-tracking under the "
+                                        "realistic sensing, but turns the trail off before the urban maze's first "
+                                        "turn, where the odometry placed nothing horizontally for 7 s")
     trail_max_velocity_std_mps: float = Field(
         1.5, gt=0, le=100, description="the trail goal also needs the world-velocity filter's horizontal std (its "
                                        "larger eigenvalue, m/s) at most this: a view the depth odometry cannot "

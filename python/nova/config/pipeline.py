@@ -19,17 +19,15 @@ class WorldVelocityConfig(Section):
         0.15, gt=0, le=10,
         description="Velocity random walk (m/s²/√s): IMU noise, attitude error × g.")
     bias_walk: float = Field(
-        0.002, ge=0, le=1,
-        description="Accelerometer-bias random walk (m/s²/√s): the IMU's bias instability (a BMI055/BMI088-class "
-        "MEMS IMU as in a D455, which the simulator models). 0.01 before 2026-12-24 (docs/estimation.md, 'The "
-        "IMU's own bias prior').")
+        0.01, ge=0, le=1,
+        description="Accelerometer-bias random walk (m/s²/√s). The IMU's own (a BMI055/BMI088-class IMU as simulated) "
+        "is 0.002: measured with init_bias_std 0.05 in docs/estimation.md, 'The IMU's own bias prior' (not the "
+        "default: it needs the horizontal-placement gate over open ground, and the two together did not help).")
     init_bias_std: float = Field(
-        0.05, gt=0, le=10,
-        description="Initial accelerometer-bias std per axis (m/s²): a calibrated IMU's residual offset (≈ 5 mg; "
-        "rs-imu-calibration for a D455, PX4's accelerometer calibration). An uncalibrated BMI055/BMI088 is off by "
-        "20–70 mg: set 0.2–0.7 for one. 0.2 before 2026-12-24: along a corridor the filter then claimed a "
-        "horizontal std of 1.5–1.9 m/s where it was 0.15–0.5 m/s off, and the trail goal (which needs ≤ 1.5 m/s) "
-        "gave way to the line of sight at the first turn (docs/estimation.md).")
+        0.2, gt=0, le=10,
+        description="Initial accelerometer-bias std per axis (m/s²): an uncalibrated BMI055/BMI088 is off by 20–70 mg; "
+        "a calibrated one by ≈ 5 mg (0.05, what the simulator's IMU draws; measured in docs/estimation.md, 'The "
+        "IMU's own bias prior').")
     min_direction_information: float = Field(
         1e5, ge=0, le=1e12,
         description="Odometry eigen-directions with less information than this (1/m², before the inflation) are not"

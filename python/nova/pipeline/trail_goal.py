@@ -46,8 +46,8 @@ class TrailGoal:
         """The line of sight turned by an angle that follows, at most ``trail_turn_rate_deg_s``, the angle to where
         the trail leaves the d_safe circle (clamped to ``trail_max_angle_deg``), or 0 while the trail is shorter
         than d_safe, the depth odometry has not corrected v_W (last at t_odometry_applied) for
-        ``trail_max_odometry_age_s``, or has not placed it horizontally (last at t_horizontal_applied, None: never;
-        the default +inf leaves this check out) for ``trail_max_horizontal_age_s``, or the world-velocity filter's horizontal
+        ``trail_max_odometry_age_s``, or (when ``trail_max_horizontal_age_s`` is set) has not placed it horizontally (last at
+        t_horizontal_applied, None: never) for that long, or the world-velocity filter's horizontal
         std exceeds ``trail_max_velocity_std_mps`` (the trail is then dead reckoning on the IMU alone)."""
         rc = self.rc
         if not self.enabled or math.hypot(p_T[0], p_T[1]) < 1e-6:
@@ -57,7 +57,8 @@ class TrailGoal:
         b = self.trail.bearing(self.d_safe_m)
         fresh = t_odometry_applied is not None and t - t_odometry_applied <= rc.trail_max_odometry_age_s \
             and v_W_horizontal_std <= rc.trail_max_velocity_std_mps \
-            and t_horizontal_applied is not None and t - t_horizontal_applied <= rc.trail_max_horizontal_age_s
+            and (rc.trail_max_horizontal_age_s is None
+                 or (t_horizontal_applied is not None and t - t_horizontal_applied <= rc.trail_max_horizontal_age_s))
         if b is not None and fresh:
             lim = math.radians(rc.trail_max_angle_deg)
             want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)
