@@ -249,13 +249,17 @@ class Obstacles:
         self.max_points = int(max_points)
         """What the NMPC takes (control.nmpc.max_obstacles): the TTC points first, then the remembered geometry."""
         self._plan: Optional[PlannedPath] = None
-        ttc = max_points if ttc_points is None else ttc_points
-        self.memory = ObstacleMemory(settings.obstacle_memory_s, settings.obstacle_memory_max_speed_mps,
-                                     ttc or 10)
         g = settings.geometry_memory
         self.geometry: Optional[GeometryMemory] = GeometryMemory(g, camera, cbf_radius_m) \
             if g.enabled and g.points > 0 and settings.use_world_velocity else None
         """The seen geometry along the plan (``pipeline.geometry_memory``); None when off."""
+        # The TTC points' share of what the NMPC takes: all of it without a geometry memory (10 when it takes none),
+        # the TTC selector's k beside one.
+        ttc = max_points
+        if self.geometry is not None and ttc_points is not None:
+            ttc = min(ttc_points, max_points) if max_points > 0 else ttc_points
+        self.memory = ObstacleMemory(settings.obstacle_memory_s, settings.obstacle_memory_max_speed_mps,
+                                     ttc or 10)
         if self.geometry is not None and 0 < self.max_points < (ttc or 0) + g.points:
             _log.warning("control.nmpc.max_obstacles = %d holds the %d TTC points (perception.obstacles.k) but not "
                          "all %d of pipeline.geometry_memory.points: the remembered geometry gets the slots the TTC "
