@@ -112,9 +112,10 @@ def cell_selector_from_config(cfg) -> CollisionPointSelector:
     tube holds everything, no corridor."""
     K, E = camera_models(cfg)
     o, cam, g = cfg.perception.obstacles, cfg.camera, cfg.pipeline.geometry_memory
-    cells = CollisionPointSelector(K, E, collision_settings_from_config(cfg.perception, cam))
+    p = o.cell_px
+    n_cells = (-(-cam.width // p)) * (-(-cam.height // p)) if p > 0 else o.grid_cols * o.grid_rows
     return CollisionPointSelector(K, E, CollisionSettings(
-        grid_cols=o.grid_cols, grid_rows=o.grid_rows, cell_px=o.cell_px, k=cells.grid_cols * cells.grid_rows,
+        grid_cols=o.grid_cols, grid_rows=o.grid_rows, cell_px=o.cell_px, k=n_cells,
         robot_qx_m=o.robot_qx_m, robot_qy_m=o.robot_qy_m, corridor="plan", min_speed_mps=1e9,
         min_depth_m=cam.depth_min_m, max_depth_m=max(cam.depth_min_m + 1e-3, min(cam.depth_max_m, g.max_range_m))))
 
