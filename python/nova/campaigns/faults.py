@@ -339,6 +339,8 @@ class FaultyPipeline:
         blackouts = [f for f in faults if isinstance(f.fault, DetectorBlackout)]
         if blackouts:
             pipeline.detector = _FaultyDetector(pipeline.detector, blackouts)
+            if getattr(pipeline, "prompt_detector", None) is not None:  # a separate whole-frame model is blind too
+                pipeline.prompt_detector = _FaultyDetector(pipeline.prompt_detector, blackouts)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._inner, name)

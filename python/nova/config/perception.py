@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import List, Literal, Optional
 
 from pydantic import Field, model_validator
@@ -32,6 +33,45 @@ class DetectorConfig(Section):
             raise ValueError(f"model_path is for backend 'onnx'; backend is {self.backend!r}")
         if self.classes is not None and not self.classes:
             raise ValueError("classes must name at least one class (or be None)")
+        return self
+
+
+class PromptConfig(Section):
+    """The prompt: the target's first box from a detector on the whole frame, and the box again after a long loss
+    (docs/detector.md, "The prompt"). The seed runs a larger network once on the first frame, takes its most
+    confident box and unloads it."""
+
+    backend: Literal["auto", "detector", "onnx"] = Field(
+        "auto", description="'detector': the crop detector itself on the whole frame; 'onnx': a separate whole-frame "
+                            "ONNX model (model_path; None: NOVA's shipped 640×480 twin of its detector); 'auto': "
+                            "'onnx' when perception.detector is NOVA's shipped network, else 'detector'")
+    model_path: Optional[str] = Field(
+        None, description="the whole-frame ONNX model for backend 'onnx' (None: nova_det_320x256_640x480.onnx)")
+    choose: Literal["most_confident", "index", "pixel"] = Field(
+        "most_confident", description="which box is the target: the most confident one (the seed's rule), the "
+                                      "index-th by decreasing confidence, or the smallest one containing pixel")
+    index: int = Field(0, ge=0, le=1000, description="for choose 'index': 0 is the most confident box")
+    pixel: Optional[List[float]] = Field(
+        None, description="for choose 'pixel': (x, y) in full-image pixels; the frame waits until a box holds it")
+    reprompt_after_s: Optional[float] = Field(
+        2.0, gt=0, le=600,
+        description="a stale track not re-acquired for this long after its last accepted measurement (s) runs the "
+                    "prompt's detector on the whole frame, candidates inside the stale gate scored by position and "
+                    "size; None: never (the prompt detector is released after the acquisition, as the seed does)")
+    size_sigma: float = Field(
+        0.25, gt=0, le=5, description="a re-prompt's size score: the log-ratio of a box's metric width and height to "
+                                      "the target's tracked size, in units of this")
+
+    @model_validator(mode="after")
+    def _choice(self) -> "PromptConfig":
+        if self.model_path is not None and self.backend != "onnx":
+            raise ValueError(f"prompt.model_path is for backend 'onnx'; backend is {self.backend!r}")
+        if self.choose == "pixel":
+            if self.pixel is None or len(self.pixel) != 2 or not all(math.isfinite(c) for c in self.pixel):
+                raise ValueError(f"prompt.choose 'pixel' needs prompt.pixel = [x, y] (full-image px), got "
+                                 f"{self.pixel!r}")
+        elif self.pixel is not None:
+            raise ValueError(f"prompt.pixel is for choose 'pixel'; choose is {self.choose!r}")
         return self
 
 
@@ -106,6 +146,7 @@ class ObstacleConfig(Section):
 
 class PerceptionConfig(Section):
     detector: DetectorConfig = DetectorConfig()
+    prompt: PromptConfig = PromptConfig()
     zoom: ZoomConfig = ZoomConfig()
     histogram: HistogramConfig = HistogramConfig()
     depth_completion: DepthCompletionConfig = DepthCompletionConfig()

@@ -23,8 +23,10 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from nova.config import PipelineConfig
+from nova.config.perception import PromptConfig
 from nova.pipeline.camera import CameraGeometry
 from nova.pipeline.messages import Box, Candidate, Crop, Cut, TrackStatus
+from nova.pipeline.prompt import Prompter
 
 __all__ = ["Association", "AssociationResult", "MergedDetection", "OtherObjects", "complete_box",
            "occlusion_aware_ranges", "resolve_parts"]
@@ -252,11 +254,14 @@ class AssociationResult:
 
 class Association:
     """Candidates, seeding and gating (``pipeline`` settings: gates, seed_frames, seed_consistency_m,
-    min_box_size_m, size_consistency_ratio, truncation_tol, size_alpha)."""
+    min_box_size_m, size_consistency_ratio, truncation_tol, size_alpha; ``prompt``: which candidate the first seed
+    and a re-prompt take, :class:`~nova.pipeline.prompt.Prompter`)."""
 
-    def __init__(self, settings: PipelineConfig, camera: CameraGeometry) -> None:
+    def __init__(self, settings: PipelineConfig, camera: CameraGeometry,
+                 prompt: Optional[PromptConfig] = None) -> None:
         self.settings = settings
         self.camera = camera
+        self.prompter = Prompter(PromptConfig() if prompt is None else prompt)
         self.target_size_m: Optional[np.ndarray] = None
         """(w, h) of the target's box at its depth (m), smoothed over accepted, uncut boxes."""
         self._seed: List[np.ndarray] = []
@@ -266,10 +271,12 @@ class Association:
     # -- per frame -------------------------------------------------------------------------------------------
 
     def associate(self, ranged: Sequence[Tuple[object, Optional[float]]], crop: Crop, q_TB: np.ndarray,
-                  track: TrackStatus, t: Optional[float] = None, w_T: Optional[np.ndarray] = None
-                  ) -> AssociationResult:
+                  track: TrackStatus, t: Optional[float] = None, w_T: Optional[np.ndarray] = None,
+                  reprompt: bool = False) -> AssociationResult:
         """``ranged``: (detection, its histogram depth or None) of one frame; ``q_TB`` the attitude at its capture
-        time ``t``; ``w_T`` the static world's velocity in T (m/s; for the other objects' tracks)."""
+        time ``t``; ``w_T`` the static world's velocity in T (m/s; for the other objects' tracks); ``reprompt``: the
+        frame is a re-prompt of a stale track (the prompt's detector on the whole frame), chosen by position and
+        size (:meth:`~nova.pipeline.prompt.Prompter.reprompted`)."""
         s = self.settings
         if track.acquired and s.merge_overlap is not None and self.target_size_m is not None:
             ranged = resolve_parts(ranged, self.target_size_m, self.camera.fx, self.camera.fy, s.merge_overlap,
@@ -281,7 +288,7 @@ class Association:
         if others is not None and candidates:
             pool = [c for c in candidates if not self._another_object(c, track, others.predicted(t, w))]
             explained = len(candidates) - len(pool)
-        chosen = self._choose(pool, track)
+        chosen = self._choose(pool, track, reprompt)
         if others is not None:
             near = s.other_objects_min_m
             others.update(t, w, [c.p_T for c in candidates if c is not chosen
@@ -334,12 +341,25 @@ class Association:
             return False
         return w_m < r * float(self.target_size_m[0]) and h_m < r * float(self.target_size_m[1])
 
-    def _choose(self, candidates: List[Candidate], track: TrackStatus) -> Optional[Candidate]:
-        """Seeding: the most confident detection. Tracking: the nearest to the prediction inside the 3-D gate."""
+    def _choose(self, candidates: List[Candidate], track: TrackStatus, reprompt: bool = False
+                ) -> Optional[Candidate]:
+        """Seeding: the prompt's choice, then the candidate that continues it. Tracking: the nearest to the
+        prediction inside the 3-D gate; a re-prompt: the best in position and size inside the stale gate."""
         if not candidates:
             return None
         if not track.acquired:
-            return max(candidates, key=lambda c: c.detection.confidence)
+            if self._seed:
+                nxt = self.prompter.continued(candidates, self._seed[-1], self.settings.seed_consistency_m)
+                if nxt is not None:
+                    return nxt
+                self._seed = []  # the prompted one is gone: prompt again
+            return self.prompter.first(candidates)
+        if reprompt and track.stale and track.p_T_last_update is not None:
+            s = self.settings
+            sigma = min(s.gate_m + s.gate_growth_mps * track.age_s, s.gate_stale_m)
+            return self.prompter.reprompted(
+                candidates, track.p_T_last_update, s.gate_stale_m, self.target_size_m,
+                lambda c: self.camera.metric_size(c.detection.box, c.depth_m), sigma)
         # Once stale, the UKF's prediction has integrated an unobserved velocity for > stale_after_s and drifts
         # (metres per second); the last accepted relative position is the better reference to re-acquire around.
         p_pred, gate = track.p_T_predicted, self.gate_m(track.age_s)

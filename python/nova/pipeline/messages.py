@@ -117,6 +117,9 @@ class FramePerception:
     """(detection, histogram-mode depth m or None) for each detection."""
     epoch: int = 0
     """The pipeline's count of integrated frames when the crop was chosen (integrate checks it is still that)."""
+    prompt: bool = False
+    """The frame ran the prompt (:mod:`nova.pipeline.prompt`): before the acquisition, or a re-prompt of a stale
+    track; the whole frame, with the prompt's detector."""
 
 
 @dataclass(frozen=True)

@@ -52,15 +52,26 @@ class Pipeline:
     (:class:`~nova.pipeline.native.NativeKernels`, :class:`~nova.pipeline.native.UkfEstimator`,
     :class:`nova.control.NmpcController`, :class:`~nova.pipeline.native.NativeOdometry`); tests may inject fakes
     with the interfaces of :mod:`nova.pipeline.ports`.
+
+    ``prompt_detector`` runs the prompt (:mod:`nova.pipeline.prompt`: the frames before the acquisition and the
+    re-prompts, on the whole frame); None: the one ``perception.prompt`` names
+    (:func:`nova.detection.factory.prompt_detector`), which is ``detector`` itself unless a separate whole-frame model
+    is configured.
     """
 
     def __init__(self, config: NovaConfig, detector: Detector, relative_disparity: Optional[RelativeDisparity],
                  settings: Optional[PipelineSettings] = None, *, kernels: Optional[Kernels] = None,
                  estimator: Optional[Estimator] = None, controller: Optional[Controller] = None,
-                 odometry: Optional[DepthOdometry] = None) -> None:
+                 odometry: Optional[DepthOdometry] = None, prompt_detector: Optional[Detector] = None) -> None:
         self.config = config
         self.settings = settings = config.pipeline if settings is None else settings
         self.detector, self.relative_disparity = detector, relative_disparity
+        if prompt_detector is None:
+            from nova.detection.factory import prompt_detector as configured_prompt_detector
+
+            prompt_detector = configured_prompt_detector(config)
+        self.prompt_detector: Optional[Detector] = prompt_detector
+        """The whole-frame detector of the prompt, or None: ``detector`` on the whole frame."""
         ref = config.control.reference
         self.d_safe_m = ref.d_safe_m if settings.d_safe_m is None else float(settings.d_safe_m)
         self.vertical_offset_m = ref.vertical_offset_m if settings.vertical_offset_m is None \
@@ -78,7 +89,7 @@ class Pipeline:
             if settings.world_velocity.ground_plane else None
         self.attitude = AttitudeHistory()
         self.track = Track(config.estimation.ukf.stale_after_s)
-        self.association = Association(settings, self.camera)
+        self.association = Association(settings, self.camera, config.perception.prompt)
         self.ground = GroundEstimate(self.camera)
         oc = config.perception.obstacles
         self.obstacles = Obstacles(settings, self.camera, oc.min_speed_mps, config.control.nmpc.max_obstacles,
@@ -90,7 +101,7 @@ class Pipeline:
         self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
         self._last_mode = "idle"
         self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
-                         "misses": 0, "detector_errors": 0}
+                         "misses": 0, "detector_errors": 0, "reprompts": 0}
 
     # -- sources ---------------------------------------------------------------------------------------------
 
@@ -131,9 +142,12 @@ class Pipeline:
         pipeline's lock while IMU samples, attitudes and control ticks go on (``nova.runtime.runner``), provided
         one thread calls perceive and integrate in turn (the kernels' buffers and the zoom are that thread's)."""
         acquired = self.acquired
-        crop = self.kernels.crop() if acquired else self.camera.full_frame()
+        prompt = not acquired or self.association.prompter.wants_reprompt(
+            self.track.is_stale(frame.t), self.track.status(frame.t, None).age_s)
+        crop = self.camera.full_frame() if prompt else self.kernels.crop()
         min_confidence = self.config.perception.detector.min_confidence
-        dets, failed = self._detect(frame, crop)
+        detector = self.prompt_detector if prompt and self.prompt_detector is not None else self.detector
+        dets, failed = self._detect(detector, frame, crop)
         dets = [d for d in dets if d.confidence >= min_confidence]
         rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
         depth = self.kernels.complete_depth(frame.depth_m, rel)
@@ -145,7 +159,7 @@ class Pipeline:
             ranged = occlusion_aware_ranges(ranged, frame.depth_m, depth, self.kernels.target_depth, tol)
         return FramePerception(frame=frame, crop=crop, acquired=acquired, detections=dets, detector_error=failed,
                                relative_disparity=rel, completed_depth_m=depth, interpolated_depth_m=interpolated,
-                               ranged=ranged, epoch=self.counters["frames"])
+                               ranged=ranged, epoch=self.counters["frames"], prompt=prompt)
 
     def integrate(self, seen: FramePerception) -> FrameReport:
         """The state part of :meth:`on_frame`: association at the frame's capture time → seeding / acquisition or
@@ -175,7 +189,11 @@ class Pipeline:
         w_T = None  # the static world's velocity in T: the other objects' tracks (when on) move with it
         if self.association.others is not None and state is not None and self.settings.use_world_velocity:
             w_T = state[1] - self.world_velocity.v
-        found = self.association.associate(seen.ranged, crop, q_TB, self.track.status(t, p_pred), t=t, w_T=w_T)
+        reprompt = seen.prompt and seen.acquired
+        if reprompt:
+            self.counters["reprompts"] += 1
+        found = self.association.associate(seen.ranged, crop, q_TB, self.track.status(t, p_pred), t=t, w_T=w_T,
+                                           reprompt=reprompt)
         accepted, reason = self._estimate(t, found, q_TB)
         if failed is not None:
             reason = failed
@@ -207,12 +225,13 @@ class Pipeline:
                            p_T_measured=c.p_T, accepted=accepted, reason=reason, obstacles_T=obstacles_T,
                            v_W_est=v_W, odometry=odometry.status, cut=c.cut)
 
-    def _detect(self, frame: Any, crop) -> Tuple[list, Optional[str]]:
+    @staticmethod
+    def _detect(detector: Detector, frame: Any, crop) -> Tuple[list, Optional[str]]:
         """The detector's boxes in the crop, and None; or, when it raises, no boxes and why: in flight a detector
         failure is a missed frame (the track coasts, then the hold: docs/runtime.md), counted in
         ``counters["detector_errors"]`` and logged once (by :meth:`integrate`), never a crash."""
         try:
-            return list(self.detector.detect(frame, crop)), None
+            return list(detector.detect(frame, crop)), None
         except Exception as exc:  # noqa: BLE001 - any detector failure (onnxruntime's own types included)
             return [], f"detector failed: {type(exc).__name__}: {exc}"
 
@@ -235,6 +254,8 @@ class Pipeline:
                 return False, "seeding"
             self.estimator.initialize(t, c.p_T, q_TB)
             self.track.acquire(t, box, c.p_T)
+            if self.config.perception.prompt.reprompt_after_s is None:
+                self.prompt_detector = None  # the seed's prompt: released once it has seeded the zoom
             self.kernels.zoom_update(box)
             return True, "acquired"
         if not self.estimator.update_position(t, c.p_T, c.depth_m):
