@@ -61,14 +61,19 @@ def test_the_shipped_network_acquires_and_tracks_the_target_in_a_rendered_missio
 
     calls = []
     detect = OnnxDetector.detect
-    monkeypatch.setattr(OnnxDetector, "detect", lambda self, frame, crop: calls.append(crop) or detect(self, frame, crop))
+    monkeypatch.setattr(OnnxDetector, "detect",
+                        lambda self, frame, crop: calls.append((crop, self.input_size)) or detect(self, frame, crop))
 
     config = NovaConfig().updated({"perception": {"detector": {"backend": "onnx"}}})
     world, config = make_mission_world("urban-maze", seed=0, render=True, config=config, render_rgb=True)
     result = run_mission(world, seed=0, duration_s=4.0, config=config, sim=SimConfig())
     m = result.metrics
     assert len(calls) == len(result.frames) > 90  # every frame of 4 s at 30 Hz went through the network
-    assert calls[0] == (0, 0, 640, 480) and calls[-1] != calls[0]  # seeded on the whole frame, then the zoom
+    # The prompt: the whole frame through the shipped 640×480 twin until the acquisition (seed_frames of them, the
+    # target is in view from the start); then the 320×256 network on the zoom crop.
+    n_prompt = config.pipeline.seed_frames
+    assert calls[:n_prompt] == [((0, 0, 640, 480), (640, 480))] * n_prompt
+    assert calls[n_prompt][1] == (320, 256) and calls[-1][0] != calls[0][0]
     assert m["collisions"] == 0 and m["identity_switches"] == 0
     assert m["detection_rate"] > 0.8
 

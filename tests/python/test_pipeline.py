@@ -51,9 +51,11 @@ class FakeWorld:
     vertical_offset_m = 0.0
     default_duration_s = 5.0
 
-    def __init__(self, speed=2.0, stop_at=None, decoys=(), cylinders=(), start_gap=8.0, accel_time=2.0):
+    def __init__(self, speed=2.0, stop_at=None, decoys=(), cylinders=(), start_gap=8.0, accel_time=2.0,
+                 target_half_m=(0.3, 0.3, 0.9), decoy_half_m=(0.3, 0.3, 0.9)):
         self.speed, self.stop_at, self.accel_time = speed, stop_at, accel_time
         self.decoys = [np.asarray(d, dtype=float) for d in decoys]  # fixed W positions of decoy centres
+        self.target_half_m, self.decoy_half_m = target_half_m, decoy_half_m  # half extents (x, y, z) of the boxes
         self.cylinders = [tuple(c) if len(c) == 4 else (*c, 4.0) for c in cylinders]  # (x, y, r, height)
         self.start_gap = start_gap
         self.render_stats = {"frames": 0}
@@ -100,8 +102,9 @@ class FakeWorld:
         for x, y, r, _ in self.cylinders:
             ax.add_patch(__import__("matplotlib").patches.Circle((x, y), r, color="grey"))
 
-    def _paint(self, depth, seg, centre_W, label, p_WB, R_WB):
-        corners = np.array([[sx * 0.3, sy * 0.3, sz * 0.9] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    def _paint(self, depth, seg, centre_W, label, p_WB, R_WB, half=(0.3, 0.3, 0.9)):
+        hx, hy, hz = half
+        corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
         p_B = (R_WB.T @ (centre_W + corners - p_WB).T).T
         p_C = (self.R_BC.T @ (p_B - self.t_BC).T).T
         if np.any(p_C[:, 2] < 0.3):
@@ -159,8 +162,8 @@ class FakeWorld:
         if self.cylinders:
             self._cast_cylinders(depth, np.asarray(p_WB, dtype=float), R_WB)
         for k, d in enumerate(self.decoys):
-            self._paint(depth, seg, d, 2 + k, np.asarray(p_WB), R_WB)
-        self._paint(depth, seg, self.target_state(t).p_W, 1, np.asarray(p_WB), R_WB)
+            self._paint(depth, seg, d, 2 + k, np.asarray(p_WB), R_WB, self.decoy_half_m)
+        self._paint(depth, seg, self.target_state(t).p_W, 1, np.asarray(p_WB), R_WB, self.target_half_m)
         stereo = np.where(np.isfinite(depth) & (depth < 20.0), depth, 0.0).astype(np.float32)
         return CameraFrame(t=t, rgb=None, depth_m=stereo, sim_truth=SimTruth(depth_m=depth, seg=seg))
 
@@ -303,12 +306,12 @@ class FakeController:
         return ControlOutput(thrust, thrust / (4 * veh.k_tau * veh.u_max ** 2), -6.0 * e, "success")
 
 
-def fake_pipeline(config, detector, mono, settings):
+def fake_pipeline(config, detector, mono, settings, prompt_detector=None):
     ref = config.control.reference
     d_safe = ref.d_safe_m if settings.d_safe_m is None else settings.d_safe_m
     offset = ref.vertical_offset_m if settings.vertical_offset_m is None else settings.vertical_offset_m
     return Pipeline(config, detector, mono, settings, kernels=FakeKernels(), estimator=FakeEstimator(),
-                    controller=FakeController(d_safe, offset))
+                    controller=FakeController(d_safe, offset), prompt_detector=prompt_detector)
 
 
 # ------------------------------------------------------------------------------------------------------ tests

@@ -248,7 +248,8 @@ class AssociationResult:
     chosen: Optional[Candidate]
     miss: str = ""
     """"" when a candidate was chosen; else "no detection", "too small for the target", "no depth" (no detection
-    with a usable depth and size), "another object" (every candidate in the gate was another tracked object) or
+    with a usable depth and size), "another object" (every candidate in the gate was another tracked object),
+    "not prompted" (before the acquisition: no candidate fits the prompt's rule, e.g. none holds its pixel) or
     "gated out"."""
 
 
@@ -301,6 +302,8 @@ class Association:
             return AssociationResult(None, "no detection")
         if not candidates:
             return AssociationResult(None, "too small for the target" if too_small else "no depth")
+        if not track.acquired:
+            return AssociationResult(None, "not prompted")
         return AssociationResult(None, "gated out")
 
     def _candidates(self, ranged, crop: Crop, q_TB: np.ndarray, tracking: bool) -> Tuple[List[Candidate], int]:

@@ -35,6 +35,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--detector", default=None, metavar="simulated|onnx|onnx:PATH",
                    help="the target detector (sets perception.detector): a real camera needs a network, NOVA's "
                         "shipped ONNX model (onnx) or a YOLOv8/11 ONNX file")
+    p.add_argument("--prompt", default=None, metavar="most-confident|index:K|pixel:X,Y",
+                   help="which box of the whole-frame prompt is the target: the most confident (default, the seed's "
+                        "rule), the K-th by decreasing confidence (0: the most confident), or the smallest holding "
+                        "full-image pixel X,Y (sets perception.prompt; docs/detector.md, \"The prompt\")")
     p.add_argument("--log", default=None, metavar="DIR",
                    help="write DIR/run.mcap (sensors, detections, estimate, plan, commands, failsafe events: "
                         "Foxglove opens it, `nova replay` re-runs it; runtime.log in the configuration) and "
@@ -129,9 +133,9 @@ def run(args: argparse.Namespace) -> int:
         parse_fc_address(args.fc)  # a bad address fails before anything opens
     if args.log and (Path(args.log) / "run.mcap").exists():
         raise ValueError(f"--log {args.log}: {Path(args.log) / 'run.mcap'} exists; a run log is never overwritten")
-    from nova.detection.factory import with_detector
+    from nova.detection.factory import with_detector, with_prompt
 
-    config = with_detector(load_config(args.config), args.detector)
+    config = with_prompt(with_detector(load_config(args.config), args.detector), args.prompt)
     code, summary = fly(args.camera, args.fc, config, args.arm, args.yes, args.duration, log_dir=args.log)
     if args.log:
         out = Path(args.log)

@@ -54,6 +54,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the target detector: the simulator's stand-in (default), NOVA's shipped ONNX model, or an "
                         "ONNX model file (YOLOv8/11 layout); a network needs rendered mode and turns --rgb on "
                         "(sets perception.detector; docs/detector.md, \"In the loop\")")
+    p.add_argument("--prompt", default=None, metavar="most-confident|index:K|pixel:X,Y",
+                   help="which box of the whole-frame prompt is the target: the most confident (default, the seed's "
+                        "rule), the K-th by decreasing confidence (0: the most confident), or the smallest holding "
+                        "full-image pixel X,Y (sets perception.prompt; docs/detector.md, \"The prompt\")")
     p.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
                    help="the simulated sensors (issue 15): a sensing profile, " + ", ".join(SensingConfig.PROFILES)
                         + ", or a YAML file of the sensing section (default: ideal, the sensors of every result so "
@@ -72,7 +76,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from nova.config import load_config
-    from nova.detection.factory import with_detector
+    from nova.detection.factory import with_detector, with_prompt
     from nova.sim.config import PlantConfig, SimConfig
     from nova.sim.metrics import markdown_table
     from nova.sim.postmortem import FlightRecorder, write_postmortem
@@ -83,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if (args.control_hz is not None and not args.control_hz > 0) or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
-    config = with_detector(_stack_config(load_config(args.config), args.camera_hz, args.control_hz, args.vehicle),
-                            args.detector)
+    config = with_prompt(with_detector(_stack_config(load_config(args.config), args.camera_hz, args.control_hz,
+                                                     args.vehicle), args.detector), args.prompt)
     neural = config.perception.detector.backend != "simulated"
     if neural and args.fast:
         raise ValueError("--fast renders no RGB image, which a neural detector needs: fly rendered (drop --fast) or "
