@@ -114,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     from nova.detection import cli as detector_cli  # `nova detector dataset | train | eval`
 
     detector_cli.add_parser(sub)
+    from nova.depth import cli as depth_cli  # `nova depth export-dav2`
+
+    depth_cli.add_parser(sub)
     return parser
 
 

@@ -75,6 +75,33 @@ class PromptConfig(Section):
         return self
 
 
+class DepthNetworkConfig(Section):
+    """The monocular relative-disparity network that completes the stereo depth (docs/perception.md, "A monocular
+    network")."""
+
+    backend: Literal["simulated", "onnx", "none"] = Field(
+        "simulated", description="'simulated': the simulator's stand-in (reads the true depth; simulation only, a "
+                                 "real camera then has none); 'onnx': a fixed-size ONNX network on the RGB image "
+                                 "(nova.depth.OnnxRelativeDisparity, model_path required: NOVA ships none yet); "
+                                 "'none': the stereo depth alone, no completion")
+    model_path: Optional[str] = Field(None, description="the ONNX model for backend 'onnx'")
+    threads: int = Field(2, ge=1, le=64, description="onnxruntime intra-op threads for backend 'onnx'")
+    mean: List[float] = Field([0.485, 0.456, 0.406], min_length=3, max_length=3,
+                              description="input normalisation: (RGB / 255 − mean) / std (Depth-Anything-V2's)")
+    std: List[float] = Field([0.229, 0.224, 0.225], min_length=3, max_length=3,
+                             description="input normalisation std per channel (> 0)")
+
+    @model_validator(mode="after")
+    def _model_for_onnx(self) -> "DepthNetworkConfig":
+        if self.backend == "onnx" and self.model_path is None:
+            raise ValueError("depth_network.backend 'onnx' needs model_path (NOVA ships no depth network yet)")
+        if self.model_path is not None and self.backend != "onnx":
+            raise ValueError(f"depth_network.model_path is for backend 'onnx'; backend is {self.backend!r}")
+        if not all(math.isfinite(v) for v in self.mean) or not all(math.isfinite(v) and v > 0 for v in self.std):
+            raise ValueError(f"depth_network.mean must be finite and std finite and > 0, got {self.mean}, {self.std}")
+        return self
+
+
 class ZoomConfig(Section):
     """Adaptive zoom window around the last box."""
 
@@ -147,6 +174,7 @@ class ObstacleConfig(Section):
 class PerceptionConfig(Section):
     detector: DetectorConfig = DetectorConfig()
     prompt: PromptConfig = PromptConfig()
+    depth_network: DepthNetworkConfig = DepthNetworkConfig()
     zoom: ZoomConfig = ZoomConfig()
     histogram: HistogramConfig = HistogramConfig()
     depth_completion: DepthCompletionConfig = DepthCompletionConfig()

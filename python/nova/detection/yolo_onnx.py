@@ -17,6 +17,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from nova.detection.base import Detection, validate_crop
+from nova.onnxrt import fixed_image_input, open_session
 from nova.sensors import CameraFrame
 
 __all__ = ["OnnxDetector", "Preprocessed", "decode_yolo", "nms", "preprocess"]
@@ -174,12 +175,6 @@ class OnnxDetector:
                  iou_threshold: float = 0.5, classes: Optional[Sequence[Union[str, int]]] = None,
                  class_names: Optional[Sequence[str]] = None, resize: str = "stretch", threads: int = 2,
                  max_detections: int = 100) -> None:
-        if not isinstance(model_path, (str, os.PathLike)):
-            raise TypeError(f"model_path must be a path (str or os.PathLike), got {type(model_path).__name__}")
-        path = os.fspath(model_path)
-        if not os.path.isfile(path):
-            raise ValueError(f"ONNX model file {path!r} does not exist (expected a .onnx file, e.g. "
-                             "nova.models.DEFAULT_DETECTOR)")
         if resize not in ("stretch", "letterbox"):
             raise ValueError(f"resize must be 'stretch' or 'letterbox', got {resize!r}")
         for name, v in (("conf_threshold", conf_threshold), ("iou_threshold", iou_threshold)):
@@ -187,30 +182,10 @@ class OnnxDetector:
                 continue
             if not (isinstance(v, (int, float)) and 0.0 <= float(v) <= 1.0):
                 raise ValueError(f"{name} must be a number in [0, 1], got {v!r}")
-        if not (isinstance(threads, int) and threads >= 1):
-            raise ValueError(f"threads must be an int ≥ 1, got {threads!r}")
-        try:
-            import onnxruntime as ort
-        except ImportError as exc:  # pragma: no cover - depends on the install
-            raise RuntimeError("OnnxDetector needs the 'detect' extra (pip install 'nova-autonomy[detect]'): "
-                               + str(exc)) from None
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own exception types for a bad file
-            raise ValueError(f"{path!r} is not a loadable ONNX model ({type(exc).__name__}: "
-                             f"{str(exc).strip()[:200]})") from None
-        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
-        if len(inputs) != 1:
-            raise ValueError(f"{path!r}: expected one input [1, 3, H, W], the model has {len(inputs)}")
-        shape = list(inputs[0].shape)
-        if len(shape) != 4 or shape[1] != 3 or not all(isinstance(s, int) for s in shape[2:]):
-            raise ValueError(f"{path!r}: expected a fixed input shape [1, 3, H, W], got {shape}")
-        self.input_name = inputs[0].name
-        self.input_size = (int(shape[3]), int(shape[2]))
+        self.session = open_session(model_path, threads, "nova.models.DEFAULT_DETECTOR")
+        path = os.fspath(model_path)
+        self.input_name, self.input_size = fixed_image_input(self.session, path)
+        outputs = self.session.get_outputs()
         if len(outputs) < 1:
             raise ValueError(f"{path!r}: the model has no output")
         self.output_name = outputs[0].name

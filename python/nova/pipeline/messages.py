@@ -108,6 +108,8 @@ class FramePerception:
     """The detector's boxes at or above ``min_confidence``."""
     detector_error: Optional[str]
     """None, or why the detector raised (the frame is then a missed frame)."""
+    depth_network_error: Optional[str]
+    """None, or why the relative-disparity network failed (the frame's depth is then the stereo alone)."""
     relative_disparity: Optional[np.ndarray]
     completed_depth_m: np.ndarray
     """The stereo depth completed with the relative disparity (the stereo depth itself without a network)."""

@@ -101,7 +101,7 @@ class Pipeline:
         self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
         self._last_mode = "idle"
         self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
-                         "misses": 0, "detector_errors": 0, "reprompts": 0}
+                         "misses": 0, "detector_errors": 0, "depth_network_errors": 0, "reprompts": 0}
 
     # -- sources ---------------------------------------------------------------------------------------------
 
@@ -149,7 +149,7 @@ class Pipeline:
         detector = self.prompt_detector if prompt and self.prompt_detector is not None else self.detector
         dets, failed = self._detect(detector, frame, crop)
         dets = [d for d in dets if d.confidence >= min_confidence]
-        rel = self.relative_disparity.relative_disparity(frame) if self.relative_disparity is not None else None
+        rel, depth_failed = self._relative_disparity(frame)
         depth = self.kernels.complete_depth(frame.depth_m, rel)
         interpolated = self.kernels.interpolated_depth(frame.depth_m, depth, rel) \
             if self.obstacles.plan_radius_m is not None or self.obstacles.geometry is not None else None
@@ -158,6 +158,7 @@ class Pipeline:
         if tol is not None and len(ranged) > 1:
             ranged = occlusion_aware_ranges(ranged, frame.depth_m, depth, self.kernels.target_depth, tol)
         return FramePerception(frame=frame, crop=crop, acquired=acquired, detections=dets, detector_error=failed,
+                               depth_network_error=depth_failed,
                                relative_disparity=rel, completed_depth_m=depth, interpolated_depth_m=interpolated,
                                ranged=ranged, epoch=self.counters["frames"], prompt=prompt)
 
@@ -180,6 +181,11 @@ class Pipeline:
             self.counters["detector_errors"] += 1
             if self.counters["detector_errors"] == 1:
                 _log.warning("%s (counted as a missed frame; later failures are counted, not logged)", failed)
+        if seen.depth_network_error is not None:
+            self.counters["depth_network_errors"] += 1
+            if self.counters["depth_network_errors"] == 1:
+                _log.warning("%s (the frame's depth is the stereo alone; later failures are counted, not logged)",
+                             seen.depth_network_error)
         t = frame.t
         q_TB = self._attitude_at(t)
         if q_TB is None:
@@ -224,6 +230,21 @@ class Pipeline:
         return FrameReport(t=t, crop=crop, detections=dets, chosen=c.detection, depth_m=c.depth_m,
                            p_T_measured=c.p_T, accepted=accepted, reason=reason, obstacles_T=obstacles_T,
                            v_W_est=v_W, odometry=odometry.status, cut=c.cut)
+
+    def _relative_disparity(self, frame: Any) -> Tuple[Optional[np.ndarray], Optional[str]]:
+        """The depth network's relative disparity and None; None and None without a network; or, when it raises or
+        returns the wrong shape, None and why: the frame's depth is then the stereo alone (counted in
+        ``counters["depth_network_errors"]``, logged once by :meth:`integrate`), never a crash."""
+        if self.relative_disparity is None:
+            return None, None
+        try:
+            rel = self.relative_disparity.relative_disparity(frame)
+        except Exception as exc:  # noqa: BLE001 - any network failure (onnxruntime's own types included)
+            return None, f"depth network failed: {type(exc).__name__}: {exc}"
+        shape = np.shape(frame.depth_m)
+        if np.shape(rel) != shape:
+            return None, f"depth network failed: its disparity has shape {np.shape(rel)}, the depth {shape}"
+        return rel, None
 
     @staticmethod
     def _detect(detector: Detector, frame: Any, crop) -> Tuple[list, Optional[str]]:

@@ -39,6 +39,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="which box of the whole-frame prompt is the target: the most confident (default, the seed's "
                         "rule), the K-th by decreasing confidence (0: the most confident), or the smallest holding "
                         "full-image pixel X,Y (sets perception.prompt; docs/detector.md, \"The prompt\")")
+    p.add_argument("--depth", default=None, metavar="none|onnx:PATH",
+                   help="the monocular relative-disparity network that completes a real camera's stereo depth (sets "
+                        "perception.depth_network; default: none, the stereo alone, until NOVA ships one)")
     p.add_argument("--log", default=None, metavar="DIR",
                    help="write DIR/run.mcap (sensors, detections, estimate, plan, commands, failsafe events: "
                         "Foxglove opens it, `nova replay` re-runs it; runtime.log in the configuration) and "
@@ -70,7 +73,8 @@ def open_camera(spec: str, timeout_s: float = 10.0, config=None):
 def build_pipeline(config, hello: dict, tap: bool = False):
     """The pipeline for a camera source: a SITL camera gets the simulator's sensors (the simulated detector and
     mono-depth, which read the frames' simulated truth, or the configured network), seeded from the SITL's seed;
-    a real camera the configured network (``perception.detector.backend: onnx``) and no mono-depth. ``tap``: the controller wrapped in a
+    a real camera the configured networks (``perception.detector.backend: onnx``; ``perception.depth_network``, else
+    the stereo depth alone). ``tap``: the controller wrapped in a
     :class:`~nova.runtime.mcap_log.ControllerTap` (the log's NMPC plan; the commands are the same)."""
     from nova.pipeline import Pipeline
     from nova.sim.runner import default_sensors
@@ -78,10 +82,14 @@ def build_pipeline(config, hello: dict, tap: bool = False):
     if "seed" in hello:
         detector, mono = default_sensors(None, config, int(hello["seed"]))
     elif config.perception.detector.backend == "onnx":
+        from nova.depth import depth_network
         from nova.detection import neural_detector
 
-        # No monocular depth network yet (issue 17): the stereo depth alone, without completion.
-        detector, mono = neural_detector(config.perception.detector), None
+        # The configured depth network (--depth onnx:PATH); the simulated one reads the simulator's true depth, so a
+        # real camera without a network has the stereo depth alone, without completion.
+        dn = config.perception.depth_network
+        detector = neural_detector(config.perception.detector)
+        mono = depth_network(dn) if dn.backend != "simulated" else None
     else:
         raise ValueError("a real camera needs a real detector: --detector onnx[:PATH] (perception.detector."
                          "backend: onnx); the simulated one reads the simulator's labels")
@@ -133,9 +141,10 @@ def run(args: argparse.Namespace) -> int:
         parse_fc_address(args.fc)  # a bad address fails before anything opens
     if args.log and (Path(args.log) / "run.mcap").exists():
         raise ValueError(f"--log {args.log}: {Path(args.log) / 'run.mcap'} exists; a run log is never overwritten")
+    from nova.depth.factory import with_depth
     from nova.detection.factory import with_detector, with_prompt
 
-    config = with_prompt(with_detector(load_config(args.config), args.detector), args.prompt)
+    config = with_depth(with_prompt(with_detector(load_config(args.config), args.detector), args.prompt), args.depth)
     code, summary = fly(args.camera, args.fc, config, args.arm, args.yes, args.duration, log_dir=args.log)
     if args.log:
         out = Path(args.log)

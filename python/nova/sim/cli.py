@@ -58,6 +58,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="which box of the whole-frame prompt is the target: the most confident (default, the seed's "
                         "rule), the K-th by decreasing confidence (0: the most confident), or the smallest holding "
                         "full-image pixel X,Y (sets perception.prompt; docs/detector.md, \"The prompt\")")
+    p.add_argument("--depth", default=None, metavar="simulated|none|onnx:PATH",
+                   help="the monocular relative-disparity network that completes the stereo depth: the simulator's "
+                        "stand-in (default), none (the stereo alone) or a fixed-size ONNX file (e.g. a "
+                        "Depth-Anything-V2 export; needs rendered mode and turns --rgb on) (sets "
+                        "perception.depth_network; docs/perception.md, \"A monocular network\")")
     p.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
                    help="the simulated sensors (issue 15): a sensing profile, " + ", ".join(SensingConfig.PROFILES)
                         + ", or a YAML file of the sensing section (default: ideal, the sensors of every result so "
@@ -76,6 +81,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from nova.config import load_config
+    from nova.depth.factory import with_depth
     from nova.detection.factory import with_detector, with_prompt
     from nova.sim.config import PlantConfig, SimConfig
     from nova.sim.metrics import markdown_table
@@ -87,12 +93,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
     if (args.control_hz is not None and not args.control_hz > 0) or args.latency < 0:
         raise ValueError("--control-hz must be > 0 and --latency >= 0")
-    config = with_prompt(with_detector(_stack_config(load_config(args.config), args.camera_hz, args.control_hz,
-                                                     args.vehicle), args.detector), args.prompt)
-    neural = config.perception.detector.backend != "simulated"
+    config = with_depth(with_prompt(with_detector(_stack_config(load_config(args.config), args.camera_hz,
+                                                                args.control_hz, args.vehicle), args.detector),
+                                    args.prompt), args.depth)
+    neural = config.perception.detector.backend != "simulated" or config.perception.depth_network.backend == "onnx"
     if neural and args.fast:
-        raise ValueError("--fast renders no RGB image, which a neural detector needs: fly rendered (drop --fast) or "
-                         "with --detector simulated")
+        raise ValueError("--fast renders no RGB image, which a neural detector or depth network needs: fly rendered "
+                         "(drop --fast) or with --detector simulated and --depth simulated|none")
     sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
                     tuned_ukf_noise=not args.seed_ukf_noise,
                     plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant),

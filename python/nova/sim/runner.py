@@ -163,7 +163,8 @@ def _noisy_attitude(q: np.ndarray, sigma: float, rng: np.random.Generator) -> np
 
 def default_sensors(world: Any, config: NovaConfig, seed: int, detector_failures: Any = None):
     """The detector (the simulated one, or the configured network: ``perception.detector.backend``) and the
-    simulated relative-disparity backend of :mod:`nova.detection` / :mod:`nova.depth`; ``detector_failures``: the
+    relative-disparity backend (the simulated one, the configured network or None: ``perception.depth_network``) of
+    :mod:`nova.detection` / :mod:`nova.depth`; ``detector_failures``: the
     simulated detector's failure model (:class:`nova.sim.sensing.DetectorFailureConfig`) or None (a network has
     its own failures)."""
     from nova.depth import SimulatedRelativeDisparity
@@ -179,7 +180,13 @@ def default_sensors(world: Any, config: NovaConfig, seed: int, detector_failures
     else:
         detector = SimulatedDetector(input_size=(pc.input_width, pc.input_height), seed=det_seed,
                                      failures=detector_failures)
-    mono = SimulatedRelativeDisparity(seed=mono_seed)
+    dn = config.perception.depth_network
+    if dn.backend == "simulated":
+        mono = SimulatedRelativeDisparity(seed=mono_seed)
+    else:  # a real network on the rendered RGB (needs render_rgb), or none (the stereo depth alone)
+        from nova.depth import depth_network
+
+        mono = depth_network(dn)
     return detector, mono
 
 
