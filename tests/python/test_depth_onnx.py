@@ -206,3 +206,41 @@ def test_nova_depth_export_needs_torch_or_writes_a_checked_file(tmp_path, capsys
         assert code == 2 and "needs torch and transformers" in capsys.readouterr().err
         return
     assert code == 0 and (tmp_path / "d.onnx").is_file()
+
+
+def test_the_depth_data_set_is_rgb_and_the_true_disparity_at_the_networks_size(tmp_path):
+    pytest.importorskip("mujoco")
+    import cv2
+
+    from nova.depth.dataset import INPUT_SIZE, block_disparity, write_depth_dataset
+
+    z = np.full((480, 640), np.inf, np.float32)
+    z[:240] = 2.0  # the top half 2 m away, the bottom half sky
+    d = block_disparity(z)
+    assert d.shape == (INPUT_SIZE[1], INPUT_SIZE[0]) and d[0, 0] == pytest.approx(0.5) and d[-1, -1] == 0.0
+    with pytest.raises(ValueError, match="not a multiple"):
+        block_disparity(np.ones((100, 100), np.float32))
+    counts = write_depth_dataset(str(tmp_path), images=3, seed=0, progress=False)
+    assert sum(counts.values()) == 3
+    stems = sorted(p.stem for p in (tmp_path / "train").glob("*.png"))
+    assert len(stems) == 3
+    img = cv2.imread(str(tmp_path / "train" / f"{stems[0]}.png"))
+    disp = np.load(tmp_path / "train" / f"{stems[0]}.npy")
+    assert img.shape == (120, 160, 3) and disp.shape == (120, 160) and disp.dtype == np.float16
+    assert np.all(disp >= 0) and disp.max() > 0.02  # something within 50 m
+
+
+def test_a_short_training_exports_a_network_the_backend_reads(tmp_path):
+    pytest.importorskip("torch", reason="torch is a training-only extra")
+    pytest.importorskip("mujoco")
+    from nova.depth.dataset import write_depth_dataset
+    from nova.depth.train import DepthTrainSettings, train_depth
+
+    write_depth_dataset(str(tmp_path / "data"), images=4, seed=0, progress=False)
+    out = train_depth(str(tmp_path / "data"), str(tmp_path / "d.onnx"), DepthTrainSettings(epochs=2, batch=2),
+                      progress=False)
+    assert out["iters"] == 4 and out["params"] < 100_000
+    net = OnnxRelativeDisparity(tmp_path / "d.onnx")
+    assert net.input_size == (160, 120)
+    rel = net.relative_disparity(_frame(np.zeros((480, 640, 3), np.uint8)))
+    assert rel.shape == (480, 640) and np.all(rel >= 0)  # softplus: a disparity is never negative

@@ -26,12 +26,14 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def _resize(img: np.ndarray, w: int, h: int) -> np.ndarray:
-    """Bilinear resize (OpenCV, the 'detect' extra) of an (H, W) or (H, W, C) array to (h, w)."""
+    """Resize (OpenCV, the 'detect' extra) of an (H, W) or (H, W, C) array to (h, w): area averaging when it
+    shrinks both sides (as NOVA's depth data set is made), bilinear otherwise."""
     if img.shape[1] == w and img.shape[0] == h:
         return img
     import cv2
 
-    return cv2.resize(img, (w, h), interpolation=cv2.INTER_LINEAR)
+    shrink = w < img.shape[1] and h < img.shape[0]
+    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
 
 
 def _triple(name: str, v: Sequence[float]) -> np.ndarray:

@@ -67,6 +67,8 @@ class View:
     label_class: Dict[int, int]  # seg label → class index
     illumination: float = 1.0
     meta: Dict[str, float] = field(default_factory=dict)
+    depth_m: Optional[np.ndarray] = None  # the true depth (m, inf for the sky)
+    stereo_m: Optional[np.ndarray] = None  # the simulated D455's measured depth (m, 0 for a hole)
 
 
 def label_boxes(seg: np.ndarray, seg_alone: np.ndarray, label_class: Dict[int, int],
@@ -220,9 +222,10 @@ class SceneSampler:
         roll = math.radians(rng.uniform(-15.0, 15.0))
         return p, look_at(p, p_T, yaw_off, pitch_off, roll)
 
-    def view(self, i: int, distance_m: float) -> Optional[View]:
+    def view(self, i: int, distance_m: float, alone: bool = True) -> Optional[View]:
         """View i (its time) with the camera distance_m from the target's reference point; None if the camera
-        could not be placed clear of obstacles."""
+        could not be placed clear of obstacles. ``alone``: also render the agents alone (``seg_alone``, for the
+        occlusion of the labels; None without)."""
         st = self.world.target_state(float(self.times[i]))
         for _ in range(8):
             p, R = self._pose(st.p_W, distance_m)
@@ -232,9 +235,10 @@ class SceneSampler:
             return None
         t = float(self.times[i])
         fr = self.renderer.observe(t, p, R)
-        alone = self.alone.observe(t, p, R)
-        return View(fr.rgb, fr.sim_truth.seg, alone.sim_truth.seg, float(np.linalg.norm(st.p_W - p)),
-                    self.scene_seed, self.kind, self.label_class, fr.sim_truth.illumination)
+        seg_alone = self.alone.observe(t, p, R).sim_truth.seg if alone else None
+        return View(fr.rgb, fr.sim_truth.seg, seg_alone, float(np.linalg.norm(st.p_W - p)),
+                    self.scene_seed, self.kind, self.label_class, fr.sim_truth.illumination,
+                    depth_m=fr.sim_truth.depth_m, stereo_m=fr.depth_m)
 
 
 def look_at(p_WC: np.ndarray, p_W: np.ndarray, yaw_off: float = 0.0, pitch_off: float = 0.0,
@@ -261,15 +265,16 @@ def _rotate(v: np.ndarray, axis: np.ndarray, ang: float) -> np.ndarray:
 
 
 def iter_views(scene_seed_of: Callable[[int], int], distance_of: Callable[[int], float],
-               views_per_scene: int = VIEWS_PER_SCENE) -> Iterator[Tuple[int, int, View]]:
+               views_per_scene: int = VIEWS_PER_SCENE, depth: bool = False) -> Iterator[Tuple[int, int, View]]:
     """Endless (scene index j, view index i, View) over the scenes scene_seed_of(0), scene_seed_of(1), …; the k-th
-    view yielded is rendered distance_of(k) m from the target. Close the generator to release the renderers."""
+    view yielded is rendered distance_of(k) m from the target. ``depth``: views for the depth data set (no
+    agents-alone render). Close the generator to release the renderers."""
     scene_index, k = 0, 0
     while True:
         sampler = SceneSampler(scene_seed_of(scene_index), views=views_per_scene)
         try:
             for i in range(len(sampler.times)):
-                v = sampler.view(i, distance_of(k))
+                v = sampler.view(i, distance_of(k), alone=not depth)
                 if v is None:
                     continue
                 yield scene_index, i, v
