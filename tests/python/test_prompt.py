@@ -244,3 +244,17 @@ def test_nova_sim_flies_with_a_prompt_rule(tmp_path):
         m = json.loads((out / "metrics.json").read_text())
         outs.append({k: v for k, v in m.items() if k not in ("wall_seconds", "realtime_factor")})
     assert outs[0] == outs[1] and outs[0]["target_detection_rate"] > 0.9
+
+
+def test_a_detector_blackout_blinds_the_prompt_detector_too():
+    from nova.campaigns.faults import FaultyPipeline, activate, parse_faults
+
+    prompt_det = LabelledDetector(lambda t: {TARGET: 0.9})
+    pl = fake_pipeline(CFG, LabelledDetector(lambda t: {TARGET: 0.9}), FakeMono(), PipelineSettings(seed_frames=1),
+                       prompt_detector=prompt_det)
+    active = activate(parse_faults("detector-blackout:duration_s=1:onset_frac=0/0"), 0, 10.0)
+    faulty = FaultyPipeline(pl, active)
+    frames = _fly(faulty, FakeWorld(), (-8.0, 0.0, 1.0), 1.5)
+    assert not any(rep.detections for t, rep, _ in frames if t < 1.0)
+    assert prompt_det.calls and min(t for t, _ in prompt_det.calls) >= 1.0  # blind before, not even called
+    assert pl.acquired
