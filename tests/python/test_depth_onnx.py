@@ -97,8 +97,6 @@ def test_bad_models_and_bad_frames_get_clear_errors(tmp_path):
 
 def test_the_configuration_and_the_depth_argument(tmp_path):
     assert NovaConfig().perception.depth_network.backend == "simulated"
-    with pytest.raises(ValueError, match="needs model_path"):
-        DepthNetworkConfig(backend="onnx")
     with pytest.raises(ValueError, match="model_path is for backend 'onnx'"):
         DepthNetworkConfig(model_path="x.onnx")
     with pytest.raises(ValueError, match="std finite and > 0"):
@@ -108,13 +106,14 @@ def test_the_configuration_and_the_depth_argument(tmp_path):
     assert depth_network(with_depth(cfg, "none").perception.depth_network) is None
     with pytest.raises(ValueError, match="built by the simulator"):
         depth_network(NovaConfig().perception.depth_network)
-    for bad in ("onnx", "onnx:", "dav2", "none:x"):
-        with pytest.raises(ValueError, match="--depth must be simulated, none or onnx:PATH"):
+    assert with_depth(NovaConfig(), "onnx").perception.depth_network.model_path is None  # the shipped network
+    for bad in ("onnx:", "dav2", "none:x"):
+        with pytest.raises(ValueError, match="--depth must be simulated, none, onnx or onnx:PATH"):
             with_depth(NovaConfig(), bad)
 
 
 @pytest.mark.parametrize("args, message", [(["--depth", "onnx:x.onnx", "--fast"], "renders no RGB"),
-                                           (["--depth", "mono"], "--depth must be simulated, none or onnx:PATH")])
+                                           (["--depth", "mono"], "--depth must be simulated, none, onnx or onnx:PATH")])
 def test_nova_sim_refuses_a_depth_network_it_cannot_fly(args, message, capsys, tmp_path):
     from nova.cli import main
 

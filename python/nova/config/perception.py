@@ -82,9 +82,10 @@ class DepthNetworkConfig(Section):
     backend: Literal["simulated", "onnx", "none"] = Field(
         "simulated", description="'simulated': the simulator's stand-in (reads the true depth; simulation only, a "
                                  "real camera then has none); 'onnx': a fixed-size ONNX network on the RGB image "
-                                 "(nova.depth.OnnxRelativeDisparity, model_path required: NOVA ships none yet); "
+                                 "(nova.depth.OnnxRelativeDisparity), NOVA's shipped one unless model_path; "
                                  "'none': the stereo depth alone, no completion")
-    model_path: Optional[str] = Field(None, description="the ONNX model for backend 'onnx'")
+    model_path: Optional[str] = Field(
+        None, description="the ONNX model for backend 'onnx' (None: NOVA's shipped nova_depth_160x120.onnx)")
     threads: int = Field(2, ge=1, le=64, description="onnxruntime intra-op threads for backend 'onnx'")
     mean: List[float] = Field([0.485, 0.456, 0.406], min_length=3, max_length=3,
                               description="input normalisation: (RGB / 255 − mean) / std (Depth-Anything-V2's)")
@@ -93,8 +94,6 @@ class DepthNetworkConfig(Section):
 
     @model_validator(mode="after")
     def _model_for_onnx(self) -> "DepthNetworkConfig":
-        if self.backend == "onnx" and self.model_path is None:
-            raise ValueError("depth_network.backend 'onnx' needs model_path (NOVA ships no depth network yet)")
         if self.model_path is not None and self.backend != "onnx":
             raise ValueError(f"depth_network.model_path is for backend 'onnx'; backend is {self.backend!r}")
         if not all(math.isfinite(v) for v in self.mean) or not all(math.isfinite(v) and v > 0 for v in self.std):

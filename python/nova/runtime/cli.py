@@ -39,9 +39,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="which box of the whole-frame prompt is the target: the most confident (default, the seed's "
                         "rule), the K-th by decreasing confidence (0: the most confident), or the smallest holding "
                         "full-image pixel X,Y (sets perception.prompt; docs/detector.md, \"The prompt\")")
-    p.add_argument("--depth", default=None, metavar="none|onnx:PATH",
-                   help="the monocular relative-disparity network that completes a real camera's stereo depth (sets "
-                        "perception.depth_network; default: none, the stereo alone, until NOVA ships one)")
+    p.add_argument("--depth", default=None, metavar="none|onnx|onnx:PATH",
+                   help="the monocular relative-disparity network that completes a real camera's stereo depth: none "
+                        "(the stereo alone; what the default, the simulator's stand-in, means for a real camera), "
+                        "NOVA's shipped network (onnx) or a fixed-size ONNX file (sets perception.depth_network)")
     p.add_argument("--log", default=None, metavar="DIR",
                    help="write DIR/run.mcap (sensors, detections, estimate, plan, commands, failsafe events: "
                         "Foxglove opens it, `nova replay` re-runs it; runtime.log in the configuration) and "

@@ -58,10 +58,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="which box of the whole-frame prompt is the target: the most confident (default, the seed's "
                         "rule), the K-th by decreasing confidence (0: the most confident), or the smallest holding "
                         "full-image pixel X,Y (sets perception.prompt; docs/detector.md, \"The prompt\")")
-    p.add_argument("--depth", default=None, metavar="simulated|none|onnx:PATH",
+    p.add_argument("--depth", default=None, metavar="simulated|none|onnx|onnx:PATH",
                    help="the monocular relative-disparity network that completes the stereo depth: the simulator's "
-                        "stand-in (default), none (the stereo alone) or a fixed-size ONNX file (e.g. a "
-                        "Depth-Anything-V2 export; needs rendered mode and turns --rgb on) (sets "
+                        "stand-in (default), none (the stereo alone), NOVA's shipped network (onnx) or a fixed-size "
+                        "ONNX file (e.g. a Depth-Anything-V2 export); a network needs rendered mode and turns --rgb on "
+                        "(sets "
                         "perception.depth_network; docs/perception.md, \"A monocular network\")")
     p.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
                    help="the simulated sensors (issue 15): a sensing profile, " + ", ".join(SensingConfig.PROFILES)
