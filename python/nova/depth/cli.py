@@ -14,7 +14,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         import transformers  # noqa: F401
     except ImportError:
         print("nova: error: nova depth export-dav2 needs torch and transformers: pip install "
-              "'nova-autonomy[train]' transformers (inference needs only onnxruntime)", file=sys.stderr)
+              "'nova-autonomy[dav2]' (inference needs only onnxruntime)", file=sys.stderr)
         return 2
     from nova.depth.export import export_depth_anything_v2, parse_size
 

@@ -8,7 +8,8 @@ method's relative disparity. Scores on the pixels with a true depth in the camer
 
 * **AbsRel** = mean |z − z_true| / z_true over the pixels the method gives a depth, and its **coverage**; on *all*
   such pixels, on the **stereo holes** only (no stereo depth there) and on **thin structures** only (a pixel at
-  least 1 m nearer than the true depth 8–15 px to both its left and its right: poles, trunks, branches, people);
+  least 1 m nearer than the true depth 8–15 px to both its left and its right: poles, trunks, branches, people) and
+  **within 10 m** (where obstacles and the target are);
 * **Spearman** ρ of the relative disparity against the true disparity 1/z (median over views): how monotone it is.
 """
 
@@ -71,7 +72,8 @@ def evaluate_depth(model: Optional[str] = None, frames: int = 120, seed: int = 0
     net = OnnxRelativeDisparity(model, threads=threads) if model is not None else None
     if net is not None:
         methods["network"] = net
-    acc = {m: {"all": [0.0, 0, 0], "holes": [0.0, 0, 0], "thin": [0.0, 0, 0], "rho": []} for m in methods}
+    acc = {m: {"all": [0.0, 0, 0], "holes": [0.0, 0, 0], "thin": [0.0, 0, 0], "near": [0.0, 0, 0], "rho": []}
+           for m in methods}
     rng = np.random.default_rng([seed, 77])
     views = iter_views(lambda j: EVAL_DEPTH_SEED_BASE + 1000 * seed + j,
                        lambda k: float(rng.uniform(2.0, 25.0)), depth=True)
@@ -80,7 +82,7 @@ def evaluate_depth(model: Optional[str] = None, frames: int = 120, seed: int = 0
     for _, _, v in views:
         z, stereo = v.depth_m, v.stereo_m
         valid = np.isfinite(z) & (z >= cam.depth_min_m) & (z <= cam.depth_max_m)
-        masks = {"all": valid, "holes": valid & ~(stereo > 0), "thin": valid & thin_mask(z)}
+        masks = {"all": valid, "holes": valid & ~(stereo > 0), "thin": valid & thin_mask(z), "near": valid & (z <= 10.0)}
         frame = CameraFrame(t=0.0, rgb=v.rgb, depth_m=stereo, sim_truth=SimTruth(z, v.seg, v.illumination))
         true_disp = np.where(np.isfinite(z), 1.0 / np.maximum(z, 1e-3), 0.0)
         for name, src in methods.items():
@@ -108,7 +110,7 @@ def evaluate_depth(model: Optional[str] = None, frames: int = 120, seed: int = 0
     out: Dict[str, object] = {"frames": n, "model": model, "methods": {}}
     for name, a in acc.items():
         row = {}
-        for key in ("all", "holes", "thin"):
+        for key in ("all", "holes", "thin", "near"):
             s, k, tot = a[key]
             row[key] = {"absrel": round(s / k, 4) if k else None, "coverage": round(k / tot, 4) if tot else None}
         row["spearman_median"] = round(float(np.median(a["rho"])), 4) if a["rho"] else None
@@ -123,15 +125,16 @@ def evaluate_depth(model: Optional[str] = None, frames: int = 120, seed: int = 0
 def format_depth_report(report: Dict[str, object]) -> str:
     lines = [f"Completed depth against the truth, {report['frames']} held-out rendered views "
              f"(model {report['model']}):", "",
-             "| method | AbsRel all (coverage) | AbsRel stereo holes (coverage) | AbsRel thin (coverage) | Spearman ρ |",
-             "|---|---|---|---|---|"]
+             "| method | AbsRel all (coverage) | AbsRel stereo holes (coverage) | AbsRel thin (coverage) | "
+             "AbsRel within 10 m (coverage) | Spearman ρ |", "|---|---|---|---|---|---|"]
 
     def cell(c):
         return "—" if c["absrel"] is None else f"{c['absrel']:.3f} ({100 * c['coverage']:.1f} %)"
 
     for name, row in report["methods"].items():
         rho = "—" if row["spearman_median"] is None else f"{row['spearman_median']:.3f}"
-        lines.append(f"| {name} | {cell(row['all'])} | {cell(row['holes'])} | {cell(row['thin'])} | {rho} |")
+        lines.append(f"| {name} | {cell(row['all'])} | {cell(row['holes'])} | {cell(row['thin'])} | "
+                     f"{cell(row['near'])} | {rho} |")
     if "latency" in report:
         lat = report["latency"]
         lines += ["", f"Network latency per 640×480 frame, {lat['threads']} threads: median {lat['median_ms']} ms, "

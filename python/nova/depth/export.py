@@ -1,7 +1,7 @@
 """Export a Depth-Anything-V2 network (the seed's relative-disparity network) to a fixed-size ONNX file that
 :class:`nova.depth.OnnxRelativeDisparity` reads, and check the export against torch.
 
-Needs torch and transformers (``pip install 'nova-autonomy[train]' transformers``); nothing is downloaded: the
+Needs torch and transformers (``pip install 'nova-autonomy[dav2]'``); nothing is downloaded: the
 weights are a local Hugging Face directory the user already has (``--weights DIR``), or, without one, a randomly
 initialised ViT-S of the same architecture (what the tests use: the export's correctness, not its depth).
 
