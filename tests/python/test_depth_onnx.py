@@ -243,3 +243,27 @@ def test_a_short_training_exports_a_network_the_backend_reads(tmp_path):
     assert net.input_size == (160, 120)
     rel = net.relative_disparity(_frame(np.zeros((480, 640, 3), np.uint8)))
     assert rel.shape == (480, 640) and np.all(rel >= 0)  # softplus: a disparity is never negative
+
+
+def test_the_shipped_network_is_monotone_with_the_true_disparity_on_rendered_views():
+    """16 fixed held-out views (scene seeds never in a data set): the median Spearman ρ of NOVA's network against
+    the true disparity 1/z was 0.912 when it shipped (0.921 over `nova depth eval`'s 120 views; the issue's goal is
+    0.9); 0.88 leaves room for another machine's renderer."""
+    pytest.importorskip("mujoco")
+    from nova.depth.evaluate import EVAL_DEPTH_SEED_BASE, _spearman
+    from nova.detection.dataset import iter_views
+    from nova.models import DEFAULT_DEPTH
+
+    net = OnnxRelativeDisparity(DEFAULT_DEPTH)
+    assert net.input_size == (160, 120)
+    views = iter_views(lambda j: EVAL_DEPTH_SEED_BASE + 7000 + j, lambda k: 4.0 + 2.0 * (k % 8), depth=True)
+    rho = []
+    for _, _, v in views:
+        rel = net.relative_disparity(CameraFrame(t=0.0, rgb=v.rgb, depth_m=v.stereo_m, sim_truth=None))
+        disparity = np.where(np.isfinite(v.depth_m), 1.0 / np.maximum(v.depth_m, 1e-3), 0.0)
+        pick = np.arange(0, disparity.size, 37)
+        rho.append(_spearman(rel.ravel()[pick], disparity.ravel()[pick]))
+        if len(rho) == 16:
+            break
+    views.close()
+    assert np.median(rho) >= 0.88
