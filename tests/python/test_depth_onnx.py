@@ -267,3 +267,16 @@ def test_the_shipped_network_is_monotone_with_the_true_disparity_on_rendered_vie
             break
     views.close()
     assert np.median(rho) >= 0.88
+
+
+def test_the_completion_loss_is_zero_for_any_quadratic_of_the_truth_and_not_for_noise():
+    torch = pytest.importorskip("torch", reason="torch is a training-only extra")
+    from nova.depth.train import completion_loss
+
+    g = torch.Generator().manual_seed(0)
+    d = torch.rand(2, 1, 12, 16, generator=g) * 0.5 + 0.06
+    assert float(completion_loss(2.0 * d ** 2 - 0.5 * d + 3.0, d)) < 1e-4  # the fit recovers any quadratic map
+    noise = torch.rand(2, 1, 12, 16, generator=g, requires_grad=True)
+    loss = completion_loss(noise, d)
+    loss.backward()
+    assert float(loss) > 0.1 and float(noise.grad.abs().sum()) > 0

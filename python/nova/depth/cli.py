@@ -41,8 +41,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from nova.depth.train import DepthTrainSettings, train_depth
 
     s = DepthTrainSettings(epochs=args.epochs, batch=args.batch, lr=args.lr, seed=args.seed, threads=args.threads,
-                           max_minutes=args.max_minutes)
-    out = train_depth(args.data, args.out, s, progress=not args.quiet, resume=not args.no_resume)
+                           max_minutes=args.max_minutes, completion_weight=args.completion_weight)
+    out = train_depth(args.data, args.out, s, progress=not args.quiet, resume=not args.no_resume, init=args.init)
     print(json.dumps(out))
     return 0
 
@@ -75,6 +75,9 @@ def add_parser(sub) -> None:
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     t.add_argument("--max-minutes", type=float, default=0.0, help="a training-time budget: the schedule follows it "
                                                                   "and training ends (and exports) there (0: none)")
+    t.add_argument("--completion-weight", type=float, default=0.0,
+                   help="weight of the completion loss (the quadratic fit's relative error; 0: none)")
+    t.add_argument("--init", default=None, help="start from this checkpoint's weights (fine-tuning; fresh schedule)")
     t.add_argument("--no-resume", action="store_true", help="start afresh even if MODEL.onnx.ckpt exists")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)

@@ -25,7 +25,7 @@ import numpy as np
 from nova.depth.dataset import INPUT_SIZE
 from nova.depth.onnx import IMAGENET_MEAN, IMAGENET_STD
 
-__all__ = ["DepthTrainSettings", "build_depth_net", "export_depth_onnx", "ssi_loss", "train_depth"]
+__all__ = ["DepthTrainSettings", "build_depth_net", "completion_loss", "export_depth_onnx", "ssi_loss", "train_depth"]
 
 WIDTHS = (8, 16, 24, 32)
 
@@ -49,6 +49,7 @@ class DepthTrainSettings:
     threads: int = 2
     max_minutes: float = 0.0  # 0: no limit; else the cosine schedule follows the time and training ends there
     grad_weight: float = 0.5
+    completion_weight: float = 0.0  # > 0: add completion_loss (what the completion's quadratic fit makes of it)
 
     def validate(self) -> None:
         for name in ("epochs", "batch", "threads"):
@@ -119,6 +120,26 @@ def ssi_loss(pred, target, grad_weight: float = 0.5):
     return l1 + grad_weight * g / 4, {"ssi": float(l1.detach()), "grad": float(g.detach()) / 4}
 
 
+def completion_loss(pred, target, min_disparity: float = 0.05):
+    """What the completion makes of the prediction: per image, the least-squares quadratic of the prediction that
+    best gives the target disparity (as the completion fits the stereo's, unweighted), then the mean relative error
+    |fit − d| / d of that fit, on the pixels with d > min_disparity (nearer than 20 m). Differentiable through the
+    3×3 solve."""
+    torch = _torch()
+    p, d = pred.flatten(1), target.flatten(1)
+    m = (d > min_disparity).to(p.dtype)
+    n = m.sum(1, keepdim=True).clamp_min(1.0)
+    mean = (p * m).sum(1, keepdim=True) / n
+    std = ((((p - mean) ** 2) * m).sum(1, keepdim=True) / n).sqrt().clamp_min(1e-6)
+    u = (p - mean) / std  # conditioning; the quadratic's span is the same
+    A = torch.stack([u * u, u, torch.ones_like(u)], -1)
+    Am = A * m[..., None]
+    ata = Am.transpose(1, 2) @ Am + 1e-6 * torch.eye(3, dtype=p.dtype)
+    coef = torch.linalg.solve(ata, Am.transpose(1, 2) @ (d * m)[..., None])
+    fit = (A @ coef).squeeze(-1)
+    return (((fit - d).abs() / d.clamp_min(min_disparity)) * m).sum() / m.sum().clamp_min(1.0)
+
+
 def load_depth_split(data_dir: str, split: str):
     """(images uint8 [N, H, W, 3] RGB, disparities float32 [N, H, W]) of one split."""
     import cv2
@@ -178,8 +199,10 @@ def _val_loss(torch, net, imgs, disp, batch: int = 32) -> Optional[float]:
 
 
 def train_depth(data_dir: str, out_path: str, settings: DepthTrainSettings = DepthTrainSettings(),
-                progress: bool = True, checkpoint: Optional[str] = None, resume: bool = True) -> Dict[str, object]:
-    """Train on data_dir's train split (validation loss on val), export ``out_path``; returns a summary."""
+                progress: bool = True, checkpoint: Optional[str] = None, resume: bool = True,
+                init: Optional[str] = None) -> Dict[str, object]:
+    """Train on data_dir's train split (validation loss on val), export ``out_path``; returns a summary. ``init``:
+    a checkpoint whose EMA weights start the run (a fine-tuning; the schedule starts afresh)."""
     torch = _torch()
     settings.validate()
     if not str(out_path).endswith(".onnx"):
@@ -199,6 +222,10 @@ def train_depth(data_dir: str, out_path: str, settings: DepthTrainSettings = Dep
     total = settings.epochs * per_epoch
     ckpt = checkpoint or str(out_path) + ".ckpt"
     it, spent, history = 0, 0.0, []
+    if init is not None:
+        start = torch.load(init, map_location="cpu", weights_only=False)["ema"]
+        net.load_state_dict(start)
+        ema.load_state_dict(start)
     if resume and os.path.exists(ckpt):
         st = torch.load(ckpt, map_location="cpu", weights_only=False)
         net.load_state_dict(st["net"])
@@ -234,8 +261,10 @@ def train_depth(data_dir: str, out_path: str, settings: DepthTrainSettings = Dep
         lr = settings.lr * min(1.0, (it + 1) / 200) * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
         for g in opt.param_groups:
             g["lr"] = lr
-        loss, parts = ssi_loss(net(_tensor(torch, x)), torch.from_numpy(np.ascontiguousarray(y[:, None])),
-                               settings.grad_weight)
+        pred, target = net(_tensor(torch, x)), torch.from_numpy(np.ascontiguousarray(y[:, None]))
+        loss, parts = ssi_loss(pred, target, settings.grad_weight)
+        if settings.completion_weight > 0:
+            loss = loss + settings.completion_weight * completion_loss(pred, target)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -263,7 +292,8 @@ def train_depth(data_dir: str, out_path: str, settings: DepthTrainSettings = Dep
     ema.eval()
     params = sum(p.numel() for p in ema.parameters())
     val = _val_loss(torch, ema, vimgs, vdisp)
-    summary = {"data": os.path.abspath(data_dir), "train_images": n, "iters": it, "epochs": round(it / per_epoch, 2),
+    summary = {"data": os.path.abspath(data_dir), "init": init, "train_images": n, "iters": it,
+               "epochs": round(it / per_epoch, 2),
                "seconds": round(seconds, 1), "params": params, "stopped_early": stopped_early,
                "val_loss": val, "settings": asdict(settings)}
     export_depth_onnx(ema, str(out_path), {"nova_train": json.dumps(summary)})
