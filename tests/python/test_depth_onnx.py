@@ -269,13 +269,14 @@ def test_the_shipped_network_is_monotone_with_the_true_disparity_on_rendered_vie
     assert np.median(rho) >= 0.88
 
 
-def test_the_completion_loss_is_zero_for_any_quadratic_of_the_truth_and_not_for_noise():
+def test_the_completion_loss_is_zero_when_the_truth_is_a_quadratic_of_the_prediction_and_not_for_noise():
     torch = pytest.importorskip("torch", reason="torch is a training-only extra")
     from nova.depth.train import completion_loss
 
     g = torch.Generator().manual_seed(0)
     d = torch.rand(2, 1, 12, 16, generator=g) * 0.5 + 0.06
-    assert float(completion_loss(2.0 * d ** 2 - 0.5 * d + 3.0, d)) < 1e-4  # the fit recovers any quadratic map
+    assert float(completion_loss(3.0 * d + 1.0, d)) < 1e-4  # an affine prediction: the fit recovers it
+    assert float(completion_loss(d.sqrt(), d)) < 1e-4  # d = p², what the completion's quadratic holds
     noise = torch.rand(2, 1, 12, 16, generator=g, requires_grad=True)
     loss = completion_loss(noise, d)
     loss.backward()
