@@ -128,14 +128,16 @@ def completion_loss(pred, target, min_disparity: float = 0.05):
     torch = _torch()
     p, d = pred.flatten(1), target.flatten(1)
     m = (d > min_disparity).to(p.dtype)
+    # images with too few near pixels (all sky, all far) have no fit worth learning from: left out
+    m = m * (m.sum(1, keepdim=True) >= 64).to(p.dtype)
     n = m.sum(1, keepdim=True).clamp_min(1.0)
     mean = (p * m).sum(1, keepdim=True) / n
-    std = ((((p - mean) ** 2) * m).sum(1, keepdim=True) / n).sqrt().clamp_min(1e-6)
-    u = (p - mean) / std  # conditioning; the quadratic's span is the same
+    std = ((((p - mean) ** 2) * m).sum(1, keepdim=True) / n).clamp_min(1e-6).sqrt()  # no infinite gradient at 0
+    u = ((p - mean) / std).clamp(-20.0, 20.0)  # conditioning; the quadratic's span is the same
     A = torch.stack([u * u, u, torch.ones_like(u)], -1)
     Am = A * m[..., None]
-    ata = Am.transpose(1, 2) @ Am + 1e-6 * torch.eye(3, dtype=p.dtype)
-    coef = torch.linalg.solve(ata, Am.transpose(1, 2) @ (d * m)[..., None])
+    ata = Am.transpose(1, 2) @ Am / n[..., None] + 1e-4 * torch.eye(3, dtype=p.dtype)
+    coef = torch.linalg.solve(ata, Am.transpose(1, 2) @ (d * m)[..., None] / n[..., None])
     fit = (A @ coef).squeeze(-1)
     return (((fit - d).abs() / d.clamp_min(min_disparity)) * m).sum() / m.sum().clamp_min(1.0)
 
@@ -266,7 +268,11 @@ def train_depth(data_dir: str, out_path: str, settings: DepthTrainSettings = Dep
         if settings.completion_weight > 0:
             loss = loss + settings.completion_weight * completion_loss(pred, target)
         opt.zero_grad(set_to_none=True)
+        if not torch.isfinite(loss):
+            raise RuntimeError(f"the training loss became {float(loss)} at iteration {it} (parts {parts}): lower --lr")
         loss.backward()
+        if not torch.isfinite(torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)):
+            raise RuntimeError(f"the gradient became non-finite at iteration {it} (parts {parts}): lower --lr")
         opt.step()
         d = 0.999 * (1 - math.exp(-(it + 1) / 200.0))
         with torch.no_grad():
