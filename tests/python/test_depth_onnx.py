@@ -275,8 +275,10 @@ def test_the_completion_loss_is_zero_when_the_truth_is_a_quadratic_of_the_predic
 
     g = torch.Generator().manual_seed(0)
     d = torch.rand(2, 1, 12, 16, generator=g) * 0.5 + 0.06
-    assert float(completion_loss(3.0 * d + 1.0, d)) < 1e-4  # an affine prediction: the fit recovers it
-    assert float(completion_loss(d.sqrt(), d)) < 1e-4  # d = p², what the completion's quadratic holds
+    # The fit recovers an affine prediction and d = p² (what the completion's quadratic holds) up to its small ridge
+    # term (1e-4 on the normalised normal equations): far below noise's 0.1.
+    assert float(completion_loss(3.0 * d + 1.0, d)) < 1e-3
+    assert float(completion_loss(d.sqrt(), d)) < 1e-3
     noise = torch.rand(2, 1, 12, 16, generator=g, requires_grad=True)
     loss = completion_loss(noise, d)
     loss.backward()
