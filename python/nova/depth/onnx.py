@@ -15,6 +15,7 @@ from typing import Sequence, Union
 
 import numpy as np
 
+from nova.detection.yolo_onnx import _resize, check_image  # the detector's resize: area when it shrinks
 from nova.onnxrt import fixed_image_input, open_session
 from nova.sensors import CameraFrame
 
@@ -23,17 +24,6 @@ __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "OnnxRelativeDisparity"]
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 """Depth-Anything-V2's input normalisation (RGB in [0, 1], then (x − mean) / std per channel)."""
-
-
-def _resize(img: np.ndarray, w: int, h: int) -> np.ndarray:
-    """Resize (OpenCV, the 'detect' extra) of an (H, W) or (H, W, C) array to (h, w): area averaging when it
-    shrinks both sides (as NOVA's depth data set is made), bilinear otherwise."""
-    if img.shape[1] == w and img.shape[0] == h:
-        return img
-    import cv2
-
-    shrink = w < img.shape[1] and h < img.shape[0]
-    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
 
 
 def _triple(name: str, v: Sequence[float]) -> np.ndarray:
@@ -73,8 +63,6 @@ class OnnxRelativeDisparity:
     def infer(self, rgb: np.ndarray) -> np.ndarray:
         """The network's relative disparity (h', w') float32 for an (H, W, 3) uint8 RGB image, at its output size;
         ValueError for a wrong image or an output that is not finite."""
-        from nova.detection.yolo_onnx import check_image
-
         img = check_image(rgb)
         w, h = self.input_size
         x = _resize(img, w, h).astype(np.float32) * np.float32(1.0 / 255.0)
