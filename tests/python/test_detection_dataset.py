@@ -125,3 +125,47 @@ def test_writer_layout(tmp_path):
         write_dataset(str(tmp_path), images=0)
     with pytest.raises(ValueError, match="--seed"):
         write_dataset(str(tmp_path), images=4, seed=-1)
+
+
+@pytest.mark.skipif(not _egl()[0], reason="needs MuJoCo offscreen rendering (EGL/OSMesa)")
+def test_a_person_row_stands_beside_the_path_and_person_crops_centre_a_mannequin():
+    from nova.detection.dataset import SceneSampler
+
+    person = CLASSES.index("person")
+    s = SceneSampler(7, views=4, people=(0, 1), row_prob=1.0)  # the row alone: no random mannequins
+    try:
+        labels = sorted(lab for lab, c in s.label_class.items() if c == person)
+        assert len(labels) == 3
+        # The three mannequins' bases (their primitives' mean x, y), in a straight row 1.0–1.6 m apart.
+        xy = np.array([s.world.decoy_parts[lab - 2].centre[:, :2].mean(axis=0) for lab in labels])
+        gaps = sorted(np.linalg.norm(xy[i] - xy[j]) for i in range(3) for j in range(i + 1, 3))
+        assert 1.0 - 1e-6 <= gaps[0] <= 1.6 + 1e-6 and abs(gaps[2] - 2 * gaps[0]) < 1e-6
+        traj = s.world.mission.trajectory
+        path = np.array([traj.state(t).p_W[:2] for t in np.linspace(0.0, traj.duration_s, 2000)])
+        assert min(float(np.min(np.hypot(*(path - p).T))) for p in xy) > 1.9
+        rng = np.random.default_rng(1)
+        centred = 0
+        for i in range(4):
+            v = s.view(i, 12.0)
+            if v is None:
+                continue
+            full = label_boxes(v.seg, v.seg_alone, v.label_class)
+            people = [lb for lb in full if lb.cls == person]
+            if not people:
+                continue
+            (kind, _, labs, crop), _ = samples_of_view(v, rng, jitter=False, person_anchor_prob=1.0)
+            x0, y0, cw, ch = crop
+            # The crop is cut around a mannequin: one's box centre lies inside it.
+            assert any(x0 <= lb.box[0] <= x0 + cw and y0 <= lb.box[1] <= y0 + ch for lb in people)
+            assert any(lb.cls == person for lb in labs)
+            centred += 1
+        assert centred >= 1
+    finally:
+        s.close()
+
+
+def test_writer_rejects_bad_people_settings(tmp_path):
+    for kw, msg in (({"people": (3, 3)}, "--people"), ({"people": (-1, 2)}, "--people"),
+                    ({"person_rows": 1.5}, "--person-rows"), ({"person_crops": -0.1}, "--person-crops")):
+        with pytest.raises(ValueError, match=msg):
+            write_dataset(str(tmp_path), images=4, seed=2, progress=False, **kw)

@@ -88,6 +88,27 @@ def test_threshold_from_metadata(tmp_path):
     assert len(OnnxDetector(path, conf_threshold=0.2).detect_image(np.zeros((IN_H, IN_W, 3), np.uint8))) == 2
 
 
+def test_per_class_thresholds_from_metadata(tmp_path, caplog):
+    rows = [(10, 10, 8, 8, 0.45, 0, 0), (30, 10, 8, 8, 0, 0.45, 0), (50, 30, 8, 8, 0, 0, 0.45),
+            (10, 35, 8, 8, 0.3, 0, 0)]
+    img = np.zeros((IN_H, IN_W, 3), np.uint8)
+    meta = {"conf_threshold": "0.5", "conf_thresholds": '{"person": 0.4, "vehicle": 0.6}'}
+    det = OnnxDetector(_model(tmp_path / "m.onnx", _table(rows), meta=meta))
+    # person 0.4 and vehicle 0.6 from the per-class entry; dog, which it does not name, the single 0.5.
+    assert det.class_thresholds.tolist() == [0.4, 0.6, 0.5] and det.conf_threshold == 0.5
+    assert [(d.label, round(d.confidence, 2)) for d in det.detect_image(img)] == [("person", 0.45)]
+    # An explicit threshold is one threshold for every class.
+    explicit = OnnxDetector(_model(tmp_path / "m.onnx", _table(rows), meta=meta), conf_threshold=0.2)
+    assert explicit.class_thresholds is None and len(explicit.detect_image(img)) == 4
+    # Malformed per-class metadata falls back to the single threshold, with a warning.
+    for bad in ("[0.4]", '{"person": 2}', "{not json", '{"person": true}'):
+        caplog.clear()
+        d = OnnxDetector(_model(tmp_path / "b.onnx", _table(rows), meta={"conf_threshold": "0.4",
+                                                                        "conf_thresholds": bad}))
+        assert d.class_thresholds is None and "conf_thresholds" in caplog.text
+        assert sorted(x.label for x in d.detect_image(img)) == ["dog", "person", "vehicle"]
+
+
 def test_nms_keeps_highest_and_separate_boxes():
     boxes = np.array([[0, 0, 10, 10], [1, 0, 10, 10], [30, 30, 10, 10], [0.5, 0.5, 10, 10]], float)
     scores = np.array([0.5, 0.9, 0.8, 0.7])
@@ -175,3 +196,39 @@ def test_bad_images(tmp_path):
         det.detect_image(np.zeros((48, 64, 3), np.uint8), (100, 100, 10, 10))
     with pytest.raises(ValueError, match="frame.rgb"):
         det.detect(CameraFrame(0.0, None, np.zeros((48, 64), np.float32)), (0, 0, 64, 48))
+
+
+def test_nova_detector_calibrate_writes_one_threshold_and_one_per_class(tmp_path):
+    import json
+    import os
+
+    import cv2
+
+    from nova.cli import main
+    from nova.detection.train import calibrate_model, full_frame_twin
+
+    # A 320×256 stub that always sees a vehicle where the labels have one (score 0.7) and a person where there is
+    # none (0.47, a false positive in every image).
+    rows = [(100, 100, 40, 40, 0.0, 0.7), (250, 200, 20, 40, 0.47, 0.0)]
+    model = _model(tmp_path / "m.onnx", _table(rows), in_w=320, in_h=256, names=["person", "vehicle"],
+                   meta={"author": "test"})
+    twin = _model(full_frame_twin(model), _table(rows), in_w=320, in_h=256, names=["person", "vehicle"])
+    data = tmp_path / "data"
+    os.makedirs(data / "images" / "val")
+    os.makedirs(data / "labels" / "val")
+    for k in range(4):
+        cv2.imwrite(str(data / "images" / "val" / f"i{k}.png"), np.zeros((256, 320, 3), np.uint8))
+        (data / "labels" / "val" / f"i{k}.txt").write_text(f"1 {100 / 320} {100 / 256} {40 / 320} {40 / 256}\n")
+    out = calibrate_model(model, str(data))
+    # One threshold for all: the lowest grid value above the person's 0.47; per class: the vehicle needs none.
+    assert out["threshold"] == 0.5 and out["per_class"] == {"person": 0.5, "vehicle": 0.2}
+    assert out["models"] == [model, twin]
+    for path in (model, twin):
+        det = OnnxDetector(path)
+        assert det.conf_threshold == 0.5 and det.class_thresholds.tolist() == [0.5, 0.2]
+        assert json.loads(det.metadata["nova_calibration"])["val_images"] == 4
+    assert OnnxDetector(model).metadata["author"] == "test"  # other metadata kept
+    assert main(["detector", "calibrate", "--model", model, "--data", str(data)]) == 0
+    assert main(["detector", "calibrate", "--model", model, "--data", str(data), "--fp-per-100", "0"]) == 2
+    assert main(["detector", "calibrate", "--model", model, "--data", str(tmp_path / "nothing")]) == 2
+    assert main(["detector", "calibrate", "--model", str(tmp_path / "none.onnx"), "--data", str(data)]) == 2

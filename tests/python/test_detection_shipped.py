@@ -58,3 +58,21 @@ def test_shipped_model_finds_the_target():
         best = max((iou_cxcywh([x.box], [tgt.box])[0, 0] for x in dets), default=0.0)
         found.append(round(float(best), 2))
     assert all(iou >= 0.5 for iou in found), f"IoU of the best box with the target per frame: {found}"
+
+
+def test_nova_bench_detector_times_the_network_and_the_whole_call(capsys):
+    import json
+
+    from nova.bench import discover
+    from nova.cli import main
+
+    assert "detector" in discover()
+    assert main(["bench", "detector", "--runs", "3", "--threads", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["input_wh"] == [320, 256] and out["runs"] == 3 and out["threads"] == 1
+    assert out["model"] == os.path.abspath(DEFAULT_DETECTOR)
+    for part in ("network", "detect_image"):
+        assert 0 < out[part]["median_ms"] <= out[part]["p99_ms"]
+    for bad in (["--runs", "0"], ["--threads", "0"], ["--model", "/no/such/model.onnx"]):
+        assert main(["bench", "detector", *bad]) == 2
+        assert "error" in capsys.readouterr().err

@@ -10,7 +10,8 @@ import sys
 def _cmd_dataset(args: argparse.Namespace) -> int:
     from nova.detection.dataset import write_dataset
 
-    counts = write_dataset(args.out, images=args.images, seed=args.seed, progress=not args.quiet)
+    counts = write_dataset(args.out, images=args.images, seed=args.seed, progress=not args.quiet,
+                           people=args.people, person_rows=args.person_rows, person_crops=args.person_crops)
     print(json.dumps({"out": args.out, "images": counts}))
     return 0
 
@@ -33,6 +34,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from nova.detection.train import calibrate_model
+
+    out = calibrate_model(args.model, args.data, args.fp_per_100)
+    print(json.dumps({k: out[k] for k in ("models", "threshold", "per_class", "val_images", "rule")}))
+    return 0
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from nova.detection.evaluate import evaluate, format_report
 
@@ -42,8 +51,20 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _range(text: str):
+    lo, sep, hi = text.partition("-")
+    try:
+        if not sep:
+            raise ValueError
+        return int(lo), int(hi)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO-HI (two integers), got {text!r}") from None
+
+
 def add_parser(sub) -> None:
     """Register `nova detector …` on the top-level subparsers."""
+    from nova.detection.dataset import PEOPLE, PERSON_CROPS, PERSON_ROWS
+
     p = sub.add_parser("detector", help="the neural detector: render a data set, train, evaluate")
     dsub = p.add_subparsers(dest="detector_cmd", required=True, metavar="ACTION")
 
@@ -51,8 +72,22 @@ def add_parser(sub) -> None:
     d.add_argument("--out", required=True, help="output folder (images/, labels/, data.yaml)")
     d.add_argument("--images", type=int, default=6000, help="number of images (half zoom crops, half full frames)")
     d.add_argument("--seed", type=int, default=0, help="scene seeds are seed·1000 + scene index")
+    d.add_argument("--people", type=_range, default=f"{PEOPLE[0]}-{PEOPLE[1]}", metavar="LO-HI",
+                   help="random mannequins per scene, drawn from [LO, HI) (default %(default)s)")
+    d.add_argument("--person-rows", type=float, default=PERSON_ROWS, metavar="P",
+                   help="share of scenes with a row of three identical mannequins (default %(default)s)")
+    d.add_argument("--person-crops", type=float, default=PERSON_CROPS, metavar="P",
+                   help="share of views with a mannequin whose zoom crop is cut around one (default %(default)s)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_dataset)
+
+    c = dsub.add_parser("calibrate", help="choose a model's operating thresholds (one, and one per class) on a data "
+                                          "set's validation split and write them into its metadata")
+    c.add_argument("--model", required=True, help="the 320×256 ONNX model (its _640x480 twin beside it gets the same)")
+    c.add_argument("--data", required=True, help="a data set folder written by `nova detector dataset`")
+    c.add_argument("--fp-per-100", type=float, default=0.5,
+                   help="false positives per 100 validation images allowed (each class gets an equal share)")
+    c.set_defaults(func=_cmd_calibrate)
 
     t = dsub.add_parser("train", help="train NOVA's detector (needs the 'train' extra: torch) and export ONNX")
     t.add_argument("--data", required=True, help="a data set folder written by `nova detector dataset`")

@@ -125,8 +125,13 @@ class SceneSampler:
     """Builds scenes from a scene seed and renders views of them (MuJoCo, offscreen)."""
 
     def __init__(self, scene_seed: int, views: int = VIEWS_PER_SCENE, randomise: Optional[bool] = None,
-                 n_pool: int = 160, people_xy: Optional[Callable] = None) -> None:
-        """people_xy(trajectory, rng) → [(x, y), …]: mannequins placed there instead of the random decoys."""
+                 n_pool: int = 160, people_xy: Optional[Callable] = None, people: Tuple[int, int] = (0, 5),
+                 row_prob: float = 0.0) -> None:
+        """people_xy(trajectory, rng) → [(x, y), …]: mannequins placed there instead of the random decoys.
+        ``people``: the random mannequins' count is drawn from [lo, hi); ``row_prob``: the chance that the scene
+        also gets a row of three identical mannequins 1.0–1.6 m apart across the target's path, 2.5–8 m beside
+        one of its view positions (the seed's decoy situation; the defaults draw neither, as the evaluation's
+        scenes were made)."""
         os.environ.setdefault("MUJOCO_GL", "egl")
         from nova.config import CameraConfig, ExtrinsicsConfig
         from nova.sim.world import SCENARIOS
@@ -168,17 +173,21 @@ class SceneSampler:
             _car(b, x, y, yaw, tuple(rng.uniform(0.1, 0.9, 3)) + (1.0,))
             classes[len(decoys) + 2] = vehicle
             decoys.append(b.build())
-        n_people, n_veh = int(rng.integers(0, 5)), int(rng.integers(0, 3))
+        n_people, n_veh = int(rng.integers(*people)), int(rng.integers(0, 3))
         fixed = None if people_xy is None else list(people_xy(traj, rng))
-        if fixed is not None:
-            n_people, n_veh = len(fixed), 0
+        if fixed is None and row_prob > 0 and rng.random() < row_prob:
+            fixed = _row_beside(traj, self.times, rng)
+            fixed_only = False
+        else:
+            fixed_only = fixed is not None
+        if fixed_only:
+            n_people, n_veh = 0, 0
+        for xy in fixed or ():
+            b = PrimitiveBuilder()
+            mannequin_primitives(b, xy[0], xy[1], 0.0, "decoy")
+            classes[len(decoys) + 2] = person
+            decoys.append(b.build())
         for k in range(n_people + n_veh):
-            if fixed is not None:
-                b = PrimitiveBuilder()
-                mannequin_primitives(b, fixed[k][0], fixed[k][1], 0.0, "decoy")
-                classes[len(decoys) + 2] = person
-                decoys.append(b.build())
-                continue
             for _ in range(20):
                 i = int(rng.integers(0, len(tgt_xy)))
                 r, a = rng.uniform(2.5, 14.0), rng.uniform(-np.pi, np.pi)
@@ -241,6 +250,23 @@ class SceneSampler:
                     depth_m=fr.sim_truth.depth_m, stereo_m=fr.depth_m)
 
 
+def _row_beside(traj, times: np.ndarray, rng: np.random.Generator) -> List[Tuple[float, float]]:
+    """Three mannequins in a row across the target's path (1.0–1.6 m apart), 2.5–8 m to one side of the target's
+    position at one of the view times, so they stand in the views (never on the path)."""
+    path = np.array([traj.state(float(t)).p_W[:2] for t in np.linspace(0.0, traj.duration_s, 400)])
+    for _ in range(20):
+        st = traj.state(float(times[int(rng.integers(0, len(times)))]))
+        v = np.asarray(st.v_W[:2], float) if np.linalg.norm(st.v_W[:2]) > 1e-3 else np.array([1.0, 0.0])
+        f = v / np.linalg.norm(v)
+        n = np.array([-f[1], f[0]])
+        gap = rng.uniform(1.0, 1.6)
+        centre = st.p_W[:2] + f * rng.uniform(-4.0, 4.0) + n * rng.choice((-1.0, 1.0)) * rng.uniform(2.5 + gap, 8.0)
+        row = [centre + n * o * gap for o in (-1.0, 0.0, 1.0)]
+        if min(float(np.min(np.hypot(*(path - xy).T))) for xy in row) > 2.0:
+            return [(float(x), float(y)) for x, y in row]
+    return []
+
+
 def look_at(p_WC: np.ndarray, p_W: np.ndarray, yaw_off: float = 0.0, pitch_off: float = 0.0,
             roll: float = 0.0) -> np.ndarray:
     """R_WC (optical frame) of a camera at p_WC looking at p_W, then turned by yaw_off (about the world's up),
@@ -265,13 +291,15 @@ def _rotate(v: np.ndarray, axis: np.ndarray, ang: float) -> np.ndarray:
 
 
 def iter_views(scene_seed_of: Callable[[int], int], distance_of: Callable[[int], float],
-               views_per_scene: int = VIEWS_PER_SCENE, depth: bool = False) -> Iterator[Tuple[int, int, View]]:
+               views_per_scene: int = VIEWS_PER_SCENE, depth: bool = False,
+               **scene: object) -> Iterator[Tuple[int, int, View]]:
     """Endless (scene index j, view index i, View) over the scenes scene_seed_of(0), scene_seed_of(1), …; the k-th
     view yielded is rendered distance_of(k) m from the target. ``depth``: views for the depth data set (no
-    agents-alone render). Close the generator to release the renderers."""
+    agents-alone render); ``scene``: SceneSampler's keywords (people, row_prob). Close the generator to release
+    the renderers."""
     scene_index, k = 0, 0
     while True:
-        sampler = SceneSampler(scene_seed_of(scene_index), views=views_per_scene)
+        sampler = SceneSampler(scene_seed_of(scene_index), views=views_per_scene, **scene)
         try:
             for i in range(len(sampler.times)):
                 v = sampler.view(i, distance_of(k), alone=not depth)
@@ -327,14 +355,19 @@ def augment(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
-def samples_of_view(v: View, rng: np.random.Generator, jitter: bool = True):
+def samples_of_view(v: View, rng: np.random.Generator, jitter: bool = True, person_anchor_prob: float = 0.0):
     """(kind, image, labels, crop) for the zoom crop around the target (or a decoy / a random window when the
-    target is not labelled) resized to 320×256, and the full frame."""
+    target is not labelled) resized to 320×256, and the full frame. ``person_anchor_prob``: the share of views with
+    a labelled mannequin whose crop is cut around one of them instead (the crop the zoom cuts when the prompt
+    chose a person)."""
     from nova.detection.yolo_onnx import _resize
 
     full = label_boxes(v.seg, v.seg_alone, v.label_class)
     H, W = v.seg.shape
     tgt = [lb for lb in full if lb.seg_label == TARGET_LABEL]
+    people = [lb for lb in full if lb.cls == CLASSES.index("person")] if person_anchor_prob > 0 else []
+    if people and rng.random() < person_anchor_prob:
+        tgt = [people[int(rng.integers(0, len(people)))]]
     anchor = tgt[0] if tgt else (full[int(rng.integers(0, len(full)))] if full else None)
     if anchor is not None:
         crop = zoom_crop(anchor.box, rng, (W, H), jitter=jitter)
@@ -353,16 +386,33 @@ def _yolo_lines(labels: List[Labelled], w: int, h: int) -> str:
                    for lb in labels)
 
 
+PEOPLE = (1, 7)
+"""The data set's random mannequins per scene, drawn from [1, 7) (the first shipped model's set drew [0, 5))."""
+PERSON_ROWS = 0.4
+"""The share of the data set's scenes with a row of three identical mannequins (0 in the first model's set)."""
+PERSON_CROPS = 0.3
+"""The share of views with a mannequin whose zoom crop is cut around one (0 in the first model's set)."""
+
+
 def write_dataset(out_dir: str, images: int = 3000, seed: int = 0, progress: bool = True,
-                  augment_images: bool = True) -> Dict[str, int]:
+                  augment_images: bool = True, people: Tuple[int, int] = PEOPLE, person_rows: float = PERSON_ROWS,
+                  person_crops: float = PERSON_CROPS) -> Dict[str, int]:
     """Render `images` samples (half zoom crops, half full frames) into out_dir in the YOLO layout; returns the
-    per-split image counts. Scene seeds are seed·1000 + scene index; the split is the scene's (scene_split)."""
+    per-split image counts. Scene seeds are seed·1000 + scene index; the split is the scene's (scene_split).
+    ``people`` [lo, hi): random mannequins per scene; ``person_rows``: the share of scenes with a row of three
+    identical ones; ``person_crops``: the share of views with a mannequin whose zoom crop is cut around one."""
     import cv2
 
     if isinstance(images, bool) or not isinstance(images, int) or images < 2:
         raise ValueError(f"--images must be an int ≥ 2, got {images!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or not (0 <= seed < EVAL_SEED_BASE // 1000):
         raise ValueError(f"--seed must be an int in [0, {EVAL_SEED_BASE // 1000}), got {seed!r}")
+    lo, hi = people
+    if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo < hi <= 50):
+        raise ValueError(f"--people must be LO-HI with 0 ≤ LO < HI ≤ 50 (drawn from [LO, HI)), got {people!r}")
+    for name, v in (("--person-rows", person_rows), ("--person-crops", person_crops)):
+        if not 0.0 <= float(v) <= 1.0:
+            raise ValueError(f"{name} must be a share in [0, 1], got {v!r}")
     for s in SPLITS:
         os.makedirs(os.path.join(out_dir, "images", s), exist_ok=True)
         os.makedirs(os.path.join(out_dir, "labels", s), exist_ok=True)
@@ -371,10 +421,10 @@ def write_dataset(out_dir: str, images: int = 3000, seed: int = 0, progress: boo
     bar = _progress(images, "render", progress)
     n, meta = 0, []
     distance = lambda k: float(rng.uniform(2.0, 40.0)) if rng.random() < 0.6 else float(rng.uniform(2.0, 25.0))  # noqa: E731
-    views = iter_views(lambda j: seed * 1000 + j, distance)
+    views = iter_views(lambda j: seed * 1000 + j, distance, people=(lo, hi), row_prob=float(person_rows))
     for scene_index, i, v in views:
         split = scene_split(scene_index)
-        for kind, img, labs, crop in samples_of_view(v, rng):
+        for kind, img, labs, crop in samples_of_view(v, rng, person_anchor_prob=float(person_crops)):
             if augment_images:
                 img = augment(img, rng)
             stem = f"s{v.scene_seed:07d}_v{i:02d}_{kind}"
@@ -397,7 +447,8 @@ def write_dataset(out_dir: str, images: int = 3000, seed: int = 0, progress: boo
     views.close()
     bar.close()
     with open(os.path.join(out_dir, "data.yaml"), "w") as f:
-        f.write(f"# NOVA detector data set: nova detector dataset --out {out_dir} --images {images} --seed {seed}\n"
+        f.write(f"# NOVA detector data set: nova detector dataset --out {out_dir} --images {images} --seed {seed} "
+                f"--people {lo}-{hi} --person-rows {person_rows} --person-crops {person_crops}\n"
                 f"path: {os.path.abspath(out_dir)}\ntrain: images/train\nval: images/val\ntest: images/test\n"
                 f"nc: {len(CLASSES)}\nnames: [{', '.join(CLASSES)}]\n")
     with open(os.path.join(out_dir, "samples.jsonl"), "w") as f:

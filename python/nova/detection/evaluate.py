@@ -117,7 +117,7 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
              seed_base: int = EVAL_SEED_BASE, decoys: int = 12) -> Dict[str, object]:
     """Render `frames` held-out views and score the detector; writes plots + report.json into out_dir if given."""
     from nova.detection.train import full_frame_twin
-    from nova.detection.yolo_onnx import OnnxDetector
+    from nova.detection.yolo_onnx import OnnxDetector, _class_thresholds
     from nova.models import DEFAULT_DETECTOR
 
     if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
@@ -127,13 +127,18 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
     det = OnnxDetector(model, conf_threshold=0.001, iou_threshold=0.5, threads=2)
     det_full = OnnxDetector(model_full, conf_threshold=0.001, iou_threshold=0.5, threads=2) \
         if os.path.isfile(model_full) else None
-    if threshold is None:
-        threshold = float(det.metadata.get("conf_threshold", 0.35))
-    if not 0.0 < threshold < 1.0:
-        raise ValueError(f"--threshold must be in (0, 1), got {threshold}")
     names = det.class_names
     if list(names) != list(CLASSES):
         raise ValueError(f"the evaluation's labels are {list(CLASSES)}; the model's classes are {names}")
+    if threshold is None:  # the model's operating point: per class where its metadata names one per class
+        threshold = float(det.metadata.get("conf_threshold", 0.35))
+        thr = _class_thresholds(det.metadata.get("conf_thresholds"), names, threshold)
+    else:
+        thr = None
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"--threshold must be in (0, 1), got {threshold}")
+    thr = np.full(len(CLASSES), float(threshold)) if thr is None else thr
+    target_thr = float(thr[CLASSES.index(TARGET_CLASS)])
     rng = np.random.default_rng([seed_base, 77])
     # Per run: per IoU threshold per class lists (scores, tp), GT counts; operating-point counts; range table.
     runs = [r for r in RUNS if r != "full640" or det_full is not None]
@@ -162,14 +167,14 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
             else:
                 crop, size = None, det_full.input_size
                 dets = det_full.detect_image(v.rgb, None)
-            _score_run(acc[r], dets, _gt(v, crop, size), names, threshold)
+            _score_run(acc[r], dets, _gt(v, crop, size), names, thr)
             # The range figure: the target's full-resolution visible box, whatever the input scale.
             if tgt:
                 tb = np.array([tgt[0].box])
                 best = max((dd.confidence for dd in dets
                             if dd.label == TARGET_CLASS and iou_cxcywh([dd.box], tb)[0, 0] >= 0.5), default=0.0)
                 row[f"{r}_conf"] = best
-                row[f"{r}_hit"] = best >= threshold
+                row[f"{r}_hit"] = best >= target_thr
         rows.append(row)
         n_views += 1
         bar.update(1)
@@ -180,7 +185,8 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
     scene += 1
     report: Dict[str, object] = {"model": os.path.abspath(model), "model_640x480": (os.path.abspath(model_full)
                                  if det_full is not None else None), "frames": n_views,
-                                 "scene_seeds": [seed_base, seed_base + scene - 1], "threshold": threshold}
+                                 "scene_seeds": [seed_base, seed_base + scene - 1], "threshold": threshold,
+                                 "thresholds": {c: round(float(t), 3) for c, t in zip(CLASSES, thr)}}
     for r in runs:
         a = acc[r]
         per = {}
@@ -200,7 +206,8 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
         report[r] = per
     report["range"] = _range_table(rows, runs)
     if decoys:
-        report["decoys"] = decoy_trials(det, threshold, trials=decoys, progress=progress)
+        report["decoys"] = decoy_trials(det, float(thr[CLASSES.index("person")]), trials=decoys,
+                                        progress=progress)
     report["load_average_before_latency"] = [round(x, 2) for x in os.getloadavg()]
     report["cpu_count"] = os.cpu_count()
     report["latency_320x256"] = _latency(det)
@@ -216,7 +223,7 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
             json.dump(report, f, indent=1)
         with open(os.path.join(out_dir, "views.jsonl"), "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in rows)
-        _plot_range(report["range"], runs, os.path.join(out_dir, "range.png"), threshold)
+        _plot_range(report["range"], runs, os.path.join(out_dir, "range.png"), target_thr)
         with open(os.path.join(out_dir, "report.md"), "w") as f:
             f.write(format_markdown(report))
     return report
@@ -226,7 +233,8 @@ def _r(x: float) -> Optional[float]:
     return None if x is None or not np.isfinite(x) else round(float(x), 3)
 
 
-def _score_run(a, dets, gt, names, threshold) -> None:
+def _score_run(a, dets, gt, names, thresholds) -> None:
+    """Accumulate one run's detections against its ground truth; thresholds: the operating point, one per class."""
     boxes, cls, is_tgt, ign = gt
     a["frames"] += 1
     db = np.array([d.box for d in dets], float).reshape(-1, 4)
@@ -250,7 +258,7 @@ def _score_run(a, dets, gt, names, threshold) -> None:
             tp, ig, _ = match(db[sel_d], ds[sel_d], boxes[sel_g], g_ign, float(thr))
             a["dets"][c][k].extend((float(s), bool(t)) for s, t, i in zip(ds[sel_d], tp, ig) if not i)
     # Operating point over all classes at IoU 0.5.
-    keep = ds >= threshold
+    keep = ds >= np.asarray(thresholds, float)[dc]
     for cid in range(len(CLASSES)):
         sd, sg = keep & (dc == cid), cls == cid
         tp, ig, hit = match(db[sd], ds[sd], boxes[sg], ign[sg], 0.5)
@@ -302,7 +310,7 @@ def _plot_range(table, runs, path, threshold) -> None:
 
 def format_report(rep: Dict[str, object]) -> str:
     lines = [f"model {rep['model']}", f"{rep['frames']} held-out views, scene seeds {rep['scene_seeds']}, "
-             f"operating threshold {rep['threshold']}"]
+             f"operating threshold {rep.get('thresholds', rep['threshold'])}"]
     for r in RUNS:
         if r not in rep:
             continue

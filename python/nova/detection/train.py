@@ -485,6 +485,7 @@ def train(data_dir: str, out_path: str, settings: TrainSettings = TrainSettings(
     calib = calibrate_threshold(str(out_path), data_dir)
     if calib is not None:
         meta["conf_threshold"] = str(calib["threshold"])
+        meta["conf_thresholds"] = json.dumps(calib["per_class"])
         meta["nova_calibration"] = json.dumps(calib)
         export_onnx(ema, str(out_path), INPUT_SIZE, meta)
     twin = full_frame_twin(str(out_path))
@@ -517,21 +518,65 @@ def calibrate_threshold(model_path: str, data_dir: str, fp_per_100: float = 0.5,
         per_image.append((d, gt, lab[:, 0].astype(int) if len(lab) else np.zeros(0, int)))
     table = []
     for thr in grid:
-        fp = tp = n_gt = 0
-        for d, gt, gc in per_image:
-            for c in range(len(CLASSES)):
+        row: Dict[str, object] = {"threshold": float(thr)}
+        fp_all = tp_all = n_all = 0
+        for c in range(len(CLASSES)):
+            fp = tp = n_gt = 0
+            for d, gt, gc in per_image:
                 dd = [x for x in d if x.confidence >= thr and x.label == CLASSES[c]]
                 t, _, _ = match(np.array([x.box for x in dd]).reshape(-1, 4), np.array([x.confidence for x in dd]),
                                 gt[gc == c], np.zeros(int((gc == c).sum()), bool), 0.5)
                 tp += int(t.sum())
                 fp += int((~t).sum())
                 n_gt += int((gc == c).sum())
-        table.append({"threshold": float(thr), "fp_per_100": round(100.0 * fp / len(per_image), 2),
-                      "recall": round(tp / max(n_gt, 1), 3)})
+            row[CLASSES[c]] = {"fp_per_100": round(100.0 * fp / len(per_image), 2),
+                               "recall": round(tp / max(n_gt, 1), 3)}
+            fp_all, tp_all, n_all = fp_all + fp, tp_all + tp, n_all + n_gt
+        row["fp_per_100"] = round(100.0 * fp_all / len(per_image), 2)
+        row["recall"] = round(tp_all / max(n_all, 1), 3)
+        table.append(row)
     ok = [r for r in table if r["fp_per_100"] <= fp_per_100]
     chosen = ok[0] if ok else table[-1]
-    return {"threshold": chosen["threshold"], "val_images": len(per_image), "rule": f"lowest threshold with ≤ "
-            f"{fp_per_100} FP per 100 val images", "table": table}
+    # Per class: the lowest threshold with at most its share of the budget, so the classes together stay within
+    # it; a class that is easy to confuse (a thin, distant person) then need not wait for the other's threshold.
+    share = fp_per_100 / len(CLASSES)
+    per_class = {}
+    for c in CLASSES:
+        okc = [r for r in table if r[c]["fp_per_100"] <= share]
+        per_class[c] = (okc[0] if okc else table[-1])["threshold"]
+    return {"threshold": chosen["threshold"], "per_class": per_class, "val_images": len(per_image),
+            "rule": f"lowest threshold with ≤ {fp_per_100} FP per 100 val images; per class ≤ {share:g} each",
+            "table": table}
+
+
+def calibrate_model(model_path: str, data_dir: str, fp_per_100: float = 0.5) -> Dict[str, object]:
+    """`nova detector calibrate`: choose the operating thresholds on data_dir's validation split
+    (:func:`calibrate_threshold`) and write them into the model's metadata (``conf_threshold``, ``conf_thresholds``,
+    ``nova_calibration``), and into its 640×480 twin's when it has one. Needs the `onnx` package, not torch."""
+    import onnx
+
+    if isinstance(fp_per_100, bool) or not isinstance(fp_per_100, (int, float)) or not fp_per_100 > 0:
+        raise ValueError(f"--fp-per-100 must be a number > 0, got {fp_per_100!r}")
+    calib = calibrate_threshold(model_path, data_dir, fp_per_100)
+    if calib is None:
+        raise ValueError(f"{data_dir!r} has no validation split (images/val, labels/val) to calibrate on")
+    meta = {"conf_threshold": str(calib["threshold"]), "conf_thresholds": json.dumps(calib["per_class"]),
+            "nova_calibration": json.dumps(calib)}
+    written = []
+    for path in (model_path, full_frame_twin(model_path)):
+        if not os.path.isfile(path):
+            continue
+        m = onnx.load(path)
+        props = {p.key: p.value for p in m.metadata_props}
+        props.update(meta)
+        del m.metadata_props[:]
+        for k, v in props.items():
+            m.metadata_props.add(key=k, value=v)
+        tmp = path + ".tmp"
+        onnx.save(m, tmp)
+        os.replace(tmp, path)
+        written.append(path)
+    return {"models": written, **calib}
 
 
 def full_frame_twin(path: str) -> str:

@@ -11,6 +11,8 @@ border.
 from __future__ import annotations
 
 import ast
+import json
+import logging
 import os
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
@@ -19,6 +21,8 @@ import numpy as np
 from nova.detection.base import Detection, validate_crop
 from nova.onnxrt import fixed_image_input, open_session
 from nova.sensors import CameraFrame
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["OnnxDetector", "Preprocessed", "decode_yolo", "nms", "preprocess"]
 
@@ -163,6 +167,28 @@ def _parse_names(meta: Dict[str, str]) -> Optional[List[str]]:
     return None
 
 
+def _class_thresholds(text: Optional[str], names: Sequence[str], default: float) -> Optional[np.ndarray]:
+    """The ``conf_thresholds`` metadata (a JSON object class name → threshold in [0, 1]) as one value per class,
+    ``default`` for a class it does not name; None without it. A malformed entry is ignored with a warning."""
+    if not text:
+        return None
+    try:
+        val = json.loads(text)
+        if not isinstance(val, dict):
+            raise ValueError("not an object")
+        out = np.full(len(names), float(default))
+        for k, v in val.items():
+            if k in names:
+                if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= float(v) <= 1.0):
+                    raise ValueError(f"{k!r}: {v!r} is not a number in [0, 1]")
+                out[list(names).index(k)] = float(v)
+        return out
+    except ValueError as e:  # json.JSONDecodeError is a ValueError
+        _log.warning("the model's conf_thresholds metadata %r is not usable (%s): one threshold, %g, for all classes",
+                     text, e, default)
+        return None
+
+
 class OnnxDetector:
     """A YOLO-layout ONNX detector implementing :class:`nova.detection.Detector`.
 
@@ -224,11 +250,16 @@ class OnnxDetector:
                 else:
                     raise ValueError(f"class {c!r} must be a name in {names} or an index in [0, {len(names)})")
             self.class_ids = ids
+        self.class_thresholds: Optional[np.ndarray] = None
+        """Per-class operating thresholds (one per class, in class order) when the model's metadata names them
+        (``conf_thresholds``, which `nova detector train` / `calibrate` write) and no conf_threshold was passed;
+        None: conf_threshold for every class."""
         if conf_threshold is None:  # the model's own operating threshold (NOVA writes it), else 0.25
             try:
                 conf_threshold = float(meta.get("conf_threshold", DEFAULT_CONF))
             except ValueError:
                 conf_threshold = DEFAULT_CONF
+            self.class_thresholds = _class_thresholds(meta.get("conf_thresholds"), names, float(conf_threshold))
         self.conf_threshold = float(conf_threshold)
         self.iou_threshold = float(iou_threshold)
         self.resize = resize
@@ -246,8 +277,12 @@ class OnnxDetector:
     def detect_image(self, image: np.ndarray, crop: Optional[Sequence[int]] = None) -> List[Detection]:
         """Detections (boxes in full-image px) in `crop` (x0, y0, w, h) of an RGB uint8 image (None: all of it)."""
         pre = preprocess(image, crop, self.input_size, self.resize)
-        boxes, scores, cls = decode_yolo(self.raw(pre.tensor), self.conf_threshold, self.iou_threshold,
-                                         self.class_ids, self.max_detections)
+        ct = self.class_thresholds
+        boxes, scores, cls = decode_yolo(self.raw(pre.tensor), self.conf_threshold if ct is None else float(ct.min()),
+                                         self.iou_threshold, self.class_ids, self.max_detections)
+        if ct is not None:
+            keep = scores >= ct[cls.astype(int)]
+            boxes, scores, cls = boxes[keep], scores[keep], cls[keep]
         full = pre.to_image(boxes)
         return [Detection(tuple(float(v) for v in full[i]), float(scores[i]), self.class_names[int(cls[i])])
                 for i in range(full.shape[0]) if full[i, 2] > 0 and full[i, 3] > 0]
