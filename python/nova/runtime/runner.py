@@ -12,7 +12,10 @@ Three activities, each driven by its own clock, sharing the pipeline under one l
 * **control** (a timer thread at ``control.rate_hz``, absolute deadlines): ``pipeline.control`` →
   :class:`~nova.runtime.failsafe.FailsafeSupervisor` → :class:`~nova.runtime.failsafe.SetpointGate` → PX4.
   It does not wait for a frame; it waits only while another activity holds the pipeline (measured: the lock wait
-  is in :meth:`Runtime.summary`, beside the perception time spent under the lock). The heavy native calls (depth
+  is in :meth:`Runtime.summary`, beside the perception time spent under the lock). With
+  ``runtime.tick_on_frame`` (off by default) a processed frame also wakes it: it ticks at once if its last tick is at
+  least half a period old, and its next deadline is one period after that tick, so the frame reaches the flight
+  controller without waiting for the next deadline (ticks then come 0.5–1 period apart). The heavy native calls (depth
   completion, histogram, obstacle selection, depth odometry, the NMPC solve) release the GIL, so the threads
   overlap on a multi-core CPU.
 
@@ -104,6 +107,11 @@ class Runtime:
         self._att_seen: Optional[float] = None
         self._t_control = -math.inf
         self._stop = threading.Event()
+        self.tick_on_frame = bool(config.runtime.tick_on_frame)
+        self._frame_done = threading.Event()  # set by the perception worker after a frame's integrate
+        self._frame_done_at = 0.0
+        self.ticks_on_frame = 0
+        self.ticks_on_timer = 0
         self._threads: List[threading.Thread] = []
         self._armed = False
         self.t_armed: Optional[float] = None
@@ -133,6 +141,7 @@ class Runtime:
 
     def stop(self) -> None:
         self._stop.set()
+        self._frame_done.set()  # wakes the control loop at once
         for t in self._threads:
             t.join(timeout=2.0)
         self._threads.clear()
@@ -227,22 +236,37 @@ class Runtime:
                 self.latency_processed_s.append(done - capture_wall)
                 with self._lock:
                     self._done_frames.append((capture_wall, arrived))
+            if self.tick_on_frame:
+                self._frame_done_at = self.clock()
+                self._frame_done.set()
             box = [float(c) for c in rep.chosen.box] if rep.chosen is not None and rep.accepted else None
             self.camera.send_telemetry({"type": "report", "t": float(frame.t), "accepted": bool(rep.accepted),
                                         "box": box, "reason": rep.reason})
 
     def _control_loop(self) -> None:
         t_next = self.clock() + self.period_s
+        last_start = -math.inf
         while not self._stop.is_set():
             now = self.clock()
             if now < t_next:
-                self._stop.wait(t_next - now)
-                continue
-            start = self.clock()
-            self.tick_jitter_s.append(start - t_next)
-            t_next += self.period_s
-            if t_next < start:  # a tick was missed altogether: keep the phase, skip the missed deadlines
-                t_next += math.ceil((start - t_next) / self.period_s) * self.period_s
+                if not self._frame_done.wait(t_next - now):
+                    continue  # the deadline
+                self._frame_done.clear()
+                start = self.clock()
+                if self._stop.is_set() or start - last_start < 0.5 * self.period_s:
+                    continue  # too soon after the last tick: the frame waits for the next deadline
+                # A tick for the frame just processed; the timer's phase follows it.
+                self.ticks_on_frame += 1
+                self.tick_jitter_s.append(max(start - self._frame_done_at, 0.0))
+                t_next = start + self.period_s
+            else:
+                start = self.clock()
+                self.ticks_on_timer += 1
+                self.tick_jitter_s.append(start - t_next)
+                t_next += self.period_s
+                if t_next < start:  # a tick was missed altogether: keep the phase, skip the missed deadlines
+                    t_next += math.ceil((start - t_next) / self.period_s) * self.period_s
+            last_start = start
             try:
                 self._tick(start)
             except Exception as exc:  # the loop survives; the link's stream keeps a (hold) setpoint going
@@ -311,8 +335,8 @@ class Runtime:
     def summary(self) -> Dict[str, Any]:
         """Latency (capture → processed, capture → the command sent after it; the same from the frame's arrival, which
         leaves out the camera's own delivery), perception time (and its part under the pipeline's lock), control-tick
-        jitter (start − deadline), lock wait and compute time (ms), frames, failsafe events (s since the
-        runtime's construction), exceptions."""
+        jitter (start − deadline; for a tick on a frame, start − the frame's integrate), lock wait and compute time
+        (ms), ticks by trigger, frames, failsafe events (s since the runtime's construction), exceptions."""
         st = self.link.status()
         return {
             "latency_capture_to_processed_ms": percentiles(self.latency_processed_s),
@@ -325,6 +349,7 @@ class Runtime:
             "control_tick_lock_wait_ms": percentiles(self.tick_lock_wait_s),
             "control_tick_compute_ms": percentiles(self.tick_compute_s),
             "control_rate_hz": self.config.control.rate_hz,
+            "control_ticks": {"timer": self.ticks_on_timer, "frame": self.ticks_on_frame},
             "frames_received": getattr(self.camera, "frames_received", None),
             "frames_processed": self.frames_processed,
             "frames_dropped_newest_only": getattr(self.camera, "frames_dropped", None),
