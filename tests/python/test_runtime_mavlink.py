@@ -221,7 +221,9 @@ def test_recorded_byte_stream_decodes_with_pymavlink():
     parser = mavlink.MAVLink(None)  # pymavlink's own parser, strict: a bad CRC raises
     msgs = parser.parse_buffer(bytes(stream))
     kinds = {m.get_type() for m in msgs}
-    assert kinds == {"HEARTBEAT", "SET_ATTITUDE_TARGET"}  # no mode change, no arming without being asked
+    # No mode change, no arming without being asked; TIMESYNC requests (tc1 = 0) at timesync_rate_hz.
+    assert kinds == {"HEARTBEAT", "SET_ATTITUDE_TARGET", "TIMESYNC"}
+    assert all(m.tc1 == 0 and m.ts1 > 0 for m in msgs if m.get_type() == "TIMESYNC")
     assert all((m.get_srcSystem(), m.get_srcComponent()) == (1, 191) for m in msgs)
     hb = [m for m in msgs if m.get_type() == "HEARTBEAT"]
     assert hb[0].type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER and hb[0].autopilot == mavlink.MAV_AUTOPILOT_INVALID
@@ -501,3 +503,83 @@ def test_arming_rechecks_after_the_confirmation(linked):
     with pytest.raises(FlightControllerRefused, match="while waiting for the confirmation: no heartbeat"):
         link.arm(slow_answer)
     assert standin.commands == [] and not standin.armed
+
+
+# ---- TIMESYNC -----------------------------------------------------------------------------------------------
+def test_timesync_offset_from_the_quickest_round_trip_within_half_of_it():
+    from nova.runtime.timesync import TimeSync
+
+    fc_minus_local = 1234.5  # s: the flight controller booted 1234.5 s after the local clock's zero
+    ts = TimeSync(window=5, max_rtt_s=0.05)
+    assert ts.offset_s is None and ts.local_time(10.0) is None
+    t = 100.0
+    for up, down in ((0.004, 0.001), (0.0005, 0.0030), (0.0002, 0.0001), (0.010, 0.002)):
+        ts1 = ts.request(t)
+        tc1 = int(round((t + up + fc_minus_local) * 1e9))  # read by the flight controller on arrival
+        assert ts.on_answer(tc1, ts1, t + up + down)
+        t += 0.5
+    # The quickest round trip (0.3 ms, its asymmetry 0.1 ms) sets the offset: off by (up − down) / 2 = 50 µs.
+    assert ts.rtt_s == pytest.approx(0.0003, abs=1e-9)
+    assert abs(ts.offset_s - fc_minus_local) <= ts.rtt_s / 2 + 1e-9
+    assert ts.offset_s == pytest.approx(fc_minus_local + 0.00005, abs=1e-6)
+    assert ts.local_time(fc_minus_local + 7.0) == pytest.approx(7.0 - 0.00005, abs=1e-6)
+    # Not ours, a duplicate, a round trip slower than max_rtt_s, tc1 = 0: ignored.
+    before = ts.offset_s
+    assert not ts.on_answer(int(2e12), 42, t)
+    ts1 = ts.request(t)
+    assert ts.on_answer(int((t + 0.001 + fc_minus_local) * 1e9), ts1, t + 0.002)
+    assert not ts.on_answer(int((t + 0.001 + fc_minus_local) * 1e9), ts1, t + 0.002)  # answered already
+    slow = ts.request(t)
+    assert not ts.on_answer(int((t + fc_minus_local) * 1e9), slow, t + 0.2)
+    assert not ts.on_answer(0, ts.request(t), t + 0.001)
+    assert ts.ignored == 4 and ts.offset_s == before  # the quickest kept
+    # The flight controller's own request (tc1 = 0) gets our clock and its ts1 back; an answer gets nothing.
+    assert TimeSync.answer(0, 777, 3.25) == (3_250_000_000, 777)
+    assert TimeSync.answer(5, 777, 3.25) is None
+    for bad in ({"window": 0}, {"max_rtt_s": 0.0}, {"max_rtt_s": float("nan")}):
+        with pytest.raises(ValueError):
+            TimeSync(**bad)
+    with pytest.raises(ValueError, match="timesync_rate_hz"):
+        OffboardSettings(timesync_rate_hz=-1.0)
+
+
+def test_the_link_places_the_attitude_by_its_own_stamp_through_timesync(linked):
+    link, standin = linked
+    assert wait_until(lambda: link.timesync.answers >= 3 and link.attitude is not None
+                      and link.attitude.t_sample_s is not None, 3.0)
+    # One process, one monotonic clock: the stand-in's time_boot_ms counts from its own t0, so the link's map of its
+    # clock must give back that t0, within half the round trip it used (loopback: well under a millisecond).
+    off, rtt = link.timesync.offset_s, link.timesync.rtt_s
+    assert 0 <= rtt <= link.timesync.max_rtt_s
+    assert abs(link.timesync.local_time(0.0) - standin._t0) <= rtt / 2 + 1e-6
+    att = link.attitude
+    # The sample's time: its ms stamp (floored to the millisecond) mapped back, before its arrival.
+    assert att.t_sample_s == pytest.approx(standin._t0 + att.time_boot_ms * 1e-3, abs=rtt / 2 + 1e-6)
+    assert att.t_sample_s <= att.t_s + rtt / 2 and att.t_s - att.t_sample_s < 0.1
+    assert off == pytest.approx(-standin._t0, abs=rtt / 2 + 1e-6)
+
+
+def test_the_link_answers_the_flight_controllers_timesync_request():
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, OffboardSettings(timesync_rate_hz=0.0)).start()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.05)
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        mav.robust_parsing = True
+        t_before = time.monotonic()
+        sock.sendto(mav.timesync_encode(0, 777_000).pack(mav), link.local_address)  # PX4's request
+        got = None
+        end = time.monotonic() + 2.0
+        while got is None and time.monotonic() < end:
+            try:
+                data = sock.recv(65535)
+            except socket.timeout:
+                continue
+            got = next((m for m in mav.parse_buffer(data) or [] if m.get_type() == "TIMESYNC"), None)
+        assert got is not None, "no TIMESYNC answer"
+        assert got.ts1 == 777_000 and t_before * 1e9 <= got.tc1 <= time.monotonic() * 1e9
+        assert link.timesync.answers == 0  # a request is not an answer
+    finally:
+        sock.close()
+        link.close()

@@ -13,6 +13,10 @@ What PX4 requires, and what this link does about it (docs/runtime.md cites the P
   ``prestream_s`` and the caller's ``confirm(prompt)`` returned True, with the idle setpoint on the ground (no
   thrust at arming) and a non-idle one in the air (no drop at the switch); otherwise nothing is sent.
 
+Time: the link runs MAVLink's TIMESYNC with the flight controller (``timesync_rate_hz`` requests; it answers the
+flight controller's own), so each attitude carries the local time of its sample (:attr:`FcAttitude.t_sample_s`)
+besides its arrival (:mod:`nova.runtime.timesync`).
+
 Frames: the caller speaks NOVA's (body FLU, world ENU: :mod:`nova.runtime.frames`), the wire PX4's (FRD, NED);
 thrust is in newtons for the caller and normalised on the wire (:class:`nova.runtime.thrust.ThrustModel`).
 """
@@ -44,6 +48,7 @@ from nova.runtime.px4_protocol import (
     result_name,
 )
 from nova.runtime.thrust import ThrustModel
+from nova.runtime.timesync import TimeSync
 from nova.runtime.transport import open_transport, parse_fc_address
 
 __all__ = ["FcAttitude", "FcStatus", "FlightControllerRefused", "OffboardSettings", "Px4Offboard"]
@@ -77,6 +82,8 @@ class OffboardSettings:
     """The flight controller's heartbeat (1 Hz from PX4) counts as lost after this long without one (s)."""
     ack_timeout_s: float = 1.5
     """Wait for a COMMAND_ACK this long, over three transmissions (s)."""
+    timesync_rate_hz: float = 2.0
+    """TIMESYNC requests per second (0: none; the flight controller's own requests are answered either way)."""
     system_id: int = 1
     component_id: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 
@@ -87,6 +94,8 @@ class OffboardSettings:
                f"OffboardSettings.heartbeat_rate_hz must lie in [2, 100] Hz, got {self.heartbeat_rate_hz}")
         _check(2.0 < self.stream_rate_hz <= 500.0,
                f"OffboardSettings.stream_rate_hz must lie in (2, 500] Hz (PX4 needs > 2 Hz), got {self.stream_rate_hz}")
+        _check(isinstance(self.timesync_rate_hz, (int, float)) and 0.0 <= self.timesync_rate_hz <= 100.0,
+               f"OffboardSettings.timesync_rate_hz must lie in [0, 100] Hz, got {self.timesync_rate_hz!r}")
         for name in ("system_id", "component_id"):
             v = getattr(self, name)
             _check(isinstance(v, int) and 1 <= v <= 255, f"OffboardSettings.{name} must be an int in [1, 255], got {v!r}")
@@ -104,6 +113,9 @@ class FcAttitude:
     """ENU ← FLU, [w, x, y, z]; the pipeline's q_TB (T shares W's axes)."""
     omega_B: np.ndarray
     """Body rates, FLU (rad/s)."""
+    t_sample_s: Optional[float] = None
+    """The local time (time.monotonic, s) of the sample itself: time_boot_ms through TIMESYNC; None before the
+    first round trip (then only the arrival t_s places it)."""
 
 
 @dataclass(frozen=True)
@@ -177,6 +189,8 @@ class Px4Offboard:
         self._mode = ""
         self._landed = mavlink.MAV_LANDED_STATE_UNDEFINED
         self._attitude: Optional[FcAttitude] = None
+        self.timesync = TimeSync()
+        """The flight controller's clock against ours (TIMESYNC round trips)."""
 
     # ---- lifetime -------------------------------------------------------------------------------------------
     def start(self) -> "Px4Offboard":
@@ -376,12 +390,16 @@ class Px4Offboard:
     def _send_loop(self) -> None:
         hb_period = 1.0 / self.settings.heartbeat_rate_hz
         sp_period = 1.0 / self.settings.stream_rate_hz
-        next_hb = next_try = time.monotonic()
+        ts_period = 1.0 / self.settings.timesync_rate_hz if self.settings.timesync_rate_hz > 0 else math.inf
+        next_hb = next_try = next_ts = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
             if now >= next_hb:
                 self._send_heartbeat()
                 next_hb = max(next_hb + hb_period, now)
+            if now >= next_ts:
+                self._send_timesync(0, None)
+                next_ts = max(next_ts + ts_period, now)
             with self._lock:
                 last_sent = self._last_sp_sent
             if now >= max(last_sent + sp_period, next_try):  # the caller's own sends count toward the rate
@@ -389,7 +407,16 @@ class Px4Offboard:
                 next_try = now + sp_period  # also paces the tries while a listening link has no peer yet
             with self._lock:
                 due = max(self._last_sp_sent + sp_period, next_try)
-            self._stop.wait(max(0.0, min(next_hb, due) - time.monotonic()))
+            self._stop.wait(max(0.0, min(next_hb, due, next_ts) - time.monotonic()))
+
+    def _send_timesync(self, tc1: int, ts1: Optional[int]) -> None:
+        """A request (ts1 None: our clock now, remembered) or the answer (tc1, ts1) to the flight controller's."""
+        with self._tx_lock:
+            if self._tx is None:
+                return
+            if ts1 is None:
+                ts1 = self.timesync.request(time.monotonic())
+            self._tx.send(self._tx.timesync_encode(int(tc1), int(ts1)))
 
     def _send_heartbeat(self) -> None:
         with self._tx_lock:
@@ -462,9 +489,16 @@ class Px4Offboard:
             if not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
                 return
             att = FcAttitude(now, int(msg.time_boot_ms), frames.q_WB_from_q_NF(q),
-                             frames.flu_from_frd([msg.rollspeed, msg.pitchspeed, msg.yawspeed]))
+                             frames.flu_from_frd([msg.rollspeed, msg.pitchspeed, msg.yawspeed]),
+                             self.timesync.local_time(msg.time_boot_ms * 1e-3))
             with self._lock:
                 self._attitude = att
+        elif kind == "TIMESYNC":
+            reply = TimeSync.answer(int(msg.tc1), int(msg.ts1), now)
+            if reply is not None:  # the flight controller's request
+                self._send_timesync(*reply)
+            else:
+                self.timesync.on_answer(int(msg.tc1), int(msg.ts1), now)
         elif kind == "EXTENDED_SYS_STATE":
             with self._lock:
                 self._landed = int(msg.landed_state)

@@ -130,6 +130,7 @@ class Px4StandIn:
         self._q_NF = np.array([1.0, 0.0, 0.0, 0.0])
         self._rates_F = np.zeros(3)
         self._att_ms: Optional[int] = None
+        self._stamp: Optional[Tuple[float, float]] = None  # (the latest given stamp s, local time it was given)
         self._stream_since: Optional[float] = None
         self._last_setpoint_t = -math.inf
         self._latest: Optional[ReceivedSetpoint] = None
@@ -180,6 +181,7 @@ class Px4StandIn:
         with self._lock:
             self._q_NF, self._rates_F = q / np.linalg.norm(q), w
             self._att_ms = None if time_boot_ms is None else int(time_boot_ms) & 0xFFFFFFFF
+            self._stamp = None if time_boot_ms is None else (float(time_boot_ms) * 1e-3, time.monotonic())
 
     def set_landed_state(self, state: str) -> None:
         """"on_ground", "in_air", "takeoff", "landing" or "undefined" (EXTENDED_SYS_STATE.landed_state)."""
@@ -303,6 +305,14 @@ class Px4StandIn:
     def _time_boot_ms(self, now: float) -> int:
         return int((now - self._t0) * 1000) & 0xFFFFFFFF
 
+    def _time_boot_ns(self, now: float) -> int:
+        """The clock TIMESYNC answers with, the clock of its attitude stamps: its own (since its start), or, once the
+        simulator stamps them (set_attitude's time_boot_ms), the latest stamp carried forward to now."""
+        with self._lock:
+            stamp = self._stamp
+        t = now - self._t0 if stamp is None else stamp[0] + (now - stamp[1])
+        return max(int(round(t * 1e9)), 1)
+
     def _send_heartbeat(self, now: float) -> None:
         with self._lock:
             armed, mode = self._armed, self._mode
@@ -355,3 +365,5 @@ class Px4StandIn:
                 self._on_set_attitude_target(msg, now)
             elif kind == "COMMAND_LONG":
                 self._on_command_long(msg, now)
+            elif kind == "TIMESYNC" and int(msg.tc1) == 0:  # PX4 answers with its clock (ns since boot)
+                self._mav.send(self._mav.timesync_encode(self._time_boot_ns(time.monotonic()), int(msg.ts1)))

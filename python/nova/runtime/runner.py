@@ -22,8 +22,10 @@ Three activities, each driven by its own clock, sharing the pipeline under one l
 Time: the pipeline runs on the sensors' clock (the camera's timestamps). The runtime maps it to its monotonic
 clock with offset = min over the last 0.5 s of (arrival − timestamp) of the IMU samples (the transport's smallest
 delay; a short window, because a simulator that falls behind the wall clock drifts), and the flight controller's
-attitude (timestamped on arrival) back to the sensor clock with it, unless the flight controller's ``time_boot_ms``
-is the sensor clock (``fc_time_is_sensor_clock``: ``nova sitl``, as a lockstep PX4 SITL). The control tick's time
+attitude back to the sensor clock with it: by its own stamp (``time_boot_ms``) through MAVLink TIMESYNC once the
+link has a round trip (:mod:`nova.runtime.timesync`), by its arrival before that, and as is where the flight
+controller's ``time_boot_ms`` is the sensor clock (``fc_time_is_sensor_clock``: ``nova sitl``, as a lockstep PX4
+SITL). The control tick's time
 never goes back.
 
 Until :meth:`Runtime.arm` succeeded the link streams the idle setpoint whatever the pipeline says, so that PX4
@@ -187,7 +189,9 @@ class Runtime:
             return
         if self.fc_time_is_sensor_clock:  # the sample's own time (a lockstep SITL)
             key, t_att = att.time_boot_ms, att.time_boot_ms / 1000.0
-        else:  # stamped on arrival (time synchronisation with the flight controller is not built)
+        elif att.t_sample_s is not None:  # its own stamp, through TIMESYNC
+            key, t_att = att.time_boot_ms, att.t_sample_s - self._offset.value
+        else:  # before the first TIMESYNC round trip (or a flight controller without it): stamped on arrival
             key, t_att = att.t_s, att.t_s - self._offset.value
         if key != self._att_seen:
             self._att_seen = key
