@@ -175,3 +175,12 @@ def test_standin_reports_the_attitude_samples_own_time():
             while _time.monotonic() < end and (link.attitude is None or link.attitude.time_boot_ms != 123_456):
                 _time.sleep(0.01)
             assert link.attitude is not None and link.attitude.time_boot_ms == 123_456
+
+
+def test_bench_runtime_rejects_a_bad_configuration_item_before_starting_anything(tmp_path):
+    from nova.bench.runtime import measure
+
+    for bad in (["novalue"], ["runtime.tick_on_frame=maybe"], ["runtime.no_such_key=1"]):
+        with pytest.raises(ValueError):
+            measure("urban-maze", 0, 1.0, True, tmp_path, overrides=bad)
+    assert not any(tmp_path.iterdir())  # no SITL ran

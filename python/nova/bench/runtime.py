@@ -12,7 +12,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 NAME = "runtime"
 HELP = "nova run against a nova sitl process: latency frame → command, control-tick jitter, mission metrics"
@@ -31,17 +31,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log", default=None, metavar="DIR",
                         help="nova run writes its run log to DIR/run.mcap (the logging's cost: compare with a run "
                              "without)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="a configuration value of nova run, e.g. runtime.tick_on_frame=true (repeatable)")
 
 
 def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Path,
-            log_dir: Optional[str] = None) -> dict:
+            log_dir: Optional[str] = None, overrides: Sequence[str] = ()) -> dict:
     """Start `nova sitl` (ephemeral ports), fly `nova run --arm --yes` against it until it ends; the runtime's
-    summary, the SITL's metrics and its extras."""
-    from nova.config import NovaConfig
+    summary, the SITL's metrics and its extras. ``overrides``: KEY=VALUE items for nova run's configuration."""
+    from nova.config import NovaConfig, parse_overrides
     from nova.runtime.cli import fly
 
     if not duration_s > 0:
         raise ValueError(f"--duration must be > 0 s, got {duration_s}")
+    config = NovaConfig(**parse_overrides(list(overrides), {}))  # a bad item is a ValueError before any process
     cmd = [sys.executable, "-m", "nova", "sitl", "--scenario", scenario, "--seed", str(seed), "--duration",
            str(duration_s), "--out", str(out_dir), "--mavlink", "127.0.0.1:0", "--camera", "127.0.0.1:0",
            "--companion", "none"] + (["--fast"] if fast else [])
@@ -58,7 +61,7 @@ def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Pa
         if not m:
             raise RuntimeError(f"nova sitl did not start: {line.strip() or proc.poll()}")
         fc = f"udpout:{m.group(1)}:{m.group(2)}"
-        code, summary = fly(f"sitl:{m.group(3)}:{m.group(4)}", fc, NovaConfig(), True, True, duration_s + 30.0,
+        code, summary = fly(f"sitl:{m.group(3)}:{m.group(4)}", fc, config, True, True, duration_s + 30.0,
                             log_dir=log_dir)
         proc.wait(timeout=60)
     finally:
@@ -74,10 +77,11 @@ def measure(scenario: str, seed: int, duration_s: float, fast: bool, out_dir: Pa
 def run(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
-        res = measure(args.scenario, args.seed, args.duration, not args.rendered, out, args.log)
+        res = measure(args.scenario, args.seed, args.duration, not args.rendered, out, args.log, args.overrides)
     else:
         with tempfile.TemporaryDirectory() as tmp:
-            res = measure(args.scenario, args.seed, args.duration, not args.rendered, Path(tmp), args.log)
+            res = measure(args.scenario, args.seed, args.duration, not args.rendered, Path(tmp), args.log,
+                          args.overrides)
     r, m, s = res["runtime"], res["metrics"], res["sitl"]
     if args.json:
         print(json.dumps(res, indent=2))
@@ -88,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     nan = {"median": float("nan"), "p99": float("nan"), "max": float("nan"), "n": 0}
     per_locked = r.get("perception_locked_ms", nan)
     ac, ap = r["latency_arrival_to_command_ms"], r["latency_arrival_to_processed_ms"]
-    print(f"{args.scenario} seed {args.seed}, {args.duration:g} s, {'rendered' if args.rendered else 'fast'}")
+    print(f"{args.scenario} seed {args.seed}, {args.duration:g} s, {'rendered' if args.rendered else 'fast'}"
+          + (f", {' '.join(args.overrides)}" if args.overrides else ""))
     print("| quantity | median ms | p99 ms | max ms | n |")
     print("|---|---:|---:|---:|---:|")
     for name, q in (("capture → command sent", lat), ("capture → frame processed", lc),
@@ -102,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
           f"{s['lag_s_max'] * 1000:.0f} ms")
     print(f"mission: collisions {m['collisions']}, detection {100 * m['detection_rate']:.1f} %, distance min "
           f"{m['distance_m_min']:.2f} m (d_safe {m['d_safe_m']:.1f}), lost {m['lost_target_s']:.2f} s")
+    print("control ticks:", r.get("control_ticks"))
     print("failsafe events:", [e[1] for e in r["failsafe_events"]])
     if r.get("log"):
         lg = r["log"]
