@@ -86,7 +86,7 @@ def add_parser(sub) -> None:
     c.add_argument("--model", required=True, help="the 320×256 ONNX model (its _640x480 twin beside it gets the same)")
     c.add_argument("--data", required=True, help="a data set folder written by `nova detector dataset`")
     c.add_argument("--fp-per-100", type=float, default=0.5,
-                   help="false positives per 100 validation images allowed (each class gets an equal share)")
+                   help="false positives per 100 validation images allowed (all classes together)")
     c.set_defaults(func=_cmd_calibrate)
 
     t = dsub.add_parser("train", help="train NOVA's detector (needs the 'train' extra: torch) and export ONNX")

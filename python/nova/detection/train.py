@@ -12,6 +12,7 @@ fixed input size as `[1, 4 + classes, anchors]` (cx, cy, w, h in input px, sigmo
 from __future__ import annotations
 
 import glob
+import itertools
 import json
 import math
 import os
@@ -537,16 +538,21 @@ def calibrate_threshold(model_path: str, data_dir: str, fp_per_100: float = 0.5,
         table.append(row)
     ok = [r for r in table if r["fp_per_100"] <= fp_per_100]
     chosen = ok[0] if ok else table[-1]
-    # Per class: the lowest threshold with at most its share of the budget, so the classes together stay within
-    # it; a class that is easy to confuse (a thin, distant person) then need not wait for the other's threshold.
-    share = fp_per_100 / len(CLASSES)
-    per_class = {}
-    for c in CLASSES:
-        okc = [r for r in table if r[c]["fp_per_100"] <= share]
-        per_class[c] = (okc[0] if okc else table[-1])["threshold"]
+    # Per class: the thresholds with the highest mean recall over the classes whose false positives together stay
+    # within the same budget (ties: the lower false-positive sum, then the lower thresholds); a class whose boxes
+    # score lower (a thin, distant person) then need not wait for the other's threshold, nor the other for it.
+    best = None
+    for combo in itertools.product(range(len(table)), repeat=len(CLASSES)):
+        fp = sum(table[k][c]["fp_per_100"] for k, c in zip(combo, CLASSES))
+        if fp > fp_per_100 + 1e-9:
+            continue
+        key = (-sum(table[k][c]["recall"] for k, c in zip(combo, CLASSES)), fp, combo)
+        best = key if best is None or key < best else best
+    combo = best[2] if best is not None else (len(table) - 1,) * len(CLASSES)
+    per_class = {c: table[k]["threshold"] for k, c in zip(combo, CLASSES)}
     return {"threshold": chosen["threshold"], "per_class": per_class, "val_images": len(per_image),
-            "rule": f"lowest threshold with ≤ {fp_per_100} FP per 100 val images; per class ≤ {share:g} each",
-            "table": table}
+            "rule": f"lowest threshold with ≤ {fp_per_100} FP per 100 val images; per class: the highest mean "
+                    f"recall with ≤ {fp_per_100} FP per 100 in all", "table": table}
 
 
 def calibrate_model(model_path: str, data_dir: str, fp_per_100: float = 0.5) -> Dict[str, object]:
