@@ -34,3 +34,29 @@ def test_average_precision():
     assert average_precision(np.array([0.9, 0.8]), np.array([False, True]), 1) == pytest.approx(0.5)
     assert average_precision(np.zeros(0), np.zeros(0, bool), 3) == 0.0
     assert np.isnan(average_precision(np.zeros(0), np.zeros(0, bool), 0))
+
+
+def _egl() -> bool:
+    from nova.sim.world import egl_available
+
+    return egl_available()[0]
+
+
+@pytest.mark.skipif(not _egl(), reason="needs MuJoCo offscreen rendering (EGL/OSMesa)")
+def test_evaluate_scores_at_the_models_per_class_operating_point(tmp_path):
+    pytest.importorskip("onnxruntime")
+    import json
+
+    from nova.detection.evaluate import evaluate, format_markdown
+    from nova.detection.yolo_onnx import OnnxDetector
+    from nova.models import DEFAULT_DETECTOR
+
+    rep = evaluate(frames=2, decoys=1, progress=False, out_dir=str(tmp_path))
+    meta = OnnxDetector(DEFAULT_DETECTOR).metadata
+    per_class = json.loads(meta["conf_thresholds"]) if "conf_thresholds" in meta else None
+    expected = per_class or {c: float(meta["conf_threshold"]) for c in ("person", "vehicle")}
+    assert rep["thresholds"] == pytest.approx(expected) and rep["threshold"] == float(meta["conf_threshold"])
+    assert rep["frames"] == 2 and rep["decoys"]["trials"] == 1
+    assert {"zoom", "full"} <= set(rep["decoys"]) and "latency_320x256" in rep
+    assert "| zoom crop 320×256 |" in format_markdown(rep)
+    assert (tmp_path / "report.json").is_file()

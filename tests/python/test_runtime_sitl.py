@@ -171,7 +171,9 @@ def test_short_mission_flies_end_to_end(mission):
     assert m["distance_m_min"] >= m["d_safe_m"] - 1.0
     s = f.runtime.summary()
     assert s["frames_processed"] >= 0.6 * 30 * 6  # most of the ≈ 7 s of frames after connecting
-    assert s["control_ticks"]["frame"] == 0 and s["control_ticks"]["timer"] >= 1  # the timer alone by default
+    # runtime.tick_on_frame (default): processed frames start ticks (each that finds the last tick at least half a
+    # period old, the others half a period after it), and the timer ticks between them.
+    assert 1 <= s["control_ticks"]["frame"] <= s["frames_processed"] and s["control_ticks"]["timer"] >= 1
     # No land or hand-back while the mission streamed. Once the SITL's 8 s end, its camera stream stops, and landing
     # on that stall is the failsafe doing its job (under load the SITL's wrap-up can outlast fault_land_s before
     # finish() stops the runtime).
@@ -183,15 +185,13 @@ def test_short_mission_flies_end_to_end(mission):
 
 
 def test_no_arming_without_arm():
-    f = Flight(3.0, arm=False, changes={"runtime": {"tick_on_frame": True}})
+    f = Flight(3.0, arm=False, changes={"runtime": {"tick_on_frame": False}})
     time.sleep(2.5)
     st = f.link.status()
     sp = f.sitl.standin.latest_setpoint
     res = f.finish()
-    # runtime.tick_on_frame: processed frames start ticks (each one that finds the last tick at least half a
-    # period old: most of the ≈ 60 frames here), and the timer ticks between them.
     s = f.runtime.summary()
-    assert 1 <= s["control_ticks"]["frame"] <= s["frames_processed"] and s["control_ticks"]["timer"] >= 1
+    assert s["frames_processed"] >= 1 and s["control_ticks"]["frame"] == 0  # runtime.tick_on_frame off: the timer
     assert f.sitl.standin.commands == []  # no DO_SET_MODE, no ARM: nothing but setpoints and heartbeats
     assert not f.sitl.standin.armed and f.sitl.standin.mode == "LOITER"
     assert st.setpoint == "idle" and sp is not None and sp.thrust == 0.0

@@ -105,11 +105,11 @@ class RuntimeConfig(Section):
         20.0, gt=2, le=500,
         description="least SET_ATTITUDE_TARGET rate of the link between control ticks (Hz; PX4 needs > 2 Hz)")
     tick_on_frame: bool = Field(
-        False,
+        True,
         description="A processed frame also starts a control tick at once (when the last tick is at least half a "
-                    "control period old), and the timer's next deadline follows from it: the command carries the "
-                    "frame without waiting up to a period for the next tick (docs/runtime.md, 'A tick on each "
-                    "frame'). False (default): the timer alone.")
+                    "control period old; else half a period after it), and the timer's next deadline follows from "
+                    "it: the command carries the frame without waiting up to a period for the next tick "
+                    "(docs/runtime.md, 'A tick on each frame'). False: the timer alone.")
     arm_wait_s: float = Field(
         10.0, gt=0, le=600,
         description="nova run --arm waits at most this long for the flight controller's heartbeat and the "

@@ -132,13 +132,13 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
         raise ValueError(f"the evaluation's labels are {list(CLASSES)}; the model's classes are {names}")
     if threshold is None:  # the model's operating point: per class where its metadata names one per class
         threshold = float(det.metadata.get("conf_threshold", 0.35))
-        thr = _class_thresholds(det.metadata.get("conf_thresholds"), names, threshold)
+        op_thr = _class_thresholds(det.metadata.get("conf_thresholds"), names, threshold)
     else:
-        thr = None
+        op_thr = None
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"--threshold must be in (0, 1), got {threshold}")
-    thr = np.full(len(CLASSES), float(threshold)) if thr is None else thr
-    target_thr = float(thr[CLASSES.index(TARGET_CLASS)])
+    op_thr = np.full(len(CLASSES), float(threshold)) if op_thr is None else op_thr
+    target_thr = float(op_thr[CLASSES.index(TARGET_CLASS)])
     rng = np.random.default_rng([seed_base, 77])
     # Per run: per IoU threshold per class lists (scores, tp), GT counts; operating-point counts; range table.
     runs = [r for r in RUNS if r != "full640" or det_full is not None]
@@ -167,7 +167,7 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
             else:
                 crop, size = None, det_full.input_size
                 dets = det_full.detect_image(v.rgb, None)
-            _score_run(acc[r], dets, _gt(v, crop, size), names, thr)
+            _score_run(acc[r], dets, _gt(v, crop, size), names, op_thr)
             # The range figure: the target's full-resolution visible box, whatever the input scale.
             if tgt:
                 tb = np.array([tgt[0].box])
@@ -186,7 +186,7 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
     report: Dict[str, object] = {"model": os.path.abspath(model), "model_640x480": (os.path.abspath(model_full)
                                  if det_full is not None else None), "frames": n_views,
                                  "scene_seeds": [seed_base, seed_base + scene - 1], "threshold": threshold,
-                                 "thresholds": {c: round(float(t), 3) for c, t in zip(CLASSES, thr)}}
+                                 "thresholds": {c: round(float(t), 3) for c, t in zip(CLASSES, op_thr)}}
     for r in runs:
         a = acc[r]
         per = {}
@@ -206,7 +206,7 @@ def evaluate(model: Optional[str] = None, model_full: Optional[str] = None, fram
         report[r] = per
     report["range"] = _range_table(rows, runs)
     if decoys:
-        report["decoys"] = decoy_trials(det, float(thr[CLASSES.index("person")]), trials=decoys,
+        report["decoys"] = decoy_trials(det, float(op_thr[CLASSES.index("person")]), trials=decoys,
                                         progress=progress)
     report["load_average_before_latency"] = [round(x, 2) for x in os.getloadavg()]
     report["cpu_count"] = os.cpu_count()

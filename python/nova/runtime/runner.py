@@ -13,9 +13,10 @@ Three activities, each driven by its own clock, sharing the pipeline under one l
   :class:`~nova.runtime.failsafe.FailsafeSupervisor` → :class:`~nova.runtime.failsafe.SetpointGate` → PX4.
   It does not wait for a frame; it waits only while another activity holds the pipeline (measured: the lock wait
   is in :meth:`Runtime.summary`, beside the perception time spent under the lock). With
-  ``runtime.tick_on_frame`` (off by default) a processed frame also wakes it: it ticks at once if its last tick is at
-  least half a period old, and its next deadline is one period after that tick, so the frame reaches the flight
-  controller without waiting for the next deadline (ticks then come 0.5–1 period apart). The heavy native calls (depth
+  ``runtime.tick_on_frame`` (default) a processed frame also wakes it: it ticks at once if its last tick is at
+  least half a period old (else half a period after the last tick), and its next deadline is one period after that
+  tick, so the frame reaches the flight controller without waiting for the next deadline (ticks then come 0.5–1
+  period apart). The heavy native calls (depth
   completion, histogram, obstacle selection, depth odometry, the NMPC solve) release the GIL, so the threads
   overlap on a multi-core CPU.
 
@@ -257,8 +258,13 @@ class Runtime:
                     continue  # the deadline
                 self._frame_done.clear()
                 start = self.clock()
-                if self._stop.is_set() or start - last_start < 0.5 * self.period_s:
-                    continue  # too soon after the last tick: the frame waits for the next deadline
+                if self._stop.is_set():
+                    continue
+                if start - last_start < 0.5 * self.period_s:
+                    # Too soon after the last tick: the frame's tick comes half a period after that one, not a
+                    # whole one (the timer's deadline is pulled in).
+                    t_next = min(t_next, last_start + 0.5 * self.period_s)
+                    continue
                 # A tick for the frame just processed; the timer's phase follows it.
                 self.ticks_on_frame += 1
                 self.tick_jitter_s.append(max(start - self._frame_done_at, 0.0))
