@@ -16,9 +16,8 @@ Three activities, each driven by its own clock, sharing the pipeline under one l
   ``runtime.tick_on_frame`` (default) a processed frame also wakes it: it ticks at once if its last tick is at
   least half a period old (else half a period after the last tick), and its next deadline is one period after that
   tick, so the frame reaches the flight controller without waiting for the next deadline (ticks then come 0.5–1
-  period apart). The heavy native calls (depth
-  completion, histogram, obstacle selection, depth odometry, the NMPC solve) release the GIL, so the threads
-  overlap on a multi-core CPU.
+  period apart). The heavy native calls (depth completion, histogram, obstacle selection, depth odometry, the NMPC
+  solve) release the GIL, so the threads overlap on a multi-core CPU.
 
 Time: the pipeline runs on the sensors' clock (the camera's timestamps). The runtime maps it to its monotonic
 clock with offset = min over the last 0.5 s of (arrival − timestamp) of the IMU samples (the transport's smallest
@@ -26,8 +25,7 @@ delay; a short window, because a simulator that falls behind the wall clock drif
 attitude back to the sensor clock with it: by its own stamp (``time_boot_ms``) through MAVLink TIMESYNC once the
 link has a round trip (:mod:`nova.runtime.timesync`), by its arrival before that, and as is where the flight
 controller's ``time_boot_ms`` is the sensor clock (``fc_time_is_sensor_clock``: ``nova sitl``, as a lockstep PX4
-SITL). The control tick's time
-never goes back.
+SITL). The control tick's time never goes back.
 
 Until :meth:`Runtime.arm` succeeded the link streams the idle setpoint whatever the pipeline says, so that PX4
 can be switched to OFFBOARD and armed on the ground (``Px4Offboard.arm``'s rules). After it, every tick sends
