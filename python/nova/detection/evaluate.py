@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
@@ -77,16 +76,12 @@ def average_precision(scores: np.ndarray, tp: np.ndarray, n_gt: int) -> float:
 
 
 def _latency(det, n: int = 300) -> Dict[str, float]:
+    """The network alone on a ready input, as `nova bench detector` times it."""
+    from nova.bench import timeit_us
+
     w, h = det.input_size
     x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
-    for _ in range(20):
-        det.raw(x)
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        det.raw(x)
-        ts.append(time.perf_counter() - t0)
-    ts = np.array(ts) * 1e3
+    ts = np.asarray(timeit_us(lambda: det.raw(x), repeats=n, warmup=20)) / 1e3
     return {"median_ms": round(float(np.median(ts)), 2), "p99_ms": round(float(np.percentile(ts, 99)), 2),
             "runs": n}
 
