@@ -65,6 +65,27 @@ def test_the_campaign_table_adds_the_rates_on_request(tmp_path, capsys):
     assert "| forest-trail | collision-free | 1 / 1 | 100.0 | 20.7–100.0 |" in capsys.readouterr().out
 
 
+def test_the_campaign_table_adds_the_world_velocity_honesty_on_request(tmp_path, capsys):
+    from nova.sim.campaign import main
+    from nova.sim.metrics import METRIC_FIELDS
+
+    m = {**{k: 1.0 for k in METRIC_FIELDS}, "collisions": 0, "identity_switches": 0, "detection_rate": 0.99,
+         "d_safe_m": 6.0, "distance_m_min": 6.0}
+    for seed, (rmse, emax, beyond) in {"s0": ([0.3, 0.4, 0.1], 1.0, 0.0), "s1": ([3.0, 4.0, 0.1], 9.0, 0.5),
+                                       "s2": ([0.6, 0.8, 0.1], 2.0, 0.1)}.items():
+        run = tmp_path / seed / "elevated-tracking"
+        run.mkdir(parents=True)
+        (run / "metrics.json").write_text(json.dumps(m))
+        (run / "profile.json").write_text(json.dumps({"diagnostics": {
+            "v_W_rmse_mps": rmse, "v_W_horizontal_error_max_mps": emax, "v_W_beyond_2std_frac": beyond}}))
+    assert main([str(tmp_path), "--velocity"]) == 0
+    assert "| elevated-tracking | 3 | 1.00 / 5.00 | 2.00 / 9.00 | 20.0 / 50.0 |" in capsys.readouterr().out
+    for run in tmp_path.glob("*/*/profile.json"):
+        run.write_text(json.dumps({"diagnostics": {}}))  # runs made before the diagnostics
+    with pytest.raises(SystemExit):
+        main([str(tmp_path), "--velocity"])
+
+
 # ------------------------------------------------------------------------------------ the fault list
 
 def test_every_fault_parses_with_its_documented_defaults():

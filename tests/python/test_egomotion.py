@@ -259,3 +259,93 @@ def test_a_short_pair_at_speed_counts_less_for_its_stamp_error():
     fast, fast_no_stamp, slow = pulled(15.0, 0.0012), pulled(15.0, 0.0), pulled(0.0, 0.0012)
     assert fast[0] < 0.8 * fast_no_stamp[0]
     assert fast[1] == pytest.approx(fast_no_stamp[1]) and slow[0] == pytest.approx(fast_no_stamp[0])
+
+
+def _tilted_with_bias_correlation(settings):
+    """A filter after 3 s rolled 20° (hovering): the body's y axis has a vertical component, so the
+    accelerometer bias's body y is correlated with v_z and with v_y."""
+    f = WorldVelocityFilter(settings)
+    a = math.radians(20.0)
+    q = np.array([math.cos(a / 2), math.sin(a / 2), 0.0, 0.0])
+    thrust_B = np.array([0.0, 0.0, 9.81 / math.cos(a)])
+    for k in range(int(3.0 / DT)):
+        f.predict(k * DT, thrust_B, np.zeros(3), q)
+    assert abs(f.P[2, 4]) > 1e-4 and abs(f.P[1, 4]) > 1e-4  # v_z ~ b_a,y ~ v_y
+    return f
+
+
+HORIZONTAL = [0, 1, 3, 4, 6, 7]  # v_x, v_y, b_a body x and y, the tilt bias
+
+
+@pytest.mark.parametrize("update", ["odometry", "vertical"])
+def test_a_vertical_measurement_leaves_the_horizontal_states_alone(update):
+    """The ground seen from above (or the target-on-the-ground pseudo-measurement) measures v_z only. Through the
+    body tilt its residual would move v_x, v_y and the bias's body x and y; a "consider" update leaves them, their
+    covariance block and their correlations with each other exactly as they were, and still corrects v_z."""
+    moved = {}
+    for coupled in (False, True):
+        f = _tilted_with_bias_correlation(WorldVelocitySettings(horizontal_from_vertical=coupled))
+        x0, P0 = f.x.copy(), f.P.copy()
+        f.v = f.v + np.array([0.0, 0.0, 0.4])  # v_z wrong by 0.4 m/s
+        if update == "odometry":
+            t1 = 3.0 - DT
+            assert f.update_odometry(t1 - 0.3, t1, np.zeros(3), np.diag([0.0, 0.0, 1e8])) == "applied"
+        else:
+            assert f.update_vertical(0.0, std=0.05)
+        assert abs(f.v[2]) < 0.2  # v_z corrected either way
+        assert np.all(np.linalg.eigvalsh(f.P) > 0)
+        moved[coupled] = float(np.abs(f.x[HORIZONTAL] - x0[HORIZONTAL]).max())
+        if not coupled:
+            assert np.array_equal(f.x[HORIZONTAL], x0[HORIZONTAL])
+            assert np.array_equal(f.P[np.ix_(HORIZONTAL, HORIZONTAL)], P0[np.ix_(HORIZONTAL, HORIZONTAL)])
+    assert moved[True] > 1e-3  # the correlation was there to use
+
+
+def test_a_horizontal_measurement_still_uses_every_correlation():
+    f = _tilted_with_bias_correlation(WorldVelocitySettings())
+    x0 = f.x.copy()
+    t1 = 3.0 - DT
+    dp = f.displacement_guess(t1 - 0.3, t1)  # the pair the filter's (true) velocity makes
+    v_true = f.v.copy()
+    f.v = f.v + np.array([0.0, 0.2, 0.0])
+    assert f.update_odometry(t1 - 0.3, t1, dp, np.diag([0.0, 1e8, 0.0])) == "applied"
+    assert abs(f.v[1] - v_true[1]) < 0.1 and abs(f.x[4] - x0[4]) > 1e-3  # a wall's normal along y corrects v_y and b_a,y
+
+
+def test_over_open_ground_the_horizontal_std_covers_the_error():
+    """Over a flat ground the odometry sees only the vertical (and the ground plane the tilt bias); the drone
+    weaves (roll ±20° at 0.25 Hz), and its vertical measurements carry an unmodelled 0.3 m/s error that follows the
+    weave (a ground that is not flat under the banking drone, the target's bumps in the pseudo-measurement). A true
+    accelerometer bias of 0.05 m/s² (the prior's std) integrates into v_y unobserved. The filter must say so: the
+    error stays inside 2 × its std along y all along. Letting the vertical residuals correct the horizontal states
+    through the roll (the earlier filter) explains them with a body-y bias, and v_y is driven many stds off."""
+    ratio = {}
+    period = 4.0
+    w = 2 * math.pi / period
+    for coupled in (False, True):
+        f = WorldVelocityFilter(WorldVelocitySettings(init_bias_std=0.05, bias_walk=0.002,
+                                                      horizontal_from_vertical=coupled))
+        bias = np.array([0.05, -0.05, 0.0])
+        v = np.zeros(3)
+        worst = 0.0
+        t_prev = None
+        for k in range(int(40.0 / DT)):
+            t = k * DT
+            roll = math.radians(20.0) * math.sin(w * t)
+            q = np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0])
+            a_W = np.array([0.0, -9.81 * math.tan(roll), 0.0])  # the bank accelerates it sideways
+            v = v + a_W * DT
+            R = np.array([[1, 0, 0], [0, math.cos(roll), -math.sin(roll)], [0, math.sin(roll), math.cos(roll)]])
+            f.predict(t, R.T @ (a_W + G) + bias, np.zeros(3), q)
+            if k % 20 == 0 and k > 0:  # 10 Hz
+                v_z = v[2] + 0.3 * math.cos(w * t)
+                if t_prev is not None:
+                    f.update_odometry(t_prev, t, np.array([0.0, 0.0, v_z]) * (t - t_prev), np.diag([0.0, 0.0, 1e8]))
+                f.update_vertical(v_z)
+                f.update_tilt_bias(np.zeros(2), np.eye(2) * 0.03 ** 2)
+                t_prev = t
+            if t > 5.0:
+                worst = max(worst, abs(f.v[1] - v[1]) / f.std[1])
+        ratio[coupled] = worst
+    assert ratio[False] < 2.0, ratio
+    assert ratio[True] > 4.0, ratio

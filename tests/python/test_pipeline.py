@@ -798,3 +798,32 @@ def test_a_detector_that_raises_is_a_missed_frame_counted_and_logged_once(caplog
     assert reports[8].accepted and reports[11].accepted  # the track resumes on the next good frame
     assert sum("detector failed" in r.message for r in caplog.records) == 1
     assert pl.control(12 / 30).mode == "track"
+
+
+@pytest.mark.parametrize("fc_inputs", [True, False])
+def test_the_world_velocity_inputs_see_the_scene_with_the_flight_controllers_attitude(fc_inputs):
+    """The ground plane and the depth odometry measure the tilt error of the attitude they are given, and the
+    world-velocity filter's tilt-bias state is that of the flight controller's attitude (the one it integrates the
+    IMU with): a frame is therefore seen with the flight controller's latest attitude carried from its stamp to the
+    frame's capture time with the gyro, not with the frame's own (the UKF's) attitude."""
+    from nova.rotations import quat_mul
+    from nova.sensors import ImuSample
+
+    cfg = NovaConfig.from_dict({"pipeline": {"world_velocity": {"fc_attitude_inputs": fc_inputs}}})
+    pl = Pipeline(cfg, FakeDetector(), FakeMono(), kernels=FakeKernels(), estimator=FakeEstimator(),
+                  controller=FakeController(6.0, 0.0))
+    rate = np.array([0.0, 0.0, 0.5])  # yawing at 0.5 rad/s
+    for k in range(101):
+        pl.on_imu(ImuSample(k * 0.005, np.array([0.0, 0.0, 9.81]), rate))
+        if k == 60:
+            q_fc = np.array([math.cos(0.15), 0.0, math.sin(0.15), 0.0])  # the FC's attitude stamped 0.3 s
+            pl.on_attitude(0.3, q_fc)
+    q_frame = np.array([1.0, 0.0, 0.0, 0.0])  # the frame's (UKF) attitude, deliberately different
+    got = pl._world_velocity_attitude_at(0.45, q_frame)
+    if not fc_inputs:
+        assert np.array_equal(got, q_frame)
+        return
+    half = 0.5 * 0.5 * 0.15  # the gyro's yaw from 0.3 s to 0.45 s, halved
+    expected = quat_mul(q_fc, np.array([math.cos(half), 0.0, 0.0, math.sin(half)]))
+    assert np.allclose(got, expected, atol=1e-9) or np.allclose(got, -expected, atol=1e-9)
+    assert np.array_equal(pl._world_velocity_attitude_at(5.0, q_frame), q_frame)  # outside the gyro history

@@ -18,13 +18,15 @@ from nova.rotations import quat_mul, rotation_matrix
 
 
 class _PlainPredict:
-    """WorldVelocityFilter.predict as first written (with the tilt-bias state, issue 15): numpy arrays
-    throughout."""
+    """WorldVelocityFilter.predict as first written (with the tilt-bias state, issue 15, and the ground's slope
+    beside it when the settings have one): numpy arrays throughout."""
 
     def __init__(self, s: WorldVelocitySettings) -> None:
         self.s = s
-        self.x = np.zeros(8)
-        self.P = np.diag([s.init_velocity_std ** 2] * 3 + [s.init_bias_std ** 2] * 3 + [s.tilt_bias_std ** 2] * 2)
+        self.ng = 2 if s.ground_plane_bias_std is not None else 0
+        self.x = np.zeros(8 + self.ng)
+        self.P = np.diag([s.init_velocity_std ** 2] * 3 + [s.init_bias_std ** 2] * 3 + [s.tilt_bias_std ** 2] * 2
+                         + [(s.ground_plane_bias_std or 0.0) ** 2] * self.ng)
         self.t = None
         self.V = np.zeros(3)
         self.q_g = np.array([1.0, 0.0, 0.0, 0.0])
@@ -54,18 +56,21 @@ class _PlainPredict:
             return
         self.x[:3] += a_T * dt
         P = self.P
-        B = np.hstack([-R * dt, np.array([[-dt, 0.0], [0.0, -dt], [0.0, 0.0]])])
+        B = np.hstack([-R * dt, np.array([[-dt, 0.0], [0.0, -dt], [0.0, 0.0]]), np.zeros((3, self.ng))])
         Pvv, Pvb, Pbb = P[:3, :3], P[:3, 3:], P[3:, 3:]
         Pvb_new = Pvb + B @ Pbb
         Pvv_new = Pvv + B @ Pvb.T + Pvb @ B.T + B @ Pbb @ B.T
         phi = math.exp(-dt / self.s.tilt_bias_tau_s)
-        Phi = np.diag([1.0, 1.0, 1.0, phi, phi])
-        Q_b = np.diag([self.s.bias_walk ** 2 * dt] * 3 + [self.s.tilt_bias_std ** 2 * (1.0 - phi * phi)] * 2)
+        phi_g = math.exp(-dt / self.s.ground_plane_bias_tau_s)
+        Phi = np.diag([1.0, 1.0, 1.0, phi, phi] + [phi_g] * self.ng)
+        Q_b = np.diag([self.s.bias_walk ** 2 * dt] * 3 + [self.s.tilt_bias_std ** 2 * (1.0 - phi * phi)] * 2
+                      + [(self.s.ground_plane_bias_std or 0.0) ** 2 * (1.0 - phi_g * phi_g)] * self.ng)
         P[:3, :3] = Pvv_new + np.eye(3) * (self.s.accel_noise ** 2 * dt)
         P[:3, 3:] = Pvb_new @ Phi
         P[3:, :3] = (Pvb_new @ Phi).T
-        P[3:, 3:] = Phi @ (Pbb + np.diag([self.s.bias_walk ** 2 * dt] * 3 + [0.0] * 2)) @ Phi + Q_b * np.diag([0.0] * 3 + [1.0] * 2)
-        self.x[6:] *= phi
+        P[3:, 3:] = Phi @ (Pbb + np.diag([self.s.bias_walk ** 2 * dt] * 3 + [0.0] * (2 + self.ng))) @ Phi \
+            + Q_b * np.diag([0.0] * 3 + [1.0] * (2 + self.ng))
+        self.x[6:] = self.x[6:] * np.diag(Phi)[3:]
         self.V = self.V + a_T * dt
         r = w * dt
         a = float(np.linalg.norm(r))
@@ -95,9 +100,10 @@ def _imu_stream(seed: int, n: int = 600):
         yield t, f, w, q, b_a, b_g
 
 
+@pytest.mark.parametrize("ground_slope", [0.03, None])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_predict_matches_the_plain_numpy_formulation_bit_for_bit(seed):
-    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True)  # the step-2 state included
+def test_predict_matches_the_plain_numpy_formulation_bit_for_bit(seed, ground_slope):
+    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True, ground_plane_bias_std=ground_slope)
     f, ref = WorldVelocityFilter(s), _PlainPredict(s)
     for t, acc, gyr, q, b_a, b_g in _imu_stream(seed):
         f.predict(t, acc, gyr, q, b_a, b_g)
@@ -117,23 +123,28 @@ def test_predict_matches_the_plain_numpy_formulation_bit_for_bit(seed):
 
 
 def test_predict_propagates_the_covariance_as_F_P_Ft_plus_Q():
-    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True)  # the step-2 state included
+    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True)  # the step-2 states and the ground's slope
     f = WorldVelocityFilter(s)
+    n = len(f.x)
+    assert n == 10
     rng = np.random.default_rng(7)
     q = rng.normal(size=4)
     f.predict(0.0, [0.1, 0.2, 9.8], [0.0, 0.0, 0.0], q)
-    A = rng.normal(size=(8, 8))
-    f.P = A @ A.T + np.eye(8)  # a full covariance
+    A = rng.normal(size=(n, n))
+    f.P = A @ A.T + np.eye(n)  # a full covariance
     P0 = f.P.copy()
     dt = 0.005
     f.predict(dt, [0.1, 0.2, 9.8], [0.0, 0.0, 0.0], q)
     R = rotation_matrix(q / np.linalg.norm(q))
     phi = math.exp(-dt / s.tilt_bias_tau_s)
-    F = np.eye(8)
+    phi_g = math.exp(-dt / s.ground_plane_bias_tau_s)
+    F = np.eye(n)
     F[:3, 3:6] = -R * dt
-    F[0, 6] = F[1, 7] = -dt
+    F[0, 6] = F[1, 7] = -dt  # the slope b_g does not act on v: only on what the ground plane shows
     F[6, 6] = F[7, 7] = phi
-    Q = np.diag([s.accel_noise ** 2 * dt] * 3 + [s.bias_walk ** 2 * dt] * 3 + [s.tilt_bias_std ** 2 * (1 - phi ** 2)] * 2)
+    F[8, 8] = F[9, 9] = phi_g
+    Q = np.diag([s.accel_noise ** 2 * dt] * 3 + [s.bias_walk ** 2 * dt] * 3 + [s.tilt_bias_std ** 2 * (1 - phi ** 2)] * 2
+                + [s.ground_plane_bias_std ** 2 * (1 - phi_g ** 2)] * 2)
     assert np.allclose(f.P, F @ P0 @ F.T + Q, rtol=1e-12, atol=1e-15)
 
 

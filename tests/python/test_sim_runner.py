@@ -4,6 +4,7 @@ scheduling, latency, determinism, metrics and outputs."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -207,5 +208,8 @@ def test_campaign_table_summarises_seeds_and_lists_goal_misses(tmp_path, capsys)
 def test_profile_has_the_world_velocity_diagnostic(tmp_path, run8):
     rmse = run8.diagnostics["v_W_rmse_mps"]
     assert len(rmse) == 3 and all(np.isfinite(rmse)) and min(rmse) >= 0
+    # the horizontal error's peak and how often it passed twice the filter's own horizontal std
+    assert run8.diagnostics["v_W_horizontal_error_max_mps"] >= math.hypot(rmse[0], rmse[1]) - 1e-3
+    assert 0.0 <= run8.diagnostics["v_W_beyond_2std_frac"] <= 1.0
     run8.write(tmp_path, plots=False)
     assert json.loads((tmp_path / "profile.json").read_text())["diagnostics"]["v_W_rmse_mps"] == rmse

@@ -93,6 +93,29 @@ class WorldVelocityConfig(Section):
         description="Measure that bias from the ground seen in the stereo depth: a level ground's normal, expressed in"
         " T with the attitude source's tilt error δ, is tilted by δ (nova.pipeline.ground_plane). Needs"
         " tilt_bias_std.")
+    horizontal_from_vertical: bool = Field(
+        False,
+        description="Let a vertical measurement (an odometry direction within 45° of the vertical: the ground seen "
+        "from above; the target-on-the-ground pseudo-measurement) correct the horizontal states (v_x, v_y, the "
+        "accelerometer bias's body x and y, the tilt bias) through their correlations. Off: a Schmidt 'consider' "
+        "update leaves them to horizontal measurements; over open ground the correlations come through the body "
+        "tilt, and the vertical's unmodelled errors then drove v_W 5–7 m/s off while its std stayed ≈ 1 m/s "
+        "(docs/estimation.md, 'Vertical measurements').")
+    fc_attitude_inputs: bool = Field(
+        True,
+        description="The ground plane and the depth odometry see the scene with the attitude the filter integrates "
+        "the IMU with (the flight controller's, carried to the frame's capture time with the gyro) instead of the "
+        "UKF's: the tilt-bias state is that attitude's error, and the UKF's tilt differs from it by 0.4° rms "
+        "under the realistic sensing (docs/estimation.md, 'Tilt error').")
+    ground_plane_bias_std: Optional[float] = Field(
+        0.03, gt=0, le=1,
+        description="Std of what the ground's own slope adds to a ground-plane measurement (m/s², per axis; 0.03 ≈ "
+        "g · 0.18°): a Gauss–Markov state b_g of the filter beside b_t, measured together with it (z = b_t + b_g), "
+        "so that a slope that persists over many frames is not averaged away as if each frame's error were new. "
+        "Measured on the simulator's terrains: 0.007 (urban-maze) to 0.03–0.04 (elevated-tracking's fields) over "
+        "5–40 s windows (docs/estimation.md, 'The ground's own slope'). None leaves it out.")
+    ground_plane_bias_tau_s: float = Field(
+        20.0, gt=0, le=1e4, description="Correlation time of that slope error (s): the ground changes under the drone.")
     ground_plane_stride_px: int = Field(8, ge=1, le=64, description="Depth pixels sampled every this many (px).")
     ground_plane_gate_m: float = Field(
         0.15, gt=0, le=5,

@@ -4,7 +4,7 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
 ``w = v_T − v_W``, which the UKF cannot observe. This small linear Kalman filter estimates v_W (docs/estimation.md,
 "World velocity from depth odometry"):
 
-* state ``x = (v_W, b_a, b_t)``: the velocity (T axes), the accelerometer bias (body axes; the simulator's IMU has
+* state ``x = (v_W, b_a, b_t, b_g)``: the velocity (T axes), the accelerometer bias (body axes; the simulator's IMU has
   biases up to 0.18 m/s², which integrate to metres per second within seconds) and, unless
   ``tilt_bias_std`` is None, the horizontal acceleration bias in T that a roll/pitch error δ of the attitude
   source makes (b_t ≈ g · (δ_y, −δ_x), 0.12 m/s² for 0.7°): the specific force rotated with a tilted attitude
@@ -14,12 +14,20 @@ The target-centric UKF estimates p_T, v_T relative to the target; a static obsta
   (``tilt_bias_std``, ``tilt_bias_tau_s``);
 * **update** with a depth-odometry displacement Δp over a frame pair [t0, t1] (the pipeline's pairs span 0.7 s):
   the mean velocity Δp / (t1 − t0) is carried to the filter's time with the IMU's own velocity increments
-  (``v(t) = Δp/dt + V(t) − mean of V over the pair``, exact for any acceleration the IMU saw), in
-  information form with the odometry's 3 × 3 information: only eigen-directions with at least
-  ``min_direction_information`` are used (a lone plane or a lone post leaves the others to the IMU), χ²-gated;
+  (``v(t) = Δp/dt + V(t) − mean of V over the pair``, exact for any acceleration the IMU saw), one row per
+  eigen-direction of the odometry's 3 × 3 information: only those with at least ``min_direction_information``
+  are used (a lone plane or a lone post leaves the others to the IMU), χ²-gated;
 * **target on the ground** (optional, weak): ``v_W,z ≈ v_T,z`` with std ``target_vertical_std_mps`` — the
   target-relative vertical velocity of the UKF equals the drone's own when the target does not climb; it keeps
-  the vertical bias observable when no horizontal surface is in view.
+  the vertical bias observable when no horizontal surface is in view;
+* **vertical measurements correct only the vertical** (unless ``horizontal_from_vertical``): an odometry direction
+  within 45° of the vertical and the pseudo-measurement above get a Schmidt "consider" gain, zero for v_x, v_y, the
+  bias's body x and y and the tilt states, with the covariance of that gain (Joseph form). Through the body tilt
+  those states are correlated with v_z, and the vertical's unmodelled errors, explained with a body-frame bias,
+  drove v_W metres per second off over open ground while its std shrank;
+* **the ground's own slope** (``ground_plane_bias_std``): a Gauss–Markov state b_g beside b_t; the ground plane
+  measures b_t + b_g, so a slope that persists over many frames is not averaged away as if each frame's error
+  were new, and v_W's std grows by what it leaves unknown.
 
 The same class keeps a gyro-integrated attitude history, so the odometry gets the *relative* rotation between the
 two frames from the gyro (sub-milliradian over a pair) rather than from two noisy absolute attitudes.
@@ -52,9 +60,12 @@ class WorldVelocityFilter:
         self.settings = settings
         self._tilt = settings.tilt_bias_std is not None
         n_tilt = 2 if self._tilt else 0
-        self.x = np.zeros(6 + n_tilt)  # (v_W, b_a[, b_t])
+        self._ground = self._tilt and settings.ground_plane and settings.ground_plane_bias_std is not None
+        n_ground = 2 if self._ground else 0
+        self.x = np.zeros(6 + n_tilt + n_ground)  # (v_W, b_a[, b_t[, b_g]])
         self.P = np.diag([settings.init_velocity_std ** 2] * 3 + [settings.init_bias_std ** 2] * 3
-                         + [(settings.tilt_bias_std or 0.0) ** 2] * n_tilt)
+                         + [(settings.tilt_bias_std or 0.0) ** 2] * n_tilt
+                         + [(settings.ground_plane_bias_std or 0.0) ** 2] * n_ground)
         self.t: Optional[float] = None
         self._V = np.zeros(3)  # ∫ a_T dt of the IMU alone since start (m/s), for delayed updates
         self._q_g = np.array([1.0, 0.0, 0.0, 0.0])  # gyro-integrated attitude (arbitrary origin)
@@ -63,6 +74,10 @@ class WorldVelocityFilter:
         self.rejections = 0
         self.counters = {"predictions": 0, "updates": 0, "gated": 0, "skipped": 0}
         self.last_nis = 0.0
+        self._horizontal_states = np.array([0, 1, 3, 4] + ([6, 7] if self._tilt else [])
+                                           + ([8, 9] if self._ground else []))
+        """v_x, v_y, the accelerometer bias's body x and y, the tilt bias (and the ground plane's): what a vertical
+        measurement does not correct unless ``horizontal_from_vertical``."""
         self.last_horizontal_information = 0.0
         """The last applied odometry pair's velocity information in the horizontal plane (1/(m/s)², the larger
         eigenvalue of its 2 × 2 horizontal block; 0 for a pair that observed only the vertical, e.g. a ground plane
@@ -109,27 +124,33 @@ class WorldVelocityFilter:
                 self._hist.append((t, self._V, a_T, self._q_g, w))
             return
         self.x[:3] += a_T * dt
-        # F = [[I, −R dt, −E dt], [0, I, 0], [0, 0, φ I]]; B = the first row's right part
+        # F = [[I, −R dt, −E dt, 0], [0, I, 0, 0], [0, 0, φ I, 0], [0, 0, 0, φ_g I]]; B = the first row's right part
         P = self.P
         B = -R * dt
         if self._tilt:
-            B = np.hstack([B, np.array([[-dt, 0.0], [0.0, -dt], [0.0, 0.0]])])
+            B = np.hstack([B, np.array([[-dt, 0.0], [0.0, -dt], [0.0, 0.0]])]
+                          + ([np.zeros((3, 2))] if self._ground else []))
         Pvb, Pbb = P[:3, 3:], P[3:, 3:]
         BPbb = B @ Pbb
         Pvb_new = Pvb + BPbb
         Pvv_new = P[:3, :3] + B @ Pvb.T + Pvb @ B.T + BPbb @ B.T
         _add_diagonal(Pvv_new, self.settings.accel_noise ** 2 * dt)
-        Pbb_new = Pbb.copy()
         if self._tilt:
-            for i in range(3):
-                Pbb_new[i, i] += self.settings.bias_walk ** 2 * dt
+            # b_a a random walk; b_t (and b_g) first-order Gauss–Markov: decayed by φ, refilled to their std.
             phi = math.exp(-dt / self.settings.tilt_bias_tau_s)
-            Pvb_new[:, 3:] *= phi
-            Pbb_new[3:, :] *= phi
-            Pbb_new[:, 3:] *= phi
-            _add_diagonal(Pbb_new[3:, 3:], self.settings.tilt_bias_std ** 2 * (1.0 - phi * phi))
-            self.x[6:] *= phi
+            d = [1.0, 1.0, 1.0, phi, phi]
+            q = [self.settings.bias_walk ** 2 * dt] * 3 + [self.settings.tilt_bias_std ** 2 * (1.0 - phi * phi)] * 2
+            if self._ground:
+                phi_g = math.exp(-dt / self.settings.ground_plane_bias_tau_s)
+                d += [phi_g, phi_g]
+                q += [self.settings.ground_plane_bias_std ** 2 * (1.0 - phi_g * phi_g)] * 2
+            d = np.array(d)
+            Pvb_new = Pvb_new * d
+            Pbb_new = (Pbb * d[:, None]) * d  # D Pbb D, as its matrix products round
+            Pbb_new.flat[:: Pbb_new.shape[0] + 1] += q
+            self.x[6:] *= d[3:]
         else:
+            Pbb_new = Pbb.copy()
             _add_diagonal(Pbb_new, self.settings.bias_walk ** 2 * dt)
         P[:3, :3] = Pvv_new
         P[:3, 3:] = Pvb_new
@@ -227,11 +248,18 @@ class WorldVelocityFilter:
         # mid-point value V(t_mid) for a constant one.
         z = dp / dt + (self._V - V_mean)
         r = z - self.x[:3]
-        Hl = np.zeros((len(self.x), len(self.x)))
-        Hl[:3, :3] = Lv  # Hᵀ Λ H with H = [I 0]
-        P_post = np.linalg.inv(np.linalg.inv(self.P) + Hl)
-        S_inv = Lv - Lv @ P_post[:3, :3] @ Lv  # (H P Hᵀ + Lv⁻¹)⁻¹ by Woodbury, valid for a singular Lv
-        nis = float(r @ S_inv @ r)
+        obs = info > 0
+        H = U[:, obs].T  # one row per observed eigen-direction (m × 3), each with variance 1 / info
+        Rm = np.diag(1.0 / info[obs])
+        Pvv, Pxv = self.P[:3, :3], self.P[:, :3]
+        S = H @ Pvv @ H.T + Rm
+        try:
+            S_inv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            self.counters["skipped"] += 1
+            return "skipped"
+        r_m = H @ r
+        nis = float(r_m @ S_inv @ r_m)
         self.last_nis = nis
         if not math.isfinite(nis):
             self.counters["skipped"] += 1
@@ -241,9 +269,14 @@ class WorldVelocityFilter:
             self.counters["gated"] += 1
             return "gated"
         self.rejections = 0
+        K = Pxv @ H.T @ S_inv
+        if not s.horizontal_from_vertical:
+            K[self._horizontal_states[:, None], np.flatnonzero(np.abs(H[:, 2]) >= _VERTICAL_ROW_COS)] = 0.0
+        Hx = np.zeros((len(H), len(self.x)))
+        Hx[:, :3] = H
+        self._joseph(K, Hx, Rm)
+        self.x = self.x + K @ r_m
         self.last_horizontal_information = float(np.linalg.eigvalsh(0.5 * (Lv[:2, :2] + Lv[:2, :2].T))[-1])
-        self.x = self.x + P_post[:, :3] @ (Lv @ r)
-        self.P = 0.5 * (P_post + P_post.T)
         self.counters["updates"] += 1
         return "applied"
 
@@ -257,7 +290,9 @@ class WorldVelocityFilter:
             return "skipped"
         H = np.zeros((2, len(self.x)))
         H[0, 6] = H[1, 7] = 1.0
-        r = z - self.x[6:8]
+        if self._ground:  # the ground's own slope adds to what the plane shows
+            H[0, 8] = H[1, 9] = 1.0
+        r = z - H @ self.x
         S = H @ self.P @ H.T + Rm
         try:
             S_inv = np.linalg.inv(S)
@@ -267,10 +302,15 @@ class WorldVelocityFilter:
             return "gated"
         K = self.P @ H.T @ S_inv
         self.x = self.x + K @ r
-        IKH = np.eye(len(self.x)) - K @ H
-        self.P = IKH @ self.P @ IKH.T + K @ Rm @ K.T  # Joseph form
-        self.P = 0.5 * (self.P + self.P.T)
+        self._joseph(K, H, Rm)
         return "applied"
+
+    def _joseph(self, K: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> None:
+        """P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ: the covariance of any gain K, so also of a gain with the rows of
+        the states a measurement must not correct set to 0 (a Schmidt "consider" update)."""
+        IKH = np.eye(len(self.x)) - K @ H
+        self.P = IKH @ self.P @ IKH.T + K @ Rm @ K.T
+        self.P = 0.5 * (self.P + self.P.T)
 
     def update_vertical(self, v_z: float, std: Optional[float] = None) -> bool:
         """Pseudo-measurement v_W,z = v_z (m/s), e.g. the UKF's v_T,z with the target on the ground; std default
@@ -280,9 +320,12 @@ class WorldVelocityFilter:
             return False
         S = self.P[2, 2] + sd * sd
         k = self.P[:, 2] / S
+        if not self.settings.horizontal_from_vertical:
+            k[self._horizontal_states] = 0.0
+        H = np.zeros((1, len(self.x)))
+        H[0, 2] = 1.0
+        self._joseph(k[:, None], H, np.array([[sd * sd]]))
         self.x = self.x + k * (v_z - self.x[2])
-        self.P = self.P - np.outer(k, self.P[2, :])
-        self.P = 0.5 * (self.P + self.P.T)
         return True
 
     @property
@@ -318,6 +361,7 @@ class WorldVelocityFilter:
 
 
 _GRAVITY_T = np.array([0.0, 0.0, -GRAVITY_MPS2])
+_VERTICAL_ROW_COS = math.cos(math.radians(45.0))  # an observed direction this close to the vertical is a vertical row
 
 
 def _finite(v: np.ndarray) -> bool:

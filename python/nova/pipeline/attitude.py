@@ -18,14 +18,17 @@ class AttitudeHistory:
         self._hist: deque = deque(maxlen=maxlen)
         self.q_TB_fc: Optional[np.ndarray] = None
         """The flight controller's latest attitude (T shares W's axes, so q_TB = q_WB), normalised."""
+        self.t_fc: Optional[float] = None
+        """Its stamp (s): the time the flight controller's estimate was of."""
 
     def add(self, t: float, q_TB: np.ndarray) -> None:
         self._hist.append((float(t), q_TB))
 
-    def flight_controller(self, q_TB) -> np.ndarray:
-        """A flight-controller attitude message: kept (normalised) and returned."""
+    def flight_controller(self, q_TB, t: Optional[float] = None) -> np.ndarray:
+        """A flight-controller attitude message (stamped t, s): kept (normalised) and returned."""
         q = np.asarray(q_TB, dtype=float)
         self.q_TB_fc = q / np.linalg.norm(q)
+        self.t_fc = None if t is None else float(t)
         return self.q_TB_fc
 
     def at(self, t: float) -> Optional[np.ndarray]:

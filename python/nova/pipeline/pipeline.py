@@ -124,7 +124,7 @@ class Pipeline:
 
     def on_attitude(self, t: float, q_TB: Sequence[float]) -> None:
         """The flight controller's attitude estimate (q_TB = q_WB) → UKF attitude update."""
-        q = self.attitude.flight_controller(q_TB)
+        q = self.attitude.flight_controller(q_TB, t)
         if self.acquired:
             self.estimator.update_attitude(t, q)
         else:
@@ -206,12 +206,13 @@ class Pipeline:
         c = found.chosen
         if accepted:
             self._learn_the_target(c.detection.box, c.depth_m, c.cut, q_TB, c.p_T)
+        q_wv = self._world_velocity_attitude_at(t, q_TB)
         if self.ground_plane is not None and accepted and self.ground.z_T is not None:
-            tilt = self.ground_plane.measure(frame.depth_m, q_TB, self.ground.z_T - float(c.p_T[2]),
+            tilt = self.ground_plane.measure(frame.depth_m, q_wv, self.ground.z_T - float(c.p_T[2]),
                                              c.detection.box)
             if tilt is not None:
                 self.world_velocity.update_tilt_bias(tilt.bias_T_mps2, tilt.covariance_T)
-        odometry = self.odometry_schedule.step(frame.depth_m, t, q_TB, c.detection.box if c is not None else None,
+        odometry = self.odometry_schedule.step(frame.depth_m, t, q_wv, c.detection.box if c is not None else None,
                                                self.world_velocity)
         if accepted:
             # The target walks or drives on the ground: its vertical speed is small, so the drone's own vertical
@@ -394,6 +395,17 @@ class Pipeline:
             return None
         p_T, _, q_TB, _ = self.estimator.state()
         return self.camera.pixel_of_target(p_T, q_TB)
+
+    def _world_velocity_attitude_at(self, t: float, q_TB: np.ndarray) -> np.ndarray:
+        """The attitude the world-velocity filter integrates the IMU with (the flight controller's), carried from
+        its stamp to t with the filter's gyro history: its tilt-bias state is that attitude's tilt error, so the
+        ground plane and the odometry that measure it must see the scene with the same attitude. q_TB (the
+        frame's) before the first stamped attitude message or outside the history."""
+        a = self.attitude
+        if not self.settings.world_velocity.fc_attitude_inputs or a.q_TB_fc is None or a.t_fc is None:
+            return q_TB
+        q = self.world_velocity.relative_attitude(a.q_TB_fc, t, a.t_fc)
+        return q_TB if q is None else q
 
     def _attitude_at(self, t: float) -> Optional[np.ndarray]:
         """q_TB at time t (the frame's capture time): the stored attitude of then, else the current one."""

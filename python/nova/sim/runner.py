@@ -621,8 +621,16 @@ def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_F
         c, s = np.cos(psi), np.sin(psi)
         v_true = np.stack([c * v_true[:, 0] - s * v_true[:, 1], s * v_true[:, 0] + c * v_true[:, 1], v_true[:, 2]], 1)
     err = log["v_W_est"][sel] - v_true
-    err = err[np.all(np.isfinite(err), axis=1)]
+    ok = np.all(np.isfinite(err), axis=1)
+    std_h = np.asarray(log["v_W_std_est"], dtype=float)[sel][ok] if "v_W_std_est" in log else None
+    err = err[ok]
     if not len(err):
         return out
     out["v_W_rmse_mps"] = [round(float(v), 3) for v in np.sqrt(np.mean(err ** 2, axis=0))]
+    e_h = np.hypot(err[:, 0], err[:, 1])
+    out["v_W_horizontal_error_max_mps"] = round(float(e_h.max()), 3)
+    if std_h is not None and np.all(std_h > 0):
+        # The filter's honesty: how often its horizontal error passes twice its own (larger-axis) std; at most
+        # e^−2 = 13.5 % of the time for a consistent 2-D Gaussian estimate.
+        out["v_W_beyond_2std_frac"] = round(float(np.mean(e_h > 2.0 * std_h)), 4)
     return out
