@@ -33,7 +33,7 @@ class _Recorder:
     record what each one changed in v_W, and records the truth at each control tick."""
 
     def __init__(self) -> None:
-        self.rows, self.changes, self.tilt, self.truth, self.frames = [], [], [], [], {}
+        self.rows, self.changes, self.tilt, self.truth, self.frames, self.tilt_gap = [], [], [], [], {}, []
 
     def attach(self, pipeline, world, config, sim) -> None:
         self.pipeline = pipeline
@@ -69,6 +69,9 @@ class _Recorder:
         R_err = rotation_matrix(q_fc) @ rotation_matrix(np.asarray(state.q_WB)).T  # W → T, tilt and heading error
         wv = self.pipeline.world_velocity
         self.rows.append((t, (wv.v - R_err @ np.asarray(state.v_W))[:2], wv.horizontal_std()))
+        if self.pipeline.acquired:  # the UKF's tilt error beside the flight controller's (what b_t models)
+            R_ukf = rotation_matrix(self.pipeline.estimator.state()[2]) @ rotation_matrix(np.asarray(state.q_WB)).T
+            self.tilt_gap.append(9.81 * ((R_ukf - R_err) @ E_Z)[:2])
 
     def on_clearance(self, *args) -> None:
         pass
@@ -109,6 +112,10 @@ def main() -> None:
         rest = err - sum(added.values())
         cols = "  ".join(f"{np.round(added[k], 2).tolist()!s:13s}" for k in kinds.values())
         print(f"{t:5.1f}  {np.round(err, 2).tolist()!s:15s} {std:5.2f}  |  {cols} {np.round(rest, 2).tolist()}")
+    if rec.tilt_gap:
+        gap = np.array(rec.tilt_gap)
+        print(f"the UKF's attitude against the flight controller's: tilt difference × g, rms "
+              f"{np.sqrt((gap ** 2).mean(0)).round(3).tolist()} m/s²")
     _ground_plane_errors(rec)
 
 

@@ -90,7 +90,7 @@ def test_weak_directions_are_not_used():
 
 
 def test_target_on_the_ground_pseudo_measurement_estimates_the_vertical_bias():
-    f = WorldVelocityFilter()
+    f = WorldVelocityFilter(WorldVelocitySettings(init_bias_std=0.2))  # an uncalibrated IMU's prior for its 0.18
     bias = np.array([0.0, 0.0, -0.18])
     for k in range(int(6.0 / DT)):
         f.predict(k * DT, G + bias, np.zeros(3), LEVEL)
