@@ -302,7 +302,8 @@ def test_a_vertical_measurement_leaves_the_horizontal_states_alone(update):
 
 
 def test_a_horizontal_measurement_still_uses_every_correlation():
-    f = _tilted_with_bias_correlation(WorldVelocitySettings())
+    """With the consider updates on, a horizontal row (a wall's normal) is an ordinary Kalman update."""
+    f = _tilted_with_bias_correlation(WorldVelocitySettings(horizontal_from_vertical=False))
     x0 = f.x.copy()
     t1 = 3.0 - DT
     dp = f.displacement_guess(t1 - 0.3, t1)  # the pair the filter's (true) velocity makes

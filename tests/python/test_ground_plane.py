@@ -131,11 +131,11 @@ def test_a_constant_tilt_error_no_longer_drifts_v_W():
     it stays small: not zero, because the filter cannot tell a tilt error from a slope of the ground it sees
     (``ground_plane_bias_std``, 0.03 m/s²), and its std along the corridor says so."""
     old, _ = _hover_with_tilt_error(WorldVelocitySettings(tilt_bias_std=None, ground_plane=False), ground_plane=False)
-    new, f = _hover_with_tilt_error(SETTINGS, ground_plane=True)
+    new, f = _hover_with_tilt_error(SETTINGS.model_copy(update={"ground_plane_bias_std": 0.03}), ground_plane=True)
     assert old > 1.0, old
     assert new < 0.25, new
     assert new < 0.5 * f.std[0], (new, f.std)
-    exact, _ = _hover_with_tilt_error(SETTINGS.model_copy(update={"ground_plane_bias_std": None}), ground_plane=True)
+    exact, _ = _hover_with_tilt_error(SETTINGS, ground_plane=True)  # the default: no slope state
     assert exact < 0.01, exact  # a ground known to be level
     b_expected = G * np.radians([0.7, -0.7])
     assert np.all(np.abs(f.tilt_bias - b_expected) < 0.02), f.tilt_bias

@@ -123,7 +123,7 @@ def test_predict_matches_the_plain_numpy_formulation_bit_for_bit(seed, ground_sl
 
 
 def test_predict_propagates_the_covariance_as_F_P_Ft_plus_Q():
-    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True)  # the step-2 states and the ground's slope
+    s = WorldVelocitySettings(tilt_bias_std=0.17, ground_plane=True, ground_plane_bias_std=0.03)  # + the slope
     f = WorldVelocityFilter(s)
     n = len(f.x)
     assert n == 10

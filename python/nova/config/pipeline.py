@@ -19,16 +19,15 @@ class WorldVelocityConfig(Section):
         0.15, gt=0, le=10,
         description="Velocity random walk (m/s²/√s): IMU noise, attitude error × g.")
     bias_walk: float = Field(
-        0.002, ge=0, le=1,
-        description="Accelerometer-bias random walk (m/s²/√s): a calibrated BMI055/BMI088-class IMU's bias "
-        "instability (the D455's; what the simulator's IMU draws). The default since 2026-12-24, with the honest "
-        "vertical updates (docs/estimation.md, 'Vertical measurements and the ground's slope'); 0.01 before.")
+        0.01, ge=0, le=1,
+        description="Accelerometer-bias random walk (m/s²/√s). The IMU's own (a BMI055/BMI088-class IMU as simulated) "
+        "is 0.002: part of the honest-filter settings of docs/estimation.md, 'Vertical measurements and the "
+        "ground's slope' (opt-in: with them a 60 km/h pass beside a tree came inside the CBF radius).")
     init_bias_std: float = Field(
-        0.05, gt=0, le=10,
-        description="Initial accelerometer-bias std per axis (m/s²): a calibrated BMI055/BMI088 (`rs-imu-calibration` "
-        "for a D455) is off by ≈ 5 mg, which is also what the simulator's IMU draws. An uncalibrated one is off by "
-        "20–70 mg: calibrate it, or set 0.2–0.7 here, or v_W's std understates its error (docs/estimation.md, 'The "
-        "IMU's own bias prior'). 0.2 before 2026-12-24.")
+        0.2, gt=0, le=10,
+        description="Initial accelerometer-bias std per axis (m/s²): an uncalibrated BMI055/BMI088 is off by 20–70 mg; "
+        "a calibrated one by ≈ 5 mg (0.05, what the simulator's IMU draws; with the honest vertical updates in "
+        "docs/estimation.md, 'Vertical measurements and the ground's slope').")
     min_direction_information: float = Field(
         1e5, ge=0, le=1e12,
         description="Odometry eigen-directions with less information than this (1/m², before the inflation) are not"
@@ -95,27 +94,27 @@ class WorldVelocityConfig(Section):
         " T with the attitude source's tilt error δ, is tilted by δ (nova.pipeline.ground_plane). Needs"
         " tilt_bias_std.")
     horizontal_from_vertical: bool = Field(
-        False,
+        True,
         description="Let a vertical measurement (an odometry direction within 45° of the vertical: the ground seen "
         "from above; the target-on-the-ground pseudo-measurement) correct the horizontal states (v_x, v_y, the "
-        "accelerometer bias's body x and y, the tilt bias) through their correlations. Off: a Schmidt 'consider' "
-        "update leaves them to horizontal measurements; over open ground the correlations come through the body "
-        "tilt, and the vertical's unmodelled errors then drove v_W metres per second off while its std stayed "
-        "≈ 1.3 m/s (docs/estimation.md, 'Vertical measurements and the ground's slope').")
+        "accelerometer bias's body x and y, the tilt bias) through their correlations. False: a Schmidt 'consider' "
+        "update leaves them to horizontal measurements. Over open ground the correlations come through the body "
+        "tilt, and the vertical's unmodelled errors drove v_W metres per second off while its std stayed ≈ 1.3 m/s "
+        "(docs/estimation.md, 'Vertical measurements and the ground's slope'; false is opt-in there).")
     fc_attitude_inputs: bool = Field(
-        True,
+        False,
         description="The ground plane and the depth odometry see the scene with the attitude the filter integrates "
         "the IMU with (the flight controller's, carried to the frame's capture time with the gyro) instead of the "
         "UKF's: the tilt-bias state is that attitude's error, and the UKF's tilt differs from it by ≈ 0.4° rms "
-        "under the realistic sensing (docs/estimation.md, 'Vertical measurements and the ground's slope').")
+        "under the realistic sensing (docs/estimation.md, 'Vertical measurements and the ground's slope'; opt-in).")
     ground_plane_bias_std: Optional[float] = Field(
-        0.03, gt=0, le=1,
+        None, gt=0, le=1,
         description="Std of what the ground's own slope adds to a ground-plane measurement (m/s², per axis; 0.03 ≈ "
         "g · 0.18°): a Gauss–Markov state b_g of the filter beside b_t, measured together with it (z = b_t + b_g), "
         "so that a slope that persists over many frames is not averaged away as if each frame's error were new. "
         "Measured on the simulator's terrains over 5–40 s windows: 0.006–0.009 (urban-maze) to 0.02–0.026 "
         "(forest-trail, elevated-tracking); 0.03 sits above them (docs/estimation.md, 'Vertical measurements and "
-        "the ground's slope'). None leaves it out.")
+        "the ground's slope'; opt-in). None leaves it out.")
     ground_plane_bias_tau_s: float = Field(
         20.0, gt=0, le=1e4, description="Correlation time of that slope error (s): the ground changes under the drone.")
     ground_plane_stride_px: int = Field(8, ge=1, le=64, description="Depth pixels sampled every this many (px).")

@@ -248,36 +248,65 @@ class WorldVelocityFilter:
         # mid-point value V(t_mid) for a constant one.
         z = dp / dt + (self._V - V_mean)
         r = z - self.x[:3]
+        if s.horizontal_from_vertical:
+            status = self._update_information_form(r, Lv)
+        else:
+            status = self._update_considering_the_vertical(r, U, info)
+        if status != "applied":
+            return status
+        self.last_horizontal_information = float(np.linalg.eigvalsh(0.5 * (Lv[:2, :2] + Lv[:2, :2].T))[-1])
+        self.counters["updates"] += 1
+        return "applied"
+
+    def _gate(self, nis: float) -> str:
+        """The χ² gate on a pair's NIS: "applied" (go on), "gated" or "skipped" (non-finite)."""
+        self.last_nis = nis
+        if not math.isfinite(nis):
+            self.counters["skipped"] += 1
+            return "skipped"
+        if nis > self.settings.gate_chi2 and self.rejections < self.settings.max_rejections:
+            self.rejections += 1
+            self.counters["gated"] += 1
+            return "gated"
+        self.rejections = 0
+        return "applied"
+
+    def _update_information_form(self, r: np.ndarray, Lv: np.ndarray) -> str:
+        """The velocity residual r with information Lv (3 × 3, may be singular) on every state through its
+        correlations (``horizontal_from_vertical``, the default)."""
+        Hl = np.zeros((len(self.x), len(self.x)))
+        Hl[:3, :3] = Lv  # Hᵀ Λ H with H = [I 0]
+        P_post = np.linalg.inv(np.linalg.inv(self.P) + Hl)
+        S_inv = Lv - Lv @ P_post[:3, :3] @ Lv  # (H P Hᵀ + Lv⁻¹)⁻¹ by Woodbury, valid for a singular Lv
+        status = self._gate(float(r @ S_inv @ r))
+        if status == "applied":
+            self.x = self.x + P_post[:, :3] @ (Lv @ r)
+            self.P = 0.5 * (P_post + P_post.T)
+        return status
+
+    def _update_considering_the_vertical(self, r: np.ndarray, U: np.ndarray, info: np.ndarray) -> str:
+        """The same residual, one row per observed eigen-direction u (variance 1 / info), in covariance form; a row
+        within 45° of the vertical does not correct the horizontal states (a Schmidt "consider" gain, Joseph
+        covariance)."""
         obs = info > 0
-        H = U[:, obs].T  # one row per observed eigen-direction (m × 3), each with variance 1 / info
+        H = U[:, obs].T
         Rm = np.diag(1.0 / info[obs])
-        Pvv, Pxv = self.P[:3, :3], self.P[:, :3]
-        S = H @ Pvv @ H.T + Rm
+        S = H @ self.P[:3, :3] @ H.T + Rm
         try:
             S_inv = np.linalg.inv(S)
         except np.linalg.LinAlgError:
             self.counters["skipped"] += 1
             return "skipped"
         r_m = H @ r
-        nis = float(r_m @ S_inv @ r_m)
-        self.last_nis = nis
-        if not math.isfinite(nis):
-            self.counters["skipped"] += 1
-            return "skipped"
-        if nis > s.gate_chi2 and self.rejections < s.max_rejections:
-            self.rejections += 1
-            self.counters["gated"] += 1
-            return "gated"
-        self.rejections = 0
-        K = Pxv @ H.T @ S_inv
-        if not s.horizontal_from_vertical:
-            K[self._horizontal_states[:, None], np.flatnonzero(np.abs(H[:, 2]) >= _VERTICAL_ROW_COS)] = 0.0
+        status = self._gate(float(r_m @ S_inv @ r_m))
+        if status != "applied":
+            return status
+        K = self.P[:, :3] @ H.T @ S_inv
+        K[self._horizontal_states[:, None], np.flatnonzero(np.abs(H[:, 2]) >= _VERTICAL_ROW_COS)] = 0.0
         Hx = np.zeros((len(H), len(self.x)))
         Hx[:, :3] = H
         self._joseph(K, Hx, Rm)
         self.x = self.x + K @ r_m
-        self.last_horizontal_information = float(np.linalg.eigvalsh(0.5 * (Lv[:2, :2] + Lv[:2, :2].T))[-1])
-        self.counters["updates"] += 1
         return "applied"
 
     def update_tilt_bias(self, bias_T: np.ndarray, covariance_T: np.ndarray) -> str:
@@ -320,8 +349,12 @@ class WorldVelocityFilter:
             return False
         S = self.P[2, 2] + sd * sd
         k = self.P[:, 2] / S
-        if not self.settings.horizontal_from_vertical:
-            k[self._horizontal_states] = 0.0
+        if self.settings.horizontal_from_vertical:
+            self.x = self.x + k * (v_z - self.x[2])
+            self.P = self.P - np.outer(k, self.P[2, :])
+            self.P = 0.5 * (self.P + self.P.T)
+            return True
+        k[self._horizontal_states] = 0.0
         H = np.zeros((1, len(self.x)))
         H[0, 2] = 1.0
         self._joseph(k[:, None], H, np.array([[sd * sd]]))
