@@ -757,6 +757,36 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     assert default.goal.bearing(0.0, p_T, None, std).bearing_T == pytest.approx(np.array([-1.0, 0.0]))
 
 
+def test_trail_goal_follows_only_a_trail_the_velocity_error_cannot_explain():
+    """trail_angle_sigmas = k: the trail's angle from the line of sight is followed only beyond atan(k σ_v a / d_safe),
+    a the age of the d_safe crossing: what σ_v held since the target passed there moves the crossing across. A
+    trail 5° off the line of sight (a straight road and a velocity error) leaves the goal on the line of sight; a
+    corner's 90° is followed whole."""
+    p_T = np.array([-6.0, 0.0, 0.0])  # the drone 6 m west of the target (LOS bearing 180°)
+
+    def goal_after(direction_deg, k, v_std, t=2.0):
+        goal = _trail_goal(trail_max_angle_deg=120.0, trail_turn_rate_deg_s=3600.0, trail_angle_sigmas=k)
+        u = np.array([math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg)), 0.0])
+        for i, s in enumerate(np.arange(10.0, -0.01, -0.1)):  # 5 m/s toward T's origin: it passed 6 m at 0.8 s
+            goal.observe(0.02 * i, p_T - s * u, np.zeros(3), recent=True)
+        goal.bearing(t - 0.05, p_T, t - 0.5, v_std)  # the first tick holds the angle; the next may turn 180°
+        b = goal.bearing(t, p_T, t - 0.5, v_std)
+        assert goal.trail.crossing(6.0)[1] == pytest.approx(0.8, abs=1e-6)
+        return math.degrees(b.angle_rad)
+
+    # σ_v 0.5 m/s held over the crossing's 1.2 s: 0.6 m at 1 σ, atan(1.2 / 6) = 11.3° at k = 2.
+    assert goal_after(185.0, 0.0, 0.5) == pytest.approx(5.0, abs=1e-6)  # off: the trail's angle
+    assert goal_after(185.0, 2.0, 0.5) == 0.0  # 5° < 11.3°: on the line of sight
+    assert goal_after(175.0, 2.0, 0.5) == 0.0  # either side
+    assert goal_after(168.0, 2.0, 0.5) == pytest.approx(-12.0, abs=1e-6)  # 12° > 11.3°: followed
+    assert goal_after(185.0, 2.0, 0.1) == pytest.approx(5.0, abs=1e-6)  # σ_v 0.1: 2.3°, followed
+    assert goal_after(270.0, 2.0, 0.5) == pytest.approx(90.0, abs=1e-6)
+    assert goal_after(90.0, 2.0, 0.5) == pytest.approx(-90.0, abs=1e-6)
+    # An older crossing has drifted further: at 3 s (2.2 s old) the same σ_v moves it atan(2.2 / 6) = 20.1°.
+    assert goal_after(165.0, 2.0, 0.5) == pytest.approx(-15.0, abs=1e-6)
+    assert goal_after(165.0, 2.0, 0.5, t=3.0) == 0.0
+
+
 def test_horizontal_velocity_std_of_the_world_velocity_filter():
     """What the pipeline passes to the trail goal: the larger std of v_W in the horizontal plane."""
     pl = Pipeline(NovaConfig(), detector=None, relative_disparity=None)

@@ -53,6 +53,11 @@ def test_bearing_is_where_the_trail_crosses_the_circle_after_a_corner():
     expected = np.array([-math.sqrt(11.0), -5.0]) / 6.0
     np.testing.assert_allclose(b, expected, atol=0.01)
     assert np.linalg.norm(b) == pytest.approx(1.0)
+    # The crossing's time: the target passed (20 − √11, 0) at (20 − √11) / 5 s (the point interpolated between
+    # two breadcrumbs 0.02 s apart, the time with it); the dead-reckoning error there is v_W's error since then.
+    b2, t_cross = trail.crossing(6.0)
+    np.testing.assert_array_equal(b2, b)
+    assert t_cross == pytest.approx((20.0 - math.sqrt(11.0)) / 5.0, abs=1e-3)
 
 
 def test_no_bearing_while_the_trail_is_inside_the_circle_and_points_age_out():

@@ -165,6 +165,13 @@ class ReferenceConfig(Section):
                                        "larger eigenvalue, m/s) at most this: a view the depth odometry cannot "
                                        "place horizontally (a ground plane seen from above) leaves it to grow, "
                                        "and the goal goes back to the line of sight")
+    trail_angle_sigmas: float = Field(
+        0.0, ge=0, le=10, description="k > 0: the trail goal follows the trail's angle from the line of sight only "
+                                      "where it exceeds atan(k σ_v a / d_safe), σ_v the world-velocity filter's "
+                                      "horizontal std (m/s) and a the time since the target passed the d_safe "
+                                      "crossing (s): σ_v held since then moves the crossing σ_v a across. Within "
+                                      "that angle the goal stays on the line of sight. 0: off (docs/control.md, "
+                                      "\"Goal on the target's trail\")")
     trail_turn_rate_deg_s: float = Field(
         45.0, gt=0, le=3600, description="the goal's angle from the line of sight moves toward the trail's (or back "
                                          "to 0 without a trail) at most this fast (deg/s): no goal jumps")

@@ -93,6 +93,12 @@ class TargetTrail:
         """Unit horizontal direction (T) from the target to where its trail, walked back from the newest point,
         first leaves the circle of ``radius_m`` (the crossing interpolated between two points); None while the
         whole trail lies inside the circle."""
+        c = self.crossing(radius_m)
+        return None if c is None else c[0]
+
+    def crossing(self, radius_m: float) -> Optional[Tuple[np.ndarray, float]]:
+        """:meth:`bearing` and the time (s) the target passed the crossing, interpolated like the point: the
+        crossing's dead-reckoning error is the integral of the ``v_W`` error since then. None as for bearing."""
         if not (math.isfinite(radius_m) and radius_m > 0):
             raise ValueError(f"radius_m must be finite and > 0, got {radius_m!r}")
         pts = self.points_T()
@@ -104,12 +110,15 @@ class TargetTrail:
             return None
         j = int(out[-1])  # the newest point outside (walking back from the newest)
         p = pts[j, :2]
+        t_cross = self._points[j][0]
         if j + 1 < len(pts):
             a, b = pts[j + 1, :2], p  # a inside, b outside: |a + s (b − a)| = R
             d = b - a
             A, B, C = float(d @ d), 2.0 * float(a @ d), float(a @ a) - radius_m ** 2
             if A > 1e-12:
-                s = (-B + math.sqrt(max(0.0, B * B - 4 * A * C))) / (2 * A)
-                p = a + min(max(s, 0.0), 1.0) * d
+                s = min(max((-B + math.sqrt(max(0.0, B * B - 4 * A * C))) / (2 * A), 0.0), 1.0)
+                p = a + s * d
+                t_a = self._points[j + 1][0]
+                t_cross = t_a + s * (t_cross - t_a)
         n = float(np.hypot(p[0], p[1]))
-        return p / n if n > 1e-9 else None
+        return (p / n, float(t_cross)) if n > 1e-9 else None

@@ -48,20 +48,28 @@ class TrailGoal:
         than d_safe, the depth odometry has not corrected v_W (last at t_odometry_applied) for
         ``trail_max_odometry_age_s``, or (when ``trail_max_horizontal_age_s`` is set) has not placed it horizontally (last at
         t_horizontal_applied, None: never) for that long, or the world-velocity filter's horizontal
-        std exceeds ``trail_max_velocity_std_mps`` (the trail is then dead reckoning on the IMU alone)."""
+        std exceeds ``trail_max_velocity_std_mps`` (the trail is then dead reckoning on the IMU alone). With
+        ``trail_angle_sigmas`` k > 0 the trail's angle counts only beyond atan(k σ_v a / d_safe), a the crossing's
+        age (0 within it): a trail the drone cannot tell from the line of sight is not followed."""
         rc = self.rc
         if not self.enabled or math.hypot(p_T[0], p_T[1]) < 1e-6:
             return GoalBearing(None, self.angle_rad)
         los = math.atan2(p_T[1], p_T[0])
         want = 0.0
-        b = self.trail.bearing(self.d_safe_m)
+        crossing = self.trail.crossing(self.d_safe_m)
         fresh = t_odometry_applied is not None and t - t_odometry_applied <= rc.trail_max_odometry_age_s \
             and v_W_horizontal_std <= rc.trail_max_velocity_std_mps \
             and (rc.trail_max_horizontal_age_s is None
                  or (t_horizontal_applied is not None and t - t_horizontal_applied <= rc.trail_max_horizontal_age_s))
-        if b is not None and fresh:
+        if crossing is not None and fresh:
+            b, t_cross = crossing
             lim = math.radians(rc.trail_max_angle_deg)
-            want = min(max(math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi), -lim), lim)
+            want = math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi)
+            if rc.trail_angle_sigmas > 0:
+                noise = math.atan2(rc.trail_angle_sigmas * v_W_horizontal_std * max(0.0, t - t_cross),
+                                   self.d_safe_m)
+                want = want if abs(want) > noise else 0.0
+            want = min(max(want, -lim), lim)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         step = math.radians(rc.trail_turn_rate_deg_s) * dt
         self.angle_rad = min(max(want, self.angle_rad - step), self.angle_rad + step)
