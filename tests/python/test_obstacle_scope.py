@@ -131,6 +131,33 @@ def test_the_obstacle_stage_moves_the_plan_into_the_static_world():
     assert seed.scope(1.0, w, v_W, 0.04, None) is None  # the seed's corridors: no scope
 
 
+def test_the_seed_corridor_with_exclusions_leaves_the_target_out_before_the_top_k():
+    """pipeline.image_corridor_exclusions: the optical-axis corridor's selector gets the exclusions (no path), so
+    the target's own pixels cannot fill the top-K; what lies beyond the target's sphere is selected as before."""
+    on = NovaConfig(pipeline={"image_corridor_exclusions": True})
+    off = NovaConfig()
+    assert off.perception.obstacles.corridor == "optical_axis"
+    w, v_W = np.zeros(3), np.array([5.0, 0.0, 0.0])
+    assert Obstacles(off.pipeline, CameraGeometry(off), 0.3, 10).scope(1.0, w, v_W, 0.04, -1.0) is None
+    s = Obstacles(on.pipeline, CameraGeometry(on), 0.3, 10).scope(1.0, w, v_W, 0.04, -1.0, (320.0, 240.0, 40.0, 80.0))
+    assert s.path_T is None and s.exclude_radius_m == on.pipeline.target_exclusion_m
+    assert s.min_z_T == pytest.approx(-1.0 + on.pipeline.ground_margin_m) and s.exclude_box is not None
+    sphere = Obstacles(on.pipeline, CameraGeometry(on), 0.3, 10).scope(1.0, w, v_W, 0.04, -1.0)  # no box
+    kern = NativeKernels(on)
+    h, wd = on.camera.height, on.camera.width
+    p_T, q = np.array([-6.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])  # level, 6 m behind the target
+    v_C = CameraGeometry(on).velocity_C(v_W, q)
+    at_target = np.full((h, wd), 6.0, np.float32)  # the whole corridor on the target's sphere
+    assert len(kern.obstacle_points(at_target, v_C, p_T, q)) > 0
+    assert len(kern.obstacle_points(at_target, v_C, p_T, q, sphere)) == 0
+    wall = np.full((h, wd), 3.0, np.float32)  # 3 m ahead: 3 m from the target, outside its 2.5 m sphere
+    a, b = kern.obstacle_points(wall, v_C, p_T, q), kern.obstacle_points(wall, v_C, p_T, q, sphere)
+    assert len(a) > 0
+    np.testing.assert_array_equal(a, b)
+    # Inside the target's box (grown), within twice the sphere's radius: the target's too (the ATV under it).
+    assert len(kern.obstacle_points(wall, v_C, p_T, q, s)) == 0
+
+
 def test_obstacles_keep_completed_depth_only_where_the_fit_interpolates():
     cfg = NovaConfig()
     kern = NativeKernels(cfg)

@@ -598,6 +598,47 @@ def test_obstacle_points_on_the_target_itself_are_dropped():
     assert len(keep[1]) == 4
 
 
+def test_image_corridor_exclusions_hand_the_selector_the_interpolated_depth_and_the_exclusions():
+    """pipeline.image_corridor_exclusions: in the seed's optical-axis corridor the selector gets the scope's
+    exclusions (the ground, the target's sphere and box; no path) and the depth where the completion interpolates;
+    off, the seed's call (no scope, the completed depth)."""
+
+    class ScopeKernels(FakeKernels):
+        def __init__(self):
+            super().__init__()
+            self.calls = []
+
+        def complete_depth(self, depth, rel):
+            return depth + 1.0  # "completed": distinguishable from what interpolated_depth returns
+
+        def interpolated_depth(self, stereo, completed, rel):
+            return completed + 2.0
+
+        def obstacle_points(self, depth, v_C, p_T, q_TB, scope=None):
+            self.calls.append((float(np.max(depth)), scope))
+            return np.zeros((0, 3))
+
+    world = FakeWorld()
+    seen = {}
+    for flag in (False, True):
+        kern = ScopeKernels()
+        pl = Pipeline(CFG, FakeDetector(), FakeMono(), PipelineSettings(image_corridor_exclusions=flag),
+                      kernels=kern, estimator=FakeEstimator(), controller=FakeController(6.0, 0.0))
+        p_W, q = np.array([-8.0, 0.0, 1.0]), np.array([1.0, 0, 0, 0])
+        for k in range(4):
+            pl.on_attitude(k * 0.033, q)
+            frame = world.observe(k * 0.033, p_W, q)
+            pl.on_frame(frame)
+        assert pl.acquired and kern.calls
+        seen[flag] = (kern.calls[-1], float(np.max(frame.depth_m)))
+    (d_off, scope_off), top = seen[False]
+    assert scope_off is None and d_off == pytest.approx(top + 1.0)  # the completed depth, no scope
+    (d_on, scope_on), top = seen[True]
+    assert d_on == pytest.approx(top + 3.0)  # the interpolated depth
+    assert scope_on.path_T is None and scope_on.exclude_radius_m == CFG.pipeline.target_exclusion_m
+    assert scope_on.exclude_box is not None
+
+
 def test_pipeline_settings_come_from_the_typed_configuration():
     """`pipeline:` in the YAML configuration reaches the pipeline (no settings argument), and is checked."""
     from nova.config import ConfigError, NovaConfig

@@ -309,6 +309,13 @@ class PipelineConfig(Section):
         description="Among a group's boxes and their union, the one whose metric size matches the target's best "
         "(|log w/W| + |log h/H|) is kept; those within this much of the best match are equally good and "
         "the most confident of them wins.")
+    image_corridor_exclusions: bool = Field(
+        False,
+        description="The seed's image corridors (perception.obstacles.corridor 'optical_axis', 'velocity') leave out, "
+        "pixel by pixel before the cell minima and the top-K, what the plan corridor leaves out: the ground, the "
+        "target's sphere and box, and completed depth where the completion polynomial extrapolates (the sky "
+        "beyond the stereo range). False: the seed's, these points are filtered after the top-K only (ground, "
+        "target sphere) and extrapolated depth stays (docs/control.md, 'Which obstacle points, which barrier').")
     target_exclusion_m: float = Field(
         2.5, ge=0, le=50,
         description="Obstacle points within this distance of the target (T's origin) are the target itself (the "

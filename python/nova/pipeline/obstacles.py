@@ -286,7 +286,8 @@ class Obstacles:
 
     def scope(self, t_now: float, w_T: np.ndarray, v_W: np.ndarray, latency_s: float,
               ground_z_T: Optional[float], target_box: Optional[Box] = None) -> Optional[ObstacleScope]:
-        """What the selector may know beside a frame in the plan corridor mode (None in the seed's modes): the last
+        """What the selector may know beside a frame in the plan corridor mode (in the seed's image corridors: None,
+        or the exclusions alone with ``pipeline.image_corridor_exclusions``): the last
         plan's nodes moved into the static world at t_now (s), p_k − w·(t_plan + k·dt − t_now), so that a static
         point s meets node k where |s − that| is small; the target and the ground to leave out.
 
@@ -294,9 +295,9 @@ class Obstacles:
         point lands v_W·latency_s beyond where it is at t_now (:meth:`frame_points` moves it back afterwards), so
         the path is moved by as much here. The target's box (cx, cy, w, h) px, grown by odometry_exclude_margin
         of its size per side, is the target's too."""
-        if self.plan_radius_m is None:
-            return None
         s = self.settings
+        if self.plan_radius_m is None:
+            return self.exclusion_scope(ground_z_T, target_box) if s.image_corridor_exclusions else None
         path = None
         plan = self._plan
         if plan is not None and t_now - plan.t <= self.plan_max_age_s:
