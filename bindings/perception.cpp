@@ -93,7 +93,7 @@ ObstaclePoints select_points(CollisionPointSelector& sel, const py::object& dept
 ObstaclePoints select_points_in_scope(CollisionPointSelector& sel, const py::object& depth, const py::object& v_C,
                                       const py::object& q_TB, const py::object& p_T, const py::object& path_T,
                                       double path_radius_m, double exclude_radius_m, const py::object& min_z_T,
-                                      const py::object& exclude_box) {
+                                      const py::object& exclude_box, double min_z_per_depth2) {
   ArrayF32 d = map_arg(depth, "depth");
   const Vec3 v = vec<3>(v_C, "v_C");
   const Quat q = geometry::from_wxyz(vec<4>(q_TB, "q_TB"));
@@ -111,6 +111,7 @@ ObstaclePoints select_points_in_scope(CollisionPointSelector& sel, const py::obj
   scope.path_radius_m = path_radius_m;
   scope.exclude_radius_m = exclude_radius_m;
   if (!min_z_T.is_none()) scope.min_z_T = min_z_T.cast<double>();
+  scope.min_z_per_depth2 = min_z_per_depth2;
   if (!exclude_box.is_none()) {
     const Vec4 r = vec<4>(exclude_box, "exclude_box");
     scope.exclude_x0 = static_cast<int>(std::floor(r[0]));
@@ -475,10 +476,12 @@ void bind_collision_point_selector(py::module_& m) {
       .def("select_in_scope", &select_points_in_scope, py::arg("depth"), py::arg("v_C"), py::arg("q_TB"),
            py::arg("p_T"), py::arg("path_T") = py::none(), py::arg("path_radius_m") = 0.0,
            py::arg("exclude_radius_m") = 0.0, py::arg("min_z_T") = py::none(), py::arg("exclude_box") = py::none(),
+           py::arg("min_z_per_depth2") = 0.0,
            "select() with what is known beside the image (all in T at the frame's time): path_T (N, 3) m, the "
            "planned path through the static world, whose path_radius_m tube is the corridor when the settings' "
            "corridor is 'plan'; pixels within exclude_radius_m of T's origin (the target) and at or below min_z_T "
-           "(the ground; None: no ground), and those inside exclude_box (x0, y0, x1, y1) px (the target's box) within "
+           "(the ground; None: no ground; raised per pixel by min_z_per_depth2 × D² |r_z|, D its depth and r_z its ray's "
+           "vertical component in T per metre of depth), and those inside exclude_box (x0, y0, x1, y1) px (the target's box) within "
            "2 exclude_radius_m of T's origin, are left out before the cell minima and the top-K.");
 
   m.def(

@@ -178,4 +178,7 @@ TEST_CASE("scope validation") {
   bad = SelectionScope();
   bad.min_z_T = std::numeric_limits<double>::infinity();
   CHECK_THROWS_AS(sel.select(view, Vec3(0, 0, 1), Quat::Identity(), Vec3::Zero(), bad), std::invalid_argument);
+  bad = SelectionScope();
+  bad.min_z_per_depth2 = -1e-3;
+  CHECK_THROWS_AS(sel.select(view, Vec3(0, 0, 1), Quat::Identity(), Vec3::Zero(), bad), std::invalid_argument);
 }

@@ -100,6 +100,8 @@ def test_the_plan_corridor_keeps_only_points_near_the_path(seed, r, bend):
     ({"path_radius_m": -1.0}, "path_radius_m"),
     ({"exclude_radius_m": float("inf")}, "exclude_radius_m"),
     ({"min_z_T": float("nan")}, "min_z_T"),
+    ({"min_z_per_depth2": -1.0}, "min_z_per_depth2"),
+    ({"min_z_per_depth2": float("inf")}, "min_z_per_depth2"),
 ])
 def test_bad_scopes_are_refused(kwargs, what):
     depth = np.full((K.height, K.width), 4.0, np.float32)
@@ -156,6 +158,46 @@ def test_the_seed_corridor_with_exclusions_leaves_the_target_out_before_the_top_
     np.testing.assert_array_equal(a, b)
     # Inside the target's box (grown), within twice the sphere's radius: the target's too (the ATV under it).
     assert len(kern.obstacle_points(wall, v_C, p_T, q, s)) == 0
+
+
+def test_the_ground_threshold_grows_with_the_stereo_error_along_the_ray():
+    """pipeline.ground_margin_sigmas = k: a pixel is ground below ground + margin + k D² σ_disp |r_z| / (f_x B). The
+    camera pitched 30° down looks at the ground: a point 0.1 m above the level threshold at D ≈ 6 m (where 3 σ_D
+    along the ray is 0.14 m) is ground with k = 3 and an obstacle with k = 0; 0.4 m above, it is an obstacle either
+    way; nearer (D² smaller) the threshold falls back toward the level one."""
+    geo = CameraGeometry(NovaConfig())
+    q = np.array([np.cos(np.radians(15.0)), 0.0, np.sin(np.radians(15.0)), 0.0])  # 30° nose down (FLU)
+    R_TC = rotation_matrix(q) @ geo.R_BC
+    ray = R_TC @ np.array([0.0, 0.0, 1.0])  # the optical axis per metre of depth
+    assert ray[2] == pytest.approx(-0.5, abs=1e-9)
+    p_T = np.array([-8.0, 0.0, 3.0])
+    c_z = p_T[2] + (rotation_matrix(q) @ geo.t_BC)[2]
+    ground_z = -1.0
+    counts = {}
+    for k in (0.0, 3.0):
+        cfg = NovaConfig(pipeline={"image_corridor_exclusions": True, "ground_margin_sigmas": k,
+                                   "target_exclusion_m": 0.0})
+        ob = Obstacles(cfg.pipeline, CameraGeometry(cfg), 0.3, 10)
+        s = ob.scope(1.0, np.zeros(3), np.array([5.0, 0.0, 0.0]), 0.0, ground_z)
+        c = 3.0 * 0.08 / (cfg.camera.fx * cfg.camera.baseline_m)
+        assert s.min_z_per_depth2 == pytest.approx(c if k else 0.0)
+        level = ground_z + cfg.pipeline.ground_margin_m
+        kern = NativeKernels(cfg)
+        v_C = np.array([0.0, 0.0, 5.0])
+        for above in (0.1, 0.4):
+            D = (c_z - (level + above)) / 0.5  # the optical axis reaches level + above at depth D
+            growth = 3.0 * D * D * 0.08 / (cfg.camera.fx * cfg.camera.baseline_m) * 0.5
+            assert (growth > 0.13) if above == 0.1 else (growth < 0.15)  # 3 σ_D along the ray at D
+            # A plane at level + above: every pixel's point at that height (0 where its ray does not reach it).
+            yy, xx = np.mgrid[0:cfg.camera.height, 0:cfg.camera.width]
+            rays = np.stack([(xx - cfg.camera.cx) / cfg.camera.fx, (yy - cfg.camera.cy) / cfg.camera.fy,
+                             np.ones_like(xx, dtype=float)], axis=-1) @ R_TC.T
+            with np.errstate(divide="ignore"):
+                depth = np.where(rays[..., 2] < -0.05, (level + above - c_z) / rays[..., 2], 0.0).astype(np.float32)
+            assert depth[int(cfg.camera.cy), int(cfg.camera.cx)] == pytest.approx(D, rel=1e-2)
+            counts[k, above] = len(kern.obstacle_points(depth, v_C, p_T, q, s))
+    assert counts[0.0, 0.1] > 0 and counts[3.0, 0.1] == 0
+    assert counts[0.0, 0.4] > 0 and counts[3.0, 0.4] > 0
 
 
 def test_obstacles_keep_completed_depth_only_where_the_fit_interpolates():

@@ -48,6 +48,9 @@ void SelectionScope::validate() const {
   if (std::isnan(min_z_T) || min_z_T == std::numeric_limits<double>::infinity()) {
     throw std::invalid_argument("min_z_T must be finite or -inf (no ground), got " + std::to_string(min_z_T));
   }
+  if (!(std::isfinite(min_z_per_depth2) && min_z_per_depth2 >= 0.0)) {
+    throw std::invalid_argument("min_z_per_depth2 must be finite and >= 0, got " + std::to_string(min_z_per_depth2));
+  }
   for (const Vec3& p : path_T) {
     if (!p.allFinite()) throw std::invalid_argument("path_T must be finite");
   }
@@ -133,6 +136,7 @@ void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C
   const Vec3 c_T = p_T + q_TB * E_.t_BC;
   const double ex2 = excluding ? scope->exclude_radius_m * scope->exclude_radius_m : 0.0;
   const double z_min = excluding ? scope->min_z_T : -inf;
+  const double z_growth = excluding ? scope->min_z_per_depth2 : 0.0;
   const bool box = excluding && scope->has_exclude_box();
   const int bx0 = box ? scope->exclude_x0 : 0, bx1 = box ? scope->exclude_x1 : 0;
   const int by0 = box ? scope->exclude_y0 : 0, by1 = box ? scope->exclude_y1 : 0;
@@ -170,10 +174,13 @@ void CollisionPointSelector::cell_minima(const ImageView& depth, const Vec3& v_C
             key = (dd * dd * (xn2[x] + n2y)) / (g * g);
           }
           if (key < bk && excluding) {
-            const Vec3 P = c_T + static_cast<double>(d) * (R_TC.col(0) * xn[x] + b_row);
+            const Vec3 ray = R_TC.col(0) * xn[x] + b_row;
+            const double dd = d;
+            const Vec3 P = c_T + dd * ray;
             const double r2 = P.squaredNorm();
             const bool in_box = x >= bx0 && x < bx1 && y >= by0 && y < by1;
-            if (P.z() <= z_min || r2 < ex2 || (in_box && r2 < 4.0 * ex2)) {
+            const double ground = z_growth > 0.0 ? z_min + z_growth * dd * dd * std::abs(ray.z()) : z_min;
+            if (P.z() <= ground || r2 < ex2 || (in_box && r2 < 4.0 * ex2)) {
               ++excluded;
               continue;
             }

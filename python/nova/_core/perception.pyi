@@ -333,9 +333,9 @@ class CollisionPointSelector:
         """
         Select the points for one depth map (H, W) m, velocity v_C (3,) m/s, attitude q_TB [w, x, y, z], robot position p_T (3,) m.
         """
-    def select_in_scope(self, depth: typing.Any, v_C: typing.Any, q_TB: typing.Any, p_T: typing.Any, path_T: typing.Any = None, path_radius_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, exclude_radius_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, min_z_T: typing.Any = None, exclude_box: typing.Any = None) -> ObstaclePoints:
+    def select_in_scope(self, depth: typing.Any, v_C: typing.Any, q_TB: typing.Any, p_T: typing.Any, path_T: typing.Any = None, path_radius_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, exclude_radius_m: typing.SupportsFloat | typing.SupportsIndex = 0.0, min_z_T: typing.Any = None, exclude_box: typing.Any = None, min_z_per_depth2: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> ObstaclePoints:
         """
-        select() with what is known beside the image (all in T at the frame's time): path_T (N, 3) m, the planned path through the static world, whose path_radius_m tube is the corridor when the settings' corridor is 'plan'; pixels within exclude_radius_m of T's origin (the target) and at or below min_z_T (the ground; None: no ground), and those inside exclude_box (x0, y0, x1, y1) px (the target's box) within 2 exclude_radius_m of T's origin, are left out before the cell minima and the top-K.
+        select() with what is known beside the image (all in T at the frame's time): path_T (N, 3) m, the planned path through the static world, whose path_radius_m tube is the corridor when the settings' corridor is 'plan'; pixels within exclude_radius_m of T's origin (the target) and at or below min_z_T (the ground; None: no ground; raised per pixel by min_z_per_depth2 × D² |r_z|, D its depth and r_z its ray's vertical component in T per metre of depth), and those inside exclude_box (x0, y0, x1, y1) px (the target's box) within 2 exclude_radius_m of T's origin, are left out before the cell minima and the top-K.
         """
     @property
     def grid_cols(self) -> int:

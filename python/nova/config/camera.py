@@ -21,6 +21,11 @@ class CameraConfig(Section):
     height: int = Field(480, ge=16, le=8192, description="image height (px)")
     rate_hz: float = Field(30.0, gt=0, le=1000, description="frame rate (Hz; the D455 streams depth at 30 or 60 Hz)")
     baseline_m: float = Field(0.095, gt=0, le=2.0, description="stereo baseline (m); D455: 95 mm")
+    disparity_std_px: float = Field(
+        0.08, ge=0, le=10, description="the stereo matcher's disparity noise, 1 std (px): the depth's std is D² "
+                                       "σ_disp / (f_x B). 0.08 is the D455's subpixel figure and the simulated "
+                                       "stereo's (nova.sim.world.stereo.StereoSettings); it sets the ground "
+                                       "threshold's growth with depth (pipeline.ground_margin_sigmas)")
     depth_min_m: float = Field(0.3, ge=0, le=100, description="closest valid stereo depth (m)")
     depth_max_m: float = Field(20.0, gt=0, le=200, description="farthest valid stereo depth (m)")
 

@@ -316,6 +316,14 @@ class PipelineConfig(Section):
         "target's sphere and box, and completed depth where the completion polynomial extrapolates (the sky "
         "beyond the stereo range). False: the seed's, these points are filtered after the top-K only (ground, "
         "target sphere) and extrapolated depth stays (docs/control.md, 'Which obstacle points, which barrier').")
+    ground_margin_sigmas: float = Field(
+        0.0, ge=0, le=10,
+        description="Where the pixels are excluded before the top-K (the plan corridor, image_corridor_exclusions, "
+        "the geometry memory): a pixel is ground below ground_margin_m plus this many std of its stereo depth's "
+        "error along its ray, k D² σ_disp |r_z| / (f_x B) (camera.disparity_std_px). The top-K take each cell's "
+        "nearest pixel: on the ground at range, the one whose depth erred most toward the camera, i.e. upward "
+        "(0.6–1.3 m above the ground at 11–17 m, forest trail at 60 km/h). 0: a level threshold "
+        "(docs/control.md, 'Which obstacle points, which barrier').")
     target_exclusion_m: float = Field(
         2.5, ge=0, le=50,
         description="Obstacle points within this distance of the target (T's origin) are the target itself (the "

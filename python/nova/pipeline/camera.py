@@ -23,6 +23,7 @@ class CameraGeometry:
     def __init__(self, config: NovaConfig) -> None:
         cam, ext = config.camera, config.extrinsics
         self.fx, self.fy, self.cx, self.cy = cam.fx, cam.fy, cam.cx, cam.cy
+        self.baseline_m, self.disparity_std_px = cam.baseline_m, cam.disparity_std_px
         self.image_size = (cam.width, cam.height)
         self.R_BC = rotation_matrix(np.asarray(ext.q_BC, dtype=float))
         self.t_BC = np.asarray(ext.t_BC, dtype=float)

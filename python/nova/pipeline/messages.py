@@ -76,6 +76,8 @@ class ObstacleScope:
     """Pixels at or below this height are the ground (m); None: no ground estimate."""
     exclude_box: Optional[Tuple[float, float, float, float]] = None
     """(x0, y0, x1, y1) px: the target's box, grown; its pixels are the target. None: no box."""
+    min_z_per_depth2: float = 0.0
+    """The ground's height grows per pixel by this × D² |r_z| (m⁻¹; ``pipeline.ground_margin_sigmas``)."""
 
 
 @dataclass(frozen=True)

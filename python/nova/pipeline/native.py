@@ -92,7 +92,8 @@ class NativeKernels:
             pts = self._selector.select_in_scope(depth_m, v_C, q_TB, p_T, path_T=scope.path_T,
                                                  path_radius_m=scope.path_radius_m,
                                                  exclude_radius_m=scope.exclude_radius_m, min_z_T=scope.min_z_T,
-                                                 exclude_box=scope.exclude_box)
+                                                 exclude_box=scope.exclude_box,
+                                                 min_z_per_depth2=scope.min_z_per_depth2)
         return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
     def geometry_points(self, depth_m: np.ndarray, p_T: np.ndarray, q_TB: np.ndarray,
@@ -101,7 +102,8 @@ class NativeKernels:
         corridor): the selector in the plan corridor mode with a tube that holds everything."""
         pts = self._cells.select_in_scope(depth_m, np.zeros(3), q_TB, p_T, path_T=np.asarray(p_T, dtype=float)[None],
                                           path_radius_m=1e9, exclude_radius_m=scope.exclude_radius_m,
-                                          min_z_T=scope.min_z_T, exclude_box=scope.exclude_box)
+                                          min_z_T=scope.min_z_T, exclude_box=scope.exclude_box,
+                                          min_z_per_depth2=scope.min_z_per_depth2)
         return np.asarray(pts.points_T, dtype=float).reshape(-1, 3)
 
 

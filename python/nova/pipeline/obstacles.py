@@ -246,6 +246,10 @@ class Obstacles:
         self.plan_radius_m = plan_radius_m
         """The plan corridor's tube radius (m); None: the seed's image corridor, no scope."""
         self.plan_max_age_s = plan_max_age_s
+        self.ground_growth_per_depth2 = settings.ground_margin_sigmas * camera.disparity_std_px \
+            / (camera.fx * camera.baseline_m)
+        """The pixel exclusions' ground threshold grows by this × D² |r_z| (m⁻¹): ground_margin_sigmas std of the
+        stereo depth's error (σ_D = D² σ_disp / (f_x B)) along the pixel's ray."""
         self.max_points = int(max_points)
         """What the NMPC takes (control.nmpc.max_obstacles): the TTC points first, then the remembered geometry."""
         self._plan: Optional[PlannedPath] = None
@@ -329,7 +333,8 @@ class Obstacles:
             cx, cy, w, h = grown_box(target_box, s.odometry_exclude_margin)
             box = (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
         return ObstacleScope(path_T=None, path_radius_m=0.0, exclude_radius_m=s.target_exclusion_m,
-                             min_z_T=self._min_z(ground_z_T), exclude_box=box)
+                             min_z_T=self._min_z(ground_z_T), exclude_box=box,
+                             min_z_per_depth2=self.ground_growth_per_depth2)
 
     def _min_z(self, ground_z_T: Optional[float]) -> Optional[float]:
         """The height at or below which a point is ground (m, T); None without a ground estimate."""

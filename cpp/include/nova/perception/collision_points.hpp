@@ -55,6 +55,11 @@ struct SelectionScope {
   double path_radius_m = 0.0;   ///< plan corridor: a cell's point within this of the path is kept (m)
   double exclude_radius_m = 0.0;///< pixels whose point lies within this of T's origin are the target (m; 0: none)
   double min_z_T = -std::numeric_limits<double>::infinity();  ///< pixels at or below this height are ground (m)
+  /// The ground's height grows, pixel by pixel, by this × D² |r_z| (m⁻¹): D the pixel's depth (m), r_z the vertical
+  /// component of its ray in T per metre of depth. With k σ_disp / (f_x B) it is k std of the stereo depth's
+  /// error moved along the ray (σ_D = D² σ_disp / (f_x B)): the top-K pick a cell's nearest pixel, on the ground
+  /// the one whose depth erred most toward the camera, i.e. upward. 0 (default): a level ground threshold.
+  double min_z_per_depth2 = 0.0;
   /// The target's box (grown), x0 <= x < x1 and y0 <= y < y1: its pixels within 2 exclude_radius_m of T's origin
   /// are the target too (a mannequin's head lies beyond the sphere; a pole in front of the target is no part of
   /// it). Empty (x1 <= x0) by default.
