@@ -129,15 +129,19 @@ def test_the_obstacle_stage_moves_the_plan_into_the_static_world():
     assert ob.scope(1.5, w, v_W, 0.04, None).path_T is None  # a plan older than plan_max_age_s
     ob.plan(None)
     assert ob.scope(1.0, w, v_W, 0.04, None).path_T is None
-    seed = Obstacles(cfg.pipeline, CameraGeometry(cfg), 0.3, 10)
-    assert seed.scope(1.0, w, v_W, 0.04, None) is None  # the seed's corridors: no scope
+    seed_cfg = NovaConfig(pipeline={"image_corridor_exclusions": False})
+    seed = Obstacles(seed_cfg.pipeline, CameraGeometry(seed_cfg), 0.3, 10)
+    assert seed.scope(1.0, w, v_W, 0.04, None) is None  # the seed's corridors, as the seed: no scope
+    image = Obstacles(NovaConfig().pipeline, CameraGeometry(cfg), 0.3, 10)
+    assert image.scope(1.0, w, v_W, 0.04, None).path_T is None  # the default: the exclusions alone
 
 
 def test_the_seed_corridor_with_exclusions_leaves_the_target_out_before_the_top_k():
     """pipeline.image_corridor_exclusions: the optical-axis corridor's selector gets the exclusions (no path), so
     the target's own pixels cannot fill the top-K; what lies beyond the target's sphere is selected as before."""
-    on = NovaConfig(pipeline={"image_corridor_exclusions": True})
-    off = NovaConfig()
+    on = NovaConfig()  # the default
+    off = NovaConfig(pipeline={"image_corridor_exclusions": False})
+    assert on.pipeline.image_corridor_exclusions
     assert off.perception.obstacles.corridor == "optical_axis"
     w, v_W = np.zeros(3), np.array([5.0, 0.0, 0.0])
     assert Obstacles(off.pipeline, CameraGeometry(off), 0.3, 10).scope(1.0, w, v_W, 0.04, -1.0) is None

@@ -220,7 +220,7 @@ class FakeKernels:
         vals = vals[vals > 0]
         return float(np.median(vals)) if vals.size else None
 
-    def obstacle_points(self, depth, v_C, p_T, q_TB):
+    def obstacle_points(self, depth, v_C, p_T, q_TB, scope=None):
         return np.zeros((0, 3))
 
     def interpolated_depth(self, stereo, completed, rel):
@@ -579,7 +579,7 @@ def test_obstacle_points_on_the_target_itself_are_dropped():
     move with the target, so they are no static obstacle to remember and move at w."""
 
     class PointKernels(FakeKernels):
-        def obstacle_points(self, depth, v_C, p_T, q_TB):
+        def obstacle_points(self, depth, v_C, p_T, q_TB, scope=None):
             return np.array([[-1.0, 0.3, -1.0], [0.2, 0.0, 0.5], [-3.0, 1.0, 0.0], [-4.0, -2.0, 0.5]])
 
     world = FakeWorld()

@@ -310,20 +310,22 @@ class PipelineConfig(Section):
         "(|log w/W| + |log h/H|) is kept; those within this much of the best match are equally good and "
         "the most confident of them wins.")
     image_corridor_exclusions: bool = Field(
-        False,
+        True,
         description="The seed's image corridors (perception.obstacles.corridor 'optical_axis', 'velocity') leave out, "
         "pixel by pixel before the cell minima and the top-K, what the plan corridor leaves out: the ground, the "
         "target's sphere and box, and completed depth where the completion polynomial extrapolates (the sky "
-        "beyond the stereo range). False: the seed's, these points are filtered after the top-K only (ground, "
-        "target sphere) and extrapolated depth stays (docs/control.md, 'Which obstacle points, which barrier').")
+        "beyond the stereo range). Without it, at 60 km/h 6–8 m above a trail, ground points 0.6–1.3 m up and "
+        "extrapolated sky 6–7 m beyond the target filled the top-K with CBF slacks of 200–360 and pushed the drone "
+        "0.55 m toward a tree it never saw. False: the seed's (these points filtered after the top-K only, "
+        "extrapolated depth kept; docs/control.md, 'Phantom points in the seed's corridor').")
     ground_margin_sigmas: float = Field(
-        0.0, ge=0, le=10,
+        3.0, ge=0, le=10,
         description="Where the pixels are excluded before the top-K (the plan corridor, image_corridor_exclusions, "
         "the geometry memory): a pixel is ground below ground_margin_m plus this many std of its stereo depth's "
         "error along its ray, k D² σ_disp |r_z| / (f_x B) (camera.disparity_std_px). The top-K take each cell's "
         "nearest pixel: on the ground at range, the one whose depth erred most toward the camera, i.e. upward "
-        "(0.6–1.3 m above the ground at 11–17 m, forest trail at 60 km/h). 0: a level threshold "
-        "(docs/control.md, 'Which obstacle points, which barrier').")
+        "(0.6–1.3 m above the ground at 11–17 m, forest trail at 60 km/h); 3 std: a cell of ≈ 1000 pixels has its "
+        "extreme near 3.2 std. 0: a level threshold (docs/control.md, 'Phantom points in the seed's corridor').")
     target_exclusion_m: float = Field(
         2.5, ge=0, le=50,
         description="Obstacle points within this distance of the target (T's origin) are the target itself (the "
