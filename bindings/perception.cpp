@@ -480,9 +480,9 @@ void bind_collision_point_selector(py::module_& m) {
            "select() with what is known beside the image (all in T at the frame's time): path_T (N, 3) m, the "
            "planned path through the static world, whose path_radius_m tube is the corridor when the settings' "
            "corridor is 'plan'; pixels within exclude_radius_m of T's origin (the target) and at or below min_z_T "
-           "(the ground; None: no ground; raised per pixel by min_z_per_depth2 × D² |r_z|, D its depth and r_z its ray's "
-           "vertical component in T per metre of depth), and those inside exclude_box (x0, y0, x1, y1) px (the target's box) within "
-           "2 exclude_radius_m of T's origin, are left out before the cell minima and the top-K.");
+           "(the ground; None: no ground; raised per pixel by min_z_per_depth2 × D² |r_z|, D its depth and r_z its "
+           "ray's vertical component in T per metre of depth), and those inside exclude_box (x0, y0, x1, y1) px (the "
+           "target's box) within 2 exclude_radius_m of T's origin, are left out before the cell minima and the top-K.");
 
   m.def(
       "collision_points",
