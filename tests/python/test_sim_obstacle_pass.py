@@ -55,3 +55,22 @@ def test_the_trials_command_rejects_bad_arguments(args, capsys):
         main(args)
     assert e.value.code == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_points_trace_lists_the_ticks_with_points_and_their_height_above_the_ground():
+    """`python -m nova.sim.trials ... --points`: one line per control tick whose NMPC got points."""
+    import numpy as np
+
+    from nova.sim.trials import points_trace
+
+    tick = {"t": 12.0, "nmpc": {"obstacles_T": np.array([[-4.37, 0.15, -0.67]]), "max_slack": 169.0,
+                                "ground_z_T": -1.19}}
+    empty = {"t": 12.02, "nmpc": {"obstacles_T": np.zeros((0, 3)), "max_slack": 0.0, "ground_z_T": -1.19}}
+    none = {"t": 12.04, "nmpc": None}
+    unknown = {"t": 12.06, "nmpc": {"obstacles_T": [[1.0, 2.0, 3.0], [0.0, 0.0, 0.5]], "max_slack": 1.5,
+                                    "ground_z_T": None}}
+    lines = points_trace([tick, empty, none, unknown])
+    assert len(lines) == 2
+    assert lines[0].startswith("t  12.00 s  points  1  max slack   169.00")
+    assert "(-4.37, 0.15, -0.67) up 0.52" in lines[0]
+    assert "points  2" in lines[1] and lines[1].count("up –") == 2

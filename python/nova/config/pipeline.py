@@ -314,7 +314,7 @@ class PipelineConfig(Section):
         description="The seed's image corridors (perception.obstacles.corridor 'optical_axis', 'velocity') leave out, "
         "pixel by pixel before the cell minima and the top-K, what the plan corridor leaves out: the ground, the "
         "target's sphere and box, and completed depth where the completion polynomial extrapolates (the sky "
-        "beyond the stereo range). Without it, at 60 km/h 4–8 m above a trail, ground points 0.5–1.4 m up and "
+        "beyond the stereo range). Without it, at 60 km/h 4–8 m above a trail, ground points 0.4–1.4 m up and "
         "extrapolated depth 6–7 m beyond the target reached the NMPC with CBF slacks up to 360 and pushed the drone "
         "0.55 m toward a tree it never saw. False: the seed's (these points filtered after the top-K only, "
         "extrapolated depth kept; docs/control.md, 'Phantom points in the seed's corridor').")
@@ -324,7 +324,7 @@ class PipelineConfig(Section):
         "the geometry memory): a pixel is ground below ground_margin_m plus this many std of its stereo depth's "
         "error along its ray, k D² σ_disp |r_z| / (f_x B) (camera.disparity_std_px). The top-K take each cell's "
         "nearest pixel: on the ground at range, the one whose depth erred most toward the camera, i.e. upward "
-        "(0.5–1.4 m above the ground estimate about 11 m away, a trail at 60 km/h); 3 std: a cell of ≈ 1000 pixels has its "
+        "(0.4–1.4 m above the ground estimate about 11 m away, a trail at 60 km/h); 3 std: a cell of ≈ 1000 pixels has its "
         "extreme near 3.2 std. 0: a level threshold (docs/control.md, 'Phantom points in the seed's corridor').")
     target_exclusion_m: float = Field(
         2.5, ge=0, le=50,

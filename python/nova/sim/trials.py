@@ -154,6 +154,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--out", type=Path, default=None, help="write the post-mortem here when there are events")
     p.add_argument("--trace", action="store_true",
                    help="every 0.5 s: speed, the NMPC's points (count, nearest), its largest slack")
+    p.add_argument("--points", action="store_true",
+                   help="every control tick whose NMPC got a point: the points (m, T), their height above the ground "
+                        "estimate, the largest slack")
     a = p.parse_args(argv)
     if a.seed < 0:
         p.error(f"--seed must be ≥ 0, got {a.seed}")
@@ -179,7 +182,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (ValueError, TypeError) as e:
         p.error(" ".join(str(e).split()))
     recorder = None
-    if a.out is not None or a.trace:
+    if a.out is not None or a.trace or a.points:
         from nova.sim.postmortem import FlightRecorder
 
         recorder = FlightRecorder()
@@ -197,12 +200,32 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(", ".join(out))
     if a.trace:
         _trace(recorder)
+    if a.points:
+        for line in points_trace(recorder.control):
+            print(line)
     if a.out is not None:
         from nova.sim.postmortem import write_postmortem
 
         for line in write_postmortem(recorder, a.out):
             print(line)
     return 0
+
+
+def points_trace(control: Sequence[dict]) -> List[str]:
+    """One line per control tick whose NMPC received obstacle points (``FlightRecorder.control``): the time, the
+    count, the largest CBF slack, and each point in T (m) with its height above the ground estimate (m; "–"
+    without one)."""
+    lines = []
+    for k in control:
+        n = k["nmpc"]
+        pts = np.zeros((0, 3)) if n is None else np.asarray(n["obstacles_T"], dtype=float).reshape(-1, 3)
+        if not len(pts):
+            continue
+        gz = n.get("ground_z_T")
+        above = ["–" if gz is None else f"{z - float(gz):.2f}" for z in pts[:, 2]]
+        where = ", ".join(f"({x:.2f}, {y:.2f}, {z:.2f}) up {u}" for (x, y, z), u in zip(pts, above))
+        lines.append(f"t {k['t']:6.2f} s  points {len(pts):2d}  max slack {n['max_slack']:8.2f}  {where}")
+    return lines
 
 
 def _trace(recorder) -> None:
