@@ -246,6 +246,9 @@ class Obstacles:
         self.plan_radius_m = plan_radius_m
         """The plan corridor's tube radius (m); None: the seed's image corridor, no scope."""
         self.plan_max_age_s = plan_max_age_s
+        self.excludes_pixels = plan_radius_m is not None or settings.image_corridor_exclusions
+        """The selector gets a scope (the plan corridor's, or the exclusions alone) and the depth where the completion
+        interpolates, not the extrapolated one."""
         self.ground_growth_per_depth2 = settings.ground_margin_sigmas * camera.disparity_std_px \
             / (camera.fx * camera.baseline_m)
         """The pixel exclusions' ground threshold grows by this × D² |r_z| (m⁻¹): ground_margin_sigmas std of the
@@ -301,7 +304,7 @@ class Obstacles:
         of its size per side, is the target's too."""
         s = self.settings
         if self.plan_radius_m is None:
-            return self.exclusion_scope(ground_z_T, target_box) if s.image_corridor_exclusions else None
+            return self.exclusion_scope(ground_z_T, target_box) if self.excludes_pixels else None
         path = None
         plan = self._plan
         if plan is not None and t_now - plan.t <= self.plan_max_age_s:

@@ -152,8 +152,7 @@ class Pipeline:
         rel, depth_failed = self._relative_disparity(frame)
         depth = self.kernels.complete_depth(frame.depth_m, rel)
         interpolated = self.kernels.interpolated_depth(frame.depth_m, depth, rel) \
-            if self.obstacles.plan_radius_m is not None or self.obstacles.geometry is not None \
-            or self.settings.image_corridor_exclusions else None
+            if self.obstacles.excludes_pixels or self.obstacles.geometry is not None else None
         ranged = [(d, self.kernels.target_depth(frame.depth_m, depth, d.box)) for d in dets]
         tol = self.settings.occlusion_depth_m
         if tol is not None and len(ranged) > 1:
@@ -222,7 +221,7 @@ class Pipeline:
             self.world_velocity.update_vertical(float(self.estimator.state()[1][2]))
         v_W = self.v_W_est
         measured = depth if seen.interpolated_depth_m is None else seen.interpolated_depth_m
-        if self.acquired and (self.obstacles.plan_radius_m is not None or self.settings.image_corridor_exclusions):
+        if self.acquired and self.obstacles.excludes_pixels:
             depth = measured
         target_box = c.detection.box if accepted else self.track.recent_box(t)
         obstacles_T = self._obstacle_points(t, depth, v_W, target_box, measured) if self.acquired else _NO_POINTS
