@@ -348,6 +348,31 @@ def test_hold_is_level_at_the_current_yaw(linked):
     assert link.status().setpoint == "hold"
 
 
+def test_the_hold_hovers_on_the_hover_thrust_estimate_once_given(linked):
+    """The failsafe's level hover is open loop in height: on the model's m·g a weak battery sinks, so the hold
+    takes the controller's hover-thrust estimate when the runtime passes it (docs/control.md, "Thrust honesty")."""
+    link, standin = linked
+    standin.set_attitude(frames.q_NF_from_q_WB(_yaw_tilt()))
+    assert wait_until(lambda: link.attitude is not None)
+    assert link.hover_thrust_N == pytest.approx(THRUST.weight_N)
+    link.set_hover_thrust(THRUST.weight_N / 0.7)  # a battery that lost 30 %
+    link.hold()
+    want = THRUST.normalized(THRUST.weight_N / 0.7)
+    assert want == pytest.approx(0.4 / 0.7, rel=1e-6)
+    assert wait_until(lambda: standin.latest_setpoint is not None and standin.latest_setpoint.q_NF is not None
+                      and standin.latest_setpoint.thrust == pytest.approx(want, rel=1e-6))
+    link.set_hover_thrust(10 * THRUST.thrust_max_N)  # above full thrust: saturates, as a rate command does
+    link.hold()
+    assert wait_until(lambda: standin.latest_setpoint.thrust == pytest.approx(1.0))
+    for bad in (float("nan"), 0.0, -1.0):
+        with pytest.raises(ValueError, match="hover_N"):
+            link.set_hover_thrust(bad)
+    assert link.hover_thrust_N == pytest.approx(10 * THRUST.thrust_max_N)  # a refused value changes nothing
+    link.set_hover_thrust(None)
+    link.hold()
+    assert wait_until(lambda: standin.latest_setpoint.thrust == pytest.approx(0.4, rel=1e-6))
+
+
 def _yaw_tilt():
     return quat_mul(q_axis([0, 0, 1], D(30)), q_axis([1, 0, 0], D(20)))
 

@@ -169,6 +169,9 @@ def test_short_mission_flies_end_to_end(mission):
     # frames then); a broken frame path gives ≈ 0.
     assert m["detection_rate"] >= 0.1
     assert m["distance_m_min"] >= m["d_safe_m"] - 1.0
+    # The failsafe's hold hovers on the controller's hover-thrust estimate (on by default), not on the model's m·g.
+    est = f.runtime.pipeline.controller.hover_thrust_N
+    assert est is not None and f.link.hover_thrust_N == pytest.approx(est)
     s = f.runtime.summary()
     assert s["frames_processed"] >= 0.6 * 30 * 6  # most of the ≈ 7 s of frames after connecting
     # runtime.tick_on_frame (default): processed frames start ticks (each that finds the last tick at least half a

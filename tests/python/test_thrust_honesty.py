@@ -105,8 +105,15 @@ def test_the_hover_thrust_estimate_converges_within_5_percent_in_5_s(profile):
 def test_without_the_estimate_a_weak_battery_hangs_below_its_goal():
     """What the estimate fixes: the NMPC has no integral action, so a model 30 % short of the hover thrust holds
     the drone where its position error pays for the missing thrust (measured: 1.59 m for a 2 m goal)."""
-    r = _fly("weak-battery", 5.0, {}, start_height=0.15)
+    r = _fly("weak-battery", 5.0, {"hover_thrust": {"enabled": False}}, start_height=0.15)
     assert r["z"][-1] < 1.7 and r["theta"][-1] == MODEL_HOVER
+
+
+def test_by_default_a_weak_battery_reaches_its_goal():
+    """The estimate is on by default: from the ground the same weak battery climbs to its 2 m goal."""
+    r = _fly("weak-battery", 5.0, {}, start_height=0.15)
+    assert r["controller"].hover_thrust is not None
+    assert abs(r["theta"][-1] / _true_hover("weak-battery") - 1) < 0.05 and abs(r["z"][-1] - 2.0) < 0.1
 
 
 def test_the_estimate_stays_at_the_model_on_a_nominal_plant():
@@ -232,14 +239,16 @@ def test_a_saturated_thrust_is_capped_and_warned_once(caplog):
 # --------------------------------------------------------------------------------------- settings, defaults
 
 
-def test_defaults_are_todays_behaviour():
+def test_the_defaults_estimate_the_hover_thrust_and_guard_only_against_a_flip():
     c = NovaConfig().control
-    assert not c.hover_thrust.enabled and c.nmpc.tilt_max_deg == 180.0
+    assert c.hover_thrust.enabled and c.nmpc.tilt_max_deg == 180.0
     assert c.saturation.thrust_max_fraction == 1.0 and not c.saturation.tilt_guard
     assert c.saturation.flip_guard_deg == 60.0  # the one saturation action on by default
     ctl = NmpcController(NovaConfig(), d_safe_m=6.0)
-    assert ctl.hover_thrust is None and ctl.hover_thrust_N is None
-    assert ctl.nmpc.mass == SEED.mass_kg
+    assert ctl.hover_thrust.hover == pytest.approx(MODEL_HOVER) and ctl.hover_thrust_N == pytest.approx(SEED.mass_kg * G)
+    assert ctl.nmpc.mass == SEED.mass_kg  # before the first fuse the model's mass
+    off = NmpcController(NovaConfig.from_dict({"control": {"hover_thrust": {"enabled": False}}}), d_safe_m=6.0)
+    assert off.hover_thrust is None and off.hover_thrust_N is None
 
 
 @pytest.mark.parametrize("bad", [

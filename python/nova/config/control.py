@@ -213,12 +213,16 @@ class HoverThrustConfig(Section):
     a scalar Kalman filter on θ, the fraction of the model's full thrust that holds the real vehicle in hover,
     from the commanded thrust against the IMU's specific force along body z. The NMPC, the disturbance observer
     and the hold then see the mass m_eff = θ̂ · T_max / g (their thrust stays in the model's newtons, the unit
-    the flight controller takes it in). Off by default (the model's mass, today's behaviour)."""
+    the flight controller takes it in). On by default since 2026-12-25 (docs/control.md, "Thrust honesty"); off,
+    the NMPC flies the model's mass."""
 
-    enabled: bool = Field(False, description="estimate the hover thrust and scale the NMPC's mass by it")
+    enabled: bool = Field(True, description="estimate the hover thrust and scale the NMPC's mass by it")
     init_std: float = Field(0.1, gt=0, le=1, description="initial std of θ (fraction of full thrust); PX4's "
                                                          "HTE_HT_ERR_INIT")
-    process_std: float = Field(0.01, ge=0, le=1, description="random walk of θ (per √s)")
+    process_std: float = Field(0.0035, ge=0, le=1, description="random walk of θ (per √s): with accel_noise_mps2 "
+                                                               "at 50 Hz a steady-state time constant of ≈ 0.5 s "
+                                                               "and ≈ 1 % std of θ̂ (docs/control.md); a sudden "
+                                                               "change is taken by the variance bump")
     accel_noise_mps2: float = Field(0.5, gt=0, le=50, description="std of the specific force along body z about "
                                                                   "g·c/θ (m/s²): IMU noise, motor lag, drag")
     accel_gate_mps2: float = Field(3.0, gt=0, le=50, description="fuse only while the vertical acceleration "

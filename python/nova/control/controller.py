@@ -72,6 +72,9 @@ class ControlInput:
     v_W: Optional[np.ndarray] = None
     """Estimated drone velocity over the ground (m/s, T axes); None: unknown. Only the hover-thrust estimate's
     speed gate reads it."""
+    accel_bias_B: Optional[np.ndarray] = None
+    """Accelerometer-bias estimate (m/s², B), taken off ``f_B_imu`` by the hover-thrust estimate only (a 0.18 m/s²
+    bias along body z reads as a 1.8 % hover-thrust error); None: none."""
 
 
 @dataclass(frozen=True)
@@ -242,7 +245,10 @@ class NmpcController:
             airborne = z - self._z_lowest > self._airborne_height_m
         c = math.nan if self._last_thrust_normalized is None else self._last_thrust_normalized
         speed = None if inp.v_W is None else float(np.linalg.norm(inp.v_W))
-        theta = self._hover_thrust.update(inp.t, c, inp.f_B_imu, inp.q_TB, airborne, speed)
+        f_B = inp.f_B_imu
+        if f_B is not None and inp.accel_bias_B is not None:
+            f_B = np.asarray(f_B, dtype=float) - np.asarray(inp.accel_bias_B, dtype=float)
+        theta = self._hover_thrust.update(inp.t, c, f_B, inp.q_TB, airborne, speed)
         m_eff = theta * self._thrust_max_N / GRAVITY_MPS2
         self._nmpc.set_mass(m_eff)
         if self._observer is not None:

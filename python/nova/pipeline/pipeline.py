@@ -343,7 +343,7 @@ class Pipeline:
             t, p_T, v_T, q_TB, w_B, pixel_x=float(box[0]) if box is not None else None, obstacles_T=obstacles,
             obstacle_velocities_T=np.tile(w, (len(obstacles), 1)), f_B_imu=self.f_B_imu,
             t_last_update=self.track.t_last_update, ground_z_T=self.ground.z_T, goal_bearing_T=goal.bearing_T,
-            goal_angle_rad=goal.angle_rad, v_W=self.v_W_est))
+            goal_angle_rad=goal.angle_rad, v_W=self.v_W_est, accel_bias_B=self._accel_bias_B()))
         self.obstacles.plan(PlannedPath(t, out.plan_p_T, out.plan_dt_s) if out.plan_p_T is not None else None)
         if not out.ok:
             # The NMPC returned its fallback (level hover thrust, zero rates): hold level instead, so that a
@@ -354,6 +354,14 @@ class Pipeline:
             return cmd
         return Command(t, out.thrust_N, out.thrust_normalized, np.asarray(out.body_rates, dtype=float),
                        armed=True, mode="track", nmpc_status=out.status, solve_us=out.solve_us)
+
+    def _accel_bias_B(self) -> Optional[np.ndarray]:
+        """The velocity filter's accelerometer-bias estimate for the hover-thrust estimate, bounded by 3 × its own
+        prior std (beyond that it is not trusted further); None when the filter is not used."""
+        if not self.settings.use_world_velocity:
+            return None
+        bound = 3.0 * self.settings.world_velocity.init_bias_std
+        return np.clip(self.world_velocity.accel_bias, -bound, bound)
 
     def _hold(self, t: float, q_TB: np.ndarray, mode: str) -> Command:
         """The hold on the flight controller's attitude (the estimate's before the first attitude message)."""

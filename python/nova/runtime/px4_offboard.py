@@ -8,7 +8,8 @@ What PX4 requires, and what this link does about it (docs/runtime.md cites the P
   (its offboard-loss failsafe, ``COM_OF_LOSS_T``) when they stop. From :meth:`Px4Offboard.start` the link streams
   a setpoint at ``stream_rate_hz``: "idle" (zero rates, zero thrust) until told otherwise, the caller's latest
   rate command while it is younger than ``setpoint_max_age_s``, the "hold" setpoint (level attitude at the current
-  yaw, hover thrust) after that: a stale rate command is never repeated (held body rates keep turning the vehicle).
+  yaw, hover thrust: the controller's hover-thrust estimate once :meth:`Px4Offboard.set_hover_thrust` gave one,
+  the model's m·g before) after that: a stale rate command is never repeated (held body rates keep turning the vehicle).
 * The switch to OFFBOARD and arming happen only in :meth:`Px4Offboard.arm`, after the stream has run for
   ``prestream_s`` and the caller's ``confirm(prompt)`` returned True, with the idle setpoint on the ground (no
   thrust at arming) and a non-idle one in the air (no drop at the switch); otherwise nothing is sent.
@@ -33,7 +34,7 @@ from typing import Callable, Dict, Optional, Tuple
 import numpy as np
 
 from nova.rotations import yaw
-from nova.runtime._checks import positive_fields
+from nova.runtime._checks import finite_number, positive_fields
 from nova.runtime import frames
 from nova.runtime.px4_protocol import (
     FORCE_DISARM,
@@ -168,6 +169,7 @@ class Px4Offboard:
         self.thrust = thrust
         self.settings = settings
         self._on_heartbeat_lost = on_heartbeat_lost
+        self._hover_N: Optional[float] = None  # the hold's thrust (N); None: the model's m·g
         self._transport = None
         self._tx = None
         self._rx = codec(settings.system_id, settings.component_id)
@@ -245,6 +247,26 @@ class Px4Offboard:
         """The safe setpoint: level attitude at the current yaw, hover thrust (zero body rates and hover thrust
         while no attitude has been received)."""
         self._set_and_send(self._hold_setpoint(time.monotonic(), "hold"))
+
+    def set_hover_thrust(self, hover_N: Optional[float]) -> None:
+        """The hold setpoint's thrust from now on, in the vehicle model's newtons: the controller's hover-thrust
+        estimate (``control.hover_thrust``, docs/control.md "Thrust honesty"), so that the failsafe's level hover,
+        open loop in height, does not sink on a weak battery or with a payload; None: back to the model's m·g.
+        Above the thrust model's T_max it saturates at full thrust, as a rate command does. ValueError for a value
+        that is not finite or not > 0, and the hold keeps its thrust."""
+        if hover_N is not None:
+            h = finite_number(hover_N, "hover_N")
+            if not h > 0.0:
+                raise ValueError(f"hover_N must be > 0 N, got {h}")
+            hover_N = h
+        with self._lock:
+            self._hover_N = hover_N
+
+    @property
+    def hover_thrust_N(self) -> float:
+        """The hold setpoint's thrust (N): the last :meth:`set_hover_thrust`, or the model's m·g."""
+        h = self._hover_N
+        return self.thrust.weight_N if h is None else h
 
     def idle(self) -> None:
         """Zero body rates, zero thrust (what is streamed from start())."""
@@ -347,7 +369,7 @@ class Px4Offboard:
         return _Setpoint("idle", TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, now)
 
     def _hold_setpoint(self, now: float, kind: str) -> _Setpoint:
-        u = self.thrust.hover_normalized
+        u = self.thrust.normalized(self.hover_thrust_N)
         att = self._attitude
         if att is None:
             return _Setpoint(kind, TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), u, now)

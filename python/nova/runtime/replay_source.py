@@ -192,6 +192,11 @@ class ReplayLink:
         self._setpoint = "hold"
         self._record("hold")
 
+    def set_hover_thrust(self, hover_N) -> None:
+        """The hold's thrust (N) a flight controller would be given (Px4Offboard.set_hover_thrust); kept, not
+        recorded: replay compares the commands."""
+        self.hover_thrust_N = None if hover_N is None else float(hover_N)
+
     def idle(self) -> None:
         self._setpoint = "idle"
         self._record("idle")

@@ -306,6 +306,7 @@ class Runtime:
                 if self.log is not None:
                     record = (seq, self._t_control, self.log.snapshot(self.pipeline))
             p = self.pipeline
+            hover_N = getattr(getattr(p, "controller", None), "hover_thrust_N", None)
             acquired = bool(p.acquired)
             t = None if offset is None else self._t_control
             status = {"type": "status", "t": t, "acquired": acquired, "t_acquired": p.t_acquired,
@@ -322,6 +323,11 @@ class Runtime:
                 self.log.control(record[1], cmd, decision, error, seq=record[0], snapshot=record[2])
             for e in self.supervisor.events[n_events:]:
                 self.log.failsafe(t_log, e.action, e.reason)
+        if hover_N is not None and math.isfinite(hover_N):  # the failsafe's hold hovers on the estimate
+            try:
+                self.link.set_hover_thrust(hover_N)
+            except ValueError as exc:
+                _log.warning("hover-thrust estimate refused by the link: %s", exc)
         if self._armed:
             self.gate.apply(decision, cmd)
         else:
