@@ -186,10 +186,12 @@ def test_without_the_tilt_limit_the_same_chase_tilts_past_60_degrees():
 
 @pytest.mark.parametrize("profile", ["weak-battery", "heavy", "nominal", "quadx-1kg"])
 def test_with_the_defaults_a_10_mps_chase_from_hover_does_not_flip(profile):
-    """The issue's chase with nothing turned on but the default flip guard: the tilt, 63–84° without it on the
-    seed's airframe (nominal 83.9°), stays below 70° (measured 51–64°) and the drone keeps its height."""
+    """The issue's chase with the defaults (the flip guard and the hover-thrust estimate, no tilt rows): the
+    tilt, 63–84° without the guard on the seed's airframe (nominal 83.9°), stays below 70° (measured 56–65°; 51–64°
+    with the estimate off) and the drone keeps its height (lowest 1.99 m of 2 m; with the estimate off the weak
+    battery sagged to 1.64 m and the quad-x to 1.19 m)."""
     r = _fly(profile, 6.0, {}, start_height=2.0, target_speed=10.0)
-    assert r["tilt_deg"].max() < 70.0 and r["z"].min() > 1.0
+    assert r["tilt_deg"].max() < 70.0 and r["z"].min() > 1.5
 
 
 def test_the_default_flip_guard_turns_a_tilt_past_60_degrees_back():

@@ -113,6 +113,7 @@ class _ControllerTap:
                      "status": str(getattr(res, "status", "")),
                      "ground_z_T": getattr(args[0] if args else kwargs.get("inp"), "ground_z_T", None),
                      "gated": int(getattr(self._inner, "gated_points", 0)),
+                     "goal_angle_rad": float(getattr(args[0] if args else kwargs.get("inp"), "goal_angle_rad", 0.0)),
                      "X": np.array(res.X, dtype=float) if ok else None,
                      "U": np.array(res.U, dtype=float) if ok else None}
         return out
@@ -129,10 +130,12 @@ class FlightRecorder:
         self.config: Any = None
         self.sim: Any = None
         self._tap: Optional[_ControllerTap] = None
+        self._velocity: Any = None
 
     def attach(self, pipeline: Any, world: Any, config: Any, sim: Any) -> None:
         """Tap the pipeline's controller; keep the world (its true geometry) and configurations for the analysis."""
         self.world, self.config, self.sim = world, config, sim
+        self._velocity = getattr(pipeline, "world_velocity", None)  # its horizontal std, for the trace
         ctrl = getattr(pipeline, "controller", None)
         if ctrl is not None and hasattr(ctrl, "command"):
             self._tap = ctrl if isinstance(ctrl, _ControllerTap) else _ControllerTap(ctrl)
@@ -145,9 +148,11 @@ class FlightRecorder:
             got = None
         if self._tap is not None:
             self._tap.last = None
+        v = self._velocity
         self.control.append({"t": float(t), "p_W": np.array(state.p_W, dtype=float),
                              "v_W": np.array(state.v_W, dtype=float), "q_WB": np.array(state.q_WB, dtype=float),
-                             "mode": str(getattr(cmd, "mode", "")), "nmpc": got})
+                             "mode": str(getattr(cmd, "mode", "")), "nmpc": got,
+                             "v_W_std": float(v.horizontal_std()) if v is not None else math.nan})
 
     def on_clearance(self, t: float, clearance_m: float, state: Any) -> None:
         """On every clearance tick: the true clearance (m, the 0.2 m body subtracted) and state."""
