@@ -44,7 +44,7 @@ def _true_hover(profile: str) -> float:
 
 
 def _fly(profile: str, seconds: float, control: dict, *, start_height: float, target_speed: float = 0.0,
-         seed: int = 0):
+         seed: int = 0, disturb=None):
     """The NMPC following a target (its reference 1 m above flat ground at z = 0) from d_safe = 6 m behind, 1 m
     above it; the target drives along +x at target_speed from t = 0 (a step). The drone starts at start_height,
     on the ground (0.15 m, idle motors) or in hover (the plant's own hover motor command, level, at rest).
@@ -80,6 +80,8 @@ def _fly(profile: str, seconds: float, control: dict, *, start_height: float, ta
                          ("up_z", up_z), ("theta", est.hover if est is not None else MODEL_HOVER),
                          ("thrust_N", thrust), ("distance", math.hypot(p_T[0], p_T[1]))):
                 log[k].append(v)
+        if disturb is not None:
+            disturb(t, plant)
         plant.advance(5, 1e-3, inner, thrust, rates)
     out = {k: np.array(v) for k, v in log.items()}
     out["controller"] = ctl
@@ -114,6 +116,23 @@ def test_by_default_a_weak_battery_reaches_its_goal():
     r = _fly("weak-battery", 5.0, {}, start_height=0.15)
     assert r["controller"].hover_thrust is not None
     assert abs(r["theta"][-1] / _true_hover("weak-battery") - 1) < 0.05 and abs(r["z"][-1] - 2.0) < 0.1
+
+
+def test_the_estimate_follows_a_motor_degraded_in_flight():
+    """The campaigns' motor-degraded fault (one motor at 80 % from t = 2 s: the total thrust 5 % lower) in hover:
+    the estimate follows within 3 % from 2 s after the fault (measured −0.8 … +1.1 %) and the height comes back to
+    its goal (measured 2.00 m at 8 s); without it the drone hangs 0.1 m low (measured 1.90 m)."""
+    def degrade(t, plant):
+        if t >= 2.0 and plant.motor_scales[0] == 1.0:
+            plant.set_motor_scales([0.8, 1.0, 1.0, 1.0])
+
+    truth = _true_hover("nominal") / (1 - 0.2 / 4)
+    on = _fly("nominal", 8.0, {}, start_height=2.0, disturb=degrade)
+    late = on["t"] >= 4.0
+    assert np.all(np.abs(on["theta"][late] / truth - 1) < 0.03)
+    assert abs(on["z"][-1] - 2.0) < 0.05 and on["z"].min() > 1.8
+    off = _fly("nominal", 8.0, {"hover_thrust": {"enabled": False}}, start_height=2.0, disturb=degrade)
+    assert off["z"][-1] < 1.95
 
 
 def test_the_estimate_stays_at_the_model_on_a_nominal_plant():

@@ -222,7 +222,8 @@ class HoverThrustConfig(Section):
     process_std: float = Field(0.0035, ge=0, le=1, description="random walk of θ (per √s): with accel_noise_mps2 "
                                                                "at 50 Hz a steady-state time constant of ≈ 0.5 s "
                                                                "and ≈ 1 % std of θ̂ (docs/control.md); a sudden "
-                                                               "change is taken by the variance bump")
+                                                               "change inside the innovation gate is followed at "
+                                                               "that pace, a larger one by the variance bump")
     accel_noise_mps2: float = Field(0.5, gt=0, le=50, description="std of the specific force along body z about "
                                                                   "g·c/θ (m/s²): IMU noise, motor lag, drag")
     accel_gate_mps2: float = Field(3.0, gt=0, le=50, description="fuse only while the vertical acceleration "
