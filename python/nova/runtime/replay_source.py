@@ -149,6 +149,7 @@ class ReplayLink:
         self._t0 = time.monotonic()
         self.sent: List[Tuple[float, str, Any]] = []
         """(time.monotonic(), kind, payload) of every setpoint and command given."""
+        self.hover_thrust_N: Optional[float] = None  # the last set_hover_thrust
         self._k = 0
 
     def start(self) -> "ReplayLink":
