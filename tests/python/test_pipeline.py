@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from nova.config import NovaConfig
+from nova.config import ConfigError, NovaConfig
 from nova.control import ControlInput, ControlOutput
 from nova.pipeline import Pipeline, PipelineSettings
 from nova.pipeline.association import complete_box
@@ -796,6 +796,41 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     default = Pipeline(NovaConfig(), detector=None, relative_disparity=None)
     assert NovaConfig().control.reference.goal == "trail"
     assert default.goal.bearing(0.0, p_T, None, std).bearing_T == pytest.approx(np.array([-1.0, 0.0]))
+
+
+def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal():
+    """trail_std_direction "across": the std gate reads v_W's std across the trail's bearing from the target, the
+    direction in which an error turns the goal; "largest" reads the larger eigenvalue. The trail leaves the d_safe
+    circle due south of the target (bearing −y), so "across" is x."""
+    p_T = np.array([-6.0, 0.0, 0.0])
+
+    def flown(**reference):
+        g = _trail_goal(trail_max_angle_deg=120.0, **reference)
+        for i, y in enumerate(np.arange(-10.0, 0.01, 0.1)):
+            g.observe(0.02 * i, p_T + np.array([0.0, -y, 0.0]), np.zeros(3), recent=True)
+        return g
+
+    along_unknown = np.diag([0.3 ** 2, 2.0 ** 2])  # v_W placed across the bearing (x), not along it (y)
+    across_unknown = np.diag([2.0 ** 2, 0.3 ** 2])
+    largest = 2.0
+
+    def deg(b):
+        return math.degrees(math.atan2(b.bearing_T[1], b.bearing_T[0])) % 360.0
+
+    for cov, want in ((along_unknown, 225.0), (across_unknown, 180.0)):
+        g = flown(trail_std_direction="across")
+        g.bearing(0.0, p_T, -0.5, largest, math.inf, cov)
+        assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, cov)) == pytest.approx(want)
+        assert g.velocity_std_mps == pytest.approx(0.3 if want == 225.0 else 2.0)
+    g = flown()  # "largest", the default: off whatever the direction
+    g.bearing(0.0, p_T, -0.5, largest, math.inf, along_unknown)
+    assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, along_unknown)) == pytest.approx(180.0)
+    assert g.velocity_std_mps == largest
+    g = flown(trail_std_direction="across")  # without the covariance: the largest std, as before
+    g.bearing(0.0, p_T, -0.5, largest)
+    assert deg(g.bearing(1.0, p_T, 0.5, largest)) == pytest.approx(180.0)
+    with pytest.raises(ConfigError, match="trail_std_direction"):
+        NovaConfig.from_dict({"control": {"reference": {"trail_std_direction": "sideways"}}})
 
 
 def test_trail_goal_follows_only_a_trail_the_velocity_error_cannot_explain():

@@ -165,6 +165,13 @@ class ReferenceConfig(Section):
                                        "larger eigenvalue, m/s) at most this: a view the depth odometry cannot "
                                        "place horizontally (a ground plane seen from above) leaves it to grow, "
                                        "and the goal goes back to the line of sight")
+    trail_std_direction: Literal["largest", "across"] = Field(
+        "largest", description="which std of v_W the trail's gates (trail_max_velocity_std_mps, trail_angle_sigmas) "
+                               "read: 'largest', the larger eigenvalue of its horizontal block; 'across', its std "
+                               "across the trail's bearing from the target (the direction in which a v_W error "
+                               "turns the goal; along the bearing it moves the crossing along the trail). In a "
+                               "corridor the walls place v_W across the line of sight and not along it (docs/"
+                               "control.md, \"Goal on the target's trail\")")
     trail_angle_sigmas: float = Field(
         0.0, ge=0, le=10, description="k > 0: the trail goal follows the trail's angle from the line of sight only "
                                       "where it exceeds atan(k σ_v a / d_safe), σ_v the world-velocity filter's "

@@ -336,7 +336,7 @@ class Pipeline:
             self.controller.restart(t)
         self._last_mode = "track"
         goal = self.goal.bearing(t, p_T, self.odometry_schedule.t_applied, self.world_velocity.horizontal_std(),
-                                 self.odometry_schedule.t_applied_horizontal)
+                                 self.odometry_schedule.t_applied_horizontal, self.world_velocity.P[:2, :2])
         w = v_T - self.world_velocity.v if self.settings.use_world_velocity else np.zeros(3)
         obstacles = self.obstacles.at(t, w)
         out = self.controller.command(ControlInput(

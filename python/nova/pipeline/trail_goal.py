@@ -33,6 +33,8 @@ class TrailGoal:
         self.enabled = reference.goal == "trail" and use_world_velocity
         self.trail = TargetTrail(reference.trail_spacing_m, reference.trail_max_age_s)
         self.angle_rad = 0.0
+        self.velocity_std_mps = math.nan
+        """The v_W std the last :meth:`bearing` gated on (m/s; trail_std_direction)."""
         self._t: Optional[float] = None
 
     def observe(self, t: float, p_T: np.ndarray, v_W: np.ndarray, recent: bool) -> None:
@@ -42,7 +44,8 @@ class TrailGoal:
             self.trail.update(t, p_T, v_W, locked=recent)
 
     def bearing(self, t: float, p_T: np.ndarray, t_odometry_applied: Optional[float],
-                v_W_horizontal_std: float, t_horizontal_applied: Optional[float] = math.inf) -> GoalBearing:
+                v_W_horizontal_std: float, t_horizontal_applied: Optional[float] = math.inf,
+                v_W_cov_xy: Optional[np.ndarray] = None) -> GoalBearing:
         """The line of sight turned by an angle that follows, at most ``trail_turn_rate_deg_s``, the angle to where
         the trail leaves the d_safe circle (clamped to ``trail_max_angle_deg``), or 0 while the trail is shorter
         than d_safe, the depth odometry has not corrected v_W (last at t_odometry_applied) for
@@ -50,15 +53,22 @@ class TrailGoal:
         t_horizontal_applied, None: never) for that long, or the world-velocity filter's horizontal
         std exceeds ``trail_max_velocity_std_mps`` (the trail is then dead reckoning on the IMU alone). With
         ``trail_angle_sigmas`` k > 0 the trail's angle counts only beyond atan(k σ_v a / d_safe), a the crossing's
-        age (0 within it): a trail the drone cannot tell from the line of sight is not followed."""
+        age (0 within it): a trail the drone cannot tell from the line of sight is not followed. With
+        ``trail_std_direction`` "across" and ``v_W_cov_xy`` (the filter's 2 × 2 horizontal covariance) both gates
+        read the std across the trail's bearing instead of ``v_W_horizontal_std``."""
         rc = self.rc
         if not self.enabled or math.hypot(p_T[0], p_T[1]) < 1e-6:
             return GoalBearing(None, self.angle_rad)
         los = math.atan2(p_T[1], p_T[0])
         want = 0.0
         crossing = self.trail.crossing(self.d_safe_m)
+        std = v_W_horizontal_std
+        if rc.trail_std_direction == "across" and v_W_cov_xy is not None and crossing is not None:
+            n = np.array([-crossing[0][1], crossing[0][0]])  # across the trail's bearing
+            std = math.sqrt(max(0.0, float(n @ np.asarray(v_W_cov_xy, dtype=float) @ n)))
+        self.velocity_std_mps = std
         fresh = t_odometry_applied is not None and t - t_odometry_applied <= rc.trail_max_odometry_age_s \
-            and v_W_horizontal_std <= rc.trail_max_velocity_std_mps \
+            and std <= rc.trail_max_velocity_std_mps \
             and (rc.trail_max_horizontal_age_s is None
                  or (t_horizontal_applied is not None and t - t_horizontal_applied <= rc.trail_max_horizontal_age_s))
         if crossing is not None and fresh:
@@ -66,7 +76,7 @@ class TrailGoal:
             lim = math.radians(rc.trail_max_angle_deg)
             want = math.remainder(math.atan2(b[1], b[0]) - los, 2 * math.pi)
             if rc.trail_angle_sigmas > 0:
-                noise = math.atan2(rc.trail_angle_sigmas * v_W_horizontal_std * max(0.0, t - t_cross),
+                noise = math.atan2(rc.trail_angle_sigmas * std * max(0.0, t - t_cross),
                                    self.d_safe_m)
                 want = want if abs(want) > noise else 0.0
             want = min(max(want, -lim), lim)

@@ -131,11 +131,13 @@ class FlightRecorder:
         self.sim: Any = None
         self._tap: Optional[_ControllerTap] = None
         self._velocity: Any = None
+        self._goal: Any = None
 
     def attach(self, pipeline: Any, world: Any, config: Any, sim: Any) -> None:
         """Tap the pipeline's controller; keep the world (its true geometry) and configurations for the analysis."""
         self.world, self.config, self.sim = world, config, sim
         self._velocity = getattr(pipeline, "world_velocity", None)  # its horizontal std, for the trace
+        self._goal = getattr(pipeline, "goal", None)  # the std its trail gate read
         ctrl = getattr(pipeline, "controller", None)
         if ctrl is not None and hasattr(ctrl, "command"):
             self._tap = ctrl if isinstance(ctrl, _ControllerTap) else _ControllerTap(ctrl)
@@ -152,7 +154,8 @@ class FlightRecorder:
         self.control.append({"t": float(t), "p_W": np.array(state.p_W, dtype=float),
                              "v_W": np.array(state.v_W, dtype=float), "q_WB": np.array(state.q_WB, dtype=float),
                              "mode": str(getattr(cmd, "mode", "")), "nmpc": got,
-                             "v_W_std": float(v.horizontal_std()) if v is not None else math.nan})
+                             "v_W_std": float(v.horizontal_std()) if v is not None else math.nan,
+                             "goal_std": float(getattr(self._goal, "velocity_std_mps", math.nan))})
 
     def on_clearance(self, t: float, clearance_m: float, state: Any) -> None:
         """On every clearance tick: the true clearance (m, the 0.2 m body subtracted) and state."""

@@ -155,7 +155,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--out", type=Path, default=None, help="write the post-mortem here when there are events")
     p.add_argument("--trace", action="store_true",
                    help="every 0.5 s: speed, the NMPC's points (count, nearest), its largest slack, the goal's angle "
-                        "from the line of sight (the trail goal) and the velocity filter's horizontal std (its gate)")
+                        "from the line of sight (the trail goal), the velocity filter's horizontal std and the std the "
+                        "trail's gate read (control.reference.trail_std_direction)")
     p.add_argument("--points", action="store_true",
                    help="every control tick whose NMPC got a point: the points (m, T), their height above the ground "
                         "estimate, the largest slack")
@@ -239,7 +240,8 @@ def _trace(recorder) -> None:
         nearest = float(np.linalg.norm(rel, axis=1).min()) if len(rel) else float("inf")
         print(f"t {k['t']:6.2f} s  speed {np.linalg.norm(k['v_W']):5.1f} m/s  points {len(rel):2d}  nearest "
               f"{nearest:6.2f} m  max slack {n['max_slack']:8.2f}  distance to the target {np.linalg.norm(n['p_T']):5.2f} m"
-              f"  goal angle {math.degrees(n.get('goal_angle_rad', 0.0)):5.1f}°  v_W std {k.get('v_W_std', math.nan):4.2f} m/s")
+              f"  goal angle {math.degrees(n.get('goal_angle_rad', 0.0)):5.1f}°  v_W std {k.get('v_W_std', math.nan):4.2f} m/s"
+              f" (the trail gate's {k.get('goal_std', math.nan):4.2f})")
 
 
 if __name__ == "__main__":
