@@ -743,7 +743,7 @@ def _trail_goal(**reference):
 
 
 def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_the_line_of_sight():
-    goal = _trail_goal(trail_max_angle_deg=30.0, trail_turn_rate_deg_s=45.0)
+    goal = _trail_goal(trail_max_angle_deg=30.0, trail_turn_rate_deg_s=45.0, trail_max_odometry_age_s=1.5)
     # The target came from the south (−y) and is now at T's origin; the drone is 6 m west of it (LOS bearing 180°).
     p_T = np.array([-6.0, 0.0, 0.0])
     for i, y in enumerate(np.arange(-10.0, 0.01, 0.1)):
@@ -766,7 +766,7 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     assert deg(goal.bearing(3.0, p_T, 0.2, std)) == pytest.approx(180.0)
     assert deg(goal.bearing(3.1, p_T, None, std)) == pytest.approx(180.0)  # never corrected
     assert deg(at(goal, 3.5)) == pytest.approx(198.0)  # corrected again: toward the trail
-    wide = _trail_goal(trail_max_angle_deg=120.0)
+    wide = _trail_goal(trail_max_angle_deg=120.0, trail_max_odometry_age_s=1.5)
     wide.trail = copy.deepcopy(goal.trail)
     at(wide, 0.0)
     assert at(wide, 5.0).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)
@@ -781,7 +781,7 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     assert deg(at(wide, 7.5, v_std=2.0)) == pytest.approx(180.0)
     # With trail_max_horizontal_age_s set (opt-in, 5 s): pairs that corrected only the vertical (a ground plane seen
     # from above) for longer than that put the goal back on the line of sight, although a pair was just applied.
-    h = _trail_goal(trail_max_angle_deg=120.0, trail_max_horizontal_age_s=5.0)
+    h = _trail_goal(trail_max_angle_deg=120.0, trail_max_horizontal_age_s=5.0, trail_max_odometry_age_s=1.5)
     h.trail = copy.deepcopy(wide.trail)
     assert deg(h.bearing(8.5, p_T, 8.0, std, 7.0)) == pytest.approx(180.0)  # first tick
     assert deg(h.bearing(9.5, p_T, 9.0, std, 7.0)) == pytest.approx(225.0)  # placed 2.5 s ago: toward the trail
@@ -799,9 +799,10 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
 
 
 def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal():
-    """trail_std_direction "across": the std gate reads v_W's std across the trail's bearing from the target, the
-    direction in which an error turns the goal; "largest" reads the larger eigenvalue. The trail leaves the d_safe
-    circle due south of the target (bearing −y), so "across" is x."""
+    """trail_std_direction "across" (opt-in): the std gate reads v_W's std across the trail's bearing from the
+    target, the direction in which an error turns the goal; "largest" (the default) reads the larger eigenvalue.
+    The trail leaves the d_safe circle due south of the target (bearing −y), so "across" is x."""
+    assert NovaConfig().control.reference.trail_std_direction == "largest"
     p_T = np.array([-6.0, 0.0, 0.0])
 
     def flown(**reference):
@@ -822,7 +823,7 @@ def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal()
         g.bearing(0.0, p_T, -0.5, largest, math.inf, cov)
         assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, cov)) == pytest.approx(want)
         assert g.velocity_std_mps == pytest.approx(0.3 if want == 225.0 else 2.0)
-    g = flown()  # "largest", the default: off whatever the direction
+    g = flown()  # the larger eigenvalue, the default: off whatever the direction
     g.bearing(0.0, p_T, -0.5, largest, math.inf, along_unknown)
     assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, along_unknown)) == pytest.approx(180.0)
     assert g.velocity_std_mps == largest
