@@ -774,7 +774,7 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     goal.trail.reset()
     assert deg(at(goal, 3.7)) == pytest.approx(189.0)
     assert deg(at(goal, 5.0)) == pytest.approx(180.0)
-    # A world-velocity filter that cannot place v_W horizontally (std above trail_max_velocity_std_mps, 1.5 m/s,
+    # A world-velocity filter that cannot place v_W horizontally (std above trail_max_velocity_std_mps, 1 m/s,
     # e.g. a ground plane seen from above): back to the line of sight although a pair was just applied.
     assert at(wide, 5.5).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)  # the trail is still there
     assert deg(at(wide, 6.5, v_std=2.0)) == pytest.approx(225.0)  # 90° off the LOS → 45° in 1 s at 45°/s
@@ -799,10 +799,12 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
 
 
 def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal():
-    """trail_std_direction "across" (opt-in): the std gate reads v_W's std across the trail's bearing from the
-    target, the direction in which an error turns the goal; "largest" (the default) reads the larger eigenvalue.
+    """trail_std_direction "across" (the default): the std gate reads v_W's std across the trail's bearing from the
+    target, the direction in which an error turns the goal; "largest" reads the larger eigenvalue.
     The trail leaves the d_safe circle due south of the target (bearing −y), so "across" is x."""
-    assert NovaConfig().control.reference.trail_std_direction == "largest"
+    reference = NovaConfig().control.reference
+    assert reference.trail_std_direction == "across"
+    assert reference.trail_max_velocity_std_mps == 1.0 and reference.trail_max_odometry_age_s == 3.0
     p_T = np.array([-6.0, 0.0, 0.0])
 
     def flown(**reference):
@@ -819,15 +821,15 @@ def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal()
         return math.degrees(math.atan2(b.bearing_T[1], b.bearing_T[0])) % 360.0
 
     for cov, want in ((along_unknown, 225.0), (across_unknown, 180.0)):
-        g = flown(trail_std_direction="across")
+        g = flown()
         g.bearing(0.0, p_T, -0.5, largest, math.inf, cov)
         assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, cov)) == pytest.approx(want)
         assert g.velocity_std_mps == pytest.approx(0.3 if want == 225.0 else 2.0)
-    g = flown()  # the larger eigenvalue, the default: off whatever the direction
+    g = flown(trail_std_direction="largest")  # the larger eigenvalue: off whatever the direction
     g.bearing(0.0, p_T, -0.5, largest, math.inf, along_unknown)
     assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, along_unknown)) == pytest.approx(180.0)
     assert g.velocity_std_mps == largest
-    g = flown(trail_std_direction="across")  # without the covariance: the largest std, as before
+    g = flown()  # without the covariance: the largest std
     g.bearing(0.0, p_T, -0.5, largest)
     assert deg(g.bearing(1.0, p_T, 0.5, largest)) == pytest.approx(180.0)
     with pytest.raises(ConfigError, match="trail_std_direction"):
