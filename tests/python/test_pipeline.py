@@ -825,6 +825,15 @@ def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal()
         g.bearing(0.0, p_T, -0.5, largest, math.inf, cov)
         assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, cov)) == pytest.approx(want)
         assert g.velocity_std_mps == pytest.approx(0.3 if want == 225.0 else 2.0)
+    # 1.2 m/s across (the realistic filter read 1.35–1.45 m/s over open ground with v_W 10 m/s off): above the
+    # 1 m/s gate, where a 1σ error would move the ≈ 1 s old crossing by more than the CBF radius.
+    g = flown()
+    overconfident = np.diag([1.2 ** 2, 0.3 ** 2])
+    g.bearing(0.0, p_T, -0.5, 1.2, math.inf, overconfident)
+    assert deg(g.bearing(1.0, p_T, 0.5, 1.2, math.inf, overconfident)) == pytest.approx(180.0)
+    g = flown(trail_max_velocity_std_mps=1.5)  # the earlier threshold follows that trail
+    g.bearing(0.0, p_T, -0.5, 1.2, math.inf, overconfident)
+    assert deg(g.bearing(1.0, p_T, 0.5, 1.2, math.inf, overconfident)) == pytest.approx(225.0)
     g = flown(trail_std_direction="largest")  # the larger eigenvalue: off whatever the direction
     g.bearing(0.0, p_T, -0.5, largest, math.inf, along_unknown)
     assert deg(g.bearing(1.0, p_T, 0.5, largest, math.inf, along_unknown)) == pytest.approx(180.0)
