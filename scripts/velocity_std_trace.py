@@ -1,8 +1,7 @@
 """The world-velocity filter's horizontal std beside its true error, once a second (docs/estimation.md, "The IMU's
-own bias prior"), and the std the trail goal's gate read (the larger eigenvalue by default, across the trail's bearing with
-trail_std_direction: across) with the goal's
-angle from the line of sight (docs/control.md, "The gates that turn the goal"): fast mode, ideal sensing unless
---sensing.
+own bias prior"), and the std the trail goal's gate read (the larger eigenvalue by default, across the trail's
+bearing with trail_std_direction: across) with the goal's angle from the line of sight (docs/control.md, "The gates
+that turn the goal"): fast mode, ideal sensing unless --sensing.
 
     PYTHONPATH=python python scripts/velocity_std_trace.py urban-maze 402 [--config F] [--to 15]
 """

@@ -831,7 +831,7 @@ def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal()
     overconfident = np.diag([1.2 ** 2, 0.3 ** 2])
     g.bearing(0.0, p_T, -0.5, 1.2, math.inf, overconfident)
     assert deg(g.bearing(1.0, p_T, 0.5, 1.2, math.inf, overconfident)) == pytest.approx(180.0)
-    g = flown(trail_max_velocity_std_mps=1.5)  # the earlier threshold follows that trail
+    g = flown(trail_max_velocity_std_mps=1.5)  # the default threshold follows that trail
     g.bearing(0.0, p_T, -0.5, 1.2, math.inf, overconfident)
     assert deg(g.bearing(1.0, p_T, 0.5, 1.2, math.inf, overconfident)) == pytest.approx(225.0)
     g = flown(trail_std_direction="largest")  # the larger eigenvalue: off whatever the direction
