@@ -97,6 +97,20 @@ def test_target_lost_hold_after_hold_s_then_land_after_land_s():
     assert set(actions(h.run(1.0))) == {"land"}  # the runtime never takes the vehicle back by itself
 
 
+
+def test_a_camera_stall_during_a_target_loss_hold_is_an_event_of_its_own():
+    h = Healthy()
+    h.run(1.0)
+    h.target = False
+    h.run(1.5)  # holding for the target's loss
+    assert [(e.action, "target lost" in e.reason) for e in h.sup.events][-1] == ("hold", True)
+    h.camera = False
+    t_stall = h.clock.t
+    h.run(1.0)
+    stall = [e for e in h.sup.events if e.t_s >= t_stall]
+    assert [e.action for e in stall] == ["hold"] and "camera" in stall[0].reason
+    assert 470 <= ms(stall[0].t_s, t_stall) <= 530  # camera_timeout_s after the last frame, ≤ 30 ms before the stall
+
 def test_target_back_before_land_s_resumes_tracking():
     h = Healthy()
     h.run(1.0)

@@ -231,14 +231,21 @@ def test_camera_server_killed_holds_then_lands():
     res = f.finish()
     cfg = f.config.runtime.failsafe
     t_kill = f.injected_at("camera-stop")
-    hold = first_after(f.decisions(), t_kill, "hold")
-    assert hold is not None and hold[0] - t_kill <= cfg.camera_timeout_s + MARGIN_S
-    assert "camera" in hold[2] or "imu" in hold[2]  # the stream carried both
+    # the stream carried both; a hold already in effect at the kill (the target lost under load) changes its cause
+    hold = next((d for d in f.decisions() if d[0] >= t_kill and d[1] == "hold" and ("camera" in d[2] or "imu" in d[2])),
+                None)
+    assert hold is not None and hold[0] - t_kill <= cfg.camera_timeout_s + MARGIN_S, f.decisions()
     land = first_after(f.decisions(), t_kill, "land")
     assert land is not None and land[0] - t_kill <= cfg.camera_timeout_s + cfg.fault_land_s + MARGIN_S
     t_land = f.standin_event("MAV_CMD_NAV_LAND")
     assert t_land is not None and t_land - land[0] <= 0.5  # one command round trip
     assert res.metrics["collisions"] == 0
+    # The hold is open loop in height on the hover-thrust estimate as it stood before the stall: it stays level
+    # (≈ 0.15 m measured). The estimate once fused the stalled IMU's last sample against the commands sent since and
+    # the hold climbed 6-26 m at up to 18 m/s.
+    t_sim_kill = next(t for t, _, w in f.sitl.injected if w == "camera-stop")
+    z, t = res.trace["p_W"][:, 2], res.trace["t"]
+    assert z[t >= t_sim_kill].max() - np.interp(t_sim_kill, t, z) < 1.0
 
 
 def test_heartbeat_lost_holds_then_lands():

@@ -162,6 +162,26 @@ def test_the_filter_fuses_only_in_the_air_inside_its_gates():
     assert ground.hover == pytest.approx(MODEL_HOVER * (1 + 0.5 * 0.1)) and ground.fused == 0
 
 
+
+def test_a_stalled_imu_sample_is_fused_once():
+    """A stalled IMU leaves its last sample in place; fused again against the commands sent since, it walked θ̂ to
+    twice the hover thrust in the runtime's SITL (docs/runtime.md). Each sample is fused once, by its time."""
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    est = HoverThrustEstimator(MODEL_HOVER)
+    for k in range(50):
+        est.update(0.02 * k, 0.3, [0.0, 0.0, G], level, airborne=True, f_B_t=0.02 * k - 0.001)
+    before = (est.hover, est.fused)
+    for k in range(50, 100):  # the stall: the commands climb, the sample stays
+        est.update(0.02 * k, 0.3 + 0.01 * (k - 50), [0.0, 0.0, G], level, airborne=True, f_B_t=0.979)
+    assert (est.hover, est.fused) == before
+    est.update(2.0, 0.3, [0.0, 0.0, G], level, airborne=True, f_B_t=1.999)  # the stream is back
+    assert est.fused == before[1] + 1
+    # without sample times (a caller with a fresh sample on every tick) every call fuses, as before
+    same = HoverThrustEstimator(MODEL_HOVER)
+    for k in range(3):
+        same.update(0.02 * k, 0.3, [0.0, 0.0, G], level, airborne=True)
+    assert same.fused == 3
+
 def test_the_nmpc_sees_the_estimated_mass():
     r = _fly("weak-battery", 5.0, {"hover_thrust": {"enabled": True}}, start_height=2.0)
     ctl = r["controller"]

@@ -60,6 +60,9 @@ class ControlInput:
     """(K, 3) velocity of each point in T (m/s); None: the points are static in T over the horizon."""
     f_B_imu: Optional[np.ndarray] = None
     """Latest accelerometer specific force (m/s², B); None: none yet."""
+    t_f_B_imu: Optional[float] = None
+    """Time of ``f_B_imu``'s sample (s); None: a new sample on every tick. The hover-thrust estimate fuses each
+    sample once, so a stalled IMU does not feed one old sample against the commands sent since."""
     t_last_update: Optional[float] = None
     """Time of the last accepted target measurement (s); None: none. The disturbance is fed forward only while
     it is recent."""
@@ -248,7 +251,7 @@ class NmpcController:
         f_B = inp.f_B_imu
         if f_B is not None and inp.accel_bias_B is not None:
             f_B = np.asarray(f_B, dtype=float) - np.asarray(inp.accel_bias_B, dtype=float)
-        theta = self._hover_thrust.update(inp.t, c, f_B, inp.q_TB, airborne, speed)
+        theta = self._hover_thrust.update(inp.t, c, f_B, inp.q_TB, airborne, speed, f_B_t=inp.t_f_B_imu)
         m_eff = theta * self._thrust_max_N / GRAVITY_MPS2
         self._nmpc.set_mass(m_eff)
         if self._observer is not None:

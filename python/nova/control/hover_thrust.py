@@ -63,6 +63,7 @@ class HoverThrustEstimator:
         self._phi = 1.0 / self.model_hover
         self._var = self._init_var
         self._t: Optional[float] = None
+        self._t_f: Optional[float] = None
         self._rejected_in_a_row = 0
         self.fused = 0
         self.rejected = 0
@@ -83,11 +84,23 @@ class HoverThrustEstimator:
         return self.model_hover / self.hover
 
     def update(self, t: float, thrust_normalized: float, f_B: Optional[Sequence[float]],
-               q_TB: Sequence[float], airborne: bool, speed_mps: Optional[float] = None) -> float:
+               q_TB: Sequence[float], airborne: bool, speed_mps: Optional[float] = None,
+               f_B_t: Optional[float] = None) -> float:
         """One step at t (s): c = the normalised thrust commanded since the previous tick, f_B the latest
         specific force (m/s², B; None: none yet), q_TB the attitude [w, x, y, z], speed_mps the estimated speed
-        over the ground (None: unknown, not gated). Returns θ̂."""
+        over the ground (None: unknown, not gated), f_B_t the time of f_B's sample (None: a new sample on every
+        call). Returns θ̂.
+
+        Each sample is fused at most once: while the IMU is stalled the latest f_B says nothing about the commands
+        sent since, and fused again against them it walked θ̂ from 13.6 to 26 N within a second in the runtime's
+        SITL (a camera server killed, so the IMU stream stopped too), and the failsafe's hold, open loop on θ̂,
+        climbed at 18 m/s."""
         s = self.settings
+        if f_B is not None and f_B_t is not None:
+            if self._t_f is not None and not float(f_B_t) > self._t_f:
+                f_B = None  # the sample fused already (or older): the filter only predicts
+            else:
+                self._t_f = float(f_B_t)
         dt = 0.0 if self._t is None else max(0.0, float(t) - self._t)
         self._t = float(t)
         self._var += self._process_var * dt

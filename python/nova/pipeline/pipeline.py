@@ -99,6 +99,7 @@ class Pipeline:
         self.goal = TrailGoal(ref, self.d_safe_m, settings.use_world_velocity)
         self.hold = Hold(settings, config.control.vehicle)
         self.f_B_imu: Optional[np.ndarray] = None  # latest accelerometer specific force (m/s², B)
+        self.t_f_B_imu: Optional[float] = None  # its sample's time (s)
         self._last_mode = "idle"
         self.counters = {"frames": 0, "accepted": 0, "gated_out": 0, "rejected_by_ukf": 0, "no_depth": 0,
                          "misses": 0, "detector_errors": 0, "depth_network_errors": 0, "reprompts": 0}
@@ -111,6 +112,7 @@ class Pipeline:
         world-velocity filter, with the flight controller's attitude (the UKF's is coupled to its accel-bias
         block, which also absorbs the target's acceleration; the UKF's before the first attitude message)."""
         self.f_B_imu = np.asarray(sample.accel_B, dtype=float)
+        self.t_f_B_imu = float(sample.t)
         self.estimator.predict(sample)
         q_est = self.estimator.state()[2] if self.acquired else None
         if q_est is not None:
@@ -342,6 +344,7 @@ class Pipeline:
         out = self.controller.command(ControlInput(
             t, p_T, v_T, q_TB, w_B, pixel_x=float(box[0]) if box is not None else None, obstacles_T=obstacles,
             obstacle_velocities_T=np.tile(w, (len(obstacles), 1)), f_B_imu=self.f_B_imu,
+            t_f_B_imu=self.t_f_B_imu,
             t_last_update=self.track.t_last_update, ground_z_T=self.ground.z_T, goal_bearing_T=goal.bearing_T,
             goal_angle_rad=goal.angle_rad, v_W=self.v_W_est, accel_bias_B=self._accel_bias_B()))
         self.obstacles.plan(PlannedPath(t, out.plan_p_T, out.plan_dt_s) if out.plan_p_T is not None else None)

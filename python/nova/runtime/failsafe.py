@@ -23,8 +23,9 @@ The rules (``runtime.failsafe`` in the configuration, :class:`nova.config.Failsa
   takes the vehicle back by itself. The hold setpoint keeps streaming under it, so PX4 never lacks a fresh
   setpoint while it is still in OFFBOARD.
 
-Each change of action is an :class:`FailsafeEvent` with its reason, in :attr:`FailsafeSupervisor.events` and in
-the ``nova.runtime.failsafe`` logger.
+Each change of action, or of a hold's cause (a camera stall while the target's loss already held, a second fault
+beside a first), is an :class:`FailsafeEvent` with its reason, in :attr:`FailsafeSupervisor.events` and in the
+``nova.runtime.failsafe`` logger.
 """
 
 from __future__ import annotations
@@ -58,6 +59,8 @@ class Decision:
     """One of :data:`ACTIONS`."""
     reason: str
     """Why (empty for track and idle)."""
+    cause: str = ""
+    """What holds (the active faults' names joined by ``+``, or ``target lost``); empty for the other actions."""
     pipeline_hold: bool = False
     """A hold for the target's loss alone while the pipeline's own hold command is finite: that command (a
     bounded brake to rest on the drone's velocity over the ground, or level where that is not known; hover thrust
@@ -110,9 +113,9 @@ class FailsafeSupervisor:
         self._last_target: Optional[float] = None
         self._faults: Dict[str, _Episode] = {k: _Episode() for k in FAULTS}
         self._latched: Optional[Tuple[str, str]] = None
-        self._action = ""
+        self._action: Tuple[str, str] = ("", "")
         self.events: List[FailsafeEvent] = []
-        """Every change of action, with its reason, in order."""
+        """Every change of action or of a hold's cause, with its reason, in order."""
 
     # ---- what happened ----------------------------------------------------------------------------------------
     def note_frame(self) -> None:
@@ -153,8 +156,8 @@ class FailsafeSupervisor:
             if command is not None:
                 self._check_command(now, command)
             decision = self._decide(now, command)
-            if decision.action != self._action:
-                self._action = decision.action
+            if (decision.action, decision.cause) != self._action:
+                self._action = (decision.action, decision.cause)
                 self.events.append(FailsafeEvent(now, decision.action, decision.reason))
                 log = _log.warning if decision.action in ("hold", "land", "handback") else _log.info
                 log("failsafe: %s%s", decision.action, f" ({decision.reason})" if decision.reason else "")
@@ -199,10 +202,12 @@ class FailsafeSupervisor:
             self._latched = (lost_action, f"target lost for {lost_s:.2f} s (land_s {c.land_s} s)")
             return Decision(now, *self._latched)
         if active:
-            return Decision(now, "hold", "; ".join(f"{k}: {e.reason}" for k, e in active))
+            return Decision(now, "hold", "; ".join(f"{k}: {e.reason}" for k, e in active),
+                            cause="+".join(k for k, _ in active))
         if lost_s is not None and lost_s >= c.hold_s:
             own = cmd is not None and cmd.mode == "hold" and cmd.armed  # finite: checked above as an nmpc fault
-            return Decision(now, "hold", f"target lost for {lost_s:.2f} s (hold_s {c.hold_s} s)", pipeline_hold=own)
+            return Decision(now, "hold", f"target lost for {lost_s:.2f} s (hold_s {c.hold_s} s)", cause="target lost",
+                            pipeline_hold=own)
         if cmd is None or not cmd.armed or cmd.mode == "idle":
             return Decision(now, "idle", "")
         return Decision(now, "track", "")

@@ -323,13 +323,17 @@ class Runtime:
                 self.log.control(record[1], cmd, decision, error, seq=record[0], snapshot=record[2])
             for e in self.supervisor.events[n_events:]:
                 self.log.failsafe(t_log, e.action, e.reason)
-        if hover_N is not None and math.isfinite(hover_N):  # the failsafe's hold hovers on the estimate
+        # The failsafe's hold hovers on the estimate as it stood while NOVA's commands were flown: during a hold the
+        # estimate learns from the link's own thrust, and a hold open loop in height must not chase it.
+        if decision.action == "track" and hover_N is not None and math.isfinite(hover_N):
             try:
                 self.link.set_hover_thrust(hover_N)
             except ValueError as exc:
                 _log.warning("hover-thrust estimate refused by the link: %s", exc)
         if self._armed:
             self.gate.apply(decision, cmd)
+            if decision.action == "hold" and not decision.pipeline_hold:
+                self._note_link_thrust()
         else:
             self.link.idle()
         sent = self.clock()
@@ -339,6 +343,15 @@ class Runtime:
             self.arrival_command_s.append(sent - arrived)
         status["action"] = decision.action if self._armed else "idle (not armed)"
         self.camera.send_telemetry(status)
+
+    def _note_link_thrust(self) -> None:
+        """The link's hold thrust, not the pipeline's command, is what flew this tick: the controller's hover-thrust
+        estimate and disturbance observer are told so (they pair the next specific force with it)."""
+        note = getattr(getattr(self.pipeline, "controller", None), "note_command", None)
+        if note is None:
+            return
+        with self._lock:
+            note(self.link.hover_thrust_N)
 
     def _fault(self, text: str) -> None:
         self.exceptions.append(text)
