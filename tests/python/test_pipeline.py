@@ -774,7 +774,7 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
     goal.trail.reset()
     assert deg(at(goal, 3.7)) == pytest.approx(189.0)
     assert deg(at(goal, 5.0)) == pytest.approx(180.0)
-    # A world-velocity filter that cannot place v_W horizontally (std above trail_max_velocity_std_mps, 1.5 m/s,
+    # A world-velocity filter that cannot place v_W horizontally (std above trail_max_velocity_std_mps, 1 m/s,
     # e.g. a ground plane seen from above): back to the line of sight although a pair was just applied.
     assert at(wide, 5.5).bearing_T == pytest.approx(np.array([0.0, -1.0]), abs=1e-9)  # the trail is still there
     assert deg(at(wide, 6.5, v_std=2.0)) == pytest.approx(225.0)  # 90° off the LOS → 45° in 1 s at 45°/s
@@ -799,15 +799,15 @@ def test_trail_goal_turns_toward_the_trail_rate_limited_and_within_the_angle_of_
 
 
 def test_trail_goal_gated_across_its_bearing_reads_the_std_that_turns_the_goal():
-    """trail_std_direction "across" (opt-in, with the 1 m/s gate of b3.yaml): the std gate reads v_W's std across
-    the trail's bearing from the target, the direction in which an error turns the goal; "largest" (the default)
-    reads the larger eigenvalue. The trail leaves the d_safe circle due south of the target (bearing −y), so
-    "across" is x."""
-    assert NovaConfig().control.reference.trail_std_direction == "largest"
+    """trail_std_direction "across" (the default): the std gate reads v_W's std across the trail's bearing from the
+    target, the direction in which an error turns the goal; "largest" reads the larger eigenvalue.
+    The trail leaves the d_safe circle due south of the target (bearing −y), so "across" is x."""
+    reference = NovaConfig().control.reference
+    assert reference.trail_std_direction == "across"
+    assert reference.trail_max_velocity_std_mps == 1.0 and reference.trail_max_odometry_age_s == 3.0
     p_T = np.array([-6.0, 0.0, 0.0])
 
     def flown(**reference):
-        reference = {"trail_std_direction": "across", "trail_max_velocity_std_mps": 1.0, **reference}
         g = _trail_goal(trail_max_angle_deg=120.0, **reference)
         for i, y in enumerate(np.arange(-10.0, 0.01, 0.1)):
             g.observe(0.02 * i, p_T + np.array([0.0, -y, 0.0]), np.zeros(3), recent=True)

@@ -149,11 +149,13 @@ class ReferenceConfig(Section):
         10.0, gt=0, le=180, description="the NMPC's orbit weight falls linearly from control.nmpc.Q_orbit to 0 as "
                                         "the trail goal's angle from the line of sight grows to this (deg)")
     trail_max_odometry_age_s: float = Field(
-        1.5, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
+        3.0, gt=0, le=60, description="the trail goal needs a world-velocity correction by the depth odometry at "
                                       "most this long ago (s; pairs are 0.1–0.7 s apart); without it the trail is "
-                                      "IMU dead reckoning and the goal goes back to the line of sight. In a turn "
-                                      "the pairs fail for 2–3 s while the filter's std stays low: 3 s was measured "
-                                      "(docs/control.md, \"The gates that turn the goal\"; not the default yet)")
+                                      "IMU dead reckoning and the goal goes back to the line of sight. In a 90° turn "
+                                      "the pairs fail for 2–3 s while v_W stays good: 1.5 s (the value before "
+                                      "2026-12-25) put the goal on the line of sight in the middle of the turn; the "
+                                      "std gate, which grows during the dead reckoning, is the check within it "
+                                      "(docs/control.md, \"The gates that turn the goal\")")
     trail_max_horizontal_age_s: Optional[float] = Field(
         None, gt=0, le=600, description="None (the default): not checked. A time (s): the trail goal also needs a pair "
                                         "that placed v_W horizontally (at least one horizontal direction to 1 m/s) "
@@ -163,20 +165,24 @@ class ReferenceConfig(Section):
                                         "realistic sensing, but turns the trail off before the urban maze's first "
                                         "turn, where the odometry placed nothing horizontally for 7 s")
     trail_max_velocity_std_mps: float = Field(
-        1.5, gt=0, le=100, description="the trail goal also needs the world-velocity filter's horizontal std (m/s; "
+        1.0, gt=0, le=100, description="the trail goal also needs the world-velocity filter's horizontal std (m/s; "
                                        "across the trail's bearing, or its larger eigenvalue: trail_std_direction) "
                                        "at most this: a view the depth odometry cannot place horizontally (a "
                                        "ground plane seen from above) leaves it to grow, and the goal goes back "
-                                       "to the line of sight")
+                                       "to the line of sight. 1 m/s: the crossing the goal turns to is ≈ 1 s old "
+                                       "(d_safe / the target's speed in the urban maze and over elevated-tracking's "
+                                       "field), so a 1σ error moves it by the CBF radius. 1.5 (before 2026-12-25, on "
+                                       "the larger eigenvalue) opened the trail under the realistic sensing where "
+                                       "the filter's std across was 1.4–1.8 m/s and v_W 6–10 m/s off "
+                                       "(docs/control.md, \"The gates that turn the goal\")")
     trail_std_direction: Literal["largest", "across"] = Field(
-        "largest", description="which std of v_W the trail's gates (trail_max_velocity_std_mps, trail_angle_sigmas) "
-                               "read: 'largest', the larger eigenvalue of its horizontal block; 'across', its std "
-                               "across the trail's bearing from the target (the direction in which a v_W error "
-                               "turns the goal; along the bearing it moves the crossing along the trail). In a "
-                               "corridor the walls place v_W across the line of sight and not along it. "
-                               "'across' is opt-in: under the realistic sensing it opened the trail over "
-                               "elevated-tracking's field on a v_W it does not know (docs/control.md, \"The "
-                               "gates that turn the goal\")")
+        "across", description="which std of v_W the trail's gates (trail_max_velocity_std_mps, trail_angle_sigmas) "
+                              "read: 'across' (the default since 2026-12-25), its std across the trail's bearing "
+                              "from the target (the direction in which a v_W error turns the goal; along the "
+                              "bearing it moves the crossing along the trail): in a corridor the walls place v_W "
+                              "across the line of sight and not along it; 'largest', the larger eigenvalue of "
+                              "its horizontal block, which closed the gate at the urban maze's corners "
+                              "(docs/control.md, \"The gates that turn the goal\")")
     trail_angle_sigmas: float = Field(
         0.0, ge=0, le=10, description="k > 0: the trail goal follows the trail's angle from the line of sight only "
                                       "where it exceeds atan(k σ_v a / d_safe), σ_v the world-velocity filter's "
