@@ -373,6 +373,34 @@ def test_the_hold_hovers_on_the_hover_thrust_estimate_once_given(linked):
     assert wait_until(lambda: standin.latest_setpoint.thrust == pytest.approx(0.4, rel=1e-6))
 
 
+
+def test_the_braking_hold_tilts_against_the_velocity_and_levels_once_stale(linked):
+    """The failsafe's brake (nova.runtime.brake): the hold's thrust axis along (a_x, a_y, g) at the current yaw, the
+    thrust raised by 1/cos of the tilt; the link's stream never repeats the tilt past setpoint_max_age_s."""
+    link, standin = linked
+    standin.set_attitude(frames.q_NF_from_q_WB(_yaw_tilt()))
+    assert wait_until(lambda: link.attitude is not None and same_rotation(link.attitude.q_WB, _yaw_tilt(), 1e-6))
+    a = np.array([-3.0, 0.0])  # braking a drone that flies along +x (W)
+    link.hold(accel_W=a)
+    assert link.status().setpoint == "hold (brake)"
+    assert wait_until(lambda: standin.latest_setpoint is not None and standin.latest_setpoint.q_NF is not None)
+    sp = standin.latest_setpoint
+    z_B = rotation_matrix(frames.q_WB_from_q_NF(sp.q_NF))[:, 2]
+    np.testing.assert_allclose(z_B, np.array([-3.0, 0.0, 9.81]) / math.hypot(3.0, 9.81), atol=1e-9)
+    # the tilt about e_z × (a, g), after the current yaw
+    want = quat_mul(q_axis([0, -1, 0], math.atan2(3.0, 9.81)), q_axis([0, 0, 1], D(30)))
+    assert same_rotation(frames.q_WB_from_q_NF(sp.q_NF), want, 1e-6)
+    assert sp.thrust == pytest.approx(THRUST.normalized(THRUST.weight_N * math.hypot(3.0, 9.81) / 9.81), rel=1e-6)
+    # no new hold for longer than setpoint_max_age_s (a dead control tick): the stream goes level
+    assert wait_until(lambda: link.status().setpoint == "hold", timeout_s=2.0)
+    assert wait_until(lambda: rotation_matrix(frames.q_WB_from_q_NF(standin.latest_setpoint.q_NF))[2, 2]
+                      == pytest.approx(1.0, abs=1e-9), timeout_s=2.0)
+    link.hold(accel_W=[0.0, 0.0])  # no acceleration is the level hold
+    assert link.status().setpoint == "hold"
+    for bad in ([1.0], [np.nan, 0.0], "x"):
+        with pytest.raises(ValueError, match="accel_W"):
+            link.hold(accel_W=bad)
+
 def _yaw_tilt():
     return quat_mul(q_axis([0, 0, 1], D(30)), q_axis([1, 0, 0], D(20)))
 

@@ -248,6 +248,28 @@ def test_camera_server_killed_holds_then_lands():
     assert z[t >= t_sim_kill].max() - np.interp(t_sim_kill, t, z) < 1.0
 
 
+
+def test_camera_server_killed_mid_chase_brakes_to_rest():
+    """The camera server's stream carries the IMU too (as a D455's does): killed at 10 s, at ≈ 6 m/s down the maze's
+    first street, the link's hold brakes on the last velocity estimate carried forward by PX4's attitude
+    (nova.runtime.brake). Held level it coasted on: 3.7 m/s and 12.5 m 2.5 s later, where the stand-in's Land mode,
+    which brakes on the true velocity (a real PX4 without GPS or flow descends level), took over."""
+    f = Flight(13.0, SitlFaults(camera_stop_s=10.0))
+    res = f.finish()
+    cfg = f.config.runtime.failsafe
+    t_kill = next(t for t, _, w in f.sitl.injected if w == "camera-stop")
+    t, p, v = res.trace["t"], res.trace["p_W"], res.trace["v_W"]
+    i, j = np.searchsorted(t, t_kill), np.searchsorted(t, t_kill + 2.5)
+    v0 = float(np.linalg.norm(v[i, :2]))
+    assert v0 > 4.0 and j < len(t)  # the premise: the drone was chasing
+    land = first_after(f.decisions(), f.injected_at("camera-stop"), "land")
+    assert land is None or land[0] - f.injected_at("camera-stop") > 2.5  # Land mode (fault_land_s 3 s) comes later
+    # the stall is seen after imu_timeout_s; the tilt takes ≈ 0.3 s; then at most brake_accel_mps2
+    reach = v0 ** 2 / (2 * cfg.brake_accel_mps2) + v0 * (cfg.imu_timeout_s + 0.3)
+    assert np.linalg.norm(p[j, :2] - p[i, :2]) < reach  # ≈ 7.4 m measured against 10.4 m; level: 12.5 m
+    assert np.linalg.norm(v[j, :2]) < 1.5  # ≈ 0.3 m/s measured; level: 3.7 m/s
+    assert res.metrics["collisions"] == 0
+
 def test_heartbeat_lost_holds_then_lands():
     f = Flight(7.5, SitlFaults(heartbeat_stop_s=3.0), changes=FAST)
     f.finish()

@@ -43,6 +43,22 @@ class FailsafeConfig(Section):
         3.0, gt=0, le=600,
         description="a fault that lasts this long (occurrences closer than fault_clear_s) → the lost action (s)")
 
+    brake_accel_mps2: float = Field(
+        3.0, ge=0, le=15,
+        description="the link's hold brakes the drone's horizontal velocity over the ground at most this hard "
+                    "(m/s²; 3 is PX4's MPC_ACC_HOR, a tilt of 17°): on the pipeline's estimate while IMU samples "
+                    "arrive, then on the last one carried forward by the flight controller's attitude "
+                    "(nova.runtime.brake, docs/runtime.md 'Failsafes'); 0: level, the drone keeps its way (before "
+                    "2026-12-25)")
+    brake_gain: float = Field(
+        1.0, gt=0, le=20, description="the brake's acceleration per unit velocity (1/s), below brake_accel_mps2")
+    brake_std_max_mps: float = Field(
+        1.0, gt=0, le=100,
+        description="brake only on an estimate whose horizontal std was at most this (m/s); level otherwise")
+    brake_dead_reckoning_s: float = Field(
+        4.0, ge=0, le=60,
+        description="without IMU samples the last estimate is carried forward at most this long, then level (s)")
+
     @model_validator(mode="after")
     def _ordered(self) -> "FailsafeConfig":
         if not self.land_s > self.hold_s:

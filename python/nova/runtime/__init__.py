@@ -8,6 +8,7 @@
 ``px4_offboard``    :class:`Px4Offboard`: heartbeats, the setpoint stream, arming, land, attitude, landed state
 ``px4_standin``     :class:`Px4StandIn`: a MAVLink endpoint with PX4's offboard rules, for tests and ``nova sitl``
 ``failsafe``        :class:`FailsafeSupervisor`: which command reaches PX4 each tick (hold, land, hand back)
+``brake``           :class:`Brake`: the hold's brake on the last velocity over the ground (numpy only)
 ==================  ========================================================================================
 
 ``frames`` and ``thrust`` need only numpy; the MAVLink modules need the ``[flight]`` extra (pymavlink) and are
@@ -18,6 +19,7 @@ from nova.runtime.frames import q_NF_from_q_WB, q_WB_from_q_NF
 from nova.runtime.thrust import ThrustModel
 
 __all__ = [
+    "Brake",
     "FailsafeSupervisor",
     "FlightControllerRefused",
     "OffboardSettings",
@@ -31,6 +33,7 @@ __all__ = [
 ]
 
 _LAZY = {
+    "Brake": "nova.runtime.brake",
     "FailsafeSupervisor": "nova.runtime.failsafe",
     "FlightControllerRefused": "nova.runtime.px4_offboard",
     "OffboardSettings": "nova.runtime.px4_offboard",

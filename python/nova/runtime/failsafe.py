@@ -231,14 +231,19 @@ class SetpointGate:
         self.command_accepted = False
         self.command_errors: List[str] = []
 
-    def apply(self, decision: Decision, command) -> None:
+    def apply(self, decision: Decision, command, accel_W=None) -> None:
+        """``accel_W``: the brake's horizontal acceleration for the link's hold (:class:`nova.runtime.brake.Brake`;
+        None: level)."""
         a = decision.action
         if a == "track" or (a == "hold" and decision.pipeline_hold):
             self.link.send_rates(command.body_rates, command.thrust_N)
         elif a == "idle":
             self.link.idle()
         else:
-            self.link.hold()
+            if accel_W is None:
+                self.link.hold()
+            else:
+                self.link.hold(accel_W=accel_W)
             if a in ("land", "handback"):
                 self._command(a)
 

@@ -33,7 +33,7 @@ from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
-from nova.rotations import yaw
+from nova.rotations import quat_mul, yaw
 from nova.runtime._checks import finite_number, positive_fields
 from nova.runtime import frames
 from nova.runtime.px4_protocol import (
@@ -51,6 +51,8 @@ from nova.runtime.px4_protocol import (
 from nova.runtime.thrust import ThrustModel
 from nova.runtime.timesync import TimeSync
 from nova.runtime.transport import open_transport, parse_fc_address
+
+GRAVITY_MPS2 = 9.81
 
 __all__ = ["FcAttitude", "FcStatus", "FlightControllerRefused", "OffboardSettings", "Px4Offboard"]
 
@@ -132,7 +134,7 @@ class FcStatus:
     landed_state: str
     """"on_ground", "in_air", "takeoff", "landing", "undefined" (EXTENDED_SYS_STATE)."""
     setpoint: str
-    """What is streamed: "idle", "rates", "hold", or "hold (stale rates)"."""
+    """What is streamed: "idle", "rates", "hold", "hold (brake)", or "hold (stale rates)"."""
     stream_s: float
     """How long setpoints have streamed without a gap > 0.5 s (s); 0 when not streaming."""
     attitude: Optional[FcAttitude]
@@ -140,7 +142,7 @@ class FcStatus:
 
 @dataclass(frozen=True)
 class _Setpoint:
-    kind: str  # "idle" | "rates" | "hold" | "hold (stale rates)"
+    kind: str  # "idle" | "rates" | "hold" | "hold (brake)" | "hold (stale rates)"
     type_mask: int
     q_NF: Tuple[float, float, float, float]
     rates_F: Tuple[float, float, float]
@@ -243,10 +245,26 @@ class Px4Offboard:
         now = time.monotonic()
         self._set_and_send(_Setpoint("rates", TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), rates_F, u, now))
 
-    def hold(self) -> None:
+    def hold(self, accel_W: Optional[np.ndarray] = None) -> None:
         """The safe setpoint: level attitude at the current yaw, hover thrust (zero body rates and hover thrust
-        while no attitude has been received)."""
-        self._set_and_send(self._hold_setpoint(time.monotonic(), "hold"))
+        while no attitude has been received). ``accel_W`` (m/s², horizontal, W axes; the failsafe's brake,
+        :class:`nova.runtime.brake.Brake`): the attitude tilted so that the thrust axis lies along (a_x, a_y, g),
+        the thrust raised by 1/cos of the tilt so that the height holds; streamed as "hold (brake)" until it is
+        older than ``setpoint_max_age_s``, then level (a tilt is never repeated past the brake that asked for it).
+        ValueError for an acceleration that is not 2 finite numbers."""
+        a = None
+        if accel_W is not None:
+            try:
+                a = np.asarray(accel_W, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                a = np.zeros(0)
+            if a.shape != (2,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"accel_W must be 2 finite numbers (m/s²), got {accel_W!r}")
+            if not (a[0] or a[1]):
+                a = None
+        now = time.monotonic()
+        self._set_and_send(self._hold_setpoint(now, "hold") if a is None else
+                           self._hold_setpoint(now, "hold (brake)", a))
 
     def set_hover_thrust(self, hover_N: Optional[float]) -> None:
         """The hold setpoint's thrust from now on, in the vehicle model's newtons: the controller's hover-thrust
@@ -368,15 +386,24 @@ class Px4Offboard:
     def _idle_setpoint(self, now: float) -> _Setpoint:
         return _Setpoint("idle", TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, now)
 
-    def _hold_setpoint(self, now: float, kind: str) -> _Setpoint:
-        u = self.thrust.normalized(self.hover_thrust_N)
+    def _hold_setpoint(self, now: float, kind: str, accel_W: Optional[np.ndarray] = None) -> _Setpoint:
         att = self._attitude
         if att is None:
-            return _Setpoint(kind, TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), u, now)
+            u = self.thrust.normalized(self.hover_thrust_N)
+            return _Setpoint("hold" if kind == "hold (brake)" else kind, TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0),
+                             (0.0, 0.0, 0.0), u, now)
         psi = yaw(att.q_WB)
         q_WB = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
+        thrust_N = self.hover_thrust_N
+        if accel_W is not None:
+            # the tilt about e_z × (a, g) that turns the thrust axis onto (a, g), after the yaw (W axes)
+            n = math.hypot(accel_W[0], accel_W[1])
+            angle = math.atan2(n, GRAVITY_MPS2)
+            axis = np.array([-accel_W[1], accel_W[0], 0.0]) / n
+            q_WB = quat_mul(np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis]), q_WB)
+            thrust_N = thrust_N / math.cos(angle)
         q_NF = tuple(float(c) for c in frames.q_NF_from_q_WB(q_WB))
-        return _Setpoint(kind, TYPE_MASK_ATTITUDE, q_NF, (0.0, 0.0, 0.0), u, now)
+        return _Setpoint(kind, TYPE_MASK_ATTITUDE, q_NF, (0.0, 0.0, 0.0), self.thrust.normalized(thrust_N), now)
 
     def _set_and_send(self, sp: _Setpoint) -> None:
         with self._lock:
@@ -407,6 +434,8 @@ class Px4Offboard:
             sp = self._sp
             if sp.kind == "rates" and now - sp.t_set > self.settings.setpoint_max_age_s:
                 sp = self._sp = self._hold_setpoint(now, "hold (stale rates)")
+            elif sp.kind == "hold (brake)" and now - sp.t_set > self.settings.setpoint_max_age_s:
+                sp = self._sp = self._hold_setpoint(now, "hold")
             return sp
 
     def _send_loop(self) -> None:

@@ -45,6 +45,7 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from nova.config import NovaConfig
+from nova.runtime.brake import Brake
 from nova.runtime.failsafe import FailsafeSupervisor, SetpointGate
 
 __all__ = ["Runtime", "percentiles"]
@@ -101,6 +102,10 @@ class Runtime:
         self.supervisor = FailsafeSupervisor(fs, clock=clock)
         self.t0 = clock()
         self.gate = SetpointGate(link, handback_mode=fs.handback_mode, clock=clock)
+        self.brake = Brake(fs.brake_accel_mps2, fs.brake_gain, fs.brake_std_max_mps,
+                           dead_reckoning_s=fs.brake_dead_reckoning_s)
+        """The link's hold brakes on the pipeline's velocity over the ground (:mod:`nova.runtime.brake`)."""
+        self._imu_fed = 0  # IMU samples fed to the pipeline since the last control tick
         self.period_s = 1.0 / config.control.rate_hz
         self._lock = threading.Lock()
         self._imu_queue: deque = deque()
@@ -181,6 +186,7 @@ class Runtime:
                 self.log.imu(sample)
             try:
                 self.pipeline.on_imu(sample)
+                self._imu_fed += 1
             except Exception as exc:
                 self._fault(f"imu: {exc!r}")
         att = self.link.attitude
@@ -307,6 +313,9 @@ class Runtime:
                     record = (seq, self._t_control, self.log.snapshot(self.pipeline))
             p = self.pipeline
             hover_N = getattr(getattr(p, "controller", None), "hover_thrust_N", None)
+            if self._imu_fed:  # the pipeline's velocity filter predicted on fresh samples: the brake's estimate
+                self._imu_fed = 0
+                self._observe_velocity(p)
             acquired = bool(p.acquired)
             t = None if offset is None else self._t_control
             status = {"type": "status", "t": t, "acquired": acquired, "t_acquired": p.t_acquired,
@@ -331,7 +340,11 @@ class Runtime:
             except ValueError as exc:
                 _log.warning("hover-thrust estimate refused by the link: %s", exc)
         if self._armed:
-            self.gate.apply(decision, cmd)
+            accel = None
+            if decision.action in ("hold", "land", "handback") and not decision.pipeline_hold:
+                att = st.attitude
+                accel = self.brake.command(self.clock(), None if att is None else att.q_WB)
+            self.gate.apply(decision, cmd, accel_W=accel)
             if decision.action == "hold" and not decision.pipeline_hold:
                 self._note_link_thrust()
         else:
@@ -343,6 +356,17 @@ class Runtime:
             self.arrival_command_s.append(sent - arrived)
         status["action"] = decision.action if self._armed else "idle (not armed)"
         self.camera.send_telemetry(status)
+
+    def _observe_velocity(self, p: Any) -> None:
+        """With the pipeline lock held: its velocity over the ground and that estimate's horizontal std (inf when
+        it has none) for the brake."""
+        try:
+            v = np.asarray(p.v_W_est, dtype=float)
+            wv = getattr(p, "world_velocity", None)
+            std = float(wv.horizontal_std()) if wv is not None else math.inf
+        except Exception:  # a pipeline without a velocity filter: the hold stays level
+            return
+        self.brake.observe(self.clock(), v[:2], std)
 
     def _note_link_thrust(self) -> None:
         """The link's hold thrust, not the pipeline's command, is what flew this tick: the controller's hover-thrust
