@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-__all__ = ["quat_conj", "quat_mul", "rotation_matrix", "rotvec_between", "yaw"]
+__all__ = ["quat_conj", "quat_mul", "rotation_matrix", "rotvec_between", "thrust_axis_tilt", "yaw"]
 
 
 def _quaternions(q, name: str) -> np.ndarray:
@@ -91,3 +91,18 @@ def rotvec_between(q, q_des) -> np.ndarray:
     if s < 1e-12:
         return np.zeros(3)
     return 2.0 * math.atan2(s, e[0]) * e[1:] / s
+
+
+def thrust_axis_tilt(a_xy, g: float = 9.81) -> np.ndarray:
+    """The tilt [w, x, y, z] about the horizontal axis e_z × (a, g) that turns the thrust axis e_z onto (a_x, a_y, g):
+    q_tilt ⊗ q_yaw is the attitude at yaw ψ whose collective thrust accelerates the vehicle by (a_x, a_y) while
+    holding its height (at thrust m g / cos of the tilt). Identity for a = 0."""
+    a = np.asarray(a_xy, dtype=float).reshape(-1)
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"a_xy must be 2 finite numbers (m/s²), got {a_xy!r}")
+    if a[0] == 0.0 and a[1] == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    axis = np.array([-a[1], a[0], 0.0])
+    angle = math.atan2(math.hypot(a[0], a[1]), g)
+    axis /= np.linalg.norm(axis)
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])

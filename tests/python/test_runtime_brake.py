@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from nova.rotations import rotation_matrix, thrust_axis_tilt
 from nova.runtime.brake import GRAVITY_MPS2 as G, Brake
 
 DT = 0.02  # the 50 Hz control tick
@@ -16,13 +17,7 @@ DT = 0.02  # the 50 Hz control tick
 
 def tilted(a_xy) -> np.ndarray:
     """The attitude [w, x, y, z] (yaw 0) whose thrust axis lies along (a_x, a_y, g)."""
-    a = np.asarray(a_xy, dtype=float)
-    n = math.hypot(a[0], a[1])
-    if n == 0:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    angle = math.atan2(n, G)
-    axis = np.array([-a[1], a[0], 0.0]) / n
-    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+    return thrust_axis_tilt(a_xy, G)
 
 
 def fly(brake, v0, seconds, *, observe_s, drag=0.0, lag_s=0.1):
@@ -89,6 +84,15 @@ def test_the_brake_points_against_the_velocity_and_is_bounded():
     assert np.linalg.norm(a) == pytest.approx(3.0) and np.dot(a, [3.0, -4.0]) == pytest.approx(-15.0)
     b.observe(1.0, [0.6, 0.8], 0.2)  # 1 m/s: −k v below the bound
     np.testing.assert_allclose(b.command(1.0, None), [-0.6, -0.8])
+
+
+def test_the_tilt_puts_the_thrust_axis_along_the_acceleration_and_g():
+    for a in ([3.0, 0.0], [-1.0, 2.5], [0.0, -9.81]):
+        z_B = rotation_matrix(thrust_axis_tilt(a, G))[:, 2]
+        np.testing.assert_allclose(z_B, np.array([a[0], a[1], G]) / np.linalg.norm([a[0], a[1], G]), atol=1e-12)
+    np.testing.assert_allclose(thrust_axis_tilt([0.0, 0.0]), [1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="a_xy"):
+        thrust_axis_tilt([1.0, math.inf])
 
 
 def test_bad_input_is_refused_or_ignored():

@@ -17,7 +17,7 @@ import numpy as np
 from nova.config import PipelineConfig
 from nova.config.control import VehicleConfig
 from nova.pipeline.messages import Command
-from nova.rotations import quat_mul, rotation_matrix, rotvec_between, yaw
+from nova.rotations import quat_mul, rotation_matrix, rotvec_between, thrust_axis_tilt, yaw
 
 __all__ = ["GRAVITY_MPS2", "Hold"]
 
@@ -87,12 +87,6 @@ class Hold:
             err = math.remainder(math.atan2(-p[1], -p[0]) - psi, 2 * math.pi)
             psi += float(np.clip(err, -s.hold_max_yaw_rate / k, s.hold_max_yaw_rate / k))
         q_des = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
-        if a_xy[0] != 0.0 or a_xy[1] != 0.0:
-            # The tilt about the horizontal axis e_z × (a, g) that turns the thrust axis e_z onto (a, g), applied
-            # after the yaw: q_des = q_tilt ⊗ q_yaw (T axes).
-            axis = np.array([-a_xy[1], a_xy[0], 0.0])
-            angle = math.atan2(math.hypot(a_xy[0], a_xy[1]), GRAVITY_MPS2)
-            axis /= np.linalg.norm(axis)
-            q_tilt = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
-            q_des = quat_mul(q_tilt, q_des)
+        if a_xy[0] != 0.0 or a_xy[1] != 0.0:  # the thrust axis onto (a, g), after the yaw (T axes)
+            q_des = quat_mul(thrust_axis_tilt(a_xy, GRAVITY_MPS2), q_des)
         return s.hold_attitude_gain * rotvec_between(q_TB, q_des)

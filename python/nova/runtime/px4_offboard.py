@@ -33,7 +33,7 @@ from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
-from nova.rotations import quat_mul, yaw
+from nova.rotations import quat_mul, thrust_axis_tilt, yaw
 from nova.runtime._checks import finite_number, positive_fields
 from nova.runtime import frames
 from nova.runtime.px4_protocol import (
@@ -395,13 +395,9 @@ class Px4Offboard:
         psi = yaw(att.q_WB)
         q_WB = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
         thrust_N = self.hover_thrust_N
-        if accel_W is not None:
-            # the tilt about e_z × (a, g) that turns the thrust axis onto (a, g), after the yaw (W axes)
-            n = math.hypot(accel_W[0], accel_W[1])
-            angle = math.atan2(n, GRAVITY_MPS2)
-            axis = np.array([-accel_W[1], accel_W[0], 0.0]) / n
-            q_WB = quat_mul(np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis]), q_WB)
-            thrust_N = thrust_N / math.cos(angle)
+        if accel_W is not None:  # the thrust axis onto (a, g), after the yaw (W axes), the height held
+            q_WB = quat_mul(thrust_axis_tilt(accel_W, GRAVITY_MPS2), q_WB)
+            thrust_N = thrust_N * math.hypot(math.hypot(accel_W[0], accel_W[1]), GRAVITY_MPS2) / GRAVITY_MPS2
         q_NF = tuple(float(c) for c in frames.q_NF_from_q_WB(q_WB))
         return _Setpoint(kind, TYPE_MASK_ATTITUDE, q_NF, (0.0, 0.0, 0.0), self.thrust.normalized(thrust_N), now)
 
