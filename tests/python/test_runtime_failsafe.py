@@ -239,8 +239,14 @@ class RecordingLink:
     def idle(self):
         self.calls.append(("idle",))
 
-    def hold(self):
-        self.calls.append(("hold",))
+    def hold(self, accel_W=None, thrust_scale=1.0):
+        if accel_W is None and thrust_scale == 1.0:
+            self.calls.append(("hold",))
+        else:
+            self.calls.append(("hold", None if accel_W is None else tuple(accel_W), thrust_scale))
+
+    def disarm(self, force=False):
+        self.calls.append(("disarm", force))
 
     def land(self):
         self.calls.append(("land",))
@@ -291,3 +297,40 @@ def test_target_loss_alone_keeps_the_pipelines_own_hold_faults_do_not():
     SetpointGate(link).apply(Decision(0, "hold", "target lost", pipeline_hold=True), track_cmd(mode="hold"))
     SetpointGate(link).apply(Decision(0, "hold", "imu"), track_cmd(mode="hold"))
     assert link.calls == [("rates", (0.1, 0.0, 0.0), 13.0), ("hold",)]
+
+
+def test_a_refused_land_is_flown_as_a_descent_then_idle_and_one_disarm_on_the_ground():
+    """PX4 without a local position estimate refuses Land and stays in OFFBOARD: the gate flies the hold at the
+    runtime's thrust scale (its descent), retrying the land command; on the ground idle, and disarm once after
+    disarm_after_s (never forced)."""
+    from nova.runtime.failsafe import Decision
+
+    clock = Clock()
+    link = RecordingLink(fail_land=100)
+    gate = SetpointGate(link, retry_s=1.0, clock=clock, disarm_after_s=1.0)
+    for _ in range(20):  # 2 s descending, braking
+        gate.apply(Decision(0, "land", "x"), None, accel_W=[-1.0, 0.0], thrust_scale=0.93)
+        gate.join()
+        clock.advance(0.1)
+    assert link.calls.count(("hold", (-1.0, 0.0), 0.93)) == 20 and link.calls.count(("land",)) == 2
+    n = len(link.calls)
+    for _ in range(25):  # on the ground
+        gate.apply(Decision(0, "land", "x"), None, accel_W=[-0.5, 0.0], thrust_scale=0.93, touchdown=True)
+        gate.join()
+        clock.advance(0.1)
+    ground = link.calls[n:]
+    assert ground.count(("idle",)) == 25 and ground.count(("disarm", False)) == 1
+    assert ("land",) not in ground and gate.disarm_accepted
+    assert ground.index(("disarm", False)) >= 10  # after 1 s on the ground
+
+
+def test_the_descent_law_holds_the_height_without_a_fresh_climb_rate():
+    from nova.runtime.brake import descent_thrust_scale
+
+    assert descent_thrust_scale(0.0, 0.1, 0.7) == pytest.approx(1.0 - 0.7 / 9.81)  # start: 0.7 m/s² down
+    assert descent_thrust_scale(-0.7, 0.1, 0.7) == pytest.approx(1.0)  # at the descent speed: hover
+    assert descent_thrust_scale(-3.0, 0.1, 0.7) == pytest.approx(1.15)  # falling: within the band
+    assert descent_thrust_scale(3.0, 0.1, 0.7) == pytest.approx(0.85)
+    for climb, age in ((float("nan"), 0.1), (0.0, 1.5), (0.0, float("inf"))):
+        assert descent_thrust_scale(climb, age, 0.7) == 1.0  # unknown or stale: hold, never fall
+    assert descent_thrust_scale(0.0, 0.1, 0.0) == 1.0  # descent off

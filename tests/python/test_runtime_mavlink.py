@@ -491,6 +491,34 @@ def test_land_is_acknowledged(linked):
         link.disarm()  # in the air without force
 
 
+
+def test_without_a_local_position_land_and_hold_are_refused_and_the_climb_rate_is_reported():
+    """PX4 without GPS, flow or vision (NOVA's drone): "Flying vehicles can't switch to this mode without valid
+    local position" (Land; Hold, Position, Return the same); its barometric climb rate still comes in VFR_HUD."""
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, FAST).start()
+    standin = Px4StandIn(companion=link.local_address,
+                         settings=StandInSettings(**{**vars(STANDIN), "local_position": False})).start()
+    try:
+        assert link.wait_for_heartbeat(2.0)
+        standin.set_landed_state("in_air")
+        assert math.isnan(link.status().climb_mps) and link.status().climb_age_s == math.inf
+        standin.set_vertical(3.0, -0.7)
+        assert wait_until(lambda: link.status().climb_mps == pytest.approx(-0.7, abs=1e-6))
+        assert link.status().climb_age_s < 1.0
+        with pytest.raises(FlightControllerRefused, match="TEMPORARILY_REJECTED"):
+            link.land()
+        for mode in ("LOITER", "POSCTL", "RTL"):
+            with pytest.raises(FlightControllerRefused, match="TEMPORARILY_REJECTED"):
+                link.set_mode(mode)
+        link.set_mode("ALTCTL")  # the barometer is enough for Altitude mode
+        assert wait_until(lambda: standin.mode == "ALTCTL")
+        assert "LAND refused: no local position estimate" in [e.text for e in standin.events]
+        with pytest.raises(ValueError, match="finite"):
+            standin.set_vertical(float("nan"), 0.0)
+    finally:
+        link.close()
+        standin.close()
+
 def test_stale_rates_become_the_hold_setpoint(linked):
     link, standin = linked
     standin.set_attitude(frames.q_NF_from_q_WB(q_axis([0, 0, 1], D(-45))))

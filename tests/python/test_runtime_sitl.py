@@ -25,6 +25,7 @@ from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel  # noqa: E40
 from nova.runtime.camera_stream import CameraStreamClient  # noqa: E402
 from nova.runtime.cli import build_pipeline  # noqa: E402
 from nova.runtime.px4_protocol import TYPE_MASK_ATTITUDE, mavlink  # noqa: E402
+from nova.runtime.px4_standin import StandInSettings  # noqa: E402
 from nova.runtime.runner import Runtime  # noqa: E402
 from nova.sitl import Sitl, SitlFaults  # noqa: E402
 
@@ -38,7 +39,8 @@ bounds are the supervisor's logic, not timing: they are exact up to the 50 ms al
 class Flight:
     """A SITL vehicle in a thread and the runtime wired as `nova run --camera sitl --fc udpout:` wires it."""
 
-    def __init__(self, duration_s, faults=SitlFaults(), changes=None, arm=True, on_pipeline=None, listen=False):
+    def __init__(self, duration_s, faults=SitlFaults(), changes=None, arm=True, on_pipeline=None, listen=False,
+                 standin=StandInSettings(local_position=False)):
         """``listen``: the link listens (``--fc udp:``) and the SITL sends to it, as PX4 SITL sends to the
         companion's port 14540; otherwise the link sends to the SITL's port (``--fc udpout:``)."""
         fs = NovaConfig().updated(changes or {}).runtime.failsafe
@@ -46,7 +48,8 @@ class Flight:
         thrust = ThrustModel.from_vehicle(NovaConfig().control.vehicle)
         self.link = Px4Offboard("udp:127.0.0.1:0", thrust, settings).start() if listen else None
         companion = self.link.local_address if listen else None
-        self.sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=duration_s, faults=faults, companion=companion)
+        self.sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=duration_s, faults=faults, companion=companion,
+                         standin=standin)
         self.result = None
         self.thread = threading.Thread(target=self._fly, daemon=True)
         self.thread.start()
@@ -227,7 +230,9 @@ FAST = {"runtime": {"failsafe": {"fault_land_s": 1.5, "heartbeat_timeout_s": 1.0
 
 
 def test_camera_server_killed_holds_then_lands():
-    f = Flight(7.5, SitlFaults(camera_stop_s=4.0), changes=FAST)
+    """The SITL's flight controller, as NOVA's drone, has no local position estimate and refuses Land: NOVA
+    descends itself on PX4's barometric climb rate, idles on the ground and disarms."""
+    f = Flight(10.5, SitlFaults(camera_stop_s=4.0), changes=FAST)
     res = f.finish()
     cfg = f.config.runtime.failsafe
     t_kill = f.injected_at("camera-stop")
@@ -237,23 +242,28 @@ def test_camera_server_killed_holds_then_lands():
     assert hold is not None and hold[0] - t_kill <= cfg.camera_timeout_s + MARGIN_S, f.decisions()
     land = first_after(f.decisions(), t_kill, "land")
     assert land is not None and land[0] - t_kill <= cfg.camera_timeout_s + cfg.fault_land_s + MARGIN_S
-    t_land = f.standin_event("MAV_CMD_NAV_LAND")
+    t_land = f.standin_event("LAND refused")
     assert t_land is not None and t_land - land[0] <= 0.5  # one command round trip
     assert res.metrics["collisions"] == 0
+    # the descent: ≈ descent_speed_mps on the way down, then the vehicle disarmed on the ground
+    t_disarm = f.standin_event("disarmed")
+    assert t_disarm is not None and f.runtime.gate.disarm_accepted and not res.trace["armed"][-1]
+    z, vz, t = res.trace["p_W"][:, 2], res.trace["v_W"][:, 2], res.trace["t"]
+    t_sim_land = next(t for t, _, w in f.sitl.injected if w == "camera-stop") + (land[0] - t_kill)
+    going_down = (t > t_sim_land + 1.0) & (z > 0.4)
+    assert going_down.any() and np.all(vz[going_down] < -0.3) and np.all(vz[going_down] > -1.2)
     # The hold is open loop in height on the hover-thrust estimate as it stood before the stall: it stays level
     # (≈ 0.15 m measured). The estimate once fused the stalled IMU's last sample against the commands sent since and
     # the hold climbed 6-26 m at up to 18 m/s.
     t_sim_kill = next(t for t, _, w in f.sitl.injected if w == "camera-stop")
-    z, t = res.trace["p_W"][:, 2], res.trace["t"]
     assert z[t >= t_sim_kill].max() - np.interp(t_sim_kill, t, z) < 1.0
-
 
 
 def test_camera_server_killed_mid_chase_brakes_to_rest():
     """The camera server's stream carries the IMU too (as a D455's does): killed at 10 s, at ≈ 6 m/s down the maze's
     first street, the link's hold brakes on the last velocity estimate carried forward by PX4's attitude
-    (nova.runtime.brake). Held level it coasted on: 3.7 m/s and 12.5 m 2.5 s later, where the stand-in's Land mode,
-    which brakes on the true velocity (a real PX4 without GPS or flow descends level), took over."""
+    (nova.runtime.brake). Held level it coasted on: 3.7 m/s and 12.5 m 2.5 s later (measured before the stand-in
+    lost its local position, when its Land braked on the true velocity from 3.3 s after the kill)."""
     f = Flight(13.0, SitlFaults(camera_stop_s=10.0))
     res = f.finish()
     cfg = f.config.runtime.failsafe
@@ -279,7 +289,7 @@ def test_heartbeat_lost_holds_then_lands():
     assert hold is not None and "heartbeat" in hold[2] and hold[0] - t_stop <= 1.0 + MARGIN_S
     land = first_after(f.decisions(), t_stop, "land")
     assert land is not None and land[0] - hold[0] <= 1.5 + MARGIN_S and land[0] - hold[0] >= 1.5 - 0.05
-    assert f.standin_event("MAV_CMD_NAV_LAND") is not None  # commands still get through without heartbeats
+    assert f.standin_event("LAND refused") is not None  # commands still get through without heartbeats
 
 
 def test_target_hidden_for_3_s_holds_within_hold_s():
@@ -322,5 +332,5 @@ def test_nan_state_holds_at_once_then_lands():
     assert any(k in hold[2] for k in ("nmpc", "exception"))
     land = first_after(f.decisions(), t0, "land")
     assert land is not None and 1.5 - 0.05 <= land[0] - hold[0] <= 1.5 + MARGIN_S
-    assert f.standin_event("MAV_CMD_NAV_LAND") is not None
+    assert f.standin_event("LAND refused") is not None  # PX4 without a local position; NOVA descends itself
     assert res.metrics["collisions"] == 0

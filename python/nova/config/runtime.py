@@ -59,6 +59,13 @@ class FailsafeConfig(Section):
         4.0, ge=0, le=60,
         description="without IMU samples the last estimate is carried forward at most this long, then level (s)")
 
+    descent_speed_mps: float = Field(
+        0.7, ge=0, le=3,
+        description="under the lost action while PX4 stays in OFFBOARD (it refused Land: no local position "
+                    "estimate), NOVA descends itself at this speed (m/s; PX4's MPC_LAND_SPEED) on PX4's barometric "
+                    "climb rate (VFR_HUD), then idles and disarms on the ground; 0: hold the height (before "
+                    "2026-12-25)")
+
     @model_validator(mode="after")
     def _ordered(self) -> "FailsafeConfig":
         if not self.land_s > self.hold_s:

@@ -218,48 +218,69 @@ class SetpointGate:
     ``idle()``; hold → ``hold()``;
     land / handback → ``hold()`` on every tick and, once, ``land()`` or ``set_mode(mode)`` on a worker thread (a
     command waits for its COMMAND_ACK; the control tick must not), retried every ``retry_s`` until ACCEPTED.
-    ``link`` has the methods of :class:`~nova.runtime.px4_offboard.Px4Offboard` named here."""
+    While PX4 stays in OFFBOARD under the lost action (it refused it: PX4 has no Land without a local position
+    estimate, docs/runtime.md), the runtime flies the descent itself: the hold's thrust scaled
+    (:func:`nova.runtime.brake.descent_thrust_scale`), and on the ground idle, then ``disarm()`` once
+    (``touchdown``). ``link`` has the methods of :class:`~nova.runtime.px4_offboard.Px4Offboard` named here."""
 
     def __init__(self, link, handback_mode: str = "LOITER", retry_s: float = 1.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, disarm_after_s: float = 1.0) -> None:
         self.link = link
         self.handback_mode = handback_mode
         self.retry_s = float(retry_s)
         self.clock = clock
+        self.disarm_after_s = float(disarm_after_s)
         self._worker: Optional[threading.Thread] = None
         self._last_try = -math.inf
+        self._landed_since: Optional[float] = None
         self.command_accepted = False
+        self.disarm_accepted = False
         self.command_errors: List[str] = []
 
-    def apply(self, decision: Decision, command, accel_W=None) -> None:
+    def apply(self, decision: Decision, command, accel_W=None, thrust_scale: float = 1.0,
+              touchdown: bool = False) -> None:
         """``accel_W``: the brake's horizontal acceleration for the link's hold (:class:`nova.runtime.brake.Brake`;
-        None: level)."""
+        None: level); ``thrust_scale``: the hold's thrust × this (NOVA's own descent under a refused lost action);
+        ``touchdown``: under the lost action, PX4 still in OFFBOARD reports the vehicle on the ground: idle, and
+        ``disarm()`` once it stayed there ``disarm_after_s``."""
         a = decision.action
         if a == "track" or (a == "hold" and decision.pipeline_hold):
             self.link.send_rates(command.body_rates, command.thrust_N)
         elif a == "idle":
             self.link.idle()
+        elif a in ("land", "handback") and touchdown:
+            self.link.idle()
+            now = float(self.clock())
+            self._landed_since = now if self._landed_since is None else self._landed_since
+            if now - self._landed_since >= self.disarm_after_s:
+                self._command("disarm")
         else:
-            if accel_W is None:
+            self._landed_since = None
+            if accel_W is None and thrust_scale == 1.0:
                 self.link.hold()
             else:
-                self.link.hold(accel_W=accel_W)
+                self.link.hold(accel_W=accel_W, thrust_scale=thrust_scale)
             if a in ("land", "handback"):
                 self._command(a)
 
     def _command(self, action: str) -> None:
-        if self.command_accepted or (self._worker is not None and self._worker.is_alive()):
+        done = self.disarm_accepted if action == "disarm" else self.command_accepted
+        if done or (self._worker is not None and self._worker.is_alive()):
             return
         now = float(self.clock())
         if now - self._last_try < self.retry_s:
             return
         self._last_try = now
-        fn = self.link.land if action == "land" else (lambda: self.link.set_mode(self.handback_mode))
+        fn = {"land": self.link.land, "disarm": lambda: self.link.disarm(force=False)}.get(
+            action, lambda: self.link.set_mode(self.handback_mode))
 
         def run() -> None:
             try:
                 fn()
-                self.command_accepted = True
+                if action == "disarm":
+                    self.disarm_accepted = True
+                else:
+                    self.command_accepted = True
             except Exception as exc:  # retried on a later tick; the hold keeps streaming meanwhile
                 self.command_errors.append(f"{action}: {exc}")
                 _log.error("failsafe %s not accepted: %s", action, exc)

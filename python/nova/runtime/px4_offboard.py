@@ -138,6 +138,11 @@ class FcStatus:
     stream_s: float
     """How long setpoints have streamed without a gap > 0.5 s (s); 0 when not streaming."""
     attitude: Optional[FcAttitude]
+    climb_mps: float = math.nan
+    """PX4's climb rate (m/s, up; VFR_HUD: its barometer and IMU, valid without any position aiding); nan before
+    the first."""
+    climb_age_s: float = math.inf
+    """Since that VFR_HUD (s); inf before the first."""
 
 
 @dataclass(frozen=True)
@@ -192,6 +197,7 @@ class Px4Offboard:
         self._armed = False
         self._mode = ""
         self._landed = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self._climb: Tuple[float, float] = (-math.inf, math.nan)  # (receive time, VFR_HUD climb m/s)
         self._attitude: Optional[FcAttitude] = None
         self.timesync = TimeSync()
         """The flight controller's clock against ours (TIMESYNC round trips)."""
@@ -245,13 +251,17 @@ class Px4Offboard:
         now = time.monotonic()
         self._set_and_send(_Setpoint("rates", TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), rates_F, u, now))
 
-    def hold(self, accel_W: Optional[np.ndarray] = None) -> None:
+    def hold(self, accel_W: Optional[np.ndarray] = None, thrust_scale: float = 1.0) -> None:
         """The safe setpoint: level attitude at the current yaw, hover thrust (zero body rates and hover thrust
         while no attitude has been received). ``accel_W`` (m/s², horizontal, W axes; the failsafe's brake,
         :class:`nova.runtime.brake.Brake`): the attitude tilted so that the thrust axis lies along (a_x, a_y, g),
         the thrust raised by 1/cos of the tilt so that the height holds; streamed as "hold (brake)" until it is
         older than ``setpoint_max_age_s``, then level (a tilt is never repeated past the brake that asked for it).
-        ValueError for an acceleration that is not 2 finite numbers."""
+        ``thrust_scale``: the hold's thrust × this (NOVA's own descent, :func:`nova.runtime.brake.descent_thrust_scale`),
+        in (0, 2]. ValueError for an acceleration that is not 2 finite numbers or a scale outside (0, 2]."""
+        k = finite_number(thrust_scale, "thrust_scale")
+        if not 0.0 < k <= 2.0:
+            raise ValueError(f"thrust_scale must lie in (0, 2], got {k}")
         a = None
         if accel_W is not None:
             try:
@@ -263,8 +273,8 @@ class Px4Offboard:
             if not (a[0] or a[1]):
                 a = None
         now = time.monotonic()
-        self._set_and_send(self._hold_setpoint(now, "hold") if a is None else
-                           self._hold_setpoint(now, "hold (brake)", a))
+        self._set_and_send(self._hold_setpoint(now, "hold", None, k) if a is None and k == 1.0 else
+                           self._hold_setpoint(now, "hold (brake)", a, k))
 
     def set_hover_thrust(self, hover_N: Optional[float]) -> None:
         """The hold setpoint's thrust from now on, in the vehicle model's newtons: the controller's hover-thrust
@@ -380,21 +390,24 @@ class Px4Offboard:
                 setpoint=self._sp.kind,
                 stream_s=now - self._stream_since if streaming else 0.0,
                 attitude=self._attitude,
+                climb_mps=self._climb[1],
+                climb_age_s=now - self._climb[0],
             )
 
     # ---- internals ------------------------------------------------------------------------------------------
     def _idle_setpoint(self, now: float) -> _Setpoint:
         return _Setpoint("idle", TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, now)
 
-    def _hold_setpoint(self, now: float, kind: str, accel_W: Optional[np.ndarray] = None) -> _Setpoint:
+    def _hold_setpoint(self, now: float, kind: str, accel_W: Optional[np.ndarray] = None,
+                       thrust_scale: float = 1.0) -> _Setpoint:
         att = self._attitude
         if att is None:
-            u = self.thrust.normalized(self.hover_thrust_N)
+            u = self.thrust.normalized(self.hover_thrust_N * thrust_scale)
             return _Setpoint("hold" if kind == "hold (brake)" else kind, TYPE_MASK_RATES, (1.0, 0.0, 0.0, 0.0),
                              (0.0, 0.0, 0.0), u, now)
         psi = yaw(att.q_WB)
         q_WB = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
-        thrust_N = self.hover_thrust_N
+        thrust_N = self.hover_thrust_N * thrust_scale
         if accel_W is not None:  # the thrust axis onto (a, g), after the yaw (W axes), the height held
             q_WB = quat_mul(thrust_axis_tilt(accel_W, GRAVITY_MPS2), q_WB)
             thrust_N = thrust_N * math.hypot(math.hypot(accel_W[0], accel_W[1]), GRAVITY_MPS2) / GRAVITY_MPS2
@@ -549,6 +562,10 @@ class Px4Offboard:
         elif kind == "EXTENDED_SYS_STATE":
             with self._lock:
                 self._landed = int(msg.landed_state)
+        elif kind == "VFR_HUD":
+            if math.isfinite(msg.climb):
+                with self._lock:
+                    self._climb = (now, float(msg.climb))
         elif kind == "COMMAND_ACK":
             with self._acks:
                 self._ack[int(msg.command)] = int(msg.result)

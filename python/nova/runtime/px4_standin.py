@@ -13,9 +13,13 @@ reports. The rules it models (docs/runtime.md, "PX4 stand-in", cites the PX4 pag
   21196.
 * In OFFBOARD, no setpoint for ``offboard_loss_timeout_s`` (COM_OF_LOSS_T, 1 s) switches to
   ``offboard_loss_mode`` (COM_OBL_RC_ACT; here Hold) and records the event.
-* MAV_CMD_NAV_LAND switches to Land. Other commands: UNSUPPORTED.
-* It sends HEARTBEAT (1 Hz, like PX4), ATTITUDE_QUATERNION, EXTENDED_SYS_STATE and COMMAND_ACK to the companion's
-  address, or to the last sender when none is given.
+* MAV_CMD_NAV_LAND switches to Land. Other commands: UNSUPPORTED. Without a local position estimate
+  (``local_position`` False: no GPS, optical flow or vision fed to PX4, NOVA's own drone) Land and the modes that
+  hold a position (Hold, Position, Return) are refused: TEMPORARILY_REJECTED, the mode unchanged (PX4: "Flying
+  vehicles can't switch to this mode without valid local position").
+* It sends HEARTBEAT (1 Hz, like PX4), ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, VFR_HUD (once the simulator gave
+  a height: :meth:`Px4StandIn.set_vertical`; PX4's barometric height and climb rate) and COMMAND_ACK to the
+  companion's address, or to the last sender when none is given.
 """
 
 from __future__ import annotations
@@ -45,6 +49,9 @@ from nova.runtime.transport import UDP_MAX_DATAGRAM
 
 __all__ = ["Px4StandIn", "ReceivedSetpoint", "StandInEvent", "StandInSettings"]
 
+_NEEDS_POSITION = ("LOITER", "POSCTL", "RTL", "LAND", "MISSION")
+"""PX4 modes that need a local position estimate (Hold, Position, Return, Land, Mission)."""
+
 _log = logging.getLogger(__name__)
 
 
@@ -64,12 +71,16 @@ class StandInSettings:
     heartbeat_rate_hz: float = 1.0
     attitude_rate_hz: float = 50.0
     ext_sys_state_rate_hz: float = 5.0
+    vfr_hud_rate_hz: float = 4.0
+    local_position: bool = True
+    """PX4 has a local position estimate (GPS, optical flow, vision); False: Land, Hold, Position and Return are
+    refused (module docstring)."""
     system_id: int = 1
     component_id: int = mavlink.MAV_COMP_ID_AUTOPILOT1
 
     def __post_init__(self) -> None:
         positive_fields(self, ("offboard_signal_s", "offboard_loss_timeout_s", "heartbeat_rate_hz",
-                               "attitude_rate_hz", "ext_sys_state_rate_hz"))
+                               "attitude_rate_hz", "ext_sys_state_rate_hz", "vfr_hud_rate_hz"))
         for name in ("offboard_loss_mode", "boot_mode"):
             v = getattr(self, name)
             if v not in PX4_MODES or v == "OFFBOARD":
@@ -127,6 +138,7 @@ class Px4StandIn:
         self._mode = settings.boot_mode
         self._armed = False
         self._landed = mavlink.MAV_LANDED_STATE_ON_GROUND
+        self._vertical: Optional[Tuple[float, float]] = None  # (height m, climb m/s) for VFR_HUD
         self._q_NF = np.array([1.0, 0.0, 0.0, 0.0])
         self._rates_F = np.zeros(3)
         self._att_ms: Optional[int] = None
@@ -182,6 +194,15 @@ class Px4StandIn:
             self._q_NF, self._rates_F = q / np.linalg.norm(q), w
             self._att_ms = None if time_boot_ms is None else int(time_boot_ms) & 0xFFFFFFFF
             self._stamp = None if time_boot_ms is None else (float(time_boot_ms) * 1e-3, time.monotonic())
+
+    def set_vertical(self, alt_m: float, climb_mps: float) -> None:
+        """The height (m, up) and climb rate (m/s, up) to report in VFR_HUD: PX4's estimate from its barometer and
+        IMU, which it has without any position aiding."""
+        a, c = float(alt_m), float(climb_mps)
+        if not (math.isfinite(a) and math.isfinite(c)):
+            raise ValueError(f"alt_m and climb_mps must be finite, got {alt_m!r}, {climb_mps!r}")
+        with self._lock:
+            self._vertical = (a, c)
 
     def set_landed_state(self, state: str) -> None:
         """"on_ground", "in_air", "takeoff", "landing" or "undefined" (EXTENDED_SYS_STATE.landed_state)."""
@@ -253,6 +274,9 @@ class Px4StandIn:
             if target == "OFFBOARD" and not self._signal_ok(now):
                 self.events.append(StandInEvent(now, "OFFBOARD refused: no offboard setpoint stream"))
                 return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+            if target in _NEEDS_POSITION and not self.settings.local_position:
+                self.events.append(StandInEvent(now, f"{target} refused: no local position estimate"))
+                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
             self._set_mode(target, now, "commanded")
             return mavlink.MAV_RESULT_ACCEPTED
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -275,6 +299,9 @@ class Px4StandIn:
                 return mavlink.MAV_RESULT_ACCEPTED
             return mavlink.MAV_RESULT_DENIED
         if cmd == mavlink.MAV_CMD_NAV_LAND:
+            if not self.settings.local_position:
+                self.events.append(StandInEvent(now, "LAND refused: no local position estimate"))
+                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
             self._set_mode("LAND", now, "MAV_CMD_NAV_LAND")
             return mavlink.MAV_RESULT_ACCEPTED
         return mavlink.MAV_RESULT_UNSUPPORTED
@@ -332,9 +359,16 @@ class Px4StandIn:
             landed = self._landed
         self._mav.send(self._mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed))
 
+    def _send_vfr_hud(self, now: float) -> None:
+        with self._lock:
+            vertical = self._vertical
+        if vertical is not None:
+            self._mav.send(self._mav.vfr_hud_encode(0.0, 0.0, 0, 0, vertical[0], vertical[1]))
+
     def _loop(self) -> None:
         s = self.settings
         periodic = [
+            [0.0, 1.0 / s.vfr_hud_rate_hz, self._send_vfr_hud],
             [0.0, 1.0 / s.heartbeat_rate_hz, lambda now: self.heartbeats_enabled and self._send_heartbeat(now)],
             [0.0, 1.0 / s.attitude_rate_hz, self._send_attitude],
             [0.0, 1.0 / s.ext_sys_state_rate_hz, self._send_ext_sys_state],

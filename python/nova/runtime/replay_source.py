@@ -178,7 +178,8 @@ class ReplayLink:
     def status(self) -> FcStatus:
         armed = self._armed and not self.source.ended.is_set()  # the log is over: disarmed, the run ends
         return FcStatus(heartbeat_age_s=0.0, heartbeat_lost=False, armed=armed, mode=self._mode,
-                        landed_state="on_ground", setpoint=self._setpoint, stream_s=time.monotonic() - self._t0,
+                        landed_state="in_air" if armed else "on_ground", setpoint=self._setpoint,
+                        stream_s=time.monotonic() - self._t0,
                         attitude=self.attitude)
 
     def _record(self, kind: str, payload: Any = None) -> None:
@@ -189,9 +190,14 @@ class ReplayLink:
         self._setpoint = "rates"
         self._record("rates", ([float(c) for c in body_rates_B], float(thrust_N)))
 
-    def hold(self) -> None:
-        self._setpoint = "hold"
-        self._record("hold")
+    def hold(self, accel_W=None, thrust_scale: float = 1.0) -> None:
+        if accel_W is None and thrust_scale == 1.0:
+            self._setpoint = "hold"
+            self._record("hold")
+        else:
+            self._setpoint = "hold (brake)"
+            self._record("hold (brake)", (None if accel_W is None else [float(c) for c in accel_W],
+                                          float(thrust_scale)))
 
     def set_hover_thrust(self, hover_N) -> None:
         """The hold's thrust (N) a flight controller would be given (Px4Offboard.set_hover_thrust); kept, not

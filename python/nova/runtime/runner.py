@@ -45,7 +45,7 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from nova.config import NovaConfig
-from nova.runtime.brake import Brake
+from nova.runtime.brake import Brake, descent_thrust_scale
 from nova.runtime.failsafe import FailsafeSupervisor, SetpointGate
 
 __all__ = ["Runtime", "percentiles"]
@@ -106,6 +106,7 @@ class Runtime:
                            dead_reckoning_s=fs.brake_dead_reckoning_s)
         """The link's hold brakes on the pipeline's velocity over the ground (:mod:`nova.runtime.brake`)."""
         self._imu_fed = 0  # IMU samples fed to the pipeline since the last control tick
+        self._descent_speed_mps = fs.descent_speed_mps
         self.period_s = 1.0 / config.control.rate_hz
         self._lock = threading.Lock()
         self._imu_queue: deque = deque()
@@ -340,11 +341,14 @@ class Runtime:
             except ValueError as exc:
                 _log.warning("hover-thrust estimate refused by the link: %s", exc)
         if self._armed:
-            accel = None
+            accel, scale, touchdown = None, 1.0, False
             if decision.action in ("hold", "land", "handback") and not decision.pipeline_hold:
                 att = st.attitude
                 accel = self.brake.command(self.clock(), None if att is None else att.q_WB)
-            self.gate.apply(decision, cmd, accel_W=accel)
+            if decision.action in ("land", "handback") and st.mode == "OFFBOARD":  # PX4 has not taken over
+                touchdown = st.landed_state == "on_ground"
+                scale = descent_thrust_scale(st.climb_mps, st.climb_age_s, self._descent_speed_mps)
+            self.gate.apply(decision, cmd, accel_W=accel, thrust_scale=scale, touchdown=touchdown)
             if decision.action == "hold" and not decision.pipeline_hold:
                 self._note_link_thrust()
         else:

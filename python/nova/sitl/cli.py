@@ -43,6 +43,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--inject", action="append", default=[], metavar="FAULT",
                    help="hide-target@START:END, camera-stop@T or heartbeat-stop@T (simulation seconds; repeatable)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack (rates, vehicle)")
+    p.add_argument("--local-position", action="store_true",
+                   help="the flight controller has a local position estimate (GPS, optical flow, vision), so it "
+                        "accepts Land and Hold; by default it has none, as NOVA's own drone, and refuses them")
     p.add_argument("--log", default=None, metavar="DIR",
                    help="also write DIR/sitl.mcap: the ground truth (poses, velocities, clearance, the rate loop's "
                         "command) and the injected faults, for Foxglove beside nova run's DIR/run.mcap")
@@ -53,6 +56,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from nova.config import load_config
+    from nova.runtime.px4_standin import StandInSettings
     from nova.sitl import Sitl, SitlFaults
 
     if args.seed < 0:
@@ -63,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
     companion = None if args.companion == "none" else _host_port(args.companion, "--companion")
     sitl = Sitl(args.scenario, seed=args.seed, fast=args.fast, duration_s=args.duration,
                 config=load_config(args.config), mavlink_bind=_host_port(args.mavlink, "--mavlink"),
-                companion=companion, camera_bind=_host_port(args.camera, "--camera"), faults=faults)
+                companion=companion, camera_bind=_host_port(args.camera, "--camera"), faults=faults,
+                standin=StandInSettings(local_position=args.local_position))
     (h, fp), (ch, cp) = sitl.fc_address, sitl.camera_address
     fc = f"udp:{companion[0]}:{companion[1]}" if companion else f"udpout:{h}:{fp}"
     print(f"nova sitl: {args.scenario} seed {args.seed}{' (fast)' if args.fast else ''}: MAVLink udp {h}:{fp}, "

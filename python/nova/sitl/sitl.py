@@ -153,8 +153,16 @@ class _Telemetry:
                     self.actions.append((float(msg.get("t", 0.0)), str(action)))
 
 
+_BARO_ALT_STD_M = 0.3
+_BARO_CLIMB_STD_MPS = 0.05
+"""The noise on the height and climb rate the stand-in reports (VFR_HUD): PX4's EKF2 vertical estimate from its
+barometer and IMU, white here."""
+
+
 class Sitl:
-    """One SITL vehicle (module docstring). ``fc_address`` / ``camera_address`` are where a companion connects
+    """One SITL vehicle (module docstring). ``standin``: the flight controller's settings; by default it has no
+    local position estimate, as the drone NOVA is built for (PX4 then refuses Land and Hold: docs/runtime.md).
+    ``fc_address`` / ``camera_address`` are where a companion connects
     (``nova run --fc udpout:HOST:PORT --camera sitl:HOST:PORT``; with ``companion`` set, the stand-in also sends to
     that address first, as PX4 SITL sends to port 14540 for ``--fc udp:HOST:14540``)."""
 
@@ -162,7 +170,7 @@ class Sitl:
                  config: Optional[NovaConfig] = None, sim: Optional[SimConfig] = None,
                  mavlink_bind: Tuple[str, int] = ("127.0.0.1", 0), companion: Optional[Tuple[str, int]] = None,
                  camera_bind: Tuple[str, int] = ("127.0.0.1", 0), faults: SitlFaults = SitlFaults(),
-                 standin: StandInSettings = StandInSettings()) -> None:
+                 standin: StandInSettings = StandInSettings(local_position=False)) -> None:
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ValueError(f"seed must be an integer ≥ 0, got {seed!r}")
         base = config or NovaConfig()
@@ -175,7 +183,8 @@ class Sitl:
         self.config = with_sim_ukf_noise(mission) if self.sim.tuned_ukf_noise else mission
         self.faults = faults
         self.clock = Clock.of(self.config, self.sim)
-        rng_plant, rng_imu, self._rng_att = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
+        rng_plant, rng_imu, self._rng_att, self._rng_baro = (np.random.default_rng(s)
+                                                             for s in np.random.SeedSequence(seed).spawn(4))
         p0, yaw0 = world.drone_start()
         model = self.config.control.vehicle
         self.plant, self.inner = flight_vehicle(model, self.sim.plant, self.sim.inner_loop, p0, yaw0, rng_plant)
@@ -266,6 +275,9 @@ class Sitl:
                 q = _noisy_attitude(st.q_WB, sim.imu.attitude_noise_rad, self._rng_att)
                 self.standin.set_attitude(fr.q_NF_from_q_WB(q), fr.frd_from_flu(st.w_B), time_boot_ms=round(t * 1000))
                 self.standin.set_landed_state("on_ground" if st.on_ground else "in_air")
+                # PX4's barometric height and climb rate (VFR_HUD), which it has without any position aiding
+                self.standin.set_vertical(float(st.p_W[2]) + _BARO_ALT_STD_M * self._rng_baro.standard_normal(),
+                                          float(st.v_W[2]) + _BARO_CLIMB_STD_MPS * self._rng_baro.standard_normal())
             if i == next_cam:
                 frame = world.observe(t, st.p_W, st.q_WB)
                 if f.hide_target is not None and f.hide_target[0] <= t < f.hide_target[1]:
