@@ -116,9 +116,9 @@ def descent_thrust_scale(climb_mps: float, climb_age_s: float, descent_speed_mps
                          band: float = 0.15, max_age_s: float = 1.0) -> float:
     """The hold's thrust scale for NOVA's own descent at ``descent_speed_mps`` (m/s, > 0 down; 0: hold the
     height) on PX4's climb rate (m/s, up; VFR_HUD, from its barometer and IMU) received ``climb_age_s`` ago: the
-    vertical acceleration gain · (−descent_speed − climb) as a fraction of g, within ±band. 1 (the height held open
-    loop, as the level hold) when the climb rate is unknown or older than ``max_age_s``: without it a thrust below
-    hover is a fall that speeds up, not a descent."""
+    vertical acceleration gain · (−descent_speed − climb) as a fraction of g, within ±band. 1 (the height held
+    open loop, as the level hold) when the climb rate is unknown or older than ``max_age_s``: without it a thrust
+    below hover is a fall that speeds up, not a descent."""
     c, age = float(climb_mps), float(climb_age_s)
     if descent_speed_mps <= 0 or not math.isfinite(c) or not age <= max_age_s:
         return 1.0

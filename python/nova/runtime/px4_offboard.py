@@ -257,8 +257,8 @@ class Px4Offboard:
         :class:`nova.runtime.brake.Brake`): the attitude tilted so that the thrust axis lies along (a_x, a_y, g),
         the thrust raised by 1/cos of the tilt so that the height holds; streamed as "hold (brake)" until it is
         older than ``setpoint_max_age_s``, then level (a tilt is never repeated past the brake that asked for it).
-        ``thrust_scale``: the hold's thrust × this (NOVA's own descent, :func:`nova.runtime.brake.descent_thrust_scale`),
-        in (0, 2]. ValueError for an acceleration that is not 2 finite numbers or a scale outside (0, 2]."""
+        ``thrust_scale``: the hold's thrust × this, in (0, 2] (NOVA's own descent,
+        :func:`nova.runtime.brake.descent_thrust_scale`). ValueError for an acceleration that is not 2 finite numbers or a scale outside (0, 2]."""
         k = finite_number(thrust_scale, "thrust_scale")
         if not 0.0 < k <= 2.0:
             raise ValueError(f"thrust_scale must lie in (0, 2], got {k}")

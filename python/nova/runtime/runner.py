@@ -45,7 +45,7 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from nova.config import NovaConfig
-from nova.runtime.brake import Brake, descent_thrust_scale
+from nova.runtime.brake import GRAVITY_MPS2, Brake, descent_thrust_scale
 from nova.runtime.failsafe import FailsafeSupervisor, SetpointGate
 
 __all__ = ["Runtime", "percentiles"]
@@ -350,7 +350,7 @@ class Runtime:
                 scale = descent_thrust_scale(st.climb_mps, st.climb_age_s, self._descent_speed_mps)
             self.gate.apply(decision, cmd, accel_W=accel, thrust_scale=scale, touchdown=touchdown)
             if decision.action == "hold" and not decision.pipeline_hold:
-                self._note_link_thrust()
+                self._note_link_thrust(accel, scale)
         else:
             self.link.idle()
         sent = self.clock()
@@ -372,14 +372,17 @@ class Runtime:
             return
         self.brake.observe(self.clock(), v[:2], std)
 
-    def _note_link_thrust(self) -> None:
-        """The link's hold thrust, not the pipeline's command, is what flew this tick: the controller's hover-thrust
-        estimate and disturbance observer are told so (they pair the next specific force with it)."""
+    def _note_link_thrust(self, accel_W: Optional[np.ndarray], scale: float) -> None:
+        """The link's hold thrust (its hover thrust × the descent's scale / cos of the brake's tilt), not the
+        pipeline's command, is what flew this tick: the controller's hover-thrust estimate and disturbance observer
+        are told so (they pair the next specific force with it)."""
         note = getattr(getattr(self.pipeline, "controller", None), "note_command", None)
-        if note is None:
+        hover_N = getattr(self.link, "hover_thrust_N", None)
+        if note is None or hover_N is None:
             return
+        a = 0.0 if accel_W is None else math.hypot(float(accel_W[0]), float(accel_W[1]))
         with self._lock:
-            note(self.link.hover_thrust_N)
+            note(float(hover_N) * scale * math.hypot(a, GRAVITY_MPS2) / GRAVITY_MPS2)
 
     def _fault(self, text: str) -> None:
         self.exceptions.append(text)
