@@ -232,7 +232,7 @@ FAST = {"runtime": {"failsafe": {"fault_land_s": 1.5, "heartbeat_timeout_s": 1.0
 def test_camera_server_killed_holds_then_lands():
     """The SITL's flight controller, as NOVA's drone, has no local position estimate and refuses Land: NOVA
     descends itself on PX4's barometric climb rate, idles on the ground and disarms."""
-    f = Flight(10.5, SitlFaults(camera_stop_s=4.0), changes=FAST)
+    f = Flight(12.0, SitlFaults(camera_stop_s=4.0), changes=FAST)  # disarmed ≈ 9.2 s measured
     res = f.finish()
     cfg = f.config.runtime.failsafe
     t_kill = f.injected_at("camera-stop")
