@@ -262,8 +262,8 @@ def test_camera_server_killed_holds_then_lands():
 def test_camera_server_killed_mid_chase_brakes_to_rest():
     """The camera server's stream carries the IMU too (as a D455's does): killed at 10 s, at ≈ 6 m/s down the maze's
     first street, the link's hold brakes on the last velocity estimate carried forward by PX4's attitude
-    (nova.runtime.brake). Held level it coasted on: 3.7 m/s and 12.5 m 2.5 s later (measured before the stand-in
-    lost its local position, when its Land braked on the true velocity from 3.3 s after the kill)."""
+    (nova.runtime.brake): ≈ 7.8 m and at rest 2 s later. Held level it coasted on: 3.7 m/s and 12.4 m 2.5 s later,
+    at rest 23.3 m on (brake_accel_mps2 = 0)."""
     f = Flight(13.0, SitlFaults(camera_stop_s=10.0))
     res = f.finish()
     cfg = f.config.runtime.failsafe
@@ -276,7 +276,7 @@ def test_camera_server_killed_mid_chase_brakes_to_rest():
     assert land is None or land[0] - f.injected_at("camera-stop") > 2.5  # Land mode (fault_land_s 3 s) comes later
     # the stall is seen after imu_timeout_s; the tilt takes ≈ 0.3 s; then at most brake_accel_mps2
     reach = v0 ** 2 / (2 * cfg.brake_accel_mps2) + v0 * (cfg.imu_timeout_s + 0.3)
-    assert np.linalg.norm(p[j, :2] - p[i, :2]) < reach  # ≈ 7.4 m measured against 10.4 m; level: 12.5 m
+    assert np.linalg.norm(p[j, :2] - p[i, :2]) < reach  # ≈ 7.5 m measured against 10.4 m; level: 12.4 m
     assert np.linalg.norm(v[j, :2]) < 1.5  # ≈ 0.3 m/s measured; level: 3.7 m/s
     assert res.metrics["collisions"] == 0
 
