@@ -30,7 +30,7 @@ def fly(brake, v0, seconds, *, observe_s, drag=0.0, lag_s=0.1):
     for k in range(int(round(seconds / DT))):
         t = k * DT
         if t < observe_s:
-            brake.observe(t, v, 0.3)
+            brake.observe(t, v, 0.1)  # the filter sure of it to 0.1 m/s: s* is stop_speed
         a_cmd = brake.command(t, tilted(a_act))
         a_act = a_act + (a_cmd - a_act) * min(1.0, DT / lag_s)
         v = v + DT * (a_act - drag * v)
@@ -44,10 +44,11 @@ def fly(brake, v0, seconds, *, observe_s, drag=0.0, lag_s=0.1):
 def test_closed_loop_on_the_filter_brings_6_mps_to_rest():
     t, v, x = fly(Brake(3.0), [6.0, 0.0], 8.0, observe_s=8.0)
     speed = np.linalg.norm(v, axis=1)
-    assert speed[-1] < 0.3
-    assert v[:, 0].min() > -0.05  # never driven backwards
-    # 3 m/s² until 3 m/s (4.5 m), then v' = −v (3 m), plus the tilt's 0.1 s lag: ≈ 8.7 m, against 48 m coasting
-    assert x[-1, 0] < 10.0
+    assert speed[-1] < 0.35  # down to stop_speed (0.3 m/s), approached from above
+    assert v[:, 0].min() > 0.0  # never driven backwards
+    # 3 m/s² until 3.3 m/s (4.5 m), then v' = −(v − 0.3) (3 m), the tilt's 0.1 s lag and 0.3 m/s left at
+    # stop_speed: ≈ 9.4 m measured, against 48 m coasting
+    assert x[-1, 0] < 11.0
 
 
 def test_without_imu_the_estimate_carried_on_the_attitude_stops_the_drone():
@@ -56,20 +57,36 @@ def test_without_imu_the_estimate_carried_on_the_attitude_stops_the_drone():
     coast_t, coast_v, coast_x = fly(Brake(0.0), [6.0, 0.0], 6.0, observe_s=0.1, drag=0.3)
     t, v, x = fly(Brake(3.0), [6.0, 0.0], 6.0, observe_s=0.1, drag=0.3)
     assert np.linalg.norm(coast_v[-1]) > 0.9  # drag alone leaves 1.0 m/s after 6 s, 17 m on
-    # a reverse of < 1 m/s from the drag the prediction leaves out (0.78 m/s measured; 2.4 m on, net)
+    # a reverse of < 1 m/s from the drag the prediction leaves out (0.62 m/s measured; 2.8 m on, net)
     assert v[:, 0].min() > -1.0 and np.linalg.norm(v[-1]) < 1.0
     assert x[-1, 0] < 0.6 * coast_x[-1, 0]
 
 
+def test_the_brake_stops_at_what_the_estimate_is_sure_of():
+    """Down to s* = 2σ along v̂ and no further; σ read along v̂ from the covariance (a street: known across,
+    not along)."""
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    b = Brake(3.0, sigmas=2.0, dead_reckoning_s=1.0)
+    b.observe(0.0, [6.0, 0.0], 2.0)  # σ 2 m/s: slow to 4 m/s
+    assert b.std == pytest.approx(2.0) and b.command(0.0, level)[0] == pytest.approx(-2.0)
+    b.observe(0.02, [3.0, 0.0], 2.0)  # below 2σ: it does not say which way the drone moves
+    assert np.all(b.command(0.02, level) == 0.0)
+    street = np.diag([2.0 ** 2, 0.1 ** 2])  # x along the street: unknown; y across: known
+    b.observe(0.04, [3.0, 0.0], street)
+    assert np.all(b.command(0.04, level) == 0.0)
+    b.observe(0.04, [0.0, 3.0], street)
+    assert b.std == pytest.approx(0.1) and b.command(0.04, level)[1] == pytest.approx(-2.7)
+    b.observe(0.04, [6.0, 0.0], np.inf)  # no covariance: level
+    assert np.all(b.command(0.06, level) == 0.0)
+
+
 def test_no_brake_on_an_unknown_velocity_or_past_the_dead_reckoning():
     level = np.array([1.0, 0.0, 0.0, 0.0])
-    b = Brake(3.0, std_max=1.0, dead_reckoning_s=1.0)
-    b.observe(0.0, [6.0, 0.0], 2.0)  # the filter does not vouch for it
-    assert np.all(b.command(0.02, level) == 0.0)
+    b = Brake(3.0, dead_reckoning_s=1.0)
     b.observe(0.04, [6.0, 0.0], 0.5)
     assert b.command(0.06, level)[0] == pytest.approx(-3.0)
     assert np.all(b.command(1.05, level) == 0.0)  # 1 s without an estimate: level
-    b.observe(2.0, [0.2, 0.0], 0.5)  # at rest (below stop_speed)
+    b.observe(2.0, [0.2, 0.0], 0.05)  # at rest (below stop_speed)
     assert np.all(b.command(2.02, level) == 0.0)
     off = Brake(0.0)
     off.observe(0.0, [6.0, 0.0], 0.1)
@@ -82,8 +99,8 @@ def test_the_brake_points_against_the_velocity_and_is_bounded():
     b.observe(0.0, [3.0, -4.0], 0.2)
     a = b.command(0.0, None)
     assert np.linalg.norm(a) == pytest.approx(3.0) and np.dot(a, [3.0, -4.0]) == pytest.approx(-15.0)
-    b.observe(1.0, [0.6, 0.8], 0.2)  # 1 m/s: −k v below the bound
-    np.testing.assert_allclose(b.command(1.0, None), [-0.6, -0.8])
+    b.observe(1.0, [0.6, 0.8], 0.2)  # 1 m/s, s* = 0.4 m/s: −k (|v| − s*) below the bound
+    np.testing.assert_allclose(b.command(1.0, None), [-0.36, -0.48])
 
 
 def test_the_tilt_puts_the_thrust_axis_along_the_acceleration_and_g():
@@ -96,7 +113,7 @@ def test_the_tilt_puts_the_thrust_axis_along_the_acceleration_and_g():
 
 
 def test_bad_input_is_refused_or_ignored():
-    for kw in ({"accel_max": math.nan}, {"accel_max": 3.0, "gain": 0.0}, {"accel_max": 3.0, "std_max": -1.0},
+    for kw in ({"accel_max": math.nan}, {"accel_max": 3.0, "gain": 0.0}, {"accel_max": 3.0, "sigmas": -1.0},
                {"accel_max": 3.0, "dead_reckoning_s": -1.0}, {"accel_max": "3"}):
         with pytest.raises(ValueError):
             Brake(**kw)

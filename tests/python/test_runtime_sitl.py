@@ -260,25 +260,26 @@ def test_camera_server_killed_holds_then_lands():
 
 
 def test_camera_server_killed_mid_chase_brakes_to_rest():
-    """The camera server's stream carries the IMU too (as a D455's does): killed at 10 s, at ≈ 6 m/s down the maze's
-    first street, the link's hold brakes on the last velocity estimate carried forward by PX4's attitude
-    (nova.runtime.brake): ≈ 7.8 m and at rest 2 s later. Held level it coasted on: 3.7 m/s and 12.4 m 2.5 s later,
-    at rest 23.3 m on (brake_accel_mps2 = 0)."""
+    """The camera server's stream carries the IMU too (as a D455's does): killed at 10 s, at ≈ 6.4 m/s down the
+    maze's first street, the link's hold brakes on the last velocity estimate carried forward by PX4's attitude
+    (nova.runtime.brake), down to 2σ of that estimate along its direction (σ 0.9-1.25 m/s measured there: the
+    street's walls place v_W across, not along): 0.6-1.1 m/s 2.5 s after the kill. Held level it coasted on:
+    3.7 m/s then (brake_accel_mps2 = 0), at rest 23.3 m on."""
     f = Flight(13.0, SitlFaults(camera_stop_s=10.0))
     res = f.finish()
-    cfg = f.config.runtime.failsafe
     t_kill = next(t for t, _, w in f.sitl.injected if w == "camera-stop")
-    t, p, v = res.trace["t"], res.trace["p_W"], res.trace["v_W"]
+    t, v = res.trace["t"], res.trace["v_W"]
     i, j = np.searchsorted(t, t_kill), np.searchsorted(t, t_kill + 2.5)
     v0 = float(np.linalg.norm(v[i, :2]))
     assert v0 > 4.0 and j < len(t)  # the premise: the drone was chasing
     land = first_after(f.decisions(), f.injected_at("camera-stop"), "land")
     assert land is None or land[0] - f.injected_at("camera-stop") > 2.5  # Land mode (fault_land_s 3 s) comes later
-    # the stall is seen after imu_timeout_s; the tilt takes ≈ 0.3 s; then at most brake_accel_mps2
-    reach = v0 ** 2 / (2 * cfg.brake_accel_mps2) + v0 * (cfg.imu_timeout_s + 0.3)
-    assert np.linalg.norm(p[j, :2] - p[i, :2]) < reach  # ≈ 7.5 m measured against 10.4 m; level: 12.4 m
-    assert np.linalg.norm(v[j, :2]) < 1.5  # ≈ 0.3 m/s measured; level: 3.7 m/s
+    s_star = max(0.3, f.config.runtime.failsafe.brake_sigmas * f.runtime.brake.std)
+    assert s_star < 0.5 * v0  # the premise: the estimate knew the velocity along the street
+    # the brake reaches s* within ≈ 0.25 s (imu_timeout_s) + 0.3 s (the tilt) + (v0 − s*) / 3 m/s² ≈ 2 s
+    assert np.linalg.norm(v[j, :2]) < s_star + 0.5
     assert res.metrics["collisions"] == 0
+
 
 def test_heartbeat_lost_holds_then_lands():
     f = Flight(7.5, SitlFaults(heartbeat_stop_s=3.0), changes=FAST)

@@ -52,9 +52,10 @@ class FailsafeConfig(Section):
                     "2026-12-25)")
     brake_gain: float = Field(
         1.0, gt=0, le=20, description="the brake's acceleration per unit velocity (1/s), below brake_accel_mps2")
-    brake_std_max_mps: float = Field(
-        1.0, gt=0, le=100,
-        description="brake only on an estimate whose horizontal std was at most this (m/s); level otherwise")
+    brake_sigmas: float = Field(
+        2.0, ge=0, le=10,
+        description="the brake slows the drone down to this many std of the velocity estimate along it, and no "
+                    "further (below that the estimate does not say which way the drone moves)")
     brake_dead_reckoning_s: float = Field(
         4.0, ge=0, le=60,
         description="without IMU samples the last estimate is carried forward at most this long, then level (s)")

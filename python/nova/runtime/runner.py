@@ -102,7 +102,7 @@ class Runtime:
         self.supervisor = FailsafeSupervisor(fs, clock=clock)
         self.t0 = clock()
         self.gate = SetpointGate(link, handback_mode=fs.handback_mode, clock=clock)
-        self.brake = Brake(fs.brake_accel_mps2, fs.brake_gain, fs.brake_std_max_mps,
+        self.brake = Brake(fs.brake_accel_mps2, fs.brake_gain, fs.brake_sigmas,
                            dead_reckoning_s=fs.brake_dead_reckoning_s)
         """The link's hold brakes on the pipeline's velocity over the ground (:mod:`nova.runtime.brake`)."""
         self._imu_fed = 0  # IMU samples fed to the pipeline since the last control tick
@@ -362,15 +362,15 @@ class Runtime:
         self.camera.send_telemetry(status)
 
     def _observe_velocity(self, p: Any) -> None:
-        """With the pipeline lock held: its velocity over the ground and that estimate's horizontal std (inf when
-        it has none) for the brake."""
+        """With the pipeline lock held: its velocity over the ground and that estimate's horizontal covariance
+        (inf when it has none) for the brake."""
         try:
             v = np.asarray(p.v_W_est, dtype=float)
             wv = getattr(p, "world_velocity", None)
-            std = float(wv.horizontal_std()) if wv is not None else math.inf
+            P = np.array(wv.P[:2, :2], dtype=float) if wv is not None else math.inf
         except Exception:  # a pipeline without a velocity filter: the hold stays level
             return
-        self.brake.observe(self.clock(), v[:2], std)
+        self.brake.observe(self.clock(), v[:2], P)
 
     def _note_link_thrust(self, accel_W: Optional[np.ndarray], scale: float) -> None:
         """The link's hold thrust (its hover thrust × the descent's scale / cos of the brake's tilt), not the
