@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from nova.rotations import rotation_matrix, thrust_axis_tilt
-from nova.runtime.brake import GRAVITY_MPS2 as G, Brake
+from nova.runtime.brake import Brake
+from nova.runtime.thrust import GRAVITY_MPS2 as G
 
 DT = 0.02  # the 50 Hz control tick
 

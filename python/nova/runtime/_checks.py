@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["finite_number", "positive_fields"]
+import numpy as np
+
+__all__ = ["finite_number", "finite_vector", "positive_fields"]
 
 
 def finite_number(x, name: str) -> float:
@@ -15,6 +17,17 @@ def finite_number(x, name: str) -> float:
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {v}")
     return v
+
+
+def finite_vector(x, n: int, name: str, unit: str = "") -> np.ndarray:
+    """x as n floats; ValueError naming ``name`` for anything else (another length, NaN / ±inf, not numbers)."""
+    try:
+        a = np.asarray(x, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be {n} finite numbers{f' ({unit})' if unit else ''}, got {x!r}")
+    return a
 
 
 def positive_fields(obj, names) -> None:

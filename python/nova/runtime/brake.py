@@ -30,20 +30,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 from nova.rotations import rotation_matrix
+from nova.runtime._checks import finite_vector
+from nova.runtime.thrust import GRAVITY_MPS2
 
 __all__ = ["Brake", "descent_thrust_scale"]
-
-GRAVITY_MPS2 = 9.81
-
-
-def _finite_vector(v: Sequence[float], n: int, name: str) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        a = np.zeros(0)
-    if a.shape != (n,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be {n} finite numbers, got {v!r}")
-    return a
 
 
 class Brake:
@@ -111,7 +101,7 @@ class Brake:
             return np.zeros(2)
         t = float(t)
         if q_WB is not None and t > self._t:
-            q = _finite_vector(q_WB, 4, "q_WB")
+            q = finite_vector(q_WB, 4, "q_WB")
             z_B = rotation_matrix(q / np.linalg.norm(q))[:, 2]
             if z_B[2] > 0.2:  # beyond 78° of tilt the hover-thrust model says nothing useful
                 self._v = self._v + (t - self._t) * GRAVITY_MPS2 * z_B[:2] / z_B[2]

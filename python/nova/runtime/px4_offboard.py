@@ -34,7 +34,7 @@ from typing import Callable, Dict, Optional, Tuple
 import numpy as np
 
 from nova.rotations import quat_mul, thrust_axis_tilt, yaw
-from nova.runtime._checks import finite_number, positive_fields
+from nova.runtime._checks import finite_number, finite_vector, positive_fields
 from nova.runtime import frames
 from nova.runtime.px4_protocol import (
     FORCE_DISARM,
@@ -48,11 +48,9 @@ from nova.runtime.px4_protocol import (
     px4_mode_name,
     result_name,
 )
-from nova.runtime.thrust import ThrustModel
+from nova.runtime.thrust import GRAVITY_MPS2, ThrustModel
 from nova.runtime.timesync import TimeSync
 from nova.runtime.transport import open_transport, parse_fc_address
-
-GRAVITY_MPS2 = 9.81
 
 __all__ = ["FcAttitude", "FcStatus", "FlightControllerRefused", "OffboardSettings", "Px4Offboard"]
 
@@ -264,12 +262,7 @@ class Px4Offboard:
             raise ValueError(f"thrust_scale must lie in (0, 2], got {k}")
         a = None
         if accel_W is not None:
-            try:
-                a = np.asarray(accel_W, dtype=float).reshape(-1)
-            except (TypeError, ValueError):
-                a = np.zeros(0)
-            if a.shape != (2,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"accel_W must be 2 finite numbers (m/s²), got {accel_W!r}")
+            a = finite_vector(accel_W, 2, "accel_W", "m/s²")
             if not (a[0] or a[1]):
                 a = None
         now = time.monotonic()

@@ -45,8 +45,9 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from nova.config import NovaConfig
-from nova.runtime.brake import GRAVITY_MPS2, Brake, descent_thrust_scale
+from nova.runtime.brake import Brake, descent_thrust_scale
 from nova.runtime.failsafe import FailsafeSupervisor, SetpointGate
+from nova.runtime.thrust import GRAVITY_MPS2
 
 __all__ = ["Runtime", "percentiles"]
 
