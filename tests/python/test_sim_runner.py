@@ -213,3 +213,26 @@ def test_profile_has_the_world_velocity_diagnostic(tmp_path, run8):
     assert 0.0 <= run8.diagnostics["v_W_beyond_2std_frac"] <= 1.0
     run8.write(tmp_path, plots=False)
     assert json.loads((tmp_path / "profile.json").read_text())["diagnostics"]["v_W_rmse_mps"] == rmse
+
+
+def test_blind_flight_counts_fast_flight_outside_the_horizontal_view():
+    from nova.pipeline.camera import CameraGeometry
+    from nova.sim.runner import _blind_flight_s
+
+    camera = CameraGeometry(NovaConfig())
+    t = np.arange(0.0, 4.0, 0.02)
+    v = np.zeros((len(t), 3))
+    v[t < 1.0] = [0.0, 3.0, 0.0]                      # 90° left of the nose: blind
+    v[(t >= 1.0) & (t < 2.0)] = [3.0, 1.0, 0.0]       # 18° off: in view
+    v[(t >= 2.0) & (t < 3.0)] = [0.0, -1.5, 0.0]      # beside, but slow: not counted
+    v[t >= 3.0] = [-3.0, 0.0, 0.0]                    # backwards: blind
+    yaw = 0.0
+    q = np.tile([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)], (len(t), 1))
+    log = {"t": t, "v_W": v, "q_WB": q}
+    assert _blind_flight_s(log, t >= 0.0, camera) == pytest.approx(2.0, abs=0.03)
+    assert _blind_flight_s(log, t >= 2.5, camera) == pytest.approx(1.0, abs=0.03)
+    # Turned 90° left, the first second looks where it goes and the in-view second is now beside.
+    yaw = math.pi / 2
+    log["q_WB"] = np.tile([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)], (len(t), 1))
+    assert _blind_flight_s(log, t >= 0.0, camera) == pytest.approx(2.0, abs=0.03)
+    assert _blind_flight_s(log, t < 1.0, camera) == 0.0

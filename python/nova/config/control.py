@@ -216,6 +216,26 @@ class ReferenceConfig(Section):
         4.0, ge=0, le=50, description="largest climb above the vertical offset for the field of view (m); 0 = off")
     fov_climb_rate_mps: float = Field(
         1.5, gt=0, le=20, description="rate limit of that climb and of its release (m/s)")
+    look_ahead_max_deg: float = Field(
+        25.0, ge=0, le=35, description="the yaw reference turns the camera from the target toward the drone's "
+                                       "velocity over the ground by at most this (deg; 0 = off, the seed's yaw on "
+                                       "the target; 25 by default since 2026-12-25): the drone follows the trail "
+                                       "round a corner 50–85° off its camera's axis, into what it last saw "
+                                       "seconds ago, and v_W is not known well enough (1–3 m/s off on some urban "
+                                       "seeds) to place what it saw then. The target stays in view: the colour "
+                                       "camera's horizontal half field of view is 44°, a target's half width at "
+                                       "d_safe ≈ 10°. On 100 untouched urban seeds 1 run collided against 2 off "
+                                       "(docs/control.md, \"Look where you go\")")
+    look_ahead_speed_mps: vector(2, "the look-ahead grows from 0 to full between these speeds over the ground "
+                                    "(m/s): the velocity's direction means nothing in a hover") = [0.5, 1.5]
+    look_ahead_s: float = Field(
+        0.6, ge=0, le=5, description="the velocity the look-ahead turns toward is the one the NMPC's last plan "
+                                     "flies this far ahead (s; its velocity change in T added to v_W): round a "
+                                     "corner the velocity swings 70° within a second, and the camera has to be "
+                                     "there first. 0: the velocity now")
+    look_ahead_tau_s: float = Field(
+        0.3, gt=0, le=10, description="time constant of the look-ahead's low-pass (s): the velocity's direction "
+                                      "jitters with the world-velocity estimate")
     floor_clearance_m: float = Field(
         1.0, ge=0, le=50, description="the NMPC keeps the drone this high above the ground estimated under the "
                                       "target (its box's bottom edge), as a soft floor on the predicted nodes; "
@@ -224,6 +244,14 @@ class ReferenceConfig(Section):
     floor_rise_mps: float = Field(
         1.0, gt=0, le=50, description="the floor rises by at most this speed (m/s; it falls at once): a jump of the "
                                       "ground estimate (a wrong box bottom) must not become a sudden climb")
+
+    @model_validator(mode="after")
+    def _look_ahead_speeds(self) -> "ReferenceConfig":
+        lo, hi = self.look_ahead_speed_mps
+        if not 0 <= lo < hi:
+            raise ValueError(f"look_ahead_speed_mps must be [low, high] with 0 <= low < high (m/s), got "
+                             f"{self.look_ahead_speed_mps}")
+        return self
 
 
 class HoverThrustConfig(Section):

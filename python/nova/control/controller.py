@@ -22,7 +22,8 @@ from nova.config import NovaConfig
 from nova.control.disturbance import GRAVITY_MPS2, DisturbanceObserver, fov_extra_height
 from nova.control.factories import nmpc_from_config, reference_generator_from_config
 from nova.control.hover_thrust import HoverThrustEstimator
-from nova.rotations import rotation_matrix
+from nova.control.look_ahead import LookAheadYaw, target_yaw
+from nova.rotations import rotation_matrix, yaw
 
 __all__ = ["ControlInput", "ControlOutput", "NmpcController"]
 
@@ -73,8 +74,8 @@ class ControlInput:
     goal_angle_rad: float = 0.0
     """Angle of that bearing from the line of sight (rad); fades the orbit cost."""
     v_W: Optional[np.ndarray] = None
-    """Estimated drone velocity over the ground (m/s, T axes); None: unknown. Only the hover-thrust estimate's
-    speed gate reads it."""
+    """Estimated drone velocity over the ground (m/s, T axes); None: unknown. The hover-thrust estimate's
+    speed gate and the look-ahead yaw (control.reference.look_ahead_max_deg) read it."""
     accel_bias_B: Optional[np.ndarray] = None
     """Accelerometer-bias estimate (m/s², B), taken off ``f_B_imu`` by the hover-thrust estimate only (a 0.18 m/s²
     bias along body z reads as a 1.8 % hover-thrust error); None: none."""
@@ -141,6 +142,8 @@ class NmpcController:
         self.gated_points = 0
         """Obstacle points the plan gate left out on the last tick (control.nmpc.plan_gate_m)."""
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
+        self._look_ahead = LookAheadYaw(rc.look_ahead_max_deg, rc.look_ahead_speed_mps, rc.look_ahead_tau_s)
+        self._fx, self._cx = float(config.camera.fx), float(config.camera.cx)
         self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
         self._has_floor = rc.floor_clearance_m > 0
         veh = config.control.vehicle
@@ -184,6 +187,7 @@ class NmpcController:
         self._height_max_m = -math.inf  # highest estimated height above the ground since tracking (re)started
         self.floor_z_T = -math.inf
         self.a_dist_T = np.zeros(3)
+        self._look_ahead.reset()
         self._last_thrust_normalized: Optional[float] = None  # the command of the previous tick (hover thrust)
         if self._observer is not None:
             self._observer.reset()
@@ -219,7 +223,7 @@ class NmpcController:
         self._fade_orbit(inp.goal_bearing_T, inp.goal_angle_rad)
         ref = self._ref.generate(inp.p_T, inp.q_TB, inp.t - self._t_start, pixel_x=inp.pixel_x,
                                  a_dist_T=self.a_dist_T, extra_height=self.extra_height_m,
-                                 goal_direction=inp.goal_bearing_T)
+                                 yaw_offset=self._look_ahead_offset(inp), goal_direction=inp.goal_bearing_T)
         res = self._solve(inp, ref)
         self.last_result = res
         thrust_N, thrust_normalized = float(res.thrust_N), float(res.thrust_normalized)
@@ -354,6 +358,26 @@ class NmpcController:
             want = min(want, self.floor_z_T + self._rc.floor_rise_mps * dt)
         self.floor_z_T = want
         self._nmpc.set_floor(self.floor_z_T)
+
+    @property
+    def yaw_offset_rad(self) -> float:
+        """The look-ahead's yaw offset on the last tick (rad; control.reference.look_ahead_max_deg)."""
+        return self._look_ahead.offset_rad
+
+    def _look_ahead_offset(self, inp: ControlInput) -> float:
+        """The yaw offset toward the velocity over the ground (0 when the look-ahead is off)."""
+        if not self._look_ahead.enabled:
+            return 0.0
+        psi = target_yaw(inp.p_T, yaw(inp.q_TB), inp.pixel_x, self._fx, self._cx)
+        v = inp.v_W
+        k = min(self._horizon, int(round(self._rc.look_ahead_s / self._dt)))
+        res = self.last_result
+        if v is not None and k > 0 and res is not None and res.ok:
+            # The plan's velocity change in T over k nodes is its velocity change over the ground (T moves with
+            # the target, whose own motion the NMPC does not predict).
+            X = np.asarray(res.X, dtype=float)
+            v = np.asarray(v, dtype=float) + X[k, 3:6] - X[0, 3:6]
+        return self._look_ahead.update(inp.t, psi, v)
 
     def _fade_orbit(self, goal_bearing_T: Optional[np.ndarray], goal_angle_rad: float) -> None:
         """The orbit cost fights a goal that moves the drone across the line of sight: faded out with its angle."""

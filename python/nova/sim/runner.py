@@ -31,7 +31,7 @@ import numpy as np
 
 from nova.config import NovaConfig
 from nova.pipeline import Command, Pipeline, PipelineSettings
-from nova.rotations import quat_mul
+from nova.rotations import quat_mul, rotation_matrix
 from nova.sim.config import PlantConfig, SimConfig, with_sim_ukf_noise
 from nova.sim.fc_attitude import FlightControllerAttitude
 from nova.sim.imu import SimulatedImu
@@ -597,10 +597,33 @@ def _result(world: Any, seed: int, sim: SimConfig, flight: _Flight, n_steps: int
                          recording=flight.recorder)
 
 
+BLIND_MIN_SPEED_MPS = 2.0
+"""``blind_flight_s`` counts flight faster than this over the ground (m/s)."""
+
+
+def _blind_flight_s(log: Dict[str, np.ndarray], sel: np.ndarray, camera: Any) -> float:
+    """Seconds flown faster than BLIND_MIN_SPEED_MPS over the ground with the true horizontal velocity outside the
+    camera's horizontal field of view (its optical axis projected on the ground; half angle atan(min(cx, W − cx) /
+    fx)): where the drone went without looking (docs/control.md, "Look where you go")."""
+    t = np.asarray(log["t"], dtype=float)[sel]
+    if len(t) < 2:
+        return 0.0
+    v = np.asarray(log["v_W"], dtype=float)[sel][:, :2]
+    axis = (rotation_matrix(np.asarray(log["q_WB"], dtype=float)[sel]) @ camera.R_BC[:, 2])[:, :2]
+    cx, width = float(camera.cx), float(camera.image_size[0])
+    half = math.atan(min(cx, width - cx) / float(camera.fx))
+    cross = axis[:, 0] * v[:, 1] - axis[:, 1] * v[:, 0]
+    dot = np.einsum("ij,ij->i", axis, v)
+    blind = (np.hypot(v[:, 0], v[:, 1]) > BLIND_MIN_SPEED_MPS) & (np.abs(np.arctan2(cross, dot)) > half)
+    dt = np.diff(t, append=t[-1] + float(np.median(np.diff(t))))
+    return round(float(np.sum(dt[blind])), 2)
+
+
 def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_Flight] = None) -> Dict[str, Any]:
     """RMSE per axis (T axes: W turned by the flight controller's heading error, if any) of the drone's estimated
     velocity over the ground, v_W, from the first lock on (docs/estimation.md, "Degenerate corridors"); the
-    accepted detections after the first lock that were not the target; with the sensing models, what they did
+    accepted detections after the first lock that were not the target; the seconds flown fast where the camera
+    did not look (``blind_flight_s``); with the sensing models, what they did
     (frames and IMU samples lost, the flight controller's final yaw error)."""
     out: Dict[str, Any] = {}
     if flight is not None:
@@ -615,6 +638,8 @@ def _diagnostics(log: Dict[str, np.ndarray], t_start: float, flight: Optional[_F
         if flight.fc_attitude is not None:
             out["sensing_fc_yaw_error_deg"] = round(math.degrees(flight.fc_attitude.yaw_error_rad), 3)
     sel = log["t"] >= t_start
+    if flight is not None and "q_WB" in log and np.any(sel):
+        out["blind_flight_s"] = _blind_flight_s(log, sel, flight.pipeline.camera)
     v_true = log["v_W"][sel]
     if "fc_yaw_error" in log:  # the estimate is in T, W turned by the flight controller's heading error
         psi = np.asarray(log["fc_yaw_error"], dtype=float)[sel]
