@@ -113,8 +113,10 @@ def test_overrides_parse_to_a_nested_mapping_and_bad_ones_are_refused():
 
 
 def _post_pass(lam: float, offset_m: float = 0.3):
+    # The barrier's reach with the seed's yaw on the target: the look-ahead yaw (default since 2026-12-25) turns the
+    # body into the swerve and moves the λ = 6 pass from 1.87 to 2.09 m (docs/control.md, "CBF conservativeness").
     config = NovaConfig().updated({"control": {"vehicle": "quadx-1kg", "nmpc": {"cbf_lambda": lam},
-                                               "reference": {"d_safe_m": 8.0}}})
+                                               "reference": {"d_safe_m": 8.0, "look_ahead_max_deg": 0.0}}})
     return track.fly("line", "nmpc", config, "quadx-1kg", duration_s=16.0, post_offset_m=offset_m)
 
 
