@@ -224,8 +224,9 @@ class ReferenceConfig(Section):
                                        "seconds ago, and v_W is not known well enough (1–3 m/s off on some urban "
                                        "seeds) to place what it saw then. The target stays in view: the colour "
                                        "camera's horizontal half field of view is 44°, a target's half width at "
-                                       "d_safe ≈ 10°. On 100 untouched urban seeds 1 run collided against 2 off "
-                                       "(docs/control.md, \"Look where you go\")")
+                                       "d_safe ≈ 10°. On 100 untouched urban seeds 1 run collided against 2 off; "
+                                       "under the realistic sensing 2 of 10 against 1 (it turns toward a v_W "
+                                       "that sensing does not know; docs/control.md, \"Look where you go\")")
     look_ahead_speed_mps: vector(2, "the look-ahead grows from 0 to full between these speeds over the ground "
                                     "(m/s): the velocity's direction means nothing in a hover") = [0.5, 1.5]
     look_ahead_s: float = Field(
