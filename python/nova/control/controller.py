@@ -188,6 +188,7 @@ class NmpcController:
         self.floor_z_T = -math.inf
         self.a_dist_T = np.zeros(3)
         self._look_ahead.reset()
+        self._t_plan: Optional[float] = None  # time of the last successful plan since tracking (re)started
         self._last_thrust_normalized: Optional[float] = None  # the command of the previous tick (hover thrust)
         if self._observer is not None:
             self._observer.reset()
@@ -226,6 +227,7 @@ class NmpcController:
                                  yaw_offset=self._look_ahead_offset(inp), goal_direction=inp.goal_bearing_T)
         res = self._solve(inp, ref)
         self.last_result = res
+        self._t_plan = inp.t if res.ok else None
         thrust_N, thrust_normalized = float(res.thrust_N), float(res.thrust_normalized)
         rates = self._rates_ahead(res, inp.w_B)
         if res.ok:
@@ -372,7 +374,8 @@ class NmpcController:
         v = inp.v_W
         k = min(self._horizon, int(round(self._rc.look_ahead_s / self._dt)))
         res = self.last_result
-        if v is not None and k > 0 and res is not None and res.ok:
+        fresh = self._t_plan is not None and inp.t - self._t_plan <= 2.0 * self._dt  # not a plan from before a hold
+        if v is not None and k > 0 and res is not None and fresh:
             # The plan's velocity change in T over k nodes is its velocity change over the ground (T moves with
             # the target, whose own motion the NMPC does not predict).
             X = np.asarray(res.X, dtype=float)
