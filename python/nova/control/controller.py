@@ -144,6 +144,9 @@ class NmpcController:
         self._rate_lead_nodes = config.control.rate_command_lead_s / config.control.nmpc.dt
         self._look_ahead = LookAheadYaw(rc.look_ahead_max_deg, rc.look_ahead_speed_mps, rc.look_ahead_tau_s)
         self._fx, self._cx = float(config.camera.fx), float(config.camera.cx)
+        self._look_ahead_nodes = min(int(config.control.nmpc.horizon),
+                                     int(round(rc.look_ahead_s / config.control.nmpc.dt)))
+        """The plan node whose velocity the look-ahead turns toward (control.reference.look_ahead_s)."""
         self._feedforward_max_age_s = 0.1  # feed the disturbance forward only on a fresh estimate (3 frames)
         self._has_floor = rc.floor_clearance_m > 0
         veh = config.control.vehicle
@@ -371,8 +374,7 @@ class NmpcController:
         if not self._look_ahead.enabled:
             return 0.0
         psi = target_yaw(inp.p_T, yaw(inp.q_TB), inp.pixel_x, self._fx, self._cx)
-        v = inp.v_W
-        k = min(self._horizon, int(round(self._rc.look_ahead_s / self._dt)))
+        v, k = inp.v_W, self._look_ahead_nodes
         res = self.last_result
         fresh = self._t_plan is not None and inp.t - self._t_plan <= 2.0 * self._dt  # not a plan from before a hold
         if v is not None and k > 0 and res is not None and fresh:
