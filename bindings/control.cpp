@@ -75,7 +75,7 @@ void bind_quadrotor_params(py::module_& m) {
   py::class_<QuadrotorParams>(m, "QuadrotorParams",
                               "Quadrotor constants (SI): thrust per motor k_tau·u², drag torque k_mu·u², X layout.")
       .def(py::init([](double mass, double k_tau, double k_mu, double arm_length, const py::object& inertia,
-                       double gravity, double u_min, double u_max) {
+                       double gravity, double u_min, double u_max, double drag_xy, double drag_z) {
              QuadrotorParams P;
              P.mass = mass;
              P.k_tau = k_tau;
@@ -85,12 +85,15 @@ void bind_quadrotor_params(py::module_& m) {
              P.gravity = gravity;
              P.u_min = u_min;
              P.u_max = u_max;
+             P.drag_xy = drag_xy;
+             P.drag_z = drag_z;
              P.validate();
              return P;
            }),
            py::arg("mass") = 1.3, py::arg("k_tau") = 0.1993, py::arg("k_mu") = 0.1993 * 0.016,
            py::arg("arm_length") = 0.125, py::arg("inertia") = py::make_tuple(0.010, 0.010, 0.018),
-           py::arg("gravity") = 9.81, py::arg("u_min") = 0.05, py::arg("u_max") = 8.0)
+           py::arg("gravity") = 9.81, py::arg("u_min") = 0.05, py::arg("u_max") = 8.0, py::arg("drag_xy") = 0.0,
+           py::arg("drag_z") = 0.0)
       .def_readonly("mass", &QuadrotorParams::mass)
       .def_readonly("k_tau", &QuadrotorParams::k_tau)
       .def_readonly("k_mu", &QuadrotorParams::k_mu)
@@ -99,6 +102,8 @@ void bind_quadrotor_params(py::module_& m) {
       .def_readonly("gravity", &QuadrotorParams::gravity)
       .def_readonly("u_min", &QuadrotorParams::u_min)
       .def_readonly("u_max", &QuadrotorParams::u_max)
+      .def_readonly("drag_xy", &QuadrotorParams::drag_xy, "rotor drag per unit mass along body x, y (1/s)")
+      .def_readonly("drag_z", &QuadrotorParams::drag_z, "rotor drag per unit mass along body z (1/s)")
       .def_property_readonly("hover_input", &QuadrotorParams::hover_input, "sqrt(m g / (4 k_tau))")
       .def_property_readonly("max_thrust", &QuadrotorParams::max_thrust, "4 k_tau u_max² (N)");
 }
@@ -282,6 +287,21 @@ void bind_nmpc(py::module_& m) {
           "The model's mass (kg) from the next solve on: the hover-thrust estimate's effective mass θ̂·T_max/g "
           "(the thrust command stays in the model's newtons); ū follows when u_ref is hover.")
       .def_property_readonly("mass", &Nmpc::mass, "The model's mass in use (kg).")
+      .def(
+          "set_air_velocity",
+          [](Nmpc& self, const py::object& c_T, const py::object& rate) {
+            self.set_air_velocity(vec<3>(c_T, "c_T"),
+                                  rate.is_none() ? Eigen::Vector3d::Zero() : vec<3>(rate, "rate"));
+          },
+          py::arg("c_T"), py::arg("rate") = py::none(),
+          "The velocity of T's origin through the air (m/s, T axes) that the model's rotor drag acts on, from the "
+          "next solve on, changing at `rate` (m/s²; None: constant) over the horizon; nothing changes without drag "
+          "in the model.")
+      .def_property_readonly(
+          "air_velocity", [](const Nmpc& self) { return np1(self.air_velocity()); }, "The air velocity c in use.")
+      .def_property_readonly(
+          "air_velocity_rate", [](const Nmpc& self) { return np1(self.air_velocity_rate()); },
+          "The air velocity's rate over the horizon in use (m/s²).")
       .def("reset", &Nmpc::reset, "Forget the warm start.")
       .def(
           "set_warm_start",

@@ -23,6 +23,7 @@ PYBIND11_MODULE(_core, m) {
   features.append("nmpc.obstacle_velocities_T");
   features.append("nmpc.set_mass");
   features.append("nmpc.cbf_cone");
+  features.append("nmpc.rotor_drag");
 #ifdef NOVA_WITH_SIM
   features.append("sim");
 #endif

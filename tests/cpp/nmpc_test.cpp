@@ -1,5 +1,6 @@
 #include <doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -236,4 +237,71 @@ TEST_CASE("at an exact hover equilibrium the full step is taken: no line search 
         CHECK(r.step_length == 1.0);
       }
     }
+}
+
+TEST_CASE("rotor drag in the model: holding a point of a moving T in drag, the drag-aware NMPC has no steady offset") {
+  // The plant has NOVA's simulated rotor drag and T's origin moves at 6 m/s through still air; the drone holds a
+  // point of T (v_T = 0), so it flies through the air at c and must lean against drag. The seed's model (no drag)
+  // leaves a steady offset; the model with the plant's drag and c does not.
+  QuadrotorParams truth;
+  truth.drag_xy = 0.3;
+  truth.drag_z = 0.1;
+  truth.air_velocity = Eigen::Vector3d(6.0, -1.0, 0.0);
+  double err[2] = {0.0, 0.0};
+  for (int modelled = 0; modelled < 2; ++modelled) {
+    NmpcSettings s;
+    s.u_ref = InputReference::Hover;
+    if (modelled) {
+      s.model.drag_xy = truth.drag_xy;
+      s.model.drag_z = truth.drag_z;
+    }
+    Nmpc mpc(s);
+    if (modelled) mpc.set_air_velocity(truth.air_velocity);
+    StateVec x = hover_state(6.0, 0.0, 2.0);
+    TrajX ref(1, kNx);
+    ref.row(0) = x.transpose();
+    for (int i = 0; i < 500; ++i) {  // 10 s at 50 Hz
+      const NmpcResult& r = mpc.solve(x, ref, PointsT(0, 3));
+      REQUIRE(r.ok);
+      x = plant(x, r.u0, 0.02, truth);
+    }
+    err[modelled] = (x.segment<3>(kIp) - ref.row(0).segment<3>(kIp).transpose()).norm();
+    CHECK(x.allFinite());
+  }
+  std::printf("steady offset holding a point in 6 m/s of air: seed model %.3f m, drag model %.4f m\n", err[0], err[1]);
+  CHECK(err[0] > 0.1);
+  CHECK(err[1] < 0.01);
+  Nmpc mpc{NmpcSettings{}};
+  CHECK_THROWS_AS(mpc.set_air_velocity(Eigen::Vector3d(0.0, std::nan(""), 0.0)), std::invalid_argument);
+  CHECK_THROWS_AS(mpc.set_air_velocity(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.0, 0.0, HUGE_VAL)),
+                  std::invalid_argument);
+  mpc.set_air_velocity(Eigen::Vector3d(1.0, 2.0, 3.0));
+  CHECK(mpc.air_velocity() == Eigen::Vector3d(1.0, 2.0, 3.0));
+  CHECK(mpc.air_velocity_rate() == Eigen::Vector3d::Zero());
+}
+
+TEST_CASE("the air velocity's rate: each interval of the plan sees c + rate·t at its midpoint") {
+  // Single shooting: the returned nodes are the model's RK4 rollout of U, so each step can be redone by hand.
+  NmpcSettings s;
+  s.multiple_shooting = false;
+  s.model.drag_xy = 0.3;
+  s.model.drag_z = 0.1;
+  const Eigen::Vector3d c(8.0, 0.0, 0.0), rate(-3.0, 1.0, 0.0);
+  Nmpc mpc(s);
+  mpc.set_air_velocity(c, rate);
+  const StateVec x = hover_state(-8.0, 0.0, 2.0);
+  TrajX ref(1, kNx);
+  ref.row(0) = x.transpose();
+  const NmpcResult& r = mpc.solve(x, ref, PointsT(0, 3));
+  REQUIRE(r.ok);
+  double moved = 0.0;
+  for (int k = 0; k < s.horizon; ++k) {
+    QuadrotorParams P = s.model;
+    P.air_velocity = c + ((k + 0.5) * s.dt) * rate;
+    const StateVec xn = rk4_step(r.X.row(k).transpose(), r.U.row(k).transpose(), s.dt, P);
+    CHECK((xn - r.X.row(k + 1).transpose()).norm() < 1e-9);
+    P.air_velocity = c;  // the rate is what makes the difference
+    moved = std::max(moved, (rk4_step(r.X.row(k).transpose(), r.U.row(k).transpose(), s.dt, P) - xn).norm());
+  }
+  CHECK(moved > 1e-3);
 }

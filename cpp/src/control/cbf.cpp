@@ -7,18 +7,24 @@ namespace control {
 
 namespace {
 
-/// The drone's motion relative to one point: velocity v − w, attitude, thrust axis r, τ/m and acceleration a.
+/// The drone's motion relative to one point: velocity v − w, its acceleration a (thrust, gravity and the model's
+/// rotor drag; the point is taken unaccelerated) and a's Jacobians in x and u.
 struct RelativeMotion {
-  Eigen::Vector3d v, r, a;
-  Eigen::Vector4d q;
-  double tau_m;
+  Eigen::Vector3d v;
+  Acceleration A;
 
   RelativeMotion(const StateVec& x, const InputVec& u, const QuadrotorParams& P, const Eigen::Vector3d& w_T)
-      : v(x.segment<3>(kIv) - w_T), q(x.segment<4>(kIq)) {
-    r = thrust_axis(q);
-    tau_m = collective_thrust(u, P) / P.mass;
-    a = r * tau_m;
-    a[2] -= P.gravity;
+      : v(x.segment<3>(kIv) - w_T) {
+    acceleration_jacobian(x, u, P, A);
+  }
+
+  /// Adds the terms of c's gradient that reach c through a, given ∂c/∂a.
+  void add_acceleration_terms(const Eigen::Vector3d& dc_da, StateVec* J_c_x, InputVec* J_c_u) const {
+    if (J_c_x != nullptr) {
+      J_c_x->segment<3>(kIv).noalias() += A.a_v.transpose() * dc_da;
+      J_c_x->segment<4>(kIq).noalias() += A.a_q.transpose() * dc_da;
+    }
+    if (J_c_u != nullptr) J_c_u->noalias() += A.a_u.transpose() * dc_da;
   }
 };
 
@@ -28,9 +34,7 @@ CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T,
                double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d e = s_T - x.segment<3>(kIp);
   const RelativeMotion m(x, u, P, w_T);
-  const Eigen::Vector3d &v = m.v, &r = m.r, &a = m.a;
-  const Eigen::Vector4d& q = m.q;
-  const double tau_m = m.tau_m;
+  const Eigen::Vector3d &v = m.v, &a = m.A.a;
 
   CbfTerms t;
   t.h = e.squaredNorm() - radius * radius;
@@ -42,12 +46,9 @@ CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T,
     J_c_x->setZero();
     J_c_x->segment<3>(kIp) = 2.0 * a + 4.0 * lambda * v - 2.0 * lambda * lambda * e;
     J_c_x->segment<3>(kIv) = 4.0 * v - 4.0 * lambda * e;
-    J_c_x->segment<4>(kIq) = -2.0 * tau_m * (thrust_axis_jacobian(q).transpose() * e);
   }
-  if (J_c_u != nullptr) {
-    const double er = e.dot(r);
-    for (int i = 0; i < kNu; ++i) (*J_c_u)[i] = -2.0 * er * 2.0 * P.k_tau * u[i] / P.mass;
-  }
+  if (J_c_u != nullptr) J_c_u->setZero();
+  m.add_acceleration_terms(-2.0 * e, J_c_x, J_c_u);
   return t;
 }
 
@@ -57,9 +58,7 @@ CbfTerms cone_cbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s
                   double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d d = x.segment<3>(kIp) - s_T;
   const RelativeMotion m(x, u, P, w_T);
-  const Eigen::Vector3d &v = m.v, &r = m.r, &a = m.a;
-  const Eigen::Vector4d& q = m.q;
-  const double tau_m = m.tau_m;
+  const Eigen::Vector3d &v = m.v, &a = m.A.a;
 
   const double gap2 = d.squaredNorm() - radius * radius;
   const bool outside = gap2 > 0.0;
@@ -82,12 +81,9 @@ CbfTerms cone_cbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s
                              lambda * (v + nu * drho);
     J_c_x->segment<3>(kIv) = 2.0 * v + rho * (a / nu - (va / (nu * nu * nu)) * v) + (dv / rho) * (v / nu) +
                              (nu / rho) * d + lambda * (d + (rho / nu) * v);
-    J_c_x->segment<4>(kIq) = tau_m * (thrust_axis_jacobian(q).transpose() * g_a);
   }
-  if (J_c_u != nullptr) {
-    const double gr = g_a.dot(r);
-    for (int i = 0; i < kNu; ++i) (*J_c_u)[i] = gr * 2.0 * P.k_tau * u[i] / P.mass;
-  }
+  if (J_c_u != nullptr) J_c_u->setZero();
+  m.add_acceleration_terms(g_a, J_c_x, J_c_u);
   return t;
 }
 

@@ -105,6 +105,18 @@ void Nmpc::set_mass(double mass_kg) {
   if (s_.u_ref == InputReference::Hover) u_bar_ = InputVec::Constant(s_.model.hover_input());
 }
 
+void Nmpc::set_air_velocity(const Eigen::Vector3d& c_T, const Eigen::Vector3d& rate) {
+  if (!c_T.allFinite() || !rate.allFinite()) throw std::invalid_argument("air velocity and its rate must be finite");
+  s_.model.air_velocity = c_T;
+  air_rate_ = rate;
+}
+
+QuadrotorParams Nmpc::model_at(double t) const {
+  QuadrotorParams P = s_.model;
+  if (P.has_drag()) P.air_velocity += t * air_rate_;
+  return P;
+}
+
 void Nmpc::set_warm_start(const Eigen::Ref<const TrajU>& U) {
   if (U.rows() != N_) throw std::invalid_argument("warm start must have N = " + std::to_string(N_) + " rows");
   if (!U.allFinite()) throw std::invalid_argument("warm start must be finite");
@@ -118,14 +130,16 @@ Eigen::Vector3d Nmpc::point_at(int i, int k) const {
 }
 
 void Nmpc::rollout(const TrajU& U, TrajX& X) const {
-  for (int k = 0; k < N_; ++k) X.row(k + 1) = rk4_step(X.row(k).transpose(), U.row(k).transpose(), s_.dt, s_.model);
+  for (int k = 0; k < N_; ++k)
+    X.row(k + 1) = rk4_step(X.row(k).transpose(), U.row(k).transpose(), s_.dt, model_at((k + 0.5) * s_.dt));
 }
 
 void Nmpc::linearize() {
   c_.col(0).setZero();
   for (int k = 0; k < N_; ++k) {
     StateVec xn;
-    rk4_step_sensitivities(Xlin_.row(k).transpose(), U_.row(k).transpose(), s_.dt, s_.model, xn, A_[k], B_[k]);
+    rk4_step_sensitivities(Xlin_.row(k).transpose(), U_.row(k).transpose(), s_.dt, model_at((k + 0.5) * s_.dt), xn,
+                           A_[k], B_[k]);
     if (s_.multiple_shooting) {
       d_.col(k) = xn - Xlin_.row(k + 1).transpose();
       c_.col(k + 1).noalias() = A_[k] * c_.col(k);
@@ -204,10 +218,11 @@ int Nmpc::cbf_rows(int r) {
   for (int k = 0; k < N_; ++k) {
     const StateVec xk = Xlin_.row(k).transpose();
     const InputVec uk = U_.row(k).transpose();
+    const QuadrotorParams Pk = model_at(k * s_.dt);
     for (int i = 0; i < K_; ++i) {
       StateVec cx;
       InputVec cu;
-      const CbfTerms t = cbf_terms(s_.cbf_form, xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius,
+      const CbfTerms t = cbf_terms(s_.cbf_form, xk, uk, point_at(i, k), Pk, s_.cbf_lambda, s_.cbf_radius,
                                    &cx, &cu, vel_.row(i).transpose());
       auto row = qp_.C.row(r);
       for (int j = 0; j < k; ++j) row.segment<kNu>(kNu * j).noalias() = cx.transpose() * G(k, j);
@@ -280,16 +295,17 @@ Nmpc::Merit Nmpc::merit(const TrajU& U, TrajX& X, const Eigen::Ref<const TrajX>&
     const StateVec xk = X.row(k).transpose();
     const InputVec uk = U.row(k).transpose();
     m.phi += s_.Qu.dot((uk - u_bar_).cwiseAbs2());
+    const QuadrotorParams Pk = model_at(k * s_.dt);
     for (int i = 0; i < K_; ++i) {
       const double c =
-          cbf_terms(s_.cbf_form, xk, uk, point_at(i, k), s_.model, s_.cbf_lambda, s_.cbf_radius, nullptr,
+          cbf_terms(s_.cbf_form, xk, uk, point_at(i, k), Pk, s_.cbf_lambda, s_.cbf_radius, nullptr,
                     nullptr, vel_.row(i).transpose()).c;
       if (c < 0.0) {
         m.phi -= s_.slack_weight * c;
         m.cbf_violation = std::max(m.cbf_violation, -c);
       }
     }
-    const StateVec xn = rk4_step(xk, uk, s_.dt, s_.model);
+    const StateVec xn = rk4_step(xk, uk, s_.dt, model_at((k + 0.5) * s_.dt));
     if (ss) {
       X.row(k + 1) = xn.transpose();
     } else {

@@ -39,6 +39,10 @@ void QuadrotorParams::validate() const {
   require(pos(gravity), "gravity must be finite and > 0, got " + std::to_string(gravity));
   require(std::isfinite(u_min) && std::isfinite(u_max) && u_min >= 0.0 && u_min < u_max,
           "need 0 <= u_min < u_max, got u_min=" + std::to_string(u_min) + ", u_max=" + std::to_string(u_max));
+  require(std::isfinite(drag_xy) && drag_xy >= 0.0 && std::isfinite(drag_z) && drag_z >= 0.0,
+          "rotor drag must be finite and >= 0 (1/s), got drag_xy=" + std::to_string(drag_xy) +
+              ", drag_z=" + std::to_string(drag_z));
+  require(air_velocity.allFinite(), "air_velocity must be finite");
 }
 
 double QuadrotorParams::hover_input() const { return std::sqrt(mass * gravity / (4.0 * k_tau)); }
@@ -93,13 +97,44 @@ double body_lateral_velocity(const StateVec& x, StateVec* grad) {
   return c.dot(v);
 }
 
+Eigen::Vector3d acceleration(const StateVec& x, const InputVec& u, const QuadrotorParams& P) {
+  const Eigen::Vector3d r = thrust_axis(x.segment<4>(kIq));
+  Eigen::Vector3d a = r * (collective_thrust(u, P) / P.mass);
+  a[2] -= P.gravity;
+  if (P.has_drag()) {
+    const Eigen::Vector3d va = x.segment<3>(kIv) + P.air_velocity;
+    a -= P.drag_xy * va + (P.drag_z - P.drag_xy) * r.dot(va) * r;
+  }
+  return a;
+}
+
+void acceleration_jacobian(const StateVec& x, const InputVec& u, const QuadrotorParams& P, Acceleration& A) {
+  const Eigen::Vector4d q = x.segment<4>(kIq);
+  const Eigen::Vector3d r = thrust_axis(q);
+  const Eigen::Matrix<double, 3, 4> Jr = thrust_axis_jacobian(q);
+  const double tau_m = collective_thrust(u, P) / P.mass;
+  A.a = r * tau_m;
+  A.a[2] -= P.gravity;
+  A.a_q = Jr * tau_m;
+  for (int i = 0; i < 4; ++i) A.a_u.col(i) = r * (2.0 * P.k_tau * u[i] / P.mass);
+  if (!P.has_drag()) {
+    A.a_v.setZero();
+    return;
+  }
+  // a −= d_xy w + Δ r (rᵀ w), w = v + c, Δ = d_z − d_xy
+  const Eigen::Vector3d va = x.segment<3>(kIv) + P.air_velocity;
+  const double dd = P.drag_z - P.drag_xy, rw = r.dot(va);
+  A.a -= P.drag_xy * va + dd * rw * r;
+  A.a_v = -P.drag_xy * Eigen::Matrix3d::Identity() - dd * (r * r.transpose());
+  A.a_q.noalias() -= dd * (rw * Jr + r * (va.transpose() * Jr));
+}
+
 StateVec quadrotor_dynamics(const StateVec& x, const InputVec& u, const QuadrotorParams& P) {
   const Eigen::Vector4d q = x.segment<4>(kIq);
   const Eigen::Vector3d w = x.segment<3>(kIw);
   StateVec f;
   f.segment<3>(kIp) = x.segment<3>(kIv);
-  f.segment<3>(kIv) = thrust_axis(q) * (collective_thrust(u, P) / P.mass);
-  f[kIv + 2] -= P.gravity;
+  f.segment<3>(kIv) = acceleration(x, u, P);
   f[kIq + 0] = 0.5 * (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]);
   f[kIq + 1] = 0.5 * (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]);
   f[kIq + 2] = 0.5 * (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]);
@@ -113,6 +148,8 @@ namespace {
 
 /// The non-trivial blocks of J_f_x, J_f_u at one point (the rest is zero or the identity ṗ = v).
 struct DynBlocks {
+  bool drag = false;                ///< ∂v̇/∂v ≠ 0 (rotor drag in the model)
+  Eigen::Matrix3d v_v;              ///< ∂v̇/∂v
   Eigen::Matrix<double, 3, 4> v_q;  ///< ∂v̇/∂q
   Eigen::Matrix<double, 3, 4> v_u;  ///< ∂v̇/∂u
   Eigen::Matrix4d q_q;              ///< ∂q̇/∂q = ½ Ω(ω)
@@ -124,9 +161,12 @@ struct DynBlocks {
 void dyn_blocks(const StateVec& x, const InputVec& u, const QuadrotorParams& P, DynBlocks& D) {
   const Eigen::Vector4d q = x.segment<4>(kIq);
   const Eigen::Vector3d w = x.segment<3>(kIw);
-  const Eigen::Vector3d r = thrust_axis(q);
-  D.v_q = thrust_axis_jacobian(q) * (collective_thrust(u, P) / P.mass);
-  for (int i = 0; i < 4; ++i) D.v_u.col(i) = r * (2.0 * P.k_tau * u[i] / P.mass);
+  Acceleration A;
+  acceleration_jacobian(x, u, P, A);
+  D.drag = P.has_drag();
+  D.v_v = A.a_v;
+  D.v_q = A.a_q;
+  D.v_u = A.a_u;
   D.q_q << 0, -w[0], -w[1], -w[2],  //
       w[0], 0, w[2], -w[1],         //
       w[1], -w[2], 0, w[0],         //
@@ -158,6 +198,7 @@ using Sens = Eigen::Matrix<double, kNx, kNx + kNu>;
 void apply_jacobian(const DynBlocks& D, const Sens& S, Sens& dK) {
   dK.middleRows<3>(kIp) = S.middleRows<3>(kIv);
   dK.middleRows<3>(kIv).noalias() = D.v_q * S.middleRows<4>(kIq);
+  if (D.drag) dK.middleRows<3>(kIv).noalias() += D.v_v * S.middleRows<3>(kIv);
   dK.middleRows<4>(kIq).noalias() = D.q_q * S.middleRows<4>(kIq);
   dK.middleRows<4>(kIq).noalias() += D.q_w * S.middleRows<3>(kIw);
   dK.middleRows<3>(kIw).noalias() = D.w_w * S.middleRows<3>(kIw);
@@ -175,6 +216,7 @@ void quadrotor_dynamics_jacobian(const StateVec& x, const InputVec& u, const Qua
   J_f_x.setZero();
   J_f_u.setZero();
   J_f_x.block<3, 3>(kIp, kIv).setIdentity();
+  J_f_x.block<3, 3>(kIv, kIv) = D.v_v;
   J_f_x.block<3, 4>(kIv, kIq) = D.v_q;
   J_f_x.block<4, 4>(kIq, kIq) = D.q_q;
   J_f_x.block<4, 3>(kIq, kIw) = D.q_w;

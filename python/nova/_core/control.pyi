@@ -10,11 +10,21 @@ class QuadrotorParams:
     """
     Quadrotor constants (SI): thrust per motor k_tau·u², drag torque k_mu·u², X layout.
     """
-    def __init__(self, mass: typing.SupportsFloat | typing.SupportsIndex = 1.3, k_tau: typing.SupportsFloat | typing.SupportsIndex = 0.1993, k_mu: typing.SupportsFloat | typing.SupportsIndex = 0.0031888000000000003, arm_length: typing.SupportsFloat | typing.SupportsIndex = 0.125, inertia: typing.Any = (0.01, 0.01, 0.018), gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, u_min: typing.SupportsFloat | typing.SupportsIndex = 0.05, u_max: typing.SupportsFloat | typing.SupportsIndex = 8.0) -> None:
+    def __init__(self, mass: typing.SupportsFloat | typing.SupportsIndex = 1.3, k_tau: typing.SupportsFloat | typing.SupportsIndex = 0.1993, k_mu: typing.SupportsFloat | typing.SupportsIndex = 0.0031888000000000003, arm_length: typing.SupportsFloat | typing.SupportsIndex = 0.125, inertia: typing.Any = (0.01, 0.01, 0.018), gravity: typing.SupportsFloat | typing.SupportsIndex = 9.81, u_min: typing.SupportsFloat | typing.SupportsIndex = 0.05, u_max: typing.SupportsFloat | typing.SupportsIndex = 8.0, drag_xy: typing.SupportsFloat | typing.SupportsIndex = 0.0, drag_z: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> None:
         ...
     @property
     def arm_length(self) -> float:
         ...
+    @property
+    def drag_xy(self) -> float:
+        """
+        rotor drag per unit mass along body x, y (1/s)
+        """
+    @property
+    def drag_z(self) -> float:
+        """
+        rotor drag per unit mass along body z (1/s)
+        """
     @property
     def gravity(self) -> float:
         ...
@@ -229,6 +239,10 @@ class Nmpc:
         """
         Forget the warm start.
         """
+    def set_air_velocity(self, c_T: typing.Any, rate: typing.Any = None) -> None:
+        """
+        The velocity of T's origin through the air (m/s, T axes) that the model's rotor drag acts on, from the next solve on, changing at `rate` (m/s²; None: constant) over the horizon; nothing changes without drag in the model.
+        """
     def set_floor(self, z_min: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         Soft floor p_z >= z_min (m, in T) on the predicted nodes from the next solve on, weighted like the velocity box; -inf (the default) turns it off.
@@ -248,6 +262,16 @@ class Nmpc:
     def solve(self, x0: typing.Any, reference: typing.Any, obstacles_T: typing.Any = None, obstacle_velocities_T: typing.Any = None) -> NmpcResult:
         """
         One control step. x0 (13,) = [p_T, v_T, q_TB wxyz, ω_B]; reference (13,) or (N+1, 13); obstacles_T (K, 3) points in T (K ≤ max_obstacles) or None; obstacle_velocities_T (K, 3) or (3,) (one for all points) their velocities in T, or None (static in T). A point static in the world moves in T at −v_target.
+        """
+    @property
+    def air_velocity(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        The air velocity c in use.
+        """
+    @property
+    def air_velocity_rate(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        The air velocity's rate over the horizon in use (m/s²).
         """
     @property
     def floor(self) -> float:

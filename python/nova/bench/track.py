@@ -336,6 +336,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the plant's true thrust over its airframe's (0.77: the model 30 %% over)")
     parser.add_argument("--rate-scale", type=float, default=None,
                         help="the plant's rate-loop time constant ×this (0.25–4; 1 = 50 ms before the motors)")
+    parser.add_argument("--drag-scale", type=float, default=None,
+                        help="the plant's rotor drag ×this (0–5; the model keeps control.vehicle.rotor_drag)")
     parser.add_argument("--speed", type=float, default=None, help="the paths' cruise speed (m/s) instead of theirs")
     parser.add_argument("--post", type=float, default=None, metavar="OFFSET_M",
                         help=f"a post of {len(POST_Z_M)} points this far beside the line path at x = {POST_X_M:g} m "
@@ -365,6 +367,10 @@ def run(args: argparse.Namespace) -> int:
         plant = PlantConfig.profile(args.plant)
         changes = {k: v for k, v in (("thrust_scale", args.thrust_scale),
                                       ("rate_time_constant_scale", args.rate_scale)) if v is not None}
+        if args.drag_scale is not None:
+            if not (math.isfinite(args.drag_scale) and 0.0 <= args.drag_scale <= 5.0):
+                raise ValueError(f"--drag-scale must be in [0, 5], got {args.drag_scale}")
+            changes["rotor_drag"] = [args.drag_scale * d for d in plant.rotor_drag]
         plant = PlantConfig(**{**plant.model_dump(), **changes})
         config = load_config(args.config)
         vehicle = args.vehicle if args.vehicle is not None else (plant.vehicle or config.control.vehicle)
@@ -382,10 +388,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"nova bench track: {e}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps({"plant": args.plant, "thrust_scale": plant.thrust_scale,
+        print(json.dumps({"plant": args.plant, "thrust_scale": plant.thrust_scale, "rotor_drag": list(plant.rotor_drag),
+                          "model_rotor_drag": list(config.control.vehicle.rotor_drag),
                           "rate_time_constant_scale": plant.rate_time_constant_scale, "results": [asdict(r) for r in results]}, indent=1))
         return 0
-    print(f"plant {args.plant}, thrust ×{plant.thrust_scale:g}, rate loop ×{plant.rate_time_constant_scale:g}; RMS after {args.settle:g} s of {args.duration:g} s")
+    print(f"plant {args.plant}, thrust ×{plant.thrust_scale:g}, rate loop ×{plant.rate_time_constant_scale:g}, "
+          f"drag {list(plant.rotor_drag)} (model {list(config.control.vehicle.rotor_drag)}); RMS after {args.settle:g} s of {args.duration:g} s")
     print("| path | controller | RMS d − d_safe (m) | RMS height (m) | climb max (m) | d min (m) | tilt max (°) "
           "| saturated | lost |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---|")

@@ -48,11 +48,19 @@ class VehicleConfig(ProfiledSection):
     inertia: vector(3, "diagonal of J (kg·m²)") = [0.010, 0.010, 0.018]
     u_min: float = Field(0.05, ge=0, le=100)
     u_max: float = Field(8.0, gt=0, le=100)
+    rotor_drag: vector(3, "linear rotor drag per unit mass along body x, y, z (1/s) in the NMPC's model, acting on "
+                          "the velocity through the air (still air: the velocity over the ground); x and y must be "
+                          "equal; [0, 0, 0] is the seed's model (docs/control.md, \"Rotor drag in the model\")") = \
+        [0.0, 0.0, 0.0]
 
     @model_validator(mode="after")
     def _bounds(self) -> "VehicleConfig":
         if self.u_min >= self.u_max:
             raise ValueError(f"u_min ({self.u_min}) must be < u_max ({self.u_max})")
+        d = self.rotor_drag
+        if not all(math.isfinite(x) and x >= 0 for x in d) or d[0] != d[1]:
+            raise ValueError(f"rotor_drag must be finite, >= 0 and equal x and y (the NMPC's model takes drag symmetric "
+                             f"in body x, y), got {d}")
         if min(self.inertia) <= 0:
             raise ValueError(f"inertia entries must be > 0, got {self.inertia}")
         return self

@@ -33,6 +33,8 @@ FEATURE_OBSTACLE_VELOCITIES = "nmpc.obstacle_velocities_T"
 """The native capability (``nova._core.features``) of Nmpc.solve taking each obstacle point's velocity in T."""
 FEATURE_SET_MASS = "nmpc.set_mass"
 """The native capability of Nmpc.set_mass (the hover-thrust estimate's effective mass)."""
+FEATURE_ROTOR_DRAG = "nmpc.rotor_drag"
+"""The native capability of rotor drag in the NMPC's model (QuadrotorParams.drag_xy, Nmpc.set_air_velocity)."""
 
 
 def _no_points() -> np.ndarray:
@@ -151,6 +153,11 @@ class NmpcController:
         self._has_floor = rc.floor_clearance_m > 0
         veh = config.control.vehicle
         self._thrust_max_N = veh.thrust_max_N
+        self._drag_xy, self._drag_z = float(veh.rotor_drag[0]), float(veh.rotor_drag[2])
+        self._has_drag = self._drag_xy > 0 or self._drag_z > 0
+        if self._has_drag and FEATURE_ROTOR_DRAG not in _core.features:
+            raise RuntimeError(f"control.vehicle.rotor_drag needs a native core with {FEATURE_ROTOR_DRAG!r}; this "
+                               f"build offers {sorted(_core.features)}: rebuild (pip install .)")
         ht = config.control.hover_thrust
         if ht.enabled and FEATURE_SET_MASS not in _core.features:
             raise RuntimeError(f"control.hover_thrust.enabled needs a native core with {FEATURE_SET_MASS!r}; this "
@@ -190,6 +197,10 @@ class NmpcController:
         self._height_max_m = -math.inf  # highest estimated height above the ground since tracking (re)started
         self.floor_z_T = -math.inf
         self.a_dist_T = np.zeros(3)
+        self._target_feedforward_T = np.zeros(3)
+        self.view_acceleration_T = np.zeros(3)
+        """The acceleration beyond thrust and gravity whose tilt the field-of-view climb answers (m/s², T): the
+        observer's d̂ plus the model's rotor drag."""
         self._look_ahead.reset()
         self._t_plan: Optional[float] = None  # time of the last successful plan since tracking (re)started
         self._last_thrust_normalized: Optional[float] = None  # the command of the previous tick (hover thrust)
@@ -219,9 +230,15 @@ class NmpcController:
             self._t_start = inp.t
         if self._hover_thrust is not None:
             self._update_hover_thrust(inp)
-        d_hat = self._update_disturbance(inp)
+        c_T, a_drag = self._air_velocity(inp)
+        d_hat = self._update_disturbance(inp, a_drag)
+        if c_T is not None:
+            # the air velocity follows the target's acceleration that the reference feeds forward
+            self._nmpc.set_air_velocity(c_T, -self._target_feedforward_T)
         dt = 0.0 if self._t_last is None else max(0.0, inp.t - self._t_last)
-        self._climb_for_the_view(inp.p_T, d_hat, dt)
+        # the climb answers the tilt of everything beyond thrust and gravity: the model's drag included
+        self.view_acceleration_T = d_hat if a_drag is None else d_hat + a_drag
+        self._climb_for_the_view(inp.p_T, self.view_acceleration_T, dt)
         self._t_last = inp.t
         self._update_floor(inp.p_T, inp.ground_z_T, dt)
         self._fade_orbit(inp.goal_bearing_T, inp.goal_angle_rad)
@@ -304,27 +321,52 @@ class NmpcController:
             return rates
         return np.asarray(rates, dtype=float) + (want - have) * n / n2
 
-    def _update_disturbance(self, inp: ControlInput) -> np.ndarray:
-        """Observer step → d̂ (returned, for the climb) and the part fed forward, :attr:`a_dist_T`."""
+    def _air_velocity(self, inp: ControlInput) -> tuple[Optional[np.ndarray], Optional[np.ndarray]]:
+        """With rotor drag in the model: the NMPC's air velocity c = v_W − v_T (T's origin over the ground, still
+        air; 0 while v_W is unknown, so the model's drag then acts on v_T) and the model's drag acceleration now,
+        −(d_xy w + (d_z − d_xy) r (rᵀ w)) with w = v_T + c (for the observer); (None, None) without drag."""
+        if not self._has_drag:
+            return None, None
+        v_T = np.asarray(inp.v_T, dtype=float)
+        c = np.zeros(3)
+        if inp.v_W is not None:
+            v_W = np.asarray(inp.v_W, dtype=float)
+            if v_W.shape == (3,) and np.all(np.isfinite(v_W)):
+                c = v_W - v_T
+        if not np.all(np.isfinite(c)):
+            c = np.zeros(3)
+        w = v_T + c
+        q = np.asarray(inp.q_TB, dtype=float)
+        r = rotation_matrix(q / np.linalg.norm(q))[:, 2]
+        a_drag = -(self._drag_xy * w + (self._drag_z - self._drag_xy) * float(r @ w) * r)
+        return c, (a_drag if np.all(np.isfinite(a_drag)) else None)
+
+    def _update_disturbance(self, inp: ControlInput, a_drag_T: Optional[np.ndarray] = None) -> np.ndarray:
+        """Observer step → d̂ (returned, for the climb) and the part fed forward, :attr:`a_dist_T`. `a_drag_T` is
+        the model's own drag acceleration now (None: no drag in the model), which the observer's drone part
+        leaves out."""
         d_hat = np.zeros(3)
         if self._observer is not None:
-            d_hat = self._observer.update(inp.t, inp.v_T, inp.q_TB, inp.f_B_imu).copy()
+            d_hat = self._observer.update(inp.t, inp.v_T, inp.q_TB, inp.f_B_imu, a_model_T=a_drag_T).copy()
         mode = self._rc.disturbance_feedforward
         self.a_dist_T = np.zeros(3)
+        self._target_feedforward_T = np.zeros(3)  # the target's part of a_dist_T (−its acceleration)
         if inp.t_last_update is None or inp.t - inp.t_last_update > self._feedforward_max_age_s:
             # Coasting without measurements, v_T is the UKF's prediction and the observer's target part is not
             # information (rendered urban-maze: it ran to 43 m/s² a few frames after the detector lost the target).
             mode = "off"
         if mode == "all":
             self.a_dist_T = d_hat
+            self._target_feedforward_T = self._observer.d_target_clipped()
         elif mode == "target":
-            self.a_dist_T = self._observer.d_target_clipped()
+            self.a_dist_T = self._target_feedforward_T = self._observer.d_target_clipped()
         elif mode == "drone":
             self.a_dist_T = self._observer.d_drone_clipped()
         elif mode == "closing":
-            self.a_dist_T = self._closing_part(inp.p_T)
+            self.a_dist_T = self._target_feedforward_T = self._closing_part(inp.p_T)
         elif mode == "drone+closing":
-            self.a_dist_T = self._observer.clipped(self._observer.d_drone + self._closing_part(inp.p_T))
+            self._target_feedforward_T = self._closing_part(inp.p_T)
+            self.a_dist_T = self._observer.clipped(self._observer.d_drone + self._target_feedforward_T)
         return d_hat
 
     def _closing_part(self, p_T: np.ndarray) -> np.ndarray:

@@ -16,7 +16,8 @@ GRAVITY_MPS2 = 9.81
 
 
 class DisturbanceObserver:
-    """The relative acceleration in T that the NMPC's model lacks: d = v̇_T − (R(q) e_z T/m + g).
+    """The relative acceleration in T that the NMPC's model lacks: d = v̇_T − (R(q) e_z T/m + g + a_model), with
+    a_model the model's rotor drag (control.vehicle.rotor_drag; zero in the seed's model).
 
     It has two parts, estimated separately so that neither closes a fast loop through the controller's own lag:
 
@@ -65,12 +66,17 @@ class DisturbanceObserver:
         self._thrust_N = float(thrust_N)
 
     def update(self, t: float, v_T: Sequence[float], q_TB: Sequence[float],
-               f_B: Optional[Sequence[float]] = None) -> np.ndarray:
+               f_B: Optional[Sequence[float]] = None, a_model_T: Optional[Sequence[float]] = None) -> np.ndarray:
         """Step to time t with the UKF's v_T (m/s), attitude q_TB [w, x, y, z] and the latest accelerometer
-        specific force f_B (m/s², body; None: none); returns d̂ (m/s², T)."""
+        specific force f_B (m/s², body; None: none); returns d̂ (m/s², T). `a_model_T` is an acceleration the
+        NMPC's model already has beyond thrust and gravity (its rotor drag, m/s², T; None: none): the drone's
+        part leaves it out, d_D = R (f_B − e_z T/m) − a_model, so that it is not fed forward twice."""
         v = np.asarray(v_T, dtype=float)
         q = np.asarray(q_TB, dtype=float)
         f = None if f_B is None else np.asarray(f_B, dtype=float)
+        a_m = np.zeros(3) if a_model_T is None else np.asarray(a_model_T, dtype=float)
+        if a_m.shape != (3,) or not np.all(np.isfinite(a_m)):
+            raise ValueError(f"a_model_T must be finite (3,), got {a_m}")
         if v.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(v)) and np.all(np.isfinite(q))):
             raise ValueError(f"v_T must be finite (3,) and q_TB finite (4,), got {v} and {q}")
         if f is not None and (f.shape != (3,) or not np.all(np.isfinite(f))):
@@ -85,11 +91,11 @@ class DisturbanceObserver:
         R = _rotation(q / np.linalg.norm(q))
         g = np.array([0.0, 0.0, -GRAVITY_MPS2])
         if f is not None:
-            raw = R @ (f - np.array([0.0, 0.0, self._thrust_N / self.mass_kg]))
+            raw = R @ (f - np.array([0.0, 0.0, self._thrust_N / self.mass_kg])) - a_m
             self.d_drone = self.d_drone + min(1.0, self.omega_imu * dt) * (raw - self.d_drone)
             a_in = R @ f + g
         else:
-            a_in = R[:, 2] * self._thrust_N / self.mass_kg + g
+            a_in = R[:, 2] * self._thrust_N / self.mass_kg + g + a_m
         self._v_hat = self._v_hat + dt * (a_in + self.d_target)
         err = v - self._v_hat
         self._v_hat = self._v_hat + 2.0 * self.omega * dt * err

@@ -30,6 +30,8 @@ def quadrotor_params_from_config(cfg: Optional[NovaConfig] = None) -> QuadrotorP
         inertia=v.inertia,
         u_min=v.u_min,
         u_max=v.u_max,
+        drag_xy=v.rotor_drag[0],
+        drag_z=v.rotor_drag[2],
     )
 
 

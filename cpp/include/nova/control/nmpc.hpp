@@ -131,6 +131,14 @@ class Nmpc {
   void set_mass(double mass_kg);
   double mass() const { return s_.model.mass; }
 
+  /// The velocity of T's origin through the air (m/s, T axes; the target's velocity over the ground in still air)
+  /// that the model's rotor drag acts on, v + c, from the next solve on, changing at `rate` (m/s², the target's
+  /// acceleration the reference feeds forward) over the horizon: c(t) = c + rate·t, constant over each interval at
+  /// its midpoint. Without drag in the model it changes nothing. Throws std::invalid_argument unless finite.
+  void set_air_velocity(const Eigen::Vector3d& c_T, const Eigen::Vector3d& rate = Eigen::Vector3d::Zero());
+  const Eigen::Vector3d& air_velocity() const { return s_.model.air_velocity; }
+  const Eigen::Vector3d& air_velocity_rate() const { return air_rate_; }
+
   /// Forget the warm start (next solve starts from ū).
   void reset();
   /// Replace the warm start (N×4).
@@ -183,6 +191,8 @@ class Nmpc {
                     const Eigen::Ref<const TrajX>& x_ref, double& alpha, double& step);
   /// The obstacle point i at node k: s_i + w_i k dt.
   Eigen::Vector3d point_at(int i, int k) const;
+  /// The model at time t of the horizon (its air velocity c + rate·t).
+  QuadrotorParams model_at(double t) const;
   void rollout(const TrajU& U, TrajX& X) const;
   void fallback(const StateVec& x0, NmpcStatus st);
   void command();
@@ -191,6 +201,7 @@ class Nmpc {
 
   NmpcSettings s_;
   int N_;
+  Eigen::Vector3d air_rate_ = Eigen::Vector3d::Zero();  ///< dc/dt over the horizon (set_air_velocity)
   InputVec u_bar_;
   TrajU U_, U_tmp_;
   TrajX Xlin_, X_trial_, X_tmp_;

@@ -2,8 +2,12 @@
 /// The NMPC's quadrotor model (seed "Planning and Control"), shared with the simulator's plant.
 ///
 /// State x ∈ R¹³, storage and tangent order `[p_T (3), v_T (3), q_TB (4, [w, x, y, z]), ω_B (3)]`:
-///   ṗ = v,  v̇ = (q ⊙ τ e_z)/m + g,  q̇ = ½ q ⊗ (0, ω),  ω̇ = J⁻¹(μ − ω × Jω),
+///   ṗ = v,  v̇ = (q ⊙ τ e_z)/m + g − R D Rᵀ (v + c),  q̇ = ½ q ⊗ (0, ω),  ω̇ = J⁻¹(μ − ω × Jω),
 ///   τ = k_τ Σ u_i² (N, along body +z),  μ = mixer(u²) (N·m).
+/// Rotor drag (optional, zero by default, the seed's model): linear per unit mass, D = diag(d_xy, d_xy, d_z) in B,
+/// so R D Rᵀ = d_xy I + (d_z − d_xy) r rᵀ with r the thrust axis; it acts on the velocity through the air,
+/// v + c, where c (`air_velocity`) is the velocity of T's origin through the air (the target's velocity over the
+/// ground, still air assumed), held constant over a horizon.
 /// Input u ∈ R⁴: motor commands (dimensionless), motor thrust k_τ u_i². X layout, motors at (±l/√2, ±l/√2):
 ///   0 front-right (+x, −y), 1 rear-left (−x, +y), 2 front-left (+x, +y), 3 rear-right (−x, −y);
 ///   yaw torque k_μ u_i² with sign −1 for motors 0, 1 and +1 for motors 2, 3.
@@ -42,6 +46,11 @@ struct QuadrotorParams {
   double gravity = 9.81;        ///< m/s², along −z of T
   double u_min = 0.05;
   double u_max = 8.0;
+  double drag_xy = 0.0;         ///< rotor drag per unit mass along body x and y (1/s)
+  double drag_z = 0.0;          ///< rotor drag per unit mass along body z (1/s)
+  Eigen::Vector3d air_velocity = Eigen::Vector3d::Zero();  ///< c: T's origin through the air (m/s, T axes)
+
+  bool has_drag() const { return drag_xy != 0.0 || drag_z != 0.0; }
 
   /// Throws std::invalid_argument naming the bad field.
   void validate() const;
@@ -56,6 +65,17 @@ double collective_thrust(const InputVec& u, const QuadrotorParams& P);
 
 /// Body torque μ (N·m) of the X mixer.
 Eigen::Vector3d mixer_torque(const InputVec& u, const QuadrotorParams& P);
+
+/// The translational acceleration v̇ (m/s², T) and its Jacobians ∂v̇/∂v, ∂v̇/∂q, ∂v̇/∂u: thrust, gravity and
+/// the rotor drag (shared by the dynamics and the CBFs' ḧ).
+struct Acceleration {
+  Eigen::Vector3d a;
+  Eigen::Matrix3d a_v;            ///< zero without drag
+  Eigen::Matrix<double, 3, 4> a_q;
+  Eigen::Matrix<double, 3, 4> a_u;
+};
+Eigen::Vector3d acceleration(const StateVec& x, const InputVec& u, const QuadrotorParams& P);
+void acceleration_jacobian(const StateVec& x, const InputVec& u, const QuadrotorParams& P, Acceleration& A);
 
 /// ẋ = f(x, u).
 StateVec quadrotor_dynamics(const StateVec& x, const InputVec& u, const QuadrotorParams& P);
