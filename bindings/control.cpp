@@ -299,6 +299,19 @@ void bind_nmpc(py::module_& m) {
           "in the model.")
       .def_property_readonly(
           "air_velocity", [](const Nmpc& self) { return np1(self.air_velocity()); }, "The air velocity c in use.")
+      .def(
+          "set_drag",
+          [](Nmpc& self, double drag_xy, double drag_z) {
+            if (!(std::isfinite(drag_xy) && drag_xy >= 0.0 && std::isfinite(drag_z) && drag_z >= 0.0))
+              throw py::value_error("rotor drag must be finite and >= 0 (1/s), got drag_xy=" + std::to_string(drag_xy) +
+                                    ", drag_z=" + std::to_string(drag_z));
+            self.set_drag(drag_xy, drag_z);
+          },
+          py::arg("drag_xy"), py::arg("drag_z"),
+          "The model's rotor drag (1/s per unit mass along body x = y, and z) from the next solve on.")
+      .def_property_readonly(
+          "drag", [](const Nmpc& self) { return py::make_tuple(self.settings().model.drag_xy, self.settings().model.drag_z); },
+          "The model's rotor drag in use (drag_xy, drag_z), 1/s.")
       .def_property_readonly(
           "air_velocity_rate", [](const Nmpc& self) { return np1(self.air_velocity_rate()); },
           "The air velocity's rate over the horizon in use (m/s²).")

@@ -4,6 +4,8 @@ quad-x plant it removes the trail the default feed-forward leaves."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -126,3 +128,75 @@ def test_the_field_of_view_climb_answers_the_tilt_of_the_models_drag():
     np.testing.assert_allclose(ticks["seed"][0], 0.0)
     np.testing.assert_allclose(ticks["drag"][0], [-4.5, 0.0, 0.0], atol=1e-9)
     assert ticks["drag"][1] > 0.0  # climbing (rate-limited: 1.5 m/s × 0.02 s)
+
+
+def _level_flight_samples(n, drag, v_W, yaw=0.7, seed=3):
+    """The accelerometer of a level drone flying at v_W through still air with drag `drag` along body x, y."""
+    from nova._core import geometry as g
+
+    q = np.asarray(g.yaw_quat(yaw), dtype=float)
+    v_B = rotation_matrix(q).T @ np.asarray(v_W, dtype=float)
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        f_B = np.array([-drag * v_B[0], -drag * v_B[1], 9.81]) + rng.normal(0.0, 0.3, 3)
+        yield 0.005 * i, f_B, q
+
+
+def test_the_drag_estimate_finds_the_coefficient_from_the_accelerometer():
+    from nova.config.control import DragEstimateConfig
+    from nova.control import DragEstimator
+
+    est = DragEstimator(0.0)
+    for t, f_B, q in _level_flight_samples(400, 0.3, [10.0, 3.0, 0.0]):
+        est.update(t, f_B, q, [10.0, 3.0, 0.0], w_B=np.zeros(3), f_B_t=t)
+    assert est.fused == 400
+    assert est.drag_xy == pytest.approx(0.3, abs=0.02) and est.std < 0.02
+    # too slow through the air, turning too fast, a sample seen before, a non-finite one: nothing is fused
+    slow = DragEstimator(0.1)
+    for t, f_B, q in _level_flight_samples(50, 0.3, [1.0, 0.5, 0.0]):
+        slow.update(t, f_B, q, [1.0, 0.5, 0.0])
+    assert slow.fused == 0 and slow.drag_xy == 0.1
+    spin = DragEstimator(0.1)
+    spin.update(0.0, np.array([-3.0, 0.0, 9.81]), [1.0, 0, 0, 0], [10.0, 0.0, 0.0], w_B=[0.0, 0.0, 3.0])
+    assert spin.fused == 0
+    once = DragEstimator(0.1)
+    for _ in range(3):
+        once.update(0.1, np.array([-3.0, 0.0, 9.81]), [1.0, 0, 0, 0], [10.0, 0.0, 0.0], f_B_t=0.05)
+    assert once.fused == 1
+    once.update(0.2, np.array([np.nan, 0.0, 9.81]), [1.0, 0, 0, 0], [10.0, 0.0, 0.0])
+    assert once.fused == 1 and math.isfinite(once.drag_xy)
+    with pytest.raises(ValueError, match="initial"):
+        DragEstimator(-0.1)
+    with pytest.raises(ValueError, match="initial"):
+        DragEstimator(5.0, DragEstimateConfig(max_drag=2.0))
+    with pytest.raises(ValueError, match="shapes"):
+        DragEstimator(0.1).update(0.0, np.zeros(2), [1.0, 0, 0, 0], [10.0, 0.0, 0.0])
+
+
+def test_in_flight_the_drag_estimate_gives_the_model_the_plants_drag_and_none_where_there_is_none():
+    """The quad-x plant on the line at 10 m/s, the model starting from the seed's (no drag): the estimate finds
+    the plant's 0.3/s (wind and gusts bias it by some 20 %) and the trail goes; on a drag-free plant it stays at 0."""
+    found = {}
+    for scale in (0.0, 1.0):
+        plant = PlantConfig.profile("quadx-1kg")
+        plant = PlantConfig(**{**plant.model_dump(), "rotor_drag": [scale * d for d in plant.rotor_drag]})
+        cfg = _quadx([0.0, 0.0, 0.0]).updated({"control": {"drag_estimate": {"enabled": True}}})
+        seen = []
+        command = NmpcController.command
+
+        def recording(self, inp):
+            out = command(self, inp)
+            seen.append((self.drag_estimate.drag_xy, self.nmpc.drag[0]))
+            return out
+
+        NmpcController.command = recording
+        try:
+            r = track.fly("line", "nmpc", cfg, plant, duration_s=15.0)
+        finally:
+            NmpcController.command = command
+        assert not r.lost
+        assert seen[-1][0] == seen[-1][1]  # the model flies the estimate
+        found[scale] = (np.array([s[0] for s in seen[250:]]), r.rms_distance_error_m)
+    assert found[0.0][0].max() < 0.05
+    assert 0.2 < found[1.0][0].min() and found[1.0][0].max() < 0.4
+    assert found[1.0][1] < 0.5

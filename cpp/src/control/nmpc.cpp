@@ -111,6 +111,13 @@ void Nmpc::set_air_velocity(const Eigen::Vector3d& c_T, const Eigen::Vector3d& r
   air_rate_ = rate;
 }
 
+void Nmpc::set_drag(double drag_xy, double drag_z) {
+  if (!(std::isfinite(drag_xy) && drag_xy >= 0.0 && std::isfinite(drag_z) && drag_z >= 0.0))
+    throw std::invalid_argument("rotor drag must be finite and >= 0 (1/s)");
+  s_.model.drag_xy = drag_xy;
+  s_.model.drag_z = drag_z;
+}
+
 QuadrotorParams Nmpc::model_at(double t) const {
   QuadrotorParams P = s_.model;
   if (P.has_drag()) P.air_velocity += t * air_rate_;

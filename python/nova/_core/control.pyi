@@ -243,6 +243,10 @@ class Nmpc:
         """
         The velocity of T's origin through the air (m/s, T axes) that the model's rotor drag acts on, from the next solve on, changing at `rate` (m/s²; None: constant) over the horizon; nothing changes without drag in the model.
         """
+    def set_drag(self, drag_xy: typing.SupportsFloat | typing.SupportsIndex, drag_z: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        The model's rotor drag (1/s per unit mass along body x = y, and z) from the next solve on.
+        """
     def set_floor(self, z_min: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         Soft floor p_z >= z_min (m, in T) on the predicted nodes from the next solve on, weighted like the velocity box; -inf (the default) turns it off.
@@ -272,6 +276,11 @@ class Nmpc:
     def air_velocity_rate(self) -> numpy.typing.NDArray[numpy.float64]:
         """
         The air velocity's rate over the horizon in use (m/s²).
+        """
+    @property
+    def drag(self) -> tuple[float, float]:
+        """
+        The model's rotor drag in use (drag_xy, drag_z), 1/s.
         """
     @property
     def floor(self) -> float:

@@ -335,12 +335,33 @@ class SaturationConfig(Section):
                     "'Flip guard'); the NMPC's own tilt rows stay off (control.nmpc.tilt_max_deg). None: no guard")
 
 
+class DragEstimateConfig(Section):
+    """In-flight estimate of the rotor drag along body x and y (``nova.control.DragEstimator``; docs/control.md,
+    "Rotor drag in the model"): a scalar Kalman filter on d_xy from the accelerometer's body x, y against the
+    velocity over the ground in body axes (still air), f_B,xy = −d_xy v_B,xy. It starts from
+    control.vehicle.rotor_drag's x and sets the NMPC's model drag (z stays the configured one). Off by default,
+    like the drag model."""
+
+    enabled: bool = Field(False, description="estimate d_xy in flight and give it to the NMPC's model")
+    init_std: float = Field(0.2, gt=0, le=5, description="initial std of d_xy (1/s)")
+    process_std: float = Field(0.01, ge=0, le=5, description="random walk of d_xy (1/s per √s)")
+    accel_noise_mps2: float = Field(0.5, gt=0, le=50, description="std of the accelerometer's body x, y about "
+                                                                  "−d_xy v (m/s²): IMU noise, gusts, wind")
+    min_speed_mps: float = Field(3.0, ge=0, le=100, description="fuse only while the horizontal velocity in body "
+                                                                "axes is at least this (m/s)")
+    max_rate_rad_s: float = Field(2.0, gt=0, le=100, description="fuse only while |ω| is below this (rad/s): an "
+                                                                 "IMU off the centre of mass reads its lever arm's "
+                                                                 "centripetal acceleration")
+    max_drag: float = Field(2.0, gt=0, le=20, description="d̂_xy is kept within [0, max_drag] (1/s)")
+
+
 class ControlConfig(Section):
     vehicle: VehicleConfig = Field(VehicleConfig(), description="the vehicle model; a profile name "
                                    "(VehicleConfig.PROFILES: seed, quadx-1kg) or its values")
     nmpc: NmpcConfig = NmpcConfig()
     reference: ReferenceConfig = ReferenceConfig()
     hover_thrust: HoverThrustConfig = HoverThrustConfig()
+    drag_estimate: DragEstimateConfig = DragEstimateConfig()
     saturation: SaturationConfig = SaturationConfig()
     rate_hz: float = Field(50.0, gt=0, le=1000, description="control loop rate (Hz): the tick of the onboard loop "
                            "and the NMPC's warm-start shift 1/rate_hz")

@@ -42,12 +42,14 @@ from nova.control.factories import (
     reference_generator_from_config,
     reference_settings_from_config,
 )
+from nova.control.drag_estimate import DragEstimator
 from nova.control.hover_thrust import HoverThrustEstimator
 
 __all__ = [
     "ControlInput",
     "ControlOutput",
     "DisturbanceObserver",
+    "DragEstimator",
     "HoverThrustEstimator",
     "Nmpc",
     "NmpcController",

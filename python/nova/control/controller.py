@@ -20,6 +20,7 @@ import numpy as np
 from nova import _core
 from nova.config import NovaConfig
 from nova.control.disturbance import GRAVITY_MPS2, DisturbanceObserver, fov_extra_height
+from nova.control.drag_estimate import DragEstimator
 from nova.control.factories import nmpc_from_config, reference_generator_from_config
 from nova.control.hover_thrust import HoverThrustEstimator
 from nova.control.look_ahead import LookAheadYaw, target_yaw
@@ -154,7 +155,9 @@ class NmpcController:
         veh = config.control.vehicle
         self._thrust_max_N = veh.thrust_max_N
         self._drag_xy, self._drag_z = float(veh.rotor_drag[0]), float(veh.rotor_drag[2])
-        self._has_drag = self._drag_xy > 0 or self._drag_z > 0
+        de = config.control.drag_estimate
+        self._drag_estimate = DragEstimator(self._drag_xy, de) if de.enabled else None
+        self._has_drag = self._drag_xy > 0 or self._drag_z > 0 or self._drag_estimate is not None
         if self._has_drag and FEATURE_ROTOR_DRAG not in _core.features:
             raise RuntimeError(f"control.vehicle.rotor_drag needs a native core with {FEATURE_ROTOR_DRAG!r}; this "
                                f"build offers {sorted(_core.features)}: rebuild (pip install .)")
@@ -208,6 +211,11 @@ class NmpcController:
             self._observer.reset()
 
     @property
+    def drag_estimate(self) -> Optional[DragEstimator]:
+        """The in-flight drag estimate (None unless control.drag_estimate.enabled)."""
+        return self._drag_estimate
+
+    @property
     def hover_thrust(self) -> Optional[HoverThrustEstimator]:
         """The hover-thrust estimate (None unless control.hover_thrust.enabled)."""
         return self._hover_thrust
@@ -230,6 +238,10 @@ class NmpcController:
             self._t_start = inp.t
         if self._hover_thrust is not None:
             self._update_hover_thrust(inp)
+        if self._drag_estimate is not None:
+            self._drag_xy = self._drag_estimate.update(inp.t, inp.f_B_imu, inp.q_TB, inp.v_W, inp.w_B,
+                                                       inp.t_f_B_imu)
+            self._nmpc.set_drag(self._drag_xy, self._drag_z)
         c_T, a_drag = self._air_velocity(inp)
         d_hat = self._update_disturbance(inp, a_drag)
         if c_T is not None:

@@ -137,6 +137,9 @@ class Nmpc {
   /// its midpoint. Without drag in the model it changes nothing. Throws std::invalid_argument unless finite.
   void set_air_velocity(const Eigen::Vector3d& c_T, const Eigen::Vector3d& rate = Eigen::Vector3d::Zero());
   const Eigen::Vector3d& air_velocity() const { return s_.model.air_velocity; }
+  /// The model's rotor drag (1/s per unit mass, body x = y and z) from the next solve on (the in-flight drag
+  /// estimate). Throws std::invalid_argument unless finite and >= 0.
+  void set_drag(double drag_xy, double drag_z);
   const Eigen::Vector3d& air_velocity_rate() const { return air_rate_; }
 
   /// Forget the warm start (next solve starts from ū).
