@@ -200,3 +200,19 @@ def test_in_flight_the_drag_estimate_gives_the_model_the_plants_drag_and_none_wh
     assert found[0.0][0].max() < 0.05
     assert 0.2 < found[1.0][0].min() and found[1.0][0].max() < 0.4
     assert found[1.0][1] < 0.5
+
+
+def test_the_controller_takes_the_accelerometer_bias_off_before_the_drag_estimate():
+    """Level flight at 10 m/s along body x with 0.3/s of drag, read by an accelerometer biased by 0.5 m/s² along
+    body x: with the bias estimate given, the controller's drag estimate is the drag's; without, the bias's too."""
+    cfg = NovaConfig().updated({"control": {"drag_estimate": {"enabled": True}}})
+    found = {}
+    for name, bias in (("corrected", [0.5, 0.0, 0.0]), ("raw", None)):
+        ctl = NmpcController(cfg)
+        for i, (t, f_B, q) in enumerate(_level_flight_samples(200, 0.3, [10.0, 0.0, 0.0], yaw=0.0)):
+            ctl.command(ControlInput(t=t, p_T=np.array([-8.0, 0.0, 2.0]), v_T=np.zeros(3), q_TB=q, w_B=np.zeros(3),
+                                     f_B_imu=f_B + [0.5, 0.0, 0.0], t_last_update=t, v_W=np.array([10.0, 0.0, 0.0]),
+                                     accel_bias_B=None if bias is None else np.array(bias)))
+        found[name] = ctl.drag_estimate.drag_xy
+    assert found["corrected"] == pytest.approx(0.3, abs=0.02)
+    assert found["raw"] == pytest.approx(0.25, abs=0.02)  # (0.3·10 − 0.5) / 10

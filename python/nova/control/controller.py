@@ -239,8 +239,10 @@ class NmpcController:
         if self._hover_thrust is not None:
             self._update_hover_thrust(inp)
         if self._drag_estimate is not None:
-            self._drag_xy = self._drag_estimate.update(inp.t, inp.f_B_imu, inp.q_TB, inp.v_W, inp.w_B,
-                                                       inp.t_f_B_imu)
+            f_B = inp.f_B_imu
+            if f_B is not None and inp.accel_bias_B is not None:
+                f_B = np.asarray(f_B, dtype=float) - np.asarray(inp.accel_bias_B, dtype=float)
+            self._drag_xy = self._drag_estimate.update(inp.t, f_B, inp.q_TB, inp.v_W, inp.w_B, inp.t_f_B_imu)
             self._nmpc.set_drag(self._drag_xy, self._drag_z)
         c_T, a_drag = self._air_velocity(inp)
         d_hat = self._update_disturbance(inp, a_drag)
