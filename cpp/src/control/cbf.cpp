@@ -13,9 +13,12 @@ struct RelativeMotion {
   Eigen::Vector3d v;
   Acceleration A;
 
-  RelativeMotion(const StateVec& x, const InputVec& u, const QuadrotorParams& P, const Eigen::Vector3d& w_T)
+  /// The Jacobians only when a gradient is asked for (the merit's line search evaluates c alone).
+  RelativeMotion(const StateVec& x, const InputVec& u, const QuadrotorParams& P, const Eigen::Vector3d& w_T,
+                 bool jacobians)
       : v(x.segment<3>(kIv) - w_T) {
-    acceleration_jacobian(x, u, P, A);
+    if (jacobians) acceleration_jacobian(x, u, P, A);
+    else A.a = acceleration(x, u, P);
   }
 
   /// Adds the terms of c's gradient that reach c through a, given ∂c/∂a.
@@ -33,7 +36,7 @@ struct RelativeMotion {
 CbfTerms hocbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
                double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d e = s_T - x.segment<3>(kIp);
-  const RelativeMotion m(x, u, P, w_T);
+  const RelativeMotion m(x, u, P, w_T, J_c_x != nullptr || J_c_u != nullptr);
   const Eigen::Vector3d &v = m.v, &a = m.A.a;
 
   CbfTerms t;
@@ -57,7 +60,7 @@ const char* to_string(CbfForm f) { return f == CbfForm::Cone ? "cone" : "hocbf";
 CbfTerms cone_cbf(const StateVec& x, const InputVec& u, const Eigen::Vector3d& s_T, const QuadrotorParams& P,
                   double lambda, double radius, StateVec* J_c_x, InputVec* J_c_u, const Eigen::Vector3d& w_T) {
   const Eigen::Vector3d d = x.segment<3>(kIp) - s_T;
-  const RelativeMotion m(x, u, P, w_T);
+  const RelativeMotion m(x, u, P, w_T, J_c_x != nullptr || J_c_u != nullptr);
   const Eigen::Vector3d &v = m.v, &a = m.A.a;
 
   const double gap2 = d.squaredNorm() - radius * radius;
