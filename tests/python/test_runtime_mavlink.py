@@ -664,3 +664,67 @@ def test_the_link_answers_the_flight_controllers_timesync_request():
     finally:
         sock.close()
         link.close()
+
+
+# ---- the flight controller's IMU (HIGHRES_IMU) and stream requests ---------------------------------------------
+def test_highres_imu_streams_only_when_asked_at_the_asked_rate_in_flu(linked):
+    link, standin = linked
+    got = []
+    link.on_imu = got.append
+    for k in range(10):  # PX4's frames: at rest the specific force is (0, 0, −g) in FRD
+        standin.set_imu([0.5, 0.25, -9.75], [0.1, 0.2, 0.3], time_usec=5000 * k)
+    time.sleep(0.1)
+    assert got == [] and standin.imu_sent == 0  # nothing streamed before a companion asked
+    link.request_message_interval("HIGHRES_IMU", 100.0)
+    for k in range(40):  # 200 Hz samples for 0.2 s of stamps: every second one is due at 100 Hz
+        standin.set_imu([0.5, 0.25, -9.75], [0.1, 0.2, 0.3], time_usec=1_000_000 + 5000 * k)
+    assert wait_until(lambda: len(got) == 20)
+    assert [s.time_usec for s in got] == [1_000_000 + 10_000 * k for k in range(20)]
+    np.testing.assert_allclose(got[0].accel_B, [0.5, -0.25, 9.75], rtol=1e-6)  # FRD → FLU
+    np.testing.assert_allclose(got[0].gyro_B, [0.1, -0.2, -0.3], rtol=1e-6)
+    assert link.imu_received == 20 and link.imu_rejected == 0
+    link.request_message_interval("HIGHRES_IMU", 0.0)  # stop (interval −1)
+    for k in range(10):
+        standin.set_imu([0.0, 0.0, -9.81], [0.0, 0.0, 0.0], time_usec=2_000_000 + 10_000 * k)
+    time.sleep(0.1)
+    assert len(got) == 20
+    cmds = [c for c in standin.commands if c[0] == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
+    assert cmds == [(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)] * 2
+
+
+def test_stream_requests_the_flight_controller_cannot_serve_are_refused_and_bad_ones_named(linked):
+    link, standin = linked
+    with pytest.raises(FlightControllerRefused, match="DENIED"):
+        link.request_message_interval("BATTERY_STATUS", 1.0)  # the stand-in does not stream it
+    link.request_message_interval("ATTITUDE_QUATERNION", 20.0)
+    assert standin._period_s[mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION] == pytest.approx(0.05)
+    for bad, match in (("NO_SUCH_MESSAGE", "MAVLink message name"), (None, "MAVLink message name")):
+        with pytest.raises(ValueError, match=match):
+            link.request_message_interval(bad, 10.0)
+    for rate in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="rate_hz"):
+            link.request_message_interval("HIGHRES_IMU", rate)
+    with pytest.raises(TypeError, match="on_imu"):
+        Px4Offboard("udp:127.0.0.1:0", THRUST, on_imu=3)
+    with pytest.raises(ValueError, match="highres_imu_rate_hz"):
+        StandInSettings(highres_imu_rate_hz=-1.0)
+
+
+def test_highres_imu_without_fresh_accel_and_gyro_fields_is_left_out():
+    link = Px4Offboard("udp:127.0.0.1:0", THRUST, OffboardSettings(timesync_rate_hz=0.0)).start()
+    got = []
+    link.on_imu = got.append
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        nan = float("nan")
+        for fields, acc in ((0b000111, 0.0), (0b111111, nan), (0b111111, 0.0)):  # gyro stale; NaN; good
+            m = mav.highres_imu_encode(1000, acc, 0.0, -9.81, 0.0, 0.0, 0.0, nan, nan, nan, nan, nan, nan, nan, fields)
+            sock.sendto(m.pack(mav), link.local_address)
+            mav.seq = (mav.seq + 1) % 256
+        assert wait_until(lambda: link.imu_received + link.imu_rejected == 3)
+        assert link.imu_rejected == 2 and len(got) == 1
+        np.testing.assert_allclose(got[0].accel_B, [0.0, 0.0, 9.81], rtol=1e-6)
+    finally:
+        sock.close()
+        link.close()

@@ -184,3 +184,60 @@ def test_bench_runtime_rejects_a_bad_configuration_item_before_starting_anything
         with pytest.raises(ValueError):
             measure("urban-maze", 0, 1.0, True, tmp_path, overrides=bad)
     assert not any(tmp_path.iterdir())  # no SITL ran
+
+
+class _FakeClock:
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _fc_imu_runtime(sensor_clock: bool, link=None):
+    """A Runtime with runtime.imu_source: flight_controller on fakes (no threads started): what reaches
+    pipeline.on_imu."""
+    from nova.config import NovaConfig
+    from nova.runtime.runner import Runtime
+
+    fed = []
+    pipeline = SimpleNamespace(on_imu=fed.append, on_attitude=lambda t, q: None)
+    link = SimpleNamespace(on_imu=None, attitude=None) if link is None else link
+    clock = _FakeClock(500.0)
+    rt = Runtime(NovaConfig().updated({"runtime": {"imu_source": "flight_controller"}}), pipeline,
+                 SimpleNamespace(on_imu=None), link, clock=clock, fc_time_is_sensor_clock=sensor_clock)
+    return rt, fed, clock
+
+
+def test_the_flight_controllers_imu_on_a_lockstep_sitl_is_on_the_sensor_clock():
+    from nova.runtime.px4_offboard import FcImu
+
+    rt, fed, clock = _fc_imu_runtime(sensor_clock=True)
+    rt._on_fc_imu(FcImu(499.9, 1_234_567, np.array([0.1, 0.0, 9.8]), np.array([0.0, 0.0, 0.2])))
+    assert len(fed) == 1 and fed[0].t == pytest.approx(1.234567, abs=1e-12)
+    np.testing.assert_array_equal(fed[0].accel_B, [0.1, 0.0, 9.8])
+    assert rt._offset.value == pytest.approx(500.0 - 1.234567)  # its arrivals give the clock offset
+    rt._on_fc_imu(FcImu(499.9, 1_234_567, np.zeros(3), np.zeros(3)))  # not after the last one: left out
+    assert len(fed) == 1 and rt.imu_counts == {"fed": 1, "camera_ignored": 0, "fc_before_clock": 0,
+                                               "fc_out_of_order": 1}
+    rt._ignore_camera_imu(None)
+    assert rt.imu_counts["camera_ignored"] == 1 and len(fed) == 1
+
+
+def test_the_flight_controllers_imu_is_placed_by_timesync_against_the_camera_frames_clock():
+    from nova.runtime.px4_offboard import FcImu
+
+    rt, fed, clock = _fc_imu_runtime(sensor_clock=False)
+    rt._on_fc_imu(FcImu(500.0, 10_000, np.zeros(3), np.zeros(3), t_sample_s=499.99))
+    assert fed == [] and rt.imu_counts["fc_before_clock"] == 1  # no frame yet: nothing to place it against
+    rt._offset.add(500.0, 20.0)  # a frame captured at 20 s on the camera's clock arrived at 500 s
+    rt._on_fc_imu(FcImu(500.01, 20_000, np.zeros(3), np.zeros(3), t_sample_s=500.004))
+    assert fed[-1].t == pytest.approx(20.004)  # its own stamp through TIMESYNC, mapped to the sensor clock
+    rt._on_fc_imu(FcImu(500.02, 25_000, np.zeros(3), np.zeros(3)))  # before a round trip: its arrival
+    assert fed[-1].t == pytest.approx(20.02) and len(fed) == 2
+
+
+def test_the_flight_controllers_imu_needs_a_link_that_delivers_it():
+    rt, _, _ = _fc_imu_runtime(sensor_clock=False, link=SimpleNamespace(attitude=None))
+    with pytest.raises(ValueError, match="HIGHRES_IMU"):
+        rt.start()

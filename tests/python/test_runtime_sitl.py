@@ -23,7 +23,7 @@ from nova.cli import main  # noqa: E402
 from nova.config import NovaConfig  # noqa: E402
 from nova.runtime import OffboardSettings, Px4Offboard, ThrustModel  # noqa: E402
 from nova.runtime.camera_stream import CameraStreamClient  # noqa: E402
-from nova.runtime.cli import build_pipeline  # noqa: E402
+from nova.runtime.cli import StreamRequests, build_pipeline  # noqa: E402
 from nova.runtime.px4_protocol import TYPE_MASK_ATTITUDE, mavlink  # noqa: E402
 from nova.runtime.px4_standin import StandInSettings  # noqa: E402
 from nova.runtime.runner import Runtime  # noqa: E402
@@ -65,12 +65,15 @@ class Flight:
             self.link = Px4Offboard(f"udpout:{fh}:{fp}", thrust, settings).start()
         self.runtime = Runtime(config, pipeline, self.camera, self.link,
                                fc_time_is_sensor_clock=self.camera.hello.get("fc_time") == "sensor_clock").start()
+        self.streams = StreamRequests(self.link, config).start()  # as nova run asks for its streams
+        fc_imu = config.runtime.imu_source == "flight_controller"
         self.arm_error = None
         if arm:
             end = time.monotonic() + 10
             while time.monotonic() < end:
                 st = self.link.status()
-                if not st.heartbeat_lost and st.stream_s >= 1.25 and st.landed_state == "on_ground":
+                if not st.heartbeat_lost and st.stream_s >= 1.25 and st.landed_state == "on_ground" and (
+                        not fc_imu or self.runtime.imu_counts["fed"] > 0):
                     break
                 time.sleep(0.02)
             self.runtime.arm(lambda prompt: True)
@@ -80,6 +83,7 @@ class Flight:
 
     def finish(self):
         self.thread.join(timeout=120)
+        self.streams.stop()
         self.runtime.stop()
         self.link.close()
         self.camera.close()
@@ -155,7 +159,7 @@ def test_offboard_handshake_streams_setpoints_before_the_switch(mission):
     assert t_first is not None and t_offboard is not None
     assert t_offboard - t_first >= 1.0  # PX4: more than a second of setpoints before OFFBOARD
     assert f.link.address.kind == "udp"  # the listening link heard the flight controller first
-    cmds = f.sitl.standin.commands
+    cmds = [c for c in f.sitl.standin.commands if c[0] != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]  # stream rates
     assert cmds[:2] == [(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_ACCEPTED),
                         (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED)]
     assert f.standin_event("armed") >= t_offboard
@@ -190,6 +194,23 @@ def test_short_mission_flies_end_to_end(mission):
     assert ended == [], f"{ended}\n{f.reasons.summary(t_stream_end)}"
 
 
+def test_a_short_mission_on_the_flight_controllers_imu():
+    """runtime.imu_source: flight_controller: the pipeline runs on PX4's HIGHRES_IMU (asked for at imu.rate_hz),
+    the camera stream's own samples are left out, and the mission flies as on the camera's."""
+    f = Flight(8.0, listen=True, changes={"runtime": {"imu_source": "flight_controller"}})
+    res = f.finish()
+    s = f.runtime.summary()
+    assert f.streams.results == {"ATTITUDE_QUATERNION": "accepted", "HIGHRES_IMU": "accepted"}
+    n = s["imu_samples"]
+    # ≈ 200 Hz for the ≈ 8 s flown; the camera's samples all left out, none fed twice
+    assert n["fed"] >= 0.5 * 200 * 6 and n["camera_ignored"] >= 0.5 * 200 * 6 and n["fc_out_of_order"] == 0
+    assert n["fed"] <= f.link.imu_received
+    m = res.metrics
+    assert m["collisions"] == 0 and res.extra["t_acquired"] is not None
+    assert float(np.max(res.trace["p_W"][:, 2])) > 1.0  # it took off
+    assert m["distance_m_min"] >= m["d_safe_m"] - 1.0
+
+
 def test_no_arming_without_arm():
     f = Flight(3.0, arm=False, changes={"runtime": {"tick_on_frame": False}})
     time.sleep(2.5)
@@ -198,7 +219,8 @@ def test_no_arming_without_arm():
     res = f.finish()
     s = f.runtime.summary()
     assert s["frames_processed"] >= 1 and s["control_ticks"]["frame"] == 0  # runtime.tick_on_frame off: the timer
-    assert f.sitl.standin.commands == []  # no DO_SET_MODE, no ARM: nothing but setpoints and heartbeats
+    # no DO_SET_MODE, no ARM: nothing but setpoints, heartbeats and the attitude stream's rate
+    assert f.sitl.standin.commands == [(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)]
     assert not f.sitl.standin.armed and f.sitl.standin.mode == "LOITER"
     assert st.setpoint == "idle" and sp is not None and sp.thrust == 0.0
     assert res.metrics["speed_kmh_max"] < 1.0  # it never left the ground
@@ -223,7 +245,45 @@ def test_nova_run_cli_without_arm_against_sitl(capsys):
     th.join(timeout=30)
     out = capsys.readouterr().out
     assert "not arming (no --arm)" in out and '"armed_by_nova": false' in out
-    assert sitl.standin.commands == [] and not sitl.standin.armed
+    # nothing but setpoints, heartbeats and the attitude stream's rate (runtime.attitude_rate_hz): no mode, no arm
+    assert sitl.standin.commands == [(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_RESULT_ACCEPTED)]
+    assert not sitl.standin.armed
+
+
+def test_nova_run_cli_on_the_flight_controllers_imu_against_sitl(capsys):
+    import json
+
+    sitl = Sitl("urban-maze", seed=0, fast=True, duration_s=3.0)
+    th = threading.Thread(target=lambda: sitl.run(realtime=True, wait_for_client_s=10.0), daemon=True)
+    th.start()
+    (ch, cp), (fh, fp) = sitl.camera_address, sitl.fc_address
+    assert main(["run", "--camera", f"sitl:{ch}:{cp}", "--fc", f"udpout:{fh}:{fp}", "--duration", "2",
+                 "--imu", "fc"]) == 0
+    th.join(timeout=30)
+    out = capsys.readouterr().out
+    summary = json.loads(out[out.index("{"):])
+    assert summary["imu_source"] == "flight_controller"
+    assert summary["fc_streams"] == {"ATTITUDE_QUATERNION": "accepted", "HIGHRES_IMU": "accepted"}
+    assert summary["imu_samples"]["fed"] > 100 and summary["imu_samples"]["camera_ignored"] > 100
+    assert main(["run", "--camera", "replay:nowhere", "--fc", "replay", "--imu", "fc"]) == 2
+    assert "leave --imu fc out" in capsys.readouterr().err
+
+
+def test_arming_is_refused_without_the_flight_controllers_imu(capsys):
+    """runtime.imu_source: flight_controller and no HIGHRES_IMU fed within arm_wait_s: nova run does not arm."""
+    from types import SimpleNamespace
+
+    from nova.runtime.cli import _arm
+
+    config = NovaConfig().updated({"runtime": {"imu_source": "flight_controller", "arm_wait_s": 0.2}})
+    st = SimpleNamespace(heartbeat_lost=False, stream_s=5.0, landed_state="on_ground")
+    link = SimpleNamespace(status=lambda: st, settings=OffboardSettings(), imu_received=0)
+    armed = []
+    runtime = SimpleNamespace(imu_counts={"fed": 0, "fc_before_clock": 0}, arm=armed.append)
+    streams = SimpleNamespace(fc_imu=True, results={"HIGHRES_IMU": "MAV_CMD_SET_MESSAGE_INTERVAL refused: DENIED"})
+    assert _arm(runtime, link, config, True, streams) == 3 and armed == []
+    err = capsys.readouterr().err
+    assert "no IMU sample from the flight controller" in err and "DENIED" in err and "nothing was sent" in err
 
 
 FAST = {"runtime": {"failsafe": {"fault_land_s": 1.5, "heartbeat_timeout_s": 1.0}}}

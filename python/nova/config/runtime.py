@@ -138,3 +138,15 @@ class RuntimeConfig(Section):
         10.0, gt=0, le=600,
         description="nova run --arm waits at most this long for the flight controller's heartbeat and the "
                     "setpoint prestream before it asks for the confirmation (s)")
+    imu_source: Literal["camera", "flight_controller"] = Field(
+        "camera",
+        description="where the pipeline's IMU samples come from: 'camera' (the camera source's own IMU: the "
+                    "D455's gyro and accelerometer, nova sitl's camera stream) or 'flight_controller' (PX4's "
+                    "HIGHRES_IMU, which nova run asks for at imu.rate_hz; FRD → FLU, placed on the sensor clock "
+                    "through TIMESYNC and the camera frames' arrival; docs/runtime.md, 'The flight controller's "
+                    "IMU'). nova run --imu camera|fc sets it")
+    attitude_rate_hz: float = Field(
+        50.0, ge=0, le=500,
+        description="nova run asks the flight controller for ATTITUDE_QUATERNION at this rate once its heartbeat is "
+                    "heard (MAV_CMD_SET_MESSAGE_INTERVAL; Hz; 0: not asked, the flight controller's own rate). A "
+                    "refusal is a warning: PX4 streams the attitude to a companion by default")

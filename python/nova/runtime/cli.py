@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 import time
@@ -43,6 +44,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the monocular relative-disparity network that completes a real camera's stereo depth: none "
                         "(the stereo alone; what the default, the simulator's stand-in, means for a real camera), "
                         "NOVA's shipped network (onnx) or a fixed-size ONNX file (sets perception.depth_network)")
+    p.add_argument("--imu", default=None, choices=("camera", "fc"),
+                   help="the IMU the pipeline runs on: the camera source's own (camera, default) or the flight "
+                        "controller's HIGHRES_IMU, asked for at imu.rate_hz (fc; sets runtime.imu_source)")
     p.add_argument("--log", default=None, metavar="DIR",
                    help="write DIR/run.mcap (sensors, detections, estimate, plan, commands, failsafe events: "
                         "Foxglove opens it, `nova replay` re-runs it; runtime.log in the configuration) and "
@@ -146,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
     from nova.detection.factory import with_detector, with_prompt
 
     config = with_depth(with_prompt(with_detector(load_config(args.config), args.detector), args.prompt), args.depth)
+    if args.imu is not None:
+        config = config.updated({"runtime": {"imu_source": "flight_controller" if args.imu == "fc" else "camera"}})
+    if args.fc == "replay" and args.imu == "fc":
+        raise ValueError("--fc replay plays the log's IMU samples as the camera source's: leave --imu fc out")
     code, summary = fly(args.camera, args.fc, config, args.arm, args.yes, args.duration, log_dir=args.log)
     if args.log:
         out = Path(args.log)
@@ -185,11 +193,14 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
         camera.close()
         raise
     sensor_clock = camera.hello.get("fc_time") == "sensor_clock" or fc == "replay"
+    if fc == "replay" and config.runtime.imu_source == "flight_controller":  # a log made with the FC's IMU
+        config = config.updated({"runtime": {"imu_source": "camera"}})  # its samples come back from the log
     runtime = Runtime(config, pipeline, camera, link, fc_time_is_sensor_clock=sensor_clock, log=log).start()
+    streams = StreamRequests(link, config).start() if fc != "replay" else None
     code = 0
     try:
         if arm:
-            code = _arm(runtime, link, config, yes)
+            code = _arm(runtime, link, config, yes, streams)
         else:
             print("nova run: not arming (no --arm): idle setpoints only; the flight controller keeps its mode",
                   flush=True)
@@ -198,22 +209,89 @@ def fly(camera_spec: str, fc: str, config, arm: bool, yes: bool, duration_s: Opt
     except KeyboardInterrupt:
         print("nova run: interrupted", file=sys.stderr)
     finally:
+        if streams is not None:
+            streams.stop()
         _finish(runtime, link, camera)
         if log is not None:
             log.close()
-    return code, runtime.summary()
+    summary = runtime.summary()
+    summary["fc_streams"] = None if streams is None else dict(streams.results)
+    return code, summary
 
 
-def _arm(runtime, link, config, yes: bool) -> int:
+class StreamRequests:
+    """What ``nova run`` asks the flight controller to stream, once its heartbeat is heard (a thread, so that
+    nothing waits for it): ATTITUDE_QUATERNION at ``runtime.attitude_rate_hz`` (a refusal is a warning: PX4
+    streams it to a companion anyway) and, with ``runtime.imu_source: flight_controller``, HIGHRES_IMU at
+    ``imu.rate_hz`` (a refusal is an error, and arming is refused without IMU samples). :attr:`results`: message
+    name → "accepted" or the refusal's text."""
+
+    def __init__(self, link, config) -> None:
+        import threading
+
+        self.link = link
+        self.wanted = []
+        if config.runtime.attitude_rate_hz > 0:
+            self.wanted.append(("ATTITUDE_QUATERNION", float(config.runtime.attitude_rate_hz)))
+        self.fc_imu = config.runtime.imu_source == "flight_controller"
+        if self.fc_imu:
+            self.wanted.append(("HIGHRES_IMU", float(config.imu.rate_hz)))
+        self.results: dict = {}
+        self.done = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="nova-fc-streams", daemon=True)
+
+    def start(self) -> "StreamRequests":
+        if self.wanted:
+            self._thread.start()
+        else:
+            self.done.set()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=3.0)
+
+    def _run(self) -> None:
+        from nova.runtime.px4_offboard import FlightControllerRefused
+
+        try:
+            while not self._stop.is_set() and not self.link.wait_for_heartbeat(0.2):
+                pass
+            for name, rate in self.wanted:
+                if self._stop.is_set():
+                    return
+                try:
+                    self.link.request_message_interval(name, rate)
+                    self.results[name] = "accepted"
+                except (FlightControllerRefused, RuntimeError) as exc:
+                    self.results[name] = str(exc)
+                    level = logging.ERROR if name == "HIGHRES_IMU" else logging.WARNING
+                    logging.getLogger(__name__).log(level, "nova run: %s at %g Hz not set: %s", name, rate, exc)
+        finally:
+            self.done.set()
+
+
+def _arm(runtime, link, config, yes: bool, streams: Optional[StreamRequests] = None) -> int:
     from nova.runtime.px4_offboard import FlightControllerRefused
 
     wait = config.runtime.arm_wait_s
     end = time.monotonic() + wait
+    fc_imu = streams is not None and streams.fc_imu
     while time.monotonic() < end:
         st = link.status()
-        if not st.heartbeat_lost and st.stream_s >= link.settings.prestream_s and st.landed_state != "undefined":
+        if not st.heartbeat_lost and st.stream_s >= link.settings.prestream_s and st.landed_state != "undefined" \
+                and (not fc_imu or runtime.imu_counts["fed"] > 0):
             break
         time.sleep(0.05)
+    if fc_imu and runtime.imu_counts["fed"] == 0:
+        asked = streams.results.get("HIGHRES_IMU", "no answer yet")
+        print(f"nova run: arming refused: no IMU sample from the flight controller within {wait:g} s "
+              f"(runtime.imu_source: flight_controller; HIGHRES_IMU at {config.imu.rate_hz:g} Hz: {asked}; "
+              f"received {link.imu_received}, before the camera's clock {runtime.imu_counts['fc_before_clock']}); "
+              "nothing was sent", file=sys.stderr)
+        return 3
     try:
         runtime.arm(_confirm(yes))
     except FlightControllerRefused as exc:

@@ -14,6 +14,10 @@ What PX4 requires, and what this link does about it (docs/runtime.md cites the P
   ``prestream_s`` and the caller's ``confirm(prompt)`` returned True, with the idle setpoint on the ground (no
   thrust at arming) and a non-idle one in the air (no drop at the switch); otherwise nothing is sent.
 
+IMU: with ``on_imu`` set, each HIGHRES_IMU (PX4's ``sensor_combined``: specific force and body rates in FRD, stamped
+in µs since its boot) reaches it as an :class:`FcImu` in FLU; :meth:`Px4Offboard.request_message_interval` asks
+the flight controller to stream it (MAV_CMD_SET_MESSAGE_INTERVAL).
+
 Time: the link runs MAVLink's TIMESYNC with the flight controller (``timesync_rate_hz`` requests; it answers the
 flight controller's own), so each attitude carries the local time of its sample (:attr:`FcAttitude.t_sample_s`)
 besides its arrival (:mod:`nova.runtime.timesync`).
@@ -52,10 +56,12 @@ from nova.runtime.thrust import GRAVITY_MPS2, ThrustModel
 from nova.runtime.timesync import TimeSync
 from nova.runtime.transport import open_transport, parse_fc_address
 
-__all__ = ["FcAttitude", "FcStatus", "FlightControllerRefused", "OffboardSettings", "Px4Offboard"]
+__all__ = ["FcAttitude", "FcImu", "FcStatus", "FlightControllerRefused", "OffboardSettings", "Px4Offboard"]
 
 _log = logging.getLogger(__name__)
 
+_HIGHRES_ACCEL_GYRO = 0b111111
+"""HIGHRES_IMU.fields_updated bits 0–5: xacc, yacc, zacc, xgyro, ygyro, zgyro fresh in the message."""
 
 
 class FlightControllerRefused(RuntimeError):
@@ -120,6 +126,23 @@ class FcAttitude:
 
 
 @dataclass(frozen=True)
+class FcImu:
+    """One HIGHRES_IMU sample of the flight controller in NOVA's frames."""
+
+    t_s: float
+    """Local receive time (time.monotonic, s)."""
+    time_usec: int
+    """The flight controller's timestamp (µs since its boot)."""
+    accel_B: np.ndarray
+    """Specific force, FLU (m/s²; at rest (0, 0, +g))."""
+    gyro_B: np.ndarray
+    """Body rates, FLU (rad/s)."""
+    t_sample_s: Optional[float] = None
+    """The local time (time.monotonic, s) of the sample: time_usec through TIMESYNC; None before the first round
+    trip."""
+
+
+@dataclass(frozen=True)
 class FcStatus:
     """A snapshot of the link."""
 
@@ -163,7 +186,8 @@ class Px4Offboard:
     """
 
     def __init__(self, address: str, thrust: ThrustModel, settings: OffboardSettings = OffboardSettings(),
-                 on_heartbeat_lost: Optional[Callable[[float], None]] = None) -> None:
+                 on_heartbeat_lost: Optional[Callable[[float], None]] = None,
+                 on_imu: Optional[Callable[[FcImu], None]] = None) -> None:
         self.address = parse_fc_address(address)
         if not isinstance(thrust, ThrustModel):
             raise TypeError(f"thrust must be a nova.runtime.ThrustModel, got {type(thrust).__name__}")
@@ -171,6 +195,15 @@ class Px4Offboard:
             raise TypeError(f"settings must be an OffboardSettings, got {type(settings).__name__}")
         if on_heartbeat_lost is not None and not callable(on_heartbeat_lost):
             raise TypeError("on_heartbeat_lost must be a callable(age_s) or None")
+        if on_imu is not None and not callable(on_imu):
+            raise TypeError("on_imu must be a callable(FcImu) or None")
+        self.on_imu = on_imu
+        """Called from the receive thread with each HIGHRES_IMU (an :class:`FcImu`); None: IMU messages are
+        counted and dropped."""
+        self.imu_received = 0
+        """HIGHRES_IMU messages with fresh, finite accelerometer and gyroscope fields."""
+        self.imu_rejected = 0
+        """HIGHRES_IMU messages left out: a field not updated (fields_updated) or not finite."""
         self.thrust = thrust
         self.settings = settings
         self._on_heartbeat_lost = on_heartbeat_lost
@@ -350,6 +383,20 @@ class Px4Offboard:
         """Disarm (PX4 refuses in the air unless `force`); raises unless ACCEPTED."""
         self._command_accepted(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM if force else 0.0)
 
+    def request_message_interval(self, message: str, rate_hz: float) -> None:
+        """Ask the flight controller to stream ``message`` (a MAVLink message name, e.g. "HIGHRES_IMU") at
+        ``rate_hz`` (> 0), or to stop it (0): MAV_CMD_SET_MESSAGE_INTERVAL with the interval in µs (−1: off).
+        ValueError for a name MAVLink does not know or a rate that is not finite and ≥ 0; raises
+        FlightControllerRefused unless ACCEPTED (a flight controller that cannot stream it)."""
+        if not isinstance(message, str) or not hasattr(mavlink, f"MAVLINK_MSG_ID_{message}"):
+            raise ValueError(f"message must be a MAVLink message name such as 'HIGHRES_IMU', got {message!r}")
+        rate = finite_number(rate_hz, "rate_hz")
+        if rate < 0:
+            raise ValueError(f"rate_hz must be >= 0 (0: stop the stream), got {rate}")
+        interval_us = -1.0 if rate == 0 else 1e6 / rate
+        self._command_accepted(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                               float(getattr(mavlink, f"MAVLINK_MSG_ID_{message}")), interval_us)
+
     # ---- state ----------------------------------------------------------------------------------------------
     @property
     def attitude(self) -> Optional[FcAttitude]:
@@ -510,6 +557,23 @@ class Px4Offboard:
                 self._handle(msg)
             self._check_heartbeat()
 
+    def _on_highres_imu(self, msg, now: float) -> None:
+        a_F = (msg.xacc, msg.yacc, msg.zacc)
+        w_F = (msg.xgyro, msg.ygyro, msg.zgyro)
+        if (int(msg.fields_updated) & _HIGHRES_ACCEL_GYRO) != _HIGHRES_ACCEL_GYRO or not all(
+                math.isfinite(c) for c in a_F + w_F):
+            self.imu_rejected += 1
+            return
+        self.imu_received += 1
+        if self.on_imu is None:
+            return
+        imu = FcImu(now, int(msg.time_usec), frames.flu_from_frd(a_F), frames.flu_from_frd(w_F),
+                    self.timesync.local_time(int(msg.time_usec) * 1e-6))
+        try:
+            self.on_imu(imu)
+        except Exception:  # the receive loop must survive its caller's callback
+            _log.exception("on_imu raised")
+
     def _check_heartbeat(self) -> None:
         with self._lock:
             if self._hb_t is None or self._hb_lost_reported:
@@ -546,6 +610,8 @@ class Px4Offboard:
                              self.timesync.local_time(msg.time_boot_ms * 1e-3))
             with self._lock:
                 self._attitude = att
+        elif kind == "HIGHRES_IMU":
+            self._on_highres_imu(msg, now)
         elif kind == "TIMESYNC":
             reply = TimeSync.answer(int(msg.tc1), int(msg.ts1), now)
             if reply is not None:  # the flight controller's request

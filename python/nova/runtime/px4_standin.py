@@ -19,7 +19,12 @@ reports. The rules it models (docs/runtime.md, "PX4 stand-in", cites the PX4 pag
   vehicles can't switch to this mode without valid local position").
 * It sends HEARTBEAT (1 Hz, like PX4), ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, VFR_HUD (once the simulator gave
   a height: :meth:`Px4StandIn.set_vertical`; PX4's barometric height and climb rate) and COMMAND_ACK to the
-  companion's address, or to the last sender when none is given.
+  companion's address, or to the last sender when none is given; HIGHRES_IMU (the simulator's samples,
+  :meth:`Px4StandIn.set_imu`) only once a companion asked for it.
+* MAV_CMD_SET_MESSAGE_INTERVAL (param1 the message id, param2 the interval in µs: > 0 that interval, 0 the
+  stand-in's default, −1 off) is ACCEPTED for the messages it streams (ATTITUDE_QUATERNION, EXTENDED_SYS_STATE,
+  VFR_HUD, HIGHRES_IMU) and DENIED for any other; HIGHRES_IMU goes out with the first sample at least one interval
+  after the last one sent (by the samples' own stamps), so it is never faster than the simulator's IMU.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -54,6 +59,9 @@ _NEEDS_POSITION = ("LOITER", "POSCTL", "RTL", "LAND", "MISSION")
 
 _log = logging.getLogger(__name__)
 
+_HIGHRES_ACCEL_GYRO = 0b111111
+"""HIGHRES_IMU.fields_updated: xacc … zgyro (bits 0–5) fresh in this message."""
+
 
 @dataclass(frozen=True)
 class StandInSettings:
@@ -72,6 +80,8 @@ class StandInSettings:
     attitude_rate_hz: float = 50.0
     ext_sys_state_rate_hz: float = 5.0
     vfr_hud_rate_hz: float = 4.0
+    highres_imu_rate_hz: float = 0.0
+    """HIGHRES_IMU before any MAV_CMD_SET_MESSAGE_INTERVAL (Hz; 0: not streamed until asked for)."""
     local_position: bool = True
     """PX4 has a local position estimate (GPS, optical flow, vision); False: Land, Hold, Position and Return are
     refused (module docstring)."""
@@ -86,6 +96,9 @@ class StandInSettings:
             if v not in PX4_MODES or v == "OFFBOARD":
                 raise ValueError(f"StandInSettings.{name} must be a PX4 mode other than OFFBOARD, one of "
                                  f"{sorted(set(PX4_MODES) - {'OFFBOARD'})}; got {v!r}")
+        if not (math.isfinite(self.highres_imu_rate_hz) and self.highres_imu_rate_hz >= 0):
+            raise ValueError(f"StandInSettings.highres_imu_rate_hz must be finite and >= 0, got "
+                             f"{self.highres_imu_rate_hz!r}")
 
 
 @dataclass(frozen=True)
@@ -131,6 +144,7 @@ class Px4StandIn:
             raise
         self._peer = companion
         self._mav = codec(settings.system_id, settings.component_id, file=self)
+        self._tx_lock = threading.Lock()  # the loop thread and the simulator's set_imu both send
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
@@ -154,6 +168,18 @@ class Px4StandIn:
         """Receive time (time.monotonic) of the first SET_ATTITUDE_TARGET."""
         self.commands: List[Tuple[int, int]] = []
         """(MAV_CMD, MAV_RESULT) of each COMMAND_LONG received."""
+        s = settings
+        self._default_period_s: Dict[int, float] = {
+            mavlink.MAVLINK_MSG_ID_VFR_HUD: 1.0 / s.vfr_hud_rate_hz,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 1.0 / s.attitude_rate_hz,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0 / s.ext_sys_state_rate_hz,
+            mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 1.0 / s.highres_imu_rate_hz if s.highres_imu_rate_hz > 0 else math.inf,
+        }
+        self._period_s: Dict[int, float] = dict(self._default_period_s)
+        """Each streamed message's interval (s; inf: off), as MAV_CMD_SET_MESSAGE_INTERVAL set it."""
+        self._imu_last_us: Optional[int] = None  # stamp of the last HIGHRES_IMU sent
+        self.imu_sent = 0
+        """HIGHRES_IMU messages sent."""
 
     # ---- lifetime -------------------------------------------------------------------------------------------
     def start(self) -> "Px4StandIn":
@@ -203,6 +229,29 @@ class Px4StandIn:
             raise ValueError(f"alt_m and climb_mps must be finite, got {alt_m!r}, {climb_mps!r}")
         with self._lock:
             self._vertical = (a, c)
+
+    def set_imu(self, accel_F, gyro_F, time_usec: int) -> None:
+        """One IMU sample of the simulator: specific force (FRD, m/s²; at rest (0, 0, −g)) and body rates (FRD,
+        rad/s), stamped ``time_usec`` (µs on the clock of the attitude stamps). Sent as HIGHRES_IMU at once when
+        its interval (MAV_CMD_SET_MESSAGE_INTERVAL, default off) has passed since the last one sent."""
+        with self._lock:
+            period = self._period_s[mavlink.MAVLINK_MSG_ID_HIGHRES_IMU]
+            if not math.isfinite(period):
+                return
+            t_us = int(time_usec)
+            last = self._imu_last_us
+            # 1 % early is on time: 200 Hz samples stamped in whole µs keep a requested 200 Hz
+            if last is not None and 0 <= t_us - last < 0.99 * period * 1e6:
+                return
+            self._imu_last_us = t_us
+        a = np.asarray(accel_F, dtype=float)
+        w = np.asarray(gyro_F, dtype=float)
+        if a.shape != (3,) or w.shape != (3,) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
+            raise ValueError(f"accel_F and gyro_F must be 3 finite numbers each, got {a.tolist()} and {w.tolist()}")
+        nan = float("nan")
+        self._send(self._mav.highres_imu_encode(t_us & 0xFFFFFFFFFFFFFFFF, *a.tolist(), *w.tolist(), nan, nan, nan,
+                                                nan, nan, nan, nan, _HIGHRES_ACCEL_GYRO))
+        self.imu_sent += 1
 
     def set_landed_state(self, state: str) -> None:
         """"on_ground", "in_air", "takeoff", "landing" or "undefined" (EXTENDED_SYS_STATE.landed_state)."""
@@ -298,6 +347,18 @@ class Px4StandIn:
                 self._armed = False
                 return mavlink.MAV_RESULT_ACCEPTED
             return mavlink.MAV_RESULT_DENIED
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval_us = int(msg.param1), float(msg.param2)
+            if msg_id not in self._period_s or not math.isfinite(interval_us):
+                return mavlink.MAV_RESULT_DENIED
+            if interval_us == 0:
+                self._period_s[msg_id] = self._default_period_s[msg_id]
+            elif interval_us < 0:
+                self._period_s[msg_id] = math.inf
+            else:
+                self._period_s[msg_id] = interval_us * 1e-6
+            self.events.append(StandInEvent(now, f"message {msg_id} interval {interval_us:g} us"))
+            return mavlink.MAV_RESULT_ACCEPTED
         if cmd == mavlink.MAV_CMD_NAV_LAND:
             if not self.settings.local_position:
                 self.events.append(StandInEvent(now, "LAND refused: no local position estimate"))
@@ -312,8 +373,8 @@ class Px4StandIn:
         with self._lock:
             result = self._command_result(msg, now)
             self.commands.append((int(msg.command), result))
-        self._mav.send(self._mav.command_ack_encode(int(msg.command), result, 0, 0, msg.get_srcSystem(),
-                                                     msg.get_srcComponent()))
+        self._send(self._mav.command_ack_encode(int(msg.command), result, 0, 0, msg.get_srcSystem(),
+                                                msg.get_srcComponent()))
 
     def _check_offboard_loss(self, now: float) -> None:
         with self._lock:
@@ -321,6 +382,10 @@ class Px4StandIn:
                 self._set_mode(self.settings.offboard_loss_mode, now, "failsafe: offboard setpoints lost")
 
     # ---- the wire -------------------------------------------------------------------------------------------
+    def _send(self, msg) -> None:
+        with self._tx_lock:
+            self._mav.send(msg)
+
     def write(self, buf: bytes) -> None:
         """pymavlink's file interface: one datagram to the companion."""
         if self._peer is not None:
@@ -344,7 +409,7 @@ class Px4StandIn:
         with self._lock:
             armed, mode = self._armed, self._mode
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-        self._mav.send(self._mav.heartbeat_encode(
+        self._send(self._mav.heartbeat_encode(
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base, px4_custom_mode(mode),
             mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY))
 
@@ -352,33 +417,37 @@ class Px4StandIn:
         with self._lock:
             q, w, ms = self._q_NF, self._rates_F, self._att_ms
         ms = self._time_boot_ms(now) if ms is None else ms
-        self._mav.send(self._mav.attitude_quaternion_encode(ms, *q.tolist(), *w.tolist()))
+        self._send(self._mav.attitude_quaternion_encode(ms, *q.tolist(), *w.tolist()))
 
     def _send_ext_sys_state(self, now: float) -> None:
         with self._lock:
             landed = self._landed
-        self._mav.send(self._mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed))
+        self._send(self._mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed))
 
     def _send_vfr_hud(self, now: float) -> None:
         with self._lock:
             vertical = self._vertical
         if vertical is not None:
-            self._mav.send(self._mav.vfr_hud_encode(0.0, 0.0, 0, 0, vertical[0], vertical[1]))
+            self._send(self._mav.vfr_hud_encode(0.0, 0.0, 0, 0, vertical[0], vertical[1]))
 
     def _loop(self) -> None:
         s = self.settings
+        # [next time, message id (None: HEARTBEAT, whose rate is fixed), send]; the others' periods are _period_s's
         periodic = [
-            [0.0, 1.0 / s.vfr_hud_rate_hz, self._send_vfr_hud],
-            [0.0, 1.0 / s.heartbeat_rate_hz, lambda now: self.heartbeats_enabled and self._send_heartbeat(now)],
-            [0.0, 1.0 / s.attitude_rate_hz, self._send_attitude],
-            [0.0, 1.0 / s.ext_sys_state_rate_hz, self._send_ext_sys_state],
+            [0.0, mavlink.MAVLINK_MSG_ID_VFR_HUD, self._send_vfr_hud],
+            [0.0, None, lambda now: self.heartbeats_enabled and self._send_heartbeat(now)],
+            [0.0, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, self._send_attitude],
+            [0.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, self._send_ext_sys_state],
         ]
         while not self._stop.is_set():
             now = time.monotonic()
             for entry in periodic:
-                if now >= entry[0]:
+                period = 1.0 / s.heartbeat_rate_hz if entry[1] is None else self._period_s[entry[1]]
+                if now >= entry[0] and math.isfinite(period):
                     entry[2](now)
-                    entry[0] = max(entry[0] + entry[1], now)
+                    entry[0] = max(entry[0] + period, now)
+                elif not math.isfinite(period):
+                    entry[0] = now + 0.01  # off: looked at again on the next pass
             self._check_offboard_loss(now)
             timeout = max(0.0, min(min(e[0] for e in periodic) - time.monotonic(), 0.01))
             ready, _, _ = select.select([self._sock], [], [], timeout)
@@ -400,4 +469,4 @@ class Px4StandIn:
             elif kind == "COMMAND_LONG":
                 self._on_command_long(msg, now)
             elif kind == "TIMESYNC" and int(msg.tc1) == 0:  # PX4 answers with its clock (ns since boot)
-                self._mav.send(self._mav.timesync_encode(self._time_boot_ns(time.monotonic()), int(msg.ts1)))
+                self._send(self._mav.timesync_encode(self._time_boot_ns(time.monotonic()), int(msg.ts1)))

@@ -3,9 +3,11 @@ the failsafe-gated command out to the flight controller.
 
 Three activities, each driven by its own clock, sharing the pipeline under one lock:
 
-* **IMU** (the camera stream's reader thread): every sample as it arrives is queued without waiting and fed to
-  ``pipeline.on_imu`` (UKF predict) at once when the pipeline is free, else by whichever activity holds it next,
-  before its own work (with the flight controller's newest attitude → ``pipeline.on_attitude``);
+* **IMU** (the camera stream's reader thread; with ``runtime.imu_source: flight_controller`` the link's receive
+  thread, PX4's HIGHRES_IMU, and the camera's own samples are counted and left out): every sample as it arrives is
+  queued without waiting and fed to ``pipeline.on_imu`` (UKF predict) at once when the pipeline is free, else by
+  whichever activity holds it next, before its own work (with the flight controller's newest attitude →
+  ``pipeline.on_attitude``);
 * **perception** (a worker thread): the newest camera frame only (older unread ones are dropped and counted,
   never queued) → ``pipeline.perceive`` (detector, depth network, depth kernels: without the lock) →
   ``pipeline.integrate`` (association, UKF update, odometry, obstacle points: under the lock);
@@ -25,7 +27,11 @@ delay; a short window, because a simulator that falls behind the wall clock drif
 attitude back to the sensor clock with it: by its own stamp (``time_boot_ms``) through MAVLink TIMESYNC once the
 link has a round trip (:mod:`nova.runtime.timesync`), by its arrival before that, and as is where the flight
 controller's ``time_boot_ms`` is the sensor clock (``fc_time_is_sensor_clock``: ``nova sitl``, as a lockstep PX4
-SITL). The control tick's time never goes back.
+SITL). The control tick's time never goes back. With the flight controller's IMU the offset comes from the camera
+frames' (arrival − timestamp) instead (a real camera's IMU is not used then), and each HIGHRES_IMU is placed like
+the attitude: by its own stamp through TIMESYNC (or as is on a lockstep SITL's sensor clock, where its arrivals
+give the offset), by its arrival before the first round trip; a sample that would not come after the last one
+is left out (counted).
 
 Until :meth:`Runtime.arm` succeeded the link streams the idle setpoint whatever the pipeline says, so that PX4
 can be switched to OFFBOARD and armed on the ground (``Px4Offboard.arm``'s rules). After it, every tick sends
@@ -48,6 +54,7 @@ from nova.config import NovaConfig
 from nova.runtime.brake import Brake, descent_thrust_scale
 from nova.runtime.failsafe import FailsafeSupervisor, SetpointGate
 from nova.runtime.thrust import GRAVITY_MPS2
+from nova.sensors import ImuSample
 
 __all__ = ["Runtime", "percentiles"]
 
@@ -107,6 +114,12 @@ class Runtime:
                            dead_reckoning_s=fs.brake_dead_reckoning_s)
         """The link's hold brakes on the pipeline's velocity over the ground (:mod:`nova.runtime.brake`)."""
         self._imu_fed = 0  # IMU samples fed to the pipeline since the last control tick
+        self.imu_source = config.runtime.imu_source
+        """"camera" or "flight_controller" (runtime.imu_source): whose IMU samples the pipeline gets."""
+        self.imu_counts = {"fed": 0, "camera_ignored": 0, "fc_before_clock": 0, "fc_out_of_order": 0}
+        """IMU samples fed to the pipeline; the camera's left out (flight controller's IMU); the flight controller's
+        left out before the sensor clock was known, or not after the previous one."""
+        self._t_fc_imu = -math.inf
         self._descent_speed_mps = fs.descent_speed_mps
         self.period_s = 1.0 / config.control.rate_hz
         self._lock = threading.Lock()
@@ -139,7 +152,14 @@ class Runtime:
 
     # ---- lifetime -----------------------------------------------------------------------------------------------
     def start(self) -> "Runtime":
-        self.camera.on_imu = self._on_imu
+        if self.imu_source == "flight_controller":
+            if not hasattr(self.link, "on_imu"):
+                raise ValueError("runtime.imu_source 'flight_controller' needs a link that delivers HIGHRES_IMU "
+                                 f"(Px4Offboard), not {type(self.link).__name__}")
+            self.camera.on_imu = self._ignore_camera_imu
+            self.link.on_imu = self._on_fc_imu
+        else:
+            self.camera.on_imu = self._on_imu
         self.camera.start()
         for target, name in ((self._perception_loop, "nova-perception"), (self._control_loop, "nova-control")):
             t = threading.Thread(target=target, name=name, daemon=True)
@@ -171,8 +191,35 @@ class Runtime:
         next (this thread when it is free, else the perception worker or the control tick) feeds the queue to it
         first, so the control tick always runs on every sample that has arrived."""
         wall = self.clock()
-        self.supervisor.note_imu()
         self._offset.add(wall, float(sample.t))
+        self._queue_imu(sample)
+
+    def _ignore_camera_imu(self, sample) -> None:
+        """The camera's IMU while the flight controller's is used: counted, never fed."""
+        self.imu_counts["camera_ignored"] += 1
+
+    def _on_fc_imu(self, imu) -> None:
+        """The link's receive thread: a HIGHRES_IMU (:class:`~nova.runtime.px4_offboard.FcImu`) placed on the sensor
+        clock (module docstring), then queued like a camera sample."""
+        wall = self.clock()
+        if self.fc_time_is_sensor_clock:  # a lockstep SITL: its stamp is the sensor clock, its arrival the offset
+            t = imu.time_usec * 1e-6
+            self._offset.add(wall, t)
+        else:
+            off = self._offset.value
+            if off is None:  # no camera frame yet: nothing to place it against
+                self.imu_counts["fc_before_clock"] += 1
+                return
+            t = (imu.t_sample_s if imu.t_sample_s is not None else imu.t_s) - off
+        if not t > self._t_fc_imu:
+            self.imu_counts["fc_out_of_order"] += 1
+            return
+        self._t_fc_imu = t
+        self._queue_imu(ImuSample(t=t, accel_B=np.asarray(imu.accel_B, dtype=float),
+                                  gyro_B=np.asarray(imu.gyro_B, dtype=float)))
+
+    def _queue_imu(self, sample) -> None:
+        self.supervisor.note_imu()
         self._imu_queue.append(sample)
         if self._lock.acquire(blocking=False):
             try:
@@ -189,6 +236,7 @@ class Runtime:
             try:
                 self.pipeline.on_imu(sample)
                 self._imu_fed += 1
+                self.imu_counts["fed"] += 1
             except Exception as exc:
                 self._fault(f"imu: {exc!r}")
         att = self.link.attitude
@@ -216,6 +264,8 @@ class Runtime:
                 continue
             frame, arrived = got
             self.supervisor.note_frame()
+            if self.imu_source == "flight_controller" and not self.fc_time_is_sensor_clock:
+                self._offset.add(arrived, float(frame.t))  # the camera's clock against ours without its IMU
             t0 = self.clock()
             try:
                 # The frame part (detector, depth network, depth kernels) without the pipeline's lock: IMU samples
@@ -411,6 +461,8 @@ class Runtime:
             "control_ticks": {"timer": self.ticks_on_timer, "frame": self.ticks_on_frame},
             "frames_received": getattr(self.camera, "frames_received", None),
             "frames_processed": self.frames_processed,
+            "imu_source": self.imu_source,
+            "imu_samples": dict(self.imu_counts),
             "frames_dropped_newest_only": getattr(self.camera, "frames_dropped", None),
             "armed_by_nova": self._armed,
             "armed_at_s": None if self.t_armed is None else round(self.t_armed - self.t0, 3),

@@ -7,7 +7,9 @@ It owns the mission's world, the plant, the PX4-like rate loop and the simulated
   offboard-loss failsafe, arming, land), whose setpoints fly the plant through :class:`Px4FlightModes` and which
   reports the plant's attitude (with the flight controller's attitude noise) and landed state;
 * a camera server (:class:`nova.runtime.camera_stream.CameraStreamServer`): 200 Hz IMU samples and camera frames
-  at ``camera.rate_hz`` with their capture times on the sensor clock (the simulation clock).
+  at ``camera.rate_hz`` with their capture times on the sensor clock (the simulation clock); the same IMU
+  samples go out as the flight controller's HIGHRES_IMU when the companion asks for it (one simulated IMU: a
+  real drone's camera and flight controller have two, with their own noise and mounting).
 
 At the end it writes ``DIR/metrics.json`` (the fields of ``nova sim``, scored from the ground truth and the
 companion's telemetry: which frames it accepted and with which box, whether its estimate was stale) and
@@ -265,6 +267,9 @@ class Sitl:
                 sample = self.imu.sample(t, st)
                 if camera_on:
                     self.camera_server.send_imu(sample)
+                # the same sample as PX4's HIGHRES_IMU (sent only once a companion asked for it)
+                self.standin.set_imu(fr.frd_from_flu(sample.accel_B), fr.frd_from_flu(sample.gyro_B),
+                                     time_usec=round(t * 1e6))
                 sp = self.standin.latest_setpoint
                 mode, armed = self.standin.mode, self.standin.armed
                 if self.modes.auto_disarm(t, st, mode, armed):
