@@ -728,3 +728,32 @@ def test_highres_imu_without_fresh_accel_and_gyro_fields_is_left_out():
     finally:
         sock.close()
         link.close()
+
+
+def test_a_listening_link_keeps_replying_to_the_flight_controller_when_a_ground_station_sends_too(linked):
+    """udp: replies to the sender of the flight controller's heartbeat, not to the last sender: a ground station's
+    heartbeat on the same port must not take the setpoint stream."""
+    link, standin = linked
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        gcs.bind(("127.0.0.1", 0))
+        gcs.settimeout(0.05)
+        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=mavlink.MAV_COMP_ID_MISSIONPLANNER)
+        for _ in range(3):
+            gcs.sendto(mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(mav),
+                       link.local_address)
+            mav.seq = (mav.seq + 1) % 256
+            time.sleep(0.05)
+        n_before = standin.latest_setpoint.t_s if standin.latest_setpoint else -math.inf
+        got = []
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            try:
+                got.append(gcs.recv(65535))
+            except socket.timeout:
+                pass
+        assert got == []  # nothing went to the ground station
+        assert wait_until(lambda: standin.latest_setpoint is not None and standin.latest_setpoint.t_s > n_before)
+        assert link._transport.pinned and link._transport.peer == ("127.0.0.1", standin.address[1])
+    finally:
+        gcs.close()

@@ -594,6 +594,9 @@ class Px4Offboard:
         if kind == "HEARTBEAT":
             if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
                 return  # another companion, a camera or a ground station
+            pin = getattr(self._transport, "pin_peer", None)
+            if pin is not None:  # replies go to the flight controller, not to whoever sent last
+                pin()
             with self._lock:
                 self._hb_t = now
                 self._hb_lost_reported = False

@@ -65,7 +65,10 @@ def parse_fc_address(address: str) -> FcAddress:
 
 
 class UdpTransport:
-    """A UDP socket: listening (replies to the last sender) or sending to a fixed destination."""
+    """A UDP socket: listening or sending to a fixed destination. Listening, it replies to the last sender until
+    :meth:`pin_peer` fixes the reply address to the sender of the datagram just read (the link pins it on the
+    flight controller's heartbeat, so that a second MAVLink source on the same port, a ground station, does not
+    take the replies); a later pin follows the flight controller to a new address."""
 
     def __init__(self, address: FcAddress) -> None:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -80,6 +83,8 @@ class UdpTransport:
             self._sock.close()
             raise ValueError(f"fc address {address}: cannot open the UDP socket ({exc})") from exc
         self._listen = address.kind == "udp"
+        self._last_sender: Optional[Tuple[str, int]] = None
+        self._pinned = False
 
     @property
     def local_address(self) -> Tuple[str, int]:
@@ -88,6 +93,18 @@ class UdpTransport:
     @property
     def peer(self) -> Optional[Tuple[str, int]]:
         return self._peer
+
+    @property
+    def pinned(self) -> bool:
+        """Whether a listening socket's reply address is fixed (:meth:`pin_peer`)."""
+        return self._pinned
+
+    def pin_peer(self) -> None:
+        """A listening socket replies only to the sender of the last datagram read from now on (nothing to do for a
+        sending one, or before any datagram)."""
+        if self._listen and self._last_sender is not None:
+            self._peer = self._last_sender
+            self._pinned = True
 
     def write(self, buf: bytes) -> bool:
         """Send one datagram; False (nothing sent) while a listening link has not heard its peer yet."""
@@ -108,7 +125,8 @@ class UdpTransport:
             data, addr = self._sock.recvfrom(UDP_MAX_DATAGRAM)
         except OSError:
             return b""
-        if self._listen:
+        self._last_sender = addr
+        if self._listen and not self._pinned:
             self._peer = addr
         return data
 
