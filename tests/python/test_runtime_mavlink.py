@@ -757,3 +757,21 @@ def test_a_listening_link_keeps_replying_to_the_flight_controller_when_a_ground_
         assert link._transport.pinned and link._transport.peer == ("127.0.0.1", standin.address[1])
     finally:
         gcs.close()
+
+
+def test_once_the_flight_controller_is_known_another_components_attitude_is_left_out(linked):
+    link, standin = linked
+    standin.set_attitude(q_axis([0, 0, 1], D(90)))  # PX4: facing east = the ENU identity
+    assert wait_until(lambda: link.attitude is not None and same_rotation(link.attitude.q_WB, [1, 0, 0, 0], 1e-6))
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        mav = mavlink.MAVLink(None, srcSystem=2, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)  # another vehicle
+        for k in range(5):
+            other.sendto(mav.attitude_quaternion_encode(1000 + k, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).pack(mav),
+                         link.local_address)
+            mav.seq = (mav.seq + 1) % 256
+        assert wait_until(lambda: link.foreign_messages >= 5)
+        assert same_rotation(link.attitude.q_WB, [1, 0, 0, 0], 1e-6)  # still the flight controller's
+        assert all(link.attitude.time_boot_ms != 1000 + k for k in range(5))
+    finally:
+        other.close()

@@ -202,6 +202,9 @@ class Px4Offboard:
         counted and dropped."""
         self.imu_received = 0
         """HIGHRES_IMU messages with fresh, finite accelerometer and gyroscope fields."""
+        self.foreign_messages = 0
+        """Messages left out because another system or component sent them (after the flight controller's first
+        heartbeat; a ground station, a second autopilot on the same link)."""
         self.imu_rejected = 0
         """HIGHRES_IMU messages left out: a field not updated (fields_updated) or not finite."""
         self.thrust = thrust
@@ -591,6 +594,10 @@ class Px4Offboard:
     def _handle(self, msg) -> None:
         kind = msg.get_type()
         now = time.monotonic()
+        if kind != "HEARTBEAT" and self._hb_t is not None and (
+                msg.get_srcSystem() != self._fc_system or msg.get_srcComponent() != self._fc_component):
+            self.foreign_messages += 1  # once the flight controller is known, only its own messages count
+            return
         if kind == "HEARTBEAT":
             if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
                 return  # another companion, a camera or a ground station
