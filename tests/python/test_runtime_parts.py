@@ -127,9 +127,9 @@ def test_quat_from_matrix_inverts_rotation_matrix():
 def test_fault_specs_parse_and_bad_ones_are_named():
     from nova.sitl import SitlFaults
 
-    f = SitlFaults.parse(["hide-target@4:7", "camera-stop@6", "heartbeat-stop@2.5"])
-    assert f == SitlFaults(hide_target=(4.0, 7.0), camera_stop_s=6.0, heartbeat_stop_s=2.5)
-    for bad in ("hide-target@7:4", "camera-stop@-1"):
+    f = SitlFaults.parse(["hide-target@4:7", "camera-stop@6", "heartbeat-stop@2.5", "fc-imu-stop@3"])
+    assert f == SitlFaults(hide_target=(4.0, 7.0), camera_stop_s=6.0, heartbeat_stop_s=2.5, fc_imu_stop_s=3.0)
+    for bad in ("hide-target@7:4", "camera-stop@-1", "fc-imu-stop@-2"):
         with pytest.raises(ValueError):
             SitlFaults.parse([bad])
     with pytest.raises(ValueError, match="expected hide-target@START:END"):

@@ -353,6 +353,23 @@ def test_heartbeat_lost_holds_then_lands():
     assert f.standin_event("LAND refused") is not None  # commands still get through without heartbeats
 
 
+def test_the_flight_controllers_imu_stopping_holds_then_lands():
+    """runtime.imu_source: flight_controller and PX4's HIGHRES_IMU stops at 3 s (the camera's own stream goes on,
+    and is not used): the IMU-stall failsafe holds within imu_timeout_s, then lands at fault_land_s."""
+    changes = {"runtime": {"imu_source": "flight_controller", "failsafe": FAST["runtime"]["failsafe"]}}
+    f = Flight(8.0, SitlFaults(fc_imu_stop_s=3.0), changes=changes, listen=True)
+    res = f.finish()
+    cfg = f.config.runtime.failsafe
+    t_stop = f.injected_at("fc-imu-stop")
+    hold = next((d for d in f.decisions() if d[0] >= t_stop and d[1] == "hold" and "imu" in d[2]), None)
+    assert hold is not None and hold[0] - t_stop <= cfg.imu_timeout_s + MARGIN_S, f.decisions()
+    assert hold[0] - t_stop >= cfg.imu_timeout_s - 0.05  # not before its timeout (the camera's samples do not count)
+    land = first_after(f.decisions(), t_stop, "land")
+    assert land is not None and land[0] - t_stop <= cfg.imu_timeout_s + cfg.fault_land_s + MARGIN_S
+    assert f.standin_event("LAND refused") is not None
+    assert res.metrics["collisions"] == 0
+
+
 def test_target_hidden_for_3_s_holds_within_hold_s():
     f = Flight(9.0, SitlFaults(hide_target=(4.0, 7.0)))
     res = f.finish()

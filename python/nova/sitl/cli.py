@@ -41,7 +41,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--wait", type=float, default=30.0, metavar="SECONDS",
                    help="start the clock when a camera client connects, waiting at most this long (default 30)")
     p.add_argument("--inject", action="append", default=[], metavar="FAULT",
-                   help="hide-target@START:END, camera-stop@T or heartbeat-stop@T (simulation seconds; repeatable)")
+                   help="hide-target@START:END, camera-stop@T, heartbeat-stop@T or fc-imu-stop@T (simulation seconds; repeatable)")
     p.add_argument("--config", default=None, help="YAML configuration of the stack (rates, vehicle)")
     p.add_argument("--local-position", action="store_true",
                    help="the flight controller has a local position estimate (GPS, optical flow, vision), so it "

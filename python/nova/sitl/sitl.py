@@ -62,13 +62,15 @@ class SitlFaults:
     """The camera server stops (its socket closes) at this time; the plant keeps flying."""
     heartbeat_stop_s: Optional[float] = None
     """The flight controller stops sending HEARTBEAT at this time (the rest of its messages go on)."""
+    fc_imu_stop_s: Optional[float] = None
+    """The flight controller stops sending HIGHRES_IMU at this time (its attitude and the camera stream go on)."""
 
     def __post_init__(self) -> None:
         if self.hide_target is not None:
             a, b = self.hide_target
             if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
                 raise ValueError(f"hide_target must be (start, end) with 0 ≤ start < end s, got {self.hide_target}")
-        for name in ("camera_stop_s", "heartbeat_stop_s"):
+        for name in ("camera_stop_s", "heartbeat_stop_s", "fc_imu_stop_s"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a time ≥ 0 s, got {v}")
@@ -83,13 +85,13 @@ class SitlFaults:
                 if name == "hide-target" and sep:
                     a, _, b = arg.partition(":")
                     kw["hide_target"] = (float(a), float(b))
-                elif name in ("camera-stop", "heartbeat-stop") and sep:
+                elif name in ("camera-stop", "heartbeat-stop", "fc-imu-stop") and sep:
                     kw[name.replace("-", "_") + "_s"] = float(arg)
                 else:
                     raise ValueError
             except ValueError:
-                raise ValueError(f"--inject {spec!r}: expected hide-target@START:END, camera-stop@T or "
-                                 "heartbeat-stop@T (seconds of simulation time)") from None
+                raise ValueError(f"--inject {spec!r}: expected hide-target@START:END, camera-stop@T, "
+                                 "heartbeat-stop@T or fc-imu-stop@T (seconds of simulation time)") from None
         return SitlFaults(**kw)
 
 
@@ -247,7 +249,7 @@ class Sitl:
         seg_of: Dict[float, np.ndarray] = {}
         frames_out: List[dict] = []
         k_cam, next_cam = 0, 0
-        camera_on = heartbeat_on = True
+        camera_on = heartbeat_on = fc_imu_on = True
         cmd = (0.0, np.zeros(3), False)
         wall0 = time.monotonic()
         i = 0
@@ -263,13 +265,17 @@ class Sitl:
                 heartbeat_on = self.standin.heartbeats_enabled = False
                 self.injected.append((t, time.monotonic(), "heartbeat-stop"))
                 _log.warning("sitl: flight-controller heartbeat stopped at %.2f s (injected)", t)
+            if fc_imu_on and f.fc_imu_stop_s is not None and t >= f.fc_imu_stop_s:
+                fc_imu_on = False
+                self.injected.append((t, time.monotonic(), "fc-imu-stop"))
+                _log.warning("sitl: flight-controller HIGHRES_IMU stopped at %.2f s (injected)", t)
             if i % clock.imu == 0:
                 sample = self.imu.sample(t, st)
                 if camera_on:
                     self.camera_server.send_imu(sample)
-                # the same sample as PX4's HIGHRES_IMU (sent only once a companion asked for it)
-                self.standin.set_imu(fr.frd_from_flu(sample.accel_B), fr.frd_from_flu(sample.gyro_B),
-                                     time_usec=round(t * 1e6))
+                if fc_imu_on:  # the same sample as PX4's HIGHRES_IMU (sent only once a companion asked for it)
+                    self.standin.set_imu(fr.frd_from_flu(sample.accel_B), fr.frd_from_flu(sample.gyro_B),
+                                         time_usec=round(t * 1e6))
                 sp = self.standin.latest_setpoint
                 mode, armed = self.standin.mode, self.standin.armed
                 if self.modes.auto_disarm(t, st, mode, armed):
