@@ -708,6 +708,9 @@ def test_stream_requests_the_flight_controller_cannot_serve_are_refused_and_bad_
         Px4Offboard("udp:127.0.0.1:0", THRUST, on_imu=3)
     with pytest.raises(ValueError, match="highres_imu_rate_hz"):
         StandInSettings(highres_imu_rate_hz=-1.0)
+    for a, w in (([float("nan"), 0.0, 0.0], [0.0, 0.0, 0.0]), ([0.0, 0.0], [0.0, 0.0, 0.0])):
+        with pytest.raises(ValueError, match="accel_F and gyro_F"):
+            standin.set_imu(a, w, time_usec=0)
 
 
 def test_highres_imu_without_fresh_accel_and_gyro_fields_is_left_out():

@@ -237,15 +237,12 @@ class StreamRequests:
         if self.fc_imu:
             self.wanted.append(("HIGHRES_IMU", float(config.imu.rate_hz)))
         self.results: dict = {}
-        self.done = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="nova-fc-streams", daemon=True)
 
     def start(self) -> "StreamRequests":
         if self.wanted:
             self._thread.start()
-        else:
-            self.done.set()
         return self
 
     def stop(self) -> None:
@@ -256,21 +253,18 @@ class StreamRequests:
     def _run(self) -> None:
         from nova.runtime.px4_offboard import FlightControllerRefused
 
-        try:
-            while not self._stop.is_set() and not self.link.wait_for_heartbeat(0.2):
-                pass
-            for name, rate in self.wanted:
-                if self._stop.is_set():
-                    return
-                try:
-                    self.link.request_message_interval(name, rate)
-                    self.results[name] = "accepted"
-                except (FlightControllerRefused, RuntimeError) as exc:
-                    self.results[name] = str(exc)
-                    level = logging.ERROR if name == "HIGHRES_IMU" else logging.WARNING
-                    logging.getLogger(__name__).log(level, "nova run: %s at %g Hz not set: %s", name, rate, exc)
-        finally:
-            self.done.set()
+        while not self._stop.is_set() and not self.link.wait_for_heartbeat(0.2):
+            pass
+        for name, rate in self.wanted:
+            if self._stop.is_set():
+                return
+            try:
+                self.link.request_message_interval(name, rate)
+                self.results[name] = "accepted"
+            except (FlightControllerRefused, RuntimeError) as exc:
+                self.results[name] = str(exc)
+                level = logging.ERROR if name == "HIGHRES_IMU" else logging.WARNING
+                logging.getLogger(__name__).log(level, "nova run: %s at %g Hz not set: %s", name, rate, exc)
 
 
 def _arm(runtime, link, config, yes: bool, streams: Optional[StreamRequests] = None) -> int:

@@ -234,20 +234,20 @@ class Px4StandIn:
         """One IMU sample of the simulator: specific force (FRD, m/s²; at rest (0, 0, −g)) and body rates (FRD,
         rad/s), stamped ``time_usec`` (µs on the clock of the attitude stamps). Sent as HIGHRES_IMU at once when
         its interval (MAV_CMD_SET_MESSAGE_INTERVAL, default off) has passed since the last one sent."""
+        a = np.asarray(accel_F, dtype=float)
+        w = np.asarray(gyro_F, dtype=float)
+        if a.shape != (3,) or w.shape != (3,) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
+            raise ValueError(f"accel_F and gyro_F must be 3 finite numbers each, got {a.tolist()} and {w.tolist()}")
+        t_us = int(time_usec)
         with self._lock:
             period = self._period_s[mavlink.MAVLINK_MSG_ID_HIGHRES_IMU]
             if not math.isfinite(period):
                 return
-            t_us = int(time_usec)
             last = self._imu_last_us
             # 1 % early is on time: 200 Hz samples stamped in whole µs keep a requested 200 Hz
             if last is not None and 0 <= t_us - last < 0.99 * period * 1e6:
                 return
             self._imu_last_us = t_us
-        a = np.asarray(accel_F, dtype=float)
-        w = np.asarray(gyro_F, dtype=float)
-        if a.shape != (3,) or w.shape != (3,) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
-            raise ValueError(f"accel_F and gyro_F must be 3 finite numbers each, got {a.tolist()} and {w.tolist()}")
         nan = float("nan")
         self._send(self._mav.highres_imu_encode(t_us & 0xFFFFFFFFFFFFFFFF, *a.tolist(), *w.tolist(), nan, nan, nan,
                                                 nan, nan, nan, nan, _HIGHRES_ACCEL_GYRO))
