@@ -473,3 +473,30 @@ def test_a_campaign_flies_a_sensing_profile_and_keeps_it_apart(tmp_path, capsys)
     assert main(base + ["--sensing", "realistic"]) == 2  # an ideal campaign's directory: nothing flown
     assert "sensing: None there, 'realistic' now" in capsys.readouterr().err
     assert not (tmp_path / "s0").exists()
+
+
+def test_a_campaign_flies_changed_sim_ukf_noise_and_keeps_it_apart(tmp_path, capsys):
+    """--sim-ukf KEY=VALUE: in each run's rerun command, checked before anything flies, and a campaign directory
+    flown without it is not resumed with it."""
+    from nova.campaigns.runs import RunSpec
+    from nova.cli import main
+
+    spec = RunSpec(scenario="urban-maze", seed=4, out="camp", sim_ukf=("vision_depth_noise_coeff=0.002",))
+    assert spec.command().startswith("nova sim ") and "--sim-ukf vision_depth_noise_coeff=0.002" in spec.command()
+    assert "--sim-ukf" not in RunSpec("urban-maze", 4, "c").command()
+    base = ["campaign", "run", "--scenario", "urban-maze", "--fast", "--duration", "1", "--backend", "local",
+            "--seeds", "0", "--out", str(tmp_path)]
+    assert main(base + ["--sim-ukf", "bogus=1"]) == 2
+    assert "expected KEY=VALUE with KEY one of" in capsys.readouterr().err
+    assert main(base + ["--sim-ukf", "vision_noise_floor=-1"]) == 2
+    assert "vision_noise_floor" in capsys.readouterr().err
+    (tmp_path / "campaign.json").write_text(json.dumps({"fast": True, "duration_s": 1.0, "config": None,
+                                                        "plant": None, "faults": ""}))
+    assert main(base + ["--sim-ukf", "vision_depth_noise_coeff=0.002"]) == 2  # nothing flown
+    assert "sim_ukf" in capsys.readouterr().err
+    assert not (tmp_path / "s0").exists()
+    sim = ["sim", "--scenario", "urban-maze", "--fast", "--duration", "1", "--no-plots", "--out", str(tmp_path / "x")]
+    assert main(sim + ["--sim-ukf", "bogus=1"]) == 2  # nova sim's flag, the same check
+    assert "expected KEY=VALUE with KEY one of" in capsys.readouterr().err
+    assert main(sim + ["--sim-ukf", "vision_noise_floor=0.2", "--seed-ukf-noise"]) == 2
+    assert "needs tuned_ukf_noise" in capsys.readouterr().err

@@ -236,3 +236,33 @@ def test_blind_flight_counts_fast_flight_outside_the_horizontal_view():
     log["q_WB"] = np.tile([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)], (len(t), 1))
     assert _blind_flight_s(log, t >= 0.0, camera) == pytest.approx(2.0, abs=0.03)
     assert _blind_flight_s(log, t < 1.0, camera) == 0.0
+
+
+def test_the_simulators_ukf_noise_entries_reach_the_stack_and_bad_ones_are_named():
+    """SimConfig.ukf_noise (nova sim / nova campaign run --sim-ukf KEY=VALUE) changes entries of SIM_UKF_NOISE in the
+    configuration the stack is built with; an unknown key, a wrong value or a use without the tuned noise is a
+    ValueError naming it."""
+    from nova.sim.config import SIM_UKF_NOISE, parse_sim_ukf_noise
+
+    seen = []
+
+    def recording(config, *args, **kw):
+        seen.append(config.estimation.ukf)
+        return fake_pipeline(config, *args, **kw)
+
+    for sim, coeff in ((SimConfig(), SIM_UKF_NOISE["vision_depth_noise_coeff"]),
+                       (SimConfig(ukf_noise=parse_sim_ukf_noise(["vision_depth_noise_coeff=0.002"])), 0.002)):
+        run_mission(FakeWorld(speed=3.0), seed=0, duration_s=0.5, sim=sim, pipeline_factory=recording,
+                    detector=FakeDetector(), relative_disparity=FakeMono())
+        assert seen[-1].vision_depth_noise_coeff == pytest.approx(coeff)
+        assert seen[-1].vision_noise_floor == SIM_UKF_NOISE["vision_noise_floor"]  # the other entries kept
+    assert parse_sim_ukf_noise(["accel_noise=[1, 1, 0.5]"]) == {"accel_noise": [1, 1, 0.5]}
+    for bad, match in ((["nope=1"], "KEY one of"), (["vision_noise_floor"], "KEY=VALUE")):
+        with pytest.raises(ValueError, match=match):
+            parse_sim_ukf_noise(bad)
+    with pytest.raises(ValueError, match="vision_depth_noise_coeff"):
+        SimConfig(ukf_noise={"vision_depth_noise_coeff": -1.0})
+    with pytest.raises(ValueError, match="not entries of SIM_UKF_NOISE"):
+        SimConfig(ukf_noise={"gyro_noise": [1.0, 1.0, 1.0]})
+    with pytest.raises(ValueError, match="needs tuned_ukf_noise"):
+        SimConfig(ukf_noise={"vision_noise_floor": 0.1}, tuned_ukf_noise=False)

@@ -34,6 +34,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="plant profile: " + ", ".join(PlantConfig.PROFILES) + " (default: nominal)")
     r.add_argument("--sensing", default="ideal", metavar="PROFILE|FILE",
                    help="the simulated sensors, as nova sim --sensing (default: ideal)")
+    r.add_argument("--sim-ukf", action="append", default=[], metavar="KEY=VALUE",
+                   help="an entry of the simulator's tuned UKF noise changed, as nova sim --sim-ukf (repeatable)")
     r.add_argument("--faults", default="", metavar="SPEC",
                    help="faults NAME[:key=value…],… (docs/simulation.md, \"Campaigns and faults\"): "
                         + ", ".join(FAULTS))
@@ -137,6 +139,7 @@ def _command(args: argparse.Namespace) -> str:
     parts += [f"--config {args.config}"] if args.config else []
     parts += [f"--plant {args.plant}"] if args.plant else []
     parts += [f"--sensing {args.sensing}"] if args.sensing != "ideal" else []
+    parts += [f"--sim-ukf {item}" for item in args.sim_ukf]
     parts += [f"--faults {args.faults}"] if args.faults else []
     return " ".join(parts + [f"--out {args.out}"])
 
@@ -156,12 +159,17 @@ def run(args: argparse.Namespace) -> int:
               "faults": args.faults}
     if args.sensing != "ideal":  # (campaign.json files from before the sensing profiles stay resumable)
         params["sensing"] = args.sensing
+    if args.sim_ukf:  # (and those from before --sim-ukf)
+        params["sim_ukf"] = list(args.sim_ukf)
     from nova.sim.cli import sensing_config
+    from nova.sim.config import SimConfig, parse_sim_ukf_noise
 
     sensing_config(args.sensing)  # a bad profile or file fails here, not in every run
+    SimConfig(ukf_noise=parse_sim_ukf_noise(args.sim_ukf))  # and a bad --sim-ukf
     _check_campaign_file(out, params)
     specs = [RunSpec(scenario=name, seed=s, out=str(out), fast=args.fast, duration_s=args.duration,
-                     config=args.config, plant=args.plant, faults=args.faults, sensing=args.sensing)
+                     config=args.config, plant=args.plant, faults=args.faults, sensing=args.sensing,
+                     sim_ukf=tuple(args.sim_ukf))
              for s in seeds for name in scenarios]
     try:
         done = run_campaign(specs, backend=args.backend, workers=args.workers, ray_address=args.ray_address)

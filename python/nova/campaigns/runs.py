@@ -40,6 +40,8 @@ class RunSpec:
     """Fault list (:func:`nova.campaigns.faults.parse_faults`)."""
     sensing: str = "ideal"
     """The simulated sensors: a sensing profile or a YAML file (``nova sim --sensing``, issue 15)."""
+    sim_ukf: tuple = ()
+    """``KEY=VALUE`` entries over the simulator's tuned UKF noise (``nova sim --sim-ukf``)."""
 
     @property
     def folder(self) -> Path:
@@ -63,6 +65,7 @@ class RunSpec:
             parts.append(f"--plant {self.plant}")
         if self.sensing != "ideal":
             parts.append(f"--sensing {self.sensing}")
+        parts += [f"--sim-ukf {item}" for item in self.sim_ukf]
         if self.faults:
             parts.append(f"--faults {self.faults}")
         else:
@@ -112,7 +115,7 @@ def _fly(spec: RunSpec) -> dict:
     from nova.config import load_config
     from nova.pipeline import Pipeline
     from nova.sim.cli import sensing_config
-    from nova.sim.config import PlantConfig, SimConfig
+    from nova.sim.config import PlantConfig, SimConfig, parse_sim_ukf_noise
     from nova.sim.postmortem import FlightRecorder, write_postmortem
     from nova.sim.runner import make_mission_world, run_mission
     from nova.sim.world import mission_duration_s
@@ -120,7 +123,7 @@ def _fly(spec: RunSpec) -> dict:
     faults = parse_faults(spec.faults)
     sim = SimConfig(render=not spec.fast,
                     plant=PlantConfig() if spec.plant is None else PlantConfig.profile(spec.plant),
-                    sensing=sensing_config(spec.sensing))
+                    sensing=sensing_config(spec.sensing), ukf_noise=parse_sim_ukf_noise(spec.sim_ukf))
     sim = apply_plant_faults(sim, faults)
 
     def run_length(mission) -> float:

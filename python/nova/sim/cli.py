@@ -71,6 +71,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="YAML configuration of the stack")
     p.add_argument("--seed-ukf-noise", action="store_true",
                    help="fly with the configuration's UKF noise as is (default: the simulator's tuned noise)")
+    p.add_argument("--sim-ukf", action="append", default=[], metavar="KEY=VALUE",
+                   help="an entry of the simulator's tuned UKF noise (nova.sim.config.SIM_UKF_NOISE) changed, e.g. "
+                        "vision_depth_noise_coeff=0.002 (repeatable; docs/estimation.md, \"How wrong the fixes "
+                        "are\")")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--video", action="store_true",
                    help="also write DIR/onboard.gif: the onboard view with the zoom crop and boxes (every 3rd frame)")
@@ -84,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     from nova.config import load_config
     from nova.depth.factory import with_depth
     from nova.detection.factory import with_detector, with_prompt
-    from nova.sim.config import PlantConfig, SimConfig
+    from nova.sim.config import PlantConfig, SimConfig, parse_sim_ukf_noise
     from nova.sim.metrics import markdown_table
     from nova.sim.postmortem import FlightRecorder, write_postmortem
     from nova.sim.runner import make_mission_world, run_mission
@@ -102,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--fast renders no RGB image, which a neural detector or depth network needs: fly rendered "
                          "(drop --fast) or with --detector simulated and --depth simulated|none")
     sim = SimConfig(perception_latency_s=float(args.latency), render=not args.fast,
-                    tuned_ukf_noise=not args.seed_ukf_noise,
+                    tuned_ukf_noise=not args.seed_ukf_noise, ukf_noise=parse_sim_ukf_noise(args.sim_ukf),
                     plant=PlantConfig() if args.plant is None else PlantConfig.profile(args.plant),
                     sensing=sensing_config(args.sensing))
     for module in ("nova.perception", "nova.estimation", "nova.control", "nova.detection", "nova.depth"):

@@ -6,9 +6,9 @@ these are only what the simulator adds around it. Values are documented in docs/
 
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import Any, Dict, Literal, Mapping, Optional, Sequence
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from nova.config.base import ProfiledSection, Section, vector
 from nova.config.control import VehicleConfig
@@ -97,15 +97,33 @@ SIM_UKF_NOISE = {
 }
 
 
-def with_sim_ukf_noise(config):
-    """`config` with :data:`SIM_UKF_NOISE` applied (only the keys the installed UKF section knows)."""
+def with_sim_ukf_noise(config, overrides: Optional[Mapping[str, Any]] = None):
+    """`config` with :data:`SIM_UKF_NOISE` applied (only the keys the installed UKF section knows), `overrides`
+    (entries of it, :attr:`SimConfig.ukf_noise`) over it."""
     ukf = config.estimation.ukf
-    known = {k: v for k, v in SIM_UKF_NOISE.items() if k in type(ukf).model_fields}
+    noise = {**SIM_UKF_NOISE, **dict(overrides or {})}
+    known = {k: v for k, v in noise.items() if k in type(ukf).model_fields}
     if not known:
         return config
     data = config.model_dump(mode="json")
     data["estimation"]["ukf"].update(known)
     return type(config).from_dict(data)
+
+
+def parse_sim_ukf_noise(items: Sequence[str]) -> Dict[str, Any]:
+    """``KEY=VALUE`` items (YAML values; ``nova sim --sim-ukf``) → entries over :data:`SIM_UKF_NOISE`. ValueError
+    for a malformed item or a key that is not one of its entries; the values are checked by
+    :class:`SimConfig`."""
+    from nova.config.base import load_yaml
+
+    out: Dict[str, Any] = {}
+    for item in items:
+        key, sep, value = str(item).partition("=")
+        key = key.strip()
+        if not sep or key not in SIM_UKF_NOISE:
+            raise ValueError(f"--sim-ukf {item!r}: expected KEY=VALUE with KEY one of {sorted(SIM_UKF_NOISE)}")
+        out[key] = load_yaml(value)
+    return out
 
 
 class SimConfig(Section):
@@ -122,7 +140,24 @@ class SimConfig(Section):
     )
     tuned_ukf_noise: bool = Field(
         True, description="fly with SIM_UKF_NOISE (range model, measured noise) instead of the seed's constants")
+    ukf_noise: Dict[str, Any] = Field(
+        default_factory=dict, description="entries over SIM_UKF_NOISE (nova sim --sim-ukf KEY=VALUE), e.g. "
+                                          "{vision_depth_noise_coeff: 0.002}; needs tuned_ukf_noise")
     settle_s: float = Field(0.0, ge=0, le=600, description="distance metrics start this long after acquisition (s)")
     sensing: SensingConfig = Field(
         SensingConfig(), description="the sensing profile (nova.sim.sensing): a SensingConfig or a profile name, "
                                      "'ideal' (default, today's sensors) or 'realistic' (issue 15)")
+
+    @model_validator(mode="after")
+    def _check_ukf_noise(self) -> "SimConfig":
+        unknown = sorted(set(self.ukf_noise) - set(SIM_UKF_NOISE))
+        if unknown:
+            raise ValueError(f"ukf_noise: {unknown} are not entries of SIM_UKF_NOISE {sorted(SIM_UKF_NOISE)}")
+        if self.ukf_noise:
+            if not self.tuned_ukf_noise:
+                raise ValueError("ukf_noise changes the simulator's tuned UKF noise: it needs tuned_ukf_noise "
+                                 "(nova sim: --sim-ukf without --seed-ukf-noise)")
+            from nova.config import NovaConfig
+
+            with_sim_ukf_noise(NovaConfig(), self.ukf_noise)  # a wrong value fails here, naming its key
+        return self

@@ -546,7 +546,7 @@ def run_mission(
     """
     config = config or NovaConfig()
     if sim.tuned_ukf_noise:
-        config = with_sim_ukf_noise(config)
+        config = with_sim_ukf_noise(config, sim.ukf_noise)
     duration_s = float(world.default_duration_s if duration_s is None else duration_s)
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")
