@@ -11,17 +11,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from target_accel_oracle import set_sim_ukf_noise  # noqa: E402
 
 
 def main(argv) -> int:
     from nova.config import NovaConfig
-    from nova.sim.config import SimConfig
+    from nova.sim.config import SimConfig, parse_sim_ukf_noise
     from nova.sim.runner import make_mission_world, run_mission
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -32,7 +28,6 @@ def main(argv) -> int:
     ap.add_argument("--sim-ukf", action="append", default=[], metavar="KEY=VALUE",
                     help="an entry of nova.sim.config.SIM_UKF_NOISE (repeatable)")
     args = ap.parse_args(argv)
-    set_sim_ukf_noise(args.sim_ukf)
     from nova.detection.factory import with_detector
 
     config = with_detector(NovaConfig(), args.detector)
@@ -41,7 +36,8 @@ def main(argv) -> int:
         raise SystemExit("a neural detector needs --render (fast mode renders no RGB)")
     world, config = make_mission_world(args.scenario, args.seed, render=args.render, config=config,
                                        render_rgb=neural)
-    res = run_mission(world, args.seed, None, config, SimConfig(render=args.render))
+    res = run_mission(world, args.seed, None, config,
+                      SimConfig(render=args.render, ukf_noise=parse_sim_ukf_noise(args.sim_ukf)))
     log = res.log
     t = np.asarray(log["t"])
     rel = np.asarray(log["p_W"]) - np.asarray(log["target_p_W"])

@@ -21,11 +21,8 @@ import numpy as np
 import nova.pipeline.native as native
 from nova.config import NovaConfig, parse_overrides
 from nova.estimation import VisionNoiseModel
-from nova.sim.config import SimConfig
+from nova.sim.config import SimConfig, parse_sim_ukf_noise
 from nova.sim.runner import make_mission_world, run_mission
-
-sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-from target_accel_oracle import set_sim_ukf_noise  # noqa: E402
 
 BINS_M = ((2, 5), (5, 8), (8, 10), (10, 12), (12, 15), (15, 20), (20, 30))
 
@@ -42,7 +39,6 @@ def main(argv) -> int:
                     help="an entry of nova.sim.config.SIM_UKF_NOISE (repeatable)")
     ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     args = ap.parse_intermixed_args(argv)
-    set_sim_ukf_noise(args.sim_ukf)
     fixes = []
     update = native.UkfEstimator.update_position
 
@@ -55,7 +51,9 @@ def main(argv) -> int:
     try:
         config = NovaConfig().updated(parse_overrides(args.overrides))
         world, config = make_mission_world(args.scenario, args.seed, render=args.render, config=config)
-        res = run_mission(world, args.seed, args.duration, config, SimConfig(render=args.render, sensing=args.sensing))
+        res = run_mission(world, args.seed, args.duration, config,
+                          SimConfig(render=args.render, sensing=args.sensing,
+                                    ukf_noise=parse_sim_ukf_noise(args.sim_ukf)))
     finally:
         native.UkfEstimator.update_position = update
     log = res.log

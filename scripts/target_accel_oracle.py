@@ -25,21 +25,8 @@ import numpy as np
 
 import nova.control.controller as controller
 from nova.config import NovaConfig, parse_overrides
-from nova.sim.config import SimConfig
+from nova.sim.config import SimConfig, parse_sim_ukf_noise
 from nova.sim.runner import make_mission_world, run_mission
-
-
-def set_sim_ukf_noise(items) -> None:
-    """KEY=VALUE entries (YAML values) into nova.sim.config.SIM_UKF_NOISE, for this process."""
-    import yaml
-
-    import nova.sim.config as sim_config
-
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or key not in sim_config.SIM_UKF_NOISE:
-            raise SystemExit(f"--sim-ukf {item!r}: expected KEY=VALUE with KEY one of {sorted(sim_config.SIM_UKF_NOISE)}")
-        sim_config.SIM_UKF_NOISE[key] = yaml.safe_load(value)
 
 
 def main(argv) -> int:
@@ -49,10 +36,9 @@ def main(argv) -> int:
     ap.add_argument("--oracle", choices=("target", "all"), default=None,
                     help="feed forward the true target acceleration (all: plus the observer's drone part)")
     ap.add_argument("--sim-ukf", action="append", default=[], metavar="KEY=VALUE",
-                    help="an entry of nova.sim.config.SIM_UKF_NOISE (repeatable)")
+                    help="an entry of nova.sim.config.SIM_UKF_NOISE changed, as nova sim --sim-ukf (repeatable)")
     ap.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     args = ap.parse_intermixed_args(argv)
-    set_sim_ukf_noise(args.sim_ukf)
     rows = []
     world_box = {}
     command, update = controller.NmpcController.command, controller.NmpcController._update_disturbance
@@ -79,7 +65,8 @@ def main(argv) -> int:
         config = NovaConfig().updated(parse_overrides(args.overrides))
         world, config = make_mission_world(args.scenario, args.seed, render=False, config=config)
         world_box["world"] = world
-        res = run_mission(world, args.seed, None, config, SimConfig(render=False))
+        res = run_mission(world, args.seed, None, config,
+                          SimConfig(render=False, ukf_noise=parse_sim_ukf_noise(args.sim_ukf)))
     finally:
         controller.NmpcController.command, controller.NmpcController._update_disturbance = command, update
     log = res.log

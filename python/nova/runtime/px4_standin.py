@@ -230,6 +230,12 @@ class Px4StandIn:
         with self._lock:
             self._vertical = (a, c)
 
+    @property
+    def imu_requested(self) -> bool:
+        """Whether HIGHRES_IMU is streamed (asked for, or on by default): the simulator need not convert its samples
+        otherwise."""
+        return math.isfinite(self._period_s[mavlink.MAVLINK_MSG_ID_HIGHRES_IMU])
+
     def set_imu(self, accel_F, gyro_F, time_usec: int) -> None:
         """One IMU sample of the simulator: specific force (FRD, m/s²; at rest (0, 0, −g)) and body rates (FRD,
         rad/s), stamped ``time_usec`` (µs on the clock of the attitude stamps). Sent as HIGHRES_IMU at once when

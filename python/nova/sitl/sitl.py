@@ -273,7 +273,7 @@ class Sitl:
                 sample = self.imu.sample(t, st)
                 if camera_on:
                     self.camera_server.send_imu(sample)
-                if fc_imu_on:  # the same sample as PX4's HIGHRES_IMU (sent only once a companion asked for it)
+                if fc_imu_on and self.standin.imu_requested:  # the same sample as PX4's HIGHRES_IMU, once asked
                     self.standin.set_imu(fr.frd_from_flu(sample.accel_B), fr.frd_from_flu(sample.gyro_B),
                                          time_usec=round(t * 1e6))
                 sp = self.standin.latest_setpoint
